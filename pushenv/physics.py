@@ -1,0 +1,284 @@
+"""The one implementation of pushenv's physics: differential-drive kinematics and contact.
+
+Every function here is pure and works unchanged on Python floats (the single env's fast path)
+and on numpy arrays of any common shape (the vector env and the planners' models). The math
+backend is picked from the argument types and both backends perform the same IEEE operations in
+the same order, so a float state and the same state inside an array step to bit-identical
+results (``tests/test_physics.py`` checks this). ``atan2`` and ``hypot`` are avoided on purpose:
+numpy's vectorized versions round differently from libm's.
+
+Units: millimetres, seconds, radians.
+
+Kinematics (the standard form; the paper's eq. 1 writes 1/R and eq. 4 drops R/L, see SPEC §1)::
+
+    v         = R (omega_r + omega_l) / 2        [mm/s]
+    theta_dot = R (omega_r - omega_l) / L        [rad/s]
+
+integrated exactly over a step of constant wheel speeds (a circular arc, a straight line or a
+turn in place).
+
+Contact (paper appendix, eqs. 10-11): whenever the robot disk overlaps the object disk by
+``d = (r_robot + r_object) - |p_o - p_r| > 0`` the object centre moves by ``d`` along the line
+from the robot centre to the object centre; the robot is never moved by the object. The rule is
+applied after each of ``n`` equal substeps of the robot's exact motion, with ``n`` chosen so that
+the robot centre travels at most ``max_substep_travel`` per substep. Only the robot centre's
+path matters (the robot is a disk), so a turn in place never moves the object, and a step whose
+start is farther than its travel from contact is integrated in one piece.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "PhysicsParams",
+    "wrap_angle",
+    "integrate_arc",
+    "resolve_contact",
+    "step_bodies",
+    "contact_state",
+    "object_in_goal",
+    "outside_workspace",
+]
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """Physical constants of the world (paper §5.1), validated on creation."""
+
+    wheel_radius: float = 20.0  # R [mm]
+    axle_length: float = 50.0  # L, distance between the wheels [mm]
+    robot_radius: float = 25.0  # robot body disk, centred on the axle midpoint [mm]
+    object_radius: float = 15.0  # pushed disk [mm]
+    workspace_size: float = 250.0  # the workspace is [0, size] x [0, size] [mm]
+    goal_size: float = 20.0  # side of the goal square (R_g of the paper) [mm]
+    dt: float = 1.0  # duration of one env step [s]
+    max_substep_travel: float = 0.5  # robot-centre travel per contact substep [mm]
+    contact_tolerance: float = 1e-6  # gap below which the bodies count as touching [mm]
+    push_half_angle: float = math.radians(30.0)  # |phi| limit of the push mode (Table 1) [rad]
+
+    def __post_init__(self) -> None:
+        for name in (
+            "wheel_radius",
+            "axle_length",
+            "robot_radius",
+            "object_radius",
+            "workspace_size",
+            "goal_size",
+            "dt",
+            "max_substep_travel",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"PhysicsParams.{name} must be a finite positive number, got {value!r}")
+        if not (0 <= self.contact_tolerance < self.object_radius):
+            raise ValueError(f"PhysicsParams.contact_tolerance out of range: {self.contact_tolerance!r}")
+        if not (0 < self.push_half_angle <= math.pi):
+            raise ValueError(f"PhysicsParams.push_half_angle must be in (0, pi], got {self.push_half_angle!r}")
+
+    @property
+    def contact_distance(self) -> float:
+        """Centre distance at which robot and object touch [mm]."""
+        return self.robot_radius + self.object_radius
+
+    def as_dict(self) -> dict[str, float]:
+        """The constants by name (``env.unwrapped.params`` of SPEC §4 exposes this object)."""
+        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
+
+
+class _ScalarOps:
+    """Math on Python floats."""
+
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    sqrt = staticmethod(math.sqrt)
+
+    @staticmethod
+    def where(cond: Any, a: Any, b: Any) -> Any:
+        return a if cond else b
+
+    @staticmethod
+    def maximum(a: float, b: float) -> float:
+        return a if a > b else b
+
+    @staticmethod
+    def ceil_int(a: float) -> int:
+        return math.ceil(a)
+
+
+class _ArrayOps:
+    """The same math on numpy arrays, operation for operation."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    sqrt = staticmethod(np.sqrt)
+    where = staticmethod(np.where)
+    maximum = staticmethod(np.maximum)
+
+    @staticmethod
+    def ceil_int(a: Any) -> Any:
+        return np.ceil(a).astype(np.int64)
+
+
+def _ops(*values: Any) -> Any:
+    """The backend for these arguments: arrays if any is an array, floats otherwise."""
+    for v in values:
+        if isinstance(v, np.ndarray):
+            return _ArrayOps
+    return _ScalarOps
+
+
+def wrap_angle(angle: Any) -> Any:
+    """Wrap an angle [rad] into [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _sinc(ops: Any, u: Any) -> Any:
+    """sin(u) / u with sinc(0) = 1, by the same operations for floats and arrays."""
+    if ops is _ScalarOps:
+        return math.sin(u) / u if u != 0.0 else 1.0
+    nonzero = u != 0.0
+    safe = np.where(nonzero, u, 1.0)
+    return np.where(nonzero, np.sin(safe) / safe, 1.0)
+
+
+def _arc(ops: Any, x: Any, y: Any, theta: Any, v: Any, w: Any, t: Any) -> tuple[Any, Any, Any]:
+    half = 0.5 * w * t
+    chord = v * t * _sinc(ops, half)
+    mid = theta + half
+    return x + chord * ops.cos(mid), y + chord * ops.sin(mid), theta + w * t
+
+
+def integrate_arc(
+    x: Any, y: Any, theta: Any, omega_l: Any, omega_r: Any, duration: Any, params: PhysicsParams
+) -> tuple[Any, Any, Any]:
+    """Exact pose after ``duration`` [s] at constant wheel speeds [rad/s]; theta is wrapped."""
+    ops = _ops(x, y, theta, omega_l, omega_r, duration)
+    v = params.wheel_radius * (omega_r + omega_l) * 0.5
+    w = params.wheel_radius * (omega_r - omega_l) / params.axle_length
+    x1, y1, th1 = _arc(ops, x, y, theta, v, w, duration)
+    return x1, y1, wrap_angle(th1)
+
+
+def resolve_contact(
+    robot_x: Any,
+    robot_y: Any,
+    object_x: Any,
+    object_y: Any,
+    params: PhysicsParams,
+    slide_ratio: Any = 0.0,
+) -> tuple[Any, Any]:
+    """Apply the appendix rule once: push an overlapped object out along the line of centres.
+
+    ``slide_ratio`` = tan(deflection) adds a tangential displacement ``slide_ratio * d`` (to the
+    left of the line of centres), as friction at the contact would; with it the object ends
+    at least touching, never overlapping.
+    """
+    ops = _ops(robot_x, robot_y, object_x, object_y, slide_ratio)
+    dx = object_x - robot_x
+    dy = object_y - robot_y
+    dist = ops.sqrt(dx * dx + dy * dy)
+    dist = ops.maximum(dist, 1e-12)
+    depth = ops.maximum(params.contact_distance - dist, 0.0)
+    nx = dx / dist
+    ny = dy / dist
+    return (
+        object_x + depth * (nx - slide_ratio * ny),
+        object_y + depth * (ny + slide_ratio * nx),
+    )
+
+
+def step_bodies(
+    robot_x: Any,
+    robot_y: Any,
+    robot_theta: Any,
+    object_x: Any,
+    object_y: Any,
+    omega_l: Any,
+    omega_r: Any,
+    params: PhysicsParams,
+    slide_ratio: Any = 0.0,
+) -> tuple[Any, Any, Any, Any, Any]:
+    """Advance robot and object by one step of ``params.dt`` at constant wheel speeds.
+
+    Returns ``(robot_x, robot_y, robot_theta, object_x, object_y)``; theta wrapped to [-pi, pi).
+    The robot follows its exact arc in ``n`` substeps and the contact rule is applied after
+    each, with ``n = 1`` when the object is out of reach during the step. For arrays each
+    element uses its own ``n``, so it gets exactly what it would get alone.
+    """
+    ops = _ops(robot_x, robot_y, robot_theta, object_x, object_y, omega_l, omega_r, slide_ratio)
+    dt = params.dt
+    v = params.wheel_radius * (omega_r + omega_l) * 0.5
+    w = params.wheel_radius * (omega_r - omega_l) / params.axle_length
+    travel = ops.sqrt(v * v) * dt  # |v| dt: path length of the robot centre [mm]
+    dx = object_x - robot_x
+    dy = object_y - robot_y
+    gap = ops.sqrt(dx * dx + dy * dy) - params.contact_distance
+    reachable = gap < travel + params.contact_tolerance
+    n = ops.where(reachable, ops.maximum(ops.ceil_int(travel / params.max_substep_travel), 1), 1)
+    h = dt / n
+    x, y, th, ox, oy = robot_x, robot_y, robot_theta, object_x, object_y
+    if ops is _ScalarOps:
+        for _ in range(n):
+            x, y, th = _arc(ops, x, y, th, v, w, h)
+            ox, oy = resolve_contact(x, y, ox, oy, params, slide_ratio)
+    else:
+        n_max = int(np.max(n)) if np.size(n) else 0
+        # Broadcast to one shape so that per-element masking is well defined.
+        x, y, th, ox, oy, v, w, h, slide = np.broadcast_arrays(
+            *(np.asarray(a, dtype=float) for a in (x, y, th, ox, oy, v, w, h, slide_ratio))
+        )
+        n = np.broadcast_to(n, x.shape)
+        for k in range(n_max):
+            active = k < n
+            x1, y1, th1 = _arc(ops, x, y, th, v, w, h)
+            ox1, oy1 = resolve_contact(x1, y1, ox, oy, params, slide)
+            x = np.where(active, x1, x)
+            y = np.where(active, y1, y)
+            th = np.where(active, th1, th)
+            ox = np.where(active, ox1, ox)
+            oy = np.where(active, oy1, oy)
+    return x, y, wrap_angle(th), ox, oy
+
+
+def contact_state(
+    robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any, params: PhysicsParams
+) -> tuple[Any, Any]:
+    """``(contact, pushing)``: bodies touching, and touching with |phi| <= push_half_angle.
+
+    phi is the object's direction seen from the robot centre relative to the heading
+    (the paper's phi of Fig. 4); compared through its cosine, so no atan2 is needed.
+    """
+    dx = object_x - robot_x
+    dy = object_y - robot_y
+    ops = _ops(dx, dy, robot_theta)
+    dist = ops.sqrt(dx * dx + dy * dy)
+    contact = dist <= params.contact_distance + params.contact_tolerance
+    ahead = dx * ops.cos(robot_theta) + dy * ops.sin(robot_theta)
+    pushing = contact & (ahead >= math.cos(params.push_half_angle) * dist)
+    return contact, pushing
+
+
+def object_in_goal(object_x: Any, object_y: Any, goal_x: Any, goal_y: Any, params: PhysicsParams) -> Any:
+    """Success test: the object centre inside the goal square (boundary included)."""
+    half = 0.5 * params.goal_size
+    return (abs(object_x - goal_x) <= half) & (abs(object_y - goal_y) <= half)
+
+
+def outside_workspace(x: Any, y: Any, params: PhysicsParams) -> Any:
+    """Failure test for a body centre: outside [0, workspace_size]^2."""
+    size = params.workspace_size
+    return (x < 0.0) | (x > size) | (y < 0.0) | (y > size)
+
+
+def relative_angle(robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any) -> Any:
+    """phi [rad], the object's bearing from the robot centre relative to the heading, in [-pi, pi).
+
+    For reporting and for the planners' grids; not used inside the step (it needs atan2).
+    """
+    bearing = np.arctan2(np.asarray(object_y) - robot_y, np.asarray(object_x) - robot_x)
+    return wrap_angle(bearing - robot_theta)

@@ -1,0 +1,101 @@
+"""The world's transition as pure functions, shared by the single env and the vector env.
+
+``world_step`` composes the physics (``pushenv.physics``) with the noise of SPEC §1, the mode
+machine of the paper's Fig. 5 and the episode-end tests. It takes floats or arrays of shape (N,)
+like the physics does, so that ``PushEnv`` and ``PushVectorEnv`` run one implementation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from pushenv.observation import APPROACH, PUSH, REPUSH
+from pushenv.physics import PhysicsParams, contact_state, object_in_goal, outside_workspace, step_bodies
+from pushenv.scenarios import NoiseConfig
+
+MAX_DEFLECTION = math.pi / 3  # push deflections are clipped to +-60 deg so tan() stays finite [rad]
+
+
+class StepResult(NamedTuple):
+    robot_x: Any
+    robot_y: Any
+    robot_theta: Any
+    object_x: Any
+    object_y: Any
+    mode: Any  # APPROACH, PUSH or REPUSH
+    contact: Any  # bodies touching
+    success: Any  # object centre inside the goal square
+    failure: Any  # robot or object centre outside the workspace
+    entered_repush: Any  # contact mode was left this step (counts re-pushes)
+
+
+def next_mode(previous: Any, pushing: Any) -> Any:
+    """Fig. 5: push while in push contact; before the first push approach, after it repush."""
+    if isinstance(pushing, np.ndarray):
+        return np.where(pushing, PUSH, np.where(previous == APPROACH, APPROACH, REPUSH))
+    if pushing:
+        return PUSH
+    return APPROACH if previous == APPROACH else REPUSH
+
+
+def initial_mode(
+    robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any, params: PhysicsParams
+) -> Any:
+    """Mode at reset: push if the object already sits in push contact, approach otherwise."""
+    _, pushing = contact_state(robot_x, robot_y, robot_theta, object_x, object_y, params)
+    return next_mode(APPROACH if not isinstance(pushing, np.ndarray) else np.full(pushing.shape, APPROACH), pushing)
+
+
+def draw_noise(rng: np.random.Generator, noise: NoiseConfig) -> tuple[float, float, float]:
+    """(left wheel factor, right wheel factor, slide ratio) for one step, from ``rng`` only.
+
+    Draws three standard normals per step when any noise is on and nothing otherwise.
+    """
+    if not noise.enabled:
+        return 1.0, 1.0, 0.0
+    z = rng.standard_normal(3)
+    deflection = min(max(noise.push_deflection_std * float(z[2]), -MAX_DEFLECTION), MAX_DEFLECTION)
+    return (
+        1.0 + noise.wheel_slip_std * float(z[0]),
+        1.0 + noise.wheel_slip_std * float(z[1]),
+        math.tan(deflection),
+    )
+
+
+def world_step(
+    robot_x: Any,
+    robot_y: Any,
+    robot_theta: Any,
+    object_x: Any,
+    object_y: Any,
+    goal_x: Any,
+    goal_y: Any,
+    mode: Any,
+    omega_l: Any,
+    omega_r: Any,
+    params: PhysicsParams,
+    slide_ratio: Any = 0.0,
+) -> StepResult:
+    """One step of the world: motion with contact, then mode and episode-end flags."""
+    rx, ry, th, ox, oy = step_bodies(
+        robot_x, robot_y, robot_theta, object_x, object_y, omega_l, omega_r, params, slide_ratio
+    )
+    contact, pushing = contact_state(rx, ry, th, ox, oy, params)
+    new_mode = next_mode(mode, pushing)
+    success = object_in_goal(ox, oy, goal_x, goal_y, params)
+    failure = outside_workspace(rx, ry, params) | outside_workspace(ox, oy, params)
+    entered = (new_mode == REPUSH) & (mode == PUSH)
+    return StepResult(rx, ry, th, ox, oy, new_mode, contact, success, failure, entered)
+
+
+def potential(
+    robot_x: Any, robot_y: Any, object_x: Any, object_y: Any, goal_x: Any, goal_y: Any, params: PhysicsParams
+) -> Any:
+    """Shaping potential [mm]: minus (robot-object gap + object-goal distance)."""
+    sqrt = np.sqrt if isinstance(robot_x, np.ndarray) else math.sqrt
+    gap = sqrt((object_x - robot_x) ** 2 + (object_y - robot_y) ** 2) - params.contact_distance
+    to_goal = sqrt((goal_x - object_x) ** 2 + (goal_y - object_y) ** 2)
+    return -(gap + to_goal)

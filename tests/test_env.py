@@ -1,0 +1,270 @@
+"""The Gymnasium contract of SPEC §4 on every registered configuration."""
+
+import math
+import pickle
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import pushenv
+from pushenv.env import PushEnv
+from pushenv.motions import BACKWARD, STRAIGHT, make_motions
+from pushenv.observation import FIELD_NAMES, fields
+from pushenv.scenarios import PAPER_PROTOCOL_PHI0, paper_start
+
+SCENARIOS = sorted(pushenv.SCENARIOS)
+INFO_KEYS = {"robot", "object", "goal", "mode", "contact", "is_success", "n_repush"}
+
+
+def make(scenario="paper", **kwargs):
+    return gym.make(pushenv.ENV_ID, scenario=scenario, **kwargs)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(scenario):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = make(scenario, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_seeded_rollout_is_deterministic_whatever_ran_before(scenario):
+    actions = np.random.default_rng(3).integers(0, 20, 300)
+
+    def rollout(env):
+        obs, _ = env.reset(seed=123)
+        out = [obs]
+        for a in actions:
+            obs, reward, term, trunc, info = env.step(int(a))
+            out.append(np.append(obs, [reward, term, trunc, info["n_repush"]]))
+            if term or trunc:
+                break
+        return np.concatenate(out)
+
+    env = make(scenario)
+    first = rollout(env)
+    env.reset(seed=999)
+    for a in actions[:50]:
+        env.step(int(a))
+    assert np.array_equal(rollout(env), first)
+    assert np.array_equal(rollout(make(scenario)), first)
+
+
+def test_different_seeds_give_different_starts():
+    env = make("random")
+    starts = {tuple(env.reset(seed=s)[0][:7]) for s in range(20)}
+    assert len(starts) == 20
+
+
+def test_info_holds_the_spec_keys_and_sb3_is_success():
+    env = make("random")
+    _, info = env.reset(seed=0)
+    assert INFO_KEYS <= set(info)
+    _, _, _, _, info = env.step(0)
+    assert INFO_KEYS <= set(info)
+    assert info["mode"] in pushenv.MODE_NAMES and isinstance(info["is_success"], bool)
+
+
+def test_unwrapped_exposes_motions_dt_and_params():
+    env = make().unwrapped
+    assert env.motions.shape == (20, 2) and env.dt == 1.0
+    p = env.params
+    assert (p.wheel_radius, p.axle_length, p.robot_radius, p.object_radius) == (20.0, 50.0, 25.0, 15.0)
+
+
+def test_observation_table_matches_observation_space():
+    env = make().unwrapped
+    space = env.observation_space
+    table = fields()
+    assert space.shape == (len(table),) and space.dtype == np.float64
+    assert np.allclose(space.low, [f.low for f in table]) and np.allclose(space.high, [f.high for f in table])
+    doc_rows = re.findall(r"\|\s*(\d+)\s*\|\s*(\w+)\s*\|\s*(\S+)\s*\|", PushEnv.__doc__.split("## Observation")[1])
+    assert [(int(i), name) for i, name, _ in doc_rows] == list(enumerate(FIELD_NAMES))
+    obs, info = env.reset(seed=0, options=paper_start(0.0))
+    assert np.allclose(obs[:3], info["robot"]) and np.allclose(obs[3:5], info["object"])
+
+
+def test_docstring_motion_table_matches_the_motions():
+    section = PushEnv.__doc__.split("## Action Space")[1].split("## Observation")[0]
+    rows = re.findall(r"\|\s*(\d+)\s*\|[^|]*\|\s*([-+.\d]+)\s*\|\s*([-+.\d]+)\s*\|", section)
+    table = np.array([[float(left), float(right)] for _, left, right in rows])
+    assert np.allclose(table, make_motions(), atol=5e-5)
+
+
+def test_paper_start_is_in_push_mode_and_goal_on_heading():
+    env = make("paper")
+    for phi0 in PAPER_PROTOCOL_PHI0:
+        obs, info = env.reset(seed=0, options=paper_start(phi0))
+        assert info["mode"] == "push" and info["contact"]
+        rx, ry, th = info["robot"]
+        assert (rx, ry, th) == pytest.approx((70.0, 70.0, math.pi / 4))
+        ox, oy = info["object"]
+        assert math.atan2(oy - ry, ox - rx) - th == pytest.approx(phi0)
+
+
+def test_random_start_needs_an_approach():
+    env = make("random")
+    for seed in range(50):
+        _, info = env.reset(seed=seed)
+        assert info["mode"] == "approach" and not info["contact"]
+
+
+def test_modes_go_push_then_repush_and_count_repushes():
+    env = make("paper")
+    env.reset(seed=0, options=paper_start(0.0))
+    _, _, _, _, info = env.step(STRAIGHT)
+    assert info["mode"] == "push" and info["n_repush"] == 0
+    _, _, _, _, info = env.step(BACKWARD[4])
+    assert info["mode"] == "repush" and not info["contact"] and info["n_repush"] == 1
+    _, _, _, _, info = env.step(STRAIGHT)  # touching again from straight behind
+    assert info["mode"] == "push" and info["n_repush"] == 1
+
+
+def test_straight_push_reaches_the_goal_with_reward_minus_one_per_step():
+    env = make("paper")
+    env.reset(seed=0, options=paper_start(0.0))
+    total, steps = 0.0, 0
+    while True:
+        _, reward, term, trunc, info = env.step(STRAIGHT)
+        total, steps = total + reward, steps + 1
+        if term or trunc:
+            break
+    assert info["is_success"] and term and total == -steps
+    assert 13 <= steps <= 16  # 134 mm to the goal square edge at 10 mm per step
+
+
+def test_leaving_the_workspace_fails_with_a_cost_beyond_the_step_limit():
+    env = make("random")
+    env.reset(seed=0, options={"robot": (5.0, 125.0, math.pi), "object": (125.0, 125.0), "goal": (200.0, 200.0)})
+    _, reward, term, trunc, info = env.step(STRAIGHT)
+    assert term and not info["is_success"]
+    assert reward == -1.0 - env.spec.max_episode_steps
+
+
+def test_truncation_by_the_registered_time_limit():
+    env = make("random", max_episode_steps=7)
+    env.reset(seed=0)
+    for _ in range(7):
+        _, _, term, trunc, _ = env.step(0)
+    assert trunc and not term
+
+
+def test_shaping_is_potential_based_and_off_by_default():
+    opts = {"robot": (50.0, 50.0, 0.0), "object": (150.0, 100.0), "goal": (200.0, 200.0)}
+    plain, shaped = make("random"), make("random", shaping_weight=1.0, shaping_gamma=1.0)
+    plain.reset(seed=0, options=opts)
+    shaped.reset(seed=0, options=opts)
+    base = shaped.unwrapped
+    phi0 = -(math.dist((50, 50), (150, 100)) - 40 + math.dist((150, 100), (200, 200)))
+    _, r_plain, *_ = plain.step(STRAIGHT)
+    _, r_shaped, *_ = shaped.step(STRAIGHT)
+    rx, ry, _ = base._rx, base._ry, base._th
+    phi1 = -(math.dist((rx, ry), (150, 100)) - 40 + math.dist((150, 100), (200, 200)))
+    assert r_plain == -1.0
+    assert r_shaped == pytest.approx(-1.0 + (phi1 - phi0) / 10.0)
+
+
+def test_noise_only_in_noisy_and_reproducible():
+    def run(scenario, seed, **kw):
+        env = make(scenario, **kw)
+        env.reset(seed=seed, options=paper_start(0.03))
+        return np.array([env.step(STRAIGHT)[0] for _ in range(8)])
+
+    assert np.array_equal(run("noisy", 1), run("noisy", 1))
+    assert not np.array_equal(run("noisy", 1), run("noisy", 2))
+    assert np.array_equal(run("random", 1), run("random", 2))
+    assert not np.array_equal(run("random", 1, wheel_slip_std=0.1), run("random", 1))
+
+
+@pytest.mark.parametrize(
+    "options, pattern",
+    [
+        ({"robot": (300.0, 10.0, 0.0)}, "'robot'.*outside the workspace"),
+        ({"object": (float("nan"), 10.0)}, "'object' must be finite"),
+        ({"goal": (1.0, 2.0, 3.0)}, r"'goal' must have shape \(2,\)"),
+        ({"robot": "abc"}, "'robot'"),
+        ({"robot": (100.0, 100.0, 0.0), "object": (110.0, 100.0)}, "'robot' and 'object' overlap"),
+        ({"object": (100.0, 100.0), "goal": (105.0, 100.0)}, "object starts inside the goal"),
+        ({"bogus": 1}, "unknown reset option"),
+    ],
+)
+def test_bad_reset_options_raise_value_error_naming_the_option(options, pattern):
+    env = make("random")
+    obs_before, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match=pattern):
+        env.reset(seed=0, options=options)
+    assert np.array_equal(env.unwrapped._observation(), obs_before), "a failed reset changes nothing"
+
+
+@pytest.mark.parametrize(
+    "action, error",
+    [
+        (20, ValueError),
+        (-1, ValueError),
+        (1.5, TypeError),
+        (float("nan"), TypeError),
+        (True, TypeError),
+        ("3", TypeError),
+    ],
+)
+def test_bad_actions_raise_before_any_state_change(action, error):
+    env = make("random")
+    env.reset(seed=0)
+    before = env.unwrapped._observation()
+    with pytest.raises(error, match="action"):
+        env.unwrapped.step(action)
+    assert np.array_equal(env.unwrapped._observation(), before)
+
+
+def test_numpy_actions_are_accepted():
+    env = make("random")
+    env.reset(seed=0)
+    for a in (np.int64(3), np.array(3), np.array([3], dtype=np.int32)):
+        env.step(a)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_pickling_preserves_the_episode(scenario):
+    env = make(scenario)
+    env.reset(seed=5)
+    env.step(STRAIGHT)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in (2, 6, 10, 0, 15):
+        assert np.array_equal(env.step(a)[0], clone.step(a)[0])
+
+
+def test_rgb_array_render_is_headless_and_deterministic():
+    env = make("paper", render_mode="rgb_array")
+    env.reset(seed=0, options=paper_start(0.0))
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert np.array_equal(frame, env.render())
+    colours = {tuple(c) for c in frame.reshape(-1, 3)}
+    assert (40, 80, 220) in colours and (220, 40, 40) in colours  # pushing robot blue, object red
+    env.step(BACKWARD[4])
+    assert (30, 150, 160) in {tuple(c) for c in env.render().reshape(-1, 3)}  # re-approaching
+
+
+def test_human_render_opens_a_window_headlessly():
+    pytest.importorskip("pygame")
+    env = make("paper", render_mode="human")
+    env.reset(seed=0)
+    env.step(STRAIGHT)
+    env.close()
+
+
+def test_bad_constructor_arguments():
+    with pytest.raises(ValueError, match="unknown scenario 'nope'"):
+        PushEnv(scenario="nope")
+    with pytest.raises(ValueError, match="render_mode"):
+        PushEnv(render_mode="ascii")
+    with pytest.raises(ValueError, match="wheel_slip_std"):
+        PushEnv(wheel_slip_std=-0.1)
