@@ -103,7 +103,8 @@ def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) 
         raise ValueError(f"array name {_CHECKSUM_KEY!r} is reserved")
     buffer = io.BytesIO()
     payload = {k: np.asarray(v) for k, v in arrays.items()}
-    np.savez(buffer, **payload, **{_CHECKSUM_KEY: np.array(_digest(payload))})
+    payload[_CHECKSUM_KEY] = np.array(_digest(payload))
+    np.savez(buffer, **payload)  # type: ignore[arg-type]
     atomic_write_bytes(path, buffer.getvalue())
 
 
