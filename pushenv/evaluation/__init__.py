@@ -1,0 +1,31 @@
+"""Evaluation of policies on fixed protocols: runner, statistics, reports and figures.
+
+``evaluate(get_protocol("paper"), [PolicySpec("straight")])`` runs a protocol; ``report``
+turns the runs into the JSON record and Markdown table; ``scripts.compare`` is the command.
+"""
+
+from pushenv.evaluation.policies import PolicySpec, available_policies, build_policy, check_policy_names, parse_policy
+from pushenv.evaluation.protocols import EVAL_SEED_FLOOR, PROTOCOLS, Episode, Protocol, get_protocol
+from pushenv.evaluation.runner import EpisodeResult, PolicyRun, evaluate, run_episodes, straight_line_bound
+from pushenv.evaluation.stats import fisher_exact, mcnemar_exact, wilson_interval
+
+__all__ = [
+    "EVAL_SEED_FLOOR",
+    "PROTOCOLS",
+    "Episode",
+    "EpisodeResult",
+    "PolicyRun",
+    "PolicySpec",
+    "Protocol",
+    "available_policies",
+    "build_policy",
+    "check_policy_names",
+    "evaluate",
+    "fisher_exact",
+    "get_protocol",
+    "mcnemar_exact",
+    "parse_policy",
+    "run_episodes",
+    "straight_line_bound",
+    "wilson_interval",
+]

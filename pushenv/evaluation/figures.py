@@ -1,0 +1,164 @@
+"""The comparison's figures (matplotlib, Agg backend, PNG written atomically beside the results).
+
+- ``success_figure``: success rate with its 95 % Wilson interval for every policy;
+- ``trajectory_figure``: one episode split into its phases, robot and object drawn at every
+  step, coloured by mode as in the paper's Fig. 10 (robot blue when pushing, green when
+  approaching, teal when re-approaching; object red);
+- ``particles_figure``: the particle spread of the object while pushing after an approach
+  (paper Fig. 8);
+- ``value_map_figure``: the re-push value V(r, phi) and its threshold policy (paper Fig. 9).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
+from pushenv.io import atomic_path  # noqa: E402
+from pushenv.physics import PhysicsParams  # noqa: E402
+
+__all__ = ["success_figure", "trajectory_figure", "phases", "particles_figure", "value_map_figure"]
+
+MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "darkcyan"}
+OBJECT_COLOUR = "tab:red"
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def success_figure(document: Mapping[str, Any], path: Path) -> Path:
+    """Bar chart of success rates with 95 % Wilson intervals, one bar per policy."""
+    summary = document["summary"]
+    labels = [s["policy"] for s in summary]
+    rate = np.array([100 * s["success_rate"] for s in summary])
+    low = rate - np.array([100 * s["wilson_low"] for s in summary])
+    high = np.array([100 * s["wilson_high"] for s in summary]) - rate
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(labels) + 2), 3.6))
+    x = np.arange(len(labels))
+    ax.bar(x, rate, color="tab:blue", alpha=0.75)
+    ax.errorbar(x, rate, yerr=np.vstack([low, high]), fmt="none", ecolor="black", capsize=4)
+    for xi, s in zip(x, summary):
+        ax.text(float(xi), 2, f"{s['successes']}/{s['episodes']}", ha="center", va="bottom", fontsize=8, color="white")
+    ax.set_xticks(x, labels, rotation=30, ha="right")
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("success rate [%] (95 % Wilson interval)")
+    ax.set_title(f"{document['protocol']}: {document['episodes']} episodes")
+    ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def phases(modes: Sequence[str]) -> list[tuple[int, int]]:
+    """Split a mode sequence into phases: maximal runs of push, and of not-push (approaching).
+
+    Returns (start, stop) index pairs, stop exclusive, covering the whole sequence.
+    """
+    spans: list[tuple[int, int]] = []
+    start = 0
+    for i in range(1, len(modes) + 1):
+        if i == len(modes) or (modes[i] == "push") != (modes[start] == "push"):
+            spans.append((start, i))
+            start = i
+    return spans
+
+
+def _draw_world(ax: Any, goal: Sequence[float], params: PhysicsParams) -> None:
+    size, half = params.workspace_size, 0.5 * params.goal_size
+    ax.add_patch(Rectangle((0, 0), size, size, fill=False, lw=1.0, color="black"))
+    ax.add_patch(Rectangle((goal[0] - half, goal[1] - half), 2 * half, 2 * half, color="gold", alpha=0.6))
+    ax.set_xlim(-5, size + 5)
+    ax.set_ylim(-5, size + 5)
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=7)
+
+
+def trajectory_figure(
+    trajectory: Mapping[str, Any], path: Path, title: str, params: PhysicsParams | None = None, max_panels: int = 6
+) -> Path:
+    """Fig. 10: the episode's phases side by side, robot and object drawn at every step."""
+    params = params or PhysicsParams()
+    robot = np.asarray(trajectory["robot"], dtype=float)
+    obj = np.asarray(trajectory["object"], dtype=float)
+    modes = list(trajectory["mode"])
+    spans = phases(modes)
+    if len(spans) > max_panels:  # keep the first ones, fold the rest into the last panel
+        spans = spans[: max_panels - 1] + [(spans[max_panels - 1][0], spans[-1][1])]
+    cols = len(spans)
+    fig, axes = plt.subplots(1, cols, figsize=(3.1 * cols, 3.4), squeeze=False)
+    for k, (ax, (a, b)) in enumerate(zip(axes[0], spans)):
+        _draw_world(ax, trajectory["goal"], params)
+        if a > 0:  # where the previous phases went, faint
+            ax.plot(obj[: a + 1, 0], obj[: a + 1, 1], color=OBJECT_COLOUR, alpha=0.25, lw=1)
+            ax.plot(robot[: a + 1, 0], robot[: a + 1, 1], color="grey", alpha=0.4, lw=1)
+        for i in range(a, b):
+            colour = MODE_COLOURS.get(modes[i], "grey")
+            ax.add_patch(Circle((robot[i, 0], robot[i, 1]), params.robot_radius, fill=False, lw=0.6, color=colour))
+            tip = robot[i, :2] + params.robot_radius * np.array([np.cos(robot[i, 2]), np.sin(robot[i, 2])])
+            ax.plot([robot[i, 0], tip[0]], [robot[i, 1], tip[1]], color=colour, lw=0.6)
+            ax.add_patch(Circle((obj[i, 0], obj[i, 1]), params.object_radius, fill=False, lw=0.6, color=OBJECT_COLOUR))
+        phase_modes = sorted(set(modes[a:b]))
+        ax.set_title(f"({chr(ord('a') + k)}) steps {a}-{b - 1}: {'/'.join(phase_modes)}", fontsize=8)
+    fig.suptitle(
+        f"{title}  (robot: blue pushing, green approaching, teal re-approaching; object red)", fontsize=9, y=1.02
+    )
+    return _save(fig, path)
+
+
+def particles_figure(
+    robot_paths: np.ndarray | None,
+    object_paths: np.ndarray,
+    goal: Sequence[float],
+    path: Path,
+    title: str,
+    params: PhysicsParams | None = None,
+    every: int = 2,
+) -> Path:
+    """Fig. 8: particle positions of the object ('+') at every ``every``-th step of a push.
+
+    ``object_paths``: (T + 1, N, 2) object centres of N particles over T steps [mm];
+    ``robot_paths``: (T + 1, N, 2) or None.
+    """
+    params = params or PhysicsParams()
+    fig, ax = plt.subplots(figsize=(4.2, 4.2))
+    _draw_world(ax, goal, params)
+    steps = object_paths.shape[0]
+    colours = plt.get_cmap("viridis")(np.linspace(0, 1, steps))
+    for t in range(0, steps, every):
+        ax.plot(object_paths[t, :, 0], object_paths[t, :, 1], "+", ms=3, color=colours[t])
+    if robot_paths is not None:
+        ax.plot(robot_paths[:, :, 0].mean(axis=1), robot_paths[:, :, 1].mean(axis=1), color="tab:blue", lw=1)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    return _save(fig, path)
+
+
+def value_map_figure(
+    r_mm: np.ndarray, phi_rad: np.ndarray, value: np.ndarray, threshold_rad: np.ndarray, path: Path, title: str
+) -> Path:
+    """Fig. 9: V(r_i, phi_j) [steps] and the chosen threshold phi_a(r_i, phi_j) [deg]."""
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6))
+    extent = (np.degrees(phi_rad[0]), np.degrees(phi_rad[-1]), r_mm[0], r_mm[-1])
+    im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r")
+    fig.colorbar(im, ax=axes[0], label="expected cost V [steps]")
+    axes[0].set_title("value V(r, phi)", fontsize=9)
+    im2 = axes[1].imshow(np.degrees(threshold_rad), origin="lower", aspect="auto", extent=extent, cmap="viridis")
+    fig.colorbar(im2, ax=axes[1], label="threshold phi_a [deg]")
+    axes[1].set_title("re-push threshold phi_a(r, phi)", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("spread phi [deg]")
+        ax.set_ylabel("distance to goal r [mm]")
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)

@@ -1,0 +1,191 @@
+"""Policies by name: a picklable spec that each worker process turns into an SB3-style policy.
+
+A *policy* is anything with stable-baselines3's ``predict(observation, state, episode_start,
+deterministic) -> (actions, state)`` on batched observations (N, 10). Three sources of names:
+
+- built-in baselines of this module (``"straight"``: always drive straight ahead);
+- the planners (``planners.make_policy(name, scenario, **kwargs)``: "approach-push", "repush", ...);
+- the agents (``agents.load_agent(name_or_path, scenario)``: "ppo", "dqn", or a path to a model).
+
+``PolicySpec`` (name + keyword arguments) is what travels to worker processes; each worker
+builds the policy once per (spec, scenario) and reuses it for its episodes.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pushenv.motions import STRAIGHT
+from pushenv.observation import decode
+
+__all__ = [
+    "PolicySpec",
+    "StraightPolicy",
+    "BUILTIN_POLICIES",
+    "AGENT_NAMES",
+    "planner_names",
+    "agent_names",
+    "available_policies",
+    "check_policy_names",
+    "build_policy",
+    "parse_policy",
+]
+
+
+class StraightPolicy:
+    """Baseline: always motion 6 (straight ahead, 10 mm per step), whatever it observes.
+
+    A sanity floor: on ``paper`` it succeeds only where the object sits dead ahead (phi_0 = 0,
+    the goal lies on the robot's heading), since pushing is unstable; elsewhere it fails.
+    """
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        n = decode(observation).robot_x.shape[0]
+        return np.full(n, STRAIGHT, dtype=np.int64), state
+
+
+BUILTIN_POLICIES: dict[str, Callable[..., Any]] = {"straight": StraightPolicy}
+AGENT_NAMES = ("ppo", "dqn")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A policy by name and keyword arguments (a hashable, picklable factory)."""
+
+    name: str
+    kwargs: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"PolicySpec.name must be a non-empty string, got {self.name!r}")
+
+    @property
+    def label(self) -> str:
+        """Name shown in tables: the name, with its keyword arguments if any."""
+        if not self.kwargs:
+            return self.name
+        return self.name + "(" + ", ".join(f"{k}={v}" for k, v in self.kwargs) + ")"
+
+
+def _optional_module(name: str) -> Any | None:
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        return None
+
+
+def planner_names() -> list[str]:
+    """Policy names that ``planners.make_policy`` knows (empty if the planners are absent)."""
+    planners = _optional_module("planners")
+    if planners is None:
+        return []
+    for attr in ("policy_names", "POLICY_NAMES", "available_policies"):
+        value = getattr(planners, attr, None)
+        if value is None:
+            continue
+        names = value() if callable(value) else value
+        return [str(n) for n in names]
+    return []
+
+
+def _is_model_path(name: str) -> bool:
+    return name.endswith(".zip") or "/" in name or Path(name).suffix != ""
+
+
+def agent_names() -> list[str]:
+    """Shipped agents that can be loaded ("ppo", "dqn"), if the agents package provides them."""
+    agents = _optional_module("agents")
+    if agents is None or not hasattr(agents, "load_agent"):
+        return []
+    shipped = getattr(agents, "available_agents", None)
+    if callable(shipped):
+        return [str(n) for n in shipped()]
+    return [n for n in AGENT_NAMES if _agent_model_exists(agents, n)]
+
+
+def _agent_model_exists(agents: Any, name: str) -> bool:
+    finder = getattr(agents, "model_path", None)
+    if callable(finder):
+        try:
+            return Path(finder(name)).exists()
+        except (FileNotFoundError, ValueError, KeyError):
+            return False
+    return (Path(agents.__file__).parent / "models" / f"{name}.zip").exists()
+
+
+def available_policies() -> list[str]:
+    """Every policy name that would build now: built-ins, planners, shipped agents."""
+    return list(BUILTIN_POLICIES) + planner_names() + agent_names()
+
+
+def check_policy_names(names: list[str]) -> None:
+    """ValueError naming every unknown policy or missing model, before any work starts."""
+    known = set(available_policies())
+    problems = []
+    for name in names:
+        if name in known:
+            continue
+        if name in AGENT_NAMES:
+            problems.append(f"{name!r}: no shipped {name} model (train one with `python -m scripts.train`)")
+        elif _is_model_path(name):
+            if not Path(name).exists():
+                problems.append(f"{name!r}: model file not found")
+            elif _optional_module("agents") is None:
+                problems.append(f"{name!r}: loading a model needs the agents package")
+        else:
+            problems.append(f"{name!r}: unknown policy")
+    if problems:
+        raise ValueError("bad policy name(s): " + "; ".join(problems) + f". Available: {available_policies()}")
+
+
+def parse_policy(text: str) -> PolicySpec:
+    """``"name"`` or ``"name:key=value,key=value"`` (values parsed as int, float, bool or str)."""
+    name, _, rest = text.partition(":")
+    kwargs = []
+    for item in filter(None, rest.split(",")):
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"policy {text!r}: keyword arguments must look like key=value, got {item!r}")
+        kwargs.append((key.strip(), _parse_value(raw.strip())))
+    return PolicySpec(name.strip(), tuple(kwargs))
+
+
+def _parse_value(raw: str) -> Any:
+    lowered = raw.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    for convert in (int, float):
+        try:
+            return convert(raw)
+        except ValueError:
+            pass
+    return raw
+
+
+def build_policy(spec: PolicySpec, scenario: str) -> Any:
+    """The policy object for ``spec`` on ``scenario`` (built-in, planner or agent)."""
+    kwargs = dict(spec.kwargs)
+    if spec.name in BUILTIN_POLICIES:
+        return BUILTIN_POLICIES[spec.name](**kwargs)
+    if spec.name in planner_names():
+        planners = importlib.import_module("planners")
+        return planners.make_policy(spec.name, scenario, **kwargs)
+    agents = _optional_module("agents")
+    if agents is not None and hasattr(agents, "load_agent") and (spec.name in AGENT_NAMES or _is_model_path(spec.name)):
+        try:
+            return agents.load_agent(spec.name, scenario, **kwargs)
+        except FileNotFoundError as exc:
+            raise ValueError(f"policy {spec.name!r}: model not found ({exc})") from exc
+    raise ValueError(f"unknown policy {spec.name!r}; available: {available_policies()}")

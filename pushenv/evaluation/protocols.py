@@ -1,0 +1,129 @@
+"""Evaluation protocols as data: fixed lists of (seed, reset options) of one scenario.
+
+Every policy of a comparison runs on exactly these episodes, so their outcomes pair up for the
+exact tests of ``stats``. Seeds are fixed and documented (docs/evaluation.md) and never overlap
+the agents' training seeds, which are all below ``EVAL_SEED_FLOOR``.
+
+=================  ========  ========  ==================================================
+name               scenario  episodes  episodes
+=================  ========  ========  ==================================================
+``paper``          paper     21        seed i, phi_0 = i - 10 deg (i = 0..20): Table 2
+``random``         random    500       seeds 10_000 .. 10_499
+``noisy``          noisy     500       seeds 20_000 .. 20_499
+``random-small``   random    50        the first 50 episodes of ``random``
+``noisy-small``    noisy     50        the first 50 episodes of ``noisy``
+``paper-small``    paper     5         phi_0 = -10, -5, 0, 5, 10 deg (seeds 0, 5, 10, 15, 20)
+=================  ========  ========  ==================================================
+
+500 episodes tell a 71 % success rate from 57 % with room to spare (SPEC §2: about 175 per
+policy are needed); the ``-small`` ones are for smoke runs (``--quick``) and tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from pushenv.scenarios import SCENARIOS, paper_start
+
+__all__ = [
+    "EVAL_SEED_FLOOR",
+    "Episode",
+    "Protocol",
+    "PROTOCOLS",
+    "QUICK_VARIANT",
+    "get_protocol",
+    "protocol_names",
+]
+
+EVAL_SEED_FLOOR = 10_000  # every evaluation seed of a random/noisy protocol is >= this; training uses < 10_000
+RANDOM_SEEDS = range(10_000, 10_500)
+NOISY_SEEDS = range(20_000, 20_500)
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode of a protocol: ``env.reset(seed=seed, options=options)``."""
+
+    seed: int
+    options: Mapping[str, Any] | None = None
+    label: str = ""  # what the episode is, for tables and figures (e.g. "phi0=+3deg")
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"Episode.seed must be a non-negative int, got {self.seed!r}")
+        if self.options is not None and not isinstance(self.options, Mapping):
+            raise TypeError(f"Episode.options must be a mapping or None, got {type(self.options).__name__}")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named, fixed list of episodes of one scenario."""
+
+    name: str
+    scenario: str
+    episodes: tuple[Episode, ...] = field(repr=False)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"Protocol {self.name!r}: unknown scenario {self.scenario!r}; known: {sorted(SCENARIOS)}")
+        if not self.episodes:
+            raise ValueError(f"Protocol {self.name!r} has no episodes")
+        seeds = [e.seed for e in self.episodes]
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"Protocol {self.name!r} repeats a seed")
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def subset(self, name: str, indices: tuple[int, ...], description: str = "") -> Protocol:
+        """A smaller protocol made of some of these episodes (same seeds, same options)."""
+        return Protocol(name, self.scenario, tuple(self.episodes[i] for i in indices), description)
+
+
+def _paper() -> Protocol:
+    episodes = tuple(
+        Episode(seed=i, options=paper_start(math.radians(d)), label=f"phi0={d:+d}deg")
+        for i, d in enumerate(range(-10, 11))
+    )
+    return Protocol("paper", "paper", episodes, "§5.1 / Table 2: phi_0 = -10..10 deg, 21 episodes")
+
+
+def _seeded(name: str, scenario: str, seeds: range) -> Protocol:
+    episodes = tuple(Episode(seed=s, label=f"seed={s}") for s in seeds)
+    return Protocol(name, scenario, episodes, f"{scenario} scenario, seeds {seeds.start}..{seeds.stop - 1}")
+
+
+def _build() -> dict[str, Protocol]:
+    paper = _paper()
+    random = _seeded("random", "random", RANDOM_SEEDS)
+    noisy = _seeded("noisy", "noisy", NOISY_SEEDS)
+    small = tuple(range(50))
+    return {
+        "paper": paper,
+        "random": random,
+        "noisy": noisy,
+        "paper-small": paper.subset("paper-small", (0, 5, 10, 15, 20), "paper at phi_0 = -10, -5, 0, 5, 10 deg"),
+        "random-small": random.subset("random-small", small, "the first 50 episodes of random"),
+        "noisy-small": noisy.subset("noisy-small", small, "the first 50 episodes of noisy"),
+    }
+
+
+PROTOCOLS: dict[str, Protocol] = _build()
+DEFAULT_PROTOCOLS = ("paper", "random", "noisy")
+QUICK_VARIANT = {"random": "random-small", "noisy": "noisy-small"}  # what --quick runs instead
+
+
+def protocol_names() -> list[str]:
+    return list(PROTOCOLS)
+
+
+def get_protocol(name: str) -> Protocol:
+    """The protocol called ``name``; ValueError listing the known ones otherwise."""
+    try:
+        return PROTOCOLS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown protocol {name!r}; choose from {protocol_names()}") from None

@@ -1,0 +1,179 @@
+"""Summaries of a protocol's runs: per-policy statistics, paired tests, JSON and Markdown.
+
+Mean steps are given two ways, since they answer different questions: over successful
+episodes only (how fast a policy is when it works; the paper's "average of steps" is most
+likely this) and over all episodes (failures count with the steps they took before leaving
+the workspace or hitting the step limit).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pushenv.evaluation.protocols import Protocol
+from pushenv.evaluation.runner import PolicyRun
+from pushenv.evaluation.stats import discordant_pairs, mcnemar_exact, wilson_interval
+from pushenv.io import atomic_write_json, atomic_write_text
+
+__all__ = ["PolicySummary", "summarize", "pairwise_mcnemar", "results_document", "markdown_table", "write_results"]
+
+
+@dataclass(frozen=True)
+class PolicySummary:
+    policy: str
+    episodes: int
+    successes: int
+    failures: int  # left the workspace
+    truncated: int  # hit the step limit
+    success_rate: float
+    wilson_low: float
+    wilson_high: float
+    mean_steps_success: float | None  # over successful episodes (None if there are none)
+    mean_steps_all: float
+    mean_bound_success: float | None  # straight-line bound over the same successful episodes [steps]
+    steps_over_bound: float | None  # mean_steps_success / mean_bound_success
+    mean_repush: float
+    compute_seconds: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def _mean(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def summarize(run: PolicyRun) -> PolicySummary:
+    results = run.results
+    n = len(results)
+    wins = [r for r in results if r.success]
+    low, high = wilson_interval(len(wins), n)
+    mean_success = _mean([float(r.steps) for r in wins])
+    mean_bound = _mean([float(r.bound) for r in wins])
+    return PolicySummary(
+        policy=run.spec.label,
+        episodes=n,
+        successes=len(wins),
+        failures=sum(r.failure for r in results),
+        truncated=sum(r.truncated for r in results),
+        success_rate=len(wins) / n if n else 0.0,
+        wilson_low=low,
+        wilson_high=high,
+        mean_steps_success=mean_success,
+        mean_steps_all=_mean([float(r.steps) for r in results]) or 0.0,
+        mean_bound_success=mean_bound,
+        steps_over_bound=mean_success / mean_bound if mean_success and mean_bound else None,
+        mean_repush=_mean([float(r.n_repush) for r in results]) or 0.0,
+        compute_seconds=run.compute_seconds,
+    )
+
+
+def pairwise_mcnemar(runs: Mapping[str, PolicyRun]) -> dict[str, dict[str, dict[str, float]]]:
+    """For every ordered pair (a, b): discordant counts and the exact McNemar p-value."""
+    table: dict[str, dict[str, dict[str, float]]] = {}
+    for a, run_a in runs.items():
+        table[a] = {}
+        for b, run_b in runs.items():
+            if a == b:
+                continue
+            _check_paired(run_a, run_b)
+            a_only, b_only = discordant_pairs([r.success for r in run_a.results], [r.success for r in run_b.results])
+            table[a][b] = {"a_only": a_only, "b_only": b_only, "p": mcnemar_exact(a_only, b_only)}
+    return table
+
+
+def _check_paired(a: PolicyRun, b: PolicyRun) -> None:
+    if [r.seed for r in a.results] != [r.seed for r in b.results]:
+        raise ValueError(f"policies {a.spec.label!r} and {b.spec.label!r} did not run on the same seeds")
+
+
+def results_document(
+    protocol: Protocol, runs: Mapping[str, PolicyRun], wall_seconds: float, workers: int
+) -> dict[str, Any]:
+    """The JSON-ready record of one protocol: summaries, paired tests, every episode."""
+    return {
+        "protocol": protocol.name,
+        "scenario": protocol.scenario,
+        "description": protocol.description,
+        "episodes": len(protocol),
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "wall_seconds": wall_seconds,
+        "workers": workers,
+        "notes": {
+            "mean_steps_success": "mean steps over successful episodes only",
+            "mean_steps_all": "mean steps over all episodes (failures count the steps they took)",
+            "bound": "straight-line bound: ceil(object start to goal square distance / 10 mm) [steps]",
+            "success_interval": "95 % Wilson score interval",
+            "mcnemar": "two-sided exact McNemar test on paired episodes (same seeds); a_only = a succeeded, b failed",
+        },
+        "summary": [summarize(run).as_dict() for run in runs.values()],
+        "mcnemar": pairwise_mcnemar(runs),
+        "runs": {label: [r.as_dict() for r in run.results] for label, run in runs.items()},
+    }
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def _fmt_p(p: float) -> str:
+    return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
+
+
+def markdown_table(document: Mapping[str, Any]) -> str:
+    """The Markdown report of one protocol (what ``scripts.compare`` prints and writes)."""
+    lines = [
+        f"### `{document['protocol']}`: {document['description']} ({document['episodes']} episodes)",
+        "",
+        "| policy | episodes | successes | success rate [95 % Wilson] | mean steps, successes | "
+        "steps / bound, successes | mean steps, all episodes | mean re-pushes | left workspace | step limit |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for s in document["summary"]:
+        lines.append(
+            f"| {s['policy']} | {s['episodes']} | {s['successes']} | "
+            f"{100 * s['success_rate']:.1f} % [{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}] | "
+            f"{_fmt(s['mean_steps_success'])} | {_fmt(s['steps_over_bound'], 3)} | {_fmt(s['mean_steps_all'])} | "
+            f"{_fmt(s['mean_repush'], 2)} | {s['failures']} | {s['truncated']} |"
+        )
+    lines += [
+        "",
+        "Mean steps over successes count only the episodes that reached the goal; over all episodes, "
+        "failures count the steps they took. Bound: ceil(object-to-goal-square distance / 10 mm), "
+        "the fewest steps any policy could need.",
+    ]
+    labels = [s["policy"] for s in document["summary"]]
+    if len(labels) > 1:
+        lines += [
+            "",
+            "Exact McNemar p-values on the paired episodes (row vs column; in brackets: episodes only the row "
+            "policy solved / only the column policy solved):",
+            "",
+            "| | " + " | ".join(labels) + " |",
+            "|---|" + "---|" * len(labels),
+        ]
+        for a in labels:
+            cells = []
+            for b in labels:
+                if a == b:
+                    cells.append("")
+                else:
+                    t = document["mcnemar"][a][b]
+                    cells.append(f"{_fmt_p(t['p'])} ({t['a_only']}/{t['b_only']})")
+            lines.append(f"| {a} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_results(out_dir: Path, document: Mapping[str, Any]) -> tuple[Path, Path]:
+    """Write ``<out>/<protocol>.json`` and ``<out>/<protocol>.md`` atomically."""
+    out_dir = Path(out_dir)
+    json_path = out_dir / f"{document['protocol']}.json"
+    md_path = out_dir / f"{document['protocol']}.md"
+    atomic_write_json(json_path, document)
+    atomic_write_text(md_path, markdown_table(document))
+    return json_path, md_path

@@ -1,0 +1,91 @@
+"""Statistics for success counts: Wilson intervals and exact tests on the same seeds.
+
+Every policy of a protocol runs on the same seeds, so two policies' outcomes come in pairs and
+the right test of "A succeeds more often than B" is McNemar's exact test on the discordant
+pairs (episodes where exactly one of them succeeded). Fisher's exact test treats the two
+samples as independent; it is here for comparing against the paper's numbers (SPEC §2), where
+only counts are known. Pure Python (``math.comb``): no scipy needed at run time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+__all__ = ["Z95", "wilson_interval", "mcnemar_exact", "fisher_exact", "discordant_pairs"]
+
+Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
+
+
+def _check_counts(successes: int, n: int) -> None:
+    if isinstance(successes, bool) or isinstance(n, bool):
+        raise TypeError("counts must be integers, not bools")
+    if not (isinstance(successes, int) and isinstance(n, int)):
+        raise TypeError(f"counts must be integers, got successes={successes!r}, n={n!r}")
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval (default 95 %) for a binomial proportion ``successes / n``.
+
+    Unlike the normal (Wald) interval it stays inside [0, 1] and is sensible at 0/n and n/n.
+    ``n = 0`` gives the uninformative (0, 1).
+    """
+    _check_counts(successes, n)
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    z2 = z * z
+    denom = 1.0 + z2 / n
+    centre = (p + z2 / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def discordant_pairs(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int]:
+    """``(n_a_only, n_b_only)``: paired episodes where only ``a``, resp. only ``b``, succeeded."""
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes must have the same length, got {len(a)} and {len(b)}")
+    a_only = sum(1 for x, y in zip(a, b) if x and not y)
+    b_only = sum(1 for x, y in zip(a, b) if y and not x)
+    return a_only, b_only
+
+
+def mcnemar_exact(a_only: int, b_only: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant counts.
+
+    Under the null hypothesis each discordant pair favours either side with probability 1/2,
+    so the smaller count is Binomial(a_only + b_only, 1/2); p = 2 P(X <= min), capped at 1.
+    """
+    for name, value in (("a_only", a_only), ("b_only", b_only)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    n = a_only + b_only
+    if n == 0:
+        return 1.0
+    k = min(a_only, b_only)
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
+    return min(1.0, 2.0 * tail)
+
+
+def fisher_exact(successes_a: int, n_a: int, successes_b: int, n_b: int) -> float:
+    """Two-sided Fisher exact p-value for two independent success counts.
+
+    Sums the hypergeometric probabilities of all tables with the same margins that are no more
+    likely than the observed one (the convention of R and scipy).
+    """
+    _check_counts(successes_a, n_a)
+    _check_counts(successes_b, n_b)
+    total_success = successes_a + successes_b
+    total = n_a + n_b
+    if total == 0:
+        return 1.0
+
+    def prob(x: int) -> float:
+        return math.comb(n_a, x) * math.comb(n_b, total_success - x) / math.comb(total, total_success)
+
+    lo, hi = max(0, total_success - n_b), min(n_a, total_success)
+    observed = prob(successes_a)
+    p = sum(q for q in (prob(x) for x in range(lo, hi + 1)) if q <= observed * (1.0 + 1e-7))
+    return min(1.0, p)

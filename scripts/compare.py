@@ -1,0 +1,140 @@
+"""The comparison: run named protocols for named policies; write tables, JSON and figures.
+
+    python -m scripts.compare                                  # all protocols, all available policies
+    python -m scripts.compare --quick                          # random/noisy on 50 episodes each
+    python -m scripts.compare --protocols paper --policies repush fixed-10 fixed-20 push-only
+
+For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, every episode),
+``<out>/<protocol>.md`` (the table it prints) and PNG figures beside them: success rates with
+95 % Wilson intervals, and a trajectory per policy coloured by mode (paper Fig. 10); with a
+re-push planner also its particles (Fig. 8) and value map (Fig. 9). Protocols and their seeds:
+``pushenv.evaluation.protocols``; docs/evaluation.md records the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pushenv.evaluation import figures
+from pushenv.evaluation.policies import PolicySpec, available_policies, check_policy_names, parse_policy
+from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
+from pushenv.evaluation.report import markdown_table, results_document, write_results
+from pushenv.evaluation.runner import default_workers, evaluate
+
+TRAJECTORY_EPISODE = 0  # protocol index whose trajectory is drawn (paper: phi_0 = -10 deg)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m scripts.compare",
+        description="Compare policies (planners, agents, baselines) on fixed evaluation protocols.",
+        epilog=f"Protocols: {', '.join(protocol_names())}. "
+        "A policy is a name, optionally with keyword arguments: name:key=value,key=value.",
+    )
+    parser.add_argument(
+        "--protocols", nargs="+", default=list(DEFAULT_PROTOCOLS), metavar="NAME", help="default: %(default)s"
+    )
+    parser.add_argument(
+        "--policies",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="policy names or agent model paths (default: every available policy)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default: results/)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help=f"worker processes (default: the cores, {default_workers()})"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke run: " + ", ".join(f"{a} -> {b}" for a, b in QUICK_VARIANT.items())
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return parser
+
+
+def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec]]:
+    """Protocol names and policy specs, checked before any work starts (ValueError names the bad ones)."""
+    protocols = [QUICK_VARIANT.get(p, p) if args.quick else p for p in args.protocols]
+    unknown = [p for p in protocols if p not in protocol_names()]
+    if unknown:
+        raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
+    texts = args.policies if args.policies is not None else available_policies()
+    specs = [parse_policy(t) for t in texts]
+    check_policy_names([s.name for s in specs])
+    if len({s.label for s in specs}) != len(specs):
+        raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    return protocols, specs
+
+
+def _safe(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
+
+
+def planner_figures(specs: Sequence[PolicySpec], out: Path) -> list[Path]:
+    """Particles (Fig. 8) and value map (Fig. 9) of the re-push planners in the comparison."""
+    names = [s for s in specs if s.name.startswith("repush")]
+    if not names:
+        return []
+    try:
+        repush: Any = importlib.import_module("planners.repush")
+    except ImportError:
+        return []
+    paths: list[Path] = []
+    for spec in names:
+        paths += repush.write_figures(out, spec.name, **dict(spec.kwargs))
+    return paths
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    protocols, specs = resolve(args)
+    workers = args.workers or default_workers()
+    out: Path = args.out
+    print(f"policies: {', '.join(s.label for s in specs)}; protocols: {', '.join(protocols)}; workers: {workers}")
+    documents = {}
+    figure_paths: list[Path] = []
+    for name in protocols:
+        protocol = get_protocol(name)
+        start = time.perf_counter()
+        runs = evaluate(protocol, specs, workers=workers, record=[TRAJECTORY_EPISODE], progress=not args.no_progress)
+        wall = time.perf_counter() - start
+        document = results_document(protocol, runs, wall, workers)
+        json_path, md_path = write_results(out, document)
+        figure_paths.append(figures.success_figure(document, out / f"{name}_success.png"))
+        for label, policy_run in runs.items():
+            episode = policy_run.results[TRAJECTORY_EPISODE]
+            if episode.trajectory is not None:
+                title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
+                path = out / f"{name}_trajectory_{_safe(label)}.png"
+                figure_paths.append(figures.trajectory_figure(episode.trajectory, path, title))
+        print()
+        print(markdown_table(document))
+        print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
+        documents[name] = document
+    figure_paths += planner_figures(specs, out)
+    print("\nfigures:")
+    for path in figure_paths:
+        print(f"  {path}")
+    return documents
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        run(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""The evaluator: statistics on hand-checked values, protocols, the episode runner."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pushenv
+from pushenv.evaluation import (
+    EVAL_SEED_FLOOR,
+    PROTOCOLS,
+    PolicySpec,
+    check_policy_names,
+    evaluate,
+    get_protocol,
+    parse_policy,
+    straight_line_bound,
+)
+from pushenv.evaluation.policies import StraightPolicy
+from pushenv.evaluation.protocols import Episode, Protocol
+from pushenv.evaluation.report import markdown_table, pairwise_mcnemar, results_document, summarize
+from pushenv.evaluation.runner import EpisodeResult, PolicyRun
+from pushenv.evaluation.stats import discordant_pairs, fisher_exact, mcnemar_exact, wilson_interval
+from pushenv.physics import PhysicsParams
+
+# -- statistics ----------------------------------------------------------------------------------
+
+
+def test_wilson_interval_matches_spec_numbers():
+    # SPEC §2: 15/21 is 50-86 %, 12/21 is 36-76 %.
+    low, high = wilson_interval(15, 21)
+    assert low == pytest.approx(0.5004, abs=1e-4) and high == pytest.approx(0.8619, abs=1e-4)
+    low, high = wilson_interval(12, 21)
+    assert low == pytest.approx(0.3655, abs=1e-4) and high == pytest.approx(0.7553, abs=1e-4)
+
+
+def test_wilson_interval_by_hand_at_the_edges():
+    # 0/n: the interval is [0, z^2 / (n + z^2)].
+    z2 = 1.959963984540054**2
+    assert wilson_interval(0, 10) == pytest.approx((0.0, z2 / (10 + z2)))
+    assert wilson_interval(10, 10) == pytest.approx((10 / (10 + z2), 1.0))
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+def test_mcnemar_exact_by_hand():
+    # 5 discordant pairs all one way: p = 2 / 2^5.
+    assert mcnemar_exact(5, 0) == pytest.approx(2 / 32)
+    # 10 vs 3: p = 2 (C(13,0)+C(13,1)+C(13,2)+C(13,3)) / 2^13 = 2 * 378 / 8192.
+    assert mcnemar_exact(10, 3) == pytest.approx(2 * 378 / 8192)
+    assert mcnemar_exact(3, 10) == mcnemar_exact(10, 3)
+    assert mcnemar_exact(4, 4) == 1.0 and mcnemar_exact(0, 0) == 1.0
+    assert discordant_pairs([True, True, False, False], [True, False, True, True]) == (1, 2)
+
+
+def test_fisher_exact_matches_spec_numbers():
+    # SPEC §2: 15/21 vs 11/21 gives p = 0.34, vs 12/21 gives 0.52 (scipy agrees to 1e-12).
+    assert fisher_exact(15, 21, 11, 21) == pytest.approx(0.34079199794, abs=1e-9)
+    assert fisher_exact(15, 21, 12, 21) == pytest.approx(0.52039657335, abs=1e-9)
+    assert fisher_exact(3, 3, 0, 3) == pytest.approx(0.1)  # 2 / C(6, 3)
+
+
+# -- protocols -------------------------------------------------------------------------------------
+
+
+def test_protocols_are_fixed_and_separate_from_training_seeds():
+    paper = get_protocol("paper")
+    assert len(paper) == 21 and paper.scenario == "paper"
+    for i, episode in enumerate(paper.episodes):
+        assert episode.seed == i
+        assert episode.options == pushenv.paper_start(math.radians(i - 10))
+    for name in ("random", "noisy"):
+        p = get_protocol(name)
+        assert len(p) >= 500 and all(e.seed >= EVAL_SEED_FLOOR for e in p.episodes)
+    assert not {e.seed for e in PROTOCOLS["random"].episodes} & {e.seed for e in PROTOCOLS["noisy"].episodes}
+    assert [e.seed for e in get_protocol("random-small").episodes] == list(range(10_000, 10_050))
+    with pytest.raises(ValueError, match="unknown protocol 'nope'"):
+        get_protocol("nope")
+    with pytest.raises(ValueError, match="repeats a seed"):
+        Protocol("x", "random", (Episode(1), Episode(1)))
+
+
+def test_policy_names_are_checked_before_work():
+    check_policy_names(["straight"])
+    with pytest.raises(ValueError, match="'bogus': unknown policy"):
+        check_policy_names(["straight", "bogus"])
+    with pytest.raises(ValueError, match="model file not found"):
+        check_policy_names(["/nonexistent/model.zip"])
+    assert parse_policy("repush:scheme=interp,n=3,x=0.5,flag=true") == PolicySpec(
+        "repush", (("scheme", "interp"), ("n", 3), ("x", 0.5), ("flag", True))
+    )
+
+
+# -- the runner -----------------------------------------------------------------------------------
+
+
+def test_straight_line_bound():
+    params = PhysicsParams()
+    assert straight_line_bound((100.0, 200.0), (200.0, 200.0), params) == 9  # 90 mm to the square's edge
+    assert straight_line_bound((100.0, 200.0), (211.0, 200.0), params) == 11  # 101 mm -> rounded up
+    assert straight_line_bound((195.0, 205.0), (200.0, 200.0), params) == 0
+
+
+def test_straight_policy_on_paper_succeeds_only_dead_ahead():
+    runs = evaluate(get_protocol("paper"), [PolicySpec("straight")], workers=1, record=[10], progress=False)
+    results = runs["straight"].results
+    assert [r.success for r in results] == [i == 10 for i in range(21)]
+    ahead = results[10]
+    assert ahead.steps == ahead.bound == 13  # straight to the goal in the fewest possible steps
+    assert ahead.trajectory is not None and len(ahead.trajectory["robot"]) == ahead.steps + 1
+    assert all(r.failure for i, r in enumerate(results) if i != 10)
+
+
+class _SeedEcho:
+    """A policy whose actions depend on the batch row's observation only (random-ish but deterministic)."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.atleast_2d(observation)
+        return (np.floor(np.abs(obs[:, 0] * 7.3 + obs[:, 3] * 3.1)) % 20).astype(np.int64), state
+
+
+def test_results_do_not_depend_on_workers_or_batching(monkeypatch):
+    protocol = get_protocol("noisy-small").subset("tiny", tuple(range(8)))
+    one = evaluate(protocol, [PolicySpec("straight")], workers=1, progress=False)
+    monkeypatch.setattr("pushenv.evaluation.runner.CHUNK", 3)
+    two = evaluate(protocol, [PolicySpec("straight")], workers=2, progress=False)
+    key = [(r.seed, r.success, r.steps, r.episode_return) for r in one["straight"].results]
+    assert key == [(r.seed, r.success, r.steps, r.episode_return) for r in two["straight"].results]
+
+
+def test_runner_matches_a_plain_env_loop():
+    """Lockstep batches give what one env stepped alone gives."""
+    from pushenv.evaluation.runner import run_episodes
+
+    protocol = get_protocol("noisy-small")
+    chunk = list(enumerate(protocol.episodes))[:6]
+    results = run_episodes(_SeedEcho(), "echo", protocol.scenario, chunk)
+    for (_, episode), result in zip(chunk, results):
+        env = gym.make(pushenv.ENV_ID, scenario=protocol.scenario)
+        obs, info = env.reset(seed=episode.seed)
+        steps, done = 0, False
+        while not done:
+            action, _ = _SeedEcho().predict(obs)
+            obs, _, terminated, truncated, info = env.step(int(action[0]))
+            steps += 1
+            done = terminated or truncated
+        assert (steps, info["is_success"], info["n_repush"]) == (result.steps, result.success, result.n_repush)
+
+
+def test_sb3_evaluate_policy_agrees_with_the_runner():
+    """stable-baselines3's evaluate_policy drives a policy exactly as our runner does."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    protocol = get_protocol("paper-small")
+    ours = evaluate(protocol, [PolicySpec("straight")], workers=1, progress=False)["straight"].results
+    for episode, result in zip(protocol.episodes, ours):
+        vec = DummyVecEnv([lambda: Monitor(gym.make(pushenv.ENV_ID, scenario=protocol.scenario))])
+        vec.seed(episode.seed)
+        vec.set_options(dict(episode.options or {}))
+        successes: list[bool] = []
+
+        def callback(local, _globals, successes=successes):
+            if local["dones"][0]:
+                successes.append(bool(local["infos"][0]["is_success"]))
+
+        returns, lengths = evaluate_policy(
+            StraightPolicy(), vec, n_eval_episodes=1, deterministic=True, return_episode_rewards=True, callback=callback
+        )
+        assert lengths == [result.steps]
+        assert returns[0] == pytest.approx(result.episode_return)
+        assert successes == [result.success]
+
+
+# -- reports -----------------------------------------------------------------------------------------
+
+
+def _fake_run(label: str, outcomes: list[bool]) -> PolicyRun:
+    results = [
+        EpisodeResult(label, i, 100 + i, "", ok, not ok, False, 10 + i, i % 2, -float(10 + i), 8)
+        for i, ok in enumerate(outcomes)
+    ]
+    return PolicyRun(PolicySpec(label), results, 0.0)
+
+
+def test_summary_and_paired_tests():
+    a = _fake_run("a", [True] * 6 + [False] * 2)
+    b = _fake_run("b", [True, False, False, False, False, False, True, False])
+    s = summarize(a)
+    assert (s.successes, s.episodes, s.failures) == (6, 8, 2)
+    assert s.mean_steps_success == pytest.approx(np.mean(10 + np.arange(6)))
+    assert s.mean_steps_all == pytest.approx(np.mean(10 + np.arange(8)))
+    assert s.steps_over_bound == pytest.approx(s.mean_steps_success / 8)
+    tests = pairwise_mcnemar({"a": a, "b": b})
+    assert tests["a"]["b"] == {"a_only": 5, "b_only": 1, "p": pytest.approx(mcnemar_exact(5, 1))}
+    doc = results_document(get_protocol("paper"), {"a": a, "b": b}, 1.0, 1)
+    table = markdown_table(doc)
+    assert "mean steps, successes" in table and "mean steps, all episodes" in table
+    assert "| a | 8 | 6 | 75.0 %" in table
