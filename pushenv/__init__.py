@@ -37,5 +37,6 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="pushenv.env:PushEnv",
+        vector_entry_point="pushenv.vector:PushVectorEnv",
         max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
     )

@@ -94,8 +94,15 @@ def world_step(
 def potential(
     robot_x: Any, robot_y: Any, object_x: Any, object_y: Any, goal_x: Any, goal_y: Any, params: PhysicsParams
 ) -> Any:
-    """Shaping potential [mm]: minus (robot-object gap + object-goal distance)."""
+    """Shaping potential [mm]: minus (robot-object gap + object-goal distance).
+
+    Squares are written ``d * d``: a float's ``** 2`` goes through libm's ``pow``, which rounds
+    differently from numpy's array ``** 2`` in about 1 case in 1000, so the vector env's rewards
+    would not be bit-identical to the single env's.
+    """
     sqrt = np.sqrt if isinstance(robot_x, np.ndarray) else math.sqrt
-    gap = sqrt((object_x - robot_x) ** 2 + (object_y - robot_y) ** 2) - params.contact_distance
-    to_goal = sqrt((goal_x - object_x) ** 2 + (goal_y - object_y) ** 2)
+    rox, roy = object_x - robot_x, object_y - robot_y
+    ogx, ogy = goal_x - object_x, goal_y - object_y
+    gap = sqrt(rox * rox + roy * roy) - params.contact_distance
+    to_goal = sqrt(ogx * ogx + ogy * ogy)
     return -(gap + to_goal)

@@ -1,0 +1,334 @@
+"""``PushVectorEnv``: N pushing worlds stepped at once on arrays of shape (N,).
+
+``gym.make_vec("pushenv/Push-v0", num_envs=N)`` builds it (the registration's
+``vector_entry_point``). It runs the single env's pure functions on arrays, not a second copy:
+``pushenv.world.world_step`` / ``draw_noise`` / ``initial_mode`` / ``potential``,
+``pushenv.observation.encode``, ``pushenv.env.validate_options`` / ``check_start`` and the
+scenario samplers. Every sub-env owns its generator, seeded as the i-th env of a
+``SyncVectorEnv`` would be (``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its
+starts and its noise in the same order as a single ``PushEnv``, so ``PushVectorEnv`` and N
+``gym.make`` envs agree step for step, bit for bit (``tests/test_vector.py``).
+
+Differences from ``SyncVectorEnv`` of ``PushEnv`` (documented in docs/performance.md):
+
+- the vector env truncates by itself at ``max_episode_steps`` (the registry's 400), as the
+  single env's ``TimeLimit`` does;
+- ``info["robot"]``, ``info["object"]`` and ``info["goal"]`` are float arrays (N, 3), (N, 2),
+  (N, 2) instead of object arrays of tuples; ``info["mode"]`` is an object array of mode names
+  as with ``SyncVectorEnv``; every key has its ``"_key"`` mask.
+- ``render_mode="rgb_array"`` only: ``render()`` returns a tuple of N frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from pushenv.env import DEFAULT_MAX_EPISODE_STEPS, PushEnv, check_start, validate_options
+from pushenv.motions import N_MOTIONS, STEP_LENGTH
+from pushenv.observation import MODE_NAMES, encode
+from pushenv.physics import PhysicsParams, contact_state, object_in_goal, wrap_angle
+from pushenv.render import draw_state
+from pushenv.world import draw_noise, initial_mode, potential, world_step
+
+_MODE_NAMES = np.array(MODE_NAMES, dtype=object)
+
+
+class PushVectorEnv(VectorEnv):
+    """N independent ``PushEnv`` worlds stepped together (see the module docstring).
+
+    Arguments are ``PushEnv``'s (``scenario``, ``render_mode``, ``wheel_slip_std``,
+    ``push_deflection_std``, ``shaping_weight``, ``shaping_gamma``, ``failure_cost``,
+    ``params``) plus ``num_envs``, ``max_episode_steps`` [steps] (truncation, as the single env's
+    TimeLimit; None: never) and ``autoreset_mode``
+    (``NEXT_STEP``, Gymnasium's default, or ``SAME_STEP``, which puts ``final_obs`` and
+    ``final_info`` in the info of the step that ended an episode).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str = "paper",
+        render_mode: str | None = None,
+        wheel_slip_std: float | None = None,
+        push_deflection_std: float | None = None,
+        shaping_weight: float = 0.0,
+        shaping_gamma: float = 1.0,
+        failure_cost: float | None = None,
+        params: PhysicsParams | None = None,
+        max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be {AutoresetMode.NEXT_STEP} or {AutoresetMode.SAME_STEP}, got {autoreset_mode!r}"
+            ) from None
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
+        # A single env validates the arguments and resolves the defaults: one place for both.
+        proto = PushEnv(
+            scenario=scenario,
+            render_mode=render_mode,
+            wheel_slip_std=wheel_slip_std,
+            push_deflection_std=push_deflection_std,
+            shaping_weight=shaping_weight,
+            shaping_gamma=shaping_gamma,
+            failure_cost=failure_cost,
+            params=params,
+        )
+        self.num_envs = int(num_envs)
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.render_mode = render_mode
+        self.scenario = proto.scenario
+        self.params = proto.params
+        self.noise = proto.noise
+        self.shaping_weight = proto.shaping_weight
+        self.shaping_gamma = proto.shaping_gamma
+        self.motions = proto.motions
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        # The single env's rule, resolved by the single env (under gym.make its own spec carries
+        # no step limit, so the default is DEFAULT_MAX_EPISODE_STEPS whatever the TimeLimit).
+        self.failure_cost = proto.failure_cost
+        self.single_observation_space = proto.observation_space
+        self.single_action_space = proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._omega_l = np.ascontiguousarray(self.motions[:, 0], dtype=np.float64)
+        self._omega_r = np.ascontiguousarray(self.motions[:, 1], dtype=np.float64)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._seeds: list[int | None] = [None] * self.num_envs
+        n = self.num_envs
+        # World state, one element per sub-env [mm, rad].
+        self._rx, self._ry, self._th = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._ox, self._oy, self._gx, self._gy = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        self._mode = np.zeros(n, dtype=np.int64)
+        self._contact = np.zeros(n, dtype=bool)
+        self._success = np.zeros(n, dtype=bool)
+        self._n_repush = np.zeros(n, dtype=np.int64)
+        self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
+        self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
+        self._has_reset = False
+
+    # -- seeding --------------------------------------------------------------------------
+
+    @property  # type: ignore[misc]  # read-only here: one generator per sub-env
+    def np_random(self) -> tuple[np.random.Generator, ...]:  # type: ignore[override]
+        """The sub-envs' generators (as ``SyncVectorEnv.np_random``)."""
+        return tuple(self._rng(i) for i in range(self.num_envs))
+
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
+        """The seeds the sub-envs' generators were last created from (None: not seeded yet)."""
+        return tuple(self._seeds)
+
+    def _rng(self, i: int) -> np.random.Generator:
+        rng = self._rngs[i]
+        if rng is None:  # as gym.Env.reset(seed=None) on a fresh env
+            rng, seed = seeding.np_random(None)
+            self._rngs[i], self._seeds[i] = rng, seed
+        return rng
+
+    # -- gymnasium API ----------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env (or those of ``options["reset_mask"]``), as ``SyncVectorEnv``.
+
+        ``seed``: None, an int s (sub-env i gets s + i) or one seed (or None) per sub-env.
+        ``options``: ``PushEnv``'s reset options (``robot``, ``object``, ``goal``), the same
+        for every reset sub-env, and optionally ``reset_mask``, a bool array (N,).
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)  # type: ignore[arg-type]  # a sequence of int | None
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
+        options = dict(options) if options is not None else {}
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with a True value")
+        fixed = validate_options(options or None, self.params)
+        index = np.flatnonzero(mask)
+        for i in index:
+            if seeds[i] is not None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        self._reset_worlds(index, fixed)
+        self._needs_reset[index] = False
+        self._has_reset = True
+        return self._observations(), self._infos(mask)
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every sub-env; sub-envs that ended the previous step are reset instead (NEXT_STEP)."""
+        a = self._check_actions(actions)
+        if not self._has_reset:
+            raise RuntimeError("call reset() before step()")
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._needs_reset.any():
+            restart = np.flatnonzero(self._needs_reset)
+        else:
+            restart = None
+        omega_l, omega_r = self._omega_l[a], self._omega_r[a]
+        slide: Any = 0.0
+        if self.noise.enabled:
+            stepping = ~self._needs_reset if restart is not None else None
+            omega_l, omega_r, slide = self._noisy_wheels(omega_l, omega_r, stepping)
+        rx, ry, th, ox, oy, gx, gy = self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy
+        r = world_step(rx, ry, th, ox, oy, gx, gy, self._mode, omega_l, omega_r, self.params, slide)
+        terminated = r.success | r.failure
+        reward = np.where(r.failure & ~r.success, -1.0 - self.failure_cost, -1.0)
+        if self.shaping_weight:
+            before = potential(rx, ry, ox, oy, gx, gy, self.params)
+            after = np.where(
+                terminated, 0.0, potential(r.robot_x, r.robot_y, r.object_x, r.object_y, gx, gy, self.params)
+            )
+            reward = reward + self.shaping_weight * (self.shaping_gamma * after - before) / STEP_LENGTH
+        self._rx, self._ry, self._th, self._ox, self._oy = r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y
+        self._mode, self._contact, self._success = r.mode, r.contact, r.success
+        self._n_repush = self._n_repush + r.entered_repush
+        self._elapsed = self._elapsed + 1
+        if self.max_episode_steps is not None:
+            truncated = self._elapsed >= self.max_episode_steps
+        else:
+            truncated = np.zeros(self.num_envs, dtype=bool)
+        if restart is not None:  # these sub-envs start a new episode instead of stepping
+            self._reset_worlds(restart, {})
+            reward[restart] = 0.0
+            terminated[restart] = False
+            truncated[restart] = False
+        done = terminated | truncated
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+            return self._observations(), reward, terminated, truncated, self._infos()
+        # SAME_STEP: report the final observation and info, then reset at once.
+        if not done.any():
+            return self._observations(), reward, terminated, truncated, self._infos()
+        final_obs = self._observations()
+        final_info = self._infos(done)
+        ended = np.flatnonzero(done)
+        self._reset_worlds(ended, {})
+        infos = self._infos()
+        boxed = np.full(self.num_envs, None, dtype=object)
+        for i in ended:
+            boxed[i] = final_obs[i]
+        infos["final_obs"], infos["_final_obs"] = boxed, done
+        infos["final_info"], infos["_final_info"] = final_info, done.copy()
+        return self._observations(), reward, terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One uint8 (H, W, 3) frame per sub-env, as ``SyncVectorEnv.render`` returns."""
+        if self.render_mode is None:
+            return None
+        return tuple(
+            draw_state(
+                (float(self._rx[i]), float(self._ry[i]), float(self._th[i])),
+                (float(self._ox[i]), float(self._oy[i])),
+                (float(self._gx[i]), float(self._gy[i])),
+                int(self._mode[i]),
+                self.params,
+            )
+            for i in range(self.num_envs)
+        )
+
+    # -- internals --------------------------------------------------------------------------
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        """The actions as int64 (N,); TypeError/ValueError before any state changes."""
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iu":
+            raise TypeError(f"actions must be integers in [0, {N_MOTIONS}), got dtype {a.dtype}")
+        if a.shape != (self.num_envs,):
+            raise ValueError(f"actions must have shape ({self.num_envs},), got {a.shape}")
+        if a.size and (a.min() < 0 or a.max() >= N_MOTIONS):
+            raise ValueError(f"actions must be integers in [0, {N_MOTIONS}), got {a!r}")
+        return a.astype(np.int64, copy=False)
+
+    def _noisy_wheels(self, omega_l: np.ndarray, omega_r: np.ndarray, stepping: np.ndarray | None) -> tuple[Any, ...]:
+        """Slipped wheel speeds and slide ratios, drawn from each stepping sub-env's generator."""
+        slip_l, slip_r, slide = np.ones(self.num_envs), np.ones(self.num_envs), np.zeros(self.num_envs)
+        for i in range(self.num_envs) if stepping is None else np.flatnonzero(stepping).tolist():
+            slip_l[i], slip_r[i], slide[i] = draw_noise(self._rng(i), self.noise)
+        return omega_l * slip_l, omega_r * slip_r, slide
+
+    def _reset_worlds(self, index: np.ndarray, fixed: dict[str, Any]) -> None:
+        """Draw new starts for the sub-envs ``index`` (in order) and set their state.
+
+        Every start is checked before any state changes, as ``PushEnv.reset`` does.
+        """
+        if index.size == 0:
+            return
+        starts = [self.scenario.sample(self._rng(int(i)), fixed, self.params) for i in index.tolist()]
+        for start in starts:
+            check_start(start, self.params)
+        rx = np.array([s.robot[0] for s in starts], dtype=np.float64)
+        ry = np.array([s.robot[1] for s in starts], dtype=np.float64)
+        th = np.array([wrap_angle(float(s.robot[2])) for s in starts], dtype=np.float64)
+        ox = np.array([s.object[0] for s in starts], dtype=np.float64)
+        oy = np.array([s.object[1] for s in starts], dtype=np.float64)
+        gx = np.array([s.goal[0] for s in starts], dtype=np.float64)
+        gy = np.array([s.goal[1] for s in starts], dtype=np.float64)
+        for arr, value in ((self._rx, rx), (self._ry, ry), (self._th, th), (self._ox, ox), (self._oy, oy)):
+            arr[index] = value
+        self._gx[index], self._gy[index] = gx, gy
+        self._mode[index] = initial_mode(rx, ry, th, ox, oy, self.params)
+        self._contact[index] = contact_state(rx, ry, th, ox, oy, self.params)[0]
+        self._success[index] = object_in_goal(ox, oy, gx, gy, self.params)
+        self._n_repush[index] = 0
+        self._elapsed[index] = 0
+
+    def _observations(self) -> np.ndarray:
+        return encode(self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy, self._mode)
+
+    def _infos(self, mask: np.ndarray | None = None) -> dict[str, Any]:
+        """Batched info of ``PushEnv``'s keys, each with its ``"_key"`` mask (default: all)."""
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        info: dict[str, Any] = {
+            "robot": np.stack((self._rx, self._ry, self._th), axis=1),
+            "object": np.stack((self._ox, self._oy), axis=1),
+            "goal": np.stack((self._gx, self._gy), axis=1),
+            "mode": _MODE_NAMES[self._mode],
+            "contact": self._contact.copy(),
+            "is_success": self._success.copy(),
+            "n_repush": self._n_repush.copy(),
+        }
+        if not mask.all():
+            for key, value in info.items():
+                info[key] = _masked(value, mask)
+        for key in list(info):
+            info["_" + key] = mask.copy()
+        return info
+
+
+def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``value`` where ``mask``, zero (None for objects) elsewhere, as ``VectorEnv._add_info`` fills."""
+    out = np.full(value.shape, None, dtype=object) if value.dtype == object else np.zeros_like(value)
+    out[mask] = value[mask]
+    return out

@@ -1,0 +1,199 @@
+"""PushVectorEnv against N single envs (gym.make in a SyncVectorEnv): bit for bit, autoresets included."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import pushenv
+from pushenv import ENV_ID, N_MOTIONS
+from pushenv.vector import PushVectorEnv
+
+FLOAT_INFO = {"robot": 3, "object": 2, "goal": 2}
+
+
+def make_pair(n: int, mode: AutoresetMode, max_episode_steps: int | None = None, **kwargs: Any):
+    """Our vector env and a SyncVectorEnv of n gym.make envs, built with the same arguments."""
+    limit = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
+    vec = gym.make_vec(
+        ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=mode, **limit, **kwargs
+    )
+    sync = SyncVectorEnv([lambda: gym.make(ENV_ID, **limit, **kwargs) for _ in range(n)], autoreset_mode=mode)
+    return vec, sync
+
+
+def assert_bits(ours: Any, theirs: Any, what: str) -> None:
+    a, b = np.asarray(ours), np.asarray(theirs)
+    assert a.shape == b.shape, f"{what}: shape {a.shape} != {b.shape}"
+    if a.dtype.kind == "f" or b.dtype.kind == "f":
+        assert a.dtype == b.dtype == np.float64, f"{what}: dtype {a.dtype} vs {b.dtype}"
+        assert a.tobytes() == b.tobytes(), f"{what}: not bit-identical\n{a}\n{b}"
+    else:
+        assert np.array_equal(a, b), f"{what}: {a} != {b}"
+
+
+def assert_infos(ours: dict[str, Any], theirs: dict[str, Any], what: str) -> None:
+    assert set(ours) == set(theirs), f"{what}: keys {sorted(ours)} != {sorted(theirs)}"
+    for key, value in theirs.items():
+        if key == "final_obs":
+            for i, row in enumerate(value):
+                assert (row is None) == (ours[key][i] is None), f"{what}: final_obs[{i}]"
+                if row is not None:
+                    assert_bits(ours[key][i], row, f"{what}: final_obs[{i}]")
+        elif key == "final_info":
+            assert_infos(ours[key], value, f"{what}: final_info")
+        elif key in FLOAT_INFO:
+            mask = theirs["_" + key]
+            rows = np.array([v if m else (0.0,) * FLOAT_INFO[key] for v, m in zip(value, mask)], dtype=np.float64)
+            assert_bits(ours[key], rows, f"{what}: info[{key!r}]")
+        else:
+            assert_bits(ours[key], value, f"{what}: info[{key!r}]")
+
+
+def run_both(vec, sync, actions: np.ndarray, seed: int, options: dict | None = None) -> dict[str, int]:
+    """Step both with the same actions; assert every output agrees; count episode ends."""
+    counts = {"terminated": 0, "truncated": 0, "success": 0}
+    o1, i1 = vec.reset(seed=seed, options=options)
+    o2, i2 = sync.reset(seed=seed, options=options)
+    assert_bits(o1, o2, "reset obs")
+    assert_infos(i1, i2, "reset info")
+    for t, a in enumerate(actions):
+        out1, out2 = vec.step(a), sync.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated"), out1[:4], out2[:4]):
+            assert_bits(x, y, f"step {t} {name}")
+        assert_infos(out1[4], out2[4], f"step {t}")
+        counts["terminated"] += int(out2[2].sum())
+        counts["truncated"] += int(out2[3].sum())
+        info = out2[4].get("final_info", out2[4])
+        counts["success"] += int((info["is_success"] & info["_is_success"] & out2[2]).sum())
+    return counts
+
+
+def biased_actions(rng: np.random.Generator, steps: int, n: int) -> np.ndarray:
+    """Random motions, half of them straight ahead so that some pushes reach the goal."""
+    a = rng.integers(0, N_MOTIONS, (steps, n))
+    return np.where(rng.random((steps, n)) < 0.5, 6, a)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("scenario", sorted(pushenv.SCENARIOS))
+def test_vector_env_matches_single_envs_bit_for_bit(scenario, mode):
+    vec, sync = make_pair(6, mode, max_episode_steps=40, scenario=scenario, shaping_weight=0.5, shaping_gamma=0.99)
+    counts = run_both(vec, sync, biased_actions(np.random.default_rng(3), 160, 6), seed=11)
+    assert counts["terminated"] > 0 and counts["truncated"] > 0, counts  # autoresets were exercised
+
+
+@pytest.mark.parametrize("scenario", sorted(pushenv.SCENARIOS))
+def test_registry_step_limit_truncates_at_400(scenario):
+    vec, sync = make_pair(3, AutoresetMode.NEXT_STEP, scenario=scenario)
+    turns = np.random.default_rng(0).integers(0, 2, (405, 3))  # turning in place never ends an episode
+    counts = run_both(vec, sync, turns, seed=5)
+    assert counts == {"terminated": 0, "truncated": 3, "success": 0}
+
+
+def test_successes_and_failures_agree_from_reset_options():
+    start = pushenv.paper_start(0.0)
+    near_goal = {"robot": (150.0, 150.0, math.radians(45.0)), "object": None, "goal": start["goal"]}
+    vec, sync = make_pair(4, AutoresetMode.NEXT_STEP, scenario="paper")
+    counts = run_both(vec, sync, np.full((80, 4), 6), seed=0, options=near_goal)
+    assert counts["success"] >= 2, counts
+    wall = {"robot": (30.0, 125.0, math.pi), "goal": (200.0, 200.0)}  # facing the wall, object behind
+    vec, sync = make_pair(4, AutoresetMode.SAME_STEP, scenario="random")
+    counts = run_both(vec, sync, np.full((30, 4), 6), seed=1, options=wall)
+    assert counts["terminated"] >= 4 and counts["success"] == 0
+
+
+def test_reset_mask_resets_only_the_masked_sub_envs():
+    vec, sync = make_pair(4, AutoresetMode.NEXT_STEP, scenario="random")
+    run_both(vec, sync, np.full((3, 4), 6), seed=2)
+    mask = np.array([True, False, True, False])
+    o1, i1 = vec.reset(seed=[7, None, 9, None], options={"reset_mask": mask})
+    o2, i2 = sync.reset(seed=[7, None, 9, None], options={"reset_mask": mask.copy()})
+    assert_bits(o1, np.stack(sync._env_obs), "masked reset obs")
+    assert_infos(i1, i2, "masked reset info")
+    for t, a in enumerate(np.random.default_rng(4).integers(0, N_MOTIONS, (20, 4))):
+        for name, x, y in zip(("obs", "reward", "term", "trunc"), vec.step(a)[:4], sync.step(a)[:4]):
+            assert_bits(x, y, f"after masked reset, step {t} {name}")
+
+
+def test_make_vec_picks_the_native_vector_env_and_batches_the_spaces():
+    env = gym.make_vec(ENV_ID, num_envs=5)
+    assert isinstance(env.unwrapped, PushVectorEnv)
+    assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    single = gym.make(ENV_ID)
+    assert env.single_observation_space == single.observation_space
+    assert env.single_action_space == single.action_space
+    assert env.observation_space == gym.vector.utils.batch_space(single.observation_space, 5)
+    assert env.action_space == gym.vector.utils.batch_space(single.action_space, 5)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (5, 10) and obs.dtype == np.float64 and env.observation_space.contains(obs)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+    assert reward.dtype == np.float64 and terminated.dtype == truncated.dtype == np.bool_
+    assert all(info["_" + k].all() for k in ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush"))
+    same = gym.make_vec(ENV_ID, num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP)
+    assert same.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+
+
+def test_reset_seed_reproduces_the_episode_whatever_ran_before():
+    env = PushVectorEnv(4, scenario="noisy")
+    actions = np.random.default_rng(0).integers(0, N_MOTIONS, (30, 4))
+
+    def rollout() -> list[np.ndarray]:
+        out = [env.reset(seed=123)[0]]
+        out += [env.step(a)[0] for a in actions]
+        return out
+
+    first = rollout()
+    env.reset(seed=999)
+    for a in actions[:7]:
+        env.step(a)
+    second = rollout()
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(first, second))
+    other = PushVectorEnv(4, scenario="noisy").reset(seed=124)[0]
+    assert not np.array_equal(other, first[0])
+    assert env.np_random_seed == (123, 124, 125, 126)
+
+
+def test_bad_input_is_rejected_before_any_state_changes():
+    env = PushVectorEnv(3, scenario="random")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(3, dtype=np.int64))
+    obs, _ = env.reset(seed=0)
+    for bad, error in (
+        (np.array([0, 1, 20]), ValueError),
+        (np.array([0, -1, 2]), ValueError),
+        (np.array([0.0, 1.0, 2.0]), TypeError),
+        (np.array([0, 1]), ValueError),
+        (np.array([True, False, True]), TypeError),
+    ):
+        with pytest.raises(error, match="actions"):
+            env.step(bad)
+    assert env._observations().tobytes() == obs.tobytes()
+    with pytest.raises(ValueError, match="'robot'"):
+        env.reset(options={"robot": (1e4, 0.0, 0.0)})
+    with pytest.raises(ValueError, match="overlap"):
+        env.reset(options={"robot": (100.0, 100.0, 0.0), "object": (110.0, 100.0)})
+    assert env._observations().tobytes() == obs.tobytes()
+    with pytest.raises(ValueError, match="num_envs"):
+        PushVectorEnv(0)
+    with pytest.raises(ValueError, match="scenario"):
+        PushVectorEnv(2, scenario="nope")
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        PushVectorEnv(2, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="render_mode"):
+        PushVectorEnv(2, render_mode="human")
+
+
+def test_rgb_array_frames_match_the_single_env():
+    vec = PushVectorEnv(2, scenario="random", render_mode="rgb_array")
+    sync = SyncVectorEnv([lambda: gym.make(ENV_ID, scenario="random", render_mode="rgb_array") for _ in range(2)])
+    vec.reset(seed=3)
+    sync.reset(seed=3)
+    for ours, theirs in zip(vec.render(), sync.render()):
+        assert ours.dtype == np.uint8 and ours.ndim == 3 and np.array_equal(ours, theirs)
