@@ -1,0 +1,102 @@
+"""A short soak (the code path of ``python -m scripts.soak``): every invariant count must be zero.
+
+The full run (one million steps each for the single and the vector env) is the script; this is
+20 000 steps of each, plus a check that the checker itself catches each kind of violation.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from scripts import soak
+
+SHORT = 20_000
+
+
+def assert_clean(report: soak.SoakReport) -> None:
+    assert report.steps >= SHORT
+    assert report.total_violations == 0, report.summary()
+    assert report.coverage["contact_steps"] > 0 and report.coverage["repush_entries"] > 0, report.summary()
+
+
+def test_short_soak_of_the_single_env_counts_no_violation():
+    assert_clean(soak.soak_single(SHORT, seed=1, progress=False))
+
+
+def test_short_soak_of_the_vector_env_counts_no_violation():
+    assert_clean(soak.soak_vector(SHORT, num_envs=32, seed=1, progress=False))
+
+
+@pytest.fixture(scope="module")
+def clean_rows() -> np.ndarray:
+    """Transition rows of one real episode (reset row first), free of violations."""
+    import gymnasium as gym
+
+    import pushenv
+
+    report = soak.SoakReport("rows")
+    env = gym.make(pushenv.ENV_ID, scenario="paper")
+    rows, _, _ = soak._single_episode(env, 3, [6] * 5 + [15] * 3 + [6] * 5, report)
+    soak.check_rows(rows, report)
+    assert report.total_violations == 0 and len(rows) == 14, report.summary()
+    return rows
+
+
+def _set(rows: np.ndarray, column: int, value: float, row: int = 3) -> np.ndarray:
+    bad = rows.copy()
+    bad[row, column] = value
+    return bad
+
+
+@pytest.mark.parametrize(
+    "mutate, kind",
+    [
+        (lambda r: _set(r, soak._OBS.start + 2, math.pi), "theta_not_wrapped"),
+        (lambda r: _set(r, soak._OBS.start + 0, math.nan), "non_finite"),
+        (lambda r: _set(r, soak._OBS.start + 0, 400.0), "outside_observation_space"),
+        (
+            lambda r: _set(_set(r, soak._OBS.start + 3, r[3, 10] + 10.0), soak._OBS.start + 4, r[3, 11]),
+            "interpenetration",
+        ),
+        (lambda r: _set(r, soak._OBS.start + 9, 1.0), "mode_not_one_hot"),
+        (lambda r: _set(r, soak._INFO_OK, 0.0), "info_keys_missing"),
+        (
+            lambda r: _set(r, soak._INFO_POSE.start, r[3, soak._INFO_POSE.start] + 1e-12),
+            "info_disagrees_with_observation",
+        ),
+        (lambda r: _set(r, soak._INFO_CONTACT, 1.0 - r[3, soak._INFO_CONTACT]), "contact_inconsistent"),
+        (lambda r: _set(r, soak._INFO_SUCCESS, 1.0), "is_success_inconsistent"),
+        (lambda r: _set(r, soak._TERM, 1.0), "termination_inconsistent"),
+        (lambda r: _set(r, soak._TRUNC, 1.0), "truncation_inconsistent"),
+        (lambda r: _set(r, soak._REWARD, -2.0), "reward_unexpected"),
+        (lambda r: _set(r, soak._INFO_REPUSH, 5.0), "repush_count_inconsistent"),
+        (lambda r: _set(r, soak._OBS.start + 5, 199.0), "goal_moved"),
+        (lambda r: _set(r, soak._REWARD, -1.0, row=0), "reset_state_inconsistent"),
+    ],
+)
+def test_the_checker_counts_each_kind_of_violation(clean_rows, mutate, kind):
+    report = soak.SoakReport("mutated")
+    soak.check_rows(mutate(clean_rows), report)
+    assert report.violations[kind] >= 1, report.summary()
+
+
+def test_the_checker_sees_forbidden_mode_changes(clean_rows):
+    """push/repush -> approach is forbidden by Fig. 5; push flags without contact are inconsistent."""
+    report = soak.SoakReport("mutated")
+    bad = clean_rows.copy()
+    i = next(i for i in range(1, len(bad)) if bad[i, soak._PREV.start + 8] == 1.0)  # previous mode: push
+    bad[i, soak._OBS.start + 7 : soak._OBS.stop] = (1.0, 0.0, 0.0)
+    bad[i, soak._INFO_MODE] = 0.0
+    soak.check_rows(bad, report)
+    assert report.violations["mode_transition_forbidden"] >= 1, report.summary()
+
+
+def test_soak_cli_prints_every_count_and_exits_non_zero_exactly_on_violations(capsys):
+    status = soak.main(["--steps", "2000", "--vector-steps", "2000", "--num-envs", "8", "--no-progress"])
+    out = capsys.readouterr().out
+    for kind in soak.VIOLATIONS:
+        assert kind in out
+    assert "steps/s" in out
+    total = int(out.rsplit("total violations:", 1)[1])
+    assert status == (1 if total else 0)
