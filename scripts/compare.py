@@ -22,7 +22,14 @@ from pathlib import Path
 from typing import Any
 
 from pushenv.evaluation import figures
-from pushenv.evaluation.policies import PolicySpec, available_policies, check_policy_names, parse_policy
+from pushenv.evaluation.policies import (
+    AGENT_NAMES,
+    PolicySpec,
+    available_policies,
+    check_policy_names,
+    missing_agent_model,
+    parse_policy,
+)
 from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, results_document, write_results
 from pushenv.evaluation.runner import default_workers, evaluate
@@ -58,20 +65,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec]]:
-    """Protocol names and policy specs, checked before any work starts (ValueError names the bad ones)."""
+def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list[str]]:
+    """Protocols and policy specs, checked before any work starts (ValueError names the bad ones).
+
+    With explicit ``--policies`` every policy must build on every protocol's scenario. With the
+    default (every available policy) an agent without a shipped model for some scenario is
+    skipped there, and the returned notes say so.
+    """
     protocols = [QUICK_VARIANT.get(p, p) if args.quick else p for p in args.protocols]
     unknown = [p for p in protocols if p not in protocol_names()]
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
-    texts = args.policies if args.policies is not None else available_policies()
-    specs = [parse_policy(t) for t in texts]
-    check_policy_names([s.name for s in specs])
+    scenarios = tuple(dict.fromkeys(get_protocol(p).scenario for p in protocols))
+    notes: list[str] = []
+    if args.policies is not None:
+        specs = [parse_policy(t) for t in args.policies]
+        check_policy_names([s.name for s in specs], scenarios)
+    else:
+        specs = [PolicySpec(name) for name in available_policies()]
+        for name in AGENT_NAMES:
+            if name not in [s.name for s in specs]:
+                notes.append(f"{name}: {missing_agent_model(name, scenarios[0])}; not compared")
     if len({s.label for s in specs}) != len(specs):
         raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    return protocols, specs
+    return protocols, specs, notes
+
+
+def specs_for(specs: Sequence[PolicySpec], scenario: str, explicit: bool, notes: list[str]) -> list[PolicySpec]:
+    """The policies that run on ``scenario``: default agents need a shipped model for it."""
+    kept = []
+    for spec in specs:
+        missing = missing_agent_model(spec.name, scenario) if spec.name in AGENT_NAMES else None
+        if missing and not explicit:
+            notes.append(f"{spec.name}: {missing}; skipped on this protocol")
+            continue
+        kept.append(spec)
+    return kept
 
 
 def _safe(label: str) -> str:
@@ -94,14 +125,20 @@ def planner_figures(specs: Sequence[PolicySpec], out: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    protocols, specs = resolve(args)
+    protocols, all_specs, notes = resolve(args)
     workers = args.workers or default_workers()
     out: Path = args.out
-    print(f"policies: {', '.join(s.label for s in specs)}; protocols: {', '.join(protocols)}; workers: {workers}")
+    print(f"policies: {', '.join(s.label for s in all_specs)}; protocols: {', '.join(protocols)}; workers: {workers}")
+    for note in notes:
+        print(f"note: {note}")
     documents = {}
     figure_paths: list[Path] = []
     for name in protocols:
         protocol = get_protocol(name)
+        protocol_notes: list[str] = []
+        specs = specs_for(all_specs, protocol.scenario, args.policies is not None, protocol_notes)
+        for note in protocol_notes:
+            print(f"note ({name}): {note}")
         start = time.perf_counter()
         runs = evaluate(protocol, specs, workers=workers, record=[TRAJECTORY_EPISODE], progress=not args.no_progress)
         wall = time.perf_counter() - start
@@ -118,7 +155,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(markdown_table(document))
         print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
         documents[name] = document
-    figure_paths += planner_figures(specs, out)
+    figure_paths += planner_figures(all_specs, out)
     print("\nfigures:")
     for path in figure_paths:
         print(f"  {path}")

@@ -104,41 +104,54 @@ def _is_model_path(name: str) -> bool:
     return name.endswith(".zip") or "/" in name or Path(name).suffix != ""
 
 
-def agent_names() -> list[str]:
-    """Shipped agents that can be loaded ("ppo", "dqn"), if the agents package provides them."""
+def agent_names(scenario: str | None = None) -> list[str]:
+    """Shipped agents ("ppo", "dqn") with a model for ``scenario`` (any scenario if None)."""
     agents = _optional_module("agents")
     if agents is None or not hasattr(agents, "load_agent"):
         return []
-    shipped = getattr(agents, "available_agents", None)
-    if callable(shipped):
-        return [str(n) for n in shipped()]
-    return [n for n in AGENT_NAMES if _agent_model_exists(agents, n)]
+    scenarios = [scenario] if scenario is not None else ["paper", "random", "noisy"]
+    return [n for n in AGENT_NAMES if any(_agent_model_exists(agents, n, s) for s in scenarios)]
 
 
-def _agent_model_exists(agents: Any, name: str) -> bool:
-    finder = getattr(agents, "model_path", None)
-    if callable(finder):
-        try:
-            return Path(finder(name)).exists()
-        except (FileNotFoundError, ValueError, KeyError):
-            return False
-    return (Path(agents.__file__).parent / "models" / f"{name}.zip").exists()
+def missing_agent_model(name: str, scenario: str) -> str | None:
+    """Where the shipped model of agent ``name`` for ``scenario`` should be, if it is missing."""
+    agents = _optional_module("agents")
+    if agents is None or not hasattr(agents, "load_agent"):
+        return "the agents package is not available"
+    if _agent_model_exists(agents, name, scenario):
+        return None
+    finder = getattr(agents, "shipped_model_path", None)
+    where = str(finder(name, scenario)) if callable(finder) else f"agents/models/{name}-{scenario}.zip"
+    return f"no shipped {name} model for scenario {scenario!r} ({where}; train one with `python -m scripts.train`)"
 
 
-def available_policies() -> list[str]:
-    """Every policy name that would build now: built-ins, planners, shipped agents."""
-    return list(BUILTIN_POLICIES) + planner_names() + agent_names()
+def _agent_model_exists(agents: Any, name: str, scenario: str) -> bool:
+    finder = getattr(agents, "shipped_model_path", None)
+    if not callable(finder):
+        return False
+    try:
+        return Path(finder(name, scenario)).exists()
+    except (FileNotFoundError, ValueError, KeyError):
+        return False
 
 
-def check_policy_names(names: list[str]) -> None:
-    """ValueError naming every unknown policy or missing model, before any work starts."""
-    known = set(available_policies())
+def available_policies(scenario: str | None = None) -> list[str]:
+    """Every policy name that would build now: built-ins, planners, shipped agents (for ``scenario``)."""
+    return list(BUILTIN_POLICIES) + planner_names() + agent_names(scenario)
+
+
+def check_policy_names(names: list[str], scenarios: tuple[str, ...] = ()) -> None:
+    """ValueError naming every unknown policy or missing model (for any of ``scenarios``), before any work."""
+    known = set(BUILTIN_POLICIES) | set(planner_names())
     problems = []
     for name in names:
         if name in known:
             continue
         if name in AGENT_NAMES:
-            problems.append(f"{name!r}: no shipped {name} model (train one with `python -m scripts.train`)")
+            for scenario in scenarios or ("paper",):
+                missing = missing_agent_model(name, scenario)
+                if missing:
+                    problems.append(f"{name!r}: {missing}")
         elif _is_model_path(name):
             if not Path(name).exists():
                 problems.append(f"{name!r}: model file not found")
