@@ -1,0 +1,201 @@
+"""pushenv's speed against its peers, every ratio measured in this one run (issue 6).
+
+    python -m scripts.bench [--quick] [--scenario random] [--num-envs 256] [--skip-ppo] [--skip-dp]
+
+(a) single env steps/s against CartPole-v1, both through ``gym.make`` (``scripts.bench_env``);
+(b) vector env-steps/s at N = 256: ``gym.make_vec("pushenv/Push-v0")`` (the native
+    ``PushVectorEnv``) against CartPole-v1's native vector env and against Gymnasium's
+    ``SyncVectorEnv`` of our single env;
+(c) SB3 PPO training steps/s (``learn()`` wall time, rollouts and updates) on the native vector env
+    through ``pushenv.sb3_vec`` against ``DummyVecEnv`` of single envs: same n_envs, same PPO
+    config, ``torch.set_num_threads(1)``;
+(d) the DP solve against the scipy.sparse baseline, from ``scripts.bench_dp.run_benchmark`` when
+    the planners provide it.
+
+Every env measurement steps pre-drawn uniform random actions (the same for the compared envs)
+and keeps the best of ``--repeats`` interleaved runs. A table prints each ratio beside its target.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import platform
+import subprocess
+import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+
+import pushenv
+from scripts.bench_env import steps_per_second
+
+
+class Row(NamedTuple):
+    measure: str
+    ours: str
+    baseline: str
+    ratio: float | None
+    target: float | None
+
+
+def vector_steps_per_second(env: Any, actions: np.ndarray, seed: int = 0) -> float:
+    """Env-steps/s of a Gymnasium vector env (autoreset inside) over ``actions`` (steps, N)."""
+    env.reset(seed=seed)
+    step = env.step
+    start = time.perf_counter()
+    for a in actions:
+        step(a)
+    return actions.size / (time.perf_counter() - start)
+
+
+def best_of(repeats: int, *measures: Callable[[], float]) -> list[float]:
+    """The best value of each measurement over ``repeats`` interleaved runs."""
+    best = [0.0] * len(measures)
+    for _ in range(repeats):
+        for k, measure in enumerate(measures):
+            best[k] = max(best[k], measure())
+    return best
+
+
+def bench_single(args: argparse.Namespace) -> list[Row]:
+    rng = np.random.default_rng(0)
+    ours_actions = [int(a) for a in rng.integers(0, pushenv.N_MOTIONS, args.steps)]
+    pole_actions = [int(a) for a in rng.integers(0, 2, args.steps)]
+    ours, pole = gym.make(pushenv.ENV_ID, scenario=args.scenario), gym.make("CartPole-v1")
+    a, b = best_of(
+        args.repeats, lambda: steps_per_second(ours, ours_actions), lambda: steps_per_second(pole, pole_actions)
+    )
+    return [Row("(a) single env steps/s vs CartPole-v1", f"{a:,.0f}", f"{b:,.0f}", a / b, 1.0)]
+
+
+def bench_vector(args: argparse.Namespace) -> list[Row]:
+    n, steps = args.num_envs, args.vector_steps
+    rng = np.random.default_rng(1)
+    ours_actions = rng.integers(0, pushenv.N_MOTIONS, (steps, n))
+    pole_actions = rng.integers(0, 2, (steps, n))
+    ours = gym.make_vec(pushenv.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", scenario=args.scenario)
+    pole = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    sync = gym.make_vec(pushenv.ENV_ID, num_envs=n, vectorization_mode="sync", scenario=args.scenario)
+    sync_actions = ours_actions[: max(steps // 10, 20)]  # ~20x slower: fewer steps for the same time
+    a, b, c = best_of(
+        args.repeats,
+        lambda: vector_steps_per_second(ours, ours_actions),
+        lambda: vector_steps_per_second(pole, pole_actions),
+        lambda: vector_steps_per_second(sync, sync_actions),
+    )
+    return [
+        Row(f"(b) vector env-steps/s, N={n}, vs CartPole native", f"{a:,.0f}", f"{b:,.0f}", a / b, 0.5),
+        Row(f"(b) vector env-steps/s, N={n}, vs SyncVectorEnv", f"{a:,.0f}", f"{c:,.0f}", a / c, 20.0),
+    ]
+
+
+def bench_ppo(args: argparse.Namespace) -> list[Row]:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from pushenv.sb3_vec import make_sb3_vec_env
+
+    torch.set_num_threads(1)
+    n, n_steps = args.ppo_envs, args.ppo_n_steps
+    config = {"n_steps": n_steps, "batch_size": args.ppo_batch, "n_epochs": args.ppo_epochs, "device": "cpu"}
+    total = args.ppo_timesteps
+
+    def train(make_env: Callable[[], Any]) -> Callable[[], float]:
+        def run() -> float:
+            env = make_env()
+            model = PPO("MlpPolicy", env, seed=0, **config)
+            start = time.perf_counter()
+            model.learn(total_timesteps=total)
+            rate = model.num_timesteps / (time.perf_counter() - start)
+            env.close()
+            return rate
+
+        return run
+
+    kwargs = {"scenario": args.scenario}
+    ours = train(lambda: make_sb3_vec_env(n, seed=0, **kwargs))
+    dummy = train(lambda: make_vec_env(pushenv.ENV_ID, n_envs=n, seed=0, env_kwargs=kwargs))
+    a, b = best_of(args.ppo_repeats, ours, dummy)
+    label = f"(c) PPO steps/s, {n} envs x {n_steps} steps, vs DummyVecEnv"
+    return [Row(label, f"{a:,.0f}", f"{b:,.0f}", a / b, 1.5)]
+
+
+def bench_dp(args: argparse.Namespace) -> list[Row]:
+    try:
+        module = importlib.import_module("scripts.bench_dp")
+        run = module.run_benchmark
+    except (ImportError, AttributeError) as exc:
+        print(f"(d) DP solve vs scipy.sparse: not available ({exc})")
+        return [Row("(d) DP solve vs scipy.sparse", "n/a", "n/a", None, None)]
+    params = inspect.signature(run).parameters
+    result = run(quick=args.quick) if "quick" in params else run()
+    print(f"(d) scripts.bench_dp.run_benchmark returned: {result!r}")
+    ratio = _ratio_of(result)
+    return [Row("(d) DP solve speed vs scipy.sparse baseline", "see above", "see above", ratio, None)]
+
+
+def _ratio_of(result: Any) -> float | None:
+    """A speed ratio from bench_dp's result: a number, or a mapping with a 'ratio'/'speedup' key."""
+    if isinstance(result, (int, float)):
+        return float(result)
+    if isinstance(result, dict):
+        for key in ("ratio", "speedup"):
+            if isinstance(result.get(key), (int, float)):
+                return float(result[key])
+    return None
+
+
+def machine() -> str:
+    try:
+        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+        model = next((line.split(":", 1)[1].strip() for line in lscpu.splitlines() if "Model name" in line), "?")
+    except OSError:
+        model = platform.processor() or "?"
+    import os
+
+    return f"{os.cpu_count()} CPUs, {model}, Python {platform.python_version()}, numpy {np.__version__}"
+
+
+def print_table(rows: list[Row]) -> None:
+    width = max(len(r.measure) for r in rows)
+    print(f"\n{'measure':<{width}}  {'ours':>12}  {'baseline':>12}  {'ratio':>7}  {'target':>8}  met")
+    for r in rows:
+        ratio = "n/a" if r.ratio is None else f"{r.ratio:.2f}"
+        target = "-" if r.target is None else f">= {r.target:g}"
+        met = "-" if r.ratio is None or r.target is None else ("yes" if r.ratio >= r.target else "NO")
+        print(f"{r.measure:<{width}}  {r.ours:>12}  {r.baseline:>12}  {ratio:>7}  {target:>8}  {met}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short runs (about a minute), noisier ratios")
+    parser.add_argument("--scenario", default="random", choices=sorted(pushenv.SCENARIOS))
+    parser.add_argument("--num-envs", type=int, default=256, help="N of the vector benchmarks")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best is kept")
+    parser.add_argument("--ppo-envs", type=int, default=64, help="n_envs of both PPO runs")
+    parser.add_argument("--ppo-n-steps", type=int, default=64, help="PPO rollout length per env")
+    parser.add_argument("--ppo-batch", type=int, default=512, help="PPO minibatch size")
+    parser.add_argument("--ppo-epochs", type=int, default=4, help="PPO epochs per update")
+    parser.add_argument("--skip-ppo", action="store_true")
+    parser.add_argument("--skip-dp", action="store_true")
+    args = parser.parse_args(argv)
+    args.steps = 20_000 if args.quick else 100_000
+    args.vector_steps = 200 if args.quick else 1_000
+    args.ppo_timesteps = 2 * args.ppo_envs * args.ppo_n_steps if args.quick else 8 * args.ppo_envs * args.ppo_n_steps
+    args.ppo_repeats = 1 if args.quick else 2
+    print(f"machine: {machine()}; scenario {args.scenario!r}")
+    rows = bench_single(args) + bench_vector(args)
+    if not args.skip_ppo:
+        rows += bench_ppo(args)
+    if not args.skip_dp:
+        rows += bench_dp(args)
+    print_table(rows)
+
+
+if __name__ == "__main__":
+    main()
