@@ -1,0 +1,653 @@
+"""The re-push planner of the paper's §4.2 (eq. 9), its fixed-threshold baselines, as policies.
+
+While pushing, the object's deviation psi (``planners.particles.deviation``: its bearing from
+the robot relative to the goal's) tends to grow. Past a threshold phi_a it pays to stop, back
+off and re-approach (Fig. 5, Fig. 7). The paper chooses phi_a by value iteration over states
+(r_i, phi_j): distance to the goal r and *spread* phi of the object's deviation, the particles
+of that state being spread uniformly over [-phi_j, phi_j] (Fig. 6)::
+
+    V(r_i, phi_j) = min_{phi_a} 1/N [ N1 (dt + V(r_i', phi_j'))
+                                      + N2 ( 1/N2 sum_k d(phi_k) + V(r_i, phi_0) ) ]      (eq. 9)
+
+N1 particles within the threshold continue one push step (cost dt = 1 step) and land at the
+spread phi_j' and distance r_i' (one step closer: the paper's r_{i-1}); the N2 outside it are
+re-approached at cost d(phi_k) and start again at the spread phi_0 that an approach leaves.
+``solve_eq9`` is that equation on arrays (hand-checked in ``tests/test_repush.py``); beyond the
+paper it lets continuing particles end the episode (success) or lose contact (then they pay a
+re-approach from where they are). ``build_tables`` fills its arrays by pushing particles with the
+push planner on the env's physics (``planners.particles``) and by running the approach planner
+from re-push states for d(psi).
+
+``RepushPolicy`` is the mode machine of Fig. 5 with SB3's ``predict``: approach (approach
+planner) until push contact, push (push planner) while |psi| <= phi_a, else back off one step
+straight back and approach again. The threshold rule is eq. 9's ("repush"), fixed 10 or 20 deg
+("fixed-10", "fixed-20"), or never ("push-only": re-approaches only when the push itself lost
+contact). Its memory per environment lives in ``state`` (an (N, 5) array: plan mode, back-off
+steps left, spread index, threshold [rad], voluntary re-pushes), reset where ``episode_start``.
+
+Units: mm, rad; costs in steps.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from planners.particles import (
+    ApproachError,
+    deviation,
+    particles_after_approach,
+    particles_at_deviation,
+    push_particles,
+)
+from pushenv.io import CorruptFileError, load_arrays, save_arrays
+from pushenv.motions import STEP_LENGTH, make_motions
+from pushenv.observation import PUSH as ENV_PUSH
+from pushenv.observation import decode, encode
+from pushenv.physics import PhysicsParams
+from pushenv.world import world_step
+
+__all__ = [
+    "RepushConfig",
+    "RepushTables",
+    "solve_eq9",
+    "build_tables",
+    "FixedThreshold",
+    "ValueThreshold",
+    "RepushPolicy",
+    "REPUSH_POLICY_NAMES",
+    "make_repush_policy",
+    "write_figures",
+]
+
+BACKWARD_STRAIGHT = 15  # motion index: 10 mm straight back
+PLAN_APPROACH, PLAN_PUSH, PLAN_BACKOFF = 0, 1, 2
+PLAN_MODE_NAMES = ("approach", "push", "back-off")
+
+
+# -- eq. 9 on arrays --------------------------------------------------------------------------------
+
+
+def solve_eq9(
+    inside: np.ndarray,
+    cont: np.ndarray,
+    next_r: np.ndarray,
+    next_spread: np.ndarray,
+    outside_cost: np.ndarray,
+    lost: np.ndarray,
+    lost_cost: np.ndarray,
+    phi0_index: int,
+    terminal: np.ndarray,
+    step_cost: float = 1.0,
+    max_value: float = 400.0,
+    tol: float = 1e-9,
+    max_sweeps: int = 10_000,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Value iteration of eq. 9 over states (r_i, phi_j) and thresholds a.
+
+    Arrays of shape (K, M, A) for K distances, M spreads, A thresholds, each a fraction of the
+    N particles of state (i, j) or a cost [steps]:
+
+    - ``inside``: N1 / N, particles within threshold a (they take one push step, cost
+      ``step_cost``);
+    - ``cont``: those of them still pushing afterwards and not yet in the goal; they continue in
+      state (``next_r``, ``next_spread``) (int indices);
+    - ``lost``: those of them that lost push contact in the step; they pay ``lost_cost`` (the mean
+      re-approach cost d over them) and restart at (i, phi0);
+    - ``outside_cost``: (1 / N) sum over the N2 particles outside the threshold of d(phi_k),
+      i.e. N2 / N times their mean re-approach cost; they restart at (i, phi0) too.
+
+    (In the paper's eq. 9 ``cont`` = ``inside`` and ``lost`` = 0.) ``terminal`` (K,) bool marks
+    distances inside the goal (V = 0). V is capped at ``max_value`` (the cost of a failure).
+    Returns (V (K, M), best threshold index (K, M), sweeps).
+    """
+    k, m, a = inside.shape
+    for name, arr in (("cont", cont), ("next_r", next_r), ("next_spread", next_spread), ("lost", lost)):
+        if arr.shape != (k, m, a):
+            raise ValueError(f"solve_eq9: {name} has shape {arr.shape}, expected {(k, m, a)}")
+    if outside_cost.shape != (k, m, a) or lost_cost.shape != (k, m, a):
+        raise ValueError("solve_eq9: outside_cost and lost_cost must have the shape of inside")
+    if terminal.shape != (k,):
+        raise ValueError(f"solve_eq9: terminal has shape {terminal.shape}, expected {(k,)}")
+    if not 0 <= phi0_index < m:
+        raise ValueError(f"solve_eq9: phi0_index {phi0_index} outside [0, {m})")
+    outside = 1.0 - inside
+    value = np.zeros((k, m))
+    best = np.zeros((k, m), dtype=np.int64)
+    for sweep in range(1, max_sweeps + 1):
+        restart = value[:, phi0_index][:, None, None]  # V(r_i, phi_0)
+        q = (
+            inside * step_cost
+            + cont * value[next_r, next_spread]
+            + lost * (lost_cost + restart)
+            + outside_cost
+            + outside * restart
+        )
+        new = np.minimum(q.min(axis=2), max_value)
+        new[terminal] = 0.0
+        best = q.argmin(axis=2)
+        delta = float(np.max(np.abs(new - value)))
+        value = new
+        if delta < tol:
+            return value, best, sweep
+    return value, best, max_sweeps
+
+
+# -- configuration and tables ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RepushConfig:
+    """Everything that shapes the re-push tables (a hash of it keys their cache).
+
+    distance: "robot" (the paper: the robot's distance to the goal) or "object" (§5.2's
+        suggestion: the object's distance to the goal) as the r of the state [-].
+    r_step, r_max: the r grid [mm] (one step of travel per cell, as eq. 9's r_{i-1} assumes).
+    spread_step, spread_max: the grid of spreads phi_j, 0 .. spread_max [rad].
+    thresholds: candidate phi_a [rad]; ``inf`` (never re-push) is always added.
+    n_particles: particles per state (stratified over [-phi_j, phi_j]).
+    approach_error: where an approach really ends (half a cell of the approach grid).
+    backoff_steps: straight-back steps before a re-approach.
+    reapproach_cap: steps after which a simulated re-approach counts as failed.
+    """
+
+    distance: str = "robot"
+    r_step: float = STEP_LENGTH
+    r_max: float = 300.0
+    spread_step: float = math.radians(2.5)
+    spread_max: float = math.radians(30.0)
+    thresholds: tuple[float, ...] = tuple(math.radians(d) for d in (2.5, 5, 7.5, 10, 12.5, 15, 20, 25, 30))
+    n_particles: int = 41
+    approach_error: ApproachError = field(default_factory=ApproachError)
+    backoff_steps: int = 1
+    reapproach_cap: int = 150
+    max_value: float = 400.0
+
+    def __post_init__(self) -> None:
+        if self.distance not in ("robot", "object"):
+            raise ValueError(f"RepushConfig.distance must be 'robot' or 'object', got {self.distance!r}")
+        for name in ("r_step", "r_max", "spread_step", "spread_max", "max_value"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"RepushConfig.{name} must be a finite positive number, got {value!r}")
+        if not self.thresholds or any(not (t > 0) for t in self.thresholds):
+            raise ValueError(f"RepushConfig.thresholds must be positive angles [rad], got {self.thresholds!r}")
+        for name in ("n_particles", "reapproach_cap"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 2:
+                raise ValueError(f"RepushConfig.{name} must be an int >= 2, got {getattr(self, name)!r}")
+        if not isinstance(self.backoff_steps, int) or self.backoff_steps < 0:
+            raise ValueError(f"RepushConfig.backoff_steps must be an int >= 0, got {self.backoff_steps!r}")
+
+    @property
+    def r_grid(self) -> np.ndarray:
+        return np.arange(0.0, self.r_max + 0.5 * self.r_step, self.r_step)
+
+    @property
+    def spread_grid(self) -> np.ndarray:
+        return np.arange(0.0, self.spread_max + 0.5 * self.spread_step, self.spread_step)
+
+    @property
+    def threshold_grid(self) -> np.ndarray:
+        return np.array(sorted(self.thresholds) + [math.inf])
+
+    def describe(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["thresholds"] = list(self.thresholds)
+        return d
+
+
+class RepushTables(NamedTuple):
+    """The solved eq. 9 and what the policy needs from it."""
+
+    r_grid: np.ndarray  # (K,) [mm]
+    spread_grid: np.ndarray  # (M,) [rad]
+    threshold_grid: np.ndarray  # (A,) [rad], last = inf
+    value: np.ndarray  # (K, M) [steps]
+    best: np.ndarray  # (K, M) threshold index
+    next_spread: np.ndarray  # (K, M, A) spread index after one push step
+    phi0_index: int  # spread after an approach
+    reapproach_psi: np.ndarray  # (P,) |psi| [rad] of the d table
+    reapproach_cost: np.ndarray  # (P,) d(|psi|) [steps]
+    sweeps: int
+
+    def threshold(self, r_index: np.ndarray, spread_index: np.ndarray) -> np.ndarray:
+        return self.threshold_grid[self.best[r_index, spread_index]]
+
+    def spread_after(self, r_index: np.ndarray, spread_index: np.ndarray) -> np.ndarray:
+        return self.next_spread[r_index, spread_index, self.best[r_index, spread_index]]
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        d = {k: np.asarray(v) for k, v in self._asdict().items()}
+        return d
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> RepushTables:
+        values: dict[str, Any] = {k: arrays[k] for k in cls._fields}
+        values["phi0_index"] = int(values["phi0_index"])
+        values["sweeps"] = int(values["sweeps"])
+        return cls(**values)
+
+
+PREDICT = Callable[..., tuple[Any, Any]]
+
+GOAL_OF_TABLES = (225.0, 225.0)  # goal of the particle states: r grows along the diagonal toward (0, 0) [mm]
+
+
+def _robot_for_distance(r: float, config: RepushConfig, params: PhysicsParams) -> tuple[float, float]:
+    """Robot position on the diagonal whose robot (or object, ahead of it) lies r from the goal."""
+    back = r + (params.contact_distance if config.distance == "object" else 0.0)
+    u = 1.0 / math.sqrt(2.0)
+    return GOAL_OF_TABLES[0] - back * u, GOAL_OF_TABLES[1] - back * u
+
+
+def _distance(config: RepushConfig, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> Any:
+    if config.distance == "object":
+        return np.sqrt((np.asarray(gx) - ox) ** 2 + (np.asarray(gy) - oy) ** 2)
+    return np.sqrt((np.asarray(gx) - rx) ** 2 + (np.asarray(gy) - ry) ** 2)
+
+
+def reapproach_costs(approach: Any, config: RepushConfig, params: PhysicsParams, psi_grid: np.ndarray) -> np.ndarray:
+    """d(|psi|) [steps]: back off, then approach to push contact, simulated with the approach planner.
+
+    From a re-push state: robot at (100, 100) mm facing the goal (200, 200) mm, the object
+    touching it at deviation psi (and -psi, averaged: the two sides). Capped at ``reapproach_cap``.
+    """
+    goal = (200.0, 200.0)
+    psi = np.concatenate([psi_grid, -psi_grid])
+    p = particles_at_deviation(psi, (100.0, 100.0), goal, params)
+    motions = make_motions(params)
+    n = psi.shape[0]
+    rx, ry, th, ox, oy = (np.array(a, dtype=np.float64) for a in p[:5])
+    gx, gy = p.goal_x, p.goal_y
+    mode = np.full(n, ENV_PUSH, dtype=np.int64)
+    steps = np.full(n, float(config.reapproach_cap))
+    done = np.zeros(n, dtype=bool)
+    state: Any = None
+    for t in range(config.reapproach_cap):
+        if t < config.backoff_steps:
+            actions = np.full(n, BACKWARD_STRAIGHT, dtype=np.int64)
+        else:
+            obs = encode(rx, ry, th, ox, oy, gx, gy, mode)
+            acts, state = approach.predict(obs, state=state, episode_start=np.full(n, t == config.backoff_steps))
+            actions = np.asarray(acts, dtype=np.int64).reshape(n)
+        r = world_step(rx, ry, th, ox, oy, gx, gy, mode, motions[actions, 0], motions[actions, 1], params)
+        rx, ry, th, ox, oy, mode = r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y, r.mode
+        arrived = (r.mode == ENV_PUSH) & (t >= config.backoff_steps) & ~done
+        steps[arrived] = t + 1
+        done |= arrived | r.failure
+        if done.all():
+            break
+    return 0.5 * (steps[: len(psi_grid)] + steps[len(psi_grid) :])
+
+
+def approach_spread(config: RepushConfig, params: PhysicsParams) -> int:
+    """Index of phi_0, the spread of |psi| that an approach leaves (Fig. 6), rounded up."""
+    rng = np.random.default_rng(0)
+    p = particles_after_approach(2000, (120.0, 120.0), (200.0, 200.0), config.approach_error, rng, params)
+    psi = np.abs(deviation(p.robot_x, p.robot_y, p.object_x, p.object_y, p.goal_x, p.goal_y))
+    spread = float(np.quantile(psi, 0.95))
+    return int(min(math.ceil(spread / config.spread_step - 1e-9), len(config.spread_grid) - 1))
+
+
+def transition_arrays(
+    push: Any, config: RepushConfig, params: PhysicsParams, d_of: Callable[[np.ndarray], np.ndarray]
+) -> dict[str, np.ndarray]:
+    """The arrays of ``solve_eq9``: one push step of every state's particles with the push planner."""
+    r_grid, spreads, thresholds = config.r_grid, config.spread_grid, config.threshold_grid
+    k, m, n = len(r_grid), len(spreads), config.n_particles
+    unit = np.linspace(-1.0, 1.0, n)
+    parts = []
+    for r in r_grid:
+        robot = _robot_for_distance(float(r), config, params)
+        parts.append(particles_at_deviation((spreads[:, None] * unit[None, :]).ravel(), robot, GOAL_OF_TABLES, params))
+    batch = [np.concatenate([getattr(p, f) for p in parts]) for f in parts[0]._fields]
+    particles = type(parts[0])(*batch)
+    paths = push_particles(push, particles, 1, params)
+    psi0 = np.abs(
+        deviation(
+            particles.robot_x,
+            particles.robot_y,
+            particles.object_x,
+            particles.object_y,
+            particles.goal_x,
+            particles.goal_y,
+        )
+    ).reshape(k, m, n)
+    rx1, ry1, ox1, oy1 = (getattr(paths, f)[1] for f in ("robot_x", "robot_y", "object_x", "object_y"))
+    psi1 = np.abs(deviation(rx1, ry1, ox1, oy1, particles.goal_x, particles.goal_y)).reshape(k, m, n)
+    r1 = _distance(config, rx1, ry1, ox1, oy1, particles.goal_x, particles.goal_y).reshape(k, m, n)
+    success = paths.success[1].reshape(k, m, n)
+    pushing = (paths.pushing[1] & paths.active[1]).reshape(k, m, n) & ~success
+    lost_mask = ~pushing & ~success
+    d0 = d_of(psi0)
+    d1 = d_of(psi1)
+    inside = psi0[:, :, None, :] <= thresholds[None, None, :, None] + 1e-9  # (K, M, A, N)
+    cont_mask = inside & pushing[:, :, None, :]
+    lost_in = inside & lost_mask[:, :, None, :]
+    frac = 1.0 / n
+    out: dict[str, np.ndarray] = {
+        "inside": inside.sum(axis=3) * frac,
+        "cont": cont_mask.sum(axis=3) * frac,
+        "lost": lost_in.sum(axis=3) * frac,
+        "outside_cost": np.where(~inside, d0[:, :, None, :], 0.0).sum(axis=3) * frac,
+    }
+    n_lost = lost_in.sum(axis=3)
+    out["lost_cost"] = np.where(
+        n_lost > 0, np.where(lost_in, d1[:, :, None, :], 0.0).sum(axis=3) / np.maximum(n_lost, 1), 0.0
+    )
+    n_cont = cont_mask.sum(axis=3)
+    spread1 = np.where(cont_mask, psi1[:, :, None, :], 0.0).max(axis=3)
+    r_mean = np.where(cont_mask, r1[:, :, None, :], 0.0).sum(axis=3) / np.maximum(n_cont, 1)
+    out["next_spread"] = np.clip(np.rint(spread1 / config.spread_step), 0, m - 1).astype(np.int64)
+    out["next_r"] = np.clip(np.rint(r_mean / config.r_step), 0, k - 1).astype(np.int64)
+    # A continuing state never stays at the same distance index unless it got no closer: keep it honest.
+    return out
+
+
+def terminal_distances(config: RepushConfig, params: PhysicsParams) -> np.ndarray:
+    """Distances r of the grid at which the object (straight ahead of the robot) is in the goal."""
+    r = config.r_grid
+    object_r = r if config.distance == "object" else r - params.contact_distance
+    return np.abs(object_r) <= 0.5 * params.goal_size / math.sqrt(2.0) + 1e-9
+
+
+def build_tables(approach: Any, push: Any, config: RepushConfig, params: PhysicsParams | None = None) -> RepushTables:
+    """Simulate the particles and the re-approaches, then solve eq. 9."""
+    params = params or PhysicsParams()
+    psi_grid = np.radians(np.arange(0.0, 92.5, 5.0))
+    d_table = reapproach_costs(approach, config, params, psi_grid)
+
+    def d_of(psi: np.ndarray) -> np.ndarray:
+        return np.interp(np.abs(psi), psi_grid, d_table)
+
+    arrays = transition_arrays(push, config, params, d_of)
+    phi0 = approach_spread(config, params)
+    value, best, sweeps = solve_eq9(
+        arrays["inside"],
+        arrays["cont"],
+        arrays["next_r"],
+        arrays["next_spread"],
+        arrays["outside_cost"],
+        arrays["lost"],
+        arrays["lost_cost"],
+        phi0,
+        terminal_distances(config, params),
+        max_value=config.max_value,
+    )
+    return RepushTables(
+        config.r_grid,
+        config.spread_grid,
+        config.threshold_grid,
+        value,
+        best,
+        arrays["next_spread"],
+        phi0,
+        psi_grid,
+        d_table,
+        sweeps,
+    )
+
+
+# -- cache ----------------------------------------------------------------------------------------------
+
+CACHE_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """Where solved re-push tables live: $PUSHENV_CACHE_DIR/repush, else ~/.cache/pushenv/repush."""
+    root = os.environ.get("PUSHENV_CACHE_DIR")
+    return (Path(root) if root else Path.home() / ".cache" / "pushenv") / "repush"
+
+
+def cached_tables(key: dict[str, Any], build: Callable[[], RepushTables]) -> RepushTables:
+    """Load the tables for ``key`` from the cache, or build and store them (a corrupt file is rebuilt)."""
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:20]
+    path = cache_dir() / f"repush-{digest}.npz"
+    if path.exists():
+        try:
+            return RepushTables.from_arrays(load_arrays(path))
+        except (CorruptFileError, KeyError):
+            pass  # rebuilt below
+    tables = build()
+    save_arrays(path, tables.arrays())
+    return tables
+
+
+# -- threshold rules and the policy ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FixedThreshold:
+    """Re-push when |psi| exceeds ``phi_a`` [rad] (``inf``: never, the push-only ablation)."""
+
+    phi_a: float
+
+    def threshold(self, r: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        return np.full(r.shape, self.phi_a)
+
+    def spread_after(self, r: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        return spread
+
+    def r_index(self, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        return np.zeros(np.shape(rx), dtype=np.int64)
+
+    phi0_index: int = 0
+
+
+class ValueThreshold:
+    """Eq. 9's threshold rule: phi_a(r, spread) from the solved tables; the spread is tracked."""
+
+    def __init__(self, tables: RepushTables, config: RepushConfig) -> None:
+        self.tables = tables
+        self.config = config
+        self.phi0_index = tables.phi0_index
+
+    def r_index(self, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        r = _distance(self.config, rx, ry, ox, oy, gx, gy)
+        return np.clip(np.rint(r / self.config.r_step), 0, len(self.tables.r_grid) - 1).astype(np.int64)
+
+    def threshold(self, r: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        return self.tables.threshold(r, spread)
+
+    def spread_after(self, r: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        return self.tables.spread_after(r, spread)
+
+
+class RepushPolicy:
+    """Fig. 5's mode machine over an approach and a push planner, with SB3's ``predict``.
+
+    state: (N, 5) float array per environment: plan mode (0 approach, 1 push, 2 back-off),
+    back-off steps left, spread index, current threshold phi_a [rad], voluntary re-pushes.
+    """
+
+    def __init__(self, approach: Any, push: Any, rule: Any, backoff_steps: int = 1, name: str = "repush") -> None:
+        self.approach = approach
+        self.push = push
+        self.rule = rule
+        self.backoff_steps = int(backoff_steps)
+        self.name = name
+
+    def __repr__(self) -> str:
+        return f"RepushPolicy({self.name!r})"
+
+    def initial_state(self, n: int) -> np.ndarray:
+        state = np.zeros((n, 5))
+        state[:, 2] = self.rule.phi0_index
+        return state
+
+    def describe_state(self, state: np.ndarray) -> list[str]:
+        """The plan mode of each environment, by name (the evaluator records it with trajectories)."""
+        return [PLAN_MODE_NAMES[int(m)] for m in np.asarray(state)[:, 0]]
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        d = decode(obs)
+        n = d.robot_x.shape[0]
+        batch = obs.reshape(n, -1)
+        if state is None:
+            state = self.initial_state(n)
+            starting = np.ones(n, dtype=bool)
+        else:
+            state = np.array(state, dtype=np.float64, copy=True)
+            if state.shape != (n, 5):
+                raise ValueError(f"RepushPolicy state must have shape ({n}, 5), got {state.shape}")
+            starting = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
+        pushing = d.mode == ENV_PUSH
+        if starting.any():
+            state[starting] = self.initial_state(int(starting.sum()))
+            state[starting, 0] = np.where(pushing[starting], PLAN_PUSH, PLAN_APPROACH)
+        mode = state[:, 0]
+        # approach -> push once in push contact; the spread is what an approach leaves.
+        arrived = (mode == PLAN_APPROACH) & pushing
+        state[arrived, 0] = PLAN_PUSH
+        state[arrived, 2] = self.rule.phi0_index
+        # push -> back-off when contact is lost, or when |psi| exceeds the threshold.
+        r_idx = self.rule.r_index(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y)
+        spread = state[:, 2].astype(np.int64)
+        threshold = self.rule.threshold(r_idx, spread)
+        psi = np.abs(deviation(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y))
+        in_push = state[:, 0] == PLAN_PUSH
+        state[in_push, 3] = threshold[in_push]
+        leave = in_push & (~pushing | (psi > threshold))
+        state[leave & pushing, 4] += 1
+        state[leave, 0] = PLAN_BACKOFF
+        state[leave, 1] = self.backoff_steps
+        # back-off -> approach when its steps are used up.
+        backed = (state[:, 0] == PLAN_BACKOFF) & (state[:, 1] <= 0)
+        state[backed, 0] = PLAN_APPROACH
+        actions = np.empty(n, dtype=np.int64)
+        mode = state[:, 0]
+        rows = mode == PLAN_BACKOFF
+        actions[rows] = BACKWARD_STRAIGHT
+        state[rows, 1] -= 1
+        for plan_mode, planner in ((PLAN_APPROACH, self.approach), (PLAN_PUSH, self.push)):
+            rows = mode == plan_mode
+            if rows.any():
+                acts, _ = planner.predict(batch[rows], state=None, episode_start=None, deterministic=True)
+                actions[rows] = np.asarray(acts, dtype=np.int64).reshape(-1)
+        rows = mode == PLAN_PUSH
+        state[rows, 2] = self.rule.spread_after(r_idx[rows], spread[rows])
+        return (actions.reshape(()) if single else actions), state  # as SB3: (N,), or () for one observation
+
+
+# -- names and variants ----------------------------------------------------------------------------------
+
+# The planners' settings of each variant: the paper's discretization, and our best.
+PAPER_SETTINGS: dict[str, Any] = {"scheme": "snap", "act": "cell"}
+BEST_SETTINGS: dict[str, Any] = {"scheme": "interp", "act": "lookahead"}
+
+REPUSH_POLICY_NAMES = (
+    "repush",
+    "fixed-10",
+    "fixed-20",
+    "push-only",
+    "repush-best",
+    "fixed-10-best",
+    "fixed-20-best",
+    "push-only-best",
+)
+
+
+def _rule_name(name: str) -> tuple[str, bool]:
+    if name not in REPUSH_POLICY_NAMES:
+        raise ValueError(f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)}")
+    best = name.endswith("-best")
+    return (name[: -len("-best")] if best else name), best
+
+
+def _planner_kwargs(best: bool, overrides: dict[str, Any]) -> dict[str, Any]:
+    kwargs = dict(BEST_SETTINGS if best else PAPER_SETTINGS)
+    kwargs.update(overrides)
+    return kwargs
+
+
+def make_repush_policy(
+    name: str,
+    scenario: str = "paper",
+    make_planner: Callable[..., Any] | None = None,
+    config: RepushConfig | None = None,
+    **planner_kwargs: Any,
+) -> RepushPolicy:
+    """The policy called ``name`` (``REPUSH_POLICY_NAMES``) on ``scenario``.
+
+    ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planners (default:
+    ``planners.make_policy``); ``planner_kwargs`` override the variant's planner settings.
+    """
+    rule_name, best = _rule_name(name)
+    if make_planner is None:
+        import planners
+
+        make_planner = getattr(planners, "make_policy")  # noqa: B009  (the planners' factory, defined there)
+    kwargs = _planner_kwargs(best, planner_kwargs)
+    approach = make_planner("approach", scenario, **kwargs)
+    push = make_planner("push", scenario, **kwargs)
+    config = config or (
+        RepushConfig(distance="object", approach_error=ApproachError(2.5, math.radians(2.5)))
+        if best
+        else RepushConfig()
+    )
+    rule: Any
+    if rule_name == "repush":
+        key = {
+            "version": CACHE_VERSION,
+            "config": config.describe(),
+            "planners": kwargs,
+            "scenario": scenario,
+            "approach": repr(approach),
+            "push": repr(push),
+        }
+        tables = cached_tables(key, lambda: build_tables(approach, push, config))
+        rule = ValueThreshold(tables, config)
+    elif rule_name == "push-only":
+        rule = FixedThreshold(math.inf)
+    else:
+        rule = FixedThreshold(math.radians(float(rule_name.split("-")[1])))
+    return RepushPolicy(approach, push, rule, config.backoff_steps, name)
+
+
+def write_figures(out: Path, name: str, scenario: str = "paper", **kwargs: Any) -> list[Path]:
+    """Fig. 8 (particles pushed after an approach) and Fig. 9 (the value map) of policy ``name``."""
+    from pushenv.evaluation import figures
+
+    policy = make_repush_policy(name, scenario, **kwargs)
+    paths = []
+    if isinstance(policy.rule, ValueThreshold):
+        t = policy.rule.tables
+        paths.append(
+            figures.value_map_figure(
+                t.r_grid,
+                t.spread_grid,
+                t.value,
+                t.threshold_grid[t.best],
+                Path(out) / f"{name}_value_map.png",
+                f"{name}: eq. 9 value and threshold (r = {policy.rule.config.distance} distance)",
+            )
+        )
+    params = PhysicsParams()
+    rng = np.random.default_rng(0)
+    err = policy.rule.config.approach_error if isinstance(policy.rule, ValueThreshold) else ApproachError()
+    start = particles_after_approach(100, (98.3, 98.3), (200.0, 200.0), err, rng, params)
+    pushed = push_particles(policy.push, start, 16, params)
+    obj = np.stack([pushed.object_x, pushed.object_y], axis=-1)
+    rob = np.stack([pushed.robot_x, pushed.robot_y], axis=-1)
+    paths.append(
+        figures.particles_figure(
+            rob,
+            obj,
+            (200.0, 200.0),
+            Path(out) / f"{name}_particles.png",
+            f"{name}: 100 particles after an approach, pushed 16 steps",
+        )
+    )
+    return paths

@@ -1,0 +1,181 @@
+"""The re-push planner: eq. 9 on a hand-checked case, the mode machine, the particle pipeline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planners.particles import (
+    ApproachError,
+    deviation,
+    particles_after_approach,
+    particles_at_deviation,
+    push_particles,
+)
+from planners.repush import (
+    BACKWARD_STRAIGHT,
+    FixedThreshold,
+    RepushConfig,
+    RepushPolicy,
+    RepushTables,
+    ValueThreshold,
+    build_tables,
+    solve_eq9,
+)
+from pushenv.observation import APPROACH, PUSH, REPUSH, encode
+from pushenv.physics import PhysicsParams
+
+TURN_LEFT, STRAIGHT = 0, 6
+
+
+def _eq9_case(paper_form: bool = False):
+    """K = 2 distances (r_0 terminal), M = 2 spreads (j = 0 is phi_0), A = 2 thresholds (small, never)."""
+    shape = (2, 2, 2)
+    inside, cont, lost, lost_cost, outside_cost = (np.zeros(shape) for _ in range(5))
+    next_r = np.zeros(shape, dtype=np.int64)
+    next_spread = np.zeros(shape, dtype=np.int64)
+    # (1, phi_0), small threshold: 80 % continue into the goal, 20 % re-approach at d = 5.
+    inside[1, 0, 0], cont[1, 0, 0], outside_cost[1, 0, 0] = 0.8, 0.8, 0.2 * 5.0
+    # (1, phi_0), never: all push; 60 % reach the goal, 40 % lose contact and pay d = 10.
+    inside[1, 0, 1], cont[1, 0, 1], lost[1, 0, 1], lost_cost[1, 0, 1] = 1.0, 0.6, 0.4, 10.0
+    # (1, wide), small threshold: half continue without progress into (1, phi_0), half re-approach at d = 6.
+    inside[1, 1, 0], cont[1, 1, 0], outside_cost[1, 1, 0] = 0.5, 0.5, 0.5 * 6.0
+    next_r[1, 1, 0], next_spread[1, 1, 0] = 1, 0
+    # (1, wide), never: half reach the goal, half lose contact and pay d = 20.
+    inside[1, 1, 1], cont[1, 1, 1], lost[1, 1, 1], lost_cost[1, 1, 1] = 1.0, 0.5, 0.5, 20.0
+    if paper_form:  # eq. 9 as printed: no losses, the continuing particles are the inside ones
+        lost[:] = 0.0
+        cont = inside.copy()
+    terminal = np.array([True, False])
+    return inside, cont, next_r, next_spread, outside_cost, lost, lost_cost, 0, terminal
+
+
+def test_eq9_on_a_hand_checked_case():
+    value, best, sweeps = solve_eq9(*_eq9_case())
+    # V(1, phi_0) = min(0.8 + 1 + 0.2 V, 1 + 0.4 (10 + V)) -> V = 1.8 / 0.8 = 2.25 (the threshold).
+    assert value[1, 0] == pytest.approx(2.25) and best[1, 0] == 0
+    # V(1, wide) = min(0.5 + 0.5 V(1, phi_0) + 3 + 0.5 V(1, phi_0), 1 + 0.5 (20 + 2.25)) = min(5.75, 12.125).
+    assert value[1, 1] == pytest.approx(5.75) and best[1, 1] == 0
+    assert np.all(value[0] == 0.0) and sweeps > 2
+
+
+def test_eq9_in_the_papers_form():
+    value, best, _ = solve_eq9(*_eq9_case(paper_form=True))
+    # (1, phi_0): never re-pushing sends every particle to the goal in one step: V = 1.
+    assert value[1, 0] == pytest.approx(1.0) and best[1, 0] == 1
+    # (1, wide): never -> 1; small threshold -> 0.5 + 0.5 * 1 + 3 + 0.5 * 1 = 4.5.
+    assert value[1, 1] == pytest.approx(1.0) and best[1, 1] == 1
+
+
+def test_eq9_caps_hopeless_states_at_the_failure_cost():
+    args = list(_eq9_case())
+    args[1] = np.zeros((2, 2, 2))  # nothing ever continues: every push step loses contact at cost 10
+    args[5] = args[0].copy()
+    value, _, _ = solve_eq9(*args, max_value=50.0)
+    assert value[1].max() <= 50.0
+
+
+def test_eq9_rejects_bad_shapes():
+    args = list(_eq9_case())
+    args[1] = np.zeros((2, 2, 3))
+    with pytest.raises(ValueError, match="cont has shape"):
+        solve_eq9(*args)
+
+
+# -- the mode machine ---------------------------------------------------------------------------------
+
+
+class _Constant:
+    def __init__(self, action: int) -> None:
+        self.action = action
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.full(np.atleast_2d(observation).shape[0], self.action, dtype=np.int64), state
+
+
+def _obs(psi_deg: float, mode: int) -> np.ndarray:
+    params = PhysicsParams()
+    p = particles_at_deviation(np.radians([psi_deg]), (100.0, 100.0), (200.0, 200.0), params)
+    return encode(p.robot_x, p.robot_y, p.robot_theta, p.object_x, p.object_y, p.goal_x, p.goal_y, np.array([mode]))
+
+
+def test_policy_pushes_below_the_threshold_and_backs_off_above():
+    policy = RepushPolicy(_Constant(TURN_LEFT), _Constant(STRAIGHT), FixedThreshold(math.radians(10.0)))
+    start = np.ones(2, dtype=bool)
+    obs = np.concatenate([_obs(5.0, PUSH), _obs(15.0, PUSH)])
+    actions, state = policy.predict(obs, None, start)
+    assert actions.tolist() == [STRAIGHT, BACKWARD_STRAIGHT]
+    assert policy.describe_state(state) == ["push", "back-off"]
+    assert state[:, 4].tolist() == [0, 1]  # one voluntary re-push
+    # Next step: the first still pushes at 9.9 deg; the second, out of contact now, approaches.
+    obs = np.concatenate([_obs(9.9, PUSH), _obs(15.0, REPUSH)])
+    actions, state = policy.predict(obs, state, np.zeros(2, dtype=bool))
+    assert actions.tolist() == [STRAIGHT, TURN_LEFT]
+    assert policy.describe_state(state) == ["push", "approach"]
+    # The approach ends in push contact: pushing again.
+    actions, state = policy.predict(_obs(3.0, PUSH).repeat(2, axis=0), state, np.zeros(2, dtype=bool))
+    assert actions.tolist() == [STRAIGHT, STRAIGHT] and policy.describe_state(state) == ["push", "push"]
+    # A new episode resets the memory, and an episode starting out of contact approaches.
+    actions, state = policy.predict(_obs(3.0, APPROACH).repeat(2, axis=0), state, np.array([True, False]))
+    assert policy.describe_state(state)[0] == "approach" and state[0, 4] == 0
+
+
+def test_push_only_never_backs_off_while_in_contact():
+    policy = RepushPolicy(_Constant(TURN_LEFT), _Constant(STRAIGHT), FixedThreshold(math.inf))
+    actions, state = policy.predict(_obs(29.0, PUSH)[0], None, None)  # one observation: a scalar action
+    assert int(actions) == STRAIGHT and policy.describe_state(state) == ["push"]
+
+
+def _tables(threshold_deg: float) -> tuple[RepushTables, RepushConfig]:
+    config = RepushConfig(r_max=300.0)
+    k, m = len(config.r_grid), len(config.spread_grid)
+    grid = config.threshold_grid
+    a = int(np.argmin(np.abs(grid - math.radians(threshold_deg))))
+    tables = RepushTables(
+        config.r_grid,
+        config.spread_grid,
+        grid,
+        np.zeros((k, m)),
+        np.full((k, m), a),
+        np.full((k, m, len(grid)), 3),
+        2,
+        np.zeros(2),
+        np.zeros(2),
+        1,
+    )
+    return tables, config
+
+
+def test_value_rule_uses_the_tables_threshold_and_tracks_the_spread():
+    tables, config = _tables(12.5)
+    policy = RepushPolicy(_Constant(TURN_LEFT), _Constant(STRAIGHT), ValueThreshold(tables, config))
+    actions, state = policy.predict(np.concatenate([_obs(12.0, PUSH), _obs(13.0, PUSH)]), None, None)
+    assert actions.tolist() == [STRAIGHT, BACKWARD_STRAIGHT]
+    assert state[0, 3] == pytest.approx(math.radians(12.5)) and state[0, 2] == 3  # spread moved as tabled
+
+
+# -- particles -------------------------------------------------------------------------------------------------
+
+
+def test_particles_after_approach_spread_within_a_cell():
+    params = PhysicsParams()
+    p = particles_after_approach(500, (120.0, 120.0), (200.0, 200.0), ApproachError(), np.random.default_rng(1), params)
+    gap = np.hypot(p.object_x - p.robot_x, p.object_y - p.robot_y)
+    assert np.all(gap >= params.contact_distance - 1e-9)  # the contact rule resolved any overlap
+    psi = np.degrees(np.abs(deviation(p.robot_x, p.robot_y, p.object_x, p.object_y, p.goal_x, p.goal_y)))
+    assert 2.0 < psi.max() < 15.0  # a 5 mm lateral error at 40 mm is about 7 deg
+
+
+def test_straight_pushing_diverges_and_the_pipeline_builds_tables():
+    """Open-loop straight pushing lets psi grow (the instability re-pushing exists for)."""
+    params = PhysicsParams()
+    p = particles_at_deviation(np.radians([2.0, -2.0]), (60.0, 60.0), (200.0, 200.0), params)
+    paths = push_particles(_Constant(STRAIGHT), p, 8, params)
+    psi = np.abs(deviation(paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, 200.0, 200.0))
+    assert np.all(psi[-1] > psi[0])
+    config = RepushConfig(r_max=120.0, spread_max=math.radians(10.0), n_particles=5, reapproach_cap=5)
+    tables = build_tables(_Constant(TURN_LEFT), _Constant(STRAIGHT), config, params)
+    assert tables.value.shape == (len(config.r_grid), len(config.spread_grid))
+    assert np.all(np.isfinite(tables.value)) and np.all(tables.reapproach_cost == 5)
