@@ -146,11 +146,20 @@ def _sinc(ops: Any, u: Any) -> Any:
     return np.where(nonzero, np.sin(safe) / safe, 1.0)
 
 
-def _arc(ops: Any, x: Any, y: Any, theta: Any, v: Any, w: Any, t: Any) -> tuple[Any, Any, Any]:
+def _arc_terms(ops: Any, v: Any, w: Any, t: Any) -> tuple[Any, Any, Any]:
+    """(half turn [rad], chord [mm], turn [rad]) of an arc of duration ``t``: the pose-free part."""
     half = 0.5 * w * t
-    chord = v * t * _sinc(ops, half)
+    return half, v * t * _sinc(ops, half), w * t
+
+
+def _advance(ops: Any, x: Any, y: Any, theta: Any, half: Any, chord: Any, turn: Any) -> tuple[Any, Any, Any]:
+    """The pose after an arc of terms ``_arc_terms`` (the chord leaves at the mid heading)."""
     mid = theta + half
-    return x + chord * ops.cos(mid), y + chord * ops.sin(mid), theta + w * t
+    return x + chord * ops.cos(mid), y + chord * ops.sin(mid), theta + turn
+
+
+def _arc(ops: Any, x: Any, y: Any, theta: Any, v: Any, w: Any, t: Any) -> tuple[Any, Any, Any]:
+    return _advance(ops, x, y, theta, *_arc_terms(ops, v, w, t))
 
 
 def integrate_arc(
@@ -223,26 +232,53 @@ def step_bodies(
     h = dt / n
     x, y, th, ox, oy = robot_x, robot_y, robot_theta, object_x, object_y
     if ops is _ScalarOps:
+        half, chord, turn = _arc_terms(ops, v, w, h)  # the same for every substep
         for _ in range(n):
-            x, y, th = _arc(ops, x, y, th, v, w, h)
+            x, y, th = _advance(ops, x, y, th, half, chord, turn)
             ox, oy = resolve_contact(x, y, ox, oy, params, slide_ratio)
     else:
-        n_max = int(np.max(n)) if np.size(n) else 0
-        # Broadcast to one shape so that per-element masking is well defined.
-        x, y, th, ox, oy, v, w, h, slide = np.broadcast_arrays(
-            *(np.asarray(a, dtype=float) for a in (x, y, th, ox, oy, v, w, h, slide_ratio))
-        )
-        n = np.broadcast_to(n, x.shape)
-        for k in range(n_max):
-            active = k < n
-            x1, y1, th1 = _arc(ops, x, y, th, v, w, h)
-            ox1, oy1 = resolve_contact(x1, y1, ox, oy, params, slide)
-            x = np.where(active, x1, x)
-            y = np.where(active, y1, y)
-            th = np.where(active, th1, th)
-            ox = np.where(active, ox1, ox)
-            oy = np.where(active, oy1, oy)
+        x, y, th, ox, oy = _substeps_on_arrays(x, y, th, ox, oy, v, w, h, n, params, slide_ratio)
     return x, y, wrap_angle(th), ox, oy
+
+
+def _substeps_on_arrays(
+    x: Any, y: Any, th: Any, ox: Any, oy: Any, v: Any, w: Any, h: Any, n: Any, params: PhysicsParams, slide_ratio: Any
+) -> tuple[Any, Any, Any, Any, Any]:
+    """``step_bodies``' substep loop on arrays: element i takes its own ``n[i]`` substeps of ``h[i]``.
+
+    Each element goes through the scalar loop's operations in the same order (bit-identical),
+    organised for speed: the first substep runs on every element, the further ones only on the
+    elements with ``n > 1`` (gathered, usually few: those within reach of the object), and
+    finished elements are masked out only once the first of them is done.
+    """
+    # Broadcast to one shape so that per-element gathering and masking are well defined.
+    x, y, th, ox, oy, v, w, h, slide = np.broadcast_arrays(
+        *(np.asarray(a, dtype=float) for a in (x, y, th, ox, oy, v, w, h, slide_ratio))
+    )
+    n = np.broadcast_to(n, x.shape)
+    if x.size == 0:
+        return x, y, th, ox, oy
+    half, chord, turn = _arc_terms(_ArrayOps, v, w, h)
+    x, y, th = _advance(_ArrayOps, x, y, th, half, chord, turn)
+    ox, oy = resolve_contact(x, y, ox, oy, params, slide)
+    more = np.nonzero(n > 1)
+    if more[0].size == 0:
+        return x, y, th, ox, oy
+    n_more, s = n[more], slide[more]
+    half, chord, turn = half[more], chord[more], turn[more]
+    mx, my, mth, mox, moy = x[more], y[more], th[more], ox[more], oy[more]
+    n_min, n_max = int(n_more.min()), int(n_more.max())
+    for k in range(1, n_max):
+        x1, y1, th1 = _advance(_ArrayOps, mx, my, mth, half, chord, turn)
+        ox1, oy1 = resolve_contact(x1, y1, mox, moy, params, s)
+        if k < n_min:  # every gathered element is still moving
+            mx, my, mth, mox, moy = x1, y1, th1, ox1, oy1
+        else:
+            active = k < n_more
+            mx, my, mth = np.where(active, x1, mx), np.where(active, y1, my), np.where(active, th1, mth)
+            mox, moy = np.where(active, ox1, mox), np.where(active, oy1, moy)
+    x[more], y[more], th[more], ox[more], oy[more] = mx, my, mth, mox, moy
+    return x, y, th, ox, oy
 
 
 def contact_state(
