@@ -329,7 +329,7 @@ def validate_options(options: Mapping[str, Any] | None, params: PhysicsParams) -
         return {}
     if not isinstance(options, Mapping):
         raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=repr)  # keys of any type, e.g. {1: ..., "x": ...}
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
     fixed: dict[str, Any] = {}
