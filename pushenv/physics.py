@@ -133,8 +133,15 @@ def _ops(*values: Any) -> Any:
 
 
 def wrap_angle(angle: Any) -> Any:
-    """Wrap an angle [rad] into [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    """Wrap an angle [rad] into [-pi, pi).
+
+    The modulo alone can round to +pi (for an angle just below -pi, ``(a + pi) % 2pi`` rounds up
+    to 2pi), so that one value is folded back explicitly.
+    """
+    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    if isinstance(wrapped, np.ndarray):
+        return np.where(wrapped >= math.pi, wrapped - 2.0 * math.pi, wrapped)
+    return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped
 
 
 def _sinc(ops: Any, u: Any) -> Any:
