@@ -169,7 +169,9 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if shaping_gamma > 1:
             raise ValueError(f"shaping_gamma must be in [0, 1], got {shaping_gamma!r}")
-        if failure_cost is not None and not (math.isfinite(failure_cost) and failure_cost >= 0):
+        if failure_cost is not None and not (
+            isinstance(failure_cost, (int, float)) and math.isfinite(failure_cost) and failure_cost >= 0
+        ):
             raise ValueError(f"failure_cost must be a finite number >= 0 or None, got {failure_cost!r}")
         self.render_mode = render_mode
         self.params = params or PhysicsParams()
@@ -208,10 +210,15 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        fixed = validate_options(options, self.params)  # before reseeding: a bad call changes nothing
+        saved_rng = (self._np_random, self._np_random_seed)
         super().reset(seed=seed)
-        fixed = validate_options(options, self.params)
-        start = self.scenario.sample(self.np_random, fixed, self.params)
-        check_start(start, self.params)
+        try:
+            start = self.scenario.sample(self.np_random, fixed, self.params)
+            check_start(start, self.params)
+        except ValueError:
+            self._np_random, self._np_random_seed = saved_rng
+            raise
         self._set_state(start)
         if self.render_mode == "human":
             self.render()

@@ -75,6 +75,10 @@ class PhysicsParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PhysicsParams.{name} must be a finite positive number, got {value!r}")
+        for name in ("contact_tolerance", "push_half_angle"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f"PhysicsParams.{name} must be a finite number, got {value!r}")
         if not (0 <= self.contact_tolerance < self.object_radius):
             raise ValueError(f"PhysicsParams.contact_tolerance out of range: {self.contact_tolerance!r}")
         if not (0 < self.push_half_angle <= math.pi):
