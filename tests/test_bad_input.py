@@ -167,6 +167,17 @@ def test_valid_edge_options_are_accepted_exactly():
     assert info["robot"] == (10.0, 20.0, float(np.float32(0.5))) and info["object"] == (100.0, 100.0)
 
 
+def test_a_reset_heading_just_below_minus_pi_is_wrapped_into_range():
+    """BUG (pushenv/env.py PushEnv._set_state): it wraps theta with its own copy of the formula,
+    ``(th + pi) % (2 pi) - pi``, which maps one ulp below -pi to +pi (the rounding that
+    physics.wrap_angle now folds). Fix: ``self._th = float(wrap_angle(th))`` with wrap_angle
+    imported from pushenv.physics (one implementation, as the vector env already does)."""
+    env = make("random")
+    below = float(np.nextafter(-math.pi, -4.0))
+    obs, info = env.reset(seed=0, options={"robot": (100.0, 100.0, below)})
+    assert -math.pi <= obs[2] < math.pi and -math.pi <= info["robot"][2] < math.pi
+
+
 # -- constructor arguments ------------------------------------------------------------------------
 
 
