@@ -32,9 +32,9 @@ from gymnasium.vector.utils import batch_space
 from pushenv.env import DEFAULT_MAX_EPISODE_STEPS, PushEnv, check_start, validate_options
 from pushenv.motions import N_MOTIONS, STEP_LENGTH
 from pushenv.observation import MODE_NAMES, encode
-from pushenv.physics import PhysicsParams, contact_state, object_in_goal, wrap_angle
+from pushenv.physics import PhysicsParams
 from pushenv.render import draw_state
-from pushenv.world import draw_noise, initial_mode, potential, world_step
+from pushenv.world import draw_noise, initial_state, potential, world_step
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
 
@@ -284,22 +284,15 @@ class PushVectorEnv(VectorEnv):
         """
         if index.size == 0:
             return
-        starts = [self.scenario.sample(self._rng(int(i)), fixed, self.params) for i in index.tolist()]
+        starts = [self.scenario.sample(self._rng(i), fixed, self.params) for i in index.tolist()]
         for start in starts:
             check_start(start, self.params)
-        rx = np.array([s.robot[0] for s in starts], dtype=np.float64)
-        ry = np.array([s.robot[1] for s in starts], dtype=np.float64)
-        th = np.array([wrap_angle(float(s.robot[2])) for s in starts], dtype=np.float64)
-        ox = np.array([s.object[0] for s in starts], dtype=np.float64)
-        oy = np.array([s.object[1] for s in starts], dtype=np.float64)
-        gx = np.array([s.goal[0] for s in starts], dtype=np.float64)
-        gy = np.array([s.goal[1] for s in starts], dtype=np.float64)
-        for arr, value in ((self._rx, rx), (self._ry, ry), (self._th, th), (self._ox, ox), (self._oy, oy)):
-            arr[index] = value
-        self._gx[index], self._gy[index] = gx, gy
-        self._mode[index] = initial_mode(rx, ry, th, ox, oy, self.params)
-        self._contact[index] = contact_state(rx, ry, th, ox, oy, self.params)[0]
-        self._success[index] = object_in_goal(ox, oy, gx, gy, self.params)
+        # Few sub-envs reset per step: the float path of the same functions is the fast one.
+        for i, start in zip(index.tolist(), starts):
+            s = initial_state(start, self.params)
+            self._rx[i], self._ry[i], self._th[i], self._ox[i], self._oy[i] = s[:5]
+            self._gx[i], self._gy[i] = s.goal_x, s.goal_y
+            self._mode[i], self._contact[i], self._success[i] = s.mode, s.contact, s.success
         self._n_repush[index] = 0
         self._elapsed[index] = 0
 
@@ -310,10 +303,13 @@ class PushVectorEnv(VectorEnv):
         """Batched info of ``PushEnv``'s keys, each with its ``"_key"`` mask (default: all)."""
         if mask is None:
             mask = np.ones(self.num_envs, dtype=bool)
+        robot, obj, goal = np.empty((self.num_envs, 3)), np.empty((self.num_envs, 2)), np.empty((self.num_envs, 2))
+        robot[:, 0], robot[:, 1], robot[:, 2] = self._rx, self._ry, self._th
+        obj[:, 0], obj[:, 1], goal[:, 0], goal[:, 1] = self._ox, self._oy, self._gx, self._gy
         info: dict[str, Any] = {
-            "robot": np.stack((self._rx, self._ry, self._th), axis=1),
-            "object": np.stack((self._ox, self._oy), axis=1),
-            "goal": np.stack((self._gx, self._gy), axis=1),
+            "robot": robot,
+            "object": obj,
+            "goal": goal,
             "mode": _MODE_NAMES[self._mode],
             "contact": self._contact.copy(),
             "is_success": self._success.copy(),

@@ -13,8 +13,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pushenv.observation import APPROACH, PUSH, REPUSH
-from pushenv.physics import PhysicsParams, contact_state, object_in_goal, outside_workspace, step_bodies
-from pushenv.scenarios import NoiseConfig
+from pushenv.physics import (
+    PhysicsParams,
+    contact_state,
+    object_in_goal,
+    outside_workspace,
+    step_bodies,
+    wrap_angle,
+)
+from pushenv.scenarios import NoiseConfig, Start
 
 MAX_DEFLECTION = math.pi / 3  # push deflections are clipped to +-60 deg so tan() stays finite [rad]
 
@@ -47,6 +54,31 @@ def initial_mode(
     """Mode at reset: push if the object already sits in push contact, approach otherwise."""
     _, pushing = contact_state(robot_x, robot_y, robot_theta, object_x, object_y, params)
     return next_mode(APPROACH if not isinstance(pushing, np.ndarray) else np.full(pushing.shape, APPROACH), pushing)
+
+
+class InitialState(NamedTuple):
+    """The world at the start of an episode, as floats [mm, rad] and flags."""
+
+    robot_x: float
+    robot_y: float
+    robot_theta: float  # wrapped to [-pi, pi)
+    object_x: float
+    object_y: float
+    goal_x: float
+    goal_y: float
+    mode: int
+    contact: bool
+    success: bool
+
+
+def initial_state(start: Start, params: PhysicsParams) -> InitialState:
+    """The state a reset to ``start`` gives: heading wrapped, mode, contact and success flags."""
+    (rx, ry, th), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
+    th = float(wrap_angle(float(th)))
+    contact, _ = contact_state(rx, ry, th, ox, oy, params)
+    success = object_in_goal(ox, oy, gx, gy, params)
+    mode = initial_mode(rx, ry, th, ox, oy, params)
+    return InitialState(rx, ry, th, ox, oy, gx, gy, int(mode), bool(contact), bool(success))
 
 
 def draw_noise(rng: np.random.Generator, noise: NoiseConfig) -> tuple[float, float, float]:
