@@ -7,8 +7,8 @@ motions of one of three kinds per episode: uniform; "sticky" (the previous motio
 probability 0.8, so that the robot travels far enough to push, lose contact and push again); or
 "forward" (straight ahead with probability 0.9, else uniform, so that paper-scenario pushes reach
 the goal and the success path is exercised too).
-The single env is built with ``gym.make`` (its wrappers included); the vector env
-(``pushenv.vector.PushVectorEnv``, NEXT_STEP autoreset) is soaked the same way when it exists.
+The single env is built with ``gym.make`` (its wrappers included); the vector env with
+``gym.make_vec`` (the native ``pushenv.vector.PushVectorEnv``, NEXT_STEP autoreset).
 
 Every step (and every reset) is checked for: exceptions, NaN/inf, observations outside
 ``observation_space``, interpenetration of the bodies, theta outside [-pi, pi), info keys
@@ -320,14 +320,20 @@ def vector_env_class() -> type | None:
     return PushVectorEnv
 
 
+def make_vector_env(num_envs: int, scenario: str) -> Any:
+    """``gym.make_vec`` of the registered id: the native ``PushVectorEnv`` (checked)."""
+    cls = vector_env_class()
+    env = gym.make_vec(pushenv.ENV_ID, num_envs=num_envs, scenario=scenario)
+    if cls is None or not isinstance(env, cls):
+        raise RuntimeError(f"gym.make_vec({pushenv.ENV_ID!r}) built {type(env).__name__}, not PushVectorEnv")
+    return env
+
+
 def soak_vector(steps: int, num_envs: int = 64, seed: int = 0, progress: bool = True) -> SoakReport:
     """At least ``steps`` sub-env steps of ``PushVectorEnv`` (NEXT_STEP autoreset), every scenario."""
-    cls = vector_env_class()
-    if cls is None:
-        raise RuntimeError("pushenv.vector.PushVectorEnv does not exist")
-    report = SoakReport(f"vector env (PushVectorEnv, {num_envs} sub-envs)")
+    report = SoakReport(f"vector env (gym.make_vec -> PushVectorEnv, {num_envs} sub-envs)")
     rng = np.random.default_rng(seed)
-    envs = {name: cls(num_envs=num_envs, scenario=name) for name in SCENARIOS}
+    envs = {name: make_vector_env(num_envs, name) for name in SCENARIOS}
     chunk = 2 * STEP_LIMIT  # vector steps per scenario before switching (several episodes each)
     kinds = rng.integers(len(POLICIES), size=num_envs)  # each sub-env keeps one kind of motions
     bar = tqdm(total=steps, desc="vector env", unit="step", disable=not progress, mininterval=1.0)
@@ -427,7 +433,7 @@ def episode_digest(scenario: str, seed: int, n_steps: int = 300, vector_envs: in
     """SHA-256 of a seeded random-motion episode: observations, rewards, flags and infos.
 
     The motions come from ``seed`` too, so the digest depends on nothing but the arguments.
-    ``vector_envs`` > 0 runs ``PushVectorEnv(num_envs=vector_envs)`` with ``reset(seed=seed)``
+    ``vector_envs`` > 0 runs ``gym.make_vec(..., num_envs=vector_envs)`` with ``reset(seed=seed)``
     instead and digests every sub-env's trajectory.
     """
     h = hashlib.sha256()
@@ -441,10 +447,7 @@ def episode_digest(scenario: str, seed: int, n_steps: int = 300, vector_envs: in
             h.update(repr(_plain(info[key])).encode())
 
     if vector_envs:
-        cls = vector_env_class()
-        if cls is None:
-            raise RuntimeError("pushenv.vector.PushVectorEnv does not exist")
-        venv = cls(num_envs=vector_envs, scenario=scenario)
+        venv = make_vector_env(vector_envs, scenario)
         obs, info = venv.reset(seed=seed)
         feed(obs, info)
         for a in actions:
