@@ -128,6 +128,11 @@ class _ArrayOps:
         return np.ceil(a).astype(np.int64)
 
 
+# Up to this many array elements needing contact substeps run them on floats: below it the
+# per-call cost of numpy on tiny arrays exceeds the float loop (scripts/bench.py, N = 8 vs 256).
+SCALAR_SUBSTEP_ELEMENTS = 4
+
+
 def _ops(*values: Any) -> Any:
     """The backend for these arguments: arrays if any is an array, floats otherwise."""
     for v in values:
@@ -259,8 +264,8 @@ def _substeps_on_arrays(
 
     Each element goes through the scalar loop's operations in the same order (bit-identical),
     organised for speed: the first substep runs on every element, the further ones only on the
-    elements with ``n > 1`` (gathered, usually few: those within reach of the object), and
-    finished elements are masked out only once the first of them is done.
+    elements with ``n > 1`` (gathered, usually few: those within reach of the object), on floats
+    when they are very few, and finished elements are masked out only once the first is done.
     """
     # Broadcast to one shape so that per-element gathering and masking are well defined.
     x, y, th, ox, oy, v, w, h, slide = np.broadcast_arrays(
@@ -278,6 +283,16 @@ def _substeps_on_arrays(
     n_more, s = n[more], slide[more]
     half, chord, turn = half[more], chord[more], turn[more]
     mx, my, mth, mox, moy = x[more], y[more], th[more], ox[more], oy[more]
+    if n_more.size <= SCALAR_SUBSTEP_ELEMENTS:  # a few elements: the float loop is faster
+        for j in range(n_more.size):
+            xj, yj, thj, oxj, oyj = float(mx[j]), float(my[j]), float(mth[j]), float(mox[j]), float(moy[j])
+            terms, sj = (float(half[j]), float(chord[j]), float(turn[j])), float(s[j])
+            for _ in range(1, int(n_more[j])):
+                xj, yj, thj = _advance(_ScalarOps, xj, yj, thj, *terms)
+                oxj, oyj = resolve_contact(xj, yj, oxj, oyj, params, sj)
+            mx[j], my[j], mth[j], mox[j], moy[j] = xj, yj, thj, oxj, oyj
+        x[more], y[more], th[more], ox[more], oy[more] = mx, my, mth, mox, moy
+        return x, y, th, ox, oy
     n_min, n_max = int(n_more.min()), int(n_more.max())
     for k in range(1, n_max):
         x1, y1, th1 = _advance(_ArrayOps, mx, my, mth, half, chord, turn)

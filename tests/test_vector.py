@@ -197,3 +197,38 @@ def test_rgb_array_frames_match_the_single_env():
     sync.reset(seed=3)
     for ours, theirs in zip(vec.render(), sync.render()):
         assert ours.dtype == np.uint8 and ours.ndim == 3 and np.array_equal(ours, theirs)
+
+
+def test_physics_array_path_gives_every_element_what_it_gets_alone():
+    """The vector env's batches are any size: step_bodies on a batch equals it on slices and floats."""
+    from pushenv.motions import make_motions
+    from pushenv.physics import PhysicsParams, step_bodies
+
+    params, motions = PhysicsParams(), make_motions()
+    rng = np.random.default_rng(5)
+    n = 600
+    rx, ry, th = rng.uniform(30, 220, n), rng.uniform(30, 220, n), rng.uniform(-math.pi, math.pi, n)
+    ang, dist = rng.uniform(-math.pi, math.pi, n), rng.uniform(38, 60, n)  # many within reach
+    ox, oy = rx + dist * np.cos(ang), ry + dist * np.sin(ang)
+    a = rng.integers(0, N_MOTIONS, n)
+    wl, wr = motions[a, 0] * rng.normal(1, 0.05, n), motions[a, 1] * rng.normal(1, 0.05, n)
+    slide = np.tan(rng.normal(0, 0.1, n))
+    batch = step_bodies(rx, ry, th, ox, oy, wl, wr, params, slide)
+    for size in (1, 2, 3, 6, 17):  # few elements in reach take the float loop, many the array loop
+        for i in range(0, n, size):
+            part = step_bodies(
+                rx[i : i + size],
+                ry[i : i + size],
+                th[i : i + size],
+                ox[i : i + size],
+                oy[i : i + size],
+                wl[i : i + size],
+                wr[i : i + size],
+                params,
+                slide[i : i + size],
+            )
+            for got, want in zip(part, batch):
+                assert got.tobytes() == want[i : i + size].tobytes(), (size, i)
+    for i in range(0, n, 37):
+        alone = step_bodies(*(float(v[i]) for v in (rx, ry, th, ox, oy, wl, wr)), params, float(slide[i]))
+        assert alone == tuple(float(b[i]) for b in batch)
