@@ -93,6 +93,24 @@ def bench_vector(args: argparse.Namespace) -> list[Row]:
     ]
 
 
+class PPOSetting(NamedTuple):
+    """One PPO configuration, run identically on both vector envs."""
+
+    label: str
+    n_envs: int
+    n_steps: int
+    batch_size: int
+    n_epochs: int
+
+
+PPO_SETTINGS = (
+    # The agents' training config (agents/config.py: 8 envs x 256 steps, minibatch 256, 10 epochs).
+    PPOSetting("agents' config", 8, 256, 256, 10),
+    # Many envs, as a vector env is used for: the N of (b), 16 steps each, 4 epochs.
+    PPOSetting("many envs", 256, 16, 1024, 4),
+)
+
+
 def bench_ppo(args: argparse.Namespace) -> list[Row]:
     import torch
     from stable_baselines3 import PPO
@@ -101,28 +119,39 @@ def bench_ppo(args: argparse.Namespace) -> list[Row]:
     from pushenv.sb3_vec import make_sb3_vec_env
 
     torch.set_num_threads(1)
-    n, n_steps = args.ppo_envs, args.ppo_n_steps
-    config = {"n_steps": n_steps, "batch_size": args.ppo_batch, "n_epochs": args.ppo_epochs, "device": "cpu"}
-    total = args.ppo_timesteps
+    kwargs = {"scenario": args.scenario}
+    rows = []
+    for setting in PPO_SETTINGS:
+        n = setting.n_envs
+        total = args.ppo_rollouts * n * setting.n_steps
 
-    def train(make_env: Callable[[], Any]) -> Callable[[], float]:
-        def run() -> float:
+        def train(make_env: Callable[[], Any], setting: PPOSetting = setting, total: int = total) -> float:
             env = make_env()
-            model = PPO("MlpPolicy", env, seed=0, **config)
+            model = PPO(
+                "MlpPolicy",
+                env,
+                n_steps=setting.n_steps,
+                batch_size=setting.batch_size,
+                n_epochs=setting.n_epochs,
+                seed=0,
+                device="cpu",
+            )
             start = time.perf_counter()
             model.learn(total_timesteps=total)
             rate = model.num_timesteps / (time.perf_counter() - start)
             env.close()
             return rate
 
-        return run
+        def ours(n: int = n) -> Any:
+            return make_sb3_vec_env(n, seed=0, **kwargs)
 
-    kwargs = {"scenario": args.scenario}
-    ours = train(lambda: make_sb3_vec_env(n, seed=0, **kwargs))
-    dummy = train(lambda: make_vec_env(pushenv.ENV_ID, n_envs=n, seed=0, env_kwargs=kwargs))
-    a, b = best_of(args.ppo_repeats, ours, dummy)
-    label = f"(c) PPO steps/s, {n} envs x {n_steps} steps, vs DummyVecEnv"
-    return [Row(label, f"{a:,.0f}", f"{b:,.0f}", a / b, 1.5)]
+        def dummy(n: int = n) -> Any:
+            return make_vec_env(pushenv.ENV_ID, n_envs=n, seed=0, env_kwargs=kwargs)
+
+        a, b = best_of(args.ppo_repeats, lambda: train(ours), lambda: train(dummy))
+        label = f"(c) PPO steps/s, {setting.label} ({n} envs), vs DummyVecEnv"
+        rows.append(Row(label, f"{a:,.0f}", f"{b:,.0f}", a / b, 1.5))
+    return rows
 
 
 def bench_dp(args: argparse.Namespace) -> list[Row]:
@@ -177,16 +206,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenario", default="random", choices=sorted(pushenv.SCENARIOS))
     parser.add_argument("--num-envs", type=int, default=256, help="N of the vector benchmarks")
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best is kept")
-    parser.add_argument("--ppo-envs", type=int, default=64, help="n_envs of both PPO runs")
-    parser.add_argument("--ppo-n-steps", type=int, default=64, help="PPO rollout length per env")
-    parser.add_argument("--ppo-batch", type=int, default=512, help="PPO minibatch size")
-    parser.add_argument("--ppo-epochs", type=int, default=4, help="PPO epochs per update")
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument("--skip-dp", action="store_true")
     args = parser.parse_args(argv)
     args.steps = 20_000 if args.quick else 100_000
     args.vector_steps = 200 if args.quick else 1_000
-    args.ppo_timesteps = 2 * args.ppo_envs * args.ppo_n_steps if args.quick else 8 * args.ppo_envs * args.ppo_n_steps
+    args.ppo_rollouts = 1 if args.quick else 4  # PPO updates per run (n_envs x n_steps steps each)
     args.ppo_repeats = 1 if args.quick else 2
     print(f"machine: {machine()}; scenario {args.scenario!r}")
     rows = bench_single(args) + bench_vector(args)
