@@ -20,20 +20,24 @@ the whole file stays within a few seconds.
 
 import math
 
+import gymnasium as gym
 import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+import pushenv
 from pushenv.motions import MIRROR, N_MOTIONS, TURN_LEFT, TURN_RIGHT, make_motions
-from pushenv.observation import APPROACH, PUSH, REPUSH
+from pushenv.observation import APPROACH, OBS_SIZE, PUSH, REPUSH, decode, encode
 from pushenv.physics import (
     PhysicsParams,
+    contact_state,
     integrate_arc,
     resolve_contact,
     step_bodies,
     wrap_angle,
 )
-from pushenv.world import MAX_DEFLECTION, next_mode, world_step
+from pushenv.scenarios import SCENARIOS, NoiseConfig
+from pushenv.world import MAX_DEFLECTION, draw_noise, next_mode, world_step
 
 P = PhysicsParams()
 MOTIONS = make_motions(P)
@@ -41,6 +45,8 @@ SIZE = P.workspace_size
 CONTACT = P.contact_distance
 MAX_SLIDE = math.tan(MAX_DEFLECTION)  # the largest |slide ratio| the env's noise produces
 ROUNDING = 1e-9  # [mm] / [rad]: allowance for float rounding accumulated over a step's substeps
+
+_ENVS = {name: gym.make(pushenv.ENV_ID, scenario=name) for name in SCENARIOS}
 
 PROPERTY = settings(
     deadline=None,
@@ -293,3 +299,57 @@ def test_env_heading_stays_below_pi():
     for _ in range(2):
         state = step(state, 3)
     assert -math.pi <= state[2] < math.pi, state[2]
+
+
+@PROPERTY
+@given(states(), coordinate, coordinate, st.sampled_from([APPROACH, PUSH, REPUSH]))
+def test_observation_encode_decode_round_trip(state, gx, gy, mode):
+    """A planner decodes exactly the state the env encoded (float64, one-hot mode)."""
+    obs = encode(*state, gx, gy, mode)
+    assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float64
+    d = decode(obs)
+    assert (d.robot_x[0], d.robot_y[0], d.robot_theta[0], d.object_x[0], d.object_y[0]) == state
+    assert (d.goal_x[0], d.goal_y[0], d.mode[0]) == (gx, gy, mode)
+    batch = decode(np.stack([obs, obs]))
+    assert batch.mode.tolist() == [mode, mode]
+
+
+@settings(PROPERTY, max_examples=150)
+@given(states(), coordinate, coordinate, st.sampled_from(sorted(SCENARIOS)))
+def test_any_valid_reset_options_are_taken_exactly(state, gx, gy, scenario):
+    """reset(options=...) with any valid state starts exactly there, inside observation_space,
+    in push mode iff the object touches within +-30 deg, never in repush.
+
+    BUG (pushenv/physics.py wrap_angle, and PushEnv._set_state's copy of it): an angle already in
+    [-pi, pi) is not returned unchanged: ``(a + pi) % 2pi - pi`` rounds, so ``reset`` with robot
+    theta 0.1 starts at 0.10000000000000009, and theta 1e-300 at 0.0. Fix: return in-range angles
+    as they are (``np.where((a >= -pi) & (a < pi), a, wrapped)``, ``a if -pi <= a < pi else ...``
+    for floats) -- the same operations on both backends, so float/array parity holds.
+    """
+    rx, ry, th, ox, oy = state
+    half = P.goal_size / 2
+    assume(not (abs(ox - gx) <= half and abs(oy - gy) <= half))
+    env = _ENVS[scenario]
+    obs, info = env.reset(seed=0, options={"robot": (rx, ry, th), "object": (ox, oy), "goal": (gx, gy)})
+    assert tuple(obs[:7]) == (rx, ry, th, ox, oy, gx, gy)
+    assert env.observation_space.contains(obs)
+    contact, pushing = contact_state(rx, ry, th, ox, oy, P)
+    assert info["mode"] == ("push" if pushing else "approach") and info["contact"] == bool(contact)
+    assert info["n_repush"] == 0 and not info["is_success"]
+
+
+@PROPERTY
+@given(
+    st.integers(0, 2**32 - 1),
+    st.floats(0.0, 1.0),
+    st.floats(0.0, math.pi / 4, exclude_max=True),
+)
+def test_noise_draws_are_finite_and_bounded_and_only_from_the_generator(seed, slip, deflection):
+    rng = np.random.default_rng(seed)
+    left, right, s = draw_noise(rng, NoiseConfig(slip, deflection))
+    assert all(math.isfinite(v) for v in (left, right, s))
+    assert abs(s) <= MAX_SLIDE * (1 + 1e-12)
+    quiet = np.random.default_rng(seed)
+    state = quiet.bit_generator.state
+    assert draw_noise(quiet, NoiseConfig()) == (1.0, 1.0, 0.0)
+    assert quiet.bit_generator.state == state, "no noise, no draws"
