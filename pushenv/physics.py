@@ -204,11 +204,18 @@ def resolve_contact(
     at least touching, never overlapping.
     """
     ops = _ops(robot_x, robot_y, object_x, object_y, slide_ratio)
+    return _resolve(ops, robot_x, robot_y, object_x, object_y, params.contact_distance, slide_ratio)
+
+
+def _resolve(
+    ops: Any, robot_x: Any, robot_y: Any, object_x: Any, object_y: Any, contact_distance: float, slide_ratio: Any
+) -> tuple[Any, Any]:
+    """``resolve_contact`` with its backend and constant resolved (the substep loops call this)."""
     dx = object_x - robot_x
     dy = object_y - robot_y
     dist = ops.sqrt(dx * dx + dy * dy)
     dist = ops.maximum(dist, 1e-12)
-    depth = ops.maximum(params.contact_distance - dist, 0.0)
+    depth = ops.maximum(contact_distance - dist, 0.0)
     nx = dx / dist
     ny = dy / dist
     return (
@@ -249,9 +256,10 @@ def step_bodies(
     x, y, th, ox, oy = robot_x, robot_y, robot_theta, object_x, object_y
     if ops is _ScalarOps:
         half, chord, turn = _arc_terms(ops, v, w, h)  # the same for every substep
+        reach = params.contact_distance
         for _ in range(n):
             x, y, th = _advance(ops, x, y, th, half, chord, turn)
-            ox, oy = resolve_contact(x, y, ox, oy, params, slide_ratio)
+            ox, oy = _resolve(ops, x, y, ox, oy, reach, slide_ratio)
     else:
         x, y, th, ox, oy = _substeps_on_arrays(x, y, th, ox, oy, v, w, h, n, params, slide_ratio)
     return x, y, wrap_angle(th), ox, oy
@@ -289,14 +297,14 @@ def _substeps_on_arrays(
             terms, sj = (float(half[j]), float(chord[j]), float(turn[j])), float(s[j])
             for _ in range(1, int(n_more[j])):
                 xj, yj, thj = _advance(_ScalarOps, xj, yj, thj, *terms)
-                oxj, oyj = resolve_contact(xj, yj, oxj, oyj, params, sj)
+                oxj, oyj = _resolve(_ScalarOps, xj, yj, oxj, oyj, params.contact_distance, sj)
             mx[j], my[j], mth[j], mox[j], moy[j] = xj, yj, thj, oxj, oyj
         x[more], y[more], th[more], ox[more], oy[more] = mx, my, mth, mox, moy
         return x, y, th, ox, oy
     n_min, n_max = int(n_more.min()), int(n_more.max())
     for k in range(1, n_max):
         x1, y1, th1 = _advance(_ArrayOps, mx, my, mth, half, chord, turn)
-        ox1, oy1 = resolve_contact(x1, y1, mox, moy, params, s)
+        ox1, oy1 = _resolve(_ArrayOps, x1, y1, mox, moy, params.contact_distance, s)
         if k < n_min:  # every gathered element is still moving
             mx, my, mth, mox, moy = x1, y1, th1, ox1, oy1
         else:
