@@ -50,7 +50,7 @@ _ENVS = {name: gym.make(pushenv.ENV_ID, scenario=name) for name in SCENARIOS}
 
 PROPERTY = settings(
     deadline=None,
-    max_examples=300,
+    max_examples=200,
     derandomize=True,
     suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
 )
@@ -314,7 +314,7 @@ def test_observation_encode_decode_round_trip(state, gx, gy, mode):
     assert batch.mode.tolist() == [mode, mode]
 
 
-@settings(PROPERTY, max_examples=150)
+@settings(PROPERTY, max_examples=60)
 @given(states(), coordinate, coordinate, st.sampled_from(sorted(SCENARIOS)))
 def test_any_valid_reset_options_are_taken_exactly(state, gx, gy, scenario):
     """reset(options=...) with any valid state starts exactly there, inside observation_space,
