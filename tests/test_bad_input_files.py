@@ -112,3 +112,89 @@ def test_compare_reports_a_corrupt_model_file_before_any_work(tmp_path, capsys):
         err = capsys.readouterr().err
         assert "ppo.zip" in err and "error" in err
         assert not out.exists(), "nothing written"
+
+
+# -- every file the project writes goes through pushenv.io ----------------------------------------
+
+SOURCE_PACKAGES = ("pushenv", "planners", "agents", "scripts")
+PATH_ARGUMENT_WRITERS = {"savefig": 0, "save": 0, "save_replay_buffer": 0, "savez": 0, "savez_compressed": 0}
+RECEIVER_WRITERS = {"write_text", "write_bytes", "touch"}
+
+
+def _direct_writes(tree) -> list[tuple[int, str]]:
+    """Write calls whose target is not a name bound by ``with atomic_path(...) as name``."""
+    import ast
+
+    problems: list[tuple[int, str]] = []
+
+    def visit(node, safe: frozenset) -> None:
+        if isinstance(node, (ast.With, ast.AsyncWith)):
+            bound = set()
+            for item in node.items:
+                call = item.context_expr
+                name = getattr(getattr(call, "func", None), "id", None) or getattr(
+                    getattr(call, "func", None), "attr", None
+                )
+                if name == "atomic_path" and isinstance(item.optional_vars, ast.Name):
+                    bound.add(item.optional_vars.id)
+            for child in node.items:
+                visit(child, safe)
+            for child in node.body:
+                visit(child, safe | bound)
+            return
+        if isinstance(node, ast.Call):
+            func = node.func
+            target = None
+            if isinstance(func, ast.Attribute) and func.attr in PATH_ARGUMENT_WRITERS and node.args:
+                target = node.args[PATH_ARGUMENT_WRITERS[func.attr]]
+                label = func.attr
+            elif isinstance(func, ast.Attribute) and func.attr in RECEIVER_WRITERS:
+                target, label = func.value, func.attr
+            elif isinstance(func, ast.Attribute) and func.attr == "save" and getattr(func.value, "id", "") == "torch":
+                target, label = node.args[1] if len(node.args) > 1 else None, "torch.save"
+            elif isinstance(func, ast.Name) and func.id == "open" and len(node.args) >= 2:
+                mode = node.args[1]
+                if isinstance(mode, ast.Constant) and isinstance(mode.value, str) and set(mode.value) & set("wax+"):
+                    target, label = node.args[0], "open"
+            if target is not None and not (isinstance(target, ast.Name) and target.id in safe):
+                problems.append((node.lineno, label))
+        for child in ast.iter_child_nodes(node):
+            visit(child, safe)
+
+    visit(tree, frozenset())
+    return problems
+
+
+def test_every_file_write_goes_through_pushenv_io():
+    """Static check over the project's source: caches, models, results and figures are written
+    to a temporary from ``pushenv.io.atomic_path`` (or by pushenv.io's writers), never directly,
+    so an interrupted run cannot leave a half-written file."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    offenders = []
+    files = [p for pkg in SOURCE_PACKAGES for p in sorted((root / pkg).rglob("*.py")) if p.name != "io.py"]
+    assert len(files) > 10
+    for path in files:
+        for line, what in _direct_writes(ast.parse(path.read_text(), str(path))):
+            offenders.append(f"{path.relative_to(root)}:{line} {what}")
+    assert not offenders, offenders
+
+
+def test_the_static_write_check_catches_direct_writes():
+    import ast
+
+    code = """
+def f(fig, model, path, out):
+    fig.savefig(path)
+    with atomic_path(out) as tmp:
+        model.save(tmp)
+        model.save(out)
+    path.write_text("x")
+    with open(path, "wb") as fh:
+        fh.write(b"")
+    with open(path) as fh:
+        fh.read()
+"""
+    assert [what for _, what in _direct_writes(ast.parse(code))] == ["savefig", "save", "write_text", "open"]
