@@ -8,7 +8,8 @@ probability 0.8, so that the robot travels far enough to push, lose contact and 
 "forward" (straight ahead with probability 0.9, else uniform, so that paper-scenario pushes reach
 the goal and the success path is exercised too).
 The single env is built with ``gym.make`` (its wrappers included); the vector env with
-``gym.make_vec`` (the native ``pushenv.vector.PushVectorEnv``, NEXT_STEP autoreset).
+``gym.make_vec`` (the native ``pushenv.vector.PushVectorEnv``), in both of its autoreset modes:
+NEXT_STEP (Gymnasium's default) and SAME_STEP (the SB3 adapter's, with ``final_obs``/``final_info``).
 
 Every step (and every reset) is checked for: exceptions, NaN/inf, observations outside
 ``observation_space``, interpenetration of the bodies, theta outside [-pi, pi), info keys
@@ -320,27 +321,38 @@ def vector_env_class() -> type | None:
     return PushVectorEnv
 
 
-def make_vector_env(num_envs: int, scenario: str) -> Any:
+AUTORESET_MODES = ("NextStep", "SameStep")  # Gymnasium's AutoresetMode values the vector env supports
+
+
+def make_vector_env(num_envs: int, scenario: str, autoreset_mode: str = "NextStep") -> Any:
     """``gym.make_vec`` of the registered id: the native ``PushVectorEnv`` (checked)."""
     cls = vector_env_class()
-    env = gym.make_vec(pushenv.ENV_ID, num_envs=num_envs, scenario=scenario)
+    env = gym.make_vec(pushenv.ENV_ID, num_envs=num_envs, scenario=scenario, autoreset_mode=autoreset_mode)
     if cls is None or not isinstance(env, cls):
         raise RuntimeError(f"gym.make_vec({pushenv.ENV_ID!r}) built {type(env).__name__}, not PushVectorEnv")
     return env
 
 
 def soak_vector(steps: int, num_envs: int = 64, seed: int = 0, progress: bool = True) -> SoakReport:
-    """At least ``steps`` sub-env steps of ``PushVectorEnv`` (NEXT_STEP autoreset), every scenario."""
-    report = SoakReport(f"vector env (gym.make_vec -> PushVectorEnv, {num_envs} sub-envs)")
+    """At least ``steps`` sub-env steps of ``PushVectorEnv``, every scenario, both autoreset modes.
+
+    NEXT_STEP (Gymnasium's default): a sub-env that ended is reset by the next step, whose row is
+    checked as a reset. SAME_STEP (what the SB3 adapter uses): the step that ends an episode is
+    checked on ``info["final_obs"]`` / ``info["final_info"]``, and the reset it did on ``obs``.
+    """
+    report = SoakReport(f"vector env (gym.make_vec -> PushVectorEnv, {num_envs} sub-envs, both autoreset modes)")
     rng = np.random.default_rng(seed)
-    envs = {name: make_vector_env(num_envs, name) for name in SCENARIOS}
-    chunk = 2 * STEP_LIMIT  # vector steps per scenario before switching (several episodes each)
+    combos = [(name, mode) for mode in AUTORESET_MODES for name in SCENARIOS]
+    envs = {combo: make_vector_env(num_envs, *combo) for combo in combos}
+    # Vector steps per (scenario, mode) before switching: several whole episodes on a long soak,
+    # and every combination visited at least once on a short one.
+    chunk = max(50, min(2 * STEP_LIMIT, steps // (len(combos) * num_envs)))
     kinds = rng.integers(len(POLICIES), size=num_envs)  # each sub-env keeps one kind of motions
     bar = tqdm(total=steps, desc="vector env", unit="step", disable=not progress, mininterval=1.0)
     start = time.perf_counter()
     block = 0
     while report.steps < steps:
-        env = envs[SCENARIOS[block % len(SCENARIOS)]]
+        env = envs[combos[block % len(combos)]]
         block += 1
         n = _vector_chunk(env, int(rng.integers(2**31)), chunk, rng, kinds, report)
         report.steps += n
@@ -352,17 +364,20 @@ def soak_vector(steps: int, num_envs: int = 64, seed: int = 0, progress: bool = 
     return report
 
 
-def _vector_infos(info: dict[str, Any], n: int) -> np.ndarray:
-    """Columns pose (7), mode, contact, is_success, n_repush, keys ok of a batched info: (n, 12)."""
+def _vector_infos(info: dict[str, Any], n: int, rows: np.ndarray | None = None) -> np.ndarray:
+    """Columns pose (7), mode, contact, is_success, n_repush, keys ok of a batched info: (n, 12).
+
+    ``rows`` (bool (n,)): the sub-envs the info must cover (its ``"_key"`` masks); default all.
+    """
+    rows = np.ones(n, dtype=bool) if rows is None else rows
     out = np.full((n, 12), np.nan)
     try:
-        if not all(k in info and info.get("_" + k, np.ones(n, bool)).all() for k in INFO_KEYS):
+        if not all(k in info and np.asarray(info.get("_" + k, rows))[rows].all() for k in INFO_KEYS):
             raise KeyError("info keys")
         out[:, 0:3] = np.asarray(info["robot"], dtype=np.float64).reshape(n, 3)
         out[:, 3:5] = np.asarray(info["object"], dtype=np.float64).reshape(n, 2)
         out[:, 5:7] = np.asarray(info["goal"], dtype=np.float64).reshape(n, 2)
-        names = list(info["mode"])
-        out[:, 7] = [MODE_NAMES.index(m) if m in MODE_NAMES else -2 for m in names]
+        out[:, 7] = [MODE_NAMES.index(m) if m in MODE_NAMES else -2 for m in info["mode"]]
         out[:, 8] = np.asarray(info["contact"], dtype=bool)
         out[:, 9] = np.asarray(info["is_success"], dtype=bool)
         out[:, 10] = np.asarray(info["n_repush"], dtype=np.int64)
@@ -372,23 +387,33 @@ def _vector_infos(info: dict[str, Any], n: int) -> np.ndarray:
     return out
 
 
+def _vector_rows(prev: np.ndarray, obs: Any, fields: np.ndarray, prev_repush: np.ndarray, n: int) -> np.ndarray:
+    """Transition rows (n, N_COLUMNS) with observations and info columns filled, the rest zero."""
+    rows = np.zeros((n, N_COLUMNS))
+    rows[:, _PREV] = prev
+    obs = np.asarray(obs)
+    rows[:, _OBS] = obs if obs.shape == (n, 10) and obs.dtype == np.float64 else np.inf
+    rows[:, 25:36], rows[:, _INFO_OK] = fields[:, :11], fields[:, 11]
+    rows[:, _PREV_REPUSH] = prev_repush
+    return rows
+
+
 def _vector_chunk(
     env: Any, seed: int, n_steps: int, rng: np.random.Generator, kinds: np.ndarray, report: SoakReport
 ) -> int:
     """Reset ``env`` with ``seed`` and run ``n_steps`` vector steps, checking every sub-env row."""
     n = env.num_envs
+    same_step = getattr(env.autoreset_mode, "value", env.autoreset_mode) == "SameStep"
     try:
         obs, info = env.reset(seed=seed)
     except Exception as exc:  # noqa: BLE001
         report.count("exception", 1, f"vector reset(seed={seed}): {type(exc).__name__}: {exc}")
         return 0
-    rows = np.zeros((n, N_COLUMNS))
-    rows[:, _PREV] = rows[:, _OBS] = obs
+    rows = _vector_rows(obs, obs, _vector_infos(info, n), np.zeros(n), n)
     rows[:, _IS_RESET] = 1.0
-    rows[:, 25:] = np.insert(_vector_infos(info, n), 11, 0.0, axis=1)
     check_rows(rows, report)
     report.episodes += n
-    prev, prev_info = obs, rows[:, _INFO_REPUSH].copy()
+    prev, prev_repush = rows[:, _OBS].copy(), rows[:, _INFO_REPUSH].copy()
     elapsed = np.zeros(n, dtype=np.int64)
     done = np.zeros(n, dtype=bool)
     actions = rng.integers(0, N_MOTIONS, n)
@@ -404,22 +429,38 @@ def _vector_chunk(
         except Exception as exc:  # noqa: BLE001
             report.count("exception", 1, f"vector seed {seed} step {k}: {type(exc).__name__}: {exc}")
             return k * n
-        is_reset = done  # NEXT_STEP: sub-envs that ended last step are reset by this one
+        term, trunc = np.asarray(term, dtype=bool), np.asarray(trunc, dtype=bool)
+        ended = term | trunc
+        is_reset = np.zeros(n, dtype=bool) if same_step else done  # NEXT_STEP: ended last step, reset now
         elapsed = np.where(is_reset, 0, elapsed + 1)
-        rows = np.zeros((n, N_COLUMNS))
-        rows[:, _PREV], rows[:, _OBS] = prev, obs
+        if same_step and ended.any():
+            # The transition's result is the final observation/info; obs and info hold the reset.
+            final = info.get("final_obs")
+            if final is None or not np.array_equal(np.asarray(info.get("_final_obs")), ended):
+                report.count("info_keys_missing", int(ended.sum()), f"vector step {k}: final_obs missing or mis-masked")
+                result_obs = np.asarray(obs, dtype=np.float64).copy()
+            else:
+                result_obs = np.stack([np.asarray(final[i]) if ended[i] else obs[i] for i in range(n)])
+            fields = _vector_infos(info, n)
+            final_fields = _vector_infos(info.get("final_info", {}), n, ended)
+            fields[ended] = final_fields[ended]
+            rows = _vector_rows(prev, result_obs, fields, prev_repush, n)
+        else:
+            rows = _vector_rows(prev, obs, _vector_infos(info, n), prev_repush, n)
         rows[:, _REWARD], rows[:, _TERM], rows[:, _TRUNC] = reward, term, trunc
         rows[:, _ELAPSED], rows[:, _IS_RESET] = elapsed, is_reset
-        fields = _vector_infos(info, n)
-        rows[:, 25:36], rows[:, _INFO_OK] = fields[:, :11], fields[:, 11]
-        rows[:, _PREV_REPUSH] = prev_info
-        if obs.shape != (n, 10) or obs.dtype != np.float64:
-            rows[:, _OBS] = np.inf
         block.append(rows)
         report.episodes += int(is_reset.sum())
-        prev, prev_info = obs, rows[:, _INFO_REPUSH].copy()
-        done = np.asarray(term, dtype=bool) | np.asarray(trunc, dtype=bool)
-        if len(block) * n >= 8192:
+        prev, prev_repush = rows[:, _OBS].copy(), rows[:, _INFO_REPUSH].copy()
+        if same_step and ended.any():
+            resets = _vector_rows(rows[:, _OBS], obs, _vector_infos(info, n), np.zeros(n), n)[ended]
+            resets[:, _IS_RESET] = 1.0
+            block.append(resets)
+            report.episodes += int(ended.sum())
+            prev[ended], prev_repush[ended] = resets[:, _OBS], resets[:, _INFO_REPUSH]
+            elapsed[ended] = 0
+        done = ended
+        if sum(len(b) for b in block) >= 8192:
             check_rows(np.concatenate(block), report)
             block = []
     check_rows(np.concatenate(block) if block else np.empty((0, N_COLUMNS)), report)

@@ -28,6 +28,32 @@ def test_short_soak_of_the_vector_env_counts_no_violation():
     assert_clean(soak.soak_vector(SHORT, num_envs=32, seed=1, progress=False))
 
 
+class DropFinalObs:
+    """A SAME_STEP vector env whose step forgets ``final_obs``: the soak must notice."""
+
+    def __init__(self, env):
+        self.env, self.num_envs, self.autoreset_mode = env, env.num_envs, env.autoreset_mode
+
+    def reset(self, **kwargs):
+        return self.env.reset(**kwargs)
+
+    def step(self, actions):
+        obs, reward, term, trunc, info = self.env.step(actions)
+        info.pop("final_obs", None)
+        return obs, reward, term, trunc, info
+
+
+def test_the_vector_soak_checks_same_step_final_observations():
+    env = soak.make_vector_env(8, "random", "SameStep")
+    rng, kinds = np.random.default_rng(0), np.zeros(8, dtype=np.int64)
+    clean = soak.SoakReport("clean")
+    soak._vector_chunk(env, 0, 300, rng, kinds, clean)
+    assert clean.total_violations == 0 and clean.coverage["failures"] > 0, clean.summary()
+    broken = soak.SoakReport("broken")
+    soak._vector_chunk(DropFinalObs(env), 0, 300, np.random.default_rng(0), kinds, broken)
+    assert broken.violations["info_keys_missing"] > 0, broken.summary()
+
+
 @pytest.fixture(scope="module")
 def clean_rows() -> np.ndarray:
     """Transition rows of one real episode (reset row first), free of violations."""
