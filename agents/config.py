@@ -1,0 +1,200 @@
+"""Training configuration: frozen dataclasses that map one-to-one onto SB3's constructor arguments.
+
+``PPOConfig`` and ``DQNConfig`` hold the algorithm's hyperparameters with the defaults chosen for
+pushenv (the reasons are in the comments); ``TrainConfig`` holds the run (algorithm, scenario,
+budget, seeds, evaluation, shaping, output directory). All validate on creation and raise
+``ValueError`` naming the bad field. The resolved configuration is saved as JSON beside every
+model (``config_to_dict``), so a model file always says how it was made.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from pushenv.scenarios import SCENARIOS
+
+ALGOS = ("ppo", "dqn")
+
+
+def _check_positive_int(obj: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive integer, got {value!r}")
+
+
+def _check_range(obj: Any, name: str, low: float, high: float, *, low_open: bool = False) -> None:
+    value = getattr(obj, name)
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (low < value if low_open else low <= value) and value <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(f"{type(obj).__name__}.{name} must be in {bracket}{low}, {high}], got {value!r}")
+
+
+def _check_net_arch(obj: Any) -> None:
+    arch = obj.net_arch
+    if not (isinstance(arch, tuple) and arch and all(isinstance(n, int) and n > 0 for n in arch)):
+        raise ValueError(f"{type(obj).__name__}.net_arch must be a non-empty tuple of positive ints, got {arch!r}")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """``stable_baselines3.PPO`` arguments (names as SB3's)."""
+
+    learning_rate: float = 3e-4  # SB3/Schulman default; stable with Adam on small MLPs
+    n_steps: int = 256  # rollout per env; x 8 envs = 2048 steps per update, ~40 paper episodes
+    batch_size: int = 256  # 8 minibatches per epoch of a 2048-step rollout
+    n_epochs: int = 10  # SB3 default
+    gamma: float = 0.999  # see DQNConfig.gamma
+    gae_lambda: float = 0.95  # SB3 default
+    clip_range: float = 0.2  # SB3 default
+    ent_coef: float = 0.003  # a little entropy bonus; 0.01 kept the policy near uniform over the 20 motions
+    vf_coef: float = 0.5  # SB3 default
+    max_grad_norm: float = 0.5  # SB3 default
+    net_arch: tuple[int, ...] = (64, 64)  # separate pi and vf MLPs: ~10k weights, a ~150 KB zip
+
+    def __post_init__(self) -> None:
+        _check_positive_int(self, "n_steps", "batch_size", "n_epochs")
+        _check_range(self, "learning_rate", 0.0, 1.0, low_open=True)
+        for name in ("gamma", "gae_lambda"):
+            _check_range(self, name, 0.0, 1.0)
+        _check_range(self, "clip_range", 0.0, 1.0, low_open=True)
+        for name in ("ent_coef", "vf_coef", "max_grad_norm"):
+            _check_range(self, name, 0.0, 1e6)
+        _check_net_arch(self)
+
+    def to_sb3_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for ``PPO(policy, env, **kwargs)``."""
+        kwargs = dataclasses.asdict(self)
+        arch = list(kwargs.pop("net_arch"))
+        kwargs["policy_kwargs"] = {"net_arch": {"pi": arch, "vf": arch}}
+        return kwargs
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """``stable_baselines3.DQN`` arguments (names as SB3's)."""
+
+    learning_rate: float = 5e-4  # above SB3's 1e-4: the budget is short and the features are normalized
+    buffer_size: int = 100_000  # ~1000 episodes of the 400-step limit; 8 MB of float32 features
+    learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
+    batch_size: int = 128
+    tau: float = 1.0  # hard target updates (SB3 default)
+    gamma: float = 0.999  # the shaping's gamma too: with Phi ~ -300..0 mm, standing still earns
+    # w (1 - gamma) |Phi| / 10 mm of shaping per step; at 0.99 and w = 10 that beat the -1 step cost
+    # and both agents learned to dawdle until the time limit; at 0.999 it is <= 0.3 < 1
+    train_freq: int = 1  # per vec-env step: with --n-envs 4, one gradient step per 4 env steps
+    gradient_steps: int = 1
+    target_update_interval: int = 2_000  # in env steps
+    exploration_fraction: float = 0.3  # epsilon decays over the first 30 % of the budget
+    exploration_initial_eps: float = 1.0
+    exploration_final_eps: float = 0.05
+    max_grad_norm: float = 10.0  # SB3 default
+    net_arch: tuple[int, ...] = (128, 128)  # one Q network (+ target); ~20k weights
+
+    def __post_init__(self) -> None:
+        _check_positive_int(self, "buffer_size", "batch_size", "train_freq", "gradient_steps", "target_update_interval")
+        if (
+            isinstance(self.learning_starts, bool)
+            or not isinstance(self.learning_starts, int)
+            or self.learning_starts < 0
+        ):
+            raise ValueError(f"DQNConfig.learning_starts must be an integer >= 0, got {self.learning_starts!r}")
+        _check_range(self, "learning_rate", 0.0, 1.0, low_open=True)
+        _check_range(self, "tau", 0.0, 1.0, low_open=True)
+        for name in ("gamma", "exploration_fraction", "exploration_initial_eps", "exploration_final_eps"):
+            _check_range(self, name, 0.0, 1.0)
+        _check_range(self, "max_grad_norm", 0.0, 1e6, low_open=True)
+        _check_net_arch(self)
+
+    def to_sb3_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for ``DQN(policy, env, **kwargs)``."""
+        kwargs = dataclasses.asdict(self)
+        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
+        return kwargs
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. ``algo_config`` is a ``PPOConfig`` or ``DQNConfig`` (default by ``algo``)."""
+
+    algo: str = "ppo"
+    scenario: str = "paper"  # training scenario ("paper", "random" or "noisy")
+    total_timesteps: int = 300_000  # env steps over all training envs
+    n_envs: int = 8  # parallel training envs (DummyVecEnv: the env is fast, the network is the cost)
+    seed: int = 0  # seeds torch, numpy, the training envs (seed + rank) and the eval env (seed + 5_000)
+    eval_freq: int = 20_000  # env steps between evaluations (learning-curve points)
+    n_eval_episodes: int = 50  # evaluation episodes per point, on the unshaped env
+    checkpoint_freq: int = 50_000  # env steps between resumable checkpoints
+    shaping_weight: float = 10.0  # potential-based shaping w (0 = none); shaping_gamma := the agent's gamma.
+    # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
+    # taught both agents only to avoid failing (they timed out instead)
+    train_episode_steps: int = 200  # TimeLimit of the training envs [steps]; shorter = more starts per
+    # update. Truncation is bootstrapped by SB3 and the failure cost stays the env's 400, so the task
+    # is unchanged; evaluation always uses the registered 400-step limit.
+    reward_scale: float = 0.1  # training rewards x this (a positive constant keeps the optimal policy;
+    # -401 failures at scale 1 give value targets in the hundreds, which slows the value nets)
+    output_dir: str = "runs/ppo-paper"
+    vec_env: str = "dummy"  # "dummy" (SB3 DummyVecEnv) or "native" (pushenv.sb3_vec, if available)
+    algo_config: PPOConfig | DQNConfig | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"TrainConfig.algo must be one of {ALGOS}, got {self.algo!r}")
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"TrainConfig.scenario must be one of {sorted(SCENARIOS)}, got {self.scenario!r}")
+        _check_positive_int(
+            self, "total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq", "train_episode_steps"
+        )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"TrainConfig.seed must be an integer >= 0, got {self.seed!r}")
+        _check_range(self, "shaping_weight", 0.0, 100.0)
+        _check_range(self, "reward_scale", 0.0, 100.0, low_open=True)
+        if not isinstance(self.output_dir, str) or not self.output_dir:
+            raise ValueError(f"TrainConfig.output_dir must be a non-empty path, got {self.output_dir!r}")
+        if self.vec_env not in ("dummy", "native"):
+            raise ValueError(f"TrainConfig.vec_env must be 'dummy' or 'native', got {self.vec_env!r}")
+        expected = PPOConfig if self.algo == "ppo" else DQNConfig
+        if self.algo_config is None:
+            object.__setattr__(self, "algo_config", expected())
+        elif not isinstance(self.algo_config, expected):
+            raise ValueError(
+                f"TrainConfig.algo_config must be a {expected.__name__} for algo={self.algo!r}, "
+                f"got {type(self.algo_config).__name__}"
+            )
+
+    @property
+    def hyper(self) -> PPOConfig | DQNConfig:
+        """The algorithm's configuration (never None after construction)."""
+        assert self.algo_config is not None
+        return self.algo_config
+
+
+def config_to_dict(config: TrainConfig) -> dict[str, Any]:
+    """The resolved configuration as JSON-ready data (tuples become lists)."""
+    data = dataclasses.asdict(config)
+    data["algo_config"] = dataclasses.asdict(config.hyper)
+    data["algo_config"]["net_arch"] = list(config.hyper.net_arch)
+    return data
+
+
+def config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    """Inverse of ``config_to_dict`` (used to resume a run); ValueError on unknown fields."""
+    data = dict(data)
+    algo_data = dict(data.pop("algo_config", None) or {})
+    algo = data.get("algo", "ppo")
+    cls: type[PPOConfig] | type[DQNConfig] = PPOConfig if algo == "ppo" else DQNConfig
+    if "net_arch" in algo_data:
+        algo_data["net_arch"] = tuple(algo_data["net_arch"])
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"unknown TrainConfig field(s) {unknown}")
+    try:
+        return TrainConfig(**data, algo_config=cls(**algo_data))
+    except TypeError as exc:
+        raise ValueError(f"bad {cls.__name__} fields: {exc}") from None
