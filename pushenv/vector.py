@@ -2,11 +2,12 @@
 
 ``gym.make_vec("pushenv/Push-v0", num_envs=N)`` builds it (the registration's
 ``vector_entry_point``). It runs the single env's pure functions on arrays, not a second copy:
-``pushenv.world.world_step`` / ``draw_noise`` / ``initial_mode`` / ``potential``,
+``pushenv.world.world_step`` / ``noise_factors`` (``draw_noise``'s) / ``initial_state`` / ``potential``,
 ``pushenv.observation.encode``, ``pushenv.env.validate_options`` / ``check_start`` and the
 scenario samplers. Every sub-env owns its generator, seeded as the i-th env of a
 ``SyncVectorEnv`` would be (``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its
-starts and its noise in the same order as a single ``PushEnv``, so ``PushVectorEnv`` and N
+starts and its noise in the same order as a single ``PushEnv`` (noise is read ahead 32 steps at a
+time and the generator rewound before a reset draws, which gives the same numbers), so ``PushVectorEnv`` and N
 ``gym.make`` envs agree step for step, bit for bit (``tests/test_vector.py``).
 
 Differences from ``SyncVectorEnv`` of ``PushEnv`` (documented in docs/performance.md):
@@ -34,9 +35,10 @@ from pushenv.motions import N_MOTIONS, STEP_LENGTH
 from pushenv.observation import MODE_NAMES, encode
 from pushenv.physics import PhysicsParams
 from pushenv.render import draw_state
-from pushenv.world import draw_noise, initial_state, potential, world_step
+from pushenv.world import initial_state, noise_factors, potential, world_step
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
+NOISE_READ_AHEAD = 32  # steps of noise each sub-env draws from its generator at once
 
 
 class PushVectorEnv(VectorEnv):
@@ -116,6 +118,10 @@ class PushVectorEnv(VectorEnv):
         self._omega_l = np.ascontiguousarray(self.motions[:, 0], dtype=np.float64)
         self._omega_r = np.ascontiguousarray(self.motions[:, 1], dtype=np.float64)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        # Noise read ahead per sub-env (see _step_normals): rows drawn, rows used, state before.
+        self._normals = np.zeros((self.num_envs, NOISE_READ_AHEAD, 3))
+        self._used = np.full(self.num_envs, NOISE_READ_AHEAD, dtype=np.int64)
+        self._snapshots: list[dict[str, Any] | None] = [None] * self.num_envs
         self._seeds: list[int | None] = [None] * self.num_envs
         n = self.num_envs
         # World state, one element per sub-env [mm, rad].
@@ -142,11 +148,35 @@ class PushVectorEnv(VectorEnv):
         return tuple(self._seeds)
 
     def _rng(self, i: int) -> np.random.Generator:
+        """Sub-env i's generator at its logical position (the noise read-ahead undone)."""
         rng = self._rngs[i]
         if rng is None:  # as gym.Env.reset(seed=None) on a fresh env
             rng, seed = seeding.np_random(None)
             self._rngs[i], self._seeds[i] = rng, seed
+        snapshot = self._snapshots[i]
+        if snapshot is not None:
+            self._snapshots[i] = None
+            if self._used[i] < NOISE_READ_AHEAD:  # rewind, then redraw only the rows used
+                rng.bit_generator.state = snapshot
+                rng.standard_normal((int(self._used[i]), 3))
+            self._used[i] = NOISE_READ_AHEAD
         return rng
+
+    def _step_normals(self, index: np.ndarray) -> np.ndarray:
+        """The three standard normals of this step for the sub-envs ``index``, (len, 3).
+
+        ``draw_noise`` takes ``rng.standard_normal(3)`` per step; drawing ``NOISE_READ_AHEAD``
+        steps' worth in one call gives the same numbers (the generator fills them in order), so
+        each sub-env reads ahead and ``_rng`` rewinds it before anything else draws (a reset).
+        """
+        for i in index[self._used[index] >= NOISE_READ_AHEAD].tolist():
+            rng = self._rng(i)
+            self._snapshots[i] = dict(rng.bit_generator.state)
+            self._normals[i] = rng.standard_normal((NOISE_READ_AHEAD, 3))
+            self._used[i] = 0
+        z = self._normals[index, self._used[index]]
+        self._used[index] += 1
+        return z
 
     # -- gymnasium API ----------------------------------------------------------------------
 
@@ -181,6 +211,7 @@ class PushVectorEnv(VectorEnv):
         for i in index:
             if seeds[i] is not None:
                 self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+                self._snapshots[i], self._used[i] = None, NOISE_READ_AHEAD
         self._reset_worlds(index, fixed)
         self._needs_reset[index] = False
         self._has_reset = True
@@ -271,10 +302,11 @@ class PushVectorEnv(VectorEnv):
         return a.astype(np.int64, copy=False)
 
     def _noisy_wheels(self, omega_l: np.ndarray, omega_r: np.ndarray, stepping: np.ndarray | None) -> tuple[Any, ...]:
-        """Slipped wheel speeds and slide ratios, drawn from each stepping sub-env's generator."""
+        """Slipped wheel speeds and slide ratios of the stepping sub-envs (``draw_noise``'s)."""
+        index = np.arange(self.num_envs) if stepping is None else np.flatnonzero(stepping)
+        z = self._step_normals(index)
         slip_l, slip_r, slide = np.ones(self.num_envs), np.ones(self.num_envs), np.zeros(self.num_envs)
-        for i in range(self.num_envs) if stepping is None else np.flatnonzero(stepping).tolist():
-            slip_l[i], slip_r[i], slide[i] = draw_noise(self._rng(i), self.noise)
+        slip_l[index], slip_r[index], slide[index] = noise_factors(z[:, 0], z[:, 1], z[:, 2], self.noise)
         return omega_l * slip_l, omega_r * slip_r, slide
 
     def _reset_worlds(self, index: np.ndarray, fixed: dict[str, Any]) -> None:

@@ -89,12 +89,21 @@ def draw_noise(rng: np.random.Generator, noise: NoiseConfig) -> tuple[float, flo
     if not noise.enabled:
         return 1.0, 1.0, 0.0
     z = rng.standard_normal(3)
-    deflection = min(max(noise.push_deflection_std * float(z[2]), -MAX_DEFLECTION), MAX_DEFLECTION)
-    return (
-        1.0 + noise.wheel_slip_std * float(z[0]),
-        1.0 + noise.wheel_slip_std * float(z[1]),
-        math.tan(deflection),
-    )
+    return noise_factors(float(z[0]), float(z[1]), float(z[2]), noise)
+
+
+def noise_factors(z_left: Any, z_right: Any, z_push: Any, noise: NoiseConfig) -> tuple[Any, Any, Any]:
+    """(left wheel factor, right wheel factor, slide ratio) from one step's standard normals.
+
+    Floats, or arrays (N,) for N sub-envs. ``tan`` is libm's in both cases: numpy's rounds
+    differently in about 1 case in 200, and the vector env must match the single env bit for bit.
+    """
+    if isinstance(z_push, np.ndarray):
+        deflection = np.clip(noise.push_deflection_std * z_push, -MAX_DEFLECTION, MAX_DEFLECTION)
+        slide: Any = np.array([math.tan(d) for d in deflection.tolist()], dtype=np.float64)
+    else:
+        slide = math.tan(min(max(noise.push_deflection_std * z_push, -MAX_DEFLECTION), MAX_DEFLECTION))
+    return 1.0 + noise.wheel_slip_std * z_left, 1.0 + noise.wheel_slip_std * z_right, slide
 
 
 def world_step(

@@ -232,3 +232,16 @@ def test_physics_array_path_gives_every_element_what_it_gets_alone():
     for i in range(0, n, 37):
         alone = step_bodies(*(float(v[i]) for v in (rx, ry, th, ox, oy, wl, wr)), params, float(slide[i]))
         assert alone == tuple(float(b[i]) for b in batch)
+
+
+def test_noise_read_ahead_is_invisible_through_the_generators():
+    """Drawing from a sub-env's generator mid-episode gives what the single env's would give."""
+    vec, sync = make_pair(3, AutoresetMode.NEXT_STEP, max_episode_steps=60, scenario="noisy")
+    actions = biased_actions(np.random.default_rng(8), 90, 3)
+    run_both(vec, sync, actions[:45], seed=4)
+    ours = [rng.uniform() for rng in vec.np_random]  # mid read-ahead: must be rewound first
+    theirs = [env.unwrapped.np_random.uniform() for env in sync.envs]
+    assert ours == theirs
+    for t, a in enumerate(actions[45:]):
+        for name, x, y in zip(("obs", "reward"), vec.step(a)[:2], sync.step(a)[:2]):
+            assert_bits(x, y, f"after the draws, step {t} {name}")
