@@ -1,6 +1,6 @@
 """Soak run: many random-motion episodes, every step checked against the env's invariants.
 
-    python -m scripts.soak [--steps 1000000] [--vector-steps 1000000] [--num-envs 64] [--seed 0]
+    python -m scripts.soak [--steps 1000000] [--vector-steps 1000000] [--num-envs 64] [--seed 0] [--json PATH]
 
 Episodes cycle through every scenario (``paper``, ``random``, ``noisy``); actions are random
 motions of one of three kinds per episode: uniform; "sticky" (the previous motion repeated with
@@ -35,6 +35,7 @@ import time
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -42,6 +43,7 @@ import numpy as np
 from tqdm import tqdm
 
 import pushenv
+from pushenv.io import atomic_write_json
 from pushenv.motions import N_MOTIONS, STRAIGHT
 from pushenv.observation import APPROACH, MODE_NAMES, PUSH, REPUSH, observation_space
 
@@ -112,6 +114,19 @@ class SoakReport:
         if n:
             self.violations[kind] += int(n)
             self.examples.setdefault(kind, example)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as plain JSON-able data (for ``--json``)."""
+        return {
+            "label": self.label,
+            "steps": self.steps,
+            "episodes": self.episodes,
+            "seconds": round(self.seconds, 3),
+            "steps_per_second": round(self.steps / self.seconds) if self.seconds else None,
+            "violations": {kind: self.violations[kind] for kind in VIOLATIONS},
+            "coverage": dict(sorted(self.coverage.items())),
+            "examples": self.examples,
+        }
 
     def summary(self) -> str:
         rate = self.steps / self.seconds if self.seconds else float("nan")
@@ -528,6 +543,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     parser.add_argument("--num-envs", type=int, default=64, help="sub-envs of the vector env")
     parser.add_argument("--seed", type=int, default=0, help="master seed of episodes and motions")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the counts as JSON")
     args = parser.parse_args(None if argv is None else list(argv))
     if args.steps < 0 or args.vector_steps < 0 or args.num_envs < 1:
         parser.error("--steps and --vector-steps must be >= 0 and --num-envs >= 1")
@@ -543,6 +559,12 @@ def main(argv: Iterable[str] | None = None) -> int:
         print(report.summary())
     total = sum(r.total_violations for r in reports)
     print(f"total violations: {total}")
+    if args.json is not None:
+        command = " ".join(["python -m scripts.soak", *(argv if argv is not None else sys.argv[1:])])
+        atomic_write_json(
+            args.json,
+            {"command": command, "seed": args.seed, "reports": [r.as_dict() for r in reports], "total": total},
+        )
     return 1 if total else 0
 
 

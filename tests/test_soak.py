@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from pushenv.io import load_json
 from scripts import soak
 
 SHORT = 20_000
@@ -118,11 +119,15 @@ def test_the_checker_sees_forbidden_mode_changes(clean_rows):
     assert report.violations["mode_transition_forbidden"] >= 1, report.summary()
 
 
-def test_soak_cli_prints_every_count_and_exits_non_zero_exactly_on_violations(capsys):
-    status = soak.main(["--steps", "2000", "--vector-steps", "2000", "--num-envs", "8", "--no-progress"])
+def test_soak_cli_prints_every_count_and_exits_non_zero_exactly_on_violations(capsys, tmp_path):
+    argv = ["--steps", "2000", "--vector-steps", "2000", "--num-envs", "8", "--no-progress"]
+    status = soak.main([*argv, "--json", str(tmp_path / "soak.json")])
     out = capsys.readouterr().out
     for kind in soak.VIOLATIONS:
         assert kind in out
     assert "steps/s" in out
     total = int(out.rsplit("total violations:", 1)[1])
     assert status == (1 if total else 0)
+    record = load_json(tmp_path / "soak.json")
+    assert record["total"] == total and all(r["steps"] >= 2000 for r in record["reports"])
+    assert set(record["reports"][0]["violations"]) == set(soak.VIOLATIONS)
