@@ -13,7 +13,7 @@ from gymnasium import spaces
 from pushenv import observation as obs_layout
 from pushenv.motions import N_MOTIONS, STEP_LENGTH, make_motions
 from pushenv.observation import MODE_NAMES
-from pushenv.physics import PhysicsParams, contact_state, object_in_goal
+from pushenv.physics import PhysicsParams, contact_state, object_in_goal, wrap_angle
 from pushenv.render import HumanWindow, draw_state
 from pushenv.scenarios import NoiseConfig, Scenario, Start, get_scenario
 from pushenv.world import draw_noise, initial_mode, potential, world_step
@@ -286,7 +286,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     def _set_state(self, start: Start) -> None:
         (self._rx, self._ry, th), (self._ox, self._oy), (self._gx, self._gy) = start.robot, start.object, start.goal
-        self._th = float((th + math.pi) % (2 * math.pi) - math.pi)
+        self._th = float(wrap_angle(th))
         self._mode = initial_mode(self._rx, self._ry, self._th, self._ox, self._oy, self.params)
         self._contact, _ = contact_state(self._rx, self._ry, self._th, self._ox, self._oy, self.params)
         self._success = bool(object_in_goal(self._ox, self._oy, self._gx, self._gy, self.params))

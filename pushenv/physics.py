@@ -142,14 +142,19 @@ def _ops(*values: Any) -> Any:
 
 
 def wrap_angle(angle: Any) -> Any:
-    """Wrap an angle [rad] into [-pi, pi).
+    """Wrap an angle [rad] into [-pi, pi); an angle already in range is returned unchanged.
 
-    The modulo alone can round to +pi (for an angle just below -pi, ``(a + pi) % 2pi`` rounds up
-    to 2pi), so that one value is folded back explicitly.
+    The modulo alone perturbs in-range angles by rounding and can round to +pi (for an angle
+    just below -pi, ``(a + pi) % 2pi`` rounds up to 2pi), so in-range angles skip it and that one
+    value is folded back explicitly. Same operations for floats and arrays.
     """
+    if isinstance(angle, np.ndarray):
+        wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+        wrapped = np.where(wrapped >= math.pi, wrapped - 2.0 * math.pi, wrapped)
+        return np.where((angle >= -math.pi) & (angle < math.pi), angle, wrapped)
+    if -math.pi <= angle < math.pi:
+        return angle
     wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
-    if isinstance(wrapped, np.ndarray):
-        return np.where(wrapped >= math.pi, wrapped - 2.0 * math.pi, wrapped)
     return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped
 
 
