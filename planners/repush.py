@@ -22,8 +22,8 @@ from re-push states for d(psi).
 planner) until push contact, push (push planner) while |psi| <= phi_a, else back off one step
 straight back and approach again. The threshold rule is eq. 9's ("repush"), fixed 10 or 20 deg
 ("fixed-10", "fixed-20"), or never ("push-only": re-approaches only when the push itself lost
-contact). Its memory per environment lives in ``state`` (an (N, 5) array: plan mode, back-off
-steps left, spread index, threshold [rad], voluntary re-pushes), reset where ``episode_start``.
+contact). Its memory per environment lives in ``state`` (an (N, 6) array, see ``RepushPolicy``),
+reset where ``episode_start``.
 
 Units: mm, rad; costs in steps.
 """
@@ -71,6 +71,8 @@ __all__ = [
 BACKWARD_STRAIGHT = 15  # motion index: 10 mm straight back
 PLAN_APPROACH, PLAN_PUSH, PLAN_BACKOFF = 0, 1, 2
 PLAN_MODE_NAMES = ("approach", "push", "back-off")
+CONTACT_DISTANCE = PhysicsParams().contact_distance  # [mm]
+ANGLE_TOLERANCE = 1e-6  # |psi| must exceed phi_a by this much [rad]: phi_0 = 10 deg is not above 10 deg
 
 
 # -- eq. 9 on arrays --------------------------------------------------------------------------------
@@ -254,7 +256,13 @@ def _distance(config: RepushConfig, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any,
     return np.sqrt((np.asarray(gx) - rx) ** 2 + (np.asarray(gy) - ry) ** 2)
 
 
-def reapproach_costs(approach: Any, config: RepushConfig, params: PhysicsParams, psi_grid: np.ndarray) -> np.ndarray:
+def reapproach_costs(
+    approach: Any,
+    config: RepushConfig,
+    params: PhysicsParams,
+    psi_grid: np.ndarray,
+    arrived: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> np.ndarray:
     """d(|psi|) [steps]: back off, then approach to push contact, simulated with the approach planner.
 
     From a re-push state: robot at (100, 100) mm facing the goal (200, 200) mm, the object
@@ -280,9 +288,12 @@ def reapproach_costs(approach: Any, config: RepushConfig, params: PhysicsParams,
             actions = np.asarray(acts, dtype=np.int64).reshape(n)
         r = world_step(rx, ry, th, ox, oy, gx, gy, mode, motions[actions, 0], motions[actions, 1], params)
         rx, ry, th, ox, oy, mode = r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y, r.mode
-        arrived = (r.mode == ENV_PUSH) & (t >= config.backoff_steps) & ~done
-        steps[arrived] = t + 1
-        done |= arrived | r.failure
+        at_target = r.mode == ENV_PUSH
+        if arrived is not None:
+            at_target = at_target | np.asarray(arrived(encode(rx, ry, th, ox, oy, gx, gy, mode)), dtype=bool)
+        arrived_now = at_target & (t >= config.backoff_steps) & ~done
+        steps[arrived_now] = t + 1
+        done |= arrived_now | r.failure
         if done.all():
             break
     return 0.5 * (steps[: len(psi_grid)] + steps[len(psi_grid) :])
@@ -356,14 +367,20 @@ def terminal_distances(config: RepushConfig, params: PhysicsParams) -> np.ndarra
     """Distances r of the grid at which the object (straight ahead of the robot) is in the goal."""
     r = config.r_grid
     object_r = r if config.distance == "object" else r - params.contact_distance
-    return np.abs(object_r) <= 0.5 * params.goal_size / math.sqrt(2.0) + 1e-9
+    return object_r <= 0.5 * params.goal_size / math.sqrt(2.0) + 1e-9
 
 
-def build_tables(approach: Any, push: Any, config: RepushConfig, params: PhysicsParams | None = None) -> RepushTables:
-    """Simulate the particles and the re-approaches, then solve eq. 9."""
+def build_tables(
+    approach: Any,
+    push: Any,
+    config: RepushConfig,
+    params: PhysicsParams | None = None,
+    arrived: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> RepushTables:
+    """Simulate the particles and the re-approaches, then solve eq. 9 (``arrived``: see ``RepushPolicy``)."""
     params = params or PhysicsParams()
     psi_grid = np.radians(np.arange(0.0, 92.5, 5.0))
-    d_table = reapproach_costs(approach, config, params, psi_grid)
+    d_table = reapproach_costs(approach, config, params, psi_grid, arrived)
 
     def d_of(psi: np.ndarray) -> np.ndarray:
         return np.interp(np.abs(psi), psi_grid, d_table)
@@ -461,25 +478,43 @@ class ValueThreshold:
         return self.tables.spread_after(r, spread)
 
 
+STATE_SIZE = 6
+MAX_CLOSING_GAP = 10.0  # a push phase that starts short of contact may close at most this gap [mm]
+
+
 class RepushPolicy:
     """Fig. 5's mode machine over an approach and a push planner, with SB3's ``predict``.
 
-    state: (N, 5) float array per environment: plan mode (0 approach, 1 push, 2 back-off),
-    back-off steps left, spread index, current threshold phi_a [rad], voluntary re-pushes.
+    state: (N, 6) float array per environment: plan mode (0 approach, 1 push, 2 back-off),
+    back-off steps left, spread index, current threshold phi_a [rad], voluntary re-pushes, and
+    whether push contact was made in this push phase (an approach may stop just short of it).
+
+    ``arrived(observations) -> bool (N,)`` ends an approach (default: the env's push flag, i.e.
+    the robot touches the object with it ahead); a push phase that has made contact ends when
+    contact is lost, or when |psi| exceeds the rule's threshold (a voluntary re-push).
     """
 
-    def __init__(self, approach: Any, push: Any, rule: Any, backoff_steps: int = 1, name: str = "repush") -> None:
+    def __init__(
+        self,
+        approach: Any,
+        push: Any,
+        rule: Any,
+        backoff_steps: int = 1,
+        name: str = "repush",
+        arrived: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self.approach = approach
         self.push = push
         self.rule = rule
         self.backoff_steps = int(backoff_steps)
         self.name = name
+        self.arrived = arrived
 
     def __repr__(self) -> str:
         return f"RepushPolicy({self.name!r})"
 
     def initial_state(self, n: int) -> np.ndarray:
-        state = np.zeros((n, 5))
+        state = np.zeros((n, STATE_SIZE))
         state[:, 2] = self.rule.phi0_index
         return state
 
@@ -500,27 +535,37 @@ class RepushPolicy:
             starting = np.ones(n, dtype=bool)
         else:
             state = np.array(state, dtype=np.float64, copy=True)
-            if state.shape != (n, 5):
-                raise ValueError(f"RepushPolicy state must have shape ({n}, 5), got {state.shape}")
+            if state.shape != (n, STATE_SIZE):
+                raise ValueError(f"RepushPolicy state must have shape ({n}, {STATE_SIZE}), got {state.shape}")
             starting = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
         pushing = d.mode == ENV_PUSH
         if starting.any():
             state[starting] = self.initial_state(int(starting.sum()))
             state[starting, 0] = np.where(pushing[starting], PLAN_PUSH, PLAN_APPROACH)
-        mode = state[:, 0]
-        # approach -> push once in push contact; the spread is what an approach leaves.
-        arrived = (mode == PLAN_APPROACH) & pushing
-        state[arrived, 0] = PLAN_PUSH
-        state[arrived, 2] = self.rule.phi0_index
+        # approach -> push on arrival; the spread is what an approach leaves.
+        approaching = state[:, 0] == PLAN_APPROACH
+        if approaching.any():
+            done = pushing.copy()
+            if self.arrived is not None:
+                done[approaching] |= np.asarray(self.arrived(batch[approaching]), dtype=bool).reshape(-1)
+            arrived = approaching & done
+            state[arrived, 0] = PLAN_PUSH
+            state[arrived, 2] = self.rule.phi0_index
+            state[arrived, 5] = 0.0
         # push -> back-off when contact is lost, or when |psi| exceeds the threshold.
         r_idx = self.rule.r_index(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y)
         spread = state[:, 2].astype(np.int64)
         threshold = self.rule.threshold(r_idx, spread)
         psi = np.abs(deviation(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y))
+        gap = np.hypot(d.object_x - d.robot_x, d.object_y - d.robot_y) - CONTACT_DISTANCE
         in_push = state[:, 0] == PLAN_PUSH
+        state[in_push & pushing, 5] = 1.0
+        touched = state[:, 5] > 0
         state[in_push, 3] = threshold[in_push]
-        leave = in_push & (~pushing | (psi > threshold))
-        state[leave & pushing, 4] += 1
+        exceeded = psi > threshold + ANGLE_TOLERANCE
+        lost = np.where(touched, ~pushing, gap > MAX_CLOSING_GAP)
+        leave = in_push & (lost | exceeded)
+        state[leave & ~lost, 4] += 1
         state[leave, 0] = PLAN_BACKOFF
         state[leave, 1] = self.backoff_steps
         # back-off -> approach when its steps are used up.
