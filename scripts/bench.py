@@ -1,6 +1,6 @@
 """pushenv's speed against its peers, every ratio measured in this one run (issue 6).
 
-    python -m scripts.bench [--quick] [--scenario random] [--num-envs 256] [--skip-ppo] [--skip-dp]
+    python -m scripts.bench [--quick] [--scenario random] [--num-envs 256] [--scaling] [--skip-ppo] [--skip-dp]
 
 (a) single env steps/s against CartPole-v1, both through ``gym.make`` (``scripts.bench_env``);
 (b) vector env-steps/s at N = 256: ``gym.make_vec("pushenv/Push-v0")`` (the native
@@ -111,6 +111,22 @@ PPO_SETTINGS = (
 )
 
 
+def print_scaling(args: argparse.Namespace) -> None:
+    """Native vector env against SyncVectorEnv of our single env over N (where the native one pays)."""
+    print(f"\nvector env-steps/s by N ({args.scenario}): native PushVectorEnv, SyncVectorEnv, ratio")
+    for n in (1, 4, 8, 16, 64, 256):
+        actions = np.random.default_rng(1).integers(0, pushenv.N_MOTIONS, (max(50, 20 * args.vector_steps // n), n))
+        ours = gym.make_vec(pushenv.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", scenario=args.scenario)
+        sync = gym.make_vec(pushenv.ENV_ID, num_envs=n, vectorization_mode="sync", scenario=args.scenario)
+        fewer = actions[: max(20, len(actions) // 5)]  # Sync is slower: fewer steps, similar time
+        a, b = best_of(
+            args.repeats,
+            lambda env=ours, acts=actions: vector_steps_per_second(env, acts),  # type: ignore[misc]
+            lambda env=sync, acts=fewer: vector_steps_per_second(env, acts),  # type: ignore[misc]
+        )
+        print(f"  N={n:<4d} {a:12,.0f} {b:12,.0f} {a / b:8.2f}")
+
+
 def bench_ppo(args: argparse.Namespace) -> list[Row]:
     import torch
     from stable_baselines3 import PPO
@@ -206,6 +222,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenario", default="random", choices=sorted(pushenv.SCENARIOS))
     parser.add_argument("--num-envs", type=int, default=256, help="N of the vector benchmarks")
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best is kept")
+    parser.add_argument("--scaling", action="store_true", help="also print native vs Sync over N = 1 ... 256")
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument("--skip-dp", action="store_true")
     args = parser.parse_args(argv)
@@ -220,6 +237,8 @@ def main(argv: list[str] | None = None) -> None:
     if not args.skip_dp:
         rows += bench_dp(args)
     print_table(rows)
+    if args.scaling:
+        print_scaling(args)
 
 
 if __name__ == "__main__":
