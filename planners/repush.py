@@ -109,7 +109,8 @@ def solve_eq9(
 
     (In the paper's eq. 9 ``cont`` = ``inside`` and ``lost`` = 0.) ``terminal`` (K,) bool marks
     distances inside the goal (V = 0). V is capped at ``max_value`` (the cost of a failure).
-    Returns (V (K, M), best threshold index (K, M), sweeps).
+    Returns (V (K, M), best threshold index (K, M), sweeps); among equally good thresholds the
+    largest is chosen (thresholds above the spread all mean "continue every particle").
     """
     k, m, a = inside.shape
     for name, arr in (("cont", cont), ("next_r", next_r), ("next_spread", next_spread), ("lost", lost)):
@@ -135,7 +136,7 @@ def solve_eq9(
         )
         new = np.minimum(q.min(axis=2), max_value)
         new[terminal] = 0.0
-        best = q.argmin(axis=2)
+        best = a - 1 - q[:, :, ::-1].argmin(axis=2)  # ties: the largest threshold (keep pushing)
         delta = float(np.max(np.abs(new - value)))
         value = new
         if delta < tol:
@@ -456,6 +457,9 @@ class FixedThreshold:
     def r_index(self, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         return np.zeros(np.shape(rx), dtype=np.int64)
 
+    def spread_index(self, psi: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(psi), dtype=np.int64)
+
     phi0_index: int = 0
 
 
@@ -470,6 +474,11 @@ class ValueThreshold:
     def r_index(self, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         r = _distance(self.config, rx, ry, ox, oy, gx, gy)
         return np.clip(np.rint(r / self.config.r_step), 0, len(self.tables.r_grid) - 1).astype(np.int64)
+
+    def spread_index(self, psi: np.ndarray) -> np.ndarray:
+        """The smallest spread of the grid that contains |psi| (clipped to the grid)."""
+        index = np.ceil(np.abs(psi) / self.config.spread_step - 1e-9)
+        return np.clip(index, 0, len(self.tables.spread_grid) - 1).astype(np.int64)
 
     def threshold(self, r: np.ndarray, spread: np.ndarray) -> np.ndarray:
         return self.tables.threshold(r, spread)
@@ -542,10 +551,16 @@ class RepushPolicy:
         if starting.any():
             state[starting] = self.initial_state(int(starting.sum()))
             state[starting, 0] = np.where(pushing[starting], PLAN_PUSH, PLAN_APPROACH)
-        # approach -> push on arrival; the spread is what an approach leaves.
+        r_idx = self.rule.r_index(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y)
+        psi = np.abs(deviation(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y))
+        # approach -> push on arrival: at the approach planner's target, or in push contact with
+        # |psi| within the threshold (so that touching the object off-line is no arrival to leave
+        # at once again); the spread is then what an approach leaves, widened to the observed |psi|.
         approaching = state[:, 0] == PLAN_APPROACH
         if approaching.any():
-            done = pushing.copy()
+            phi0 = np.full(n, self.rule.phi0_index, dtype=np.int64)
+            spread0 = np.maximum(phi0, self.rule.spread_index(psi))
+            done = pushing & (psi <= self.rule.threshold(r_idx, spread0) + ANGLE_TOLERANCE)
             if self.arrived is not None:
                 done[approaching] |= np.asarray(self.arrived(batch[approaching]), dtype=bool).reshape(-1)
             arrived = approaching & done
@@ -553,10 +568,9 @@ class RepushPolicy:
             state[arrived, 2] = self.rule.phi0_index
             state[arrived, 5] = 0.0
         # push -> back-off when contact is lost, or when |psi| exceeds the threshold.
-        r_idx = self.rule.r_index(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y)
-        spread = state[:, 2].astype(np.int64)
+        # The belief's spread widens to include the deviation actually observed.
+        spread = np.maximum(state[:, 2].astype(np.int64), self.rule.spread_index(psi))
         threshold = self.rule.threshold(r_idx, spread)
-        psi = np.abs(deviation(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y))
         gap = np.hypot(d.object_x - d.robot_x, d.object_y - d.robot_y) - CONTACT_DISTANCE
         in_push = state[:, 0] == PLAN_PUSH
         state[in_push & pushing, 5] = 1.0

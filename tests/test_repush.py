@@ -179,3 +179,17 @@ def test_straight_pushing_diverges_and_the_pipeline_builds_tables():
     tables = build_tables(_Constant(TURN_LEFT), _Constant(STRAIGHT), config, params)
     assert tables.value.shape == (len(config.r_grid), len(config.spread_grid))
     assert np.all(np.isfinite(tables.value)) and np.all(tables.reapproach_cost == 5)
+
+
+def test_touching_the_object_off_line_is_no_arrival():
+    """An approach that touches the object with |psi| beyond the threshold keeps approaching."""
+    policy = RepushPolicy(_Constant(TURN_LEFT), _Constant(STRAIGHT), FixedThreshold(math.radians(10.0)))
+    obs = np.concatenate([_obs(15.0, REPUSH), _obs(15.0, REPUSH)])
+    _, state = policy.predict(obs, None, np.array([True, True]))  # starts approaching
+    obs = np.concatenate([_obs(15.0, PUSH), _obs(4.0, PUSH)])
+    actions, state = policy.predict(obs, state, np.zeros(2, dtype=bool))
+    assert actions.tolist() == [TURN_LEFT, STRAIGHT] and policy.describe_state(state) == ["approach", "push"]
+    # With the planner's own arrival test, the first one arrives too.
+    policy.arrived = lambda o: np.ones(len(o), dtype=bool)
+    _, state = policy.predict(obs, state, np.zeros(2, dtype=bool))
+    assert policy.describe_state(state) == ["back-off", "push"]  # arrived, then 15 deg > 10 deg: re-push
