@@ -125,6 +125,25 @@ def print_scaling(args: argparse.Namespace) -> None:
             lambda env=sync, acts=fewer: vector_steps_per_second(env, acts),  # type: ignore[misc]
         )
         print(f"  N={n:<4d} {a:12,.0f} {b:12,.0f} {a / b:8.2f}")
+    from pushenv.sb3_vec import PushSB3VecEnv
+
+    n = args.num_envs
+    actions = np.random.default_rng(1).integers(0, pushenv.N_MOTIONS, (args.vector_steps, n))
+    lean, full = PushSB3VecEnv(n, scenario=args.scenario), PushSB3VecEnv(n, full_infos=True, scenario=args.scenario)
+    a, b = best_of(
+        args.repeats, lambda: sb3_steps_per_second(lean, actions), lambda: sb3_steps_per_second(full, actions)
+    )
+    print(f"SB3 adapter env-steps/s at N={n}: {a:,.0f} (default), {b:,.0f} (full_infos=True)")
+
+
+def sb3_steps_per_second(env: Any, actions: np.ndarray) -> float:
+    """Env-steps/s of an SB3 VecEnv over ``actions`` (steps, N)."""
+    env.seed(0)
+    env.reset()
+    start = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    return actions.size / (time.perf_counter() - start)
 
 
 def bench_ppo(args: argparse.Namespace) -> list[Row]:
