@@ -284,14 +284,35 @@ def _substeps_on_arrays(
     x, y, th, ox, oy, v, w, h, slide = np.broadcast_arrays(
         *(np.asarray(a, dtype=float) for a in (x, y, th, ox, oy, v, w, h, slide_ratio))
     )
-    n = np.broadcast_to(n, x.shape)
+    shape = x.shape
     if x.size == 0:
         return x, y, th, ox, oy
+    # Work on 1-d arrays (so 0-d and N-d inputs gather alike); results take the input shape.
+    x, y, th, ox, oy, v, w, h, slide = (a.reshape(-1) for a in (x, y, th, ox, oy, v, w, h, slide))
+    n = np.broadcast_to(n, shape).reshape(-1)
+    x, y, th, ox, oy = _flat_substeps(x, y, th, ox, oy, v, w, h, n, params, slide)
+    return x.reshape(shape), y.reshape(shape), th.reshape(shape), ox.reshape(shape), oy.reshape(shape)
+
+
+def _flat_substeps(
+    x: np.ndarray,
+    y: np.ndarray,
+    th: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    h: np.ndarray,
+    n: np.ndarray,
+    params: PhysicsParams,
+    slide: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_substeps_on_arrays`` on 1-d arrays of one length."""
     half, chord, turn = _arc_terms(_ArrayOps, v, w, h)
     x, y, th = _advance(_ArrayOps, x, y, th, half, chord, turn)
     ox, oy = resolve_contact(x, y, ox, oy, params, slide)
-    more = np.nonzero(n > 1)
-    if more[0].size == 0:
+    more = np.flatnonzero(n > 1)
+    if more.size == 0:
         return x, y, th, ox, oy
     n_more, s = n[more], slide[more]
     half, chord, turn = half[more], chord[more], turn[more]

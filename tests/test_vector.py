@@ -245,3 +245,15 @@ def test_noise_read_ahead_is_invisible_through_the_generators():
     for t, a in enumerate(actions[45:]):
         for name, x, y in zip(("obs", "reward"), vec.step(a)[:2], sync.step(a)[:2]):
             assert_bits(x, y, f"after the draws, step {t} {name}")
+
+
+def test_physics_array_path_takes_zero_d_and_broadcast_inputs():
+    from pushenv.physics import PhysicsParams, step_bodies
+
+    params = PhysicsParams()
+    alone = step_bodies(100.0, 100.0, 0.0, 141.0, 100.0, 0.5, 0.5, params)  # pushes: 20 substeps
+    zero_d = step_bodies(*(np.array(v) for v in (100.0, 100.0, 0.0, 141.0, 100.0, 0.5, 0.5)), params)
+    assert [np.shape(v) for v in zero_d] == [()] * 5 and tuple(float(v) for v in zero_d) == alone
+    grid = step_bodies(np.full((2, 3), 100.0), 100.0, 0.0, np.array([141.0, 160.0, 139.0]), 100.0, 0.5, 0.5, params)
+    assert all(np.shape(v) == (2, 3) for v in grid)
+    assert tuple(float(v[1, 0]) for v in grid) == alone
