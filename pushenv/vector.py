@@ -206,13 +206,18 @@ class PushVectorEnv(VectorEnv):
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with a True value")
-        fixed = validate_options(options or None, self.params)
+        fixed = validate_options(options or None, self.params)  # before reseeding, as PushEnv
         index = np.flatnonzero(mask)
-        for i in index:
+        saved = (list(self._rngs), list(self._seeds), list(self._snapshots), self._used.copy())
+        for i in index.tolist():
             if seeds[i] is not None:
                 self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
                 self._snapshots[i], self._used[i] = None, NOISE_READ_AHEAD
-        self._reset_worlds(index, fixed)
+        try:
+            self._reset_worlds(index, fixed)
+        except ValueError:  # a rejected start: the generators as they were, as PushEnv does
+            self._rngs, self._seeds, self._snapshots, self._used = saved
+            raise
         self._needs_reset[index] = False
         self._has_reset = True
         return self._observations(), self._infos(mask)

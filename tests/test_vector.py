@@ -178,8 +178,9 @@ def test_bad_input_is_rejected_before_any_state_changes():
     with pytest.raises(ValueError, match="'robot'"):
         env.reset(options={"robot": (1e4, 0.0, 0.0)})
     with pytest.raises(ValueError, match="overlap"):
-        env.reset(options={"robot": (100.0, 100.0, 0.0), "object": (110.0, 100.0)})
+        env.reset(seed=99, options={"robot": (100.0, 100.0, 0.0), "object": (110.0, 100.0)})
     assert env._observations().tobytes() == obs.tobytes()
+    assert env.np_random_seed == (0, 1, 2)  # the rejected reset left the generators alone
     with pytest.raises(ValueError, match="num_envs"):
         PushVectorEnv(0)
     with pytest.raises(ValueError, match="scenario"):
