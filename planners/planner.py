@@ -1,0 +1,264 @@
+"""Solved approach and push planners: value functions and action choice at continuous states.
+
+``PushPlanner`` and ``ApproachPlanner`` wrap a problem (``planners.mdp``), build and solve its MDP
+(or load the solution from the disk cache) and answer, for batches of world states given as
+arrays (robot x, y, theta, object x, y, goal x, y) [mm, rad]:
+
+- ``value(...)``: the cost-to-go [steps] interpolated at the continuous state (vectorized: the
+  re-push planner evaluates it on many particles at once);
+- ``cell_action(...)``: the paper's way to act, the action stored for the state's snapped node;
+- ``lookahead_action(...)``: simulate all 20 motions from the exact state with
+  ``pushenv.physics.step_bodies`` and pick the cheapest step cost + interpolated value.
+
+``PushPlanner.value`` assumes the robot is in push contact (the push MDP's states): phi is the
+object's bearing, clipped to the grid's phi range. ``ApproachPlanner.value`` is 0 inside the
+target box around the pre-push pose.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planners.cache import cache_key, cached_arrays
+from planners.mdp import (
+    INTERIOR,
+    SCHEMES,
+    SUCCESS,
+    ApproachProblem,
+    PushProblem,
+    approach_coords,
+    build_approach_mdp,
+    build_push_mdp,
+    classify_approach,
+    classify_push,
+    in_approach_target,
+)
+from planners.value_iteration import solve
+from pushenv.motions import MIRROR, make_motions
+from pushenv.physics import contact_state, step_bodies
+
+__all__ = ["SolveStats", "PushPlanner", "ApproachPlanner", "ACT_MODES"]
+
+ACT_MODES = ("cell", "lookahead")
+DEFAULT_TOL = 1e-3  # [steps] max-norm change at which value iteration stops
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    """How a table was obtained (times of the run that built it) [s]."""
+
+    build_seconds: float
+    solve_seconds: float
+    sweeps: int
+    residual: float
+    method: str
+    cache_hit: bool
+
+
+def _arrays(*values: Any) -> list[np.ndarray]:
+    arrs = [np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in values]
+    return list(np.broadcast_arrays(*arrs))
+
+
+def _solve_cached(
+    name: str, description: dict[str, Any], build: Any, tol: float, directory: Path | None
+) -> tuple[np.ndarray, np.ndarray, SolveStats]:
+    def make() -> dict[str, np.ndarray]:
+        t0 = time.perf_counter()
+        built = build()
+        t1 = time.perf_counter()
+        sol = solve(built.mdp, tol=tol)
+        return {
+            "values": sol.values,
+            "policy": sol.policy,
+            "stats": np.array([t1 - t0, sol.seconds, sol.sweeps, sol.residual]),
+            "method": np.array(sol.method),
+        }
+
+    arrays, hit = cached_arrays(name, {**description, "tol": tol}, make, directory)
+    st = arrays["stats"]
+    stats = SolveStats(float(st[0]), float(st[1]), int(st[2]), float(st[3]), str(arrays["method"]), hit)
+    return arrays["values"].astype(np.float64), arrays["policy"].astype(np.int64), stats
+
+
+class _Planner:
+    scheme: str
+    interpolation: str
+    values: np.ndarray
+    policy: np.ndarray
+    stats: SolveStats
+
+    def _check(self, scheme: str, interpolation: str) -> None:
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        self.scheme, self.interpolation = scheme, interpolation
+
+
+class PushPlanner(_Planner):
+    """The solved push MDP of ``problem`` (``scheme`` "snap" or "interp")."""
+
+    def __init__(
+        self,
+        problem: PushProblem | None = None,
+        scheme: str = "interp",
+        interpolation: str = "kuhn",
+        tol: float = DEFAULT_TOL,
+        cache_dir: Path | None = None,
+        progress: bool = True,
+    ) -> None:
+        self.problem = problem or PushProblem()
+        self._check(scheme, interpolation)
+        self.grid = self.problem.grid
+        self.motions = make_motions(self.problem.params)
+        desc = {**self.problem.describe(), "scheme": scheme, "interpolation": interpolation, "motions": self.motions}
+        self.key = cache_key(desc)
+        self.values, self.policy, self.stats = _solve_cached(
+            "push", desc, lambda: build_push_mdp(self.problem, scheme, interpolation, progress), tol, cache_dir
+        )
+
+    def _goal_check(self, gx: np.ndarray, gy: np.ndarray) -> None:
+        if self.problem.frame == "absolute":
+            gx0, gy0 = self.problem.goal
+            if np.any(np.abs(gx - gx0) > 1e-6) or np.any(np.abs(gy - gy0) > 1e-6):
+                raise ValueError(
+                    f"this push planner was solved for the goal {self.problem.goal} (frame 'absolute'); "
+                    "use frame 'goal' (a non-paper scenario) for other goals"
+                )
+
+    def coords(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Push-grid coordinates (N, 4) with phi clipped to the grid, and mirror parity (N,)."""
+        from planners.mdp import push_coords
+
+        rx, ry, th, ox, oy, gx, gy = _arrays(rx, ry, th, ox, oy, gx, gy)
+        self._goal_check(gx, gy)
+        coords, parity = push_coords(self.problem, rx, ry, th, ox, oy, gx, gy)
+        phi_axis = self.grid.axes[3]
+        coords[:, 3] = np.clip(coords[:, 3], phi_axis.low, phi_axis.high)
+        return coords, parity
+
+    def value(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """V_push [steps] at world states assumed in push contact; the failure cost outside the grid."""
+        coords, _ = self.coords(rx, ry, th, ox, oy, gx, gy)
+        return self._value_at(coords)
+
+    def _value_at(self, coords: np.ndarray) -> np.ndarray:
+        v = self.grid.interpolate(self.values, coords, self.interpolation)
+        outside = ~self.grid.contains(coords)
+        v[outside] = self.problem.costs.failure
+        return v
+
+    def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """The action stored at each state's nearest node (mirrored where the frame reflects)."""
+        coords, parity = self.coords(rx, ry, th, ox, oy, gx, gy)
+        a = self.policy[self.grid.snap(coords)]
+        return np.where(parity, MIRROR[a], a).astype(np.int64)
+
+    def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """(N, A): step cost + exit cost or interpolated V_push after each motion, simulated exactly."""
+        rx, ry, th, ox, oy, gx, gy = _arrays(rx, ry, th, ox, oy, gx, gy)
+        self._goal_check(gx, gy)
+        n, na = rx.shape[0], self.motions.shape[0]
+        rep = [np.repeat(v, na) for v in (rx, ry, th, ox, oy, gx, gy)]
+        acts = np.tile(np.arange(na), n)
+        p = self.problem.params
+        r = step_bodies(rep[0], rep[1], rep[2], rep[3], rep[4], self.motions[acts, 0], self.motions[acts, 1], p)
+        _, pushing = contact_state(r[0], r[1], r[2], r[3], r[4], p)
+        status, cost, coords, _ = classify_push(self.problem, r[0], r[1], r[2], r[3], r[4], rep[5], rep[6], pushing)
+        q = cost.copy()
+        interior = status == INTERIOR
+        if interior.any():
+            q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
+        return q.reshape(n, na)
+
+    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        return np.argmin(self.q_values(rx, ry, th, ox, oy, gx, gy), axis=1).astype(np.int64)
+
+    def action(self, act: str, *state: Any) -> np.ndarray:
+        if act == "cell":
+            return self.cell_action(*state)
+        if act == "lookahead":
+            return self.lookahead_action(*state)
+        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
+
+
+class ApproachPlanner(_Planner):
+    """The solved approach MDP (object's frame, goal along +x) of ``problem``."""
+
+    def __init__(
+        self,
+        problem: ApproachProblem | None = None,
+        scheme: str = "interp",
+        interpolation: str = "kuhn",
+        tol: float = DEFAULT_TOL,
+        cache_dir: Path | None = None,
+        progress: bool = True,
+    ) -> None:
+        self.problem = problem or ApproachProblem()
+        self._check(scheme, interpolation)
+        self.grid = self.problem.grid
+        self.motions = make_motions(self.problem.params)
+        desc = {**self.problem.describe(), "scheme": scheme, "interpolation": interpolation, "motions": self.motions}
+        self.key = cache_key(desc)
+        self.values, self.policy, self.stats = _solve_cached(
+            "approach",
+            desc,
+            lambda: build_approach_mdp(self.problem, scheme, interpolation, progress),
+            tol,
+            cache_dir,
+        )
+
+    def coords(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """Robot pose (N, 3) in the object's frame, goal along +x."""
+        return approach_coords(*_arrays(rx, ry, th, ox, oy, gx, gy))
+
+    def at_target(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """True where the robot is in the target box around the pre-push pose."""
+        return in_approach_target(self.problem, self.coords(rx, ry, th, ox, oy, gx, gy))
+
+    def value(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """V_approach [steps]: 0 in the target box, the failure cost outside the grid."""
+        return self._value_at(self.coords(rx, ry, th, ox, oy, gx, gy))
+
+    def _value_at(self, coords: np.ndarray) -> np.ndarray:
+        v = self.grid.interpolate(self.values, coords, self.interpolation)
+        v[in_approach_target(self.problem, coords)] = 0.0
+        v[~self.grid.contains(coords)] = self.problem.costs.failure
+        return v
+
+    def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        return self.policy[self.grid.snap(self.coords(rx, ry, th, ox, oy, gx, gy))].astype(np.int64)
+
+    def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """(N, A): step cost + exit cost or interpolated V_approach after each motion."""
+        rx, ry, th, ox, oy, gx, gy = _arrays(rx, ry, th, ox, oy, gx, gy)
+        n, na = rx.shape[0], self.motions.shape[0]
+        rep = [np.repeat(v, na) for v in (rx, ry, th, ox, oy, gx, gy)]
+        acts = np.tile(np.arange(na), n)
+        p = self.problem.params
+        rx1, ry1, th1, ox1, oy1 = step_bodies(
+            rep[0], rep[1], rep[2], rep[3], rep[4], self.motions[acts, 0], self.motions[acts, 1], p
+        )
+        moved = np.hypot(ox1 - rep[3], oy1 - rep[4]) > 1e-6
+        coords = approach_coords(rx1, ry1, th1, rep[3], rep[4], rep[5], rep[6])
+        status, cost = classify_approach(self.problem, coords, moved)
+        q = cost.copy()
+        interior = status == INTERIOR
+        if interior.any():
+            q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
+        assert SUCCESS != INTERIOR
+        return q.reshape(n, na)
+
+    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        return np.argmin(self.q_values(rx, ry, th, ox, oy, gx, gy), axis=1).astype(np.int64)
+
+    def action(self, act: str, *state: Any) -> np.ndarray:
+        if act == "cell":
+            return self.cell_action(*state)
+        if act == "lookahead":
+            return self.lookahead_action(*state)
+        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")

@@ -1,0 +1,95 @@
+"""Planners as SB3-style policies: ``predict(observation, state, episode_start, deterministic)``.
+
+A policy decodes the world from the observation alone (``pushenv.observation.decode``), so that
+``stable_baselines3.common.evaluation.evaluate_policy`` runs it exactly as it runs PPO. Batched:
+observations (N, 10) give actions (N,) int64; a single (10,) observation gives a 0-d action.
+These policies are stateless (the returned ``state`` is None).
+
+- ``ApproachPolicy``: the approach planner alone.
+- ``PushPolicy``: the push planner alone (acts as if in push contact).
+- ``ApproachPushPolicy``: the simplest mode machine of Fig. 5 without the re-push decision:
+  push while in push contact or at the pre-push pose, approach (again) otherwise.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
+from pushenv.observation import DecodedState, decode
+from pushenv.physics import contact_state
+
+__all__ = ["PlannerPolicy", "ApproachPolicy", "PushPolicy", "ApproachPushPolicy", "state_args"]
+
+
+def state_args(d: DecodedState) -> tuple[np.ndarray, ...]:
+    """The world-state arrays the planners take: robot x, y, theta, object x, y, goal x, y."""
+    return (d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y)
+
+
+class PlannerPolicy:
+    """Base class: subclasses implement ``choose(decoded) -> actions (N,)``."""
+
+    def __init__(self, act: str = "lookahead") -> None:
+        if act not in ACT_MODES:
+            raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
+        self.act = act
+
+    def choose(self, d: DecodedState) -> np.ndarray:
+        raise NotImplementedError
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        actions = np.asarray(self.choose(decode(obs)), dtype=np.int64)
+        return (actions.reshape(()) if single else actions), None
+
+
+class ApproachPolicy(PlannerPolicy):
+    def __init__(self, approach: ApproachPlanner, act: str = "lookahead") -> None:
+        super().__init__(act)
+        self.approach = approach
+
+    def choose(self, d: DecodedState) -> np.ndarray:
+        return self.approach.action(self.act, *state_args(d))
+
+
+class PushPolicy(PlannerPolicy):
+    def __init__(self, push: PushPlanner, act: str = "lookahead") -> None:
+        super().__init__(act)
+        self.push = push
+
+    def choose(self, d: DecodedState) -> np.ndarray:
+        return self.push.action(self.act, *state_args(d))
+
+
+class ApproachPushPolicy(PlannerPolicy):
+    """Push while in push contact or at the pre-push pose; approach (again) otherwise."""
+
+    def __init__(self, approach: ApproachPlanner, push: PushPlanner, act: str = "lookahead") -> None:
+        super().__init__(act)
+        self.approach, self.push = approach, push
+
+    def pushing(self, d: DecodedState) -> np.ndarray:
+        """True where the push planner acts: in push contact, or at the pre-push pose."""
+        args = state_args(d)
+        _, in_push = contact_state(args[0], args[1], args[2], args[3], args[4], self.push.problem.params)
+        return np.asarray(in_push) | self.approach.at_target(*args)
+
+    def choose(self, d: DecodedState) -> np.ndarray:
+        args = state_args(d)
+        use_push = self.pushing(d)
+        actions = np.empty(d.robot_x.shape[0], dtype=np.int64)
+        if use_push.any():
+            actions[use_push] = self.push.action(self.act, *(a[use_push] for a in args))
+        if (~use_push).any():
+            actions[~use_push] = self.approach.action(self.act, *(a[~use_push] for a in args))
+        return actions

@@ -1,0 +1,364 @@
+"""Value iteration on tabulated MDPs (the paper's Algorithm 1 with its errata fixed), made fast.
+
+Costs are minimized (the paper's "cost" is its reward times -1) with the corrected optimal
+Bellman backup of SPEC §3::
+
+    V(s) <- min_a [ C(s, a) + gamma * sum_k w(s, a, k) V(c(s, a, k)) ]
+
+using V(s') (not V(s)) and no policy sum. A ``TabularMDP`` stores, for every state and action, K
+successor nodes with weights (K = 1 for the paper's snapped, deterministic scheme; the corners of
+an interpolation for the semi-Lagrangian scheme). Index ``S`` (one past the last state) is an
+absorbing sink of value 0: terminal transitions (success, failure, contact loss) go there and carry
+their whole cost in ``C``.
+
+Solvers, all stopping on the max-norm change of V (``tol``) and returning a ``Solution``:
+
+- ``solve(mdp, method="auto")``: ``"dial"`` for deterministic MDPs whose non-terminal steps all
+  cost the same (an exact label-correcting shortest-path solve in increasing value order: every
+  state is settled once), ``"ordered"`` otherwise (Gauss-Seidel in place, states swept in
+  increasing order of their current value, started from the ``"dial"`` solution of the MDP's most
+  likely successors, so that values propagate through the whole grid within one sweep).
+- ``"jacobi"``: plain vectorized synchronous sweeps from V = 0 (for tests and comparison).
+- ``baseline_value_iteration(P, R)``: the reference, Jacobi sweeps written with scipy.sparse
+  matrix-vector products on the MDP-toolbox convention (a list of A sparse S x S matrices P and
+  R of shape S x A); ``to_sparse`` exports any ``TabularMDP`` to it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "TabularMDP",
+    "Solution",
+    "solve",
+    "bellman_backup",
+    "greedy_policy",
+    "to_sparse",
+    "baseline_value_iteration",
+    "SOLVERS",
+]
+
+SOLVERS = ("auto", "dial", "ordered", "jacobi")
+
+
+@dataclass(frozen=True, eq=False)
+class TabularMDP:
+    """A finite MDP with K successor nodes per (state, action); index ``n_states`` is the sink.
+
+    successors: int32 (K, S, A), values in [0, S]; weights: float32 (K, S, A) summing to 1 over K,
+    or None when K = 1 (deterministic); costs: float32 (S, A) [steps].
+    """
+
+    successors: np.ndarray
+    weights: np.ndarray | None
+    costs: np.ndarray
+    gamma: float = 1.0
+
+    def __post_init__(self) -> None:
+        succ, costs = self.successors, self.costs
+        if succ.ndim != 3:
+            raise ValueError(f"successors must have shape (K, S, A), got {succ.shape}")
+        k, s, a = succ.shape
+        if costs.shape != (s, a):
+            raise ValueError(f"costs must have shape (S, A) = {(s, a)}, got {costs.shape}")
+        if self.weights is None and k != 1:
+            raise ValueError("weights are required when there is more than one successor per action")
+        if self.weights is not None and self.weights.shape != succ.shape:
+            raise ValueError(f"weights must have the shape of successors {succ.shape}, got {self.weights.shape}")
+        if not (0.0 < self.gamma <= 1.0):
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+
+    @property
+    def n_states(self) -> int:
+        return int(self.successors.shape[1])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.successors.shape[2])
+
+    @property
+    def n_corners(self) -> int:
+        return int(self.successors.shape[0])
+
+    @property
+    def deterministic(self) -> bool:
+        return self.weights is None
+
+    def nbytes(self) -> int:
+        w = 0 if self.weights is None else self.weights.nbytes
+        return int(self.successors.nbytes + w + self.costs.nbytes)
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """Result of a solve: values (S,) float64 [steps], greedy policy (S,) int16, and how it went."""
+
+    values: np.ndarray
+    policy: np.ndarray
+    sweeps: int  # full Bellman sweeps over all states (including the final check)
+    residual: float  # max |T V - V| of the last sweep
+    seconds: float
+    method: str
+
+
+def _padded(values: np.ndarray) -> np.ndarray:
+    v = np.empty(values.shape[0] + 1, dtype=np.float64)
+    v[:-1] = values
+    v[-1] = 0.0
+    return v
+
+
+def _q_rows(mdp: TabularMDP, v_ext: np.ndarray, rows: Any = slice(None)) -> np.ndarray:
+    """Q-values (n, A) of the given state rows against the padded value vector ``v_ext``."""
+    succ = mdp.successors
+    q = np.zeros(mdp.costs[rows].shape, dtype=np.float64)
+    if mdp.weights is None:
+        q += v_ext[succ[0][rows]]
+    else:
+        for k in range(mdp.n_corners):
+            q += v_ext[succ[k][rows]] * mdp.weights[k][rows]
+    if mdp.gamma != 1.0:
+        q *= mdp.gamma
+    q += mdp.costs[rows]
+    return q
+
+
+def bellman_backup(mdp: TabularMDP, values: np.ndarray) -> np.ndarray:
+    """One synchronous backup T V (S,)."""
+    return _q_rows(mdp, _padded(values)).min(axis=1)
+
+
+def greedy_policy(mdp: TabularMDP, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(policy (S,) int16, T V (S,)): the greedy action of every state, lowest index on ties."""
+    q = _q_rows(mdp, _padded(values))
+    policy = np.argmin(q, axis=1).astype(np.int16)
+    return policy, np.take_along_axis(q, policy[:, None].astype(np.int64), axis=1)[:, 0]
+
+
+def _finish(mdp: TabularMDP, values: np.ndarray, sweeps: int, t0: float, method: str) -> Solution:
+    policy, backed = greedy_policy(mdp, values)
+    finite = np.isfinite(values)
+    residual = float(np.max(np.abs(backed[finite] - values[finite]), initial=0.0))
+    return Solution(values, policy, sweeps + 1, residual, time.perf_counter() - t0, method)
+
+
+# -- solvers -------------------------------------------------------------------------------------
+
+
+def _jacobi(mdp: TabularMDP, tol: float, max_sweeps: int, init: np.ndarray | None) -> tuple[np.ndarray, int]:
+    v = np.zeros(mdp.n_states) if init is None else init.astype(np.float64).copy()
+    for sweep in range(1, max_sweeps + 1):
+        new = bellman_backup(mdp, v)
+        change = float(np.max(np.abs(new - v)))
+        v = new
+        if change < tol:
+            return v, sweep
+    raise RuntimeError(f"Jacobi value iteration did not converge to {tol} in {max_sweeps} sweeps")
+
+
+def _unit_step_cost(mdp: TabularMDP, successors: np.ndarray) -> float | None:
+    """The common cost of every non-terminal transition, or None if they differ (or gamma < 1)."""
+    if mdp.gamma != 1.0:
+        return None
+    internal = successors != mdp.n_states
+    if not internal.any():
+        return 1.0
+    c = mdp.costs[internal]
+    lo, hi = float(c.min()), float(c.max())
+    if lo <= 0 or hi != lo:
+        return None
+    return lo
+
+
+def _dial(successors: np.ndarray, costs: np.ndarray, step: float) -> tuple[np.ndarray, int]:
+    """Exact values of a deterministic MDP whose non-terminal transitions all cost ``step`` > 0.
+
+    Dijkstra with buckets of width ``step`` (Dial's algorithm), vectorized: every label below
+    (current minimum + step) is final, since any improvement would add at least ``step``.
+    Terminal transitions (to the sink) may cost anything >= 0. Returns (values, rounds).
+    """
+    n_states, _ = successors.shape
+    sink = n_states
+    terminal = successors == sink
+    values = np.where(terminal, costs, np.inf).min(axis=1).astype(np.float64)
+    # Reverse graph of the non-terminal transitions: for each successor, its predecessors.
+    src = np.broadcast_to(np.arange(n_states, dtype=np.int32)[:, None], successors.shape)[~terminal]
+    dst = successors[~terminal]
+    order = np.argsort(dst, kind="stable")
+    preds = src[order]
+    indptr = np.zeros(n_states + 1, dtype=np.int64)
+    np.cumsum(np.bincount(dst, minlength=n_states), out=indptr[1:])
+    settled = np.zeros(n_states, dtype=bool)
+    rounds = 0
+    while True:
+        open_ = ~settled & np.isfinite(values)
+        if not open_.any():
+            break
+        rounds += 1
+        low = float(values[open_].min())
+        frontier = np.flatnonzero(open_ & (values < low + step))
+        settled[frontier] = True
+        starts, stops = indptr[frontier], indptr[frontier + 1]
+        counts = stops - starts
+        total = int(counts.sum())
+        if total == 0:
+            continue
+        offsets = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
+        who = preds[offsets]
+        label = np.repeat(values[frontier] + step, counts)
+        keep = ~settled[who]
+        np.minimum.at(values, who[keep], label[keep])
+    return values, rounds
+
+
+def _most_likely(mdp: TabularMDP) -> np.ndarray:
+    """Deterministic (S, A) successors: each action's heaviest corner (the snapped successor)."""
+    if mdp.weights is None:
+        return mdp.successors[0]
+    best = np.argmax(mdp.weights, axis=0)
+    return np.take_along_axis(mdp.successors, best[None], axis=0)[0]
+
+
+def _exit_bound(mdp: TabularMDP) -> np.ndarray:
+    """An upper bound on V: the cheapest immediate exit of each state (a large number if none)."""
+    terminal = (mdp.successors == mdp.n_states).all(axis=0)
+    bound = np.where(terminal, mdp.costs, np.inf).min(axis=1).astype(np.float64)
+    big = float(np.max(mdp.costs)) * (mdp.n_states + 1)
+    bound[~np.isfinite(bound)] = big
+    return bound
+
+
+def _ordered(
+    mdp: TabularMDP, tol: float, max_sweeps: int, init: np.ndarray | None, blocks: int, eval_sweeps: int = 10
+) -> tuple[np.ndarray, int]:
+    """Optimistic policy iteration: a full synchronous backup (the greedy policy) alternating with
+    Gauss-Seidel sweeps that evaluate that policy in place, states in increasing order of value.
+
+    Started from an upper bound (the cheapest immediate exit), values decrease monotonically;
+    ties in the order are broken by the exact solution of the most-likely-successor graph, so
+    that a sweep follows the direction in which values propagate. Stops when a full backup
+    changes no value by ``tol`` or more. Returns (values, full sweeps).
+    """
+    n, k = mdp.n_states, mdp.n_corners
+    hint = np.zeros(n)
+    succ1 = _most_likely(mdp)
+    step = _unit_step_cost(mdp, succ1)
+    if step is not None:
+        hint, _ = _dial(succ1, mdp.costs, step)
+        hint[~np.isfinite(hint)] = np.finfo(np.float64).max
+    v_ext = _padded(_exit_bound(mdp) if init is None else init)
+    rows = np.arange(n)
+    for sweep in range(1, max_sweeps + 1):
+        q = _q_rows(mdp, v_ext)
+        policy = np.argmin(q, axis=1)
+        new = q[rows, policy]
+        change = float(np.max(np.abs(new - v_ext[:-1])))
+        v_ext[:-1] = new
+        if change < tol:
+            return v_ext[:-1].copy(), sweep
+        # Evaluate the greedy policy in place, in increasing order of value.
+        order = np.lexsort((hint, new))
+        acts = policy[order]
+        cols = np.stack([mdp.successors[j][order, acts] for j in range(k)])
+        weights = None if mdp.weights is None else np.stack([mdp.weights[j][order, acts] for j in range(k)])
+        cost = mdp.costs[order, acts].astype(np.float64)
+        bounds = np.linspace(0, n, min(blocks, n) + 1).astype(np.int64)
+        for _ in range(eval_sweeps):
+            worst = 0.0
+            for lo, hi in zip(bounds[:-1], bounds[1:]):
+                g = v_ext[cols[:, lo:hi]]
+                val = cost[lo:hi] + (g[0] if weights is None else (g * weights[:, lo:hi]).sum(axis=0)) * mdp.gamma
+                idx = order[lo:hi]
+                worst = max(worst, float(np.max(np.abs(val - v_ext[idx]), initial=0.0)))
+                v_ext[idx] = val
+            if worst < 0.25 * tol:
+                break
+    raise RuntimeError(f"ordered value iteration did not converge to {tol} in {max_sweeps} sweeps")
+
+
+def solve(
+    mdp: TabularMDP,
+    tol: float = 1e-3,
+    method: str = "auto",
+    max_sweeps: int = 100_000,
+    init: np.ndarray | None = None,
+    blocks: int = 128,
+) -> Solution:
+    """Solve ``mdp`` to a max-norm change below ``tol`` [steps]; see the module docstring."""
+    if method not in SOLVERS:
+        raise ValueError(f"method must be one of {SOLVERS}, got {method!r}")
+    if not (tol > 0 and math.isfinite(tol)):
+        raise ValueError(f"tol must be a finite positive number, got {tol!r}")
+    t0 = time.perf_counter()
+    if method == "auto":
+        method = "dial" if mdp.deterministic and _unit_step_cost(mdp, mdp.successors[0]) is not None else "ordered"
+    if method == "dial":
+        if not mdp.deterministic:
+            raise ValueError("method 'dial' needs a deterministic MDP (one successor per action)")
+        step = _unit_step_cost(mdp, mdp.successors[0])
+        if step is None:
+            raise ValueError("method 'dial' needs gamma = 1 and one positive cost for every non-terminal step")
+        values, _ = _dial(mdp.successors[0], mdp.costs, step)
+        return _finish(mdp, values, 0, t0, "dial")
+    if method == "jacobi":
+        values, sweeps = _jacobi(mdp, tol, max_sweeps, init)
+    else:
+        values, sweeps = _ordered(mdp, tol, max_sweeps, init, blocks)
+    return _finish(mdp, values, sweeps, t0, method)
+
+
+# -- the MDP-toolbox convention and the scipy baseline --------------------------------------------
+
+
+def to_sparse(mdp: TabularMDP) -> tuple[list[Any], np.ndarray]:
+    """(P, R): a list of A scipy.sparse CSR matrices of shape (S, S) and R of shape (S, A).
+
+    The sink is folded away: a terminal transition has no successor in P (its row sums to less
+    than one by the terminal probability) and its cost is in R, the convention of MDP toolboxes
+    for absorbing exits with value 0. R[s, a] is the expected cost of (s, a).
+    """
+    import scipy.sparse as sp
+
+    s, a = mdp.n_states, mdp.n_actions
+    k = mdp.n_corners
+    weights = np.ones((k, s, a), dtype=np.float64) if mdp.weights is None else mdp.weights.astype(np.float64)
+    if mdp.gamma != 1.0:
+        weights = weights * mdp.gamma
+    rows = np.broadcast_to(np.arange(s)[None, :], (k, s))
+    matrices = []
+    for act in range(a):
+        cols = mdp.successors[:, :, act]
+        w = weights[:, :, act]
+        keep = cols != s
+        m = sp.csr_matrix((w[keep], (rows[keep], cols[keep])), shape=(s, s))
+        m.sum_duplicates()
+        matrices.append(m)
+    return matrices, mdp.costs.astype(np.float64)
+
+
+def baseline_value_iteration(
+    P: list[Any], R: np.ndarray, tol: float = 1e-3, max_sweeps: int = 100_000
+) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """Reference Jacobi value iteration with scipy.sparse products (gamma folded into P).
+
+    Returns (values (S,), policy (S,), sweeps, seconds), stopping when max |V' - V| < tol.
+    """
+    t0 = time.perf_counter()
+    s, a = R.shape
+    v = np.zeros(s)
+    q = np.empty((s, a))
+    for sweep in range(1, max_sweeps + 1):
+        for act in range(a):
+            q[:, act] = R[:, act] + P[act] @ v
+        new = q.min(axis=1)
+        change = float(np.max(np.abs(new - v)))
+        v = new
+        if change < tol:
+            return v, np.argmin(q, axis=1), sweep, time.perf_counter() - t0
+    raise RuntimeError(f"baseline value iteration did not converge to {tol} in {max_sweeps} sweeps")
