@@ -75,3 +75,16 @@ def test_ppo_learns_on_the_adapter():
     actions, _ = model.predict(env.reset(), deterministic=True)
     assert actions.shape == (4,) and actions.dtype.kind == "i"
     assert len(model.ep_info_buffer) > 0  # VecMonitor saw episodes end through the adapter
+
+
+def test_dqn_learns_on_the_adapter():
+    """Off-policy SB3 reads terminal_observation for the next state of an ended episode."""
+    from stable_baselines3 import DQN
+
+    torch.set_num_threads(1)
+    env = make_sb3_vec_env(4, seed=1, scenario="random", max_episode_steps=20)
+    model = DQN("MlpPolicy", env, learning_starts=64, buffer_size=1000, train_freq=4, seed=0, device="cpu")
+    model.learn(total_timesteps=400)
+    assert model.num_timesteps >= 400 and len(model.ep_info_buffer) > 0
+    done = model.replay_buffer.dones[: model.replay_buffer.pos].astype(bool).ravel()
+    assert done.any()  # episode ends reached the replay buffer
