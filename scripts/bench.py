@@ -197,7 +197,11 @@ def bench_dp(args: argparse.Namespace) -> list[Row]:
         print(f"(d) DP solve vs scipy.sparse: not available ({exc})")
         return [Row("(d) DP solve vs scipy.sparse", "n/a", "n/a", None, None)]
     params = inspect.signature(run).parameters
-    result = run(quick=args.quick) if "quick" in params else run()
+    try:
+        result = run(quick=args.quick) if "quick" in params else run()
+    except Exception as exc:  # the other rows still print; the failure is reported, not hidden
+        print(f"(d) scripts.bench_dp.run_benchmark failed: {type(exc).__name__}: {exc}")
+        return [Row("(d) DP solve vs scipy.sparse (failed, see above)", "n/a", "n/a", None, None)]
     print(f"(d) scripts.bench_dp.run_benchmark returned: {result!r}")
     ratio = _ratio_of(result)
     return [Row("(d) DP solve speed vs scipy.sparse baseline", "see above", "see above", ratio, None)]
