@@ -86,3 +86,90 @@ def test_episodes_ignore_the_global_random_generators(here):
     finally:
         np.random.set_state(saved[0])  # noqa: NPY002
         random.setstate(saved[1])
+
+
+# -- planners: deterministic given the observation ----------------------------------------------
+
+PLANNER_NAMES = ("approach", "push", "approach-push")
+
+
+def small_planner_kwargs(scenario: str, cache_dir: str) -> dict:
+    """Coarse grids (a few seconds to solve) in a private cache: determinism, not quality."""
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid, goal_push_grid
+
+    push_grid = (table1_push_grid if scenario == "paper" else goal_push_grid)(
+        xy_divisions=14, theta_divisions=12, phi_divisions=7
+    )
+    return {
+        "push_grid": push_grid,
+        "approach_grid": approach_grid(extent=120.0, xy_divisions=25, theta_divisions=12),
+        "cache_dir": Path(cache_dir),
+        "progress": False,
+    }
+
+
+def planner_observations(scenario: str, n: int = 24) -> np.ndarray:
+    """Observations along random-motion episodes (approach, push and repush states)."""
+    import gymnasium as gym
+
+    env = gym.make(pushenv.ENV_ID, scenario=scenario)
+    rng = np.random.default_rng(5)
+    out = []
+    obs, _ = env.reset(seed=77)
+    while len(out) < n:
+        out.append(obs)
+        obs, _, term, trunc, _ = env.step(int(rng.integers(pushenv.N_MOTIONS)))
+        if term or trunc:
+            obs, _ = env.reset()
+    return np.stack(out)
+
+
+def planner_actions(scenario: str, cache_dir: str) -> dict[str, list[int]]:
+    """Top-level (for a spawned worker): every planner's actions on ``planner_observations``."""
+    import planners
+
+    obs = planner_observations(scenario)
+    actions = {}
+    for name in PLANNER_NAMES:
+        policy = planners.make_policy(name, scenario, **small_planner_kwargs(scenario, cache_dir))
+        a, _ = policy.predict(obs, state=None, episode_start=np.ones(len(obs), dtype=bool))
+        actions[name] = np.asarray(a).tolist()
+    return actions
+
+
+@pytest.fixture(scope="module")
+def planner_cache(tmp_path_factory) -> str:
+    return str(tmp_path_factory.mktemp("planner-cache"))
+
+
+@pytest.mark.parametrize("scenario", ["paper", "random"])
+def test_planners_are_deterministic_given_the_observation(scenario, planner_cache):
+    """Twice on the same batch: the same actions; each row alone: its action in the batch (no
+    dependence on the other rows); a permuted batch: the permuted actions."""
+    import planners
+
+    obs = planner_observations(scenario)
+    start = np.ones(len(obs), dtype=bool)
+    for name in PLANNER_NAMES:
+        policy = planners.make_policy(name, scenario, **small_planner_kwargs(scenario, planner_cache))
+        first, _ = policy.predict(obs, state=None, episode_start=start)
+        second, _ = policy.predict(obs.copy(), state=None, episode_start=start)
+        assert np.array_equal(first, second), name
+        assert first.dtype == np.int64 and first.shape == (len(obs),)
+        assert ((first >= 0) & (first < pushenv.N_MOTIONS)).all()
+        alone = [int(policy.predict(o, state=None, episode_start=np.ones(1, dtype=bool))[0]) for o in obs]
+        assert alone == first.tolist(), name
+        order = np.random.default_rng(1).permutation(len(obs))
+        permuted, _ = policy.predict(obs[order], state=None, episode_start=start)
+        assert np.array_equal(permuted, first[order]), name
+
+
+def test_planners_loaded_from_the_disk_cache_in_a_spawned_process_act_the_same(planner_cache):
+    """The parent solves (and caches) the tables; a spawned worker loads them from disk: the same
+    actions, so the cache round trip and a new process change nothing."""
+    here = {scenario: planner_actions(scenario, planner_cache) for scenario in ("paper", "random")}
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        there = pool.starmap(planner_actions, [("paper", planner_cache), ("random", planner_cache)])
+    assert there == [here["paper"], here["random"]]
