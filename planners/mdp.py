@@ -10,8 +10,10 @@ Two problems (paper §3.2-3.3), each a frozen dataclass of everything that shape
   not modelled, leaving the grid's 250 mm box around the goal is the failure).
 - ``ApproachProblem``: robot pose (x, y, theta) in the object's frame, rotated so that the goal
   lies along +x (any object and goal: translation and rotation invariance; walls not modelled).
-  Target: the pre-push pose (-(contact distance + standoff), 0, 0) within a tolerance box (half a
-  cell by default). Moving the object during an approach step (shoving it) is a failure.
+  Target: the pre-push pose (-(contact distance + standoff), 0, 0), within a box: behind the
+  object (x < 0) with a surface gap from ``standoff`` to ``standoff + depth`` (one 10 mm step by
+  default, so that a robot moving 10 mm per step can always enter it without driving into the
+  object), |y| and |theta| within half a cell. Moving the object during an approach step (shoving it) is a failure.
 
 Transitions (``classify_push`` / ``classify_approach``, shared with the policies' lookahead) call
 ``pushenv.physics.step_bodies`` and ``contact_state``. Outcomes, in priority order: success (object
@@ -176,8 +178,9 @@ class ApproachProblem:
     """The approach MDP's definition, in the object's frame rotated so that the goal lies along +x."""
 
     grid: Grid = field(default_factory=approach_grid)
-    standoff: float = 0.0  # gap [mm] between the bodies at the pre-push pose
-    tolerance_xy: float | None = None  # half-size of the target box [mm]; None: half the x step
+    standoff: float = 0.0  # smallest gap [mm] between the bodies at the pre-push pose
+    depth: float | None = None  # the target box spans gaps [standoff, standoff + depth] [mm]; None: one x step
+    tolerance_y: float | None = None  # half-width of the target box across the line [mm]; None: half a y step
     tolerance_theta: float | None = None  # half-width of the target heading range [rad]; None: half a step
     params: PhysicsParams = field(default_factory=PhysicsParams)
     costs: Costs = field(default_factory=Costs)
@@ -187,11 +190,13 @@ class ApproachProblem:
             raise ValueError("ApproachProblem.grid must be a Grid with axes (x, y, theta)")
         if not (math.isfinite(self.standoff) and self.standoff >= 0):
             raise ValueError(f"ApproachProblem.standoff must be >= 0 mm, got {self.standoff!r}")
-        if self.tolerance_xy is None:
-            object.__setattr__(self, "tolerance_xy", 0.5 * self.grid.axes[0].step)
+        if self.depth is None:
+            object.__setattr__(self, "depth", self.grid.axes[0].step)
+        if self.tolerance_y is None:
+            object.__setattr__(self, "tolerance_y", 0.5 * self.grid.axes[1].step)
         if self.tolerance_theta is None:
             object.__setattr__(self, "tolerance_theta", 0.5 * self.grid.axes[2].step)
-        for name in ("tolerance_xy", "tolerance_theta"):
+        for name in ("depth", "tolerance_y", "tolerance_theta"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ApproachProblem.{name} must be positive, got {value!r}")
@@ -206,7 +211,8 @@ class ApproachProblem:
             "kind": "approach",
             "grid": self.grid.describe(),
             "standoff": self.standoff,
-            "tolerance_xy": self.tolerance_xy,
+            "depth": self.depth,
+            "tolerance_y": self.tolerance_y,
             "tolerance_theta": self.tolerance_theta,
             "params": _describe_params(self.params),
             "costs": vars(self.costs),
@@ -290,11 +296,14 @@ def classify_push(
 def classify_approach(problem: ApproachProblem, coords: np.ndarray, object_moved: Any) -> tuple[np.ndarray, np.ndarray]:
     """Outcome of an approach step ending at frame ``coords`` (N, 3): (status, cost)."""
     costs = problem.costs
-    tx, ty, tth = problem.target
-    assert problem.tolerance_xy is not None and problem.tolerance_theta is not None
+    _, ty, tth = problem.target
+    assert problem.depth is not None and problem.tolerance_y is not None and problem.tolerance_theta is not None
+    gap = np.hypot(coords[:, 0], coords[:, 1]) - problem.params.contact_distance  # surface gap [mm]
     at_target = (
-        (np.abs(coords[:, 0] - tx) <= problem.tolerance_xy + 1e-9)
-        & (np.abs(coords[:, 1] - ty) <= problem.tolerance_xy + 1e-9)
+        (coords[:, 0] < 0.0)
+        & (gap >= problem.standoff - 1e-6)
+        & (gap <= problem.standoff + problem.depth + 1e-9)
+        & (np.abs(coords[:, 1] - ty) <= problem.tolerance_y + 1e-9)
         & (np.abs(wrap_angle(coords[:, 2] - tth)) <= problem.tolerance_theta + 1e-9)
     )
     shove = np.asarray(object_moved, dtype=bool).reshape(-1)

@@ -8,7 +8,8 @@ These policies are stateless (the returned ``state`` is None).
 - ``ApproachPolicy``: the approach planner alone.
 - ``PushPolicy``: the push planner alone (acts as if in push contact).
 - ``ApproachPushPolicy``: the simplest mode machine of Fig. 5 without the re-push decision:
-  push while in push contact or at the pre-push pose, approach (again) otherwise.
+  push while in push contact; at the pre-push pose but not yet touching, drive straight ahead
+  (the closing step: the push MDP's states are in contact); approach (again) otherwise.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
+from pushenv.motions import STRAIGHT
 from pushenv.observation import DecodedState, decode
 from pushenv.physics import contact_state
 
@@ -72,7 +74,7 @@ class PushPolicy(PlannerPolicy):
 
 
 class ApproachPushPolicy(PlannerPolicy):
-    """Push while in push contact or at the pre-push pose; approach (again) otherwise."""
+    """Push while in push contact; close the gap at the pre-push pose; approach (again) otherwise."""
 
     def __init__(self, approach: ApproachPlanner, push: PushPlanner, act: str = "lookahead") -> None:
         super().__init__(act)
@@ -86,10 +88,14 @@ class ApproachPushPolicy(PlannerPolicy):
 
     def choose(self, d: DecodedState) -> np.ndarray:
         args = state_args(d)
-        use_push = self.pushing(d)
-        actions = np.empty(d.robot_x.shape[0], dtype=np.int64)
+        _, in_push = contact_state(args[0], args[1], args[2], args[3], args[4], self.push.problem.params)
+        in_push = np.asarray(in_push)
+        closing = ~in_push & self.approach.at_target(*args)
+        use_push = in_push
+        actions = np.full(d.robot_x.shape[0], STRAIGHT, dtype=np.int64)  # closing the gap at the target
+        use_approach = ~in_push & ~closing
         if use_push.any():
             actions[use_push] = self.push.action(self.act, *(a[use_push] for a in args))
-        if (~use_push).any():
-            actions[~use_push] = self.approach.action(self.act, *(a[~use_push] for a in args))
+        if use_approach.any():
+            actions[use_approach] = self.approach.action(self.act, *(a[use_approach] for a in args))
         return actions

@@ -1,0 +1,84 @@
+"""Grids: Table 1's size, nearest-node snapping, multilinear and Kuhn weights, periodic wrap."""
+
+import math
+
+import numpy as np
+import pytest
+
+from planners.grid import INTERPOLATIONS, Axis, Grid, table1_approach_grid, table1_push_grid
+
+SMALL = Grid(
+    (
+        Axis("x", 0.0, 30.0, 4),
+        Axis("y", -10.0, 10.0, 3),
+        Axis("theta", 0.0, 2 * math.pi, 6, periodic=True),
+        Axis("phi", -0.5, 0.5, 3),
+    )
+)
+
+
+def _points(rng, n):
+    return np.stack(
+        [rng.uniform(0, 30, n), rng.uniform(-10, 10, n), rng.uniform(-7, 7, n), rng.uniform(-0.5, 0.5, n)], axis=1
+    )
+
+
+def test_table1_grids_have_the_papers_sizes():
+    push = table1_push_grid()
+    assert push.shape == (26, 26, 36, 13) and push.size == 316_368
+    assert push.axes[0].step == 10.0 and push.axes[2].step == pytest.approx(math.radians(10))
+    assert push.axes[3].step == pytest.approx(math.radians(5))
+    assert table1_approach_grid().size == 26 * 26 * 36
+    assert push.with_divisions(x=51, y=51).shape == (51, 51, 36, 13)
+
+
+@pytest.mark.parametrize("method", INTERPOLATIONS)
+def test_interpolation_is_exact_on_affine_functions_with_convex_weights(method):
+    rng = np.random.default_rng(0)
+    pts = _points(rng, 500)
+    pts[:, 2] = rng.uniform(0, 2 * math.pi * 5 / 6, 500)  # theta away from the wrap (not affine across it)
+    coef = np.array([0.3, -1.2, 0.0, 4.0])
+    nodes = SMALL.node_coords()
+    corners, weights = SMALL.interpolation(pts, method)
+    assert corners.shape[1] == (16 if method == "multilinear" else 5)
+    assert weights.min() >= 0 and np.allclose(weights.sum(axis=1), 1.0)
+    np.testing.assert_allclose((nodes[corners] @ coef * weights).sum(axis=1), pts @ coef, atol=1e-10)
+    theta_only = np.array([0.0, 0.0, 1.0, 0.0])
+    np.testing.assert_allclose((nodes[corners] @ theta_only * weights).sum(axis=1), pts[:, 2], atol=1e-10)
+
+
+@pytest.mark.parametrize("method", INTERPOLATIONS)
+def test_interpolation_reproduces_node_values_and_wraps_theta(method):
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=SMALL.size)
+    nodes = SMALL.node_coords()
+    np.testing.assert_allclose(SMALL.interpolate(values, nodes, method), values, atol=1e-12)
+    # Just below 2 pi: between the last theta node and node 0 (the wrap), close to node 0.
+    p = nodes[:1].copy()
+    p[0, 2] = 2 * math.pi - 1e-9
+    np.testing.assert_allclose(SMALL.interpolate(values, p, method), values[:1], atol=1e-6)
+
+
+def test_snap_is_the_nearest_node_by_brute_force():
+    rng = np.random.default_rng(2)
+    pts = _points(rng, 300)
+    nodes = SMALL.node_coords()
+    steps = np.array([a.step for a in SMALL.axes])
+    diff = (pts[:, None, :] - nodes[None, :, :]) / steps
+    diff[:, :, 2] = (diff[:, :, 2] + 3) % 6 - 3  # periodic theta in units of nodes
+    brute = np.argmin((diff**2).sum(axis=2), axis=1)
+    np.testing.assert_array_equal(SMALL.snap(pts), brute)
+
+
+def test_contains_and_bad_input():
+    assert SMALL.contains(np.array([[0.0, 0.0, 9.0, 0.0], [31.0, 0.0, 0.0, 0.0]])).tolist() == [True, False]
+    with pytest.raises(ValueError, match="divisions"):
+        Axis("x", 0.0, 1.0, 1)
+    with pytest.raises(ValueError, match="high"):
+        Axis("x", 1.0, 1.0, 3)
+    with pytest.raises(TypeError, match="int"):
+        Axis("x", 0.0, 1.0, 2.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="shape"):
+        SMALL.snap(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="method"):
+        SMALL.interpolation(np.zeros((1, 4)), "cubic")
