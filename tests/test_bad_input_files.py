@@ -8,6 +8,7 @@ that the parts built on it use it.
 import numpy as np
 import pytest
 
+from planners import cache as dp_cache
 from planners import repush
 from pushenv.io import load_arrays, save_arrays
 from scripts import compare
@@ -198,3 +199,133 @@ def f(fig, model, path, out):
         fh.read()
 """
     assert [what for _, what in _direct_writes(ast.parse(code))] == ["savefig", "save", "write_text", "open"]
+
+
+# -- the planners' DP cache (planners/cache.py) -------------------------------------------------
+
+
+class ArrayBuilder:
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self) -> dict:
+        self.calls += 1
+        return {"value": np.full(50, float(self.calls)), "policy": np.arange(50, dtype=np.int16)}
+
+
+DESCRIPTION = {"grid": [14, 12, 7], "scheme": "interp", "goal": [200.0, 200.0]}
+
+
+def dp_file(directory):
+    (path,) = [p for p in directory.iterdir() if p.suffix == ".npz"]
+    return path
+
+
+def test_dp_cache_builds_once_then_loads(tmp_path):
+    build = ArrayBuilder()
+    first, hit1 = dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)
+    second, hit2 = dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)
+    assert (hit1, hit2, build.calls) == (False, True, 1)
+    assert np.array_equal(first["value"], second["value"]) and "cache_key" not in second
+    other, hit3 = dp_cache.cached_arrays("push", {**DESCRIPTION, "scheme": "snap"}, build, tmp_path)
+    assert not hit3 and build.calls == 2 and len(list(tmp_path.iterdir())) == 2, "another description, another file"
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda data: data[: len(data) // 2],
+        lambda data: b"",
+        lambda data: b"garbage",
+        lambda data: data[:-100] + bytes(100),
+    ],
+)
+def test_a_damaged_dp_cache_is_rebuilt_and_overwritten(tmp_path, damage):
+    build = ArrayBuilder()
+    dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)
+    path = dp_file(tmp_path)
+    path.write_bytes(damage(path.read_bytes()))
+    arrays, hit = dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)
+    assert not hit and build.calls == 2 and arrays["value"][0] == 2.0
+    assert load_arrays(path)["value"][0] == 2.0, "the bad file was overwritten"
+    assert dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)[1], "and is used from then on"
+
+
+def test_a_stale_dp_cache_file_of_another_key_is_rebuilt(tmp_path):
+    """A valid, checksummed file at the right name that stores another key (or none) is not used."""
+    build = ArrayBuilder()
+    dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)
+    path = dp_file(tmp_path)
+    stale = load_arrays(path)
+    stale["cache_key"] = np.array("0" * 64)
+    save_arrays(path, stale)
+    assert dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)[1] is False and build.calls == 2
+    keyless = load_arrays(path)
+    del keyless["cache_key"]
+    save_arrays(path, keyless)
+    assert dp_cache.cached_arrays("push", DESCRIPTION, build, tmp_path)[1] is False and build.calls == 3
+
+
+def test_the_dp_cache_key_covers_the_code_version(monkeypatch):
+    key = dp_cache.cache_key(DESCRIPTION)
+    monkeypatch.setattr(dp_cache, "CODE_VERSION", dp_cache.CODE_VERSION + "-next")
+    assert dp_cache.cache_key(DESCRIPTION) != key
+
+
+def test_a_failed_dp_build_leaves_no_file(tmp_path):
+    def failing():
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        dp_cache.cached_arrays("push", DESCRIPTION, failing, tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+# -- planner names and arguments ------------------------------------------------------------------
+
+
+def test_unknown_planner_names_are_listed():
+    import planners
+
+    with pytest.raises(ValueError, match=r"unknown planner 'pushh'; choose one of \[.*'approach-push'.*\]"):
+        planners.make_policy("pushh", "paper")
+    with pytest.raises(ValueError, match="unknown scenario 'nope'"):
+        planners.make_policy("push", "nope")
+    with pytest.raises(ValueError, match="act must be one of"):
+        planners.make_policy("push", "paper", act="greedy")
+
+
+def test_planner_policies_reject_observations_of_the_wrong_shape(tmp_path):
+    import planners
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid
+
+    policy = planners.make_policy(
+        "approach-push",
+        "paper",
+        push_grid=table1_push_grid(xy_divisions=14, theta_divisions=12, phi_divisions=7),
+        approach_grid=approach_grid(extent=120.0, xy_divisions=25, theta_divisions=12),
+        cache_dir=tmp_path,
+        progress=False,
+    )
+    for bad in (np.zeros(9), np.zeros((3, 11)), np.zeros((2, 3, 10))):
+        with pytest.raises(ValueError, match="observation must have shape"):
+            policy.predict(bad)
+
+
+def test_atomic_writes_get_the_permissions_of_a_plain_write(tmp_path):
+    """BUG (pushenv/io.py atomic_path): the temporary comes from ``tempfile.mkstemp``, which creates
+    it 0600, and ``os.replace`` keeps that mode, so every cache, result, figure and model the
+    project writes is readable by its owner only, where a plain ``open(path, "w")`` gives
+    0666 & ~umask (0644 under the usual umask). Fix: before ``os.replace``,
+    ``os.chmod(tmp, 0o666 & ~umask)`` (the umask read with ``os.umask``), or the existing target's
+    mode when one is replaced."""
+    import stat
+
+    from pushenv.io import atomic_write_json
+
+    plain = tmp_path / "plain.json"
+    plain.write_text("{}\n")
+    atomic_write_json(tmp_path / "atomic.json", {})
+    mode = {p.name: stat.S_IMODE(p.stat().st_mode) for p in (plain, tmp_path / "atomic.json")}
+    assert mode["atomic.json"] == mode["plain.json"], {k: oct(v) for k, v in mode.items()}
