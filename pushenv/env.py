@@ -89,7 +89,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     ## Rewards
 
     -1 per step (the paper minimizes time). Leaving the workspace costs an extra
-    ``failure_cost`` (default: the step limit of the env's TimeLimit, 400), so that no failure
+    ``failure_cost`` (default: 400, the registered step limit), so that no failure
     ever scores better than a success. Optional potential-based shaping for RL
     (``shaping_weight`` > 0) adds ``w (gamma Phi(s') - Phi(s)) / 10 mm`` with
     Phi = -(robot-object gap + object-goal distance) [mm] and Phi = 0 at termination; it keeps
@@ -125,7 +125,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     - ``wheel_slip_std`` [1], ``push_deflection_std`` [rad]: noise levels; ``None`` takes the
       scenario's (zero except for ``noisy``).
     - ``shaping_weight`` [1], ``shaping_gamma`` [1]: optional potential-based shaping.
-    - ``failure_cost`` [steps]: extra cost of leaving the workspace; ``None`` uses the step limit.
+    - ``failure_cost`` [steps]: extra cost of leaving the workspace; ``None`` uses the registered
+      step limit, 400 (pass it when you raise ``max_episode_steps``).
     - ``params``: a ``PhysicsParams`` to change the physical constants.
 
     ## Version History
@@ -199,11 +200,13 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     @property
     def failure_cost(self) -> float:
-        """Extra cost of leaving the workspace: the argument, else the TimeLimit's step limit."""
-        if self._failure_cost is not None:
-            return float(self._failure_cost)
-        limit = self.spec.max_episode_steps if self.spec is not None else None
-        return float(limit if limit is not None else DEFAULT_MAX_EPISODE_STEPS)
+        """Extra cost of leaving the workspace [steps]: the argument, else the registered limit.
+
+        Gymnasium hides the TimeLimit's limit from the unwrapped env, so the default is the
+        registration's constant (400); with ``gym.make(..., max_episode_steps=M)`` for M > 400,
+        pass ``failure_cost=M`` too, so that no failure scores better than a success.
+        """
+        return float(DEFAULT_MAX_EPISODE_STEPS if self._failure_cost is None else self._failure_cost)
 
     # -- gymnasium API ------------------------------------------------------------------------
 
