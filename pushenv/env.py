@@ -13,10 +13,10 @@ from gymnasium import spaces
 from pushenv import observation as obs_layout
 from pushenv.motions import N_MOTIONS, STEP_LENGTH, make_motions
 from pushenv.observation import MODE_NAMES
-from pushenv.physics import PhysicsParams, contact_state, object_in_goal, wrap_angle
+from pushenv.physics import PhysicsParams, object_in_goal
 from pushenv.render import HumanWindow, draw_state
 from pushenv.scenarios import NoiseConfig, Scenario, Start, get_scenario
-from pushenv.world import draw_noise, initial_mode, potential, world_step
+from pushenv.world import draw_noise, initial_state, potential, world_step
 
 DEFAULT_MAX_EPISODE_STEPS = 400  # step limit of the registered ids (TimeLimit) [steps]
 RESET_OPTIONS = ("robot", "object", "goal")
@@ -288,11 +288,17 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     # -- state --------------------------------------------------------------------------------
 
     def _set_state(self, start: Start) -> None:
-        (self._rx, self._ry, th), (self._ox, self._oy), (self._gx, self._gy) = start.robot, start.object, start.goal
-        self._th = float(wrap_angle(th))
-        self._mode = initial_mode(self._rx, self._ry, self._th, self._ox, self._oy, self.params)
-        self._contact, _ = contact_state(self._rx, self._ry, self._th, self._ox, self._oy, self.params)
-        self._success = bool(object_in_goal(self._ox, self._oy, self._gx, self._gy, self.params))
+        s = initial_state(start, self.params)
+        self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy = (
+            s.robot_x,
+            s.robot_y,
+            s.robot_theta,
+            s.object_x,
+            s.object_y,
+            s.goal_x,
+            s.goal_y,
+        )
+        self._mode, self._contact, self._success = s.mode, s.contact, s.success
         self._n_repush = 0
 
     def _observation(self) -> np.ndarray:
