@@ -329,3 +329,68 @@ def test_atomic_writes_get_the_permissions_of_a_plain_write(tmp_path):
     atomic_write_json(tmp_path / "atomic.json", {})
     mode = {p.name: stat.S_IMODE(p.stat().st_mode) for p in (plain, tmp_path / "atomic.json")}
     assert mode["atomic.json"] == mode["plain.json"], {k: oct(v) for k, v in mode.items()}
+
+
+# -- a killed training run resumes from its last checkpoint ------------------------------------
+
+TINY_TRAIN = [
+    "--algo", "ppo", "--scenario", "random", "--n-envs", "2", "--seed", "3",
+    "--hp", "n_steps=64", "--hp", "batch_size=64", "--hp", "n_epochs=1", "--hp", "net_arch=16",
+    "--eval-freq", "128", "--n-eval-episodes", "1", "--checkpoint-freq", "128",
+    "--train-episode-steps", "50", "--no-progress-bar",
+]  # fmt: skip
+
+
+def test_a_killed_training_leaves_only_whole_files_and_resumes_from_its_last_checkpoint(tmp_path):
+    """SIGKILL a real ``python -m scripts.train`` once it has written checkpoints: every file it
+    left is whole (JSON parses, model zips pass their CRCs; temporaries are hidden dot-files the
+    checkpoint scan ignores), and ``--resume`` continues from the newest checkpoint, not from 0."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from agents.loading import check_zip
+    from agents.train import checkpoints
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "scripts.train", *TINY_TRAIN, "--output-dir", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--total-timesteps", "1000000"], cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while len(checkpoints(out / "checkpoints")) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+        assert len(checkpoints(out / "checkpoints")) >= 2, "no checkpoints within 120 s"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    visible = [p for p in out.rglob("*") if p.is_file() and not p.name.startswith(".") and "tb" not in p.parts]
+    for path in visible:
+        if path.suffix == ".json":
+            json.loads(path.read_text())
+        elif path.suffix == ".zip":
+            check_zip(path)
+    last = checkpoints(out / "checkpoints")[0][0]
+    target = last + 256
+    resumed = subprocess.run(
+        [*cmd, "--resume", "--total-timesteps", str(target)],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"from the checkpoint at {last} steps" in resumed.stdout + resumed.stderr
+    import agents
+
+    assert agents.load_agent(out / "final_model.zip", "random").model.num_timesteps >= target
+    assert json.loads((out / "config.json").read_text())["total_timesteps"] == target
