@@ -173,3 +173,33 @@ def test_planners_loaded_from_the_disk_cache_in_a_spawned_process_act_the_same(p
     with ctx.Pool(1) as pool:
         there = pool.starmap(planner_actions, [("paper", planner_cache), ("random", planner_cache)])
     assert there == [here["paper"], here["random"]]
+
+
+# -- shipped agents: deterministic predict, whatever the process or the batch ---------------------
+
+
+def agent_actions(name: str, scenario: str, threads: int) -> list[int]:
+    """Top-level (for a spawned worker): a shipped agent's deterministic actions, with ``threads``
+    torch threads, on ``planner_observations``."""
+    import torch
+
+    import agents
+
+    torch.set_num_threads(threads)
+    obs = planner_observations(scenario, n=200)
+    actions, _ = agents.load_agent(name, scenario).predict(obs, deterministic=True)
+    return np.asarray(actions).tolist()
+
+
+def test_shipped_ppo_acts_the_same_batched_alone_and_in_a_spawned_process():
+    import agents
+
+    scenarios = ("paper", "random")
+    here = [agent_actions("ppo", scenario, threads=1) for scenario in scenarios]
+    for scenario, actions in zip(scenarios, here):
+        policy = agents.load_agent("ppo", scenario)
+        obs = planner_observations(scenario, n=200)
+        assert [int(policy.predict(o, deterministic=True)[0]) for o in obs[:40]] == actions[:40], scenario
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(1) as pool:  # another process, with two torch threads
+        assert pool.starmap(agent_actions, [("ppo", s, 2) for s in scenarios]) == here
