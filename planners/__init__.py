@@ -11,7 +11,8 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
   discretization is ``scheme="snap", act="cell"``; the default (our best) is
   ``scheme="interp", act="lookahead"``.
 - ``load_planners(scenario="paper", scheme=..., ...)`` -> ``(ApproachPlanner, PushPlanner)``,
-  solved and cached (memoized in-process).
+  solved and cached (memoized in-process); ``load_push_planner`` / ``load_approach_planner``
+  solve one of them only.
 - ``PushPlanner``: ``value(rx, ry, th, ox, oy, gx, gy)`` = V_push interpolated (robot assumed in
   push contact, phi = the object's bearing); ``q_values(...)`` (N, 20) one-step lookahead by
   ``step_bodies``; ``cell_action(...)``, ``lookahead_action(...)``, ``action(act, ...)``.
@@ -53,7 +54,9 @@ __all__ = [
     "PushProblem",
     "approach_grid",
     "goal_push_grid",
+    "load_approach_planner",
     "load_planners",
+    "load_push_planner",
     "make_policy",
     "policy_names",
     "register_policy",
@@ -88,6 +91,37 @@ def policy_names() -> list[str]:
     return sorted(_FACTORIES)
 
 
+def _problems(
+    scenario: str,
+    push_grid: Grid | None = None,
+    approach_grid: Grid | None = None,
+    frame: str | None = None,
+    costs: Costs | None = None,
+    params: PhysicsParams | None = None,
+) -> tuple[ApproachProblem, PushProblem]:
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of {sorted(SCENARIOS)}")
+    frame = frame or ("absolute" if scenario == "paper" else "goal")
+    extra: dict[str, Any] = {}
+    if costs is not None:
+        extra["costs"] = costs
+    if params is not None:
+        extra["params"] = params
+    if frame == "absolute":
+        push_problem = PushProblem(grid=push_grid or table1_push_grid(), frame="absolute", **extra)
+    else:
+        push_problem = PushProblem(grid=push_grid or goal_push_grid(), frame="goal", **extra)
+    return ApproachProblem(grid=approach_grid or _default_approach_grid(), **extra), push_problem
+
+
+def _memo(kind: str, problem: Any, scheme: str, interpolation: str, cache_dir: Path | None, progress: bool) -> Any:
+    key = (kind, repr(problem), scheme, interpolation, str(cache_dir))
+    if key not in _MEMO:
+        cls = PushPlanner if kind == "push" else ApproachPlanner
+        _MEMO[key] = cls(problem, scheme, interpolation, cache_dir=cache_dir, progress=progress)
+    return _MEMO[key]
+
+
 def load_planners(
     scenario: str = "paper",
     scheme: str = "interp",
@@ -105,26 +139,43 @@ def load_planners(
     The push frame is "absolute" (the paper's goal, Table 1's grid in workspace coordinates) for
     the ``paper`` scenario and "goal" (goal-relative, folded) otherwise, unless ``frame`` says.
     """
-    if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r}; choose one of {sorted(SCENARIOS)}")
-    frame = frame or ("absolute" if scenario == "paper" else "goal")
-    extra: dict[str, Any] = {}
-    if costs is not None:
-        extra["costs"] = costs
-    if params is not None:
-        extra["params"] = params
-    if frame == "absolute":
-        push_problem = PushProblem(grid=push_grid or table1_push_grid(), frame="absolute", **extra)
-    else:
-        push_problem = PushProblem(grid=push_grid or goal_push_grid(), frame="goal", **extra)
-    approach_problem = ApproachProblem(grid=approach_grid or _default_approach_grid(), **extra)
-    key = (repr(push_problem), repr(approach_problem), scheme, interpolation, str(cache_dir))
-    if key not in _MEMO:
-        approach = ApproachPlanner(approach_problem, scheme, interpolation, cache_dir=cache_dir, progress=progress)
-        push = PushPlanner(push_problem, scheme, interpolation, cache_dir=cache_dir, progress=progress)
-        _MEMO[key] = (approach, push)
-    result: tuple[ApproachPlanner, PushPlanner] = _MEMO[key]
-    return result
+    approach_problem, push_problem = _problems(scenario, push_grid, approach_grid, frame, costs, params)
+    return (
+        _memo("approach", approach_problem, scheme, interpolation, cache_dir, progress),
+        _memo("push", push_problem, scheme, interpolation, cache_dir, progress),
+    )
+
+
+def load_push_planner(scenario: str = "paper", scheme: str = "interp", **kwargs: Any) -> PushPlanner:
+    """The push planner alone (``load_planners``'s keywords, without solving the approach)."""
+    cache_dir, progress = kwargs.pop("cache_dir", None), kwargs.pop("progress", True)
+    interpolation = kwargs.pop("interpolation", "kuhn")
+    kwargs.pop("approach_grid", None)
+    _, push_problem = _problems(scenario, approach_grid=None, **_problem_kwargs(kwargs))
+    planner: PushPlanner = _memo("push", push_problem, scheme, interpolation, cache_dir, progress)
+    return planner
+
+
+def load_approach_planner(scenario: str = "paper", scheme: str = "interp", **kwargs: Any) -> ApproachPlanner:
+    """The approach planner alone (``load_planners``'s keywords, without solving the push)."""
+    cache_dir, progress = kwargs.pop("cache_dir", None), kwargs.pop("progress", True)
+    interpolation = kwargs.pop("interpolation", "kuhn")
+    grid = kwargs.pop("approach_grid", None)
+    kwargs.pop("push_grid", None)
+    approach_problem, _ = _problems(scenario, push_grid=None, approach_grid=grid, **_problem_kwargs(kwargs))
+    planner: ApproachPlanner = _memo("approach", approach_problem, scheme, interpolation, cache_dir, progress)
+    return planner
+
+
+def _problem_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    allowed = {"push_grid", "frame", "costs", "params"}
+    unknown = set(kwargs) - allowed
+    if unknown:
+        raise TypeError(f"unexpected keyword(s) {sorted(unknown)}")
+    out = {k: kwargs.get(k) for k in ("frame", "costs", "params")}
+    if "push_grid" in kwargs:
+        out["push_grid"] = kwargs["push_grid"]
+    return out
 
 
 def _default_approach_grid() -> Grid:
@@ -142,12 +193,12 @@ def _split(kwargs: dict[str, Any]) -> tuple[str, dict[str, Any]]:
 
 def _approach(scenario: str = "paper", **kwargs: Any) -> ApproachPolicy:
     act, kw = _split(kwargs)
-    return ApproachPolicy(load_planners(scenario, **kw)[0], act)
+    return ApproachPolicy(load_approach_planner(scenario, **kw), act)
 
 
 def _push(scenario: str = "paper", **kwargs: Any) -> PushPolicy:
     act, kw = _split(kwargs)
-    return PushPolicy(load_planners(scenario, **kw)[1], act)
+    return PushPolicy(load_push_planner(scenario, **kw), act)
 
 
 def _approach_push(scenario: str = "paper", **kwargs: Any) -> ApproachPushPolicy:

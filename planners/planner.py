@@ -38,13 +38,28 @@ from planners.mdp import (
     classify_push,
     in_approach_target,
 )
-from planners.value_iteration import solve
-from pushenv.motions import MIRROR, make_motions
+from planners.value_iteration import argmin_preferring, solve
+from pushenv.motions import BACKWARD, FORWARD, MIRROR, TURN_LEFT, TURN_RIGHT, make_motions
 from pushenv.physics import contact_state, step_bodies
 
 __all__ = ["SolveStats", "PushPlanner", "ApproachPlanner", "ACT_MODES"]
 
 ACT_MODES = ("cell", "lookahead")
+
+
+def _preference() -> np.ndarray:
+    """Tie-break order of the motions: straight ahead, then gentler arcs, turns, then backward.
+
+    Mirror-symmetric (left before right at each level, which the goal frame's fold mirrors
+    consistently only up to ties), so that equal-valued choices favour pushing straight on.
+    """
+    mid = len(FORWARD) // 2
+    fwd = [FORWARD[mid]] + [FORWARD[mid + s * k] for k in range(1, mid + 1) for s in (1, -1)]
+    back = [BACKWARD[mid]] + [BACKWARD[mid + s * k] for k in range(1, mid + 1) for s in (1, -1)]
+    return np.array(fwd + [TURN_LEFT, TURN_RIGHT] + back, dtype=np.int64)
+
+
+ACTION_PREFERENCE = _preference()
 DEFAULT_TOL = 1e-3  # [steps] max-norm change at which value iteration stops
 
 
@@ -72,7 +87,7 @@ def _solve_cached(
         t0 = time.perf_counter()
         built = build()
         t1 = time.perf_counter()
-        sol = solve(built.mdp, tol=tol)
+        sol = solve(built.mdp, tol=tol, action_order=ACTION_PREFERENCE)
         return {
             "values": sol.values,
             "policy": sol.policy,
@@ -176,7 +191,7 @@ class PushPlanner(_Planner):
         return q.reshape(n, na)
 
     def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        return np.argmin(self.q_values(rx, ry, th, ox, oy, gx, gy), axis=1).astype(np.int64)
+        return argmin_preferring(self.q_values(rx, ry, th, ox, oy, gx, gy), ACTION_PREFERENCE).astype(np.int64)
 
     def action(self, act: str, *state: Any) -> np.ndarray:
         if act == "cell":
@@ -254,7 +269,7 @@ class ApproachPlanner(_Planner):
         return q.reshape(n, na)
 
     def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        return np.argmin(self.q_values(rx, ry, th, ox, oy, gx, gy), axis=1).astype(np.int64)
+        return argmin_preferring(self.q_values(rx, ry, th, ox, oy, gx, gy), ACTION_PREFERENCE).astype(np.int64)
 
     def action(self, act: str, *state: Any) -> np.ndarray:
         if act == "cell":

@@ -49,7 +49,7 @@ from planners.particles import (
     push_particles,
 )
 from pushenv.io import CorruptFileError, load_arrays, save_arrays
-from pushenv.motions import STEP_LENGTH, make_motions
+from pushenv.motions import STEP_LENGTH, STRAIGHT, make_motions
 from pushenv.observation import PUSH as ENV_PUSH
 from pushenv.observation import decode, encode
 from pushenv.physics import PhysicsParams
@@ -160,6 +160,9 @@ class RepushConfig:
     approach_error: where an approach really ends (half a cell of the approach grid).
     backoff_steps: straight-back steps before a re-approach.
     reapproach_cap: steps after which a simulated re-approach counts as failed.
+    goal: goal of the particle states [mm]; r grows along the diagonal from it toward (0, 0), so
+        r_max must keep the robot inside the workspace (the paper's absolute push planner only
+        knows its own goal, (200, 200) mm: there r_max <= 250 mm).
     """
 
     distance: str = "robot"
@@ -173,6 +176,7 @@ class RepushConfig:
     backoff_steps: int = 1
     reapproach_cap: int = 150
     max_value: float = 400.0
+    goal: tuple[float, float] = (225.0, 225.0)
 
     def __post_init__(self) -> None:
         if self.distance not in ("robot", "object"):
@@ -241,14 +245,12 @@ class RepushTables(NamedTuple):
 
 PREDICT = Callable[..., tuple[Any, Any]]
 
-GOAL_OF_TABLES = (225.0, 225.0)  # goal of the particle states: r grows along the diagonal toward (0, 0) [mm]
-
 
 def _robot_for_distance(r: float, config: RepushConfig, params: PhysicsParams) -> tuple[float, float]:
     """Robot position on the diagonal whose robot (or object, ahead of it) lies r from the goal."""
     back = r + (params.contact_distance if config.distance == "object" else 0.0)
     u = 1.0 / math.sqrt(2.0)
-    return GOAL_OF_TABLES[0] - back * u, GOAL_OF_TABLES[1] - back * u
+    return config.goal[0] - back * u, config.goal[1] - back * u
 
 
 def _distance(config: RepushConfig, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> Any:
@@ -319,7 +321,7 @@ def transition_arrays(
     parts = []
     for r in r_grid:
         robot = _robot_for_distance(float(r), config, params)
-        parts.append(particles_at_deviation((spreads[:, None] * unit[None, :]).ravel(), robot, GOAL_OF_TABLES, params))
+        parts.append(particles_at_deviation((spreads[:, None] * unit[None, :]).ravel(), robot, config.goal, params))
     batch = [np.concatenate([getattr(p, f) for p in parts]) for f in parts[0]._fields]
     particles = type(parts[0])(*batch)
     paths = push_particles(push, particles, 1, params)
@@ -420,8 +422,9 @@ CACHE_VERSION = 1
 
 
 def cache_dir() -> Path:
-    """Where solved re-push tables live: $PUSHENV_CACHE_DIR/repush, else ~/.cache/pushenv/repush."""
-    root = os.environ.get("PUSHENV_CACHE_DIR")
+    """Where solved re-push tables live: ``repush/`` in the planners' cache directory
+    (``$PUSHENV_CACHE`` or ``~/.cache/pushenv``)."""
+    root = os.environ.get("PUSHENV_CACHE")
     return (Path(root) if root else Path.home() / ".cache" / "pushenv") / "repush"
 
 
@@ -590,8 +593,11 @@ class RepushPolicy:
         rows = mode == PLAN_BACKOFF
         actions[rows] = BACKWARD_STRAIGHT
         state[rows, 1] -= 1
-        for plan_mode, planner in ((PLAN_APPROACH, self.approach), (PLAN_PUSH, self.push)):
-            rows = mode == plan_mode
+        # A push phase that starts short of contact first closes the gap straight ahead (the push
+        # planner's states are all in contact).
+        closing = (mode == PLAN_PUSH) & (state[:, 5] == 0) & ~pushing
+        actions[closing] = STRAIGHT
+        for rows, planner in ((mode == PLAN_APPROACH, self.approach), ((mode == PLAN_PUSH) & ~closing, self.push)):
             if rows.any():
                 acts, _ = planner.predict(batch[rows], state=None, episode_start=None, deterministic=True)
                 actions[rows] = np.asarray(acts, dtype=np.int64).reshape(-1)
@@ -631,6 +637,52 @@ def _planner_kwargs(best: bool, overrides: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+def _planner_identity(planner_policy: Any) -> dict[str, Any]:
+    """What a planner policy's solved table is: its problem, scheme, act and a hash of its values."""
+    planner = getattr(planner_policy, "approach", None) or getattr(planner_policy, "push", None)
+    ident: dict[str, Any] = {"repr": type(planner_policy).__name__, "act": getattr(planner_policy, "act", None)}
+    if planner is not None:
+        problem: Any = getattr(planner, "problem", None)
+        ident["problem"] = problem.describe() if hasattr(problem, "describe") else repr(problem)
+        ident["scheme"] = getattr(planner, "scheme", None)
+        values = getattr(planner, "values", None)
+        if values is not None:
+            ident["values_sha256"] = hashlib.sha256(np.ascontiguousarray(values).tobytes()).hexdigest()
+    return ident
+
+
+def _arrival_test(approach: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The approach planner's own target test on observations, if it has one."""
+    planner = getattr(approach, "approach", None)
+    at_target = getattr(planner, "at_target", None)
+    if at_target is None:
+        return None
+
+    def arrived(observations: np.ndarray) -> np.ndarray:
+        d = decode(observations)
+        return np.asarray(
+            at_target(d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y), dtype=bool
+        )
+
+    return arrived
+
+
+def default_config(best: bool, push: Any) -> RepushConfig:
+    """The variant's re-push settings; the table's goal is the push planner's own in its absolute frame.
+
+    Paper: r = the robot's distance, the approach error of Table 1's cells (+-5 mm, +-5 deg).
+    Best: r = the object's distance (§5.2), and the smaller error that an interpolated approach
+    with lookahead leaves (half of it: +-2.5 mm, +-2.5 deg).
+    """
+    problem = getattr(getattr(push, "push", None), "problem", None)
+    extra: dict[str, Any] = {}
+    if getattr(problem, "frame", None) == "absolute":
+        extra = {"goal": tuple(problem.goal), "r_max": 250.0}  # type: ignore[union-attr]
+    if best:
+        return RepushConfig(distance="object", approach_error=ApproachError(2.5, math.radians(2.5)), **extra)
+    return RepushConfig(**extra)
+
+
 def make_repush_policy(
     name: str,
     scenario: str = "paper",
@@ -641,7 +693,9 @@ def make_repush_policy(
     """The policy called ``name`` (``REPUSH_POLICY_NAMES``) on ``scenario``.
 
     ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planners (default:
-    ``planners.make_policy``); ``planner_kwargs`` override the variant's planner settings.
+    ``planners.make_policy``); ``planner_kwargs`` override the variant's planner settings
+    (``scheme``, ``act``, grids: see ``planners``). The eq. 9 tables are cached on disk, keyed by
+    the re-push settings and by the planners' problems and solved values.
     """
     rule_name, best = _rule_name(name)
     if make_planner is None:
@@ -651,28 +705,42 @@ def make_repush_policy(
     kwargs = _planner_kwargs(best, planner_kwargs)
     approach = make_planner("approach", scenario, **kwargs)
     push = make_planner("push", scenario, **kwargs)
-    config = config or (
-        RepushConfig(distance="object", approach_error=ApproachError(2.5, math.radians(2.5)))
-        if best
-        else RepushConfig()
-    )
+    config = config or default_config(best, push)
+    arrived = _arrival_test(approach)
     rule: Any
     if rule_name == "repush":
         key = {
             "version": CACHE_VERSION,
             "config": config.describe(),
-            "planners": kwargs,
+            "planner_kwargs": {k: repr(v) for k, v in sorted(kwargs.items())},
             "scenario": scenario,
-            "approach": repr(approach),
-            "push": repr(push),
+            "approach": _planner_identity(approach),
+            "push": _planner_identity(push),
         }
-        tables = cached_tables(key, lambda: build_tables(approach, push, config))
+        tables = cached_tables(key, lambda: build_tables(approach, push, config, arrived=arrived))
         rule = ValueThreshold(tables, config)
     elif rule_name == "push-only":
         rule = FixedThreshold(math.inf)
     else:
         rule = FixedThreshold(math.radians(float(rule_name.split("-")[1])))
-    return RepushPolicy(approach, push, rule, config.backoff_steps, name)
+    return RepushPolicy(approach, push, rule, config.backoff_steps, name, arrived=arrived)
+
+
+def _register() -> None:
+    """Add the re-push names to ``planners.make_policy`` (the planners load this module as a plugin)."""
+    try:
+        import planners
+    except ImportError:  # pragma: no cover - the package is always there
+        return
+    register = getattr(planners, "register_policy", None)
+    if register is None:
+        return
+    for policy_name in REPUSH_POLICY_NAMES:
+
+        def factory(scenario: str = "paper", _name: str = policy_name, **kwargs: Any) -> RepushPolicy:
+            return make_repush_policy(_name, scenario, **kwargs)
+
+        register(policy_name, factory)
 
 
 def write_figures(out: Path, name: str, scenario: str = "paper", **kwargs: Any) -> list[Path]:
@@ -710,3 +778,6 @@ def write_figures(out: Path, name: str, scenario: str = "paper", **kwargs: Any) 
         )
     )
     return paths
+
+
+_register()

@@ -39,6 +39,7 @@ __all__ = [
     "solve",
     "bellman_backup",
     "greedy_policy",
+    "argmin_preferring",
     "to_sparse",
     "baseline_value_iteration",
     "SOLVERS",
@@ -134,15 +135,28 @@ def bellman_backup(mdp: TabularMDP, values: np.ndarray) -> np.ndarray:
     return _q_rows(mdp, _padded(values)).min(axis=1)
 
 
-def greedy_policy(mdp: TabularMDP, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(policy (S,) int16, T V (S,)): the greedy action of every state, lowest index on ties."""
+def argmin_preferring(q: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
+    """Row-wise argmin of q (N, A); ties go to the action that comes first in ``order``."""
+    if order is None:
+        return np.argmin(q, axis=1)
+    order = np.asarray(order, dtype=np.int64)
+    return order[np.argmin(q[:, order], axis=1)]
+
+
+def greedy_policy(
+    mdp: TabularMDP, values: np.ndarray, order: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(policy (S,) int16, T V (S,)): the greedy action of every state; ties broken by ``order``
+    (a preference list of the actions; lowest index first if None)."""
     q = _q_rows(mdp, _padded(values))
-    policy = np.argmin(q, axis=1).astype(np.int16)
+    policy = argmin_preferring(q, order).astype(np.int16)
     return policy, np.take_along_axis(q, policy[:, None].astype(np.int64), axis=1)[:, 0]
 
 
-def _finish(mdp: TabularMDP, values: np.ndarray, sweeps: int, t0: float, method: str) -> Solution:
-    policy, backed = greedy_policy(mdp, values)
+def _finish(
+    mdp: TabularMDP, values: np.ndarray, sweeps: int, t0: float, method: str, order: np.ndarray | None = None
+) -> Solution:
+    policy, backed = greedy_policy(mdp, values, order)
     finite = np.isfinite(values)
     residual = float(np.max(np.abs(backed[finite] - values[finite]), initial=0.0))
     return Solution(values, policy, sweeps + 1, residual, time.perf_counter() - t0, method)
@@ -289,8 +303,13 @@ def solve(
     max_sweeps: int = 100_000,
     init: np.ndarray | None = None,
     blocks: int = 128,
+    action_order: np.ndarray | None = None,
 ) -> Solution:
-    """Solve ``mdp`` to a max-norm change below ``tol`` [steps]; see the module docstring."""
+    """Solve ``mdp`` to a max-norm change below ``tol`` [steps]; see the module docstring.
+
+    ``action_order``: the preference among actions for the greedy policy's ties (which the
+    snapped scheme's integer values have many of); lowest index first if None.
+    """
     if method not in SOLVERS:
         raise ValueError(f"method must be one of {SOLVERS}, got {method!r}")
     if not (tol > 0 and math.isfinite(tol)):
@@ -305,12 +324,12 @@ def solve(
         if step is None:
             raise ValueError("method 'dial' needs gamma = 1 and one positive cost for every non-terminal step")
         values, _ = _dial(mdp.successors[0], mdp.costs, step)
-        return _finish(mdp, values, 0, t0, "dial")
+        return _finish(mdp, values, 0, t0, "dial", action_order)
     if method == "jacobi":
         values, sweeps = _jacobi(mdp, tol, max_sweeps, init)
     else:
         values, sweeps = _ordered(mdp, tol, max_sweeps, init, blocks)
-    return _finish(mdp, values, sweeps, t0, method)
+    return _finish(mdp, values, sweeps, t0, method, action_order)
 
 
 # -- the MDP-toolbox convention and the scipy baseline --------------------------------------------
