@@ -88,6 +88,7 @@ def solve_eq9(
     lost_cost: np.ndarray,
     phi0_index: int,
     terminal: np.ndarray,
+    steps: np.ndarray | None = None,
     step_cost: float = 1.0,
     max_value: float = 400.0,
     tol: float = 1e-9,
@@ -107,7 +108,9 @@ def solve_eq9(
     - ``outside_cost``: (1 / N) sum over the N2 particles outside the threshold of d(phi_k),
       i.e. N2 / N times their mean re-approach cost; they restart at (i, phi0) too.
 
-    (In the paper's eq. 9 ``cont`` = ``inside`` and ``lost`` = 0.) ``terminal`` (K,) bool marks
+    (In the paper's eq. 9 ``cont`` = ``inside`` and ``lost`` = 0.) ``steps``: (1 / N) times the
+    push steps the inside particles take before they continue, stop or are lost (default:
+    ``inside``, one step each; longer with ``RepushConfig.horizon``), times ``step_cost``. ``terminal`` (K,) bool marks
     distances inside the goal (V = 0). V is capped at ``max_value`` (the cost of a failure).
     Returns (V (K, M), best threshold index (K, M), sweeps); among equally good thresholds the
     largest is chosen (thresholds above the spread all mean "continue every particle").
@@ -123,12 +126,15 @@ def solve_eq9(
     if not 0 <= phi0_index < m:
         raise ValueError(f"solve_eq9: phi0_index {phi0_index} outside [0, {m})")
     outside = 1.0 - inside
+    push_steps = inside if steps is None else steps
+    if push_steps.shape != (k, m, a):
+        raise ValueError(f"solve_eq9: steps has shape {push_steps.shape}, expected {(k, m, a)}")
     value = np.zeros((k, m))
     best = np.zeros((k, m), dtype=np.int64)
     for sweep in range(1, max_sweeps + 1):
         restart = value[:, phi0_index][:, None, None]  # V(r_i, phi_0)
         q = (
-            inside * step_cost
+            push_steps * step_cost
             + cont * value[next_r, next_spread]
             + lost * (lost_cost + restart)
             + outside_cost
@@ -160,6 +166,7 @@ class RepushConfig:
     approach_error: where an approach really ends (half a cell of the approach grid).
     backoff_steps: straight-back steps before a re-approach.
     reapproach_cap: steps after which a simulated re-approach counts as failed.
+    horizon: push steps a particle set takes before it is summarised again (1: eq. 9 as printed).
     goal: goal of the particle states [mm]; r grows along the diagonal from it toward (0, 0), so
         r_max must keep the robot inside the workspace (the paper's absolute push planner only
         knows its own goal, (200, 200) mm: there r_max <= 250 mm).
@@ -177,6 +184,7 @@ class RepushConfig:
     reapproach_cap: int = 150
     max_value: float = 400.0
     goal: tuple[float, float] = (225.0, 225.0)
+    horizon: int = 1
 
     def __post_init__(self) -> None:
         if self.distance not in ("robot", "object"):
@@ -187,6 +195,8 @@ class RepushConfig:
                 raise ValueError(f"RepushConfig.{name} must be a finite positive number, got {value!r}")
         if not self.thresholds or any(not (t > 0) for t in self.thresholds):
             raise ValueError(f"RepushConfig.thresholds must be positive angles [rad], got {self.thresholds!r}")
+        if not isinstance(self.horizon, int) or self.horizon < 1:
+            raise ValueError(f"RepushConfig.horizon must be an int >= 1, got {self.horizon!r}")
         for name in ("n_particles", "reapproach_cap"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 2:
                 raise ValueError(f"RepushConfig.{name} must be an int >= 2, got {getattr(self, name)!r}")
@@ -314,9 +324,17 @@ def approach_spread(config: RepushConfig, params: PhysicsParams) -> int:
 def transition_arrays(
     push: Any, config: RepushConfig, params: PhysicsParams, d_of: Callable[[np.ndarray], np.ndarray]
 ) -> dict[str, np.ndarray]:
-    """The arrays of ``solve_eq9``: one push step of every state's particles with the push planner."""
+    """The arrays of ``solve_eq9``: every state's particles pushed ``config.horizon`` steps.
+
+    With ``horizon = 1`` this is eq. 9 as printed: one push step, then the spread of the
+    survivors. With a longer horizon the particles inside the threshold are pushed as one set for
+    that many steps before the set is summarised again: the push planner's corrections, which
+    first let psi grow and then bring it back (Fig. 8), are not cut into one-step pieces that
+    each restart from a robot facing the goal (which made every spread look as if it only grew).
+    A particle stops at its first success or contact loss within the horizon.
+    """
     r_grid, spreads, thresholds = config.r_grid, config.spread_grid, config.threshold_grid
-    k, m, n = len(r_grid), len(spreads), config.n_particles
+    k, m, n, h = len(r_grid), len(spreads), config.n_particles, config.horizon
     unit = np.linspace(-1.0, 1.0, n)
     parts = []
     for r in r_grid:
@@ -324,45 +342,47 @@ def transition_arrays(
         parts.append(particles_at_deviation((spreads[:, None] * unit[None, :]).ravel(), robot, config.goal, params))
     batch = [np.concatenate([getattr(p, f) for p in parts]) for f in parts[0]._fields]
     particles = type(parts[0])(*batch)
-    paths = push_particles(push, particles, 1, params)
-    psi0 = np.abs(
-        deviation(
-            particles.robot_x,
-            particles.robot_y,
-            particles.object_x,
-            particles.object_y,
-            particles.goal_x,
-            particles.goal_y,
-        )
-    ).reshape(k, m, n)
-    rx1, ry1, ox1, oy1 = (getattr(paths, f)[1] for f in ("robot_x", "robot_y", "object_x", "object_y"))
-    psi1 = np.abs(deviation(rx1, ry1, ox1, oy1, particles.goal_x, particles.goal_y)).reshape(k, m, n)
-    r1 = _distance(config, rx1, ry1, ox1, oy1, particles.goal_x, particles.goal_y).reshape(k, m, n)
-    success = paths.success[1].reshape(k, m, n)
-    pushing = (paths.pushing[1] & paths.active[1]).reshape(k, m, n) & ~success
-    lost_mask = ~pushing & ~success
+    paths = push_particles(push, particles, h, params)
+    gx, gy = particles.goal_x, particles.goal_y
+    psi_t = np.abs(deviation(paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, gx, gy))  # (H+1, P)
+    r_t = _distance(config, paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, gx, gy)
+    success_t = paths.success[1:]
+    lost_t = (~paths.pushing[1:] | ~paths.active[1:]) & ~success_t  # contact lost, or left the workspace
+    ended_t = success_t | lost_t
+    ended = ended_t.any(axis=0)
+    end_step = np.where(ended, ended_t.argmax(axis=0) + 1, h)  # steps taken (1..H)
+    success = ended & success_t[end_step - 1, np.arange(end_step.shape[0])]
+    lost_mask = ended & ~success
+    psi_end = psi_t[end_step, np.arange(end_step.shape[0])]
+    shape = (k, m, n)
+    psi0 = psi_t[0].reshape(shape)
+    psi_h = psi_t[h].reshape(shape)
+    r_h = r_t[h].reshape(shape)
+    pushing = (~ended).reshape(shape)
+    lost_mask = lost_mask.reshape(shape)
+    steps = end_step.reshape(shape).astype(np.float64)
     d0 = d_of(psi0)
-    d1 = d_of(psi1)
+    d_end = d_of(psi_end.reshape(shape))
     inside = psi0[:, :, None, :] <= thresholds[None, None, :, None] + 1e-9  # (K, M, A, N)
     cont_mask = inside & pushing[:, :, None, :]
     lost_in = inside & lost_mask[:, :, None, :]
     frac = 1.0 / n
     out: dict[str, np.ndarray] = {
         "inside": inside.sum(axis=3) * frac,
+        "steps": np.where(inside, steps[:, :, None, :], 0.0).sum(axis=3) * frac,
         "cont": cont_mask.sum(axis=3) * frac,
         "lost": lost_in.sum(axis=3) * frac,
         "outside_cost": np.where(~inside, d0[:, :, None, :], 0.0).sum(axis=3) * frac,
     }
     n_lost = lost_in.sum(axis=3)
     out["lost_cost"] = np.where(
-        n_lost > 0, np.where(lost_in, d1[:, :, None, :], 0.0).sum(axis=3) / np.maximum(n_lost, 1), 0.0
+        n_lost > 0, np.where(lost_in, d_end[:, :, None, :], 0.0).sum(axis=3) / np.maximum(n_lost, 1), 0.0
     )
     n_cont = cont_mask.sum(axis=3)
-    spread1 = np.where(cont_mask, psi1[:, :, None, :], 0.0).max(axis=3)
-    r_mean = np.where(cont_mask, r1[:, :, None, :], 0.0).sum(axis=3) / np.maximum(n_cont, 1)
-    out["next_spread"] = np.clip(np.rint(spread1 / config.spread_step), 0, m - 1).astype(np.int64)
+    spread_h = np.where(cont_mask, psi_h[:, :, None, :], 0.0).max(axis=3)
+    r_mean = np.where(cont_mask, r_h[:, :, None, :], 0.0).sum(axis=3) / np.maximum(n_cont, 1)
+    out["next_spread"] = np.clip(np.rint(spread_h / config.spread_step), 0, m - 1).astype(np.int64)
     out["next_r"] = np.clip(np.rint(r_mean / config.r_step), 0, k - 1).astype(np.int64)
-    # A continuing state never stays at the same distance index unless it got no closer: keep it honest.
     return out
 
 
@@ -400,6 +420,7 @@ def build_tables(
         arrays["lost_cost"],
         phi0,
         terminal_distances(config, params),
+        steps=arrays["steps"],
         max_value=config.max_value,
     )
     return RepushTables(
@@ -418,7 +439,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 def cache_dir() -> Path:
@@ -487,6 +508,11 @@ class ValueThreshold:
         return self.tables.threshold(r, spread)
 
     def spread_after(self, r: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        """The belief's spread after a push step: eq. 9's table (horizon 1); with a longer horizon
+        the table speaks of sets several steps on, so the belief is the observed deviation (0 here,
+        widened to the observation by the policy)."""
+        if self.config.horizon > 1:
+            return np.zeros(np.shape(r), dtype=np.int64)
         return self.tables.spread_after(r, spread)
 
 
@@ -667,19 +693,25 @@ def _arrival_test(approach: Any) -> Callable[[np.ndarray], np.ndarray] | None:
     return arrived
 
 
+BEST_HORIZON = 5
+
+
 def default_config(best: bool, push: Any) -> RepushConfig:
     """The variant's re-push settings; the table's goal is the push planner's own in its absolute frame.
 
     Paper: r = the robot's distance, the approach error of Table 1's cells (+-5 mm, +-5 deg).
-    Best: r = the object's distance (§5.2), and the smaller error that an interpolated approach
-    with lookahead leaves (half of it: +-2.5 mm, +-2.5 deg).
+    Best: r = the object's distance (§5.2), the smaller error that an interpolated approach
+    with lookahead leaves (half of it: +-2.5 mm, +-2.5 deg), and particle sets pushed
+    ``BEST_HORIZON`` steps at a time.
     """
     problem = getattr(getattr(push, "push", None), "problem", None)
     extra: dict[str, Any] = {}
     if getattr(problem, "frame", None) == "absolute":
         extra = {"goal": tuple(problem.goal), "r_max": 250.0}  # type: ignore[union-attr]
     if best:
-        return RepushConfig(distance="object", approach_error=ApproachError(2.5, math.radians(2.5)), **extra)
+        return RepushConfig(
+            distance="object", approach_error=ApproachError(2.5, math.radians(2.5)), horizon=BEST_HORIZON, **extra
+        )
     return RepushConfig(**extra)
 
 
