@@ -251,46 +251,66 @@ def _exit_bound(mdp: TabularMDP) -> np.ndarray:
 def _ordered(
     mdp: TabularMDP, tol: float, max_sweeps: int, init: np.ndarray | None, blocks: int, eval_sweeps: int = 10
 ) -> tuple[np.ndarray, int]:
-    """Optimistic policy iteration: a full synchronous backup (the greedy policy) alternating with
-    Gauss-Seidel sweeps that evaluate that policy in place, states in increasing order of value.
+    """Gauss-Seidel in place in a good order, with optimistic policy evaluation between sweeps.
 
-    Started from an upper bound (the cheapest immediate exit), values decrease monotonically;
-    ties in the order are broken by the exact solution of the most-likely-successor graph, so
-    that a sweep follows the direction in which values propagate. Stops when a full backup
-    changes no value by ``tol`` or more. Returns (values, full sweeps).
+    States are renumbered once in increasing order of the exact solution of the MDP's
+    most-likely-successor graph (``_dial``: the snapped model, a good guess of the order in which
+    values settle), so that an in-place sweep over contiguous blocks uses values updated earlier
+    in the same sweep: information crosses the grid in one sweep instead of one cell per sweep.
+    Started from an upper bound (the cheapest immediate exit), each full sweep (min over actions)
+    is followed by up to ``eval_sweeps`` cheap in-place sweeps of the current greedy policy alone
+    (one action per state: 1/A of the reads). Stops when a full sweep changes no value by ``tol``
+    or more. Returns (values, full sweeps).
     """
     n, k = mdp.n_states, mdp.n_corners
-    hint = np.zeros(n)
     succ1 = _most_likely(mdp)
     step = _unit_step_cost(mdp, succ1)
     if step is not None:
         hint, _ = _dial(succ1, mdp.costs, step)
-        hint[~np.isfinite(hint)] = np.finfo(np.float64).max
-    v_ext = _padded(_exit_bound(mdp) if init is None else init)
-    rows = np.arange(n)
+        order = np.argsort(hint, kind="stable")
+    else:
+        order = np.arange(n)
+    inverse = np.empty(n + 1, dtype=np.int32)
+    inverse[order] = np.arange(n, dtype=np.int32)
+    inverse[n] = n
+    succ = inverse[mdp.successors[:, order, :]]  # (K, S, A) in the new numbering
+    weights = None if mdp.weights is None else mdp.weights[:, order, :]
+    costs = mdp.costs[order]
+    start = _exit_bound(mdp) if init is None else np.asarray(init, dtype=np.float64)
+    v = _padded(start[order])
+    bounds = np.linspace(0, n, min(blocks, n) + 1).astype(np.int64)
+    slices = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
+    policy = np.zeros(n, dtype=np.int64)
     for sweep in range(1, max_sweeps + 1):
-        q = _q_rows(mdp, v_ext)
-        policy = np.argmin(q, axis=1)
-        new = q[rows, policy]
-        change = float(np.max(np.abs(new - v_ext[:-1])))
-        v_ext[:-1] = new
+        change = 0.0
+        for sl in slices:
+            q = np.zeros(costs[sl].shape, dtype=np.float64)
+            for j in range(k):
+                g = v[succ[j, sl]]
+                q += g if weights is None else g * weights[j, sl]
+            if mdp.gamma != 1.0:
+                q *= mdp.gamma
+            q += costs[sl]
+            a = np.argmin(q, axis=1)
+            new = q[np.arange(q.shape[0]), a]
+            change = max(change, float(np.max(np.abs(new - v[sl]))))
+            v[sl] = new
+            policy[sl] = a
         if change < tol:
-            return v_ext[:-1].copy(), sweep
-        # Evaluate the greedy policy in place, in increasing order of value.
-        order = np.lexsort((hint, new))
-        acts = policy[order]
-        cols = np.stack([mdp.successors[j][order, acts] for j in range(k)])
-        weights = None if mdp.weights is None else np.stack([mdp.weights[j][order, acts] for j in range(k)])
-        cost = mdp.costs[order, acts].astype(np.float64)
-        bounds = np.linspace(0, n, min(blocks, n) + 1).astype(np.int64)
+            values = np.empty(n)
+            values[order] = v[:-1]
+            return values, sweep
+        # Optimistic evaluation of the greedy policy, in place, same order.
+        cols = np.take_along_axis(succ, policy[None, :, None], axis=2)[:, :, 0]
+        w = None if weights is None else np.take_along_axis(weights, policy[None, :, None], axis=2)[:, :, 0]
+        cost = np.take_along_axis(costs, policy[:, None], axis=1)[:, 0].astype(np.float64)
         for _ in range(eval_sweeps):
             worst = 0.0
-            for lo, hi in zip(bounds[:-1], bounds[1:]):
-                g = v_ext[cols[:, lo:hi]]
-                val = cost[lo:hi] + (g[0] if weights is None else (g * weights[:, lo:hi]).sum(axis=0)) * mdp.gamma
-                idx = order[lo:hi]
-                worst = max(worst, float(np.max(np.abs(val - v_ext[idx]), initial=0.0)))
-                v_ext[idx] = val
+            for sl in slices:
+                g = v[cols[:, sl]]
+                val = cost[sl] + (g[0] if w is None else (g * w[:, sl]).sum(axis=0)) * mdp.gamma
+                worst = max(worst, float(np.max(np.abs(val - v[sl]))))
+                v[sl] = val
             if worst < 0.25 * tol:
                 break
     raise RuntimeError(f"ordered value iteration did not converge to {tol} in {max_sweeps} sweeps")

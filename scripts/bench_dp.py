@@ -1,0 +1,216 @@
+"""Benchmark of the planners' dynamic programming, against a scipy.sparse baseline in the same run.
+
+For each transition scheme ("snap", "interp") it builds the push MDP on Table 1's grid (316,368
+states x 20 motions, the paper's absolute frame with the goal at (200, 200) mm), solves it from
+scratch with ``planners.value_iteration.solve`` and, on the same MDP exported to the (P, R)
+convention, with the baseline Jacobi value iteration written on scipy.sparse matrix-vector
+products, at the same tolerance. It prints build time, solve time, sweeps, peak memory
+(tracemalloc) and the speed ratio, then the total build + solve time of the approach and push
+planners for both schemes. ``--rates`` also measures the success of the planners as policies.
+
+    python -m scripts.bench_dp                 # DP benchmark (a few minutes: the baseline is slow)
+    python -m scripts.bench_dp --rates         # plus success rates of approach-push
+    python -m scripts.bench_dp --json out.json # also write the numbers (atomically)
+
+``run_benchmark(...) -> dict`` is the same benchmark as a function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import tracemalloc
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
+from planners.value_iteration import Solution, baseline_value_iteration, solve, to_sparse
+
+SCHEMES = ("snap", "interp")
+
+
+def _measured(fn: Callable[[], Any]) -> tuple[Any, float, float]:
+    """(result, seconds, peak traced memory [MB]) of ``fn()``."""
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    t0 = time.perf_counter()
+    try:
+        result = fn()
+    finally:
+        seconds = time.perf_counter() - t0
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    return result, seconds, peak / 1e6
+
+
+def bench_scheme(scheme: str, tol: float = 1e-3, baseline: bool = True, progress: bool = False) -> dict[str, Any]:
+    """Build and solve the Table-1 push MDP with ``scheme``; the scipy baseline on the same MDP."""
+    problem = PushProblem()
+    built, build_s, build_mb = _measured(lambda: build_push_mdp(problem, scheme, progress=progress))
+    mdp = built.mdp
+    sol: Solution
+    sol, solve_s, solve_mb = _measured(lambda: solve(mdp, tol=tol))
+    row: dict[str, Any] = {
+        "scheme": scheme,
+        "states": mdp.n_states,
+        "actions": mdp.n_actions,
+        "corners": mdp.n_corners,
+        "table_mb": mdp.nbytes() / 1e6,
+        "build_s": build_s,
+        "build_peak_mb": build_mb,
+        "solve_s": solve_s,
+        "solve_peak_mb": solve_mb,
+        "method": sol.method,
+        "sweeps": sol.sweeps,
+        "residual": sol.residual,
+    }
+    if baseline:
+        (P, R), export_s, _ = _measured(lambda: to_sparse(mdp))
+        (values, _, sweeps, _), base_s, base_mb = _measured(lambda: baseline_value_iteration(P, R, tol=tol))
+        row.update(
+            {
+                "baseline_export_s": export_s,
+                "baseline_solve_s": base_s,
+                "baseline_peak_mb": base_mb,
+                "baseline_sweeps": sweeps,
+                "max_abs_diff": float(np.max(np.abs(values - sol.values))),
+                "speedup": base_s / solve_s,
+            }
+        )
+    return row
+
+
+def bench_total(tol: float = 1e-3, progress: bool = False) -> dict[str, Any]:
+    """Build + solve time of the approach and push planners (paper scenario), both schemes."""
+    out: dict[str, Any] = {}
+    total = 0.0
+    for scheme in SCHEMES:
+        for name, build in (
+            ("approach", lambda s=scheme: build_approach_mdp(ApproachProblem(), s, progress=progress)),
+            ("push", lambda s=scheme: build_push_mdp(PushProblem(), s, progress=progress)),
+        ):
+            t0 = time.perf_counter()
+            built = build()
+            t1 = time.perf_counter()
+            sol = solve(built.mdp, tol=tol)
+            t2 = time.perf_counter()
+            out[f"{name}_{scheme}"] = {
+                "build_s": t1 - t0,
+                "solve_s": t2 - t1,
+                "sweeps": sol.sweeps,
+                "states": built.mdp.n_states,
+            }
+            total += t2 - t0
+    out["total_s"] = total
+    return out
+
+
+def run_benchmark(
+    schemes: tuple[str, ...] = SCHEMES,
+    tol: float = 1e-3,
+    baseline: bool = True,
+    total: bool = True,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """The whole benchmark as a dict: {"schemes": [rows], "total": {...}} (seconds, MB)."""
+    result: dict[str, Any] = {"tol": tol, "schemes": [bench_scheme(s, tol, baseline, progress) for s in schemes]}
+    if total:
+        result["total"] = bench_total(tol, progress)
+    return result
+
+
+def _run_episodes(policy: Any, scenario: str, starts: list[Any]) -> tuple[int, float]:
+    import gymnasium as gym
+
+    env = gym.make("pushenv/Push-v0", scenario=scenario)
+    successes, steps = 0, []
+    for seed, options in starts:
+        obs, info = env.reset(seed=seed, options=options)
+        n, done = 0, False
+        while not done:
+            action, _ = policy.predict(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            n += 1
+            done = terminated or truncated
+        successes += int(info["is_success"])
+        steps.append(n)
+    return successes, float(np.mean(steps))
+
+
+def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
+    """Success of approach-push (the paper's snap+cell, and interp+lookahead) on the paper protocol
+    (phi_0 = -10..10 deg) and on ``seeds`` seeds of the random scenario. Mean steps over all episodes."""
+    import planners
+    import pushenv
+
+    rows = []
+    paper = [(None, pushenv.paper_start(math.radians(d))) for d in range(-10, 11)]
+    rand = [(seed, None) for seed in range(seeds)]
+    for scheme, act in (("snap", "cell"), ("interp", "lookahead")):
+        for scenario, starts in (("paper", paper), ("random", rand)):
+            policy = planners.make_policy("approach-push", scenario, scheme=scheme, act=act)
+            k, mean_steps = _run_episodes(policy, scenario, starts)
+            rows.append(
+                {
+                    "policy": f"approach-push {scheme}+{act}",
+                    "scenario": scenario,
+                    "successes": k,
+                    "episodes": len(starts),
+                    "mean_steps_all": mean_steps,
+                }
+            )
+    return rows
+
+
+def _print(result: dict[str, Any]) -> None:
+    print(f"push MDP on Table 1's grid, tol = {result['tol']} steps (max-norm change)")
+    for r in result["schemes"]:
+        print(
+            f"  {r['scheme']:6s} {r['states']} states x {r['actions']} x {r['corners']} corners, "
+            f"table {r['table_mb']:.0f} MB | build {r['build_s']:.2f} s (peak {r['build_peak_mb']:.0f} MB) | "
+            f"solve ({r['method']}) {r['solve_s']:.2f} s, {r['sweeps']} sweeps, residual {r['residual']:.1e}, "
+            f"peak {r['solve_peak_mb']:.0f} MB"
+        )
+        if "baseline_solve_s" in r:
+            print(
+                f"         scipy.sparse Jacobi baseline: {r['baseline_solve_s']:.2f} s, {r['baseline_sweeps']} sweeps, "
+                f"peak {r['baseline_peak_mb']:.0f} MB (export {r['baseline_export_s']:.2f} s) | "
+                f"max |V - V_baseline| = {r['max_abs_diff']:.2e} | speedup x{r['speedup']:.1f}"
+            )
+    if "total" in result:
+        t = result["total"]
+        parts = ", ".join(f"{k} {v['build_s'] + v['solve_s']:.1f} s" for k, v in t.items() if k != "total_s")
+        print(f"approach + push, build + solve, both schemes: {t['total_s']:.1f} s ({parts})")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tol", type=float, default=1e-3, help="stopping tolerance [steps]")
+    parser.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=SCHEMES)
+    parser.add_argument("--skip-baseline", action="store_true", help="do not run the scipy baseline")
+    parser.add_argument("--skip-total", action="store_true", help="do not time approach + push for both schemes")
+    parser.add_argument("--rates", action="store_true", help="also measure approach-push success rates")
+    parser.add_argument("--seeds", type=int, default=100, help="random-scenario seeds for --rates")
+    parser.add_argument("--json", default=None, help="write the numbers to this JSON file")
+    parser.add_argument("--progress", action="store_true", help="show tqdm progress bars of the builds")
+    args = parser.parse_args(argv)
+    result = run_benchmark(tuple(args.schemes), args.tol, not args.skip_baseline, not args.skip_total, args.progress)
+    _print(result)
+    if args.rates:
+        result["rates"] = measure_rates(args.seeds)
+        for r in result["rates"]:
+            print(
+                f"  {r['policy']:32s} {r['scenario']:6s} {r['successes']}/{r['episodes']} successes, "
+                f"mean steps (all episodes) {r['mean_steps_all']:.1f}"
+            )
+    if args.json:
+        from pushenv.io import atomic_write_json
+
+        atomic_write_json(args.json, result)
+
+
+if __name__ == "__main__":
+    main()
