@@ -25,7 +25,8 @@ import numpy as np
 from pushenv.motions import make_motions
 from pushenv.observation import PUSH, encode
 from pushenv.physics import PhysicsParams, resolve_contact, wrap_angle
-from pushenv.world import world_step
+from pushenv.scenarios import NoiseConfig
+from pushenv.world import noise_factors, world_step
 
 __all__ = [
     "ApproachError",
@@ -138,14 +139,24 @@ class PushPaths(NamedTuple):
     active: np.ndarray
 
 
-def push_particles(policy: Any, particles: Particles, steps: int, params: PhysicsParams | None = None) -> PushPaths:
+def push_particles(
+    policy: Any,
+    particles: Particles,
+    steps: int,
+    params: PhysicsParams | None = None,
+    noise: NoiseConfig | None = None,
+    rng: np.random.Generator | None = None,
+) -> PushPaths:
     """Push every particle ``steps`` times with ``policy.predict`` on its observation (mode push).
 
     A particle stops (its state frozen) once its object is in the goal or a body left the
     workspace. Vectorized: one ``predict`` and one ``world_step`` per step for all particles.
+    With ``noise`` (the env's wheel slip and push deflection, SPEC §1) every particle draws its
+    own noise each step from ``rng`` (default: seeded 0), as ``pushenv.world`` applies it.
     """
     params = params or PhysicsParams()
     motions = make_motions(params)
+    generator = rng if rng is not None else np.random.default_rng(0)
     p = particles
     n = p.robot_x.shape[0]
     rx, ry, th, ox, oy = (np.array(a, dtype=np.float64) for a in p[:5])
@@ -162,7 +173,13 @@ def push_particles(policy: Any, particles: Particles, steps: int, params: Physic
         actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
         episode_start = np.zeros(n, dtype=bool)
         actions = np.asarray(actions, dtype=np.int64).reshape(n)
-        r = world_step(rx, ry, th, ox, oy, gx, gy, mode, motions[actions, 0], motions[actions, 1], params)
+        omega_l, omega_r = motions[actions, 0], motions[actions, 1]
+        slide: Any = 0.0
+        if noise is not None and noise.enabled:
+            z = generator.standard_normal((3, n))
+            slip_l, slip_r, slide = noise_factors(z[0], z[1], z[2], noise)
+            omega_l, omega_r = omega_l * slip_l, omega_r * slip_r
+        r = world_step(rx, ry, th, ox, oy, gx, gy, mode, omega_l, omega_r, params, slide)
         keep = ~active
         rx, ry, th = (np.where(keep, old, new) for old, new in ((rx, r.robot_x), (ry, r.robot_y), (th, r.robot_theta)))
         ox, oy = np.where(keep, ox, r.object_x), np.where(keep, oy, r.object_y)

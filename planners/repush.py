@@ -53,6 +53,7 @@ from pushenv.motions import STEP_LENGTH, STRAIGHT, make_motions
 from pushenv.observation import PUSH as ENV_PUSH
 from pushenv.observation import decode, encode
 from pushenv.physics import PhysicsParams
+from pushenv.scenarios import SCENARIOS, NoiseConfig
 from pushenv.world import world_step
 
 __all__ = [
@@ -89,6 +90,7 @@ def solve_eq9(
     phi0_index: int,
     terminal: np.ndarray,
     steps: np.ndarray | None = None,
+    allowed: np.ndarray | None = None,
     step_cost: float = 1.0,
     max_value: float = 400.0,
     tol: float = 1e-9,
@@ -110,7 +112,9 @@ def solve_eq9(
 
     (In the paper's eq. 9 ``cont`` = ``inside`` and ``lost`` = 0.) ``steps``: (1 / N) times the
     push steps the inside particles take before they continue, stop or are lost (default:
-    ``inside``, one step each; longer with ``RepushConfig.horizon``), times ``step_cost``. ``terminal`` (K,) bool marks
+    ``inside``, one step each; longer with ``RepushConfig.horizon``), times ``step_cost``.
+    ``allowed`` (A,) bool: the thresholds that may be chosen (``build_tables`` allows none below
+    phi_0: re-approaching what lies within an approach's own error cannot help). ``terminal`` (K,) bool marks
     distances inside the goal (V = 0). V is capped at ``max_value`` (the cost of a failure).
     Returns (V (K, M), best threshold index (K, M), sweeps); among equally good thresholds the
     largest is chosen (thresholds above the spread all mean "continue every particle").
@@ -140,6 +144,8 @@ def solve_eq9(
             + outside_cost
             + outside * restart
         )
+        if allowed is not None:
+            q = np.where(allowed[None, None, :], q, np.inf)
         new = np.minimum(q.min(axis=2), max_value)
         new[terminal] = 0.0
         best = a - 1 - q[:, :, ::-1].argmin(axis=2)  # ties: the largest threshold (keep pushing)
@@ -167,6 +173,7 @@ class RepushConfig:
     backoff_steps: straight-back steps before a re-approach.
     reapproach_cap: steps after which a simulated re-approach counts as failed.
     horizon: push steps a particle set takes before it is summarised again (1: eq. 9 as printed).
+    noise: the world's noise while the particles are pushed (the scenario's, for "-best").
     goal: goal of the particle states [mm]; r grows along the diagonal from it toward (0, 0), so
         r_max must keep the robot inside the workspace (the paper's absolute push planner only
         knows its own goal, (200, 200) mm: there r_max <= 250 mm).
@@ -185,6 +192,7 @@ class RepushConfig:
     max_value: float = 400.0
     goal: tuple[float, float] = (225.0, 225.0)
     horizon: int = 1
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
 
     def __post_init__(self) -> None:
         if self.distance not in ("robot", "object"):
@@ -342,7 +350,7 @@ def transition_arrays(
         parts.append(particles_at_deviation((spreads[:, None] * unit[None, :]).ravel(), robot, config.goal, params))
     batch = [np.concatenate([getattr(p, f) for p in parts]) for f in parts[0]._fields]
     particles = type(parts[0])(*batch)
-    paths = push_particles(push, particles, h, params)
+    paths = push_particles(push, particles, h, params, config.noise, np.random.default_rng(0))
     gx, gy = particles.goal_x, particles.goal_y
     psi_t = np.abs(deviation(paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, gx, gy))  # (H+1, P)
     r_t = _distance(config, paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, gx, gy)
@@ -421,6 +429,7 @@ def build_tables(
         phi0,
         terminal_distances(config, params),
         steps=arrays["steps"],
+        allowed=config.threshold_grid >= config.spread_grid[phi0] - 1e-9,
         max_value=config.max_value,
     )
     return RepushTables(
@@ -439,7 +448,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 2
+CACHE_VERSION = 3  # bump whenever the tables' model or solver changes
 
 
 def cache_dir() -> Path:
@@ -696,13 +705,14 @@ def _arrival_test(approach: Any) -> Callable[[np.ndarray], np.ndarray] | None:
 BEST_HORIZON = 5
 
 
-def default_config(best: bool, push: Any) -> RepushConfig:
+def default_config(best: bool, push: Any, scenario: str = "paper") -> RepushConfig:
     """The variant's re-push settings; the table's goal is the push planner's own in its absolute frame.
 
     Paper: r = the robot's distance, the approach error of Table 1's cells (+-5 mm, +-5 deg).
     Best: r = the object's distance (§5.2), the smaller error that an interpolated approach
     with lookahead leaves (half of it: +-2.5 mm, +-2.5 deg), and particle sets pushed
-    ``BEST_HORIZON`` steps at a time.
+    ``BEST_HORIZON`` steps at a time under the scenario's noise (the particles then also
+    express the slip and deflection of ``noisy``).
     """
     problem = getattr(getattr(push, "push", None), "problem", None)
     extra: dict[str, Any] = {}
@@ -710,7 +720,11 @@ def default_config(best: bool, push: Any) -> RepushConfig:
         extra = {"goal": tuple(problem.goal), "r_max": 250.0}  # type: ignore[union-attr]
     if best:
         return RepushConfig(
-            distance="object", approach_error=ApproachError(2.5, math.radians(2.5)), horizon=BEST_HORIZON, **extra
+            distance="object",
+            approach_error=ApproachError(2.5, math.radians(2.5)),
+            horizon=BEST_HORIZON,
+            noise=SCENARIOS[scenario].noise,
+            **extra,
         )
     return RepushConfig(**extra)
 
@@ -737,7 +751,7 @@ def make_repush_policy(
     kwargs = _planner_kwargs(best, planner_kwargs)
     approach = make_planner("approach", scenario, **kwargs)
     push = make_planner("push", scenario, **kwargs)
-    config = config or default_config(best, push)
+    config = config or default_config(best, push, scenario)
     arrived = _arrival_test(approach)
     rule: Any
     if rule_name == "repush":
