@@ -292,7 +292,7 @@ def _ordered(
                 q *= mdp.gamma
             q += costs[sl]
             a = np.argmin(q, axis=1)
-            new = q[np.arange(q.shape[0]), a]
+            new = np.take_along_axis(q, a[:, None], axis=1)[:, 0]
             change = max(change, float(np.max(np.abs(new - v[sl]))))
             v[sl] = new
             policy[sl] = a
