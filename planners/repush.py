@@ -451,17 +451,19 @@ def build_tables(
 CACHE_VERSION = 3  # bump whenever the tables' model or solver changes
 
 
-def cache_dir() -> Path:
+def cache_dir(root: Path | None = None) -> Path:
     """Where solved re-push tables live: ``repush/`` in the planners' cache directory
-    (``$PUSHENV_CACHE`` or ``~/.cache/pushenv``)."""
-    root = os.environ.get("PUSHENV_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "pushenv") / "repush"
+    (``root``, else ``$PUSHENV_CACHE``, else ``~/.cache/pushenv``)."""
+    if root is None:
+        env = os.environ.get("PUSHENV_CACHE")
+        root = Path(env) if env else Path.home() / ".cache" / "pushenv"
+    return Path(root) / "repush"
 
 
-def cached_tables(key: dict[str, Any], build: Callable[[], RepushTables]) -> RepushTables:
+def cached_tables(key: dict[str, Any], build: Callable[[], RepushTables], root: Path | None = None) -> RepushTables:
     """Load the tables for ``key`` from the cache, or build and store them (a corrupt file is rebuilt)."""
     digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:20]
-    path = cache_dir() / f"repush-{digest}.npz"
+    path = cache_dir(root) / f"repush-{digest}.npz"
     if path.exists():
         try:
             return RepushTables.from_arrays(load_arrays(path))
@@ -763,7 +765,9 @@ def make_repush_policy(
             "approach": _planner_identity(approach),
             "push": _planner_identity(push),
         }
-        tables = cached_tables(key, lambda: build_tables(approach, push, config, arrived=arrived))
+        tables = cached_tables(
+            key, lambda: build_tables(approach, push, config, arrived=arrived), kwargs.get("cache_dir")
+        )
         rule = ValueThreshold(tables, config)
     elif rule_name == "push-only":
         rule = FixedThreshold(math.inf)
@@ -789,12 +793,15 @@ def _register() -> None:
         register(policy_name, factory)
 
 
-def write_figures(out: Path, name: str, scenario: str = "paper", **kwargs: Any) -> list[Path]:
-    """Fig. 8 (particles pushed after an approach) and Fig. 9 (the value map) of policy ``name``."""
+def write_figures(out: Path, policy: RepushPolicy, label: str | None = None) -> list[Path]:
+    """Fig. 8 (particles after an approach, pushed by the policy's push planner) and, for the
+    value-based rule, Fig. 9 (the eq. 9 value map and threshold policy); PNGs in ``out``."""
     from pushenv.evaluation import figures
 
-    policy = make_repush_policy(name, scenario, **kwargs)
+    label = label or policy.name
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
     paths = []
+    config = policy.rule.config if isinstance(policy.rule, ValueThreshold) else RepushConfig()
     if isinstance(policy.rule, ValueThreshold):
         t = policy.rule.tables
         paths.append(
@@ -803,24 +810,23 @@ def write_figures(out: Path, name: str, scenario: str = "paper", **kwargs: Any) 
                 t.spread_grid,
                 t.value,
                 t.threshold_grid[t.best],
-                Path(out) / f"{name}_value_map.png",
-                f"{name}: eq. 9 value and threshold (r = {policy.rule.config.distance} distance)",
+                Path(out) / f"{safe}_value_map.png",
+                f"{label}: eq. 9 value and threshold (r = {config.distance}'s distance to the goal)",
             )
         )
     params = PhysicsParams()
-    rng = np.random.default_rng(0)
-    err = policy.rule.config.approach_error if isinstance(policy.rule, ValueThreshold) else ApproachError()
-    start = particles_after_approach(100, (98.3, 98.3), (200.0, 200.0), err, rng, params)
-    pushed = push_particles(policy.push, start, 16, params)
+    goal = config.goal if config.goal == (200.0, 200.0) else (200.0, 200.0)
+    start = particles_after_approach(100, (98.3, 98.3), goal, config.approach_error, np.random.default_rng(0), params)
+    pushed = push_particles(policy.push, start, 16, params, config.noise, np.random.default_rng(0))
     obj = np.stack([pushed.object_x, pushed.object_y], axis=-1)
     rob = np.stack([pushed.robot_x, pushed.robot_y], axis=-1)
     paths.append(
         figures.particles_figure(
             rob,
             obj,
-            (200.0, 200.0),
-            Path(out) / f"{name}_particles.png",
-            f"{name}: 100 particles after an approach, pushed 16 steps",
+            goal,
+            Path(out) / f"{safe}_particles.png",
+            f"{label}: 100 particles after an approach (+-{config.approach_error.position:g} mm), pushed 16 steps",
         )
     )
     return paths

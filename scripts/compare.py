@@ -32,7 +32,7 @@ from pushenv.evaluation.policies import (
 )
 from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, results_document, write_results
-from pushenv.evaluation.runner import default_workers, evaluate
+from pushenv.evaluation.runner import default_workers, evaluate, get_policy
 
 TRAJECTORY_EPISODE = 0  # protocol index whose trajectory is drawn (paper: phi_0 = -10 deg)
 
@@ -109,18 +109,19 @@ def _safe(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
-def planner_figures(specs: Sequence[PolicySpec], out: Path) -> list[Path]:
-    """Particles (Fig. 8) and value map (Fig. 9) of the re-push planners in the comparison."""
-    names = [s for s in specs if s.name.startswith("repush")]
-    if not names:
-        return []
+def planner_figures(specs: Sequence[PolicySpec], scenario: str, out: Path) -> list[Path]:
+    """Particles (Fig. 8) and value map (Fig. 9) of the re-push policies in the comparison."""
     try:
         repush: Any = importlib.import_module("planners.repush")
     except ImportError:
         return []
     paths: list[Path] = []
-    for spec in names:
-        paths += repush.write_figures(out, spec.name, **dict(spec.kwargs))
+    for spec in specs:
+        policy = get_policy(spec, scenario)
+        if isinstance(policy, repush.RepushPolicy) and (
+            isinstance(policy.rule, repush.ValueThreshold) or spec.name == "push-only"
+        ):
+            paths += repush.write_figures(out, policy, spec.label)
     return paths
 
 
@@ -155,7 +156,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(markdown_table(document))
         print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
         documents[name] = document
-    figure_paths += planner_figures(all_specs, out)
+    figure_paths += planner_figures(all_specs, get_protocol(protocols[0]).scenario, out)
     print("\nfigures:")
     for path in figure_paths:
         print(f"  {path}")

@@ -50,3 +50,40 @@ def test_compare_rejects_bad_names_before_any_work(tmp_path, capsys):
 def test_compare_help_runs_as_a_module():
     result = subprocess.run([sys.executable, "-m", "scripts.compare", "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "--protocols" in result.stdout and "--quick" in result.stdout
+
+
+def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys):
+    """The re-push policies (value-based, fixed, push-only) on coarse grids, cached in a tmp dir."""
+    import math
+
+    import planners
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid
+    from planners.repush import make_repush_policy
+
+    coarse = {
+        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
+        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
+        "cache_dir": tmp_path / "cache",
+        "progress": False,
+    }
+    for name in ("repush", "fixed-10", "push-only"):
+        planners.register_policy(
+            f"test-{name}", lambda scenario="paper", _n=name, **kw: make_repush_policy(_n, scenario, **coarse, **kw)
+        )
+    out = tmp_path / "results"
+    names = ["test-repush", "test-fixed-10", "test-push-only"]
+    args = ["--protocols", "paper-small", "--policies", *names, "--out", str(out), "--workers", "1", "--no-progress"]
+    assert compare.main(args) == 0
+    doc = load_json(out / "paper-small.json")
+    assert [s["policy"] for s in doc["summary"]] == names
+    for s in doc["summary"]:
+        assert s["episodes"] == 5 and 0 <= s["successes"] <= 5
+        assert s["wilson_low"] <= s["success_rate"] <= s["wilson_high"]
+    assert set(doc["mcnemar"]["test-repush"]) == {"test-fixed-10", "test-push-only"}
+    for figure in ("paper-small_success.png", "test-repush_value_map.png", "test-repush_particles.png"):
+        assert (out / figure).read_bytes()[:4] == b"\x89PNG"
+    trajectory = doc["runs"]["test-repush"][0]
+    assert trajectory["seed"] == 0 and not math.isnan(trajectory["steps"])
+    assert any((tmp_path / "cache" / "repush").glob("repush-*.npz"))  # the eq. 9 tables were cached
+    assert "test-repush_value_map.png" in capsys.readouterr().out

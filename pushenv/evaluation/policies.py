@@ -76,7 +76,11 @@ class PolicySpec:
         """Name shown in tables: the name, with its keyword arguments if any."""
         if not self.kwargs:
             return self.name
-        return self.name + "(" + ", ".join(f"{k}={v}" for k, v in self.kwargs) + ")"
+        shown = [
+            f"{k}={v}" if isinstance(v, (bool, int, float, str)) else f"{k}=<{type(v).__name__}>"
+            for k, v in self.kwargs
+        ]
+        return self.name + "(" + ", ".join(shown) + ")"
 
 
 def _optional_module(name: str) -> Any | None:
