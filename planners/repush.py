@@ -52,7 +52,7 @@ from pushenv.io import CorruptFileError, load_arrays, save_arrays
 from pushenv.motions import STEP_LENGTH, STRAIGHT, make_motions
 from pushenv.observation import PUSH as ENV_PUSH
 from pushenv.observation import decode, encode
-from pushenv.physics import PhysicsParams
+from pushenv.physics import PhysicsParams, outside_workspace, step_bodies
 from pushenv.scenarios import SCENARIOS, NoiseConfig
 from pushenv.world import world_step
 
@@ -448,7 +448,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 3  # bump whenever the tables' model or solver changes
+CACHE_VERSION = 4  # bump whenever the tables' model or solver changes
 
 
 def cache_dir(root: Path | None = None) -> Path:
@@ -643,6 +643,44 @@ class RepushPolicy:
         return (actions.reshape(()) if single else actions), state  # as SB3: (N,), or () for one observation
 
 
+class WallAwareApproach:
+    """The approach planner's one-step lookahead with moves that take the robot centre out of the
+    workspace ruled out (the approach planner works in the object's frame and does not see the
+    walls; near them its best move can be a failure of the episode). Same ``predict`` API."""
+
+    def __init__(self, approach_policy: Any) -> None:
+        self.policy = approach_policy
+        self.approach = approach_policy.approach  # the planner: ``at_target`` and ``q_values``
+        self.act = "lookahead-walls"
+
+    def __repr__(self) -> str:
+        return f"WallAwareApproach({self.policy!r})"
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float64)
+        d = decode(obs)
+        args = (d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y)
+        q = np.array(self.approach.q_values(*args), dtype=np.float64)
+        n, na = q.shape
+        params = self.approach.problem.params
+        motions = make_motions(params)
+        rep = [np.repeat(v, na) for v in args[:5]]
+        acts = np.tile(np.arange(na), n)
+        rx1, ry1, _, _, _ = step_bodies(
+            rep[0], rep[1], rep[2], rep[3], rep[4], motions[acts, 0], motions[acts, 1], params
+        )
+        leaves = np.asarray(outside_workspace(rx1, ry1, params)).reshape(n, na)
+        q[leaves] += WALL_PENALTY
+        actions = np.argmin(q + PREFERENCE_TIEBREAK * np.arange(na)[None, :], axis=1).astype(np.int64)
+        return (actions.reshape(()) if obs.ndim == 1 else actions), state
+
+
+WALL_PENALTY = 1e6  # [steps]: a move out of the workspace ends the episode
+PREFERENCE_TIEBREAK = 1e-9  # equal values: the lower motion index
+
+
 # -- names and variants ----------------------------------------------------------------------------------
 
 # The planners' settings of each variant: the paper's discretization, and our best.
@@ -752,6 +790,12 @@ def make_repush_policy(
         make_planner = getattr(planners, "make_policy")  # noqa: B009  (the planners' factory, defined there)
     kwargs = _planner_kwargs(best, planner_kwargs)
     approach = make_planner("approach", scenario, **kwargs)
+    if (
+        best
+        and getattr(approach, "act", None) == "lookahead"
+        and hasattr(getattr(approach, "approach", None), "q_values")
+    ):
+        approach = WallAwareApproach(approach)
     push = make_planner("push", scenario, **kwargs)
     config = config or default_config(best, push, scenario)
     arrived = _arrival_test(approach)

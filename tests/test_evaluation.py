@@ -203,3 +203,10 @@ def test_summary_and_paired_tests():
     table = markdown_table(doc)
     assert "mean steps, successes" in table and "mean steps, all episodes" in table
     assert "| a | 8 | 6 | 75.0 %" in table
+
+
+def test_wilson_interval_contains_the_rate_exactly():
+    for n in (1, 7, 21, 500):
+        for k in range(n + 1):
+            low, high = wilson_interval(k, n)
+            assert 0.0 <= low <= k / n <= high <= 1.0

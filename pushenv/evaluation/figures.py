@@ -44,8 +44,8 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     summary = document["summary"]
     labels = [s["policy"] for s in summary]
     rate = np.array([100 * s["success_rate"] for s in summary])
-    low = rate - np.array([100 * s["wilson_low"] for s in summary])
-    high = np.array([100 * s["wilson_high"] for s in summary]) - rate
+    low = np.clip(rate - np.array([100 * s["wilson_low"] for s in summary]), 0.0, None)
+    high = np.clip(np.array([100 * s["wilson_high"] for s in summary]) - rate, 0.0, None)
     fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(labels) + 2), 3.6))
     x = np.arange(len(labels))
     ax.bar(x, rate, color="tab:blue", alpha=0.75)
