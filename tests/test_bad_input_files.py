@@ -44,7 +44,7 @@ class Builder:
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("PUSHENV_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("PUSHENV_CACHE", str(tmp_path))
     return tmp_path / "repush"
 
 
