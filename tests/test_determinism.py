@@ -203,3 +203,53 @@ def test_shipped_ppo_acts_the_same_batched_alone_and_in_a_spawned_process():
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(1) as pool:  # another process, with two torch threads
         assert pool.starmap(agent_actions, [("ppo", s, 2) for s in scenarios]) == here
+
+
+# -- the stateful re-push family: deterministic given the observations and episode starts ----------
+
+REPUSH_NAMES = ("repush", "fixed-10", "push-only")
+
+
+def repush_rollout(name: str, scenario: str, cache_dir: str, num_envs: int = 4, steps: int = 60) -> list[list[int]]:
+    """Top-level (for a spawned worker): actions (steps, num_envs) of a re-push policy driving the
+    vector env from reset(seed=31), its ``state`` carried and reset by ``episode_start``."""
+    import gymnasium as gym
+
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid, goal_push_grid
+    from planners.repush import make_repush_policy
+
+    push_grid = table1_push_grid if scenario == "paper" else goal_push_grid
+    coarse = {
+        "push_grid": push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
+        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
+        "cache_dir": Path(cache_dir),
+        "progress": False,
+    }
+    policy = make_repush_policy(name, scenario, **coarse)
+    venv = gym.make_vec(pushenv.ENV_ID, num_envs=num_envs, scenario=scenario)
+    obs, _ = venv.reset(seed=31)
+    state, start, actions = None, np.ones(num_envs, dtype=bool), []
+    for _ in range(steps):
+        a, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        actions.append(np.asarray(a).tolist())
+        obs, _, term, trunc, _ = venv.step(np.asarray(a, dtype=np.int64))
+        start = term | trunc
+    venv.close()
+    return actions
+
+
+def test_repush_policies_are_deterministic_and_their_rows_independent(planner_cache):
+    """The same rollout twice gives the same actions; sub-env 0 driven alone gets the actions it got
+    as row 0 of the batch (its per-row state does not leak between rows); a spawned process that
+    loads the eq. 9 tables from the disk cache gives the same actions."""
+    cases = [(name, "paper") for name in REPUSH_NAMES] + [("repush", "random")]
+    here = [repush_rollout(name, scenario, planner_cache) for name, scenario in cases]
+    for (name, scenario), batch in zip(cases, here):
+        assert len({a for row in batch for a in row}) >= 3, "the rollout exercises several motions"
+        assert repush_rollout(name, scenario, planner_cache) == batch, name
+        alone = repush_rollout(name, scenario, planner_cache, num_envs=1, steps=25)
+        assert [row[0] for row in alone] == [row[0] for row in batch[:25]], name
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        assert pool.starmap(repush_rollout, [(n, s, planner_cache) for n, s in cases]) == here
