@@ -28,7 +28,6 @@ from planners.cache import cache_key, cached_arrays
 from planners.mdp import (
     INTERIOR,
     SCHEMES,
-    SUCCESS,
     ApproachProblem,
     PushProblem,
     approach_coords,
@@ -37,6 +36,7 @@ from planners.mdp import (
     classify_approach,
     classify_push,
     in_approach_target,
+    push_coords,
 )
 from planners.value_iteration import argmin_preferring, solve
 from pushenv.motions import BACKWARD, FORWARD, MIRROR, TURN_LEFT, TURN_RIGHT, make_motions
@@ -147,8 +147,6 @@ class PushPlanner(_Planner):
 
     def coords(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> tuple[np.ndarray, np.ndarray]:
         """Push-grid coordinates (N, 4) with phi clipped to the grid, and mirror parity (N,)."""
-        from planners.mdp import push_coords
-
         rx, ry, th, ox, oy, gx, gy = _arrays(rx, ry, th, ox, oy, gx, gy)
         self._goal_check(gx, gy)
         coords, parity = push_coords(self.problem, rx, ry, th, ox, oy, gx, gy)
@@ -265,7 +263,6 @@ class ApproachPlanner(_Planner):
         interior = status == INTERIOR
         if interior.any():
             q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
-        assert SUCCESS != INTERIOR
         return q.reshape(n, na)
 
     def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:

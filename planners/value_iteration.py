@@ -292,7 +292,7 @@ def _ordered(
                 q *= mdp.gamma
             q += costs[sl]
             a = np.argmin(q, axis=1)
-            new = np.take_along_axis(q, a[:, None], axis=1)[:, 0]
+            new = q.min(axis=1)
             change = max(change, float(np.max(np.abs(new - v[sl]))))
             v[sl] = new
             policy[sl] = a

@@ -151,7 +151,7 @@ def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
     rand = [(seed, None) for seed in range(seeds)]
     for scheme, act in (("snap", "cell"), ("interp", "lookahead")):
         for scenario, starts in (("paper", paper), ("random", rand)):
-            policy = planners.make_policy("approach-push", scenario, scheme=scheme, act=act)
+            policy = planners.make_policy("approach-push", scenario, scheme=scheme, act=act, progress=False)
             k, mean_steps = _run_episodes(policy, scenario, starts)
             rows.append(
                 {
