@@ -32,9 +32,9 @@ from pushenv.evaluation.policies import (
 )
 from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, results_document, write_results
-from pushenv.evaluation.runner import default_workers, evaluate, get_policy
+from pushenv.evaluation.runner import EpisodeResult, PolicyRun, default_workers, evaluate, get_policy, run_episodes
 
-TRAJECTORY_EPISODE = 0  # protocol index whose trajectory is drawn (paper: phi_0 = -10 deg)
+TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -125,6 +125,19 @@ def planner_figures(specs: Sequence[PolicySpec], scenario: str, out: Path) -> li
     return paths
 
 
+def trajectory_episode(protocol: Any, policy_run: PolicyRun) -> EpisodeResult:
+    """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
+    index among equals), else ``TRAJECTORY_EPISODE``; re-run here with its trajectory recorded
+    (episodes are deterministic given their seed, so it is the same episode)."""
+    wins = [r for r in policy_run.results if r.success]
+    index = max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
+    policy = get_policy(policy_run.spec, protocol.scenario)
+    (episode,) = run_episodes(
+        policy, policy_run.spec.label, protocol.scenario, [(index, protocol.episodes[index])], record=[index]
+    )
+    return episode
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     protocols, all_specs, notes = resolve(args)
     workers = args.workers or default_workers()
@@ -141,17 +154,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for note in protocol_notes:
             print(f"note ({name}): {note}")
         start = time.perf_counter()
-        runs = evaluate(protocol, specs, workers=workers, record=[TRAJECTORY_EPISODE], progress=not args.no_progress)
+        runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress)
         wall = time.perf_counter() - start
         document = results_document(protocol, runs, wall, workers)
         json_path, md_path = write_results(out, document)
         figure_paths.append(figures.success_figure(document, out / f"{name}_success.png"))
         for label, policy_run in runs.items():
-            episode = policy_run.results[TRAJECTORY_EPISODE]
-            if episode.trajectory is not None:
-                title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
-                path = out / f"{name}_trajectory_{_safe(label)}.png"
-                figure_paths.append(figures.trajectory_figure(episode.trajectory, path, title))
+            episode = trajectory_episode(protocol, policy_run)
+            title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
+            title += f", {episode.n_repush} re-push(es)"
+            path = out / f"{name}_trajectory_{_safe(label)}.png"
+            assert episode.trajectory is not None
+            figure_paths.append(figures.trajectory_figure(episode.trajectory, path, title))
         print()
         print(markdown_table(document))
         print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
