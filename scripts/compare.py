@@ -125,6 +125,22 @@ def planner_figures(specs: Sequence[PolicySpec], scenario: str, out: Path) -> li
     return paths
 
 
+def agent_figures(specs: Sequence[PolicySpec], out: Path) -> list[Path]:
+    """The shipped agents' learning curves (``agents.plot_learning_curves``), when agents are compared."""
+    if not any(s.name in AGENT_NAMES for s in specs):
+        return []
+    try:
+        agents: Any = importlib.import_module("agents")
+        plot = agents.plot_learning_curves
+    except (ImportError, AttributeError):
+        return []
+    try:
+        return [Path(plot(out / "agents_learning_curves.png"))]
+    except (FileNotFoundError, ValueError) as exc:  # no training logs shipped
+        print(f"note: no learning curves ({exc})")
+        return []
+
+
 def trajectory_episode(protocol: Any, policy_run: PolicyRun) -> EpisodeResult:
     """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
     index among equals), else ``TRAJECTORY_EPISODE``; re-run here with its trajectory recorded
@@ -171,6 +187,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
         documents[name] = document
     figure_paths += planner_figures(all_specs, get_protocol(protocols[0]).scenario, out)
+    figure_paths += agent_figures(all_specs, out)
     print("\nfigures:")
     for path in figure_paths:
         print(f"  {path}")
