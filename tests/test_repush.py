@@ -193,3 +193,36 @@ def test_touching_the_object_off_line_is_no_arrival():
     policy.arrived = lambda o: np.ones(len(o), dtype=bool)
     _, state = policy.predict(obs, state, np.zeros(2, dtype=bool))
     assert policy.describe_state(state) == ["back-off", "push"]  # arrived, then 15 deg > 10 deg: re-push
+
+
+def test_wall_aware_approach_rules_out_leaving_the_workspace():
+    from types import SimpleNamespace
+
+    from planners.repush import WallAwareApproach
+
+    class _Planner:
+        problem = SimpleNamespace(params=PhysicsParams())
+
+        def q_values(self, *state):
+            q = np.full((len(state[0]), 20), 5.0)
+            q[:, STRAIGHT] = 0.0  # the planner's favourite: straight ahead
+            q[:, TURN_LEFT] = 1.0
+            return q
+
+        def at_target(self, *state):
+            return np.zeros(len(state[0]), dtype=bool)
+
+    guard = WallAwareApproach(SimpleNamespace(approach=_Planner(), act="lookahead"))
+    # Facing +x: 5 mm from the right wall straight ahead would leave; 100 mm from it, it would not.
+    obs = encode(
+        np.array([245.0, 150.0]),
+        np.array([100.0, 100.0]),
+        np.zeros(2),
+        np.array([100.0, 50.0]),
+        np.array([200.0, 200.0]),
+        np.full(2, 200.0),
+        np.full(2, 50.0),
+        np.array([APPROACH, APPROACH]),
+    )
+    actions, _ = guard.predict(obs)
+    assert actions.tolist() == [TURN_LEFT, STRAIGHT]
