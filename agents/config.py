@@ -79,8 +79,8 @@ class PPOConfig:
 class DQNConfig:
     """``stable_baselines3.DQN`` arguments (names as SB3's)."""
 
-    learning_rate: float = 5e-4  # above SB3's 1e-4: the budget is short and the features are normalized
-    buffer_size: int = 100_000  # ~1000 episodes of the 400-step limit; 8 MB of float32 features
+    learning_rate: float = 1e-4  # SB3's default; 5e-4 learned faster but oscillated between 0 and 86 %
+    buffer_size: int = 300_000  # a whole paper run (55 MB of float32 features); 100 k made no difference
     learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
     batch_size: int = 128
     tau: float = 1.0  # hard target updates (SB3 default)
@@ -89,15 +89,19 @@ class DQNConfig:
     # and both agents learned to dawdle until the time limit; at 0.999 it is <= 0.3 < 1
     train_freq: int = 1  # per vec-env step: with --n-envs 4, one gradient step per 4 env steps
     gradient_steps: int = 1
-    target_update_interval: int = 2_000  # in env steps
-    exploration_fraction: float = 0.3  # epsilon decays over the first 30 % of the budget
+    n_steps: int = 5  # n-step returns: with gamma 0.999, 1-step targets learned too slowly that
+    # looping (turning back and forth) is bad, and the greedy policy collapsed into loops
+    target_update_interval: int = 10_000  # env steps between hard target updates (2000 oscillated more)
+    exploration_fraction: float = 0.1  # epsilon decays over the first 10 % of the budget (shaping guides)
     exploration_initial_eps: float = 1.0
     exploration_final_eps: float = 0.05
     max_grad_norm: float = 10.0  # SB3 default
     net_arch: tuple[int, ...] = (128, 128)  # one Q network (+ target); ~20k weights
 
     def __post_init__(self) -> None:
-        _check_positive_int(self, "buffer_size", "batch_size", "train_freq", "gradient_steps", "target_update_interval")
+        _check_positive_int(
+            self, "buffer_size", "batch_size", "train_freq", "gradient_steps", "n_steps", "target_update_interval"
+        )
         if (
             isinstance(self.learning_starts, bool)
             or not isinstance(self.learning_starts, int)
