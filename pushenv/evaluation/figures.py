@@ -149,14 +149,15 @@ def value_map_figure(
     r_mm: np.ndarray, phi_rad: np.ndarray, value: np.ndarray, threshold_rad: np.ndarray, path: Path, title: str
 ) -> Path:
     """Fig. 9: V(r_i, phi_j) [steps] and the chosen threshold phi_a(r_i, phi_j) [deg]."""
-    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6))
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 3.8), gridspec_kw={"wspace": 0.45})
     extent = (np.degrees(phi_rad[0]), np.degrees(phi_rad[-1]), r_mm[0], r_mm[-1])
     im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r")
     fig.colorbar(im, ax=axes[0], label="expected cost V [steps]")
     axes[0].set_title("value V(r, phi)", fontsize=9)
-    im2 = axes[1].imshow(np.degrees(threshold_rad), origin="lower", aspect="auto", extent=extent, cmap="viridis")
+    shown = np.where(np.isfinite(threshold_rad), np.degrees(threshold_rad), np.nan)
+    im2 = axes[1].imshow(shown, origin="lower", aspect="auto", extent=extent, cmap="viridis")
     fig.colorbar(im2, ax=axes[1], label="threshold phi_a [deg]")
-    axes[1].set_title("re-push threshold phi_a(r, phi)", fontsize=9)
+    axes[1].set_title("re-push threshold phi_a(r, phi) (white: never)", fontsize=9)
     for ax in axes:
         ax.set_xlabel("spread phi [deg]")
         ax.set_ylabel("distance to goal r [mm]")
