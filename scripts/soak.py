@@ -6,7 +6,8 @@ Episodes cycle through every scenario (``paper``, ``random``, ``noisy``); action
 motions of one of three kinds per episode: uniform; "sticky" (the previous motion repeated with
 probability 0.8, so that the robot travels far enough to push, lose contact and push again); or
 "forward" (straight ahead with probability 0.9, else uniform, so that paper-scenario pushes reach
-the goal and the success path is exercised too).
+the goal and the success path is exercised too). A fifth of the single-env episodes start from
+random valid reset options anywhere in the workspace (against the walls, touching at any bearing).
 The single env is built with ``gym.make`` (its wrappers included); the vector env with
 ``gym.make_vec`` (the native ``pushenv.vector.PushVectorEnv``), in both of its autoreset modes:
 NEXT_STEP (Gymnasium's default) and SAME_STEP (the SB3 adapter's, with ``final_obs``/``final_info``).
@@ -51,6 +52,7 @@ SCENARIOS = sorted(pushenv.SCENARIOS)
 INFO_KEYS = ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush")
 STICKY = 0.8  # probability that a sticky episode repeats its previous motion
 FORWARD_BIAS = 0.9  # probability that a forward episode drives straight ahead
+OPTIONS_FRACTION = 0.2  # single-env episodes started from random valid reset options
 PENETRATION_TOLERANCE = 1e-9  # [mm] rounding allowed below the contact distance
 EDGE = 1e-9  # [mm] / [1]: rows this close to a flag's threshold are not judged (rounding decides)
 
@@ -281,7 +283,8 @@ def soak_single(steps: int, seed: int = 0, progress: bool = True) -> SoakReport:
         env = envs[name]
         episode_seed = int(rng.integers(2**31))
         actions = _actions(rng, STEP_LIMIT, POLICIES[int(rng.integers(len(POLICIES)))])
-        rows, n, ended = _single_episode(env, episode_seed, actions, report)
+        options = random_start_options(rng) if rng.random() < OPTIONS_FRACTION else None
+        rows, n, ended = _single_episode(env, episode_seed, actions, report, options)
         if not ended:  # the TimeLimit must truncate at STEP_LIMIT = len(actions)
             report.count("truncation_inconsistent", 1, f"seed {episode_seed}: no end after {n} steps")
         check_rows(rows, report)
@@ -295,16 +298,37 @@ def soak_single(steps: int, seed: int = 0, progress: bool = True) -> SoakReport:
     return report
 
 
-def _single_episode(env: gym.Env, seed: int, actions: list[int], report: SoakReport) -> tuple[np.ndarray, int, bool]:
-    """Run one episode of at most ``len(actions)`` steps.
+def random_start_options(rng: np.random.Generator) -> dict[str, tuple[float, ...]]:
+    """Valid reset options anywhere: centres uniform in the whole workspace (walls included in
+    reach), any heading, the bodies not overlapping (touching allowed), the object not in the goal."""
+    size = WORKSPACE
+    while True:
+        robot = (float(rng.uniform(0, size)), float(rng.uniform(0, size)), float(rng.uniform(-math.pi, math.pi)))
+        if rng.random() < 0.3:  # touching, at a random bearing
+            bearing = float(rng.uniform(-math.pi, math.pi))
+            obj = (robot[0] + CONTACT_DISTANCE * math.cos(bearing), robot[1] + CONTACT_DISTANCE * math.sin(bearing))
+        else:
+            obj = (float(rng.uniform(0, size)), float(rng.uniform(0, size)))
+        goal = (float(rng.uniform(0, size)), float(rng.uniform(0, size)))
+        inside = 0 <= obj[0] <= size and 0 <= obj[1] <= size
+        apart = math.dist(robot[:2], obj) >= CONTACT_DISTANCE
+        in_goal = abs(obj[0] - goal[0]) <= GOAL_HALF and abs(obj[1] - goal[1]) <= GOAL_HALF
+        if inside and apart and not in_goal:
+            return {"robot": robot, "object": obj, "goal": goal}
+
+
+def _single_episode(
+    env: gym.Env, seed: int, actions: list[int], report: SoakReport, options: dict[str, Any] | None = None
+) -> tuple[np.ndarray, int, bool]:
+    """Run one episode of at most ``len(actions)`` steps (from ``options`` if given).
 
     Returns its transition rows (reset row first), its step count, and whether it ended
     (terminated, truncated or raised).
     """
     try:
-        obs, info = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed, options=options)
     except Exception as exc:  # noqa: BLE001 - a soak counts every exception
-        report.count("exception", 1, f"reset(seed={seed}): {type(exc).__name__}: {exc}")
+        report.count("exception", 1, f"reset(seed={seed}, options={options}): {type(exc).__name__}: {exc}")
         return np.empty((0, N_COLUMNS)), 0, True
     first = _row(np.asarray(obs, dtype=np.float64), obs, 0.0, False, False, 0, True, info, 0.0)
     rows = [first]
