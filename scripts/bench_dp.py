@@ -140,9 +140,39 @@ def _run_episodes(policy: Any, scenario: str, starts: list[Any]) -> tuple[int, f
     return successes, float(np.mean(steps))
 
 
+def _approach_rate(policy: Any, seeds: int, limit: int = 150) -> tuple[int, int, float]:
+    """(reached, shoved, mean steps of the reached) of the approach alone from random starts."""
+    import gymnasium as gym
+
+    import pushenv
+    from planners.policy import state_args
+
+    env = gym.make("pushenv/Push-v0", scenario="random")
+    reached = shoved = 0
+    steps = []
+    for seed in range(seeds):
+        obs, info = env.reset(seed=seed)
+        start_object = info["object"]
+        for t in range(limit):
+            if policy.approach.at_target(*state_args(pushenv.observation.decode(obs)))[0]:
+                reached += 1
+                steps.append(t)
+                break
+            action, _ = policy.predict(obs)
+            obs, _, terminated, _, info = env.step(action)
+            if info["object"] != start_object:
+                shoved += 1
+                break
+            if terminated:
+                break
+    return reached, shoved, float(np.mean(steps)) if steps else float("nan")
+
+
 def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
     """Success of approach-push (the paper's snap+cell, and interp+lookahead) on the paper protocol
-    (phi_0 = -10..10 deg) and on ``seeds`` seeds of the random scenario. Mean steps over all episodes."""
+    (phi_0 = -10..10 deg) and on ``seeds`` seeds of the random scenario (mean steps over all
+    episodes), and of the approach alone from the random starts (reaching the target box without
+    moving the object) for both schemes and both ways to act."""
     import planners
     import pushenv
 
@@ -160,6 +190,20 @@ def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
                     "successes": k,
                     "episodes": len(starts),
                     "mean_steps_all": mean_steps,
+                }
+            )
+    for scheme in ("snap", "interp"):
+        for act in ("cell", "lookahead"):
+            policy = planners.make_policy("approach", "random", scheme=scheme, act=act, progress=False)
+            reached, shoved, mean_reached = _approach_rate(policy, seeds)
+            rows.append(
+                {
+                    "policy": f"approach {scheme}+{act}",
+                    "scenario": "random",
+                    "successes": reached,
+                    "episodes": seeds,
+                    "shoved": shoved,
+                    "mean_steps_reached": mean_reached,
                 }
             )
     return rows
@@ -202,10 +246,12 @@ def main(argv: list[str] | None = None) -> None:
     if args.rates:
         result["rates"] = measure_rates(args.seeds)
         for r in result["rates"]:
-            print(
-                f"  {r['policy']:32s} {r['scenario']:6s} {r['successes']}/{r['episodes']} successes, "
+            extra = (
                 f"mean steps (all episodes) {r['mean_steps_all']:.1f}"
+                if "mean_steps_all" in r
+                else f"shoved {r['shoved']}, mean steps to the target {r['mean_steps_reached']:.1f}"
             )
+            print(f"  {r['policy']:32s} {r['scenario']:6s} {r['successes']}/{r['episodes']} successes, {extra}")
     if args.json:
         from pushenv.io import atomic_write_json
 
