@@ -129,7 +129,8 @@ class TrainConfig:
     algo: str = "ppo"
     scenario: str = "paper"  # training scenario ("paper", "random" or "noisy")
     total_timesteps: int = 300_000  # env steps over all training envs
-    n_envs: int = 8  # parallel training envs (DummyVecEnv: the env is fast, the network is the cost)
+    n_envs: int | None = None  # parallel training envs; None: 8 for PPO (8 x 256-step rollouts), 4 for
+    # DQN (with train_freq 1: a gradient step per 4 env steps). DummyVecEnv: the env is fast, the net is the cost
     seed: int = 0  # seeds torch, numpy, the training envs (seed + rank) and the eval env (seed + 5_000)
     eval_freq: int = 20_000  # env steps between evaluations (learning-curve points)
     n_eval_episodes: int = 50  # evaluation episodes per point, on the unshaped env
@@ -151,6 +152,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.algo must be one of {ALGOS}, got {self.algo!r}")
         if self.scenario not in SCENARIOS:
             raise ValueError(f"TrainConfig.scenario must be one of {sorted(SCENARIOS)}, got {self.scenario!r}")
+        if self.n_envs is None:
+            object.__setattr__(self, "n_envs", 8 if self.algo == "ppo" else 4)
         _check_positive_int(
             self, "total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq", "train_episode_steps"
         )
@@ -170,6 +173,12 @@ class TrainConfig:
                 f"TrainConfig.algo_config must be a {expected.__name__} for algo={self.algo!r}, "
                 f"got {type(self.algo_config).__name__}"
             )
+
+    @property
+    def num_envs(self) -> int:
+        """The number of training envs (never None after construction)."""
+        assert self.n_envs is not None
+        return self.n_envs
 
     @property
     def hyper(self) -> PPOConfig | DQNConfig:

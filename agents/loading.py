@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -52,7 +53,14 @@ def load_sb3_model(path: str | Path, algo: str | None = None, **kwargs: Any) -> 
     check_zip(path)
     cls = PPO if algo == "ppo" else DQN
     try:
-        return cls.load(str(path), device="cpu", **kwargs)
+        with warnings.catch_warnings():
+            # An n-step DQN stores replay_buffer_class=NStepReplayBuffer *and* its kwargs
+            # ({"n_steps": n, "gamma": g}); SB3 warns on load that n_steps is ignored, but the
+            # stored kwargs set it up exactly as trained.
+            warnings.filterwarnings(
+                "ignore", message=r"`n_steps=\d+` is ignored because a custom", category=UserWarning
+            )
+            return cls.load(str(path), device="cpu", **kwargs)
     except Exception as exc:  # pickle, torch and key errors from a damaged or foreign file
         raise CorruptFileError(
             f"{path}: cannot load as an SB3 {algo.upper()} model ({type(exc).__name__}: {exc})"

@@ -135,7 +135,7 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
         eval_env,
         callback_after_eval=RecordEvaluation(),
         n_eval_episodes=config.n_eval_episodes,
-        eval_freq=max(config.eval_freq // config.n_envs, 1),  # EvalCallback counts vec-env steps
+        eval_freq=max(config.eval_freq // config.num_envs, 1),  # EvalCallback counts vec-env steps
         deterministic=True,
         verbose=0,
     )
@@ -199,6 +199,8 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     saved_config = out / "config.json"
     if saved_config.exists() and not resume:
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --output-dir")
+    if saved_config.exists():  # resuming: the command that started the run stays the record
+        command = load_json(saved_config).get("command") or command
 
     # -- seeding: one block --------------------------------------------------------------------
     torch.set_num_threads(1)  # small MLPs: threads cost more than they give (DQN ran ~2x faster)
@@ -209,7 +211,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     train_env = DummyVecEnv(
         [
             make_env_fn(config.scenario, config.shaping_weight, gamma, config.reward_scale, config.train_episode_steps)
-            for _ in range(config.n_envs)
+            for _ in range(config.num_envs)
         ]
     )
     train_env.seed(config.seed)  # env i gets seed + i
@@ -302,7 +304,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
     parser.add_argument("--algo", choices=("ppo", "dqn"), default=defaults.algo)
     parser.add_argument("--scenario", choices=sorted(pushenv.SCENARIOS), default=defaults.scenario)
     parser.add_argument("--total-timesteps", type=int, default=defaults.total_timesteps, help="env steps in all")
-    parser.add_argument("--n-envs", type=int, default=defaults.n_envs, help="parallel training envs")
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: 8 PPO, 4 DQN)")
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--eval-freq", type=int, default=defaults.eval_freq, help="env steps between evaluations")
     parser.add_argument("--n-eval-episodes", type=int, default=defaults.n_eval_episodes)
