@@ -1,11 +1,17 @@
 """The one implementation of pushenv's physics: differential-drive kinematics and contact.
 
-Every function here is pure and works unchanged on Python floats (the single env's fast path)
-and on numpy arrays of any common shape (the vector env and the planners' models). The math
-backend is picked from the argument types and both backends perform the same IEEE operations in
-the same order, so a float state and the same state inside an array step to bit-identical
-results (``tests/test_physics.py`` checks this). ``atan2`` and ``hypot`` are avoided on purpose:
-numpy's vectorized versions round differently from libm's.
+Every function here is pure and works on Python floats (the single env's fast path) and on
+numpy arrays of any broadcastable shapes (the vector env and the planners' models). Each
+operation is ONE scalar kernel compiled by numba (``@numba.njit(cache=True)``, IEEE arithmetic:
+no fastmath, so no reordering and no FMA contraction): floats call it directly, arrays call a
+compiled loop that applies the same kernel to every element. So a float state and the same state
+inside an array step to bit-identical results (``tests/test_physics.py`` checks this), and the
+kernels perform the operations, in the order, of the numpy/float code they replaced (checked to
+the bit, docs/performance.md). ``atan2`` and ``hypot`` are avoided on purpose (libm's and numpy's
+round differently); ``sin``, ``cos`` and ``sqrt`` are libm's, as Python's ``math``.
+
+The compiled code is cached in ``__pycache__`` (the first import compiles it, for some seconds;
+later imports and spawned worker processes load it).
 
 Units: millimetres, seconds, radians.
 
@@ -30,9 +36,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
+
+try:
+    import numba
+    from numba import types as _nt
+except ImportError as exc:  # a hard dependency: there is no slow fallback (one implementation)
+    raise ImportError(
+        "pushenv's physics is compiled with numba, which is not installed: pip install 'numba>=0.60'"
+    ) from exc
 
 __all__ = [
     "PhysicsParams",
@@ -93,52 +108,311 @@ class PhysicsParams:
         """The constants by name (``env.unwrapped.params`` of SPEC §4 exposes this object)."""
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
+    @cached_property
+    def kernel_constants(self) -> tuple[float, ...]:
+        """The constants as the compiled kernels take them, in the order of ``KERNEL_CONSTANTS``.
 
-class _ScalarOps:
-    """Math on Python floats."""
-
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
-    sqrt = staticmethod(math.sqrt)
-
-    @staticmethod
-    def where(cond: Any, a: Any, b: Any) -> Any:
-        return a if cond else b
-
-    @staticmethod
-    def maximum(a: float, b: float) -> float:
-        return a if a > b else b
-
-    @staticmethod
-    def ceil_int(a: float) -> int:
-        return math.ceil(a)
-
-
-class _ArrayOps:
-    """The same math on numpy arrays, operation for operation."""
-
-    sin = staticmethod(np.sin)
-    cos = staticmethod(np.cos)
-    sqrt = staticmethod(np.sqrt)
-    where = staticmethod(np.where)
-    maximum = staticmethod(np.maximum)
-
-    @staticmethod
-    def ceil_int(a: Any) -> Any:
-        return np.ceil(a).astype(np.int64)
+        Derived values are computed here once, by the same Python operations as before.
+        """
+        values = {
+            "wheel_radius": float(self.wheel_radius),
+            "axle_length": float(self.axle_length),
+            "dt": float(self.dt),
+            "max_substep_travel": float(self.max_substep_travel),
+            "contact_tolerance": float(self.contact_tolerance),
+            "contact_distance": float(self.contact_distance),
+            "touch_distance": float(self.contact_distance + self.contact_tolerance),
+            "cos_push_half_angle": math.cos(self.push_half_angle),
+            "goal_half_size": 0.5 * self.goal_size,
+            "workspace_size": float(self.workspace_size),
+        }
+        return tuple(values[name] for name in KERNEL_CONSTANTS)
 
 
-# Up to this many array elements needing contact substeps run them on floats: below it the
-# per-call cost of numpy on tiny arrays exceeds the float loop (scripts/bench.py, N = 8 vs 256).
-SCALAR_SUBSTEP_ELEMENTS = 4
+# Order of PhysicsParams.kernel_constants (the kernels' trailing arguments, unpacked).
+KERNEL_CONSTANTS = (
+    "wheel_radius",  # R [mm]
+    "axle_length",  # L [mm]
+    "dt",  # [s]
+    "max_substep_travel",  # [mm]
+    "contact_tolerance",  # [mm]
+    "contact_distance",  # r_robot + r_object [mm]
+    "touch_distance",  # contact_distance + contact_tolerance [mm]
+    "cos_push_half_angle",  # cos of the push mode's |phi| limit [1]
+    "goal_half_size",  # half the goal square's side [mm]
+    "workspace_size",  # [mm]
+)
+
+# -- compiled scalar kernels: the implementation ------------------------------------------------
+
+_F = _nt.float64
+_B = _nt.boolean
+_IN = _nt.Array(_nt.float64, 1, "A", readonly=True)  # any 1-d float64 array (views, broadcasts)
+_K = (_F,) * len(KERNEL_CONSTANTS)  # the kernel constants
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
 
 
-def _ops(*values: Any) -> Any:
-    """The backend for these arguments: arrays if any is an array, floats otherwise."""
+def _jit(*signatures: Any) -> Any:
+    """Compile eagerly for these signatures, cached on disk, IEEE arithmetic (no fastmath)."""
+    return numba.njit(list(signatures), cache=True, fastmath=False, nogil=True)
+
+
+@_jit(_F(_F))
+def _wrap_one(angle: float) -> float:
+    """``wrap_angle`` of one angle (see there)."""
+    if -_PI <= angle < _PI:
+        return angle
+    wrapped = (angle + _PI) % _TWO_PI - _PI
+    return wrapped - _TWO_PI if wrapped >= _PI else wrapped
+
+
+@_jit(_F(_F))
+def _sinc(u: float) -> float:
+    """sin(u) / u with sinc(0) = 1."""
+    return math.sin(u) / u if u != 0.0 else 1.0
+
+
+@_jit(_F(_F, _F))
+def _max(a: float, b: float) -> float:
+    return a if a > b else b
+
+
+@_jit(_nt.UniTuple(_F, 2)(_F, _F, _F, _F, _F, _F))
+def _resolve_one(
+    robot_x: float, robot_y: float, object_x: float, object_y: float, slide_ratio: float, contact_distance: float
+) -> tuple[float, float]:
+    """``resolve_contact`` of one pair of bodies (see there)."""
+    dx = object_x - robot_x
+    dy = object_y - robot_y
+    dist = math.sqrt(dx * dx + dy * dy)
+    dist = _max(dist, 1e-12)
+    depth = _max(contact_distance - dist, 0.0)
+    nx = dx / dist
+    ny = dy / dist
+    return object_x + depth * (nx - slide_ratio * ny), object_y + depth * (ny + slide_ratio * nx)
+
+
+@_jit(_nt.UniTuple(_F, 3)(_F, _F, _F, _F, _F, _F, *_K))
+def _arc_one(
+    x: float,
+    y: float,
+    theta: float,
+    omega_l: float,
+    omega_r: float,
+    duration: float,
+    wheel_radius: float,
+    axle_length: float,
+    dt: float,
+    max_substep_travel: float,
+    contact_tolerance: float,
+    contact_distance: float,
+    touch_distance: float,
+    cos_push_half_angle: float,
+    goal_half_size: float,
+    workspace_size: float,
+) -> tuple[float, float, float]:
+    """``integrate_arc`` of one pose (see there)."""
+    v = wheel_radius * (omega_r + omega_l) * 0.5
+    w = wheel_radius * (omega_r - omega_l) / axle_length
+    half = 0.5 * w * duration
+    chord = v * duration * _sinc(half)
+    mid = theta + half
+    return x + chord * math.cos(mid), y + chord * math.sin(mid), _wrap_one(theta + w * duration)
+
+
+@_jit(_nt.UniTuple(_F, 5)(_F, _F, _F, _F, _F, _F, _F, _F, *_K))
+def _step_one(
+    robot_x: float,
+    robot_y: float,
+    robot_theta: float,
+    object_x: float,
+    object_y: float,
+    omega_l: float,
+    omega_r: float,
+    slide_ratio: float,
+    wheel_radius: float,
+    axle_length: float,
+    dt: float,
+    max_substep_travel: float,
+    contact_tolerance: float,
+    contact_distance: float,
+    touch_distance: float,
+    cos_push_half_angle: float,
+    goal_half_size: float,
+    workspace_size: float,
+) -> tuple[float, float, float, float, float]:
+    """``step_bodies`` of one world (see there): the substep count, the arc substeps, the contact rule."""
+    v = wheel_radius * (omega_r + omega_l) * 0.5
+    w = wheel_radius * (omega_r - omega_l) / axle_length
+    travel = math.sqrt(v * v) * dt  # |v| dt: path length of the robot centre [mm]
+    dx = object_x - robot_x
+    dy = object_y - robot_y
+    gap = math.sqrt(dx * dx + dy * dy) - contact_distance
+    n = 1
+    if gap < travel + contact_tolerance and math.isfinite(travel):  # the object is within reach
+        n = max(math.ceil(travel / max_substep_travel), 1)
+    h = dt / n
+    half = 0.5 * w * h  # the arc's pose-free terms, the same for every substep
+    chord = v * h * _sinc(half)
+    turn = w * h
+    x, y, th, ox, oy = robot_x, robot_y, robot_theta, object_x, object_y
+    for _ in range(n):
+        mid = th + half  # the chord leaves at the mid heading
+        x = x + chord * math.cos(mid)
+        y = y + chord * math.sin(mid)
+        th = th + turn
+        ox, oy = _resolve_one(x, y, ox, oy, slide_ratio, contact_distance)
+    return x, y, _wrap_one(th), ox, oy
+
+
+@_jit(_nt.UniTuple(_B, 2)(_F, _F, _F, _F, _F, *_K))
+def _contact_one(
+    robot_x: float,
+    robot_y: float,
+    robot_theta: float,
+    object_x: float,
+    object_y: float,
+    wheel_radius: float,
+    axle_length: float,
+    dt: float,
+    max_substep_travel: float,
+    contact_tolerance: float,
+    contact_distance: float,
+    touch_distance: float,
+    cos_push_half_angle: float,
+    goal_half_size: float,
+    workspace_size: float,
+) -> tuple[bool, bool]:
+    """``contact_state`` of one world (see there)."""
+    dx = object_x - robot_x
+    dy = object_y - robot_y
+    dist = math.sqrt(dx * dx + dy * dy)
+    contact = dist <= touch_distance
+    ahead = dx * math.cos(robot_theta) + dy * math.sin(robot_theta)
+    return contact, contact and ahead >= cos_push_half_angle * dist
+
+
+@_jit(_B(_F, _F, _F, _F, _F))
+def _in_goal_one(object_x: float, object_y: float, goal_x: float, goal_y: float, goal_half_size: float) -> bool:
+    """``object_in_goal`` of one object (see there)."""
+    return abs(object_x - goal_x) <= goal_half_size and abs(object_y - goal_y) <= goal_half_size
+
+
+@_jit(_B(_F, _F, _F))
+def _outside_one(x: float, y: float, workspace_size: float) -> bool:
+    """``outside_workspace`` of one point (see there)."""
+    return x < 0.0 or x > workspace_size or y < 0.0 or y > workspace_size
+
+
+# -- compiled loops: the same kernels over the elements of arrays --------------------------------
+#
+# A loop takes its inputs as the rows of one C-contiguous float64 array ``inp`` (m, >= count),
+# fills columns ``start`` to ``start + count`` of its outputs, and is called by ``run_loop``. One
+# exact argument type per loop keeps numba's dispatch fast (no conversions, no recompiling).
+
+_INP = _F[:, ::1]
+_KT = _nt.UniTuple(_F, len(KERNEL_CONSTANTS))
+_I = _nt.int64
+LOOP_CHUNK = 1 << 15  # elements per loop call on large arrays: bounds the input copy [elements]
+
+
+@_jit(_nt.void(_INP, _I, _I, _F[:, ::1]))
+def _wrap_many(inp: Any, start: int, count: int, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i] = _wrap_one(inp[0, i])
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _F[:, ::1]))
+def _resolve_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i], out[1, start + i] = _resolve_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], k[5])
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _F[:, ::1]))
+def _arc_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
+    for i in range(count):
+        j = start + i
+        out[0, j], out[1, j], out[2, j] = _arc_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], inp[5, i], *k)
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _F[:, ::1]))
+def _step_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
+    for i in range(count):
+        j = start + i
+        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = _step_one(
+            inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], inp[5, i], inp[6, i], inp[7, i], *k
+        )
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _B[:, ::1]))
+def _contact_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i], out[1, start + i] = _contact_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], *k)
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _B[:, ::1]))
+def _in_goal_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i] = _in_goal_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], k[8])
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _B[:, ::1]))
+def _outside_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i] = _outside_one(inp[0, i], inp[1, i], k[9])
+
+
+def any_array(*values: Any) -> bool:
+    """True if any value is a numpy array: the call takes the array path."""
     for v in values:
         if isinstance(v, np.ndarray):
-            return _ArrayOps
-    return _ScalarOps
+            return True
+    return False
+
+
+def broadcast_shape(*values: Any) -> tuple[tuple[int, ...], int]:
+    """(broadcast shape, its number of elements) of scalars and arrays."""
+    shapes = {v.shape if isinstance(v, np.ndarray) else np.shape(v) for v in values}
+    shapes.discard(())
+    if len(shapes) <= 1:  # the usual case, without np.broadcast_shapes' cost (tens of us)
+        shape = shapes.pop() if shapes else ()
+    else:
+        shape = np.broadcast_shapes(*shapes)
+    return shape, math.prod(shape)
+
+
+def run_loop(loop: Any, values: tuple[Any, ...], shape: tuple[int, ...], extra: tuple[Any, ...], *outs: Any) -> None:
+    """Call a compiled loop on ``values`` broadcast to ``shape``; it fills ``outs`` (rows, size).
+
+    The values are copied as float64 rows of one input array, ``LOOP_CHUNK`` elements at a time
+    for large arrays (scalars and broadcast dimensions need no copy of their own).
+    """
+    m, size = len(values), math.prod(shape)
+    if size <= LOOP_CHUNK:
+        inp = np.empty((m, *shape))
+        for j, v in enumerate(values):
+            inp[j] = v
+        loop(inp.reshape(m, size), 0, size, *extra, *outs)
+        return
+    flat = [np.broadcast_to(np.asarray(v, dtype=np.float64), shape).reshape(-1) for v in values]
+    inp = np.empty((m, LOOP_CHUNK))
+    for start in range(0, size, LOOP_CHUNK):
+        count = min(LOOP_CHUNK, size - start)
+        for row, f in zip(inp, flat):
+            row[:count] = f[start : start + count]
+        loop(inp, start, count, *extra, *outs)
+
+
+def _on_arrays(loop: Any, values: tuple[Any, ...], n_out: int, dtype: Any, extra: tuple[Any, ...]) -> tuple[Any, ...]:
+    """The outputs of a compiled loop over ``values``, each in their broadcast shape."""
+    shape, size = broadcast_shape(*values)
+    out = np.empty((n_out, size), dtype=dtype)
+    run_loop(loop, values, shape, extra, out)
+    return tuple(row.reshape(shape) for row in out)
+
+
+# -- the public functions --------------------------------------------------------------------------
 
 
 def wrap_angle(angle: Any) -> Any:
@@ -146,52 +420,21 @@ def wrap_angle(angle: Any) -> Any:
 
     The modulo alone perturbs in-range angles by rounding and can round to +pi (for an angle
     just below -pi, ``(a + pi) % 2pi`` rounds up to 2pi), so in-range angles skip it and that one
-    value is folded back explicitly. Same operations for floats and arrays.
+    value is folded back explicitly.
     """
-    if isinstance(angle, np.ndarray):
-        wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
-        wrapped = np.where(wrapped >= math.pi, wrapped - 2.0 * math.pi, wrapped)
-        return np.where((angle >= -math.pi) & (angle < math.pi), angle, wrapped)
-    if -math.pi <= angle < math.pi:
-        return angle
-    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
-    return wrapped - 2.0 * math.pi if wrapped >= math.pi else wrapped
-
-
-def _sinc(ops: Any, u: Any) -> Any:
-    """sin(u) / u with sinc(0) = 1, by the same operations for floats and arrays."""
-    if ops is _ScalarOps:
-        return math.sin(u) / u if u != 0.0 else 1.0
-    nonzero = u != 0.0
-    safe = np.where(nonzero, u, 1.0)
-    return np.where(nonzero, np.sin(safe) / safe, 1.0)
-
-
-def _arc_terms(ops: Any, v: Any, w: Any, t: Any) -> tuple[Any, Any, Any]:
-    """(half turn [rad], chord [mm], turn [rad]) of an arc of duration ``t``: the pose-free part."""
-    half = 0.5 * w * t
-    return half, v * t * _sinc(ops, half), w * t
-
-
-def _advance(ops: Any, x: Any, y: Any, theta: Any, half: Any, chord: Any, turn: Any) -> tuple[Any, Any, Any]:
-    """The pose after an arc of terms ``_arc_terms`` (the chord leaves at the mid heading)."""
-    mid = theta + half
-    return x + chord * ops.cos(mid), y + chord * ops.sin(mid), theta + turn
-
-
-def _arc(ops: Any, x: Any, y: Any, theta: Any, v: Any, w: Any, t: Any) -> tuple[Any, Any, Any]:
-    return _advance(ops, x, y, theta, *_arc_terms(ops, v, w, t))
+    if not isinstance(angle, np.ndarray):
+        return _wrap_one(angle)
+    return _on_arrays(_wrap_many, (angle,), 1, np.float64, ())[0]
 
 
 def integrate_arc(
     x: Any, y: Any, theta: Any, omega_l: Any, omega_r: Any, duration: Any, params: PhysicsParams
 ) -> tuple[Any, Any, Any]:
     """Exact pose after ``duration`` [s] at constant wheel speeds [rad/s]; theta is wrapped."""
-    ops = _ops(x, y, theta, omega_l, omega_r, duration)
-    v = params.wheel_radius * (omega_r + omega_l) * 0.5
-    w = params.wheel_radius * (omega_r - omega_l) / params.axle_length
-    x1, y1, th1 = _arc(ops, x, y, theta, v, w, duration)
-    return x1, y1, wrap_angle(th1)
+    k = params.kernel_constants
+    if not any_array(x, y, theta, omega_l, omega_r, duration):
+        return _arc_one(x, y, theta, omega_l, omega_r, duration, *k)
+    return _on_arrays(_arc_many, (x, y, theta, omega_l, omega_r, duration), 3, np.float64, (k,))
 
 
 def resolve_contact(
@@ -208,25 +451,11 @@ def resolve_contact(
     left of the line of centres), as friction at the contact would; with it the object ends
     at least touching, never overlapping.
     """
-    ops = _ops(robot_x, robot_y, object_x, object_y, slide_ratio)
-    return _resolve(ops, robot_x, robot_y, object_x, object_y, params.contact_distance, slide_ratio)
-
-
-def _resolve(
-    ops: Any, robot_x: Any, robot_y: Any, object_x: Any, object_y: Any, contact_distance: float, slide_ratio: Any
-) -> tuple[Any, Any]:
-    """``resolve_contact`` with its backend and constant resolved (the substep loops call this)."""
-    dx = object_x - robot_x
-    dy = object_y - robot_y
-    dist = ops.sqrt(dx * dx + dy * dy)
-    dist = ops.maximum(dist, 1e-12)
-    depth = ops.maximum(contact_distance - dist, 0.0)
-    nx = dx / dist
-    ny = dy / dist
-    return (
-        object_x + depth * (nx - slide_ratio * ny),
-        object_y + depth * (ny + slide_ratio * nx),
-    )
+    reach = float(params.contact_distance)
+    if not any_array(robot_x, robot_y, object_x, object_y, slide_ratio):
+        return _resolve_one(robot_x, robot_y, object_x, object_y, slide_ratio, reach)
+    values = (robot_x, robot_y, object_x, object_y, slide_ratio)
+    return _on_arrays(_resolve_many, values, 2, np.float64, (params.kernel_constants,))
 
 
 def step_bodies(
@@ -247,98 +476,11 @@ def step_bodies(
     each, with ``n = 1`` when the object is out of reach during the step. For arrays each
     element uses its own ``n``, so it gets exactly what it would get alone.
     """
-    ops = _ops(robot_x, robot_y, robot_theta, object_x, object_y, omega_l, omega_r, slide_ratio)
-    dt = params.dt
-    v = params.wheel_radius * (omega_r + omega_l) * 0.5
-    w = params.wheel_radius * (omega_r - omega_l) / params.axle_length
-    travel = ops.sqrt(v * v) * dt  # |v| dt: path length of the robot centre [mm]
-    dx = object_x - robot_x
-    dy = object_y - robot_y
-    gap = ops.sqrt(dx * dx + dy * dy) - params.contact_distance
-    reachable = gap < travel + params.contact_tolerance
-    n = ops.where(reachable, ops.maximum(ops.ceil_int(travel / params.max_substep_travel), 1), 1)
-    h = dt / n
-    x, y, th, ox, oy = robot_x, robot_y, robot_theta, object_x, object_y
-    if ops is _ScalarOps:
-        half, chord, turn = _arc_terms(ops, v, w, h)  # the same for every substep
-        reach = params.contact_distance
-        for _ in range(n):
-            x, y, th = _advance(ops, x, y, th, half, chord, turn)
-            ox, oy = _resolve(ops, x, y, ox, oy, reach, slide_ratio)
-    else:
-        x, y, th, ox, oy = _substeps_on_arrays(x, y, th, ox, oy, v, w, h, n, params, slide_ratio)
-    return x, y, wrap_angle(th), ox, oy
-
-
-def _substeps_on_arrays(
-    x: Any, y: Any, th: Any, ox: Any, oy: Any, v: Any, w: Any, h: Any, n: Any, params: PhysicsParams, slide_ratio: Any
-) -> tuple[Any, Any, Any, Any, Any]:
-    """``step_bodies``' substep loop on arrays: element i takes its own ``n[i]`` substeps of ``h[i]``.
-
-    Each element goes through the scalar loop's operations in the same order (bit-identical),
-    organised for speed: the first substep runs on every element, the further ones only on the
-    elements with ``n > 1`` (gathered, usually few: those within reach of the object), on floats
-    when they are very few, and finished elements are masked out only once the first is done.
-    """
-    # Broadcast to one shape so that per-element gathering and masking are well defined.
-    x, y, th, ox, oy, v, w, h, slide = np.broadcast_arrays(
-        *(np.asarray(a, dtype=float) for a in (x, y, th, ox, oy, v, w, h, slide_ratio))
-    )
-    shape = x.shape
-    if x.size == 0:
-        return x, y, th, ox, oy
-    # Work on 1-d arrays (so 0-d and N-d inputs gather alike); results take the input shape.
-    x, y, th, ox, oy, v, w, h, slide = (a.reshape(-1) for a in (x, y, th, ox, oy, v, w, h, slide))
-    n = np.broadcast_to(n, shape).reshape(-1)
-    x, y, th, ox, oy = _flat_substeps(x, y, th, ox, oy, v, w, h, n, params, slide)
-    return x.reshape(shape), y.reshape(shape), th.reshape(shape), ox.reshape(shape), oy.reshape(shape)
-
-
-def _flat_substeps(
-    x: np.ndarray,
-    y: np.ndarray,
-    th: np.ndarray,
-    ox: np.ndarray,
-    oy: np.ndarray,
-    v: np.ndarray,
-    w: np.ndarray,
-    h: np.ndarray,
-    n: np.ndarray,
-    params: PhysicsParams,
-    slide: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``_substeps_on_arrays`` on 1-d arrays of one length."""
-    half, chord, turn = _arc_terms(_ArrayOps, v, w, h)
-    x, y, th = _advance(_ArrayOps, x, y, th, half, chord, turn)
-    ox, oy = resolve_contact(x, y, ox, oy, params, slide)
-    more = np.flatnonzero(n > 1)
-    if more.size == 0:
-        return x, y, th, ox, oy
-    n_more, s = n[more], slide[more]
-    half, chord, turn = half[more], chord[more], turn[more]
-    mx, my, mth, mox, moy = x[more], y[more], th[more], ox[more], oy[more]
-    if n_more.size <= SCALAR_SUBSTEP_ELEMENTS:  # a few elements: the float loop is faster
-        for j in range(n_more.size):
-            xj, yj, thj, oxj, oyj = float(mx[j]), float(my[j]), float(mth[j]), float(mox[j]), float(moy[j])
-            terms, sj = (float(half[j]), float(chord[j]), float(turn[j])), float(s[j])
-            for _ in range(1, int(n_more[j])):
-                xj, yj, thj = _advance(_ScalarOps, xj, yj, thj, *terms)
-                oxj, oyj = _resolve(_ScalarOps, xj, yj, oxj, oyj, params.contact_distance, sj)
-            mx[j], my[j], mth[j], mox[j], moy[j] = xj, yj, thj, oxj, oyj
-        x[more], y[more], th[more], ox[more], oy[more] = mx, my, mth, mox, moy
-        return x, y, th, ox, oy
-    n_min, n_max = int(n_more.min()), int(n_more.max())
-    for k in range(1, n_max):
-        x1, y1, th1 = _advance(_ArrayOps, mx, my, mth, half, chord, turn)
-        ox1, oy1 = _resolve(_ArrayOps, x1, y1, mox, moy, params.contact_distance, s)
-        if k < n_min:  # every gathered element is still moving
-            mx, my, mth, mox, moy = x1, y1, th1, ox1, oy1
-        else:
-            active = k < n_more
-            mx, my, mth = np.where(active, x1, mx), np.where(active, y1, my), np.where(active, th1, mth)
-            mox, moy = np.where(active, ox1, mox), np.where(active, oy1, moy)
-    x[more], y[more], th[more], ox[more], oy[more] = mx, my, mth, mox, moy
-    return x, y, th, ox, oy
+    k = params.kernel_constants
+    args = (robot_x, robot_y, robot_theta, object_x, object_y, omega_l, omega_r, slide_ratio)
+    if not any_array(*args):
+        return _step_one(*args, *k)
+    return _on_arrays(_step_many, args, 5, np.float64, (k,))
 
 
 def contact_state(
@@ -349,26 +491,27 @@ def contact_state(
     phi is the object's direction seen from the robot centre relative to the heading
     (the paper's phi of Fig. 4); compared through its cosine, so no atan2 is needed.
     """
-    dx = object_x - robot_x
-    dy = object_y - robot_y
-    ops = _ops(dx, dy, robot_theta)
-    dist = ops.sqrt(dx * dx + dy * dy)
-    contact = dist <= params.contact_distance + params.contact_tolerance
-    ahead = dx * ops.cos(robot_theta) + dy * ops.sin(robot_theta)
-    pushing = contact & (ahead >= math.cos(params.push_half_angle) * dist)
-    return contact, pushing
+    k = params.kernel_constants
+    if not any_array(robot_x, robot_y, robot_theta, object_x, object_y):
+        return _contact_one(robot_x, robot_y, robot_theta, object_x, object_y, *k)
+    values = (robot_x, robot_y, robot_theta, object_x, object_y)
+    return _on_arrays(_contact_many, values, 2, np.bool_, (k,))
 
 
 def object_in_goal(object_x: Any, object_y: Any, goal_x: Any, goal_y: Any, params: PhysicsParams) -> Any:
     """Success test: the object centre inside the goal square (boundary included)."""
     half = 0.5 * params.goal_size
-    return (abs(object_x - goal_x) <= half) & (abs(object_y - goal_y) <= half)
+    if not any_array(object_x, object_y, goal_x, goal_y):
+        return _in_goal_one(object_x, object_y, goal_x, goal_y, half)
+    return _on_arrays(_in_goal_many, (object_x, object_y, goal_x, goal_y), 1, np.bool_, (params.kernel_constants,))[0]
 
 
 def outside_workspace(x: Any, y: Any, params: PhysicsParams) -> Any:
     """Failure test for a body centre: outside [0, workspace_size]^2."""
-    size = params.workspace_size
-    return (x < 0.0) | (x > size) | (y < 0.0) | (y > size)
+    size = float(params.workspace_size)
+    if not any_array(x, y):
+        return _outside_one(x, y, size)
+    return _on_arrays(_outside_many, (x, y), 1, np.bool_, (params.kernel_constants,))[0]
 
 
 def relative_angle(robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any) -> Any:
