@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 SOLVERS = ("auto", "dial", "ordered", "jacobi")
+FLOAT32_MIN_TOL = 1e-4  # [steps] the ordered solver sweeps in float32 at tolerances from here up
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,25 +278,38 @@ def _ordered(
     weights = None if mdp.weights is None else mdp.weights[:, order, :]
     costs = mdp.costs[order]
     start = _exit_bound(mdp) if init is None else np.asarray(init, dtype=np.float64)
-    v = _padded(start[order])
+    # Sweeps in float32 like the tables (a third of the time of float64 gathers) when the
+    # tolerance allows it: float32 rounding of values below ~1e4 steps stays under 1e-4 * tol
+    # scale; the residual of the result is computed in float64 by ``_finish``.
+    dtype = np.float32 if tol >= FLOAT32_MIN_TOL else np.float64
+    v = _padded(start[order]).astype(dtype)
+    gamma = dtype(mdp.gamma)
+    costs = costs.astype(dtype)
     bounds = np.linspace(0, n, min(blocks, n) + 1).astype(np.int64)
     slices = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
+    width = max(sl.stop - sl.start for sl in slices)
+    q_buf = np.empty((width, mdp.n_actions), dtype=dtype)
+    g_buf = np.empty((width, mdp.n_actions), dtype=dtype)
     policy = np.zeros(n, dtype=np.int64)
     for sweep in range(1, max_sweeps + 1):
         change = 0.0
         for sl in slices:
-            q = np.zeros(costs[sl].shape, dtype=np.float64)
-            for j in range(k):
-                g = v[succ[j, sl]]
-                q += g if weights is None else g * weights[j, sl]
+            rows = sl.stop - sl.start
+            q, g = q_buf[:rows], g_buf[:rows]
+            np.take(v, succ[0, sl], out=q)
+            if weights is not None:
+                q *= weights[0, sl]
+                for j in range(1, k):
+                    np.take(v, succ[j, sl], out=g)
+                    g *= weights[j, sl]
+                    q += g
             if mdp.gamma != 1.0:
-                q *= mdp.gamma
+                q *= gamma
             q += costs[sl]
-            a = np.argmin(q, axis=1)
+            policy[sl] = np.argmin(q, axis=1)
             new = q.min(axis=1)
             change = max(change, float(np.max(np.abs(new - v[sl]))))
             v[sl] = new
-            policy[sl] = a
         if change < tol:
             values = np.empty(n)
             values[order] = v[:-1]
@@ -303,12 +317,12 @@ def _ordered(
         # Optimistic evaluation of the greedy policy, in place, same order.
         cols = np.take_along_axis(succ, policy[None, :, None], axis=2)[:, :, 0]
         w = None if weights is None else np.take_along_axis(weights, policy[None, :, None], axis=2)[:, :, 0]
-        cost = np.take_along_axis(costs, policy[:, None], axis=1)[:, 0].astype(np.float64)
+        cost = np.take_along_axis(costs, policy[:, None], axis=1)[:, 0]
         for _ in range(eval_sweeps):
             worst = 0.0
             for sl in slices:
-                g = v[cols[:, sl]]
-                val = cost[sl] + (g[0] if w is None else (g * w[:, sl]).sum(axis=0)) * mdp.gamma
+                gp = v[cols[:, sl]]
+                val = cost[sl] + (gp[0] if w is None else (gp * w[:, sl]).sum(axis=0)) * gamma
                 worst = max(worst, float(np.max(np.abs(val - v[sl]))))
                 v[sl] = val
             if worst < 0.25 * tol:

@@ -108,3 +108,17 @@ def test_sparse_export_rows_sum_to_the_probability_of_not_terminating(small_push
             live = mdp.successors[:, :, act] != mdp.n_states
             expected = (mdp.weights[:, :, act] * live).sum(axis=0)
         np.testing.assert_allclose(rows, expected, atol=1e-6)
+
+
+def test_float32_sweeps_at_the_default_tolerance_still_agree_with_the_baseline(small_push):
+    scheme, mdp = small_push
+    ours = solve(mdp, tol=1e-3)  # the ordered solver sweeps in float32 at this tolerance
+    P, R = to_sparse(mdp)
+    ref, _, _, _ = baseline_value_iteration(P, R, tol=1e-8)
+    base, _, _, _ = baseline_value_iteration(P, R, tol=1e-3)
+    assert ours.residual < 1e-3
+    # Undiscounted, a residual r leaves an error of up to r times the expected path length
+    # (tens of steps), for the baseline stopped at the same tolerance as for us.
+    err_ours, err_base = np.max(np.abs(ours.values - ref)), np.max(np.abs(base - ref))
+    assert err_ours <= 100 * 1e-3 and err_ours <= err_base + 1e-3  # no worse than the baseline
+    print(f"error at tol 1e-3: ours {err_ours:.2e}, baseline {err_base:.2e}")
