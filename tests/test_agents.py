@@ -1,0 +1,246 @@
+"""Agents: feature transform, configuration, tiny trainings, loading and its errors, shipped models."""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import agents
+import pushenv
+from agents import features as features_module
+from agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict, config_to_dict
+from agents.features import FEATURE_NAMES, N_FEATURES, EgocentricFeatures, egocentric_features
+from pushenv.io import CorruptFileError
+from pushenv.observation import encode
+
+pytest.importorskip("stable_baselines3")
+
+# -- feature transform ----------------------------------------------------------------------------
+
+
+def test_feature_names_match_the_documented_table() -> None:
+    doc = features_module.__doc__ or ""
+    rows = re.findall(r"^(\d+) {2,}([a-z_]+) {2,}", doc, flags=re.MULTILINE)
+    assert [(int(i), name) for i, name in rows] == list(enumerate(FEATURE_NAMES))
+    assert N_FEATURES == 23
+
+
+def test_features_of_a_hand_computed_state() -> None:
+    # Robot at (100, 100) facing +y; object 40 mm ahead; goal up-left of the object.
+    obs = encode(100.0, 100.0, math.pi / 2, 100.0, 140.0, 50.0, 190.0, pushenv.PUSH)
+    f = dict(zip(FEATURE_NAMES, egocentric_features(obs).tolist()))
+    w = 250.0
+    expected = {
+        "object_ahead": 40 / w,
+        "object_left": 0.0,
+        "goal_ahead": 90 / w,
+        "goal_left": 50 / w,  # -x is to the left of a robot facing +y
+        "push_ahead": 50 / w,
+        "push_left": 50 / w,
+        "cos_phi": 1.0,
+        "sin_phi": 0.0,
+        "cos_psi": math.cos(math.pi / 4),
+        "sin_psi": math.sin(math.pi / 4),
+        "gap": 0.0,
+        "object_to_goal": math.hypot(50, 50) / w,
+        # pre-push point: 40 mm from the object away from the goal, object + 40 (1, -1) / sqrt 2 in
+        # the world = robot + (28.3, 11.7); robot frame (ahead = +y, left = -x): ahead 11.7, left -28.3
+        "prepush_ahead": (40 - 40 / math.sqrt(2)) / w,
+        "prepush_left": -(40 / math.sqrt(2)) / w,
+        "robot_x": 2 * 100 / w - 1,
+        "robot_y": 2 * 100 / w - 1,
+        "cos_theta": 0.0,
+        "sin_theta": 1.0,
+        "object_x": 2 * 100 / w - 1,
+        "object_y": 2 * 140 / w - 1,
+        "mode_approach": 0.0,
+        "mode_push": 1.0,
+        "mode_repush": 0.0,
+    }
+    for name, value in expected.items():
+        assert f[name] == pytest.approx(value, abs=1e-6), name
+
+
+def test_features_batched_equal_single_and_lie_in_the_space() -> None:
+    env = EgocentricFeatures(gym.make(pushenv.ENV_ID, scenario="random"))
+    raw_env = env.unwrapped
+    raws, feats = [], []
+    for seed in range(20):
+        f, _ = env.reset(seed=seed)
+        raws.append(raw_env._observation())  # type: ignore[attr-defined]
+        feats.append(f)
+        assert env.observation_space.contains(f)
+    batch = egocentric_features(np.stack(raws))
+    assert batch.shape == (20, N_FEATURES) and batch.dtype == np.float32
+    np.testing.assert_array_equal(batch, np.stack(feats))
+
+
+# -- configuration --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: PPOConfig(gamma=1.5),
+        lambda: PPOConfig(n_steps=0),
+        lambda: PPOConfig(net_arch=()),
+        lambda: DQNConfig(learning_rate=float("nan")),
+        lambda: DQNConfig(learning_starts=-1),
+        lambda: TrainConfig(algo="sac"),
+        lambda: TrainConfig(scenario="moon"),
+        lambda: TrainConfig(total_timesteps=0),
+        lambda: TrainConfig(algo="dqn", algo_config=PPOConfig()),
+    ],
+)
+def test_bad_configuration_is_refused(make) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValueError):
+        make()
+
+
+def test_configuration_round_trips_and_maps_onto_sb3() -> None:
+    for algo in ("ppo", "dqn"):
+        config = TrainConfig(algo=algo, seed=3)
+        assert config_from_dict(config_to_dict(config)) == config
+        kwargs = config.hyper.to_sb3_kwargs()
+        assert "policy_kwargs" in kwargs and "net_arch" not in kwargs
+
+
+def test_train_command_help_and_bad_hyperparameter(capsys) -> None:  # type: ignore[no-untyped-def]
+    from agents.train import parse_args
+
+    with pytest.raises(SystemExit) as exit_info:
+        parse_args(["--help"])
+    assert exit_info.value.code == 0
+    assert "--total-timesteps" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_info:
+        parse_args(["--hp", "no_such_thing=1"])
+    assert exit_info.value.code == 2
+
+
+# -- tiny trainings -------------------------------------------------------------------------------
+
+
+def tiny_config(algo: str, out: Path, total: int) -> TrainConfig:
+    hyper = (
+        PPOConfig(n_steps=64, batch_size=64, n_epochs=1)
+        if algo == "ppo"
+        else DQNConfig(learning_starts=64, buffer_size=1_000, batch_size=32)
+    )
+    return TrainConfig(
+        algo=algo,
+        scenario="random",
+        total_timesteps=total,
+        n_envs=2,
+        eval_freq=128,
+        n_eval_episodes=1,
+        checkpoint_freq=128,
+        output_dir=str(out),
+        algo_config=hyper,
+    )
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Path) -> None:
+    from agents.train import checkpoints, ship, train
+
+    out = tmp_path / "run"
+    train(tiny_config(algo, out, 256), progress_bar=False)
+    for name in ("config.json", "learning_curve.json", "best_model.zip", "final_model.zip"):
+        assert (out / name).is_file(), name
+    assert [steps for steps, _ in checkpoints(out / "checkpoints")] == [256, 128]
+
+    policy = agents.load_agent(out / "final_model.zip", scenario="random")
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
+    actions, state = policy.predict(obs, deterministic=True)
+    assert actions.shape == (5,) and actions.dtype == np.int64 and state is None
+    assert all(env.action_space.contains(a) for a in actions)
+
+    with pytest.raises(FileExistsError):
+        train(tiny_config(algo, out, 256), progress_bar=False)
+    (out / "checkpoints" / "ckpt_256.zip").write_bytes(b"truncated")  # a damaged newest checkpoint is skipped
+    train(tiny_config(algo, out, 384), resume=True, progress_bar=False)
+    assert agents.load_agent(out / "final_model.zip", "random").model.num_timesteps >= 384
+
+    shipped = ship(out, f"{algo}-tiny", models_dir=tmp_path / "models")
+    card = pushenv.io.load_json(shipped.with_suffix(".json"))
+    assert card["algo"] == algo and card["learning_curve"]
+    figure = agents.plot_learning_curves(tmp_path / "curves.png", models_dir=tmp_path / "models")
+    assert figure.stat().st_size > 1000
+
+
+# -- loading errors -------------------------------------------------------------------------------
+
+
+def test_bad_names_and_paths_give_clear_errors(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown agent 'sac'"):
+        agents.load_agent("sac")
+    with pytest.raises(ValueError, match="unknown scenario"):
+        agents.load_agent("ppo", scenario="moon")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        agents.load_agent(str(tmp_path / "missing.zip"))
+    with pytest.raises(ValueError, match="directory"):
+        agents.load_agent(str(tmp_path))
+    with pytest.raises(TypeError):
+        agents.load_agent(3)  # type: ignore[arg-type]
+
+
+def test_corrupt_model_files_give_corrupt_file_error(tmp_path: Path) -> None:
+    source = agents.shipped_model_path("ppo", "paper")
+    data = source.read_bytes()
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(data[: len(data) // 2])
+    not_zip = tmp_path / "text.zip"
+    not_zip.write_text("not a model")
+    flipped = tmp_path / "flipped.zip"
+    damaged = bytearray(data)
+    damaged[len(data) // 3] ^= 0xFF
+    flipped.write_bytes(bytes(damaged))
+    for path in (truncated, not_zip, flipped):
+        with pytest.raises(CorruptFileError, match=re.escape(path.name)):
+            agents.load_agent(str(path))
+
+
+# -- shipped models -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+@pytest.mark.parametrize("scenario", ["paper", "random", "noisy"])
+def test_shipped_models_load_and_act_in_the_action_space(algo: str, scenario: str) -> None:
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    policy = agents.load_agent(algo, scenario)
+    assert policy.path == agents.shipped_model_path(algo, scenario)
+    assert policy.path.stat().st_size < 1_000_000
+    env = gym.make(pushenv.ENV_ID, scenario=scenario)
+    obs, _ = env.reset(seed=1)
+    single, _ = policy.predict(obs)
+    assert env.action_space.contains(int(single))
+    # The raw env (Monitor only records): the transform runs inside predict, as for a planner.
+    rewards, lengths = evaluate_policy(policy, Monitor(env), n_eval_episodes=2, return_episode_rewards=True)
+    assert len(rewards) == 2 and all(1 <= n <= 400 for n in lengths)
+
+
+def test_shipped_model_cards_name_their_command() -> None:
+    for algo in ("ppo", "dqn"):
+        for scenario in ("paper", "random"):
+            card = pushenv.io.load_json(agents.shipped_model_path(algo, scenario).with_suffix(".json"))
+            assert card["algo"] == algo and card["scenario"] == scenario
+            assert (
+                card["command"].startswith("python -m scripts.train ") and f"--scenario {scenario}" in card["command"]
+            )
+            assert card["learning_curve"], "a learning curve for the figure"
+
+
+def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(agents, "MODELS_DIR", tmp_path)
+    with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random"):
+        agents.load_agent("dqn", "noisy")
+    shutil.rmtree(tmp_path)
