@@ -52,6 +52,7 @@ PROPERTY = settings(
     deadline=None,
     max_examples=200,
     derandomize=True,
+    database=None,  # no example replay from a local .hypothesis/: every run tests the same examples
     suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
 )
 
