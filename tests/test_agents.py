@@ -244,3 +244,17 @@ def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkey
     with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random"):
         agents.load_agent("dqn", "noisy")
     shutil.rmtree(tmp_path)
+
+
+def test_training_is_reproducible_from_its_seed(tmp_path: Path) -> None:
+    """The same configuration trains the same weights: the shipped commands reproduce their models."""
+    import torch
+
+    from agents.train import train
+
+    params = []
+    for run in ("a", "b"):
+        out = train(tiny_config("ppo", tmp_path / run, 128), progress_bar=False)
+        model = agents.load_agent(out / "final_model.zip", "random").model
+        params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
+    assert torch.equal(params[0], params[1])
