@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from pushenv.observation import APPROACH, PUSH, REPUSH
+
 try:
     import numba
     from numba import types as _nt
@@ -147,8 +149,10 @@ KERNEL_CONSTANTS = (
 
 _F = _nt.float64
 _B = _nt.boolean
-_IN = _nt.Array(_nt.float64, 1, "A", readonly=True)  # any 1-d float64 array (views, broadcasts)
+_I = _nt.int64
 _K = (_F,) * len(KERNEL_CONSTANTS)  # the kernel constants
+_KT = _nt.UniTuple(_F, len(KERNEL_CONSTANTS))  # the kernel constants as one tuple
+_INP = _F[:, ::1]  # a compiled loop's inputs, one row per argument
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
@@ -305,15 +309,92 @@ def _outside_one(x: float, y: float, workspace_size: float) -> bool:
     return x < 0.0 or x > workspace_size or y < 0.0 or y > workspace_size
 
 
+# -- world kernels: the mode machine and the episode-end flags composed with the step ---------------
+#
+# pushenv.world's functions call these. They live in this file because numba's cache is keyed by
+# the source file of each kernel: a cached kernel in another file would keep running an old copy
+# of the physics kernels it inlines after this file changed.
+
+
+@_jit(_I(_I, _B))
+def _next_mode_one(previous: int, pushing: bool) -> int:
+    """``next_mode`` of one world (see there)."""
+    if pushing:
+        return PUSH
+    return APPROACH if previous == APPROACH else REPUSH
+
+
+@_jit(_nt.void(_INP, _I, _I, _I[:, ::1]))
+def _next_mode_many(inp: Any, start: int, count: int, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i] = _next_mode_one(int(inp[0, i]), inp[1, i] != 0.0)
+
+
+@_jit(_nt.Tuple((_F, _I, _B, _B))(_F, _F, _F, _F, _F, _F, _F, _KT))
+def _initial_one(
+    robot_x: float,
+    robot_y: float,
+    robot_theta: float,
+    object_x: float,
+    object_y: float,
+    goal_x: float,
+    goal_y: float,
+    k: Any,
+) -> tuple[float, int, bool, bool]:
+    """``initial_state``'s (wrapped heading, mode, contact, success) in one compiled call."""
+    th = _wrap_one(robot_theta)
+    contact, pushing = _contact_one(robot_x, robot_y, th, object_x, object_y, *k)
+    mode = _next_mode_one(APPROACH, pushing)  # initial_mode
+    return th, mode, contact, _in_goal_one(object_x, object_y, goal_x, goal_y, k[8])
+
+
+_WORLD_OUT = _nt.Tuple((_F, _F, _F, _F, _F, _I, _B, _B, _B, _B))
+
+
+@_jit(_WORLD_OUT(_F, _F, _F, _F, _F, _F, _F, _I, _F, _F, _F, _KT))
+def _world_one(
+    robot_x: float,
+    robot_y: float,
+    robot_theta: float,
+    object_x: float,
+    object_y: float,
+    goal_x: float,
+    goal_y: float,
+    mode: int,
+    omega_l: float,
+    omega_r: float,
+    slide_ratio: float,
+    k: Any,
+) -> tuple[float, float, float, float, float, int, bool, bool, bool, bool]:
+    """``world_step`` of one world (see there), the fields of ``StepResult`` in order."""
+    rx, ry, th, ox, oy = _step_one(robot_x, robot_y, robot_theta, object_x, object_y, omega_l, omega_r, slide_ratio, *k)
+    contact, pushing = _contact_one(rx, ry, th, ox, oy, *k)
+    new_mode = _next_mode_one(mode, pushing)
+    success = _in_goal_one(ox, oy, goal_x, goal_y, k[8])
+    failure = _outside_one(rx, ry, k[9]) or _outside_one(ox, oy, k[9])
+    entered = new_mode == REPUSH and mode == PUSH
+    return rx, ry, th, ox, oy, new_mode, contact, success, failure, entered
+
+
+@_jit(_nt.void(_INP, _I, _I, _KT, _F[:, ::1], _I[:, ::1], _B[:, ::1]))
+def _world_many(inp: Any, start: int, count: int, k: Any, state: Any, mode: Any, flags: Any) -> None:
+    for i in range(count):
+        j = start + i
+        r = _world_one(
+            inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], inp[5, i], inp[6, i],
+            int(inp[7, i]), inp[8, i], inp[9, i], inp[10, i], k,
+        )  # fmt: skip
+        state[0, j], state[1, j], state[2, j], state[3, j], state[4, j] = r[0], r[1], r[2], r[3], r[4]
+        mode[0, j] = r[5]
+        flags[0, j], flags[1, j], flags[2, j], flags[3, j] = r[6], r[7], r[8], r[9]
+
+
 # -- compiled loops: the same kernels over the elements of arrays --------------------------------
 #
 # A loop takes its inputs as the rows of one C-contiguous float64 array ``inp`` (m, >= count),
 # fills columns ``start`` to ``start + count`` of its outputs, and is called by ``run_loop``. One
 # exact argument type per loop keeps numba's dispatch fast (no conversions, no recompiling).
 
-_INP = _F[:, ::1]
-_KT = _nt.UniTuple(_F, len(KERNEL_CONSTANTS))
-_I = _nt.int64
 LOOP_CHUNK = 1 << 15  # elements per loop call on large arrays: bounds the input copy [elements]
 
 

@@ -3,8 +3,9 @@
 ``world_step`` composes the physics (``pushenv.physics``) with the noise of SPEC §1, the mode
 machine of the paper's Fig. 5 and the episode-end tests. It takes floats or arrays of shape (N,)
 like the physics does, so that ``PushEnv`` and ``PushVectorEnv`` run one implementation. Like the
-physics it is one compiled scalar kernel (``_world_one``, built from the physics' kernels), called
-directly on floats (one compiled call per env step) and by a compiled loop on arrays.
+physics it is one compiled scalar kernel (``pushenv.physics._world_one``, built from the physics'
+kernels and kept in that file so that one cache stamp covers them all), called directly on floats
+(one compiled call per env step) and by a compiled loop on arrays.
 """
 
 from __future__ import annotations
@@ -14,21 +15,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from pushenv.observation import APPROACH, PUSH, REPUSH
+from pushenv.observation import APPROACH
 from pushenv.physics import (
-    _B,
-    _F,
-    _I,
-    _INP,
-    _KT,
     PhysicsParams,
-    _contact_one,
-    _in_goal_one,
-    _jit,
-    _nt,
-    _outside_one,
-    _step_one,
-    _wrap_one,
+    _initial_one,
+    _next_mode_many,
+    _next_mode_one,
+    _world_many,
+    _world_one,
     any_array,
     broadcast_shape,
     contact_state,
@@ -50,20 +44,6 @@ class StepResult(NamedTuple):
     success: Any  # object centre inside the goal square
     failure: Any  # robot or object centre outside the workspace
     entered_repush: Any  # contact mode was left this step (counts re-pushes)
-
-
-@_jit(_I(_I, _B))
-def _next_mode_one(previous: int, pushing: bool) -> int:
-    """``next_mode`` of one world (see there)."""
-    if pushing:
-        return PUSH
-    return APPROACH if previous == APPROACH else REPUSH
-
-
-@_jit(_nt.void(_INP, _I, _I, _I[:, ::1]))
-def _next_mode_many(inp: Any, start: int, count: int, out: Any) -> None:
-    for i in range(count):
-        out[0, start + i] = _next_mode_one(int(inp[0, i]), inp[1, i] != 0.0)
 
 
 def next_mode(previous: Any, pushing: Any) -> Any:
@@ -99,24 +79,6 @@ class InitialState(NamedTuple):
     success: bool
 
 
-@_jit(_nt.Tuple((_F, _I, _B, _B))(_F, _F, _F, _F, _F, _F, _F, _KT))
-def _initial_one(
-    robot_x: float,
-    robot_y: float,
-    robot_theta: float,
-    object_x: float,
-    object_y: float,
-    goal_x: float,
-    goal_y: float,
-    k: Any,
-) -> tuple[float, int, bool, bool]:
-    """``initial_state``'s (wrapped heading, mode, contact, success) in one compiled call."""
-    th = _wrap_one(robot_theta)
-    contact, pushing = _contact_one(robot_x, robot_y, th, object_x, object_y, *k)
-    mode = _next_mode_one(APPROACH, pushing)  # initial_mode
-    return th, mode, contact, _in_goal_one(object_x, object_y, goal_x, goal_y, k[8])
-
-
 def initial_state(start: Start, params: PhysicsParams) -> InitialState:
     """The state a reset to ``start`` gives: heading wrapped, mode, contact and success flags.
 
@@ -150,47 +112,6 @@ def noise_factors(z_left: Any, z_right: Any, z_push: Any, noise: NoiseConfig) ->
     else:
         slide = math.tan(min(max(noise.push_deflection_std * z_push, -MAX_DEFLECTION), MAX_DEFLECTION))
     return 1.0 + noise.wheel_slip_std * z_left, 1.0 + noise.wheel_slip_std * z_right, slide
-
-
-_WORLD_OUT = _nt.Tuple((_F, _F, _F, _F, _F, _I, _B, _B, _B, _B))
-
-
-@_jit(_WORLD_OUT(_F, _F, _F, _F, _F, _F, _F, _I, _F, _F, _F, _KT))
-def _world_one(
-    robot_x: float,
-    robot_y: float,
-    robot_theta: float,
-    object_x: float,
-    object_y: float,
-    goal_x: float,
-    goal_y: float,
-    mode: int,
-    omega_l: float,
-    omega_r: float,
-    slide_ratio: float,
-    k: Any,
-) -> tuple[float, float, float, float, float, int, bool, bool, bool, bool]:
-    """``world_step`` of one world (see there), the fields of ``StepResult`` in order."""
-    rx, ry, th, ox, oy = _step_one(robot_x, robot_y, robot_theta, object_x, object_y, omega_l, omega_r, slide_ratio, *k)
-    contact, pushing = _contact_one(rx, ry, th, ox, oy, *k)
-    new_mode = _next_mode_one(mode, pushing)
-    success = _in_goal_one(ox, oy, goal_x, goal_y, k[8])
-    failure = _outside_one(rx, ry, k[9]) or _outside_one(ox, oy, k[9])
-    entered = new_mode == REPUSH and mode == PUSH
-    return rx, ry, th, ox, oy, new_mode, contact, success, failure, entered
-
-
-@_jit(_nt.void(_INP, _I, _I, _KT, _F[:, ::1], _I[:, ::1], _B[:, ::1]))
-def _world_many(inp: Any, start: int, count: int, k: Any, state: Any, mode: Any, flags: Any) -> None:
-    for i in range(count):
-        j = start + i
-        r = _world_one(
-            inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], inp[5, i], inp[6, i],
-            int(inp[7, i]), inp[8, i], inp[9, i], inp[10, i], k,
-        )  # fmt: skip
-        state[0, j], state[1, j], state[2, j], state[3, j], state[4, j] = r[0], r[1], r[2], r[3], r[4]
-        mode[0, j] = r[5]
-        flags[0, j], flags[1, j], flags[2, j], flags[3, j] = r[6], r[7], r[8], r[9]
 
 
 def world_step(
