@@ -199,8 +199,10 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     saved_config = out / "config.json"
     if saved_config.exists() and not resume:
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --output-dir")
+    record: dict[str, Any] = {"command": command}
     if saved_config.exists():  # resuming: the command that started the run stays the record
-        command = load_json(saved_config).get("command") or command
+        saved = load_json(saved_config)
+        record = {"command": saved.get("command") or command, "resumed_by": [*saved.get("resumed_by", []), command]}
 
     # -- seeding: one block --------------------------------------------------------------------
     torch.set_num_threads(1)  # small MLPs: threads cost more than they give (DQN ran ~2x faster)
@@ -229,7 +231,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     else:
         model = build_model(config, train_env, out / "tb")
     history = load_json(saved_config).get("wall_time_s", 0.0) if resumed is not None and saved_config.exists() else 0.0
-    atomic_write_json(saved_config, {**config_to_dict(config), "command": command, "wall_time_s": history})
+    atomic_write_json(saved_config, {**config_to_dict(config), **record, "wall_time_s": history})
 
     # -- learn -----------------------------------------------------------------------------------
     started = time.monotonic()
@@ -245,9 +247,10 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     wall = history + time.monotonic() - started
     with atomic_path(out / "final_model.zip") as tmp:
         model.save(tmp)
-    if not (out / "best_model.zip").exists():
-        shutil.copyfile(out / "final_model.zip", out / "best_model.zip")
-    atomic_write_json(saved_config, {**config_to_dict(config), "command": command, "wall_time_s": round(wall, 1)})
+    if not (out / "best_model.zip").exists():  # no evaluation ran (a budget below eval_freq)
+        with atomic_path(out / "best_model.zip") as tmp:
+            shutil.copyfile(out / "final_model.zip", tmp)
+    atomic_write_json(saved_config, {**config_to_dict(config), **record, "wall_time_s": round(wall, 1)})
     train_env.close()
     eval_env.close()
     return out
@@ -272,7 +275,8 @@ def ship(out: Path, name: str, models_dir: Path = MODELS_DIR) -> Path:
             "command": card.get("command", ""),
             "training_wall_time_s": card.get("wall_time_s"),
             "selected_checkpoint": best,
-            "config": {k: v for k, v in card.items() if k not in ("command", "wall_time_s")},
+            "resumed_by": card.get("resumed_by", []),
+            "config": {k: v for k, v in card.items() if k not in ("command", "resumed_by", "wall_time_s")},
             "learning_curve": curve,
         },
     )
@@ -321,9 +325,10 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
     parser.add_argument("--no-progress-bar", action="store_true")
     args = parser.parse_args(argv)
 
-    if args.resume and args.output_dir and (Path(args.output_dir) / "config.json").exists():
-        saved = load_json(Path(args.output_dir) / "config.json")
-        fields = {k: v for k, v in saved.items() if k not in ("command", "wall_time_s")}
+    output_dir = args.output_dir or f"runs/{args.algo}-{args.scenario}"
+    if args.resume and (Path(output_dir) / "config.json").exists():
+        saved = load_json(Path(output_dir) / "config.json")
+        fields = {k: v for k, v in saved.items() if k not in ("command", "resumed_by", "wall_time_s")}
         config = config_from_dict(fields)
         if args.total_timesteps != defaults.total_timesteps:  # a resume may extend the budget
             config = dataclasses.replace(config, total_timesteps=args.total_timesteps)
@@ -351,7 +356,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             shaping_weight=args.shaping_weight,
             reward_scale=args.reward_scale,
             train_episode_steps=args.train_episode_steps,
-            output_dir=args.output_dir or f"runs/{args.algo}-{args.scenario}",
+            output_dir=output_dir,
             algo_config=algo_cls(**overrides),
         )
     except ValueError as exc:
