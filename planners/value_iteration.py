@@ -274,9 +274,10 @@ def _ordered(
     inverse = np.empty(n + 1, dtype=np.int32)
     inverse[order] = np.arange(n, dtype=np.int32)
     inverse[n] = n
-    succ = inverse[mdp.successors[:, order, :]]  # (K, S, A) in the new numbering
-    weights = None if mdp.weights is None else mdp.weights[:, order, :]
-    costs = mdp.costs[order]
+    # (K, S, A) in the new numbering; C-contiguous (fancy indexing after a slice may not be).
+    succ = np.ascontiguousarray(inverse[mdp.successors[:, order, :]])
+    weights = None if mdp.weights is None else np.ascontiguousarray(mdp.weights[:, order, :])
+    costs = np.ascontiguousarray(mdp.costs[order])
     start = _exit_bound(mdp) if init is None else np.asarray(init, dtype=np.float64)
     # Sweeps in float32 like the tables (a third of the time of float64 gathers) when the
     # tolerance allows it: float32 rounding of values below ~1e4 steps stays under 1e-4 * tol
@@ -315,14 +316,25 @@ def _ordered(
             values[order] = v[:-1]
             return values, sweep
         # Optimistic evaluation of the greedy policy, in place, same order.
-        cols = np.take_along_axis(succ, policy[None, :, None], axis=2)[:, :, 0]
-        w = None if weights is None else np.take_along_axis(weights, policy[None, :, None], axis=2)[:, :, 0]
-        cost = np.take_along_axis(costs, policy[:, None], axis=1)[:, 0]
+        flat = np.arange(n, dtype=np.int64) * mdp.n_actions + policy  # (state, policy action) in S x A
+        cols = np.take(succ.reshape(k, -1), flat, axis=1)
+        w = None if weights is None else np.take(weights.reshape(k, -1), flat, axis=1)
+        cost = np.take(costs.reshape(-1), flat)
+        p_buf = np.empty((k, width), dtype=dtype)
         for _ in range(eval_sweeps):
             worst = 0.0
             for sl in slices:
-                gp = v[cols[:, sl]]
-                val = cost[sl] + (gp[0] if w is None else (gp * w[:, sl]).sum(axis=0)) * gamma
+                rows = sl.stop - sl.start
+                gp = p_buf[:, :rows]
+                np.take(v, cols[:, sl], out=gp)
+                if w is None:
+                    val = gp[0] * gamma
+                else:
+                    gp *= w[:, sl]
+                    val = gp.sum(axis=0)
+                    if mdp.gamma != 1.0:
+                        val *= gamma
+                val += cost[sl]
                 worst = max(worst, float(np.max(np.abs(val - v[sl]))))
                 v[sl] = val
             if worst < 0.25 * tol:

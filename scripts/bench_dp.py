@@ -4,9 +4,10 @@ For each transition scheme ("snap", "interp") it builds the push MDP on Table 1'
 states x 20 motions, the paper's absolute frame with the goal at (200, 200) mm), solves it from
 scratch with ``planners.value_iteration.solve`` and, on the same MDP exported to the (P, R)
 convention, with the baseline Jacobi value iteration written on scipy.sparse matrix-vector
-products, at the same tolerance. It prints build time, solve time, sweeps, peak memory
-(tracemalloc) and the speed ratio, then the total build + solve time of the approach and push
-planners for both schemes. ``--rates`` also measures the success of the planners as policies.
+products, at the same tolerance. It prints build time, solve time (untraced), sweeps, peak
+memory (tracemalloc, in separate traced runs) and the speed ratio, then the total build + solve
+time of the approach and push planners for both schemes. ``--rates`` also measures the success
+of the planners as policies.
 
     python -m scripts.bench_dp                 # DP benchmark (a few minutes: the baseline is slow)
     python -m scripts.bench_dp --rates         # plus success rates of approach-push
@@ -32,6 +33,25 @@ from planners.value_iteration import Solution, baseline_value_iteration, solve, 
 SCHEMES = ("snap", "interp")
 
 
+def _timed(fn: Callable[[], Any]) -> tuple[Any, float]:
+    """(result, seconds) of ``fn()``, without tracing (tracemalloc slows many small allocations)."""
+    t0 = time.perf_counter()
+    result = fn()
+    return result, time.perf_counter() - t0
+
+
+def _baseline_peak(P: Any, R: np.ndarray, tol: float) -> float:
+    """Peak traced memory [MB] of the baseline: its first sweeps (memory does not grow after)."""
+
+    def run() -> None:
+        try:
+            baseline_value_iteration(P, R, tol=tol, max_sweeps=3)
+        except RuntimeError:
+            pass
+
+    return _measured(run)[2]
+
+
 def _measured(fn: Callable[[], Any]) -> tuple[Any, float, float]:
     """(result, seconds, peak traced memory [MB]) of ``fn()``."""
     tracemalloc.start()
@@ -52,7 +72,8 @@ def bench_scheme(scheme: str, tol: float = 1e-3, baseline: bool = True, progress
     built, build_s, build_mb = _measured(lambda: build_push_mdp(problem, scheme, progress=progress))
     mdp = built.mdp
     sol: Solution
-    sol, solve_s, solve_mb = _measured(lambda: solve(mdp, tol=tol))
+    sol, solve_s = _timed(lambda: solve(mdp, tol=tol))
+    _, _, solve_mb = _measured(lambda: solve(mdp, tol=tol))  # a second, traced run for the peak
     row: dict[str, Any] = {
         "scheme": scheme,
         "states": mdp.n_states,
@@ -69,7 +90,8 @@ def bench_scheme(scheme: str, tol: float = 1e-3, baseline: bool = True, progress
     }
     if baseline:
         (P, R), export_s, _ = _measured(lambda: to_sparse(mdp))
-        (values, _, sweeps, _), base_s, base_mb = _measured(lambda: baseline_value_iteration(P, R, tol=tol))
+        (values, _, sweeps, _), base_s = _timed(lambda: baseline_value_iteration(P, R, tol=tol))
+        base_mb = _baseline_peak(P, R, tol)
         row.update(
             {
                 "baseline_export_s": export_s,
