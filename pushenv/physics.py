@@ -444,10 +444,13 @@ def _outside_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
         out[0, start + i] = _outside_one(inp[0, i], inp[1, i], k[9])
 
 
+_NDARRAY = np.ndarray  # a module global: faster to look up than np.ndarray in this hot loop
+
+
 def any_array(*values: Any) -> bool:
     """True if any value is a numpy array: the call takes the array path."""
     for v in values:
-        if isinstance(v, np.ndarray):
+        if isinstance(v, _NDARRAY):
             return True
     return False
 

@@ -134,7 +134,7 @@ def world_step(
     of the new state, composed in one compiled kernel.
     """
     args = (robot_x, robot_y, robot_theta, object_x, object_y, goal_x, goal_y, mode, omega_l, omega_r, slide_ratio)
-    if not any_array(*args):
+    if not any_array(*args):  # floats: the single env's step, one compiled call
         return StepResult._make(_world_one(*args, params.kernel_constants))
     shape, size = broadcast_shape(*args)
     state = np.empty((5, size))
