@@ -17,10 +17,15 @@ import numpy as np
 
 from pushenv.observation import APPROACH
 from pushenv.physics import (
+    _F,
+    _I,
+    _INP,
     PhysicsParams,
     _initial_one,
+    _jit,
     _next_mode_many,
     _next_mode_one,
+    _nt,
     _world_many,
     _world_one,
     any_array,
@@ -100,17 +105,41 @@ def draw_noise(rng: np.random.Generator, noise: NoiseConfig) -> tuple[float, flo
     return noise_factors(float(z[0]), float(z[1]), float(z[2]), noise)
 
 
+@_jit(_F(_F, _F))
+def _slide_one(z_push: float, push_deflection_std: float) -> float:
+    """The slide ratio tan(deflection) of one step, the deflection clipped to +-MAX_DEFLECTION.
+
+    A kernel of this file (it calls no kernel of another file, so its cache cannot go stale).
+    """
+    deflection = push_deflection_std * z_push
+    if deflection < -MAX_DEFLECTION:
+        deflection = -MAX_DEFLECTION
+    elif deflection > MAX_DEFLECTION:
+        deflection = MAX_DEFLECTION
+    return math.tan(deflection)
+
+
+@_jit(_nt.void(_INP, _I, _I, _F, _F[:, ::1]))
+def _slide_many(inp: Any, start: int, count: int, push_deflection_std: float, out: Any) -> None:
+    for i in range(count):
+        out[0, start + i] = _slide_one(inp[0, i], push_deflection_std)
+
+
 def noise_factors(z_left: Any, z_right: Any, z_push: Any, noise: NoiseConfig) -> tuple[Any, Any, Any]:
     """(left wheel factor, right wheel factor, slide ratio) from one step's standard normals.
 
-    Floats, or arrays (N,) for N sub-envs. ``tan`` is libm's in both cases: numpy's rounds
-    differently in about 1 case in 200, and the vector env must match the single env bit for bit.
+    Floats, or arrays (N,) for N sub-envs. ``tan`` is libm's (compiled, ``_slide_one``) in both
+    cases: numpy's rounds differently in about 1 case in 200, and the vector env must match the
+    single env bit for bit.
     """
+    std = float(noise.push_deflection_std)
     if isinstance(z_push, np.ndarray):
-        deflection = np.clip(noise.push_deflection_std * z_push, -MAX_DEFLECTION, MAX_DEFLECTION)
-        slide: Any = np.array([math.tan(d) for d in deflection.tolist()], dtype=np.float64)
+        shape, size = broadcast_shape(z_push)
+        out = np.empty((1, size))
+        run_loop(_slide_many, (z_push,), shape, (std,), out)
+        slide: Any = out[0].reshape(shape)
     else:
-        slide = math.tan(min(max(noise.push_deflection_std * z_push, -MAX_DEFLECTION), MAX_DEFLECTION))
+        slide = _slide_one(z_push, std)
     return 1.0 + noise.wheel_slip_std * z_left, 1.0 + noise.wheel_slip_std * z_right, slide
 
 
