@@ -31,6 +31,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -45,7 +46,7 @@ __all__ = [
     "SOLVERS",
 ]
 
-SOLVERS = ("auto", "dial", "ordered", "jacobi")
+SOLVERS = ("auto", "dial", "compiled", "ordered", "jacobi")
 FLOAT32_MIN_TOL = 1e-4  # [steps] the ordered solver sweeps in float32 at tolerances from here up
 
 
@@ -249,6 +250,18 @@ def _exit_bound(mdp: TabularMDP) -> np.ndarray:
     return bound
 
 
+def _value_order(mdp: TabularMDP) -> np.ndarray:
+    """The states (S,) in increasing order of the exact solution of the most-likely-successor
+    graph (the snapped model: a good guess of the order in which values settle); the identity if
+    that graph's steps do not all cost the same."""
+    succ1 = _most_likely(mdp)
+    step = _unit_step_cost(mdp, succ1)
+    if step is None:
+        return np.arange(mdp.n_states)
+    hint, _ = _dial(succ1, mdp.costs, step)
+    return np.argsort(hint, kind="stable")
+
+
 def _ordered(
     mdp: TabularMDP, tol: float, max_sweeps: int, init: np.ndarray | None, blocks: int, eval_sweeps: int = 10
 ) -> tuple[np.ndarray, int]:
@@ -264,13 +277,7 @@ def _ordered(
     or more. Returns (values, full sweeps).
     """
     n, k = mdp.n_states, mdp.n_corners
-    succ1 = _most_likely(mdp)
-    step = _unit_step_cost(mdp, succ1)
-    if step is not None:
-        hint, _ = _dial(succ1, mdp.costs, step)
-        order = np.argsort(hint, kind="stable")
-    else:
-        order = np.arange(n)
+    order = _value_order(mdp)
     inverse = np.empty(n + 1, dtype=np.int32)
     inverse[order] = np.arange(n, dtype=np.int32)
     inverse[n] = n
@@ -342,6 +349,161 @@ def _ordered(
     raise RuntimeError(f"ordered value iteration did not converge to {tol} in {max_sweeps} sweeps")
 
 
+@numba.njit(cache=True, nogil=True)
+def _renumber(
+    successors: np.ndarray, weights: np.ndarray, costs: np.ndarray, order: np.ndarray, inverse: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tables in the new numbering (new state i is old state order[i]), state-major:
+    successors int32 (S, A, K), weights float32 (S, A, K), costs float32 (S, A)."""
+    k, n, n_actions = successors.shape
+    succ = np.empty((n, n_actions, k), dtype=np.int32)
+    w = np.empty((n, n_actions, k), dtype=np.float32)
+    c = np.empty((n, n_actions), dtype=np.float32)
+    for i in range(n):
+        old = order[i]
+        for a in range(n_actions):
+            c[i, a] = costs[old, a]
+            for j in range(k):
+                succ[i, a, j] = inverse[successors[j, old, a]]
+                w[i, a, j] = weights[j, old, a]
+    return succ, w, c
+
+
+@numba.njit(cache=True, nogil=True)
+def _full_sweep(
+    v: np.ndarray,
+    succ: np.ndarray,
+    weights: np.ndarray,
+    costs: np.ndarray,
+    gamma: float,
+    policy_succ: np.ndarray,
+    policy_weights: np.ndarray,
+    policy_costs: np.ndarray,
+) -> float:
+    """One in-place Gauss-Seidel sweep over states 0..S-1 (min over actions); returns max |change|.
+
+    v: float64 (S + 1,), the sink last (0); succ, weights: (S, A, K); costs: (S, A) [steps]. Each
+    state's new value is stored at once, so later states in the sweep read it. The greedy
+    action's row is copied to ``policy_*`` ((S, K), (S, K), (S,)) for ``_policy_sweep``.
+    """
+    n, n_actions, k = succ.shape
+    change = 0.0
+    for s in range(n):
+        best = np.inf
+        arg = 0
+        for a in range(n_actions):
+            acc = 0.0
+            for j in range(k):
+                acc += weights[s, a, j] * v[succ[s, a, j]]
+            q = costs[s, a] + gamma * acc
+            if q < best:
+                best = q
+                arg = a
+        for j in range(k):
+            policy_succ[s, j] = succ[s, arg, j]
+            policy_weights[s, j] = weights[s, arg, j]
+        policy_costs[s] = costs[s, arg]
+        diff = abs(best - v[s])
+        if diff > change:
+            change = diff
+        v[s] = best
+    return change
+
+
+@numba.njit(cache=True, nogil=True)
+def _policy_sweep(v: np.ndarray, succ: np.ndarray, weights: np.ndarray, costs: np.ndarray, gamma: float) -> float:
+    """One in-place Gauss-Seidel sweep of a fixed policy (its rows: succ, weights (S, K), costs
+    (S,)); returns max |change|."""
+    n, k = succ.shape
+    change = 0.0
+    for s in range(n):
+        acc = 0.0
+        for j in range(k):
+            acc += weights[s, j] * v[succ[s, j]]
+        q = costs[s] + gamma * acc
+        diff = abs(q - v[s])
+        if diff > change:
+            change = diff
+        v[s] = q
+    return change
+
+
+@numba.njit(cache=True, nogil=True)
+def _greedy(
+    v: np.ndarray, succ: np.ndarray, weights: np.ndarray, costs: np.ndarray, gamma: float, preference: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(policy (S,) int16, T V (S,)) of a synchronous backup; ties go to the action first in
+    ``preference``. The same float64 arithmetic, in the same order, as ``greedy_policy``."""
+    n, n_actions, k = succ.shape
+    policy = np.empty(n, dtype=np.int16)
+    backed = np.empty(n, dtype=np.float64)
+    for s in range(n):
+        best = np.inf
+        arg = preference[0]
+        for i in range(n_actions):
+            a = preference[i]
+            acc = 0.0
+            for j in range(k):
+                acc += weights[s, a, j] * v[succ[s, a, j]]
+            q = costs[s, a] + gamma * acc
+            if q < best:
+                best = q
+                arg = a
+        policy[s] = arg
+        backed[s] = best
+    return policy, backed
+
+
+def _compiled(
+    mdp: TabularMDP,
+    tol: float,
+    max_sweeps: int,
+    init: np.ndarray | None,
+    action_order: np.ndarray | None,
+    eval_sweeps: int = 3,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """``_ordered``'s algorithm as compiled (numba) in-place loops; the default solver.
+
+    The same renumbering (``_value_order``), start (the cheapest-exit upper bound) and stopping
+    rule (a full sweep changes no value by ``tol`` or more) as ``_ordered``; each full sweep
+    (``_full_sweep``: every state reads the values updated earlier in the same sweep, the min over
+    the actions fused in the loop) is followed by up to ``eval_sweeps`` in-place sweeps of its
+    greedy policy alone (``_policy_sweep``). Tables are renumbered into a state-major (S, A, K)
+    layout so that a state's reads are contiguous; values are float64. Returns (values, greedy
+    policy, T V of a final synchronous backup, full sweeps).
+    """
+    n, k = mdp.n_states, mdp.n_corners
+    order = _value_order(mdp).astype(np.int64)
+    inverse = np.empty(n + 1, dtype=np.int32)
+    inverse[order] = np.arange(n, dtype=np.int32)
+    inverse[n] = n
+    weights = np.ones((1, n, mdp.n_actions), dtype=np.float32) if mdp.weights is None else mdp.weights
+    succ, w, costs = _renumber(
+        np.ascontiguousarray(mdp.successors, dtype=np.int32),
+        np.ascontiguousarray(weights, dtype=np.float32),
+        np.ascontiguousarray(mdp.costs, dtype=np.float32),
+        order,
+        inverse,
+    )
+    start = _exit_bound(mdp) if init is None else np.asarray(init, dtype=np.float64)
+    v = _padded(start[order])
+    gamma = float(mdp.gamma)
+    p_succ = np.empty((n, k), dtype=np.int32)
+    p_w = np.empty((n, k), dtype=np.float32)
+    p_cost = np.empty(n, dtype=np.float32)
+    preference = np.arange(mdp.n_actions) if action_order is None else np.asarray(action_order, dtype=np.int64)
+    for sweep in range(1, max_sweeps + 1):
+        if _full_sweep(v, succ, w, costs, gamma, p_succ, p_w, p_cost) < tol:
+            policy, backed = _greedy(v, succ, w, costs, gamma, preference)
+            values, out_policy, out_backed = np.empty(n), np.empty(n, dtype=np.int16), np.empty(n)
+            values[order], out_policy[order], out_backed[order] = v[:-1], policy, backed
+            return values, out_policy, out_backed, sweep
+        for _ in range(eval_sweeps):
+            if _policy_sweep(v, p_succ, p_w, p_cost, gamma) < 0.25 * tol:
+                break
+    raise RuntimeError(f"compiled value iteration did not converge to {tol} in {max_sweeps} sweeps")
+
+
 def solve(
     mdp: TabularMDP,
     tol: float = 1e-3,
@@ -362,7 +524,7 @@ def solve(
         raise ValueError(f"tol must be a finite positive number, got {tol!r}")
     t0 = time.perf_counter()
     if method == "auto":
-        method = "dial" if mdp.deterministic and _unit_step_cost(mdp, mdp.successors[0]) is not None else "ordered"
+        method = "dial" if mdp.deterministic and _unit_step_cost(mdp, mdp.successors[0]) is not None else "compiled"
     if method == "dial":
         if not mdp.deterministic:
             raise ValueError("method 'dial' needs a deterministic MDP (one successor per action)")
@@ -373,6 +535,11 @@ def solve(
         return _finish(mdp, values, 0, t0, "dial", action_order)
     if method == "jacobi":
         values, sweeps = _jacobi(mdp, tol, max_sweeps, init)
+    elif method == "compiled":
+        values, policy, backed, sweeps = _compiled(mdp, tol, max_sweeps, init, action_order)
+        finite = np.isfinite(values)
+        residual = float(np.max(np.abs(backed[finite] - values[finite]), initial=0.0))
+        return Solution(values, policy, sweeps + 1, residual, time.perf_counter() - t0, "compiled")
     else:
         values, sweeps = _ordered(mdp, tol, max_sweeps, init, blocks)
     return _finish(mdp, values, sweeps, t0, method, action_order)

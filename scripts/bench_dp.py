@@ -6,7 +6,9 @@ scratch with ``planners.value_iteration.solve`` and, on the same MDP exported to
 convention, with the baseline Jacobi value iteration written on scipy.sparse matrix-vector
 products, at the same tolerance. It prints build time, solve time (untraced), sweeps, peak
 memory (tracemalloc, in separate traced runs) and the speed ratio, then the total build + solve
-time of the approach and push planners for both schemes. ``--rates`` also measures the success
+time of the approach and push planners for both schemes. When the default solver is the compiled
+Gauss-Seidel one (the interpolated scheme), it also times the readable numpy ``"ordered"`` solver
+of the same algorithm on the same MDP. ``--rates`` also measures the success
 of the planners as policies.
 
     python -m scripts.bench_dp                 # DP benchmark (a few minutes: the baseline is slow)
@@ -88,6 +90,9 @@ def bench_scheme(scheme: str, tol: float = 1e-3, baseline: bool = True, progress
         "sweeps": sol.sweeps,
         "residual": sol.residual,
     }
+    if sol.method == "compiled":  # the readable numpy version of the same algorithm, for comparison
+        ref, row["numpy_solve_s"] = _timed(lambda: solve(mdp, tol=tol, method="ordered"))
+        row["numpy_sweeps"] = ref.sweeps
     if baseline:
         (P, R), export_s, _ = _measured(lambda: to_sparse(mdp))
         (values, _, sweeps, _), base_s = _timed(lambda: baseline_value_iteration(P, R, tol=tol))
@@ -102,6 +107,8 @@ def bench_scheme(scheme: str, tol: float = 1e-3, baseline: bool = True, progress
                 "speedup": base_s / solve_s,
             }
         )
+        if "numpy_solve_s" in row:
+            row["numpy_speedup"] = base_s / row["numpy_solve_s"]
     return row
 
 
@@ -245,6 +252,12 @@ def _print(result: dict[str, Any]) -> None:
                 f"         scipy.sparse Jacobi baseline: {r['baseline_solve_s']:.2f} s, {r['baseline_sweeps']} sweeps, "
                 f"peak {r['baseline_peak_mb']:.0f} MB (export {r['baseline_export_s']:.2f} s) | "
                 f"max |V - V_baseline| = {r['max_abs_diff']:.2e} | speedup x{r['speedup']:.1f}"
+            )
+        if "numpy_solve_s" in r:
+            ratio = f" | speedup x{r['numpy_speedup']:.1f}" if "numpy_speedup" in r else ""
+            print(
+                f"         numpy 'ordered' solver (reference): {r['numpy_solve_s']:.2f} s, "
+                f"{r['numpy_sweeps']} sweeps{ratio}"
             )
     if "total" in result:
         t = result["total"]

@@ -9,11 +9,12 @@ from planners.value_iteration import (
     TabularMDP,
     baseline_value_iteration,
     bellman_backup,
+    greedy_policy,
     solve,
     to_sparse,
 )
 
-METHODS = ("auto", "dial", "ordered", "jacobi")
+METHODS = ("auto", "dial", "compiled", "ordered", "jacobi")
 
 
 def _chain() -> TabularMDP:
@@ -34,7 +35,7 @@ def test_chain_has_the_hand_derived_values(method):
     assert sol.residual < 1e-9
 
 
-@pytest.mark.parametrize("method", ("auto", "ordered", "jacobi"))
+@pytest.mark.parametrize("method", ("auto", "compiled", "ordered", "jacobi"))
 def test_stochastic_self_loop_has_value_one_over_one_minus_p(method):
     # One state, action 0: cost 1, stays with probability 0.75 or exits: V = 1 / (1 - 0.75) = 4.
     # Action 1: exit at cost 5. So V = 4 with action 0.
@@ -69,7 +70,7 @@ def test_fast_solver_agrees_with_the_scipy_baseline(small_push):
     ours = solve(mdp, tol=tol)
     P, R = to_sparse(mdp)
     ref, ref_policy, sweeps, _ = baseline_value_iteration(P, R, tol=tol)
-    assert ours.method == ("dial" if scheme == "snap" else "ordered")
+    assert ours.method == ("dial" if scheme == "snap" else "compiled")
     assert ours.sweeps < sweeps
     np.testing.assert_allclose(ours.values, ref, atol=1e-3)
     # Both are fixed points of the same backup.
@@ -122,3 +123,22 @@ def test_float32_sweeps_at_the_default_tolerance_still_agree_with_the_baseline(s
     err_ours, err_base = np.max(np.abs(ours.values - ref)), np.max(np.abs(base - ref))
     assert err_ours <= 100 * 1e-3 and err_ours <= err_base + 1e-3  # no worse than the baseline
     print(f"error at tol 1e-3: ours {err_ours:.2e}, baseline {err_base:.2e}")
+
+
+@pytest.mark.parametrize("tol", (1e-3, 1e-6))
+def test_compiled_solver_agrees_with_the_numpy_solver_and_the_baseline(small_push, tol):
+    from planners.planner import ACTION_PREFERENCE
+
+    _, mdp = small_push
+    fast = solve(mdp, tol=tol, method="compiled", action_order=ACTION_PREFERENCE)
+    numpy_ref = solve(mdp, tol=tol, method="ordered", action_order=ACTION_PREFERENCE)
+    P, R = to_sparse(mdp)
+    exact, _, _, _ = baseline_value_iteration(P, R, tol=1e-9)
+    assert fast.method == "compiled" and fast.residual < tol
+    # Undiscounted, a residual r leaves an error of up to r times the expected path length.
+    np.testing.assert_allclose(fast.values, exact, atol=100 * tol)
+    np.testing.assert_allclose(fast.values, numpy_ref.values, atol=100 * tol)
+    # Its policy and residual are those of the numpy greedy backup of its values (same ties).
+    policy, backed = greedy_policy(mdp, fast.values, ACTION_PREFERENCE)
+    np.testing.assert_array_equal(fast.policy, policy)
+    assert fast.residual == pytest.approx(float(np.max(np.abs(backed - fast.values))), rel=1e-12, abs=1e-15)
