@@ -15,9 +15,13 @@ Solvers, all stopping on the max-norm change of V (``tol``) and returning a ``So
 
 - ``solve(mdp, method="auto")``: ``"dial"`` for deterministic MDPs whose non-terminal steps all
   cost the same (an exact label-correcting shortest-path solve in increasing value order: every
-  state is settled once), ``"ordered"`` otherwise (Gauss-Seidel in place, states swept in
-  increasing order of their current value, started from the ``"dial"`` solution of the MDP's most
-  likely successors, so that values propagate through the whole grid within one sweep).
+  state is settled once), ``"compiled"`` otherwise.
+- ``"ordered"``: Gauss-Seidel in place, from an upper bound, states renumbered in increasing
+  order of the ``"dial"`` solution of the MDP's most likely successors (so that values propagate
+  through the whole grid within one sweep), each full sweep followed by a few sweeps of the
+  greedy policy alone; numpy over blocks of states, the readable reference.
+- ``"compiled"``: the same algorithm with each sweep one numba-compiled loop over the states
+  (fresh values used at once, the min over actions fused in the loop), about 3x faster.
 - ``"jacobi"``: plain vectorized synchronous sweeps from V = 0 (for tests and comparison).
 - ``baseline_value_iteration(P, R)``: the reference, Jacobi sweeps written with scipy.sparse
   matrix-vector products on the MDP-toolbox convention (a list of A sparse S x S matrices P and
@@ -237,8 +241,15 @@ def _most_likely(mdp: TabularMDP) -> np.ndarray:
     """Deterministic (S, A) successors: each action's heaviest corner (the snapped successor)."""
     if mdp.weights is None:
         return mdp.successors[0]
-    best = np.argmax(mdp.weights, axis=0)
-    return np.take_along_axis(mdp.successors, best[None], axis=0)[0]
+    # A loop over the K corners, not np.argmax(axis=0) (a strided reduction, ~10x slower); ties
+    # go to the first corner like argmax.
+    best = mdp.weights[0].copy()
+    succ = mdp.successors[0].copy()
+    for k in range(1, mdp.n_corners):
+        heavier = mdp.weights[k] > best
+        best[heavier] = mdp.weights[k][heavier]
+        succ[heavier] = mdp.successors[k][heavier]
+    return succ
 
 
 def _exit_bound(mdp: TabularMDP) -> np.ndarray:
@@ -460,7 +471,7 @@ def _compiled(
     max_sweeps: int,
     init: np.ndarray | None,
     action_order: np.ndarray | None,
-    eval_sweeps: int = 3,
+    eval_sweeps: int = 10,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """``_ordered``'s algorithm as compiled (numba) in-place loops; the default solver.
 
