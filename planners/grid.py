@@ -28,11 +28,13 @@ __all__ = [
     "Axis",
     "Grid",
     "INTERPOLATIONS",
+    "PAPER_THETA_OFFSET",
     "table1_push_grid",
     "table1_approach_grid",
 ]
 
 INTERPOLATIONS = ("multilinear", "kuhn")
+PAPER_THETA_OFFSET = math.radians(5.0)  # Table 1's theta nodes at 5, 15, ..., 355 deg: 45 deg is a node
 _EDGE_TOL = 1e-9  # points this many steps beyond a non-periodic end still count as inside
 
 
@@ -278,16 +280,22 @@ def table1_push_grid(
     theta_divisions: int = 36,
     phi_divisions: int = 13,
     phi_limit: float = math.radians(30.0),
+    theta_offset: float = PAPER_THETA_OFFSET,
 ) -> Grid:
     """The push grid of Table 1: x, y [mm], theta [rad, periodic], phi in [-phi_limit, phi_limit] [rad].
 
-    Defaults are the paper's: 26 x 26 x 36 x 13 = 316,368 nodes (10 mm, 10 deg, 5 deg).
+    Defaults are the paper's: 26 x 26 x 36 x 13 = 316,368 nodes (10 mm, 10 deg, 5 deg). The theta
+    nodes sit at ``theta_offset + k * 360 deg / theta_divisions``: by default 5, 15, ..., 355 deg,
+    so that the paper's start heading of 45 deg is a node (Table 1 gives only the number of
+    divisions; with nodes at 0, 10, ... deg the start heading is a rounding tie between 40 and 50).
     """
+    if not (isinstance(theta_offset, (int, float)) and math.isfinite(theta_offset)):
+        raise ValueError(f"theta_offset must be a finite angle [rad], got {theta_offset!r}")
     return Grid(
         (
             Axis("x", x[0], x[1], xy_divisions),
             Axis("y", y[0], y[1], xy_divisions),
-            Axis("theta", 0.0, 2.0 * math.pi, theta_divisions, periodic=True),
+            Axis("theta", theta_offset, theta_offset + 2.0 * math.pi, theta_divisions, periodic=True),
             Axis("phi", -phi_limit, phi_limit, phi_divisions),
         )
     )

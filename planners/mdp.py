@@ -111,7 +111,10 @@ def goal_push_grid(
     extent: float = 250.0, xy_divisions: int = 26, theta_divisions: int = 36, phi_divisions: int = 13
 ) -> Grid:
     """Push grid of the goal frame: robot offset from the goal in [-extent, 0]^2 mm (folded quadrant)."""
-    return table1_push_grid((-extent, 0.0), (-extent, 0.0), xy_divisions, theta_divisions, phi_divisions)
+    # Theta nodes at 0, 10, ... deg: any goal direction is as likely, no start heading is special.
+    return table1_push_grid(
+        (-extent, 0.0), (-extent, 0.0), xy_divisions, theta_divisions, phi_divisions, theta_offset=0.0
+    )
 
 
 def approach_grid(extent: float = 360.0, xy_divisions: int = 73, theta_divisions: int = 36) -> Grid:

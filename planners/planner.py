@@ -42,7 +42,15 @@ from planners.value_iteration import argmin_preferring, solve
 from pushenv.motions import BACKWARD, FORWARD, MIRROR, TURN_LEFT, TURN_RIGHT, make_motions
 from pushenv.physics import contact_state, step_bodies
 
-__all__ = ["SolveStats", "PushPlanner", "ApproachPlanner", "ACT_MODES"]
+__all__ = [
+    "SolveStats",
+    "PushPlanner",
+    "ApproachPlanner",
+    "ACT_MODES",
+    "ACTION_PREFERENCE",
+    "SNAP_ACTION_PREFERENCE",
+    "action_preference",
+]
 
 ACT_MODES = ("cell", "lookahead")
 
@@ -60,6 +68,40 @@ def _preference() -> np.ndarray:
 
 
 ACTION_PREFERENCE = _preference()
+
+
+def _snap_preference() -> np.ndarray:
+    """Tie-break order for the snapped scheme: motions whose heading change is a whole number of
+    theta cells first (straight, +-10, +-20 deg arcs, turns in place, then backward ones), the
+    half-cell arcs (+-5, +-15 deg) last.
+
+    On Table 1's 10 deg theta grid a +-5 or +-15 deg arc ends exactly half-way between theta
+    nodes (a rounding tie, 8 of the 20 motions), so it often snaps to the same successor node as
+    a whole-cell arc: the snapped model cannot tell them apart, but the real robot that takes the
+    half-cell arc leaves its heading on a tie, where every later cell lookup is decided by
+    rounding noise. Among equally good actions the snapped planner therefore keeps the real
+    heading on the grid's heading lattice (``docs/planners.md``, "The paper's discretization").
+    """
+    mid = len(FORWARD) // 2
+
+    def split(seq: tuple[int, ...]) -> tuple[list[int], list[int]]:
+        whole = [seq[mid]] + [seq[mid + s * k] for k in range(2, mid + 1, 2) for s in (1, -1)]
+        half = [seq[mid + s * k] for k in range(1, mid + 1, 2) for s in (1, -1)]
+        return whole, half
+
+    fwd_whole, fwd_half = split(FORWARD)
+    back_whole, back_half = split(BACKWARD)
+    return np.array(fwd_whole + [TURN_LEFT, TURN_RIGHT] + back_whole + fwd_half + back_half, dtype=np.int64)
+
+
+SNAP_ACTION_PREFERENCE = _snap_preference()
+
+
+def action_preference(scheme: str) -> np.ndarray:
+    """The tie-break order of the motions for a transition scheme (see the two orders above)."""
+    return SNAP_ACTION_PREFERENCE if scheme == "snap" else ACTION_PREFERENCE
+
+
 DEFAULT_TOL = 1e-3  # [steps] max-norm change at which value iteration stops
 
 
@@ -83,11 +125,13 @@ def _arrays(*values: Any) -> list[np.ndarray]:
 def _solve_cached(
     name: str, description: dict[str, Any], build: Any, tol: float, directory: Path | None
 ) -> tuple[np.ndarray, np.ndarray, SolveStats]:
+    preference = action_preference(description["scheme"])
+
     def make() -> dict[str, np.ndarray]:
         t0 = time.perf_counter()
         built = build()
         t1 = time.perf_counter()
-        sol = solve(built.mdp, tol=tol, action_order=ACTION_PREFERENCE)
+        sol = solve(built.mdp, tol=tol, action_order=preference)
         return {
             "values": sol.values,
             "policy": sol.policy,
@@ -95,7 +139,7 @@ def _solve_cached(
             "method": np.array(sol.method),
         }
 
-    arrays, hit = cached_arrays(name, {**description, "tol": tol}, make, directory)
+    arrays, hit = cached_arrays(name, {**description, "tol": tol, "preference": preference}, make, directory)
     st = arrays["stats"]
     stats = SolveStats(float(st[0]), float(st[1]), int(st[2]), float(st[3]), str(arrays["method"]), hit)
     return arrays["values"].astype(np.float64), arrays["policy"].astype(np.int64), stats
@@ -189,7 +233,8 @@ class PushPlanner(_Planner):
         return q.reshape(n, na)
 
     def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        return argmin_preferring(self.q_values(rx, ry, th, ox, oy, gx, gy), ACTION_PREFERENCE).astype(np.int64)
+        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
+        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
 
     def action(self, act: str, *state: Any) -> np.ndarray:
         if act == "cell":
@@ -266,7 +311,8 @@ class ApproachPlanner(_Planner):
         return q.reshape(n, na)
 
     def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        return argmin_preferring(self.q_values(rx, ry, th, ox, oy, gx, gy), ACTION_PREFERENCE).astype(np.int64)
+        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
+        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
 
     def action(self, act: str, *state: Any) -> np.ndarray:
         if act == "cell":
