@@ -48,14 +48,19 @@ def _jsonable(obj: Any) -> Any:
 
 
 def cached_arrays(
-    name: str, description: dict[str, Any], build: Callable[[], dict[str, np.ndarray]], directory: Path | None = None
+    name: str,
+    description: dict[str, Any],
+    build: Callable[[], dict[str, np.ndarray]],
+    directory: str | os.PathLike[str] | None = None,
 ) -> tuple[dict[str, np.ndarray], bool]:
     """Load the arrays stored for ``description``, or ``build()`` and store them.
 
     Returns (arrays, hit). A missing, corrupt or stale file (another key) is rebuilt.
     """
+    if directory is not None and not isinstance(directory, (str, os.PathLike)):
+        raise TypeError(f"cache_dir must be a path (str or os.PathLike), got {type(directory).__name__}")
     key = cache_key(description)
-    path = (directory or cache_dir()) / f"{name}-{key[:16]}.npz"
+    path = (cache_dir() if directory is None else Path(directory)) / f"{name}-{key[:16]}.npz"
     if path.exists():
         try:
             arrays = load_arrays(path)

@@ -90,6 +90,12 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
         raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out} exists and is not a directory")
+    for spec in specs:  # policies given keyword arguments are built now, so bad ones fail first
+        if spec.kwargs:
+            for scenario in scenarios:
+                get_policy(spec, scenario)
     return protocols, specs, notes
 
 

@@ -194,11 +194,16 @@ def _parse_value(raw: str) -> Any:
 def build_policy(spec: PolicySpec, scenario: str) -> Any:
     """The policy object for ``spec`` on ``scenario`` (built-in, planner or agent)."""
     kwargs = dict(spec.kwargs)
-    if spec.name in BUILTIN_POLICIES:
-        return BUILTIN_POLICIES[spec.name](**kwargs)
-    if spec.name in planner_names():
-        planners = importlib.import_module("planners")
-        return planners.make_policy(spec.name, scenario, **kwargs)
+    try:
+        if spec.name in BUILTIN_POLICIES:
+            return BUILTIN_POLICIES[spec.name](**kwargs)
+        if spec.name in planner_names():
+            planners = importlib.import_module("planners")
+            return planners.make_policy(spec.name, scenario, **kwargs)
+    except TypeError as exc:
+        if not kwargs:
+            raise
+        raise ValueError(f"policy {spec.label!r}: bad keyword arguments {sorted(kwargs)} ({exc})") from exc
     agents = _optional_module("agents")
     if agents is not None and hasattr(agents, "load_agent") and (spec.name in AGENT_NAMES or _is_model_path(spec.name)):
         try:
