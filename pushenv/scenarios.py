@@ -8,7 +8,7 @@ env's generator. ``paper`` is §5.1 of the paper, ``random`` a solvable random s
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -123,9 +123,10 @@ def _inside(point: Point, margin: float, params: PhysicsParams) -> bool:
     return margin <= point[0] <= hi and margin <= point[1] <= hi
 
 
-def _uniform_point(rng: np.random.Generator, margin: float, params: PhysicsParams) -> Point:
+def _uniform_point(draws: Iterator[float], margin: float, params: PhysicsParams) -> Point:
+    """A point uniform in the workspace shrunk by ``margin``, from two draws in [0, 1)."""
     lo, hi = margin, params.workspace_size - margin
-    return (float(rng.uniform(lo, hi)), float(rng.uniform(lo, hi)))
+    return (lo + (hi - lo) * next(draws), lo + (hi - lo) * next(draws))
 
 
 def _distance(a: tuple[float, ...], b: tuple[float, ...]) -> float:
@@ -135,14 +136,18 @@ def _distance(a: tuple[float, ...], b: tuple[float, ...]) -> float:
 def _sample_random(rng: np.random.Generator, fixed: Mapping[str, Any], params: PhysicsParams) -> Start:
     """Rejection sampling; a constraint is imposed only where it involves a sampled part."""
     free = {name for name in ("robot", "object", "goal") if name not in fixed}
+    n_draws = 2 * ("goal" in free) + 2 * ("object" in free) + 3 * ("robot" in free)
     for _ in range(MAX_TRIES):
-        goal = fixed["goal"] if "goal" in fixed else _uniform_point(rng, GOAL_MARGIN, params)
-        obj = fixed["object"] if "object" in fixed else _uniform_point(rng, OBJECT_MARGIN, params)
+        # One generator call per try; lo + (hi - lo) * u is exactly what rng.uniform(lo, hi)
+        # computes, so the starts are those of one uniform() call per coordinate, only faster.
+        draws = iter(rng.random(n_draws).tolist())
+        goal = fixed["goal"] if "goal" in fixed else _uniform_point(draws, GOAL_MARGIN, params)
+        obj = fixed["object"] if "object" in fixed else _uniform_point(draws, OBJECT_MARGIN, params)
         if "robot" in fixed:
             robot = fixed["robot"]
         else:
-            rx, ry = _uniform_point(rng, ROBOT_MARGIN, params)
-            robot = (rx, ry, float(rng.uniform(-math.pi, math.pi)))
+            rx, ry = _uniform_point(draws, ROBOT_MARGIN, params)
+            robot = (rx, ry, -math.pi + (math.pi - -math.pi) * next(draws))
         if free & {"object", "goal"}:
             if _distance(obj, goal) < MIN_OBJECT_GOAL:
                 continue
