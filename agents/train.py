@@ -13,9 +13,14 @@ Output directory layout (``TrainConfig.output_dir``)::
     tb/                    TensorBoard logs (``tensorboard --logdir <output_dir>/tb``)
 
 Every file is written atomically (``pushenv.io``). ``--resume`` continues from the newest
-readable checkpoint with the saved configuration. ``--ship-as NAME`` copies the best model to
-``agents/models/NAME.zip`` with ``NAME.json`` (configuration, command, training time, learning
-curve) beside it.
+readable checkpoint with the saved configuration; it is an error if ``--output-dir`` holds no run
+(no ``config.json``), so a mistyped directory never silently starts a new run. ``--ship-as NAME``
+copies the best model to ``agents/models/NAME.zip`` with ``NAME.json`` (configuration, command,
+training time, learning curve) beside it.
+
+Bad command-line input (a malformed or unknown ``--hp``, a bad ``--ship-as`` name, ``--resume``
+without a run, an ``--output-dir`` that already holds a run) is an argparse error (exit code 2,
+the message on stderr) before any env, model or file is made.
 """
 
 from __future__ import annotations
@@ -256,10 +261,18 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     return out
 
 
+def check_ship_name(name: str) -> None:
+    """ValueError unless ``name`` is a simple lowercase file stem (no path), like 'ppo-paper'."""
+    if not isinstance(name, str) or not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*", name):
+        raise ValueError(
+            f"--ship-as must be a simple lowercase name like 'ppo-paper' "
+            f"(letters a-z, digits, '_', '.', '-'; no path), got {name!r}"
+        )
+
+
 def ship(out: Path, name: str, models_dir: Path = MODELS_DIR) -> Path:
     """Copy ``out``'s best model to ``models_dir/name.zip`` with its JSON card; return the zip."""
-    if not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*", name):
-        raise ValueError(f"--ship-as must be a simple lowercase name like 'ppo-paper', got {name!r}")
+    check_ship_name(name)
     card = load_json(out / "config.json")
     curve = load_json(out / "learning_curve.json")["points"] if (out / "learning_curve.json").exists() else []
     target = models_dir / f"{name}.zip"
@@ -286,28 +299,112 @@ def ship(out: Path, name: str, models_dir: Path = MODELS_DIR) -> Path:
 # -- command line ------------------------------------------------------------------------------
 
 
-def _parse_value(text: str, default: Any) -> Any:
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _parse_value(name: str, text: str, default: Any) -> Any:
+    """``text`` as the type of ``default``; ValueError naming ``--hp name=text`` if it is not one."""
+    bad = f"--hp {name}={text!r}"
     if isinstance(default, bool):
-        return text.lower() in ("1", "true", "yes")
+        if text.lower() not in _TRUE + _FALSE:
+            raise ValueError(f"{bad}: expected true or false")
+        return text.lower() in _TRUE
     if isinstance(default, int):
-        return int(float(text)) if re.fullmatch(r"[0-9.eE+-]+", text) else text
+        try:
+            number = float(text)  # accepts 1e4 and 10000
+        except ValueError:
+            raise ValueError(f"{bad}: expected an integer") from None
+        if not number.is_integer():  # 1.5 (or inf, nan) is refused, not truncated
+            raise ValueError(f"{bad}: expected an integer")
+        return int(number)
     if isinstance(default, float):
-        return float(text)
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"{bad}: expected a number") from None
     if isinstance(default, tuple):
-        return tuple(int(v) for v in text.split(","))
+        try:
+            return tuple(int(v) for v in text.split(","))
+        except ValueError:
+            raise ValueError(f"{bad}: expected comma-separated integers like 64,64") from None
     return text
 
 
+def parse_hyperparameters(items: Sequence[str], algo: str) -> dict[str, Any]:
+    """``--hp NAME=VALUE`` items as typed keyword arguments of the algorithm's config class.
+
+    ValueError naming the item: no '=', a NAME that is not a field of ``PPOConfig``/``DQNConfig``
+    (an other algorithm's field is named as such), or a VALUE that is not of the field's type.
+    The values' ranges are checked by the config class itself.
+    """
+    algo_cls: type[PPOConfig] | type[DQNConfig] = PPOConfig if algo == "ppo" else DQNConfig
+    other_cls: type[PPOConfig] | type[DQNConfig] = DQNConfig if algo == "ppo" else PPOConfig
+    defaults = {f.name: f.default for f in dataclasses.fields(algo_cls)}
+    overrides: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--hp {item!r}: expected NAME=VALUE, e.g. --hp learning_rate=1e-3")
+        if name not in defaults:
+            hint = ""
+            if name in {f.name for f in dataclasses.fields(other_cls)}:
+                hint = f" ({name!r} is a {other_cls.__name__} hyperparameter; is --algo right?)"
+            raise ValueError(
+                f"--hp {item!r}: unknown {algo_cls.__name__} hyperparameter {name!r}{hint}; known: {sorted(defaults)}"
+            )
+        overrides[name] = _parse_value(name, value.strip(), defaults[name])
+    return overrides
+
+
+def _load_saved_config(output_dir: str, total_timesteps: int | None) -> TrainConfig:
+    """The configuration of the run in ``output_dir`` (for --resume); ValueError naming the problem."""
+    directory = Path(output_dir)
+    saved_path = directory / "config.json"
+    if not directory.exists():
+        raise ValueError(
+            f"--resume: {output_dir!r} does not exist, so there is no run to resume; "
+            "drop --resume to start a new run there"
+        )
+    if not saved_path.is_file():
+        raise ValueError(
+            f"--resume: {output_dir!r} holds no previous run (no config.json); drop --resume to start a new run there"
+        )
+    try:
+        saved = load_json(saved_path)
+        if not isinstance(saved, dict):
+            raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
+        fields = {k: v for k, v in saved.items() if k not in ("command", "resumed_by", "wall_time_s")}
+        config = config_from_dict(fields)
+        if total_timesteps is not None:  # a resume may extend the budget
+            config = dataclasses.replace(config, total_timesteps=total_timesteps)
+    except (ValueError, TypeError, OSError) as exc:  # CorruptFileError is a ValueError
+        raise ValueError(f"--resume: cannot use the saved run {saved_path}: {exc}") from None
+    return config
+
+
+RESUME_HELP = (
+    "continue the run in --output-dir from its newest readable checkpoint (from step 0 if it has none yet), "
+    "with the run's saved configuration: the other options are ignored except --total-timesteps (extends "
+    "the budget) and --ship-as, though --hp items are still checked. It is an error if --output-dir "
+    "holds no run (no config.json): a mistyped directory never silently starts a new run"
+)
+
+
 def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse.Namespace]:
+    """The run's configuration and the parsed options; argparse error (exit 2) on any bad input."""
     defaults = TrainConfig()
     parser = argparse.ArgumentParser(
         prog="python -m scripts.train",
         description="Train a PPO or DQN agent on pushenv. Hyperparameters: --hp name=value "
-        "(names of agents.config.PPOConfig / DQNConfig, e.g. --hp learning_rate=1e-3 --hp net_arch=64,64).",
+        "(names of agents.config.PPOConfig / DQNConfig, e.g. --hp learning_rate=1e-3 --hp net_arch=64,64). "
+        "Bad input is refused (exit code 2) before training starts.",
     )
     parser.add_argument("--algo", choices=("ppo", "dqn"), default=defaults.algo)
     parser.add_argument("--scenario", choices=sorted(pushenv.SCENARIOS), default=defaults.scenario)
-    parser.add_argument("--total-timesteps", type=int, default=defaults.total_timesteps, help="env steps in all")
+    parser.add_argument(
+        "--total-timesteps", type=int, default=None, help=f"env steps in all (default {defaults.total_timesteps})"
+    )
     parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: 8 PPO, 4 DQN)")
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--eval-freq", type=int, default=defaults.eval_freq, help="env steps between evaluations")
@@ -320,34 +417,36 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
     )
     parser.add_argument("--output-dir", default=None, help="default: runs/<algo>-<scenario>")
     parser.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE", help="algorithm hyperparameter")
-    parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --output-dir")
-    parser.add_argument("--ship-as", default=None, metavar="NAME", help="copy the best model to agents/models/NAME.zip")
+    parser.add_argument("--resume", action="store_true", help=RESUME_HELP)
+    parser.add_argument(
+        "--ship-as",
+        default=None,
+        metavar="NAME",
+        help="copy the best model to agents/models/NAME.zip (NAME: lowercase letters, digits, '_', '.', '-')",
+    )
     parser.add_argument("--no-progress-bar", action="store_true")
     args = parser.parse_args(argv)
 
-    output_dir = args.output_dir or f"runs/{args.algo}-{args.scenario}"
-    if args.resume and (Path(output_dir) / "config.json").exists():
-        saved = load_json(Path(output_dir) / "config.json")
-        fields = {k: v for k, v in saved.items() if k not in ("command", "resumed_by", "wall_time_s")}
-        config = config_from_dict(fields)
-        if args.total_timesteps != defaults.total_timesteps:  # a resume may extend the budget
-            config = dataclasses.replace(config, total_timesteps=args.total_timesteps)
-        return config, args
-
-    algo_cls: type[PPOConfig] | type[DQNConfig] = PPOConfig if args.algo == "ppo" else DQNConfig
-    algo_defaults = algo_cls()
-    overrides: dict[str, Any] = {}
-    for item in args.hp:
-        name, sep, value = item.partition("=")
-        if not sep or not hasattr(algo_defaults, name):
-            known = [f.name for f in dataclasses.fields(algo_cls)]
-            parser.error(f"--hp {item!r}: expected NAME=VALUE with NAME one of {known}")
-        overrides[name] = _parse_value(value, getattr(algo_defaults, name))
-    try:
+    try:  # every check before any work: a bad name must not cost a whole training run
+        if args.ship_as is not None:
+            check_ship_name(args.ship_as)
+        output_dir = args.output_dir or f"runs/{args.algo}-{args.scenario}"
+        if Path(output_dir).exists() and not Path(output_dir).is_dir():
+            raise ValueError(f"--output-dir {output_dir!r} is a file, not a directory")
+        if args.resume:
+            config = _load_saved_config(output_dir, args.total_timesteps)
+            parse_hyperparameters(args.hp, config.algo)  # checked (against the saved algo), not applied
+            return config, args
+        overrides = parse_hyperparameters(args.hp, args.algo)
+        if (Path(output_dir) / "config.json").exists():
+            raise ValueError(
+                f"--output-dir {output_dir!r} already holds a run; pass --resume to continue it or choose another"
+            )
+        algo_cls: type[PPOConfig] | type[DQNConfig] = PPOConfig if args.algo == "ppo" else DQNConfig
         config = TrainConfig(
             algo=args.algo,
             scenario=args.scenario,
-            total_timesteps=args.total_timesteps,
+            total_timesteps=defaults.total_timesteps if args.total_timesteps is None else args.total_timesteps,
             n_envs=args.n_envs,
             seed=args.seed,
             eval_freq=args.eval_freq,

@@ -1,0 +1,164 @@
+"""The training command refuses bad input with an argparse error before any training work starts.
+
+Each case calls ``agents.train.main`` with ``agents.train.train`` replaced by a function that
+fails the test, so a check that only ran after (or during) training would be caught; one case runs
+the real ``python -m scripts.train`` to check the exit code and stderr of the installed entry point.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import agents.train
+from agents.train import main, parse_hyperparameters
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def no_training(monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("training started although the command line was bad")
+
+    monkeypatch.setattr(agents.train, "train", refuse)
+
+
+def run_main_expecting_usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """main(argv) must exit with code 2 and an argparse message on stderr; return the message."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("usage: python -m scripts.train"), captured.err
+    return captured.err
+
+
+@pytest.mark.parametrize(
+    ("hp", "expected"),
+    [
+        ("learning_rate=abc", ["learning_rate", "'abc'", "a number"]),
+        ("n_steps=1.5", ["n_steps", "'1.5'", "an integer"]),  # refused, not truncated to 1
+        ("n_steps=lots", ["n_steps", "'lots'", "an integer"]),
+        ("net_arch=64,x", ["net_arch", "'64,x'", "comma-separated integers"]),
+        ("net_arch=", ["net_arch", "comma-separated integers"]),
+        ("no_such_thing=1", ["unknown PPOConfig hyperparameter 'no_such_thing'", "learning_rate"]),
+        ("to_sb3_kwargs=1", ["unknown PPOConfig hyperparameter 'to_sb3_kwargs'"]),  # a method, not a field
+        ("learning_starts=10", ["'learning_starts' is a DQNConfig hyperparameter"]),
+        ("learning_rate", ["'learning_rate'", "expected NAME=VALUE"]),
+        ("=3", ["'=3'", "expected NAME=VALUE"]),
+        ("learning_rate=2.0", ["PPOConfig.learning_rate", "2.0"]),  # out of range: the config's own check
+        ("gamma=nan", ["PPOConfig.gamma", "nan"]),
+    ],
+)
+def test_bad_hyperparameters_are_usage_errors_naming_the_item(
+    hp: str, expected: list[str], no_training: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    message = run_main_expecting_usage_error(["--hp", hp, "--output-dir", str(tmp_path / "run")], capsys)
+    for part in expected:
+        assert part in message, (part, message)
+    assert not (tmp_path / "run").exists()
+
+
+def test_good_hyperparameters_are_typed_like_the_fields() -> None:
+    overrides = parse_hyperparameters(["learning_rate=1e-3", "n_steps=1e3", "net_arch=32, 16"], "ppo")
+    assert overrides == {"learning_rate": 1e-3, "n_steps": 1000, "net_arch": (32, 16)}
+    assert type(overrides["n_steps"]) is int
+    assert parse_hyperparameters(["learning_starts=0"], "dqn") == {"learning_starts": 0}
+
+
+@pytest.mark.parametrize("name", ["Bad/Name", "../escape", "PPO", "", "-x", "a b"])
+def test_bad_ship_name_is_refused_before_training(
+    name: str, no_training: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    message = run_main_expecting_usage_error([f"--ship-as={name}", "--output-dir", str(tmp_path / "run")], capsys)
+    assert "--ship-as" in message and repr(name) in message
+
+
+def test_resume_without_a_previous_run_is_an_error_naming_the_directory(
+    no_training: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "no-such-run"
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(missing)], capsys)
+    assert repr(str(missing)) in message and "does not exist" in message
+    assert not missing.exists()
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(empty)], capsys)
+    assert repr(str(empty)) in message and "no previous run" in message
+    assert list(empty.iterdir()) == []
+
+
+def test_resume_of_a_damaged_saved_run_names_the_file(
+    no_training: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text('{"algo": "ppo", "total_ti')  # truncated
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(run)], capsys)
+    assert str(run / "config.json") in message and "not valid JSON" in message
+    (run / "config.json").write_text(json.dumps({"algo": "ppo", "colour": "red"}))
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(run)], capsys)
+    assert "colour" in message
+
+
+def test_resume_checks_hyperparameters_against_the_saved_algorithm(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from agents.config import DQNConfig, TrainConfig, config_to_dict
+
+    run = tmp_path / "run"
+    run.mkdir()
+    saved = TrainConfig(algo="dqn", output_dir=str(run), algo_config=DQNConfig(buffer_size=1_000))
+    (run / "config.json").write_text(json.dumps({**config_to_dict(saved), "command": "x"}))
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(run), "--hp", "n_steps=x"], capsys)
+    assert "n_steps" in message
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(run), "--ship-as", "A/B"], capsys)
+    assert "--ship-as" in message
+
+    calls: list[tuple[TrainConfig, bool]] = []
+    monkeypatch.setattr(agents.train, "train", lambda config, resume, **kw: calls.append((config, resume)) or run)
+    monkeypatch.setattr(agents.train, "ship", lambda out, name: out / f"{name}.zip")
+    args = ["--resume", "--output-dir", str(run), "--hp", "learning_starts=64", "--total-timesteps", "500"]
+    assert main(args) == 0
+    [(config, resume)] = calls
+    assert resume and config.algo == "dqn" and config.total_timesteps == 500
+    assert config.hyper == DQNConfig(buffer_size=1_000)  # the saved configuration, --hp only checked
+
+
+def test_an_existing_run_or_a_file_as_output_dir_is_refused(
+    no_training: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    message = run_main_expecting_usage_error(["--output-dir", str(run)], capsys)
+    assert "already holds a run" in message and "--resume" in message
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    message = run_main_expecting_usage_error(["--output-dir", str(a_file)], capsys)
+    assert "is a file" in message
+
+
+def test_the_script_exits_2_with_the_message_on_stderr(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    result = subprocess.run(
+        [sys.executable, "-m", "scripts.train", "--hp", "learning_rate=abc", "--output-dir", str(tmp_path / "r")],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert "--hp learning_rate='abc': expected a number" in result.stderr
+    assert result.stdout == ""
+    assert not (tmp_path / "r").exists()
