@@ -24,7 +24,7 @@ from pushenv.io import CorruptFileError, load_arrays, save_arrays
 
 __all__ = ["CODE_VERSION", "cache_dir", "cache_key", "cached_arrays"]
 
-CODE_VERSION = "planners-4"  # bump when the MDP model, the schemes or the solver change
+CODE_VERSION = "planners-5"  # bump when the MDP model, the schemes or the solver change
 
 
 def cache_dir() -> Path:
