@@ -146,16 +146,64 @@ def _solve_cached(
 
 
 class _Planner:
+    """What the push and approach planners share: solving (cached), lookahead and acting."""
+
     scheme: str
     interpolation: str
     values: np.ndarray
     policy: np.ndarray
     stats: SolveStats
+    problem: Any
+    grid: Any
+    motions: np.ndarray
+    key: str
 
-    def _check(self, scheme: str, interpolation: str) -> None:
+    def _solve(
+        self, name: str, problem: Any, scheme: str, interpolation: str, tol: float, cache_dir: Path | None, build: Any
+    ) -> None:
+        """Set the problem and solve it, or load its cached solution; ``build(problem)`` makes the MDP."""
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         self.scheme, self.interpolation = scheme, interpolation
+        self.problem = problem
+        self.grid = problem.grid
+        self.motions = make_motions(problem.params)
+        desc = {**problem.describe(), "scheme": scheme, "interpolation": interpolation, "motions": self.motions}
+        self.key = cache_key(desc)
+        self.values, self.policy, self.stats = _solve_cached(name, desc, lambda: build(problem), tol, cache_dir)
+
+    def _successors(self, states: list[np.ndarray]) -> tuple[list[np.ndarray], tuple[Any, ...]]:
+        """Each state repeated once per motion (N * A), and the exact step of every pair."""
+        na = self.motions.shape[0]
+        rep = [np.repeat(v, na) for v in states]
+        acts = np.tile(np.arange(na), states[0].shape[0])
+        rx, ry, th, ox, oy = rep[:5]
+        stepped = step_bodies(rx, ry, th, ox, oy, self.motions[acts, 0], self.motions[acts, 1], self.problem.params)
+        return rep, stepped
+
+    def _lookahead_value(self, q: np.ndarray, status: np.ndarray, coords: np.ndarray, n: int) -> np.ndarray:
+        """(N, A): the exit costs ``q`` plus the interpolated value where the successor is interior."""
+        interior = status == INTERIOR
+        if interior.any():
+            q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
+        return q.reshape(n, self.motions.shape[0])
+
+    def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
+        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
+
+    def action(self, act: str, *state: Any) -> np.ndarray:
+        if act == "cell":
+            return self.cell_action(*state)
+        if act == "lookahead":
+            return self.lookahead_action(*state)
+        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
 
 
 class PushPlanner(_Planner):
@@ -170,14 +218,14 @@ class PushPlanner(_Planner):
         cache_dir: Path | None = None,
         progress: bool = True,
     ) -> None:
-        self.problem = problem or PushProblem()
-        self._check(scheme, interpolation)
-        self.grid = self.problem.grid
-        self.motions = make_motions(self.problem.params)
-        desc = {**self.problem.describe(), "scheme": scheme, "interpolation": interpolation, "motions": self.motions}
-        self.key = cache_key(desc)
-        self.values, self.policy, self.stats = _solve_cached(
-            "push", desc, lambda: build_push_mdp(self.problem, scheme, interpolation, progress), tol, cache_dir
+        self._solve(
+            "push",
+            problem or PushProblem(),
+            scheme,
+            interpolation,
+            tol,
+            cache_dir,
+            lambda pr: build_push_mdp(pr, scheme, interpolation, progress),
         )
 
     def _goal_check(self, gx: np.ndarray, gy: np.ndarray) -> None:
@@ -217,31 +265,12 @@ class PushPlanner(_Planner):
 
     def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """(N, A): step cost + exit cost or interpolated V_push after each motion, simulated exactly."""
-        rx, ry, th, ox, oy, gx, gy = _arrays(rx, ry, th, ox, oy, gx, gy)
-        self._goal_check(gx, gy)
-        n, na = rx.shape[0], self.motions.shape[0]
-        rep = [np.repeat(v, na) for v in (rx, ry, th, ox, oy, gx, gy)]
-        acts = np.tile(np.arange(na), n)
-        p = self.problem.params
-        r = step_bodies(rep[0], rep[1], rep[2], rep[3], rep[4], self.motions[acts, 0], self.motions[acts, 1], p)
-        _, pushing = contact_state(r[0], r[1], r[2], r[3], r[4], p)
+        states = _arrays(rx, ry, th, ox, oy, gx, gy)
+        self._goal_check(states[5], states[6])
+        rep, r = self._successors(states)
+        _, pushing = contact_state(r[0], r[1], r[2], r[3], r[4], self.problem.params)
         status, cost, coords, _ = classify_push(self.problem, r[0], r[1], r[2], r[3], r[4], rep[5], rep[6], pushing)
-        q = cost.copy()
-        interior = status == INTERIOR
-        if interior.any():
-            q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
-        return q.reshape(n, na)
-
-    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
-        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
-
-    def action(self, act: str, *state: Any) -> np.ndarray:
-        if act == "cell":
-            return self.cell_action(*state)
-        if act == "lookahead":
-            return self.lookahead_action(*state)
-        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
+        return self._lookahead_value(cost.copy(), status, coords, states[0].shape[0])
 
 
 class ApproachPlanner(_Planner):
@@ -256,18 +285,14 @@ class ApproachPlanner(_Planner):
         cache_dir: Path | None = None,
         progress: bool = True,
     ) -> None:
-        self.problem = problem or ApproachProblem()
-        self._check(scheme, interpolation)
-        self.grid = self.problem.grid
-        self.motions = make_motions(self.problem.params)
-        desc = {**self.problem.describe(), "scheme": scheme, "interpolation": interpolation, "motions": self.motions}
-        self.key = cache_key(desc)
-        self.values, self.policy, self.stats = _solve_cached(
+        self._solve(
             "approach",
-            desc,
-            lambda: build_approach_mdp(self.problem, scheme, interpolation, progress),
+            problem or ApproachProblem(),
+            scheme,
+            interpolation,
             tol,
             cache_dir,
+            lambda pr: build_approach_mdp(pr, scheme, interpolation, progress),
         )
 
     def coords(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
@@ -293,30 +318,9 @@ class ApproachPlanner(_Planner):
 
     def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """(N, A): step cost + exit cost or interpolated V_approach after each motion."""
-        rx, ry, th, ox, oy, gx, gy = _arrays(rx, ry, th, ox, oy, gx, gy)
-        n, na = rx.shape[0], self.motions.shape[0]
-        rep = [np.repeat(v, na) for v in (rx, ry, th, ox, oy, gx, gy)]
-        acts = np.tile(np.arange(na), n)
-        p = self.problem.params
-        rx1, ry1, th1, ox1, oy1 = step_bodies(
-            rep[0], rep[1], rep[2], rep[3], rep[4], self.motions[acts, 0], self.motions[acts, 1], p
-        )
+        states = _arrays(rx, ry, th, ox, oy, gx, gy)
+        rep, (rx1, ry1, th1, ox1, oy1) = self._successors(states)
         moved = np.hypot(ox1 - rep[3], oy1 - rep[4]) > 1e-6
         coords = approach_coords(rx1, ry1, th1, rep[3], rep[4], rep[5], rep[6])
         status, cost = classify_approach(self.problem, coords, moved)
-        q = cost.copy()
-        interior = status == INTERIOR
-        if interior.any():
-            q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
-        return q.reshape(n, na)
-
-    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
-        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
-
-    def action(self, act: str, *state: Any) -> np.ndarray:
-        if act == "cell":
-            return self.cell_action(*state)
-        if act == "lookahead":
-            return self.lookahead_action(*state)
-        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
+        return self._lookahead_value(cost.copy(), status, coords, states[0].shape[0])

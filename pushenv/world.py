@@ -15,7 +15,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from pushenv.observation import APPROACH
 from pushenv.physics import (
     _F,
     _I,
@@ -30,7 +29,6 @@ from pushenv.physics import (
     _world_one,
     any_array,
     broadcast_shape,
-    contact_state,
     run_loop,
 )
 from pushenv.scenarios import NoiseConfig, Start
@@ -61,14 +59,6 @@ def next_mode(previous: Any, pushing: Any) -> Any:
     return out[0].reshape(shape)
 
 
-def initial_mode(
-    robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any, params: PhysicsParams
-) -> Any:
-    """Mode at reset: push if the object already sits in push contact, approach otherwise."""
-    _, pushing = contact_state(robot_x, robot_y, robot_theta, object_x, object_y, params)
-    return next_mode(APPROACH if not isinstance(pushing, np.ndarray) else np.full(pushing.shape, APPROACH), pushing)
-
-
 class InitialState(NamedTuple):
     """The world at the start of an episode, as floats [mm, rad] and flags."""
 
@@ -87,7 +77,8 @@ class InitialState(NamedTuple):
 def initial_state(start: Start, params: PhysicsParams) -> InitialState:
     """The state a reset to ``start`` gives: heading wrapped, mode, contact and success flags.
 
-    ``contact_state``, ``initial_mode`` and ``object_in_goal`` of the start, in one compiled call.
+    ``contact_state``, ``next_mode`` from approach and ``object_in_goal`` of the start, in one
+    compiled call.
     """
     (rx, ry, th), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
     th, mode, contact, success = _initial_one(rx, ry, th, ox, oy, gx, gy, params.kernel_constants)
