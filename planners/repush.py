@@ -41,6 +41,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from planners.cache import CODE_VERSION as PLANNERS_CODE_VERSION
 from planners.particles import (
     ApproachError,
     deviation,
@@ -448,7 +449,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 4  # bump whenever the tables' model or solver changes
+CACHE_VERSION = 5  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
 
 
 def cache_dir(root: Path | None = None) -> Path:
@@ -803,6 +804,7 @@ def make_repush_policy(
     if rule_name == "repush":
         key = {
             "version": CACHE_VERSION,
+            "planners_code_version": PLANNERS_CODE_VERSION,
             "config": config.describe(),
             "planner_kwargs": {k: repr(v) for k, v in sorted(kwargs.items())},
             "scenario": scenario,
