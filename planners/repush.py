@@ -15,8 +15,9 @@ re-approached at cost d(phi_k) and start again at the spread phi_0 that an appro
 ``solve_eq9`` is that equation on arrays (hand-checked in ``tests/test_repush.py``); beyond the
 paper it lets continuing particles end the episode (success) or lose contact (then they pay a
 re-approach from where they are). ``build_tables`` fills its arrays by pushing particles with the
-push planner on the env's physics (``planners.particles``) and by running the approach planner
-from re-push states for d(psi).
+push planner on the env's physics (``planners.particles``); d(psi) is the approach planner's own
+value after backing off (as the paper's "based on the value"), or, with
+``RepushConfig(reapproach="simulated")``, the steps the approach planner really takes.
 
 ``RepushPolicy`` is the mode machine of Fig. 5 with SB3's ``predict``: approach (approach
 planner) until push contact, push (push planner) while |psi| <= phi_a, else back off one step
@@ -160,6 +161,9 @@ def solve_eq9(
 # -- configuration and tables ------------------------------------------------------------------------
 
 
+REAPPROACH_MODELS = ("values", "simulated")
+
+
 @dataclass(frozen=True)
 class RepushConfig:
     """Everything that shapes the re-push tables (a hash of it keys their cache).
@@ -172,7 +176,10 @@ class RepushConfig:
     n_particles: particles per state (stratified over [-phi_j, phi_j]).
     approach_error: where an approach really ends (half a cell of the approach grid).
     backoff_steps: straight-back steps before a re-approach.
-    reapproach_cap: steps after which a simulated re-approach counts as failed.
+    reapproach: where d(psi) comes from: "values" (the paper's model and the issue's: the backing-off
+        steps plus the approach planner's value V_approach at the backed-off state, as the planner
+        believes it) or "simulated" (the steps the approach planner takes on the env's physics).
+    reapproach_cap: cap on d [steps] (a re-approach that long counts as failed).
     horizon: push steps a particle set takes before it is summarised again (1: eq. 9 as printed).
     noise: the world's noise while the particles are pushed (the scenario's, for "-best").
     goal: goal of the particle states [mm]; r grows along the diagonal from it toward (0, 0), so
@@ -189,6 +196,7 @@ class RepushConfig:
     n_particles: int = 41
     approach_error: ApproachError = field(default_factory=ApproachError)
     backoff_steps: int = 1
+    reapproach: str = "values"
     reapproach_cap: int = 150
     max_value: float = 400.0
     goal: tuple[float, float] = (225.0, 225.0)
@@ -198,6 +206,8 @@ class RepushConfig:
     def __post_init__(self) -> None:
         if self.distance not in ("robot", "object"):
             raise ValueError(f"RepushConfig.distance must be 'robot' or 'object', got {self.distance!r}")
+        if self.reapproach not in REAPPROACH_MODELS:
+            raise ValueError(f"RepushConfig.reapproach must be one of {REAPPROACH_MODELS}, got {self.reapproach!r}")
         for name in ("r_step", "r_max", "spread_step", "spread_max", "max_value"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -278,6 +288,28 @@ def _distance(config: RepushConfig, rx: Any, ry: Any, ox: Any, oy: Any, gx: Any,
     return np.sqrt((np.asarray(gx) - rx) ** 2 + (np.asarray(gy) - ry) ** 2)
 
 
+def _reapproach_starts(psi_grid: np.ndarray, params: PhysicsParams) -> Any:
+    """Re-push states at |psi| = ``psi_grid`` on both sides: robot at (100, 100) mm facing the goal
+    (200, 200) mm, the object touching it at deviation +-psi."""
+    return particles_at_deviation(np.concatenate([psi_grid, -psi_grid]), (100.0, 100.0), (200.0, 200.0), params)
+
+
+def reapproach_values(approach: Any, config: RepushConfig, params: PhysicsParams, psi_grid: np.ndarray) -> np.ndarray:
+    """d(|psi|) [steps] as the approach planner values it: ``backoff_steps`` straight back from a
+    re-push state, plus V_approach there (both sides averaged), capped at ``reapproach_cap``."""
+    p = _reapproach_starts(psi_grid, params)
+    motions = make_motions(params)
+    back = np.full(p.robot_x.shape[0], BACKWARD_STRAIGHT)
+    rx, ry, th, ox, oy = p.robot_x, p.robot_y, p.robot_theta, p.object_x, p.object_y
+    for _ in range(config.backoff_steps):
+        rx, ry, th, ox, oy = step_bodies(rx, ry, th, ox, oy, motions[back, 0], motions[back, 1], params)
+    planner = getattr(approach, "approach", approach)  # a policy wraps its planner
+    value = np.asarray(planner.value(rx, ry, th, ox, oy, p.goal_x, p.goal_y), dtype=np.float64)
+    d = np.minimum(config.backoff_steps + value, float(config.reapproach_cap))
+    n = len(psi_grid)
+    return 0.5 * (d[:n] + d[n:])
+
+
 def reapproach_costs(
     approach: Any,
     config: RepushConfig,
@@ -290,11 +322,9 @@ def reapproach_costs(
     From a re-push state: robot at (100, 100) mm facing the goal (200, 200) mm, the object
     touching it at deviation psi (and -psi, averaged: the two sides). Capped at ``reapproach_cap``.
     """
-    goal = (200.0, 200.0)
-    psi = np.concatenate([psi_grid, -psi_grid])
-    p = particles_at_deviation(psi, (100.0, 100.0), goal, params)
+    p = _reapproach_starts(psi_grid, params)
     motions = make_motions(params)
-    n = psi.shape[0]
+    n = p.robot_x.shape[0]
     rx, ry, th, ox, oy = (np.array(a, dtype=np.float64) for a in p[:5])
     gx, gy = p.goal_x, p.goal_y
     mode = np.full(n, ENV_PUSH, dtype=np.int64)
@@ -412,7 +442,10 @@ def build_tables(
     """Simulate the particles and the re-approaches, then solve eq. 9 (``arrived``: see ``RepushPolicy``)."""
     params = params or PhysicsParams()
     psi_grid = np.radians(np.arange(0.0, 92.5, 5.0))
-    d_table = reapproach_costs(approach, config, params, psi_grid, arrived)
+    if config.reapproach == "values":
+        d_table = reapproach_values(approach, config, params, psi_grid)
+    else:
+        d_table = reapproach_costs(approach, config, params, psi_grid, arrived)
 
     def d_of(psi: np.ndarray) -> np.ndarray:
         return np.interp(np.abs(psi), psi_grid, d_table)
@@ -449,7 +482,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 5  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
+CACHE_VERSION = 6  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
 
 
 def cache_dir(root: Path | None = None) -> Path:

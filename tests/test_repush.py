@@ -22,6 +22,7 @@ from planners.repush import (
     RepushTables,
     ValueThreshold,
     build_tables,
+    reapproach_values,
     solve_eq9,
 )
 from pushenv.observation import APPROACH, PUSH, REPUSH, encode
@@ -175,10 +176,33 @@ def test_straight_pushing_diverges_and_the_pipeline_builds_tables():
     paths = push_particles(_Constant(STRAIGHT), p, 8, params)
     psi = np.abs(deviation(paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, 200.0, 200.0))
     assert np.all(psi[-1] > psi[0])
-    config = RepushConfig(r_max=120.0, spread_max=math.radians(10.0), n_particles=5, reapproach_cap=5)
+    config = RepushConfig(
+        r_max=120.0, spread_max=math.radians(10.0), n_particles=5, reapproach="simulated", reapproach_cap=5
+    )
     tables = build_tables(_Constant(TURN_LEFT), _Constant(STRAIGHT), config, params)
     assert tables.value.shape == (len(config.r_grid), len(config.spread_grid))
-    assert np.all(np.isfinite(tables.value)) and np.all(tables.reapproach_cost == 5)
+    assert np.all(np.isfinite(tables.value)) and np.all(tables.reapproach_cost == 5)  # turning never arrives
+
+
+def test_reapproach_cost_from_the_approach_planners_values():
+    """d(psi) = backing-off steps + V_approach where the back-off ends, capped (the paper's model)."""
+    params = PhysicsParams()
+    seen = {}
+
+    class _Valued:
+        def value(self, rx, ry, th, ox, oy, gx, gy):
+            seen["robot"] = (np.asarray(rx).copy(), np.asarray(ry).copy())
+            return np.where(np.asarray(oy) - np.asarray(ry) > np.asarray(ox) - np.asarray(rx), 7.0, 3.0)  # by side
+
+    psi = np.radians([0.0, 10.0, 20.0])
+    d = reapproach_values(_Valued(), RepushConfig(backoff_steps=1), params, psi)
+    assert d.tolist() == pytest.approx([1 + 3.0, 1 + (7.0 + 3.0) / 2, 1 + (7.0 + 3.0) / 2])  # sides averaged
+    back = 100.0 - 10.0 / math.sqrt(2.0)  # one 10 mm step straight back from (100, 100) facing 45 deg
+    assert np.allclose(seen["robot"][0], back) and np.allclose(seen["robot"][1], back)
+    capped = reapproach_values(_Valued(), RepushConfig(backoff_steps=2, reapproach_cap=6), params, psi)
+    assert capped.tolist() == pytest.approx([5.0, (6.0 + 5.0) / 2, (6.0 + 5.0) / 2])  # each side capped at 6
+    with pytest.raises(ValueError, match="reapproach"):
+        RepushConfig(reapproach="measured")
 
 
 def test_touching_the_object_off_line_is_no_arrival():
