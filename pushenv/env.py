@@ -13,7 +13,7 @@ from gymnasium import spaces
 from pushenv import observation as obs_layout
 from pushenv.motions import N_MOTIONS, STEP_LENGTH, make_motions
 from pushenv.observation import MODE_NAMES
-from pushenv.physics import PhysicsParams, object_in_goal
+from pushenv.physics import START_IN_GOAL, START_OVERLAP, PhysicsParams, _start_problem
 from pushenv.render import HumanWindow, draw_state
 from pushenv.scenarios import NoiseConfig, Scenario, Start, get_scenario
 from pushenv.world import draw_noise, initial_state, potential, world_step
@@ -362,12 +362,13 @@ def validate_options(options: Mapping[str, Any] | None, params: PhysicsParams) -
 
 def check_start(start: Start, params: PhysicsParams) -> None:
     """ValueError if the bodies overlap or the object starts in the goal (naming the options)."""
-    dx, dy = start.object[0] - start.robot[0], start.object[1] - start.robot[1]
-    dist = math.sqrt(dx * dx + dy * dy)
-    if dist < params.contact_distance - 1e-6:
+    (rx, ry, _), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
+    problem = _start_problem(rx, ry, ox, oy, gx, gy, params.kernel_constants)
+    if problem == START_OVERLAP:
+        dist = math.sqrt((ox - rx) ** 2 + (oy - ry) ** 2)
         raise ValueError(
             f"reset options 'robot' and 'object' overlap: centres {dist:.3f} mm apart, "
             f"they need at least {params.contact_distance} mm"
         )
-    if object_in_goal(start.object[0], start.object[1], start.goal[0], start.goal[1], params):
+    if problem == START_IN_GOAL:
         raise ValueError("reset options 'object' and 'goal': the object starts inside the goal square")

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from pushenv.observation import APPROACH, PUSH, REPUSH
+from pushenv.observation import APPROACH, FIELD_NAMES, INDEX, PUSH, REPUSH
 
 try:
     import numba
@@ -387,6 +387,191 @@ def _world_many(inp: Any, start: int, count: int, k: Any, state: Any, mode: Any,
         state[0, j], state[1, j], state[2, j], state[3, j], state[4, j] = r[0], r[1], r[2], r[3], r[4]
         mode[0, j] = r[5]
         flags[0, j], flags[1, j], flags[2, j], flags[3, j] = r[6], r[7], r[8], r[9]
+
+
+# -- start kernels: the random scenario's rejection test and the start check ----------------------
+#
+# pushenv.scenarios and pushenv.env call these for the single env and the vector env alike.
+
+_START = _nt.UniTuple(_F, 7)  # a start: robot x, y, theta, object x, y, goal x, y [mm, rad]
+
+
+@_jit(_F(_F, _F, _F, _F))
+def _centre_distance(ax: float, ay: float, bx: float, by: float) -> float:
+    """Distance between two points [mm]."""
+    dx = ax - bx
+    dy = ay - by
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@_jit(_nt.UniTuple(_F, 4)(_F, _F, _F, _F, _F))
+def _pre_push_point(
+    object_x: float, object_y: float, goal_x: float, goal_y: float, back: float
+) -> tuple[float, float, float, float]:
+    """(x, y, ux, uy): the point ``back`` [mm] behind the object on the goal-object line, and the
+    unit vector from the object to the goal (``pre_push_pose``'s terms)."""
+    ux = goal_x - object_x
+    uy = goal_y - object_y
+    norm = math.sqrt(ux * ux + uy * uy)
+    ux = ux / norm
+    uy = uy / norm
+    return object_x - back * ux, object_y - back * uy, ux, uy
+
+
+@_jit(_F(_F, _F, _F))
+def _uniform_in(u: float, margin: float, workspace_size: float) -> float:
+    """A coordinate uniform in [margin, size - margin] [mm] from a draw u in [0, 1).
+
+    ``lo + (hi - lo) * u`` is what ``rng.uniform(lo, hi)`` computes.
+    """
+    lo = margin
+    hi = workspace_size - margin
+    return lo + (hi - lo) * u
+
+
+@_jit(_nt.Tuple((_B, _START))(_F[::1], _B, _B, _B, _START, _nt.UniTuple(_F, 5), _KT))
+def _random_try(
+    u: Any, free_goal: bool, free_object: bool, free_robot: bool, fixed: Any, limits: Any, k: Any
+) -> tuple[bool, tuple[float, ...]]:
+    """One try of the random scenario's rejection sampler: (accepted, start).
+
+    ``u``: the try's draws in [0, 1), for the free parts only, in the order goal (x, y), object
+    (x, y), robot (x, y, theta); ``fixed``: a start whose free parts are ignored; ``limits``: the
+    goal, object and robot margins, the least object-goal distance and the least robot-object gap
+    [mm]. A constraint is tested only where it involves a free part.
+    """
+    goal_margin, object_margin, robot_margin, min_object_goal, min_gap = limits
+    size = k[9]
+    rx, ry, th, ox, oy, gx, gy = fixed
+    j = 0
+    if free_goal:
+        gx = _uniform_in(u[0], goal_margin, size)
+        gy = _uniform_in(u[1], goal_margin, size)
+        j = 2
+    if free_object:
+        ox = _uniform_in(u[j], object_margin, size)
+        oy = _uniform_in(u[j + 1], object_margin, size)
+        j += 2
+    if free_robot:
+        rx = _uniform_in(u[j], robot_margin, size)
+        ry = _uniform_in(u[j + 1], robot_margin, size)
+        th = -_PI + (_PI - -_PI) * u[j + 2]
+    start = (rx, ry, th, ox, oy, gx, gy)
+    if free_goal or free_object:
+        if _centre_distance(ox, oy, gx, gy) < min_object_goal:
+            return False, start
+        px, py, _, _ = _pre_push_point(ox, oy, gx, gy, k[5])
+        hi = size - robot_margin
+        if not (robot_margin <= px <= hi and robot_margin <= py <= hi):
+            return False, start
+    if (free_robot or free_object) and _centre_distance(rx, ry, ox, oy) < k[5] + min_gap:
+        return False, start
+    return True, start
+
+
+START_OK, START_OVERLAP, START_IN_GOAL = 0, 1, 2  # _start_problem's codes
+
+
+@_jit(_I(_F, _F, _F, _F, _F, _F, _KT))
+def _start_problem(
+    robot_x: float, robot_y: float, object_x: float, object_y: float, goal_x: float, goal_y: float, k: Any
+) -> int:
+    """What is wrong with a start: START_OK, START_OVERLAP (the bodies overlap by more than
+    1e-6 mm) or START_IN_GOAL (the object starts inside the goal square)."""
+    if _centre_distance(object_x, object_y, robot_x, robot_y) < k[5] - 1e-6:
+        return START_OVERLAP
+    if _in_goal_one(object_x, object_y, goal_x, goal_y, k[8]):
+        return START_IN_GOAL
+    return START_OK
+
+
+# -- vector env kernels: N worlds stepped and reset in place ---------------------------------------
+#
+# pushenv.vector keeps each world's state in its row of the observation array (N, OBS_SIZE), in
+# pushenv.observation's layout: robot x, y, theta, object x, y, goal x, y, then the one-hot mode.
+
+_MODE_COLUMN = INDEX["mode_approach"]  # first of the three one-hot mode columns
+assert FIELD_NAMES[:7] == ("robot_x", "robot_y", "robot_theta", "object_x", "object_y", "goal_x", "goal_y")
+assert FIELD_NAMES[_MODE_COLUMN : _MODE_COLUMN + 3] == ("mode_approach", "mode_push", "mode_repush")
+
+
+@_jit(_nt.void(_F[:, ::1], _I, _I))
+def _set_mode(obs: Any, i: int, mode: int) -> None:
+    """Write the one-hot mode flags of row ``i`` of an observation array."""
+    for m in range(3):
+        obs[i, _MODE_COLUMN + m] = 1.0 if m == mode else 0.0
+
+
+_VSTEP_SIG = _I(
+    _F[:, ::1], _I[::1], _B[::1], _B[::1], _I[::1], _I[::1],  # obs, mode, contact, success, n_repush, elapsed
+    _I[::1], _F[:, ::1], _F[:, ::1], _B[::1], _F, _I, _KT,  # actions, motions, noise, skip, failure_cost, limit, k
+    _F[::1], _B[:, ::1],  # reward, ends
+)  # fmt: skip
+
+
+@_jit(_VSTEP_SIG)
+def _vector_step(
+    obs: Any,
+    mode: Any,
+    contact: Any,
+    success: Any,
+    n_repush: Any,
+    elapsed: Any,
+    actions: Any,
+    motions: Any,
+    noise: Any,
+    skip: Any,
+    failure_cost: float,
+    max_steps: int,
+    k: Any,
+    reward: Any,
+    ends: Any,
+) -> int:
+    """``world_step`` of every world i with ``skip[i]`` False, in place, with the env's reward.
+
+    ``actions`` (N,) index ``motions`` (20, 2) [rad/s] (checked by the caller); ``noise`` (3, N):
+    left and right wheel factors and slide ratio (1, 1, 0 without noise). Fills ``reward`` (N,)
+    (-1, -1 - failure_cost on failure, 0 where skipped) and ``ends`` (2, N) (terminated,
+    truncated: ``elapsed`` reached ``max_steps``; 0 means no limit). Returns the number of worlds
+    whose episode ended.
+    """
+    n_ended = 0
+    for i in range(obs.shape[0]):
+        if skip[i]:
+            reward[i], ends[0, i], ends[1, i] = 0.0, False, False
+            continue
+        a = actions[i]
+        rx, ry, th, ox, oy, new_mode, touching, in_goal, failure, entered = _world_one(
+            obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4], obs[i, 5], obs[i, 6], mode[i],
+            motions[a, 0] * noise[0, i], motions[a, 1] * noise[1, i], noise[2, i], k,
+        )  # fmt: skip
+        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4] = rx, ry, th, ox, oy
+        _set_mode(obs, i, new_mode)
+        mode[i], contact[i], success[i] = new_mode, touching, in_goal
+        if entered:
+            n_repush[i] += 1
+        elapsed[i] += 1
+        reward[i] = -1.0 - failure_cost if failure and not in_goal else -1.0
+        ends[0, i] = in_goal or failure
+        ends[1, i] = max_steps > 0 and elapsed[i] >= max_steps
+        if ends[0, i] or ends[1, i]:
+            n_ended += 1
+    return n_ended
+
+
+@_jit(_nt.void(_F[:, ::1], _I[::1], _KT, _F[:, ::1], _I[::1], _B[::1], _B[::1], _I[::1], _I[::1]))
+def _reset_many(
+    starts: Any, index: Any, k: Any, obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any, elapsed: Any
+) -> None:
+    """Set world ``index[j]`` to the initial state of ``starts[j]`` (robot x, y, theta, object
+    x, y, goal x, y [mm, rad], checked by the caller), as ``initial_state`` does."""
+    for j in range(index.shape[0]):
+        i = index[j]
+        rx, ry, ox, oy, gx, gy = starts[j, 0], starts[j, 1], starts[j, 3], starts[j, 4], starts[j, 5], starts[j, 6]
+        th, new_mode, touching, in_goal = _initial_one(rx, ry, starts[j, 2], ox, oy, gx, gy, k)
+        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4], obs[i, 5], obs[i, 6] = rx, ry, th, ox, oy, gx, gy
+        _set_mode(obs, i, new_mode)
+        mode[i], contact[i], success[i], n_repush[i], elapsed[i] = new_mode, touching, in_goal, 0, 0
 
 
 # -- compiled loops: the same kernels over the elements of arrays --------------------------------

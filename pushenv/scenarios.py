@@ -8,13 +8,13 @@ env's generator. ``paper`` is §5.1 of the paper, ``random`` a solvable random s
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from pushenv.physics import PhysicsParams
+from pushenv.physics import PhysicsParams, _pre_push_point, _random_try
 
 Pose = tuple[float, float, float]  # (x [mm], y [mm], theta [rad])
 Point = tuple[float, float]  # (x [mm], y [mm])
@@ -111,51 +111,32 @@ def pre_push_pose(obj: Point, goal: Point, params: PhysicsParams, standoff: floa
 
     ``standoff`` [mm] is the gap left between the bodies (0: touching).
     """
-    ux, uy = goal[0] - obj[0], goal[1] - obj[1]
-    norm = math.sqrt(ux * ux + uy * uy)
-    ux, uy = ux / norm, uy / norm
-    back = params.contact_distance + standoff
-    return (obj[0] - back * ux, obj[1] - back * uy, math.atan2(uy, ux))
+    x, y, ux, uy = _pre_push_point(obj[0], obj[1], goal[0], goal[1], params.contact_distance + standoff)
+    return (x, y, math.atan2(uy, ux))
 
 
-def _inside(point: Point, margin: float, params: PhysicsParams) -> bool:
-    hi = params.workspace_size - margin
-    return margin <= point[0] <= hi and margin <= point[1] <= hi
-
-
-def _uniform_point(draws: Iterator[float], margin: float, params: PhysicsParams) -> Point:
-    """A point uniform in the workspace shrunk by ``margin``, from two draws in [0, 1)."""
-    lo, hi = margin, params.workspace_size - margin
-    return (lo + (hi - lo) * next(draws), lo + (hi - lo) * next(draws))
-
-
-def _distance(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2)
+# The random start's margins and distances, as _random_try takes them [mm].
+RANDOM_LIMITS = (GOAL_MARGIN, OBJECT_MARGIN, ROBOT_MARGIN, MIN_OBJECT_GOAL, MIN_GAP)
+_NOTHING_FIXED = (0.0,) * 7
 
 
 def _sample_random(rng: np.random.Generator, fixed: Mapping[str, Any], params: PhysicsParams) -> Start:
-    """Rejection sampling; a constraint is imposed only where it involves a sampled part."""
-    free = {name for name in ("robot", "object", "goal") if name not in fixed}
-    n_draws = 2 * ("goal" in free) + 2 * ("object" in free) + 3 * ("robot" in free)
+    """Rejection sampling; a constraint is imposed only where it involves a sampled part.
+
+    One generator call per try, ``rng.random(k)`` for the k free coordinates (goal x, y, object
+    x, y, robot x, y, theta, in that order), tested by the compiled ``_random_try``.
+    """
+    free_goal, free_object, free_robot = ("goal" not in fixed), ("object" not in fixed), ("robot" not in fixed)
+    n_draws = 2 * free_goal + 2 * free_object + 3 * free_robot
+    given: tuple[float, ...] = _NOTHING_FIXED
+    if fixed:  # the fixed parts as a start (the free ones are placeholders)
+        robot, obj = fixed.get("robot", (0.0, 0.0, 0.0)), fixed.get("object", (0.0, 0.0))
+        given = tuple(map(float, (*robot, *obj, *fixed.get("goal", (0.0, 0.0)))))
+    k = params.kernel_constants
     for _ in range(MAX_TRIES):
-        # One generator call per try; lo + (hi - lo) * u is exactly what rng.uniform(lo, hi)
-        # computes, so the starts are those of one uniform() call per coordinate, only faster.
-        draws = iter(rng.random(n_draws).tolist())
-        goal = fixed["goal"] if "goal" in fixed else _uniform_point(draws, GOAL_MARGIN, params)
-        obj = fixed["object"] if "object" in fixed else _uniform_point(draws, OBJECT_MARGIN, params)
-        if "robot" in fixed:
-            robot = fixed["robot"]
-        else:
-            rx, ry = _uniform_point(draws, ROBOT_MARGIN, params)
-            robot = (rx, ry, -math.pi + (math.pi - -math.pi) * next(draws))
-        if free & {"object", "goal"}:
-            if _distance(obj, goal) < MIN_OBJECT_GOAL:
-                continue
-            if not _inside(pre_push_pose(obj, goal, params)[:2], ROBOT_MARGIN, params):
-                continue
-        if free & {"robot", "object"} and _distance(robot, obj) < params.contact_distance + MIN_GAP:
-            continue
-        return Start(robot=robot, object=obj, goal=goal)
+        accepted, s = _random_try(rng.random(n_draws), free_goal, free_object, free_robot, given, RANDOM_LIMITS, k)
+        if accepted:
+            return Start(robot=(s[0], s[1], s[2]), object=(s[3], s[4]), goal=(s[5], s[6]))
     raise ValueError(
         f"no solvable random start exists with the fixed options {sorted(fixed)}: "
         f"the object must be >= {MIN_OBJECT_GOAL} mm from the goal, the robot >= {MIN_GAP} mm from "

@@ -1,13 +1,17 @@
 """``PushVectorEnv``: N pushing worlds stepped at once on arrays of shape (N,).
 
 ``gym.make_vec("pushenv/Push-v0", num_envs=N)`` builds it (the registration's
-``vector_entry_point``). It runs the single env's pure functions on arrays, not a second copy:
-``pushenv.world.world_step`` / ``noise_factors`` (``draw_noise``'s) / ``initial_state`` / ``potential``,
-``pushenv.observation.encode``, ``pushenv.env.validate_options`` / ``check_start`` and the
-scenario samplers. Every sub-env owns its generator, seeded as the i-th env of a
-``SyncVectorEnv`` would be (``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its
-starts and its noise in the same order as a single ``PushEnv`` (noise is read ahead 32 steps at a
-time and the generator rewound before a reset draws, which gives the same numbers), so ``PushVectorEnv`` and N
+``vector_entry_point``). It runs the single env's compiled kernels, not a second copy: a step is
+one compiled call (``pushenv.physics._vector_step``) that applies ``world_step``'s kernel to
+every world in place and gives the env's reward and episode ends; resets draw from the
+scenario's sampler, are checked by ``pushenv.env.check_start`` and set by ``initial_state``'s
+kernel (``_reset_many``, all sub-envs that reset in a step in one call); noise is
+``pushenv.world.noise_factors`` (``draw_noise``'s), shaping ``potential``. The state lives in the
+observation array (``pushenv.observation``'s layout), so an observation is one copy. Every
+sub-env owns its generator, seeded as the i-th env of a ``SyncVectorEnv`` would be
+(``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its starts and its noise in the
+same order as a single ``PushEnv`` (noise is read ahead 32 steps at a time and the generator
+rewound before a reset draws, which gives the same numbers), so ``PushVectorEnv`` and N
 ``gym.make`` envs agree step for step, bit for bit (``tests/test_vector.py``).
 
 Differences from ``SyncVectorEnv`` of ``PushEnv`` (documented in docs/performance.md):
@@ -15,8 +19,8 @@ Differences from ``SyncVectorEnv`` of ``PushEnv`` (documented in docs/performanc
 - the vector env truncates by itself at ``max_episode_steps`` (the registry's 400), as the
   single env's ``TimeLimit`` does;
 - ``info["robot"]``, ``info["object"]`` and ``info["goal"]`` are float arrays (N, 3), (N, 2),
-  (N, 2) instead of object arrays of tuples; ``info["mode"]`` is an object array of mode names
-  as with ``SyncVectorEnv``; every key has its ``"_key"`` mask.
+  (N, 2) (views of one fresh array) instead of object arrays of tuples; ``info["mode"]`` is an
+  object array of mode names as with ``SyncVectorEnv``; every key has its ``"_key"`` mask.
 - ``render_mode="rgb_array"`` only: ``render()`` returns a tuple of N frames.
 """
 
@@ -32,12 +36,16 @@ from gymnasium.vector.utils import batch_space
 
 from pushenv.env import DEFAULT_MAX_EPISODE_STEPS, PushEnv, check_start, validate_options
 from pushenv.motions import N_MOTIONS, STEP_LENGTH
-from pushenv.observation import MODE_NAMES, encode
-from pushenv.physics import PhysicsParams
+from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
+from pushenv.physics import PhysicsParams, _reset_many, _vector_step
 from pushenv.render import draw_state
-from pushenv.world import initial_state, noise_factors, potential, world_step
+from pushenv.world import noise_factors, potential
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
+# The observation columns of the info's robot (x, y, theta), object (x, y) and goal (x, y).
+_ROBOT = slice(INDEX["robot_x"], INDEX["robot_theta"] + 1)
+_OBJECT = slice(INDEX["object_x"], INDEX["object_y"] + 1)
+_GOAL = slice(INDEX["goal_x"], INDEX["goal_y"] + 1)
 NOISE_READ_AHEAD = 32  # steps of noise each sub-env draws from its generator at once
 
 
@@ -115,8 +123,7 @@ class PushVectorEnv(VectorEnv):
         self.single_action_space = proto.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._omega_l = np.ascontiguousarray(self.motions[:, 0], dtype=np.float64)
-        self._omega_r = np.ascontiguousarray(self.motions[:, 1], dtype=np.float64)
+        self._motions = np.array(self.motions, dtype=np.float64, order="C")  # (20, 2) [rad/s], writable for numba
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         # Noise read ahead per sub-env (see _step_normals): rows drawn, rows used, state before.
         self._normals = np.zeros((self.num_envs, NOISE_READ_AHEAD, 3))
@@ -124,15 +131,17 @@ class PushVectorEnv(VectorEnv):
         self._snapshots: list[dict[str, Any] | None] = [None] * self.num_envs
         self._seeds: list[int | None] = [None] * self.num_envs
         n = self.num_envs
-        # World state, one element per sub-env [mm, rad].
-        self._rx, self._ry, self._th = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._ox, self._oy, self._gx, self._gy = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        # World state: each sub-env's observation row holds its pose, object, goal and one-hot mode
+        # [mm, rad] (pushenv.observation's layout); the compiled kernels update it in place.
+        self._obs = np.zeros((n, OBS_SIZE))
         self._mode = np.zeros(n, dtype=np.int64)
         self._contact = np.zeros(n, dtype=bool)
         self._success = np.zeros(n, dtype=bool)
         self._n_repush = np.zeros(n, dtype=np.int64)
         self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
         self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
+        self._no_noise = np.array([np.ones(n), np.ones(n), np.zeros(n)])  # wheel factors, slide ratio
+        self._limit = 0 if self.max_episode_steps is None else self.max_episode_steps  # 0: no limit
         self._has_reset = False
 
     # -- seeding --------------------------------------------------------------------------
@@ -227,71 +236,54 @@ class PushVectorEnv(VectorEnv):
         a = self._check_actions(actions)
         if not self._has_reset:
             raise RuntimeError("call reset() before step()")
+        restart = None
         if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._needs_reset.any():
             restart = np.flatnonzero(self._needs_reset)
-        else:
-            restart = None
-        omega_l, omega_r = self._omega_l[a], self._omega_r[a]
-        slide: Any = 0.0
-        if self.noise.enabled:
-            stepping = ~self._needs_reset if restart is not None else None
-            omega_l, omega_r, slide = self._noisy_wheels(omega_l, omega_r, stepping)
-        rx, ry, th, ox, oy, gx, gy = self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy
-        r = world_step(rx, ry, th, ox, oy, gx, gy, self._mode, omega_l, omega_r, self.params, slide)
-        terminated = r.success | r.failure
-        reward = np.where(r.failure & ~r.success, -1.0 - self.failure_cost, -1.0)
+        noise = self._noise_factors() if self.noise.enabled else self._no_noise
+        obs = self._obs
         if self.shaping_weight:
-            before = potential(rx, ry, ox, oy, gx, gy, self.params)
-            after = np.where(
-                terminated, 0.0, potential(r.robot_x, r.robot_y, r.object_x, r.object_y, gx, gy, self.params)
-            )
+            before = self._potential()
+        n = self.num_envs
+        reward, ends = np.empty(n), np.empty((2, n), dtype=bool)
+        n_ended = _vector_step(
+            obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed,
+            a, self._motions, noise, self._needs_reset, self.failure_cost, self._limit,
+            self.params.kernel_constants, reward, ends,
+        )  # fmt: skip
+        terminated, truncated = ends[0], ends[1]
+        if self.shaping_weight:
+            after = np.where(terminated, 0.0, self._potential())
             reward = reward + self.shaping_weight * (self.shaping_gamma * after - before) / STEP_LENGTH
-        self._rx, self._ry, self._th, self._ox, self._oy = r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y
-        self._mode, self._contact, self._success = r.mode, r.contact, r.success
-        self._n_repush = self._n_repush + r.entered_repush
-        self._elapsed = self._elapsed + 1
-        if self.max_episode_steps is not None:
-            truncated = self._elapsed >= self.max_episode_steps
-        else:
-            truncated = np.zeros(self.num_envs, dtype=bool)
         if restart is not None:  # these sub-envs start a new episode instead of stepping
             self._reset_worlds(restart, {})
             reward[restart] = 0.0
-            terminated[restart] = False
-            truncated[restart] = False
-        done = terminated | truncated
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
-            self._needs_reset = done
-            return self._observations(), reward, terminated, truncated, self._infos()
+            self._needs_reset = terminated | truncated
+            return obs.copy(), reward, terminated, truncated, self._infos()
         # SAME_STEP: report the final observation and info, then reset at once.
-        if not done.any():
-            return self._observations(), reward, terminated, truncated, self._infos()
-        final_obs = self._observations()
+        if not n_ended:
+            return obs.copy(), reward, terminated, truncated, self._infos()
+        done = terminated | truncated
+        final_obs = obs.copy()
         final_info = self._infos(done)
         ended = np.flatnonzero(done)
         self._reset_worlds(ended, {})
         infos = self._infos()
-        boxed = np.full(self.num_envs, None, dtype=object)
-        for i in ended:
+        boxed = np.full(n, None, dtype=object)
+        for i in ended.tolist():
             boxed[i] = final_obs[i]
         infos["final_obs"], infos["_final_obs"] = boxed, done
         infos["final_info"], infos["_final_info"] = final_info, done.copy()
-        return self._observations(), reward, terminated, truncated, infos
+        return obs.copy(), reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One uint8 (H, W, 3) frame per sub-env, as ``SyncVectorEnv.render`` returns."""
         if self.render_mode is None:
             return None
-        return tuple(
-            draw_state(
-                (float(self._rx[i]), float(self._ry[i]), float(self._th[i])),
-                (float(self._ox[i]), float(self._oy[i])),
-                (float(self._gx[i]), float(self._gy[i])),
-                int(self._mode[i]),
-                self.params,
-            )
-            for i in range(self.num_envs)
-        )
+        frames = []
+        for (rx, ry, th, ox, oy, gx, gy, *_), mode in zip(self._obs.tolist(), self._mode.tolist()):
+            frames.append(draw_state((rx, ry, th), (ox, oy), (gx, gy), mode, self.params))
+        return tuple(frames)
 
     # -- internals --------------------------------------------------------------------------
 
@@ -304,59 +296,64 @@ class PushVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {a.shape}")
         if a.size and (a.min() < 0 or a.max() >= N_MOTIONS):
             raise ValueError(f"actions must be integers in [0, {N_MOTIONS}), got {a!r}")
-        return a.astype(np.int64, copy=False)
+        return np.ascontiguousarray(a, dtype=np.int64)
 
-    def _noisy_wheels(self, omega_l: np.ndarray, omega_r: np.ndarray, stepping: np.ndarray | None) -> tuple[Any, ...]:
-        """Slipped wheel speeds and slide ratios of the stepping sub-envs (``draw_noise``'s)."""
-        index = np.arange(self.num_envs) if stepping is None else np.flatnonzero(stepping)
+    def _noise_factors(self) -> np.ndarray:
+        """(3, N): wheel factors and slide ratio of this step (``draw_noise``'s) for the stepping
+        sub-envs; 1, 1, 0 for those that reset instead (they draw nothing)."""
+        stepping = ~self._needs_reset
+        index = np.flatnonzero(stepping) if not stepping.all() else np.arange(self.num_envs)
         z = self._step_normals(index)
-        slip_l, slip_r, slide = np.ones(self.num_envs), np.ones(self.num_envs), np.zeros(self.num_envs)
-        slip_l[index], slip_r[index], slide[index] = noise_factors(z[:, 0], z[:, 1], z[:, 2], self.noise)
-        return omega_l * slip_l, omega_r * slip_r, slide
+        factors = self._no_noise.copy()
+        factors[0, index], factors[1, index], factors[2, index] = noise_factors(z[:, 0], z[:, 1], z[:, 2], self.noise)
+        return factors
+
+    def _potential(self) -> np.ndarray:
+        """The shaping potential of every sub-env's state [mm]."""
+        (rx, ry, _), (ox, oy), (gx, gy) = self._obs[:, _ROBOT].T, self._obs[:, _OBJECT].T, self._obs[:, _GOAL].T
+        return potential(rx, ry, ox, oy, gx, gy, self.params)
 
     def _reset_worlds(self, index: np.ndarray, fixed: dict[str, Any]) -> None:
         """Draw new starts for the sub-envs ``index`` (in order) and set their state.
 
-        Every start is checked before any state changes, as ``PushEnv.reset`` does.
+        Every start is checked before any state changes, as ``PushEnv.reset`` does; then one
+        compiled call (``initial_state``'s kernel) sets them all.
         """
         if index.size == 0:
             return
-        starts = [self.scenario.sample(self._rng(i), fixed, self.params) for i in index.tolist()]
+        sample = self.scenario.sample
+        starts = [sample(self._rng(i), fixed, self.params) for i in index.tolist()]
         for start in starts:
             check_start(start, self.params)
-        # Few sub-envs reset per step: the float path of the same functions is the fast one.
-        for i, start in zip(index.tolist(), starts):
-            s = initial_state(start, self.params)
-            self._rx[i], self._ry[i], self._th[i], self._ox[i], self._oy[i] = s[:5]
-            self._gx[i], self._gy[i] = s.goal_x, s.goal_y
-            self._mode[i], self._contact[i], self._success[i] = s.mode, s.contact, s.success
-        self._n_repush[index] = 0
-        self._elapsed[index] = 0
+        rows = np.array([(*s.robot, *s.object, *s.goal) for s in starts], dtype=np.float64)
+        k = self.params.kernel_constants
+        _reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
     def _observations(self) -> np.ndarray:
-        return encode(self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy, self._mode)
+        return self._obs.copy()
 
     def _infos(self, mask: np.ndarray | None = None) -> dict[str, Any]:
         """Batched info of ``PushEnv``'s keys, each with its ``"_key"`` mask (default: all)."""
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=bool)
-        robot, obj, goal = np.empty((self.num_envs, 3)), np.empty((self.num_envs, 2)), np.empty((self.num_envs, 2))
-        robot[:, 0], robot[:, 1], robot[:, 2] = self._rx, self._ry, self._th
-        obj[:, 0], obj[:, 1], goal[:, 0], goal[:, 1] = self._ox, self._oy, self._gx, self._gy
+        poses = self._obs[:, : _GOAL.stop].copy()  # one copy; the three keys are views of it
         info: dict[str, Any] = {
-            "robot": robot,
-            "object": obj,
-            "goal": goal,
+            "robot": poses[:, _ROBOT],
+            "object": poses[:, _OBJECT],
+            "goal": poses[:, _GOAL],
             "mode": _MODE_NAMES[self._mode],
             "contact": self._contact.copy(),
             "is_success": self._success.copy(),
             "n_repush": self._n_repush.copy(),
         }
-        if not mask.all():
-            for key, value in info.items():
-                info[key] = _masked(value, mask)
-        for key in list(info):
-            info["_" + key] = mask.copy()
+        masks = np.empty((len(info), self.num_envs), dtype=bool)  # one row per key
+        if mask is None:
+            masks[:] = True
+        else:
+            masks[:] = mask
+            if not mask.all():
+                for key, value in info.items():
+                    info[key] = _masked(value, mask)
+        for key, row in zip(list(info), masks):
+            info["_" + key] = row
         return info
 
 

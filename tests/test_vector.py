@@ -258,3 +258,32 @@ def test_physics_array_path_takes_zero_d_and_broadcast_inputs():
     grid = step_bodies(np.full((2, 3), 100.0), 100.0, 0.0, np.array([141.0, 160.0, 139.0]), 100.0, 0.5, 0.5, params)
     assert all(np.shape(v) == (2, 3) for v in grid)
     assert tuple(float(v[1, 0]) for v in grid) == alone
+
+
+def test_actions_of_any_integer_dtype_and_layout_step_alike():
+    """int32, uint8 and strided action arrays give what contiguous int64 actions give."""
+    actions = biased_actions(np.random.default_rng(6), 60, 5)
+    runs = []
+    for convert in (
+        lambda a: a.astype(np.int64),
+        lambda a: a.astype(np.int32),
+        lambda a: a.astype(np.uint8),
+        lambda a: np.repeat(a, 2)[::2],  # a strided view
+    ):
+        env = PushVectorEnv(5, scenario="random", max_episode_steps=25)
+        out = [env.reset(seed=3)[0]]
+        out += [env.step(convert(a))[0] for a in actions]
+        runs.append(np.stack(out))
+    assert all(run.tobytes() == runs[0].tobytes() for run in runs[1:])
+
+
+def test_returned_arrays_are_fresh_every_step():
+    """Observations and infos returned earlier do not change when the env steps on."""
+    env = PushVectorEnv(4, scenario="random", max_episode_steps=10)
+    obs, info = env.reset(seed=0)
+    kept = (obs.copy(), {k: np.array(v, copy=True) for k, v in info.items()})
+    actions = np.full(4, 6)
+    for _ in range(25):  # through episode ends and resets
+        env.step(actions)
+    assert obs.tobytes() == kept[0].tobytes()
+    assert all(np.array_equal(info[k], v) for k, v in kept[1].items())
