@@ -779,14 +779,14 @@ def _arrival_test(approach: Any) -> Callable[[np.ndarray], np.ndarray] | None:
 BEST_HORIZON = 5
 
 
-def default_config(best: bool, push: Any, scenario: str = "paper") -> RepushConfig:
+def default_config(best: bool, push: Any, scenario: str = "paper", noise: NoiseConfig | None = None) -> RepushConfig:
     """The variant's re-push settings; the table's goal is the push planner's own in its absolute frame.
 
     Paper: r = the robot's distance, the approach error of Table 1's cells (+-5 mm, +-5 deg).
     Best: r = the object's distance (§5.2), the smaller error that an interpolated approach
     with lookahead leaves (half of it: +-2.5 mm, +-2.5 deg), and particle sets pushed
-    ``BEST_HORIZON`` steps at a time under the scenario's noise (the particles then also
-    express the slip and deflection of ``noisy``).
+    ``BEST_HORIZON`` steps at a time under the world's noise (``noise``, default the scenario's:
+    the particles then also express the slip and deflection of ``noisy``).
     """
     problem = getattr(getattr(push, "push", None), "problem", None)
     extra: dict[str, Any] = {}
@@ -797,7 +797,7 @@ def default_config(best: bool, push: Any, scenario: str = "paper") -> RepushConf
             distance="object",
             approach_error=ApproachError(2.5, math.radians(2.5)),
             horizon=BEST_HORIZON,
-            noise=SCENARIOS[scenario].noise,
+            noise=SCENARIOS[scenario].noise if noise is None else noise,
             **extra,
         )
     return RepushConfig(**extra)
@@ -808,14 +808,17 @@ def make_repush_policy(
     scenario: str = "paper",
     make_planner: Callable[..., Any] | None = None,
     config: RepushConfig | None = None,
+    noise: NoiseConfig | None = None,
     **planner_kwargs: Any,
 ) -> RepushPolicy:
     """The policy called ``name`` (``REPUSH_POLICY_NAMES``) on ``scenario``.
 
     ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planners (default:
     ``planners.make_policy``); ``planner_kwargs`` override the variant's planner settings
-    (``scheme``, ``act``, grids: see ``planners``). The eq. 9 tables are cached on disk, keyed by
-    the re-push settings and by the planners' problems and solved values.
+    (``scheme``, ``act``, grids: see ``planners``). ``noise``: the world's noise when it is not
+    the scenario's (a noise sweep); the ``-best`` variants push their particles under it. The
+    eq. 9 tables are cached on disk, keyed by the re-push settings and by the planners' problems
+    and solved values.
     """
     rule_name, best = _rule_name(name)
     if make_planner is None:
@@ -831,7 +834,9 @@ def make_repush_policy(
     ):
         approach = WallAwareApproach(approach)
     push = make_planner("push", scenario, **kwargs)
-    config = config or default_config(best, push, scenario)
+    if config is not None and noise is not None:
+        raise ValueError("make_repush_policy: give the noise in config, or noise without config, not both")
+    config = config or default_config(best, push, scenario, noise)
     arrived = _arrival_test(approach)
     rule: Any
     if rule_name == "repush":

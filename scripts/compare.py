@@ -1,20 +1,23 @@
 """The comparison: run named protocols for named policies; write tables, JSON and figures.
 
     python -m scripts.compare                                  # all protocols, all available policies
-    python -m scripts.compare --quick                          # random/noisy on 50 episodes each
+    python -m scripts.compare --quick                          # random/noisy(-2x/-3x) on 50 episodes each
     python -m scripts.compare --protocols paper --policies repush fixed-10 fixed-20 push-only
 
 For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, every episode),
 ``<out>/<protocol>.md`` (the table it prints) and PNG figures beside them: success rates with
 95 % Wilson intervals, and a trajectory per policy coloured by mode (paper Fig. 10); with a
-re-push planner also its particles (Fig. 8) and value map (Fig. 9). Protocols and their seeds:
-``pushenv.evaluation.protocols``; docs/evaluation.md records the results.
+re-push planner also its particles (Fig. 8) and value map (Fig. 9). Protocols that share
+their starts at different noise (``noisy``, ``noisy-2x``, ``noisy-3x``) also give
+``<out>/noise_sweep.md`` and ``noise_sweep.png``: success against noise. Protocols and their
+seeds: ``pushenv.evaluation.protocols``; docs/evaluation.md records the results.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -33,6 +36,7 @@ from pushenv.evaluation.policies import (
 from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, results_document, write_results
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, default_workers, evaluate, get_policy, run_episodes
+from pushenv.io import atomic_write_text
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
@@ -153,11 +157,54 @@ def trajectory_episode(protocol: Any, policy_run: PolicyRun) -> EpisodeResult:
     (episodes are deterministic given their seed, so it is the same episode)."""
     wins = [r for r in policy_run.results if r.success]
     index = max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
-    policy = get_policy(policy_run.spec, protocol.scenario)
+    policy = get_policy(policy_run.spec, protocol.scenario, protocol.noise)
     (episode,) = run_episodes(
-        policy, policy_run.spec.label, protocol.scenario, [(index, protocol.episodes[index])], record=[index]
+        policy,
+        policy_run.spec.label,
+        protocol.scenario,
+        [(index, protocol.episodes[index])],
+        record=[index],
+        noise=protocol.noise,
     )
     return episode
+
+
+def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
+    """Groups of protocol names that run the same starts (scenario and seeds) at different noise."""
+    groups: dict[tuple[Any, ...], list[Any]] = {}
+    for protocol in protocols:
+        key = (protocol.scenario, tuple(e.seed for e in protocol.episodes))
+        groups.setdefault(key, []).append(protocol)
+    return [
+        [p.name for p in group] for group in groups.values() if len({p.world_noise for p in group}) == len(group) > 1
+    ]
+
+
+def noise_sweep_table(documents: Sequence[dict[str, Any]]) -> str:
+    """Markdown: successes per policy (rows) at each noise level (columns)."""
+    docs = sorted(documents, key=lambda d: d["noise"]["push_deflection_std"])
+    by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
+    head = [
+        f"`{d['protocol']}` ({100 * d['noise']['wheel_slip_std']:g} %, "
+        f"{math.degrees(d['noise']['push_deflection_std']):g} deg)"
+        for d in docs
+    ]
+    lines = [
+        "Success against noise (same starts; wheel slip std, push deflection std per step), "
+        "successes / episodes and rate [95 % Wilson]:",
+        "",
+        "| policy | " + " | ".join(head) + " |",
+        "|---|" + "---|" * len(docs),
+    ]
+    for label in by_doc[0]:
+        if all(label in b for b in by_doc):
+            cells = [
+                f"{b[label]['successes']}/{b[label]['episodes']}, {100 * b[label]['success_rate']:.1f} % "
+                f"[{100 * b[label]['wilson_low']:.1f}, {100 * b[label]['wilson_high']:.1f}]"
+                for b in by_doc
+            ]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -192,6 +239,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(markdown_table(document))
         print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
         documents[name] = document
+    for group in noise_sweeps([get_protocol(p) for p in protocols]):
+        table = noise_sweep_table([documents[p] for p in group])
+        print("\n" + table)
+        atomic_write_text(out / "noise_sweep.md", table)
+        figure_paths.append(figures.noise_sweep_figure([documents[p] for p in group], out / "noise_sweep.png"))
     figure_paths += planner_figures(all_specs, get_protocol(protocols[0]).scenario, out)
     figure_paths += agent_figures(all_specs, out)
     print("\nfigures:")

@@ -5,6 +5,9 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
+from pushenv.evaluation.protocols import get_protocol
 from pushenv.io import load_json
 from scripts import compare
 
@@ -35,6 +38,21 @@ def test_compare_writes_json_table_and_figures(tmp_path, capsys):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = capsys.readouterr().out
     assert "| straight | 5 | 1 |" in out and "paper-small_success.png" in out
+
+
+def test_compare_writes_the_noise_sweep(tmp_path, capsys):
+    """Protocols with the same starts at different noise give a sweep table and figure."""
+    protocols = ["noisy-small", "noisy-3x-small"]
+    args = ["--protocols", *protocols, "--policies", "straight", "--out", str(tmp_path), "--workers", "1"]
+    assert compare.main([*args, "--no-progress"]) == 0
+    docs = [load_json(tmp_path / f"{p}.json") for p in protocols]
+    assert docs[1]["noise"]["push_deflection_std"] == pytest.approx(3 * docs[0]["noise"]["push_deflection_std"])
+    table = (tmp_path / "noise_sweep.md").read_text()
+    assert "`noisy-small` (5 %, 5 deg)" in table and "`noisy-3x-small` (15 %, 15 deg)" in table
+    assert "| straight | 0/50, 0.0 %" in table
+    assert (tmp_path / "noise_sweep.png").read_bytes()[:4] == b"\x89PNG"
+    assert compare.noise_sweeps([get_protocol("random-small"), get_protocol("noisy-small")]) == []
+    assert "noise_sweep.png" in capsys.readouterr().out
 
 
 def test_compare_rejects_bad_names_before_any_work(tmp_path, capsys):

@@ -20,11 +20,12 @@ from pushenv.evaluation import (
     straight_line_bound,
 )
 from pushenv.evaluation.policies import StraightPolicy
-from pushenv.evaluation.protocols import Episode, Protocol
+from pushenv.evaluation.protocols import Episode, Protocol, scaled_noise
 from pushenv.evaluation.report import markdown_table, pairwise_mcnemar, results_document, summarize
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun
 from pushenv.evaluation.stats import discordant_pairs, fisher_exact, mcnemar_exact, wilson_interval
 from pushenv.physics import PhysicsParams
+from pushenv.scenarios import NOISY_DEFAULT, NoiseConfig
 
 # -- statistics ----------------------------------------------------------------------------------
 
@@ -82,6 +83,53 @@ def test_protocols_are_fixed_and_separate_from_training_seeds():
         get_protocol("nope")
     with pytest.raises(ValueError, match="repeats a seed"):
         Protocol("x", "random", (Episode(1), Episode(1)))
+
+
+def test_noise_sweep_protocols_share_the_noisy_starts_at_scaled_noise():
+    noisy = get_protocol("noisy")
+    assert noisy.noise is None and noisy.world_noise == NOISY_DEFAULT
+    for scale in (2, 3):
+        harsher = get_protocol(f"noisy-{scale}x")
+        assert harsher.episodes == noisy.episodes and harsher.scenario == "noisy"
+        assert harsher.world_noise.wheel_slip_std == pytest.approx(0.05 * scale)
+        assert harsher.world_noise.push_deflection_std == pytest.approx(math.radians(5.0 * scale))
+        small = get_protocol(f"noisy-{scale}x-small")
+        assert small.world_noise == harsher.world_noise and small.episodes == harsher.episodes[:50]
+    with pytest.raises(ValueError, match="noise scale must be"):
+        scaled_noise(-1.0)
+    with pytest.raises(TypeError, match="noise must be a NoiseConfig"):
+        Protocol("x", "random", (Episode(1),), noise=0.1)  # type: ignore[arg-type]
+
+
+def test_runner_applies_the_protocols_noise():
+    """noisy's starts with the noise off are the random scenario's world; more noise changes outcomes."""
+    from pushenv.evaluation.runner import run_episodes
+
+    chunk = list(enumerate(get_protocol("noisy-small").episodes))[:8]
+
+    def outcomes(scenario, noise=None):
+        return [
+            (r.steps, r.success, r.episode_return)
+            for r in run_episodes(_SeedEcho(), "echo", scenario, chunk, noise=noise)
+        ]
+
+    assert outcomes("noisy", NoiseConfig()) == outcomes("random")
+    assert outcomes("noisy", NOISY_DEFAULT) == outcomes("noisy")
+    assert outcomes("noisy", scaled_noise(3)) != outcomes("noisy")
+
+
+def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
+    """build_policy hands a sweep's noise to the re-push planners only (they push particles under it)."""
+    import planners
+    from pushenv.evaluation.policies import build_policy
+
+    seen = []
+    monkeypatch.setattr(planners, "make_policy", lambda name, scenario, **kw: seen.append((name, kw)) or name)
+    loud = scaled_noise(3)
+    build_policy(PolicySpec("repush-best"), "noisy", loud)
+    build_policy(PolicySpec("approach-push"), "noisy", loud)
+    build_policy(PolicySpec("fixed-10-best"), "noisy")
+    assert seen == [("repush-best", {"noise": loud}), ("approach-push", {}), ("fixed-10-best", {})]
 
 
 def test_policy_names_are_checked_before_work():

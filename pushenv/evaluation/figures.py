@@ -6,7 +6,9 @@
   approaching, teal when re-approaching; object red);
 - ``particles_figure``: the particle spread of the object while pushing after an approach
   (paper Fig. 8);
-- ``value_map_figure``: the re-push value V(r, phi) and its threshold policy (paper Fig. 9).
+- ``value_map_figure``: the re-push value V(r, phi) and its threshold policy (paper Fig. 9);
+- ``noise_sweep_figure``: success rate against the world's noise, one line per policy, over
+  protocols that share their starts (``noisy``, ``noisy-2x``, ``noisy-3x``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,14 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from pushenv.io import atomic_path  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
 
-__all__ = ["success_figure", "trajectory_figure", "phases", "particles_figure", "value_map_figure"]
+__all__ = [
+    "success_figure",
+    "trajectory_figure",
+    "phases",
+    "particles_figure",
+    "value_map_figure",
+    "noise_sweep_figure",
+]
 
 MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "darkcyan"}
 OBJECT_COLOUR = "tab:red"
@@ -57,6 +66,32 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     ax.set_ylabel("success rate [%] (95 % Wilson interval)")
     ax.set_title(f"{document['protocol']}: {document['episodes']} episodes")
     ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Success rate [%] with 95 % Wilson intervals against the push deflection std [deg] (the wheel
+    slip grows in proportion), one line per policy present in every document."""
+    docs = sorted(documents, key=lambda d: d["noise"]["push_deflection_std"])
+    if len(docs) < 2:
+        raise ValueError(f"noise_sweep_figure needs at least 2 protocols, got {len(docs)}")
+    x = np.degrees([d["noise"]["push_deflection_std"] for d in docs])
+    by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
+    labels = [p for p in by_doc[0] if all(p in b for b in by_doc[1:])]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for k, label in enumerate(labels):
+        rows = [b[label] for b in by_doc]
+        rate = np.array([100 * r["success_rate"] for r in rows])
+        low = np.clip(rate - np.array([100 * r["wilson_low"] for r in rows]), 0.0, None)
+        high = np.clip(np.array([100 * r["wilson_high"] for r in rows]) - rate, 0.0, None)
+        shift = (k - (len(labels) - 1) / 2) * 0.08  # [deg]: keep the interval bars apart
+        ax.errorbar(x + shift, rate, yerr=np.vstack([low, high]), marker="o", ms=3, capsize=3, label=label)
+    ax.set_xticks(x, [f"{xi:g} deg\n{100 * d['noise']['wheel_slip_std']:g} %" for xi, d in zip(x, docs)])
+    ax.set_xlabel("push deflection std / wheel slip std (per step)")
+    ax.set_ylabel("success rate [%] (95 % Wilson interval)")
+    ax.set_title(f"success under noise: {', '.join(d['protocol'] for d in docs)} (same starts)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="lower left")
     return _save(fig, path)
 
 

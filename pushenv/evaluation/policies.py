@@ -23,6 +23,7 @@ import numpy as np
 
 from pushenv.motions import STRAIGHT
 from pushenv.observation import decode
+from pushenv.scenarios import NoiseConfig
 
 __all__ = [
     "PolicySpec",
@@ -191,14 +192,22 @@ def _parse_value(raw: str) -> Any:
     return raw
 
 
-def build_policy(spec: PolicySpec, scenario: str) -> Any:
-    """The policy object for ``spec`` on ``scenario`` (built-in, planner or agent)."""
+def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None) -> Any:
+    """The policy object for ``spec`` on ``scenario`` (built-in, planner or agent).
+
+    ``noise`` (None: the scenario's) is the world's noise where it differs from the scenario's
+    (a noise-sweep protocol); it reaches the policies that model noise, the re-push planners.
+    The agents and the other planners act the same under any noise.
+    """
     kwargs = dict(spec.kwargs)
     try:
         if spec.name in BUILTIN_POLICIES:
             return BUILTIN_POLICIES[spec.name](**kwargs)
         if spec.name in planner_names():
             planners = importlib.import_module("planners")
+            repush = _optional_module("planners.repush")
+            if noise is not None and repush is not None and spec.name in repush.REPUSH_POLICY_NAMES:
+                kwargs.setdefault("noise", noise)
             return planners.make_policy(spec.name, scenario, **kwargs)
     except TypeError as exc:
         if not kwargs:

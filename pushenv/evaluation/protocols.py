@@ -10,10 +10,19 @@ name               scenario  episodes  episodes
 ``paper``          paper     21        seed i, phi_0 = i - 10 deg (i = 0..20): Table 2
 ``random``         random    500       seeds 10_000 .. 10_499
 ``noisy``          noisy     500       seeds 20_000 .. 20_499
+``noisy-2x``       noisy     500       the starts of ``noisy``, at twice its noise (10 %, 10 deg)
+``noisy-3x``       noisy     500       the starts of ``noisy``, at three times its noise (15 %, 15 deg)
 ``random-small``   random    50        the first 50 episodes of ``random``
 ``noisy-small``    noisy     50        the first 50 episodes of ``noisy``
 ``paper-small``    paper     5         phi_0 = -10, -5, 0, 5, 10 deg (seeds 0, 5, 10, 15, 20)
+``noisy-2x-small`` noisy     50        the first 50 episodes of ``noisy-2x`` (and ``-3x``)
 =================  ========  ========  ==================================================
+
+``noisy``, ``noisy-2x`` and ``noisy-3x`` are a noise sweep: the same seeds, so the same 500
+starts (a reset draws the start before any noise), at 1, 2 and 3 times the ``noisy`` scenario's
+wheel slip and push deflection (a protocol's ``noise`` overrides its scenario's, for the env and
+for the planners that model noise). Where the default noise leaves almost no failure, the
+harsher levels show whether the policies still differ.
 
 500 episodes tell a 71 % success rate from 57 % with room to spare (SPEC §2: about 175 per
 policy are needed); the ``-small`` ones are for smoke runs (``--quick``) and tests.
@@ -26,7 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from pushenv.scenarios import SCENARIOS, paper_start
+from pushenv.scenarios import NOISY_DEFAULT, SCENARIOS, NoiseConfig, paper_start
 
 __all__ = [
     "EVAL_SEED_FLOOR",
@@ -35,6 +44,7 @@ __all__ = [
     "PROTOCOLS",
     "QUICK_VARIANT",
     "get_protocol",
+    "scaled_noise",
     "protocol_names",
 ]
 
@@ -66,10 +76,13 @@ class Protocol:
     scenario: str
     episodes: tuple[Episode, ...] = field(repr=False)
     description: str = ""
+    noise: NoiseConfig | None = None  # the world's noise; None: the scenario's
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
             raise ValueError(f"Protocol {self.name!r}: unknown scenario {self.scenario!r}; known: {sorted(SCENARIOS)}")
+        if self.noise is not None and not isinstance(self.noise, NoiseConfig):
+            raise TypeError(f"Protocol {self.name!r}: noise must be a NoiseConfig or None, got {self.noise!r}")
         if not self.episodes:
             raise ValueError(f"Protocol {self.name!r} has no episodes")
         seeds = [e.seed for e in self.episodes]
@@ -79,9 +92,21 @@ class Protocol:
     def __len__(self) -> int:
         return len(self.episodes)
 
+    @property
+    def world_noise(self) -> NoiseConfig:
+        """The noise the episodes run under: the protocol's, else its scenario's."""
+        return self.noise if self.noise is not None else SCENARIOS[self.scenario].noise
+
     def subset(self, name: str, indices: tuple[int, ...], description: str = "") -> Protocol:
-        """A smaller protocol made of some of these episodes (same seeds, same options)."""
-        return Protocol(name, self.scenario, tuple(self.episodes[i] for i in indices), description)
+        """A smaller protocol made of some of these episodes (same seeds, options and noise)."""
+        return Protocol(name, self.scenario, tuple(self.episodes[i] for i in indices), description, self.noise)
+
+
+def scaled_noise(scale: float, base: NoiseConfig = NOISY_DEFAULT) -> NoiseConfig:
+    """``base`` with both standard deviations multiplied by ``scale`` (>= 0)."""
+    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
+        raise ValueError(f"noise scale must be a finite number >= 0, got {scale!r}")
+    return NoiseConfig(base.wheel_slip_std * scale, base.push_deflection_std * scale)
 
 
 def _paper() -> Protocol:
@@ -97,12 +122,21 @@ def _seeded(name: str, scenario: str, seeds: range) -> Protocol:
     return Protocol(name, scenario, episodes, f"{scenario} scenario, seeds {seeds.start}..{seeds.stop - 1}")
 
 
+def _noisier(noisy: Protocol, scale: int) -> Protocol:
+    noise = scaled_noise(scale)
+    description = (
+        f"noisy's starts at {scale}x its noise ({100 * noise.wheel_slip_std:g} % wheel slip, "
+        f"{math.degrees(noise.push_deflection_std):g} deg push deflection)"
+    )
+    return Protocol(f"noisy-{scale}x", noisy.scenario, noisy.episodes, description, noise)
+
+
 def _build() -> dict[str, Protocol]:
     paper = _paper()
     random = _seeded("random", "random", RANDOM_SEEDS)
     noisy = _seeded("noisy", "noisy", NOISY_SEEDS)
     small = tuple(range(50))
-    return {
+    protocols = {
         "paper": paper,
         "random": random,
         "noisy": noisy,
@@ -110,11 +144,19 @@ def _build() -> dict[str, Protocol]:
         "random-small": random.subset("random-small", small, "the first 50 episodes of random"),
         "noisy-small": noisy.subset("noisy-small", small, "the first 50 episodes of noisy"),
     }
+    for scale in NOISE_SWEEP:
+        harsher = _noisier(noisy, scale)
+        protocols[harsher.name] = harsher
+        protocols[f"{harsher.name}-small"] = harsher.subset(
+            f"{harsher.name}-small", small, f"the first 50 episodes of {harsher.name}"
+        )
+    return protocols
 
 
+NOISE_SWEEP = (2, 3)  # multiples of the noisy scenario's noise with a protocol of their own
 PROTOCOLS: dict[str, Protocol] = _build()
-DEFAULT_PROTOCOLS = ("paper", "random", "noisy")
-QUICK_VARIANT = {"random": "random-small", "noisy": "noisy-small"}  # what --quick runs instead
+DEFAULT_PROTOCOLS = ("paper", "random", "noisy", "noisy-2x", "noisy-3x")
+QUICK_VARIANT = {name: f"{name}-small" for name in ("random", "noisy", "noisy-2x", "noisy-3x")}  # what --quick runs
 
 
 def protocol_names() -> list[str]:

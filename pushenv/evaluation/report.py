@@ -11,7 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +100,7 @@ def results_document(
         "protocol": protocol.name,
         "scenario": protocol.scenario,
         "description": protocol.description,
+        "noise": asdict(protocol.world_noise),  # wheel_slip_std [-], push_deflection_std [rad]
         "episodes": len(protocol),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": wall_seconds,

@@ -19,7 +19,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -31,6 +31,7 @@ from pushenv.evaluation.policies import PolicySpec, build_policy
 from pushenv.evaluation.protocols import Episode, Protocol
 from pushenv.motions import STEP_LENGTH
 from pushenv.physics import PhysicsParams
+from pushenv.scenarios import NoiseConfig
 
 __all__ = ["CHUNK", "EpisodeResult", "straight_line_bound", "run_episodes", "evaluate", "default_workers"]
 
@@ -86,15 +87,18 @@ def run_episodes(
     scenario: str,
     episodes: Sequence[tuple[int, Episode]],
     record: Iterable[int] = (),
+    noise: NoiseConfig | None = None,
 ) -> list[EpisodeResult]:
     """Run ``episodes`` (protocol index, episode) of ``scenario`` in lockstep with one policy.
 
     ``record``: protocol indices whose trajectories (robot, object, env mode, action and, if the
-    policy has ``describe_state(state)``, its own mode per step) are kept.
+    policy has ``describe_state(state)``, its own mode per step) are kept. ``noise``: the world's
+    noise (None: the scenario's).
     """
     record = set(record)
     n = len(episodes)
-    envs = [gym.make(pushenv.ENV_ID, scenario=scenario) for _ in range(n)]
+    noise_kwargs = {} if noise is None else asdict(noise)  # the env's wheel_slip_std, push_deflection_std
+    envs = [gym.make(pushenv.ENV_ID, scenario=scenario, **noise_kwargs) for _ in range(n)]
     params: PhysicsParams = envs[0].unwrapped.params  # type: ignore[attr-defined]
     obs = np.empty((n, pushenv.observation.OBS_SIZE), dtype=np.float64)
     bounds, trajectories = [], []
@@ -176,24 +180,24 @@ def _append(traj: dict[str, list[Any]], info: dict[str, Any], action: int, plan_
 
 # -- parallel evaluation ------------------------------------------------------------------------
 
-_POLICIES: dict[tuple[PolicySpec, str], Any] = {}  # per process: each worker builds a policy once
+_POLICIES: dict[tuple[PolicySpec, str, NoiseConfig | None], Any] = {}  # per process: each worker builds a policy once
 
 
-def get_policy(spec: PolicySpec, scenario: str) -> Any:
-    """The policy for (spec, scenario), built on first use in this process."""
-    key = (spec, scenario)
+def get_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None) -> Any:
+    """The policy for (spec, scenario, noise), built on first use in this process."""
+    key = (spec, scenario, noise)
     if key not in _POLICIES:
-        _POLICIES[key] = build_policy(spec, scenario)
+        _POLICIES[key] = build_policy(spec, scenario, noise)
     return _POLICIES[key]
 
 
-Task = tuple[PolicySpec, str, tuple[tuple[int, Episode], ...], tuple[int, ...]]
+Task = tuple[PolicySpec, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
 
 
 def _execute(task: Task) -> tuple[PolicySpec, list[EpisodeResult], float]:
-    spec, scenario, chunk, record = task
+    spec, scenario, noise, chunk, record = task
     start = time.perf_counter()
-    results = run_episodes(get_policy(spec, scenario), spec.label, scenario, chunk, record)
+    results = run_episodes(get_policy(spec, scenario, noise), spec.label, scenario, chunk, record, noise)
     return spec, results, time.perf_counter() - start
 
 
@@ -248,13 +252,14 @@ def evaluate(
         raise ValueError(f"workers must be >= 1, got {workers}")
     record = tuple(sorted(set(record)))
     for spec in specs:
-        get_policy(spec, protocol.scenario)
+        get_policy(spec, protocol.scenario, protocol.noise)
     indexed = list(enumerate(protocol.episodes))
     tasks: list[Task] = []
     for spec in specs:
         for k in range(0, len(indexed), CHUNK):
             chunk = tuple(indexed[k : k + CHUNK])
-            tasks.append((spec, protocol.scenario, chunk, tuple(i for i in record if k <= i < k + CHUNK)))
+            recorded = tuple(i for i in record if k <= i < k + CHUNK)
+            tasks.append((spec, protocol.scenario, protocol.noise, chunk, recorded))
     collected: dict[PolicySpec, list[EpisodeResult]] = {spec: [] for spec in specs}
     seconds: dict[PolicySpec, float] = {spec: 0.0 for spec in specs}
     bar = tqdm(
