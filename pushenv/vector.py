@@ -178,11 +178,12 @@ class PushVectorEnv(VectorEnv):
         steps' worth in one call gives the same numbers (the generator fills them in order), so
         each sub-env reads ahead and ``_rng`` rewinds it before anything else draws (a reset).
         """
-        for i in index[self._used[index] >= NOISE_READ_AHEAD].tolist():
+        refill = index[self._used[index] >= NOISE_READ_AHEAD]
+        for i in refill.tolist():
             rng = self._rng(i)
-            self._snapshots[i] = dict(rng.bit_generator.state)
-            self._normals[i] = rng.standard_normal((NOISE_READ_AHEAD, 3))
-            self._used[i] = 0
+            self._snapshots[i] = rng.bit_generator.state  # a new dict on every read
+            rng.standard_normal(out=self._normals[i])
+        self._used[refill] = 0
         z = self._normals[index, self._used[index]]
         self._used[index] += 1
         return z
