@@ -26,7 +26,7 @@ Differences from ``SyncVectorEnv`` of ``PushEnv`` (documented in docs/performanc
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -128,7 +128,7 @@ class PushVectorEnv(VectorEnv):
         # Noise read ahead per sub-env (see _step_normals): rows drawn, rows used, state before.
         self._normals = np.zeros((self.num_envs, NOISE_READ_AHEAD, 3))
         self._used = np.full(self.num_envs, NOISE_READ_AHEAD, dtype=np.int64)
-        self._snapshots: list[dict[str, Any] | None] = [None] * self.num_envs
+        self._snapshots: list[Mapping[str, Any] | None] = [None] * self.num_envs
         self._seeds: list[int | None] = [None] * self.num_envs
         n = self.num_envs
         # World state: each sub-env's observation row holds its pose, object, goal and one-hot mode
