@@ -365,7 +365,8 @@ def check_start(start: Start, params: PhysicsParams) -> None:
     (rx, ry, _), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
     problem = _start_problem(rx, ry, ox, oy, gx, gy, params.kernel_constants)
     if problem == START_OVERLAP:
-        dist = math.sqrt((ox - rx) ** 2 + (oy - ry) ** 2)
+        dx, dy = ox - rx, oy - ry
+        dist = math.sqrt(dx * dx + dy * dy)  # for the message; the test is the kernel's
         raise ValueError(
             f"reset options 'robot' and 'object' overlap: centres {dist:.3f} mm apart, "
             f"they need at least {params.contact_distance} mm"
