@@ -425,13 +425,6 @@ def transition_arrays(
     return out
 
 
-def terminal_distances(config: RepushConfig, params: PhysicsParams) -> np.ndarray:
-    """Distances r of the grid at which the object (straight ahead of the robot) is in the goal."""
-    r = config.r_grid
-    object_r = r if config.distance == "object" else r - params.contact_distance
-    return object_r <= 0.5 * params.goal_size / math.sqrt(2.0) + 1e-9
-
-
 def build_tables(
     approach: Any,
     push: Any,
@@ -461,7 +454,9 @@ def build_tables(
         arrays["lost"],
         arrays["lost_cost"],
         phi0,
-        terminal_distances(config, params),
+        # No state is terminal by its distance alone: a particle's cost ends when it is in the goal
+        # (simulated), so a wide spread near the goal still pays for the particles that miss it.
+        np.zeros(len(config.r_grid), dtype=bool),
         steps=arrays["steps"],
         allowed=config.threshold_grid >= config.spread_grid[phi0] - 1e-9,
         max_value=config.max_value,
@@ -482,7 +477,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 6  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
+CACHE_VERSION = 7  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
 
 
 def cache_dir(root: Path | None = None) -> Path:

@@ -184,6 +184,17 @@ def test_straight_pushing_diverges_and_the_pipeline_builds_tables():
     assert np.all(np.isfinite(tables.value)) and np.all(tables.reapproach_cost == 5)  # turning never arrives
 
 
+def test_near_the_goal_a_wide_spread_costs_what_its_particles_miss():
+    """No distance is terminal by itself: V = 0 comes only from particles that reach the goal."""
+    config = RepushConfig(
+        r_max=80.0, spread_max=math.radians(30.0), n_particles=5, reapproach="simulated", reapproach_cap=5
+    )
+    tables = build_tables(_Constant(TURN_LEFT), _Constant(STRAIGHT), config, PhysicsParams())
+    at_goal = int(np.flatnonzero(tables.r_grid == 40.0)[0])  # robot 40 mm out: the object dead ahead is at the goal
+    assert tables.value[at_goal, 0] == pytest.approx(1.0)  # one step, and the env reports the success
+    assert tables.value[at_goal, -1] > 100.0  # a 30 deg spread: most particles miss the goal and are lost
+
+
 def test_reapproach_cost_from_the_approach_planners_values():
     """d(psi) = backing-off steps + V_approach where the back-off ends, capped (the paper's model)."""
     params = PhysicsParams()
