@@ -11,7 +11,10 @@ the bit, docs/performance.md). ``atan2`` and ``hypot`` are avoided on purpose (l
 round differently); ``sin``, ``cos`` and ``sqrt`` are libm's, as Python's ``math``.
 
 The compiled code is cached in ``__pycache__`` (the first import compiles it, for some seconds;
-later imports and spawned worker processes load it).
+later imports and spawned worker processes load it). The other compiled code of the package lives
+here too, because numba's cache is per file: the world's kernels (``pushenv.world``), the start
+kernels (the random scenario's rejection test, ``check_start``'s test) and the vector env's
+in-place step and reset (``pushenv.vector``).
 
 Units: millimetres, seconds, radians.
 
