@@ -141,7 +141,6 @@ class PushVectorEnv(VectorEnv):
         self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
         self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
         self._no_noise = np.array([np.ones(n), np.ones(n), np.zeros(n)])  # wheel factors, slide ratio
-        self._limit = 0 if self.max_episode_steps is None else self.max_episode_steps  # 0: no limit
         self._has_reset = False
 
     # -- seeding --------------------------------------------------------------------------
@@ -246,9 +245,10 @@ class PushVectorEnv(VectorEnv):
             before = self._potential()
         n = self.num_envs
         reward, ends = np.empty(n), np.empty((2, n), dtype=bool)
+        limit = self.max_episode_steps or 0  # read at every step, as it was; 0: no limit
         n_ended = _vector_step(
             obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed,
-            a, self._motions, noise, self._needs_reset, self.failure_cost, self._limit,
+            a, self._motions, noise, self._needs_reset, self.failure_cost, limit,
             self.params.kernel_constants, reward, ends,
         )  # fmt: skip
         terminated, truncated = ends[0], ends[1]

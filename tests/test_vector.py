@@ -287,3 +287,15 @@ def test_returned_arrays_are_fresh_every_step():
         env.step(actions)
     assert obs.tobytes() == kept[0].tobytes()
     assert all(np.array_equal(info[k], v) for k, v in kept[1].items())
+
+
+def test_step_limit_set_after_construction_applies_at_the_next_step():
+    """``max_episode_steps`` is read at every step (SB3's ``set_attr`` changes it on the vector env)."""
+    env = PushVectorEnv(2, scenario="paper", max_episode_steps=None)
+    env.reset(seed=0)
+    turns = np.zeros(2, dtype=np.int64)  # turning in place never ends an episode
+    for _ in range(5):
+        assert not env.step(turns)[3].any()
+    env.max_episode_steps = 7
+    assert not env.step(turns)[3].any()  # step 6
+    assert env.step(turns)[3].all()  # step 7
