@@ -225,7 +225,9 @@ def test_turning_in_place_never_moves_the_object(state, a, s):
     rx, ry, _, ox, oy = state
     assume(math.dist((rx, ry), (ox, oy)) >= CONTACT)
     after = step(state, a, s)
-    assert after[:2] == (rx, ry) and after[3:] == (ox, oy)
+    assert after[:2] == (rx, ry)
+    # An object exactly touching is re-projected onto the contact circle: it may move by rounding.
+    assert math.dist(after[3:], (ox, oy)) <= ROUNDING
 
 
 @PROPERTY
