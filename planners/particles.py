@@ -80,6 +80,21 @@ def deviation(robot_x: Any, robot_y: Any, object_x: Any, object_y: Any, goal_x: 
     return wrap_angle(to_object - to_goal)
 
 
+PUSH_REACH = 2.0  # [mm]: a gap up to which a push goes on (the next step forward closes it)
+
+
+def in_push_reach(
+    robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any, params: PhysicsParams
+) -> Any:
+    """True where a push goes on: the object within the push cone (|phi| <= push_half_angle) and
+    at most ``PUSH_REACH`` [mm] from touching. The env's push flag asks for contact within 1e-6 mm,
+    but a push step that noise deflects leaves the bodies some micrometres apart: no lost push."""
+    dx, dy = np.asarray(object_x) - robot_x, np.asarray(object_y) - robot_y
+    gap = np.hypot(dx, dy) - params.contact_distance
+    phi = wrap_angle(np.arctan2(dy, dx) - robot_theta)
+    return (gap <= PUSH_REACH) & (np.abs(phi) <= params.push_half_angle)
+
+
 def particles_after_approach(
     n: int,
     obj: tuple[float, float],
@@ -134,7 +149,7 @@ class PushPaths(NamedTuple):
     robot_theta: np.ndarray
     object_x: np.ndarray
     object_y: np.ndarray
-    pushing: np.ndarray  # in push contact after the step
+    pushing: np.ndarray  # the push goes on after the step (``in_push_reach``)
     success: np.ndarray
     active: np.ndarray
 
@@ -184,7 +199,9 @@ def push_particles(
         rx, ry, th = (np.where(keep, old, new) for old, new in ((rx, r.robot_x), (ry, r.robot_y), (th, r.robot_theta)))
         ox, oy = np.where(keep, ox, r.object_x), np.where(keep, oy, r.object_y)
         mode = np.where(keep, mode, r.mode)
-        pushing = np.where(keep, pushing, r.mode == PUSH)
+        pushing = np.where(
+            keep, pushing, in_push_reach(r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y, params)
+        )
         success = success | (active & r.success)
         active = active & ~(r.success | r.failure)
         history.append((rx, ry, th, ox, oy, pushing, success, active))

@@ -46,6 +46,7 @@ from planners.cache import CODE_VERSION as PLANNERS_CODE_VERSION
 from planners.particles import (
     ApproachError,
     deviation,
+    in_push_reach,
     particles_after_approach,
     particles_at_deviation,
     push_particles,
@@ -74,7 +75,8 @@ __all__ = [
 BACKWARD_STRAIGHT = 15  # motion index: 10 mm straight back
 PLAN_APPROACH, PLAN_PUSH, PLAN_BACKOFF = 0, 1, 2
 PLAN_MODE_NAMES = ("approach", "push", "back-off")
-CONTACT_DISTANCE = PhysicsParams().contact_distance  # [mm]
+PARAMS = PhysicsParams()  # the env's default bodies (the observation carries no parameters)
+CONTACT_DISTANCE = PARAMS.contact_distance  # [mm]
 ANGLE_TOLERANCE = 1e-6  # |psi| must exceed phi_a by this much [rad]: phi_0 = 10 deg is not above 10 deg
 
 
@@ -477,7 +479,7 @@ def build_tables(
 
 # -- cache ----------------------------------------------------------------------------------------------
 
-CACHE_VERSION = 7  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
+CACHE_VERSION = 8  # bump whenever the tables' model or solver changes (the planners' CODE_VERSION is in the key too)
 
 
 def cache_dir(root: Path | None = None) -> Path:
@@ -646,7 +648,10 @@ class RepushPolicy:
         touched = state[:, 5] > 0
         state[in_push, 3] = threshold[in_push]
         exceeded = psi > threshold + ANGLE_TOLERANCE
-        lost = np.where(touched, ~pushing, gap > MAX_CLOSING_GAP)
+        # Once touched, the push is lost when the object is out of reach (not merely micrometres
+        # off contact after a deflected step: ``in_push_reach``); before, when the gap is too wide.
+        reach = in_push_reach(d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, PARAMS)
+        lost = np.where(touched, ~reach, gap > MAX_CLOSING_GAP)
         leave = in_push & (lost | exceeded)
         state[leave & ~lost, 4] += 1
         state[leave, 0] = PLAN_BACKOFF

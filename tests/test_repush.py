@@ -10,6 +10,7 @@ import pytest
 from planners.particles import (
     ApproachError,
     deviation,
+    in_push_reach,
     particles_after_approach,
     particles_at_deviation,
     push_particles,
@@ -121,6 +122,49 @@ def test_policy_pushes_below_the_threshold_and_backs_off_above():
     # A new episode resets the memory, and an episode starting out of contact approaches.
     actions, state = policy.predict(_obs(3.0, APPROACH).repeat(2, axis=0), state, np.array([True, False]))
     assert policy.describe_state(state)[0] == "approach" and state[0, 4] == 0
+
+
+def _obs_with_gap(gap: float, phi_deg: float = 0.0) -> np.ndarray:
+    """Robot at (100, 100) mm facing the goal (200, 200) mm, the object ``gap`` mm off contact at
+    ``phi_deg`` from the heading; the env's flag says out of contact (REPUSH)."""
+    params = PhysicsParams()
+    heading = math.radians(45.0)
+    reach = params.contact_distance + gap
+    ox = 100.0 + reach * math.cos(heading + math.radians(phi_deg))
+    oy = 100.0 + reach * math.sin(heading + math.radians(phi_deg))
+    values = [np.array([v]) for v in (100.0, 100.0, heading, ox, oy, 200.0, 200.0)]
+    return encode(*values, np.array([REPUSH]))
+
+
+def test_a_push_goes_on_across_a_micrometre_gap_but_not_a_wide_one():
+    """Noise that deflects a push leaves the bodies micrometres apart: that is no lost push."""
+    params = PhysicsParams()
+    assert in_push_reach(100.0, 100.0, 0.0, 100.0 + params.contact_distance + 0.01, 100.0, params)
+    assert not in_push_reach(100.0, 100.0, 0.0, 100.0 + params.contact_distance + 2.5, 100.0, params)
+    assert not in_push_reach(100.0, 100.0, math.radians(40.0), 100.0 + params.contact_distance, 100.0, params)
+    policy = RepushPolicy(_Constant(TURN_LEFT), _Constant(STRAIGHT), FixedThreshold(math.inf))
+    _, state = policy.predict(np.concatenate([_obs(0.0, PUSH)] * 3), None, np.ones(3, dtype=bool))
+    obs = np.concatenate([_obs_with_gap(0.01), _obs_with_gap(2.5), _obs_with_gap(0.0, phi_deg=35.0)])
+    actions, state = policy.predict(obs, state, np.zeros(3, dtype=bool))
+    assert policy.describe_state(state) == ["push", "back-off", "back-off"]
+    assert actions.tolist() == [STRAIGHT, BACKWARD_STRAIGHT, BACKWARD_STRAIGHT]
+    assert state[:, 4].tolist() == [0, 0, 0]  # lost pushes, not voluntary re-pushes
+
+
+def test_noisy_particles_keep_pushing_across_deflections():
+    """Particles pushed under the noisy scenario's deflection lose contact by micrometres (the env's
+    flag) after most steps, but their push goes on: the re-push model must not count that as lost."""
+    from pushenv.physics import contact_state
+    from pushenv.scenarios import NOISY_DEFAULT
+
+    params = PhysicsParams()
+    p = particles_at_deviation(np.zeros(20), (60.0, 60.0), (200.0, 200.0), params)
+    paths = push_particles(_Constant(STRAIGHT), p, 3, params, NOISY_DEFAULT, np.random.default_rng(0))
+    assert paths.pushing.all()
+    _, flag = contact_state(
+        paths.robot_x[1], paths.robot_y[1], paths.robot_theta[1], paths.object_x[1], paths.object_y[1], params
+    )
+    assert not flag.all()  # the env's own test would have called some of these pushes lost
 
 
 def test_push_only_never_backs_off_while_in_contact():
