@@ -8,7 +8,7 @@ For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, 
 ``<out>/<protocol>.md`` (the table it prints) and PNG figures beside them: success rates with
 95 % Wilson intervals, and a trajectory per policy coloured by mode (paper Fig. 10); with a
 re-push planner also its particles (Fig. 8) and value map (Fig. 9). Protocols that share
-their starts at different noise (``noisy``, ``noisy-2x``, ``noisy-3x``) also give
+their starts at different noise (``noisy``, ``noisy-2x`` .. ``noisy-4x``) also give
 ``<out>/noise_sweep.md`` and ``noise_sweep.png``: success against noise. Protocols and their
 seeds: ``pushenv.evaluation.protocols``; docs/evaluation.md records the results.
 """

@@ -88,7 +88,7 @@ def test_protocols_are_fixed_and_separate_from_training_seeds():
 def test_noise_sweep_protocols_share_the_noisy_starts_at_scaled_noise():
     noisy = get_protocol("noisy")
     assert noisy.noise is None and noisy.world_noise == NOISY_DEFAULT
-    for scale in (2, 3):
+    for scale in (2, 3, 4):
         harsher = get_protocol(f"noisy-{scale}x")
         assert harsher.episodes == noisy.episodes and harsher.scenario == "noisy"
         assert harsher.world_noise.wheel_slip_std == pytest.approx(0.05 * scale)

@@ -8,7 +8,7 @@
   (paper Fig. 8);
 - ``value_map_figure``: the re-push value V(r, phi) and its threshold policy (paper Fig. 9);
 - ``noise_sweep_figure``: success rate against the world's noise, one line per policy, over
-  protocols that share their starts (``noisy``, ``noisy-2x``, ``noisy-3x``).
+  protocols that share their starts (``noisy``, ``noisy-2x`` .. ``noisy-4x``).
 """
 
 from __future__ import annotations

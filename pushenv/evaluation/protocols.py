@@ -12,15 +12,16 @@ name               scenario  episodes  episodes
 ``noisy``          noisy     500       seeds 20_000 .. 20_499
 ``noisy-2x``       noisy     500       the starts of ``noisy``, at twice its noise (10 %, 10 deg)
 ``noisy-3x``       noisy     500       the starts of ``noisy``, at three times its noise (15 %, 15 deg)
+``noisy-4x``       noisy     500       the starts of ``noisy``, at four times its noise (20 %, 20 deg)
 ``random-small``   random    50        the first 50 episodes of ``random``
 ``noisy-small``    noisy     50        the first 50 episodes of ``noisy``
 ``paper-small``    paper     5         phi_0 = -10, -5, 0, 5, 10 deg (seeds 0, 5, 10, 15, 20)
-``noisy-2x-small`` noisy     50        the first 50 episodes of ``noisy-2x`` (and ``-3x``)
+``noisy-2x-small`` noisy     50        the first 50 of ``noisy-2x`` (``-3x-small``, ``-4x-small`` too)
 =================  ========  ========  ==================================================
 
-``noisy``, ``noisy-2x`` and ``noisy-3x`` are a noise sweep: the same seeds, so the same 500
-starts (a reset draws the start before any noise), at 1, 2 and 3 times the ``noisy`` scenario's
-wheel slip and push deflection (a protocol's ``noise`` overrides its scenario's, for the env and
+``noisy``, ``noisy-2x``, ``noisy-3x`` and ``noisy-4x`` are a noise sweep: the same seeds, so the
+same 500 starts (a reset draws the start before any noise), at 1 to 4 times the ``noisy``
+scenario's wheel slip and push deflection (a protocol's ``noise`` overrides its scenario's, for the env and
 for the planners that model noise). Where the default noise leaves almost no failure, the
 harsher levels show whether the policies still differ.
 
@@ -153,10 +154,10 @@ def _build() -> dict[str, Protocol]:
     return protocols
 
 
-NOISE_SWEEP = (2, 3)  # multiples of the noisy scenario's noise with a protocol of their own
+NOISE_SWEEP = (2, 3, 4)  # multiples of the noisy scenario's noise with a protocol of their own
 PROTOCOLS: dict[str, Protocol] = _build()
-DEFAULT_PROTOCOLS = ("paper", "random", "noisy", "noisy-2x", "noisy-3x")
-QUICK_VARIANT = {name: f"{name}-small" for name in ("random", "noisy", "noisy-2x", "noisy-3x")}  # what --quick runs
+DEFAULT_PROTOCOLS = ("paper", "random", "noisy", "noisy-2x", "noisy-3x", "noisy-4x")
+QUICK_VARIANT = {name: f"{name}-small" for name in DEFAULT_PROTOCOLS if name != "paper"}  # what --quick runs
 
 
 def protocol_names() -> list[str]:
