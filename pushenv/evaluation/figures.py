@@ -69,6 +69,19 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     return _save(fig, path)
 
 
+RULE_COLOURS = {"repush": "tab:blue", "fixed-10": "tab:orange", "fixed-20": "tab:green", "push-only": "tab:red"}
+OTHER_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+SWEEP_FLOOR = 5.0  # [%]: policies below this at every level are named in the title, not drawn
+
+
+def _sweep_style(label: str, k: int) -> dict[str, Any]:
+    """Colour by re-push rule, solid for the -best planners, dashed for the paper's; others dotted."""
+    rule = label[: -len("-best")] if label.endswith("-best") else label
+    if rule in RULE_COLOURS:
+        return {"color": RULE_COLOURS[rule], "linestyle": "-" if label.endswith("-best") else "--"}
+    return {"color": OTHER_COLOURS[k % len(OTHER_COLOURS)], "linestyle": ":"}
+
+
 def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Success rate [%] with 95 % Wilson intervals against the push deflection std [deg] (the wheel
     slip grows in proportion), one line per policy present in every document."""
@@ -78,20 +91,30 @@ def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Pa
     x = np.degrees([d["noise"]["push_deflection_std"] for d in docs])
     by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
     labels = [p for p in by_doc[0] if all(p in b for b in by_doc[1:])]
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    low_ones, others = [], 0
     for k, label in enumerate(labels):
         rows = [b[label] for b in by_doc]
         rate = np.array([100 * r["success_rate"] for r in rows])
+        if rate.max() < SWEEP_FLOOR:
+            low_ones.append(label)
+            continue
         low = np.clip(rate - np.array([100 * r["wilson_low"] for r in rows]), 0.0, None)
         high = np.clip(np.array([100 * r["wilson_high"] for r in rows]) - rate, 0.0, None)
-        shift = (k - (len(labels) - 1) / 2) * 0.08  # [deg]: keep the interval bars apart
-        ax.errorbar(x + shift, rate, yerr=np.vstack([low, high]), marker="o", ms=3, capsize=3, label=label)
+        shift = (k - (len(labels) - 1) / 2) * 0.06  # [deg]: keep the interval bars apart
+        style = _sweep_style(label, others)
+        others += style["linestyle"] == ":"
+        ax.errorbar(x + shift, rate, yerr=np.vstack([low, high]), marker="o", ms=3, capsize=2, label=label, **style)
     ax.set_xticks(x, [f"{xi:g} deg\n{100 * d['noise']['wheel_slip_std']:g} %" for xi, d in zip(x, docs)])
     ax.set_xlabel("push deflection std / wheel slip std (per step)")
     ax.set_ylabel("success rate [%] (95 % Wilson interval)")
-    ax.set_title(f"success under noise: {', '.join(d['protocol'] for d in docs)} (same starts)")
+    title = f"success under noise: {', '.join(d['protocol'] for d in docs)} (same starts)"
+    if low_ones:
+        title += f"\nbelow {SWEEP_FLOOR:g} % everywhere, not drawn: {', '.join(low_ones)}"
+    ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    if len(low_ones) < len(labels):
+        ax.legend(fontsize=7, ncol=2, loc="center left", bbox_to_anchor=(1.01, 0.5))
     return _save(fig, path)
 
 
