@@ -31,7 +31,9 @@ from pushenv.world import noise_factors, world_step
 __all__ = [
     "ApproachError",
     "Particles",
+    "PUSH_REACH",
     "deviation",
+    "in_push_reach",
     "particles_after_approach",
     "particles_at_deviation",
     "push_particles",

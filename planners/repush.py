@@ -13,7 +13,8 @@ N1 particles within the threshold continue one push step (cost dt = 1 step) and 
 spread phi_j' and distance r_i' (one step closer: the paper's r_{i-1}); the N2 outside it are
 re-approached at cost d(phi_k) and start again at the spread phi_0 that an approach leaves.
 ``solve_eq9`` is that equation on arrays (hand-checked in ``tests/test_repush.py``); beyond the
-paper it lets continuing particles end the episode (success) or lose contact (then they pay a
+paper it lets continuing particles end the episode (success) or lose the push (the object out of
+reach, ``planners.particles.in_push_reach``; then they pay a
 re-approach from where they are). ``build_tables`` fills its arrays by pushing particles with the
 push planner on the env's physics (``planners.particles``); d(psi) is the approach planner's own
 value after backing off (as the paper's "based on the value"), or, with
@@ -183,7 +184,8 @@ class RepushConfig:
         believes it) or "simulated" (the steps the approach planner takes on the env's physics).
     reapproach_cap: cap on d [steps] (a re-approach that long counts as failed).
     horizon: push steps a particle set takes before it is summarised again (1: eq. 9 as printed).
-    noise: the world's noise while the particles are pushed (the scenario's, for "-best").
+    noise: the world's noise while the particles are pushed ("-best": the scenario's, or a noise
+        sweep protocol's; the paper variant models none, as eq. 9 is printed).
     goal: goal of the particle states [mm]; r grows along the diagonal from it toward (0, 0), so
         r_max must keep the robot inside the workspace (the paper's absolute push planner only
         knows its own goal, (200, 200) mm: there r_max <= 250 mm).
@@ -372,7 +374,7 @@ def transition_arrays(
     that many steps before the set is summarised again: the push planner's corrections, which
     first let psi grow and then bring it back (Fig. 8), are not cut into one-step pieces that
     each restart from a robot facing the goal (which made every spread look as if it only grew).
-    A particle stops at its first success or contact loss within the horizon.
+    A particle stops at its first success or lost push (``in_push_reach``) within the horizon.
     """
     r_grid, spreads, thresholds = config.r_grid, config.spread_grid, config.threshold_grid
     k, m, n, h = len(r_grid), len(spreads), config.n_particles, config.horizon
@@ -388,7 +390,7 @@ def transition_arrays(
     psi_t = np.abs(deviation(paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, gx, gy))  # (H+1, P)
     r_t = _distance(config, paths.robot_x, paths.robot_y, paths.object_x, paths.object_y, gx, gy)
     success_t = paths.success[1:]
-    lost_t = (~paths.pushing[1:] | ~paths.active[1:]) & ~success_t  # contact lost, or left the workspace
+    lost_t = (~paths.pushing[1:] | ~paths.active[1:]) & ~success_t  # push lost, or left the workspace
     ended_t = success_t | lost_t
     ended = ended_t.any(axis=0)
     end_step = np.where(ended, ended_t.argmax(axis=0) + 1, h)  # steps taken (1..H)
@@ -571,7 +573,8 @@ class RepushPolicy:
 
     ``arrived(observations) -> bool (N,)`` ends an approach (default: the env's push flag, i.e.
     the robot touches the object with it ahead); a push phase that has made contact ends when
-    contact is lost, or when |psi| exceeds the rule's threshold (a voluntary re-push).
+    the push is lost (the object out of reach: ``in_push_reach``), or when |psi| exceeds the
+    rule's threshold (a voluntary re-push).
     """
 
     def __init__(
@@ -638,7 +641,7 @@ class RepushPolicy:
             state[arrived, 0] = PLAN_PUSH
             state[arrived, 2] = self.rule.phi0_index
             state[arrived, 5] = 0.0
-        # push -> back-off when contact is lost, or when |psi| exceeds the threshold.
+        # push -> back-off when the push is lost, or when |psi| exceeds the threshold.
         # The belief's spread widens to include the deviation actually observed.
         spread = np.maximum(state[:, 2].astype(np.int64), self.rule.spread_index(psi))
         threshold = self.rule.threshold(r_idx, spread)
@@ -821,6 +824,10 @@ def make_repush_policy(
     and solved values.
     """
     rule_name, best = _rule_name(name)
+    if config is not None and noise is not None:
+        raise ValueError("make_repush_policy: give the noise in config, or noise without config, not both")
+    if noise is not None and not isinstance(noise, NoiseConfig):
+        raise TypeError(f"make_repush_policy: noise must be a NoiseConfig or None, got {noise!r}")
     if make_planner is None:
         import planners
 
@@ -834,8 +841,6 @@ def make_repush_policy(
     ):
         approach = WallAwareApproach(approach)
     push = make_planner("push", scenario, **kwargs)
-    if config is not None and noise is not None:
-        raise ValueError("make_repush_policy: give the noise in config, or noise without config, not both")
     config = config or default_config(best, push, scenario, noise)
     arrived = _arrival_test(approach)
     rule: Any
@@ -877,13 +882,14 @@ def _register() -> None:
         register(policy_name, factory)
 
 
-def write_figures(out: Path, policy: RepushPolicy, label: str | None = None) -> list[Path]:
+def write_figures(out: Path, policy: RepushPolicy, label: str | None = None, stem: str | None = None) -> list[Path]:
     """Fig. 8 (particles after an approach, pushed by the policy's push planner) and, for the
-    value-based rule, Fig. 9 (the eq. 9 value map and threshold policy); PNGs in ``out``."""
+    value-based rule, Fig. 9 (the eq. 9 value map and threshold policy); PNGs in ``out`` named
+    ``<stem>_particles.png`` and ``<stem>_value_map.png`` (stem: the label, file-safe)."""
     from pushenv.evaluation import figures
 
     label = label or policy.name
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in (stem or label))
     paths = []
     config = policy.rule.config if isinstance(policy.rule, ValueThreshold) else RepushConfig()
     if isinstance(policy.rule, ValueThreshold):

@@ -1,7 +1,7 @@
 """The comparison: run named protocols for named policies; write tables, JSON and figures.
 
     python -m scripts.compare                                  # all protocols, all available policies
-    python -m scripts.compare --quick                          # random/noisy(-2x/-3x) on 50 episodes each
+    python -m scripts.compare --quick                          # random, noisy .. noisy-4x on 50 episodes each
     python -m scripts.compare --protocols paper --policies repush fixed-10 fixed-20 push-only
 
 For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, every episode),
@@ -119,19 +119,30 @@ def _safe(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
-def planner_figures(specs: Sequence[PolicySpec], scenario: str, out: Path) -> list[Path]:
-    """Particles (Fig. 8) and value map (Fig. 9) of the re-push policies in the comparison."""
+def planner_figures(specs: Sequence[PolicySpec], protocols: Sequence[Any], out: Path) -> list[Path]:
+    """Particles (Fig. 8) and value map (Fig. 9) of the re-push policies in the comparison, on the
+    first protocol (``<policy>_value_map.png``); and for every later protocol whose noise gives a
+    value-based policy other tables (a noise sweep: the ``-best`` ones model the noise),
+    ``<policy>_<protocol>_value_map.png`` and ``..._particles.png`` too."""
     try:
         repush: Any = importlib.import_module("planners.repush")
     except ImportError:
         return []
     paths: list[Path] = []
-    for spec in specs:
-        policy = get_policy(spec, scenario)
-        if isinstance(policy, repush.RepushPolicy) and (
-            isinstance(policy.rule, repush.ValueThreshold) or spec.name == "push-only"
-        ):
-            paths += repush.write_figures(out, policy, spec.label)
+    drawn: set[tuple[PolicySpec, Any]] = set()
+    for k, protocol in enumerate(protocols):
+        for spec in specs:
+            policy = get_policy(spec, protocol.scenario, protocol.noise)
+            if not isinstance(policy, repush.RepushPolicy):
+                continue
+            value_based = isinstance(policy.rule, repush.ValueThreshold)
+            if k == 0 and (value_based or spec.name == "push-only"):
+                paths += repush.write_figures(out, policy, spec.label)
+            elif value_based and (spec, policy.rule.config) not in drawn:
+                label = f"{spec.label} on {protocol.name}"
+                paths += repush.write_figures(out, policy, label, stem=f"{_safe(spec.label)}_{protocol.name}")
+            if value_based:
+                drawn.add((spec, policy.rule.config))
     return paths
 
 
@@ -170,7 +181,8 @@ def trajectory_episode(protocol: Any, policy_run: PolicyRun) -> EpisodeResult:
 
 
 def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
-    """Groups of protocol names that run the same starts (scenario and seeds) at different noise."""
+    """Groups of protocol names that run the same starts (scenario and seeds) at different noise
+    (a group in which two protocols share a noise level is no sweep and is left out)."""
     groups: dict[tuple[Any, ...], list[Any]] = {}
     for protocol in protocols:
         key = (protocol.scenario, tuple(e.seed for e in protocol.episodes))
@@ -239,12 +251,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(markdown_table(document))
         print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
         documents[name] = document
-    for group in noise_sweeps([get_protocol(p) for p in protocols]):
+    sweeps = noise_sweeps([get_protocol(p) for p in protocols])
+    for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
+        stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
         table = noise_sweep_table([documents[p] for p in group])
         print("\n" + table)
-        atomic_write_text(out / "noise_sweep.md", table)
-        figure_paths.append(figures.noise_sweep_figure([documents[p] for p in group], out / "noise_sweep.png"))
-    figure_paths += planner_figures(all_specs, get_protocol(protocols[0]).scenario, out)
+        atomic_write_text(out / f"{stem}.md", table)
+        figure_paths.append(figures.noise_sweep_figure([documents[p] for p in group], out / f"{stem}.png"))
+    figure_paths += planner_figures(all_specs, [get_protocol(p) for p in protocols], out)
     figure_paths += agent_figures(all_specs, out)
     print("\nfigures:")
     for path in figure_paths:

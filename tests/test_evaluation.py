@@ -22,7 +22,7 @@ from pushenv.evaluation import (
 from pushenv.evaluation.policies import StraightPolicy
 from pushenv.evaluation.protocols import Episode, Protocol, scaled_noise
 from pushenv.evaluation.report import markdown_table, pairwise_mcnemar, results_document, summarize
-from pushenv.evaluation.runner import EpisodeResult, PolicyRun
+from pushenv.evaluation.runner import EpisodeResult, PolicyRun, run_episodes
 from pushenv.evaluation.stats import discordant_pairs, fisher_exact, mcnemar_exact, wilson_interval
 from pushenv.physics import PhysicsParams
 from pushenv.scenarios import NOISY_DEFAULT, NoiseConfig
@@ -130,6 +130,25 @@ def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
     build_policy(PolicySpec("approach-push"), "noisy", loud)
     build_policy(PolicySpec("fixed-10-best"), "noisy")
     assert seen == [("repush-best", {"noise": loud}), ("approach-push", {}), ("fixed-10-best", {})]
+
+
+def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypatch):
+    """evaluate hands the protocol's noise to the policy factory and to the envs of its episodes."""
+    from pushenv.evaluation import runner
+
+    built = []
+
+    def build(spec, scenario, noise=None):
+        built.append((spec.name, scenario, noise))
+        return _SeedEcho()
+
+    monkeypatch.setattr(runner, "build_policy", build)
+    monkeypatch.setattr(runner, "_POLICIES", {})
+    protocol = get_protocol("noisy-3x-small").subset("tiny", tuple(range(4)))
+    runs = evaluate(protocol, [PolicySpec("echo")], workers=1, progress=False)
+    assert built == [("echo", "noisy", scaled_noise(3))]
+    direct = run_episodes(_SeedEcho(), "echo", "noisy", list(enumerate(protocol.episodes)), noise=scaled_noise(3))
+    assert [r.steps for r in runs["echo"].results] == [r.steps for r in direct]
 
 
 def test_policy_names_are_checked_before_work():

@@ -23,6 +23,8 @@ from planners.repush import (
     RepushTables,
     ValueThreshold,
     build_tables,
+    default_config,
+    make_repush_policy,
     reapproach_values,
     solve_eq9,
 )
@@ -161,10 +163,34 @@ def test_noisy_particles_keep_pushing_across_deflections():
     p = particles_at_deviation(np.zeros(20), (60.0, 60.0), (200.0, 200.0), params)
     paths = push_particles(_Constant(STRAIGHT), p, 3, params, NOISY_DEFAULT, np.random.default_rng(0))
     assert paths.pushing.all()
+    gap = np.hypot(paths.object_x[1] - paths.robot_x[1], paths.object_y[1] - paths.robot_y[1]) - params.contact_distance
+    assert np.all(gap < 0.1) and np.any(gap > params.contact_tolerance)  # micrometres to a tenth of a mm
     _, flag = contact_state(
         paths.robot_x[1], paths.robot_y[1], paths.robot_theta[1], paths.object_x[1], paths.object_y[1], params
     )
     assert not flag.all()  # the env's own test would have called some of these pushes lost
+
+
+def test_make_repush_policy_noise_goes_into_the_best_tables_config():
+    """A sweep's noise reaches the -best re-push model (its config, so its cache key), not the paper's."""
+    from pushenv.scenarios import NOISY_DEFAULT, NoiseConfig
+
+    made = []
+
+    def planners(kind, scenario, **kwargs):
+        made.append(kind)
+        return _Constant(STRAIGHT)
+
+    loud = NoiseConfig(0.2, math.radians(20.0))
+    with pytest.raises(ValueError, match="not both"):
+        make_repush_policy("fixed-10-best", "noisy", planners, config=RepushConfig(), noise=loud)
+    with pytest.raises(TypeError, match="noise must be a NoiseConfig"):
+        make_repush_policy("fixed-10-best", "noisy", planners, noise=0.2)
+    assert made == []  # refused before any planner was built
+    push = _Constant(STRAIGHT)
+    assert default_config(True, push, "noisy", loud).noise == loud
+    assert default_config(True, push, "noisy").noise == NOISY_DEFAULT
+    assert default_config(False, push, "noisy", loud).noise == NoiseConfig()  # eq. 9 as printed: no noise
 
 
 def test_push_only_never_backs_off_while_in_contact():

@@ -196,8 +196,9 @@ def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = No
     """The policy object for ``spec`` on ``scenario`` (built-in, planner or agent).
 
     ``noise`` (None: the scenario's) is the world's noise where it differs from the scenario's
-    (a noise-sweep protocol); it reaches the policies that model noise, the re-push planners.
-    The agents and the other planners act the same under any noise.
+    (a noise-sweep protocol); it is handed to the re-push planners, of which the ``-best``
+    variants model it (their particles are pushed under it). The agents and the other planners
+    act the same under any noise.
     """
     kwargs = dict(spec.kwargs)
     try:
