@@ -32,8 +32,6 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 from pushenv.vector import PushVectorEnv
 
-INFO_KEYS = ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush")
-
 
 class PushSB3VecEnv(VecEnv):
     """SB3 ``VecEnv`` over a ``PushVectorEnv`` in SAME_STEP autoreset mode.
