@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -34,7 +33,7 @@ from pushenv.evaluation.policies import (
     parse_policy,
 )
 from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
-from pushenv.evaluation.report import markdown_table, results_document, write_results
+from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, default_workers, evaluate, get_policy, run_episodes
 from pushenv.io import atomic_write_text
 
@@ -190,33 +189,6 @@ def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
     return [
         [p.name for p in group] for group in groups.values() if len({p.world_noise for p in group}) == len(group) > 1
     ]
-
-
-def noise_sweep_table(documents: Sequence[dict[str, Any]]) -> str:
-    """Markdown: successes per policy (rows) at each noise level (columns)."""
-    docs = sorted(documents, key=lambda d: d["noise"]["push_deflection_std"])
-    by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
-    head = [
-        f"`{d['protocol']}` ({100 * d['noise']['wheel_slip_std']:g} %, "
-        f"{math.degrees(d['noise']['push_deflection_std']):g} deg)"
-        for d in docs
-    ]
-    lines = [
-        "Success against noise (same starts; wheel slip std, push deflection std per step), "
-        "successes / episodes and rate [95 % Wilson]:",
-        "",
-        "| policy | " + " | ".join(head) + " |",
-        "|---|" + "---|" * len(docs),
-    ]
-    for label in by_doc[0]:
-        if all(label in b for b in by_doc):
-            cells = [
-                f"{b[label]['successes']}/{b[label]['episodes']}, {100 * b[label]['success_rate']:.1f} % "
-                f"[{100 * b[label]['wilson_low']:.1f}, {100 * b[label]['wilson_high']:.1f}]"
-                for b in by_doc
-            ]
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

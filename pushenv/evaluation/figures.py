@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
+from pushenv.evaluation.report import noise_sweep  # noqa: E402
 from pushenv.io import atomic_path  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
 
@@ -85,16 +86,15 @@ def _sweep_style(label: str, k: int) -> dict[str, Any]:
 def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Success rate [%] with 95 % Wilson intervals against the push deflection std [deg] (the wheel
     slip grows in proportion), one line per policy present in every document."""
-    docs = sorted(documents, key=lambda d: d["noise"]["push_deflection_std"])
-    if len(docs) < 2:
-        raise ValueError(f"noise_sweep_figure needs at least 2 protocols, got {len(docs)}")
+    if len(documents) < 2:
+        raise ValueError(f"noise_sweep_figure needs at least 2 protocols, got {len(documents)}")
+    docs, series = noise_sweep(documents)
+    labels = list(series)
     x = np.degrees([d["noise"]["push_deflection_std"] for d in docs])
-    by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
-    labels = [p for p in by_doc[0] if all(p in b for b in by_doc[1:])]
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
     low_ones, others = [], 0
     for k, label in enumerate(labels):
-        rows = [b[label] for b in by_doc]
+        rows = series[label]
         rate = np.array([100 * r["success_rate"] for r in rows])
         if rate.max() < SWEEP_FLOOR:
             low_ones.append(label)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,16 @@ from pushenv.evaluation.runner import PolicyRun
 from pushenv.evaluation.stats import discordant_pairs, mcnemar_exact, wilson_interval
 from pushenv.io import atomic_write_json, atomic_write_text
 
-__all__ = ["PolicySummary", "summarize", "pairwise_mcnemar", "results_document", "markdown_table", "write_results"]
+__all__ = [
+    "PolicySummary",
+    "summarize",
+    "pairwise_mcnemar",
+    "results_document",
+    "markdown_table",
+    "noise_sweep",
+    "noise_sweep_table",
+    "write_results",
+]
 
 
 @dataclass(frozen=True)
@@ -167,6 +176,42 @@ def markdown_table(document: Mapping[str, Any]) -> str:
                     t = document["mcnemar"][a][b]
                     cells.append(f"{_fmt_p(t['p'])} ({t['a_only']}/{t['b_only']})")
             lines.append(f"| {a} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def noise_sweep(
+    documents: Sequence[Mapping[str, Any]],
+) -> tuple[list[Mapping[str, Any]], dict[str, list[Mapping[str, Any]]]]:
+    """The documents of a noise sweep in order of noise, and per policy present in all of them its
+    summaries in that order (for ``noise_sweep_table`` and ``figures.noise_sweep_figure``)."""
+    docs = sorted(documents, key=lambda d: d["noise"]["push_deflection_std"])
+    by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
+    rows = {label: [b[label] for b in by_doc] for label in by_doc[0] if all(label in b for b in by_doc)}
+    return docs, rows
+
+
+def noise_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown: successes per policy (rows) at each noise level (columns)."""
+    docs, rows = noise_sweep(documents)
+    head = [
+        f"`{d['protocol']}` ({100 * d['noise']['wheel_slip_std']:g} %, "
+        f"{math.degrees(d['noise']['push_deflection_std']):g} deg)"
+        for d in docs
+    ]
+    lines = [
+        "Success against noise (same starts; wheel slip std, push deflection std per step), "
+        "successes / episodes and rate [95 % Wilson]:",
+        "",
+        "| policy | " + " | ".join(head) + " |",
+        "|---|" + "---|" * len(docs),
+    ]
+    for label, summaries in rows.items():
+        cells = [
+            f"{s['successes']}/{s['episodes']}, {100 * s['success_rate']:.1f} % "
+            f"[{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}]"
+            for s in summaries
+        ]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
