@@ -4,7 +4,8 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
 
 - ``make_policy(name, scenario="paper", **kwargs)`` -> an SB3-style policy with
   ``predict(obs, state=None, episode_start=None, deterministic=True)``. Names: ``"approach"``,
-  ``"push"``, ``"approach-push"`` (plus those other modules register, e.g. ``planners.repush``).
+  ``"push"``, ``"approach-push"`` (plus those other modules register, e.g. ``planners.repush``,
+  whose ``fixed-<deg>[-best]`` family ``is_policy_name`` also knows).
   kwargs: ``scheme`` ("interp" | "snap"), ``act`` ("lookahead" | "cell"), ``push_grid``,
   ``approach_grid``, ``frame`` ("absolute" for the paper's fixed goal, "goal" for any goal;
   default by scenario), ``costs``, ``params``, ``cache_dir``, ``progress``. The paper's
@@ -58,14 +59,18 @@ __all__ = [
     "load_planners",
     "load_push_planner",
     "make_policy",
+    "policy_families",
     "policy_names",
+    "is_policy_name",
     "register_policy",
+    "register_policy_family",
     "table1_approach_grid",
     "table1_push_grid",
 ]
 
 _PLUGINS = ("planners.repush",)  # modules that register more planner names when imported
 _FACTORIES: dict[str, Callable[..., Any]] = {}
+_FAMILIES: list[tuple[str, Callable[[str], bool], Callable[..., Any]]] = []
 _MEMO: dict[tuple[Any, ...], Any] = {}
 
 
@@ -74,6 +79,25 @@ def register_policy(name: str, factory: Callable[..., Any]) -> None:
     if not isinstance(name, str) or not name:
         raise ValueError(f"policy name must be a non-empty string, got {name!r}")
     _FACTORIES[name] = factory
+
+
+def register_policy_family(describe: str, matches: Callable[[str], bool], factory: Callable[..., Any]) -> None:
+    """Names a list cannot hold (``planners.repush``'s ``fixed-<deg>``): ``make_policy(name, ...)``
+    calls ``factory(name, scenario=scenario, **kwargs)`` for a name that ``matches(name)``;
+    ``describe`` (e.g. ``"fixed-<deg>[-best]"``) is shown in errors."""
+    _FAMILIES.append((describe, matches, factory))
+
+
+def policy_families() -> list[str]:
+    """How the registered families' names look (e.g. ``"fixed-<deg>[-best]"``)."""
+    _load_plugins()
+    return [describe for describe, _, _ in _FAMILIES]
+
+
+def is_policy_name(name: str) -> bool:
+    """Whether ``make_policy`` knows ``name`` (a listed name or one of a registered family)."""
+    _load_plugins()
+    return name in _FACTORIES or any(matches(name) for _, matches, _ in _FAMILIES)
 
 
 def _load_plugins() -> None:
@@ -216,6 +240,10 @@ def make_policy(name: str, scenario: str = "paper", **kwargs: Any) -> Any:
     """A planner policy by name (see the module docstring); ValueError listing the names otherwise."""
     if name not in _FACTORIES:
         _load_plugins()
-    if name not in _FACTORIES:
-        raise ValueError(f"unknown planner {name!r}; choose one of {sorted(_FACTORIES)}")
-    return _FACTORIES[name](scenario=scenario, **kwargs)
+    if name in _FACTORIES:
+        return _FACTORIES[name](scenario=scenario, **kwargs)
+    for _, matches, factory in _FAMILIES:
+        if matches(name):
+            return factory(name, scenario=scenario, **kwargs)
+    families = "".join(f" or {describe}" for describe, _, _ in _FAMILIES)
+    raise ValueError(f"unknown planner {name!r}; choose one of {sorted(_FACTORIES)}{families}")

@@ -23,7 +23,7 @@ value after backing off (as the paper's "based on the value"), or, with
 ``RepushPolicy`` is the mode machine of Fig. 5 with SB3's ``predict``: approach (approach
 planner) until push contact, push (push planner) while |psi| <= phi_a, else back off one step
 straight back and approach again. The threshold rule is eq. 9's ("repush"), fixed 10 or 20 deg
-("fixed-10", "fixed-20"), or never ("push-only": re-approaches only when the push itself lost
+("fixed-10", "fixed-20"; any ``fixed-<deg>``), or never ("push-only": re-approaches only when the push itself lost
 contact). Its memory per environment lives in ``state`` (an (N, 6) array, see ``RepushPolicy``),
 reset where ``episode_start``.
 
@@ -36,6 +36,7 @@ import hashlib
 import json
 import math
 import os
+import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -69,6 +70,9 @@ __all__ = [
     "ValueThreshold",
     "RepushPolicy",
     "REPUSH_POLICY_NAMES",
+    "FIXED_FAMILY",
+    "is_repush_policy_name",
+    "fixed_threshold_name",
     "make_repush_policy",
     "write_figures",
 ]
@@ -736,11 +740,36 @@ REPUSH_POLICY_NAMES = (
 )
 
 
+# Any fixed threshold by name: "fixed-7.5" (the paper's discretization), "fixed-7.5-best" (ours) [deg].
+FIXED_FAMILY = "fixed-<deg>[-best]"
+_FIXED_NAME = re.compile(r"fixed-(\d+(?:\.\d+)?)(-best)?")
+MAX_FIXED_DEG = 90.0  # a larger threshold is push-only
+
+
+def is_repush_policy_name(name: str) -> bool:
+    """A listed name (``REPUSH_POLICY_NAMES``) or ``fixed-<deg>[-best]`` with 0 < deg <= 90."""
+    if name in REPUSH_POLICY_NAMES:
+        return True
+    match = _FIXED_NAME.fullmatch(name)
+    return match is not None and 0.0 < float(match.group(1)) <= MAX_FIXED_DEG
+
+
 def _rule_name(name: str) -> tuple[str, bool]:
-    if name not in REPUSH_POLICY_NAMES:
-        raise ValueError(f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)}")
+    if not is_repush_policy_name(name):
+        raise ValueError(
+            f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)} "
+            f"and {FIXED_FAMILY} with 0 < deg <= {MAX_FIXED_DEG:g}"
+        )
     best = name.endswith("-best")
     return (name[: -len("-best")] if best else name), best
+
+
+def fixed_threshold_name(phi_a: float, best: bool = True) -> str:
+    """The policy name of the fixed threshold ``phi_a`` [rad], e.g. ``fixed-7.5-best``."""
+    name = f"fixed-{math.degrees(phi_a):.6g}" + ("-best" if best else "")
+    if not is_repush_policy_name(name):
+        raise ValueError(f"fixed threshold must be in (0, {MAX_FIXED_DEG:g}] deg, got {math.degrees(phi_a):g} deg")
+    return name
 
 
 def _planner_kwargs(best: bool, overrides: dict[str, Any]) -> dict[str, Any]:
@@ -814,7 +843,8 @@ def make_repush_policy(
     noise: NoiseConfig | None = None,
     **planner_kwargs: Any,
 ) -> RepushPolicy:
-    """The policy called ``name`` (``REPUSH_POLICY_NAMES``) on ``scenario``.
+    """The policy called ``name`` (``REPUSH_POLICY_NAMES``, or ``fixed-<deg>[-best]`` for any
+    fixed threshold, e.g. ``fixed-7.5-best``) on ``scenario``.
 
     ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planners (default:
     ``planners.make_policy``); ``planner_kwargs`` override the variant's planner settings
@@ -880,6 +910,13 @@ def _register() -> None:
             return make_repush_policy(_name, scenario, **kwargs)
 
         register(policy_name, factory)
+    register_family = getattr(planners, "register_policy_family", None)
+    if register_family is not None:
+
+        def family_factory(name: str, scenario: str = "paper", **kwargs: Any) -> RepushPolicy:
+            return make_repush_policy(name, scenario, **kwargs)
+
+        register_family(FIXED_FAMILY, is_repush_policy_name, family_factory)
 
 
 def write_figures(out: Path, policy: RepushPolicy, label: str | None = None, stem: str | None = None) -> list[Path]:

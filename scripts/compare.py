@@ -36,6 +36,7 @@ from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_p
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, default_workers, evaluate, get_policy, run_episodes
 from pushenv.io import atomic_write_text
+from scripts.cli import add_run_options, check_run_options, run_main
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
@@ -59,12 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default: results/)")
     parser.add_argument(
-        "--workers", type=int, default=None, help=f"worker processes (default: the cores, {default_workers()})"
-    )
-    parser.add_argument(
         "--quick", action="store_true", help="smoke run: " + ", ".join(f"{a} -> {b}" for a, b in QUICK_VARIANT.items())
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_run_options(parser)
     return parser
 
 
@@ -91,10 +89,7 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
                 notes.append(f"{name}: {missing_agent_model(name, scenarios[0])}; not compared")
     if len({s.label for s in specs}) != len(specs):
         raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out {args.out} exists and is not a directory")
+    check_run_options(args)
     for spec in specs:  # policies given keyword arguments are built now, so bad ones fail first
         if spec.kwargs:
             for scenario in scenarios:
@@ -239,14 +234,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        run(args)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return run_main(build_parser(), run, argv)
 
 
 if __name__ == "__main__":

@@ -5,3 +5,20 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def coarse_planners(tmp_path):
+    """Planner keyword arguments for small, quick grids, cached in this test's tmp dir."""
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid
+
+    return {
+        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
+        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
+        "cache_dir": tmp_path / "cache",
+        "progress": False,
+    }

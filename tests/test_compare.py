@@ -70,21 +70,14 @@ def test_compare_help_runs_as_a_module():
     assert result.returncode == 0 and "--protocols" in result.stdout and "--quick" in result.stdout
 
 
-def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys):
+def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_planners):
     """The re-push policies (value-based, fixed, push-only) on coarse grids, cached in a tmp dir."""
     import math
 
     import planners
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid
     from planners.repush import make_repush_policy
 
-    coarse = {
-        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
-        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
-        "cache_dir": tmp_path / "cache",
-        "progress": False,
-    }
+    coarse = coarse_planners
     for name in ("repush", "fixed-10", "push-only"):
         planners.register_policy(
             f"test-{name}", lambda scenario="paper", _n=name, **kw: make_repush_policy(_n, scenario, **coarse, **kw)

@@ -8,7 +8,9 @@
   (paper Fig. 8);
 - ``value_map_figure``: the re-push value V(r, phi) and its threshold policy (paper Fig. 9);
 - ``noise_sweep_figure``: success rate against the world's noise, one line per policy, over
-  protocols that share their starts (``noisy``, ``noisy-2x`` .. ``noisy-4x``).
+  protocols that share their starts (``noisy``, ``noisy-2x`` .. ``noisy-4x``);
+- ``threshold_sweep_figure``: success and mean cost of fixed re-push thresholds phi_a against
+  phi_a, one line per protocol, the value-based rule as a level line (``scripts.threshold_sweep``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from pushenv.evaluation.report import noise_sweep  # noqa: E402
 from pushenv.io import atomic_path  # noqa: E402
@@ -35,6 +38,7 @@ __all__ = [
     "particles_figure",
     "value_map_figure",
     "noise_sweep_figure",
+    "threshold_sweep_figure",
 ]
 
 MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "darkcyan"}
@@ -220,4 +224,55 @@ def value_map_figure(
         ax.set_xlabel("spread phi [deg]")
         ax.set_ylabel("distance to goal r [mm]")
     fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
+
+
+PROTOCOL_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:gray")
+
+
+def threshold_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Left: success rate [%] (95 % Wilson) of each fixed threshold against phi_a [deg]; right:
+    mean cost per episode [steps] (minus the return: time, a failure also paying its cost). One
+    colour per protocol; "never" (``document["never"]``, push-only) at the right end; the reference (the value-based
+    rule, ``document["reference"]``) as a dashed level line with its interval shaded."""
+    if not documents:
+        raise ValueError("threshold_sweep_figure needs at least one protocol")
+    finite = sorted({float(phi) for d in documents for phi in d["thresholds_deg"].values()})
+    position = {phi: float(i) for i, phi in enumerate(finite)}  # evenly spaced: thresholds cluster at 5-15 deg
+    never_x = float(len(finite))  # where "never" (push-only) is drawn
+    fig, (ax_rate, ax_cost) = plt.subplots(1, 2, figsize=(12.0, 4.6))
+    fig.subplots_adjust(wspace=0.3)
+    for k, d in enumerate(documents):
+        colour = PROTOCOL_COLOURS[k % len(PROTOCOL_COLOURS)]
+        rows = {s["policy"]: s for s in d["summary"]}
+        at = {label: position[float(phi)] for label, phi in d["thresholds_deg"].items()}
+        if d.get("never"):
+            at[d["never"]] = never_x
+        points = sorted(((phi, rows[label]) for label, phi in at.items() if label in rows), key=lambda p: p[0])
+        x = np.array([p for p, _ in points])
+        rate = np.array([100 * s["success_rate"] for _, s in points])
+        low = np.clip(rate - np.array([100 * s["wilson_low"] for _, s in points]), 0.0, None)
+        high = np.clip(np.array([100 * s["wilson_high"] for _, s in points]) - rate, 0.0, None)
+        ax_rate.errorbar(
+            x, rate, yerr=np.vstack([low, high]), marker="o", ms=3, capsize=2, color=colour, label=d["protocol"]
+        )
+        ax_cost.plot(x, [-s["mean_return"] for _, s in points], marker="o", ms=3, color=colour, label=d["protocol"])
+        ref = rows[d["reference"]]
+        ax_rate.axhline(100 * ref["success_rate"], color=colour, linestyle="--", linewidth=1)
+        ax_rate.axhspan(100 * ref["wilson_low"], 100 * ref["wilson_high"], color=colour, alpha=0.08)
+        ax_cost.axhline(-ref["mean_return"], color=colour, linestyle="--", linewidth=1)
+    for ax in (ax_rate, ax_cost):
+        ax.set_xticks([*position.values(), never_x], [f"{t:g}" for t in finite] + ["never"])
+        ax.set_xlabel("fixed re-push threshold phi_a [deg]")
+        ax.grid(alpha=0.3)
+    ax_rate.set_ylabel("success rate [%] (95 % Wilson interval)")
+    ax_cost.set_ylabel("mean cost per episode [steps] (failure: + its cost)")
+    ax_cost.set_yscale("log")
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    ax_cost.yaxis.set_major_formatter(plain)
+    ax_cost.yaxis.set_minor_formatter(plain)
+    refs = sorted({d["reference"] for d in documents})
+    ax_rate.set_title(f"success; dashed: {', '.join(refs)} (its interval shaded)", fontsize=9)
+    ax_cost.set_title(f"time, failures included (lower is better); dashed: {', '.join(refs)}", fontsize=9)
+    ax_cost.legend(fontsize=8, loc="upper left")
     return _save(fig, path)

@@ -105,6 +105,13 @@ def planner_names() -> list[str]:
     return []
 
 
+def _is_planner_name(name: str) -> bool:
+    """A name ``planners.make_policy`` builds: listed, or of a family such as ``fixed-<deg>[-best]``."""
+    planners = _optional_module("planners")
+    check = getattr(planners, "is_policy_name", None)
+    return bool(check(name)) if callable(check) else name in planner_names()
+
+
 def _is_model_path(name: str) -> bool:
     return name.endswith(".zip") or "/" in name or Path(name).suffix != ""
 
@@ -147,10 +154,9 @@ def available_policies(scenario: str | None = None) -> list[str]:
 
 def check_policy_names(names: list[str], scenarios: tuple[str, ...] = ()) -> None:
     """ValueError naming every unknown policy or missing model (for any of ``scenarios``), before any work."""
-    known = set(BUILTIN_POLICIES) | set(planner_names())
     problems = []
     for name in names:
-        if name in known:
+        if name in BUILTIN_POLICIES or _is_planner_name(name):
             continue
         if name in AGENT_NAMES:
             for scenario in scenarios or ("paper",):
@@ -165,7 +171,10 @@ def check_policy_names(names: list[str], scenarios: tuple[str, ...] = ()) -> Non
         else:
             problems.append(f"{name!r}: unknown policy")
     if problems:
-        raise ValueError("bad policy name(s): " + "; ".join(problems) + f". Available: {available_policies()}")
+        planners = _optional_module("planners")
+        families = list(getattr(planners, "policy_families", list)())
+        more = "".join(f", and any {f}" for f in families)
+        raise ValueError("bad policy name(s): " + "; ".join(problems) + f". Available: {available_policies()}{more}")
 
 
 def parse_policy(text: str) -> PolicySpec:
@@ -204,10 +213,10 @@ def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = No
     try:
         if spec.name in BUILTIN_POLICIES:
             return BUILTIN_POLICIES[spec.name](**kwargs)
-        if spec.name in planner_names():
+        if _is_planner_name(spec.name):
             planners = importlib.import_module("planners")
             repush = _optional_module("planners.repush")
-            if noise is not None and repush is not None and spec.name in repush.REPUSH_POLICY_NAMES:
+            if noise is not None and repush is not None and repush.is_repush_policy_name(spec.name):
                 kwargs.setdefault("noise", noise)
             return planners.make_policy(spec.name, scenario, **kwargs)
     except TypeError as exc:

@@ -17,7 +17,7 @@ from typing import Any
 
 from pushenv.evaluation.protocols import Protocol
 from pushenv.evaluation.runner import PolicyRun
-from pushenv.evaluation.stats import discordant_pairs, mcnemar_exact, wilson_interval
+from pushenv.evaluation.stats import discordant_pairs, mcnemar_exact, paired_permutation_test, wilson_interval
 from pushenv.io import atomic_write_json, atomic_write_text
 
 __all__ = [
@@ -28,6 +28,8 @@ __all__ = [
     "markdown_table",
     "noise_sweep",
     "noise_sweep_table",
+    "versus_reference",
+    "threshold_sweep_table",
     "write_results",
 ]
 
@@ -47,6 +49,7 @@ class PolicySummary:
     mean_bound_success: float | None  # straight-line bound over the same successful episodes [steps]
     steps_over_bound: float | None  # mean_steps_success / mean_bound_success
     mean_repush: float
+    mean_return: float  # the env's return: -1 per step, a failure also pays the failure cost [steps]
     compute_seconds: float
 
     def as_dict(self) -> dict[str, Any]:
@@ -78,6 +81,7 @@ def summarize(run: PolicyRun) -> PolicySummary:
         mean_bound_success=mean_bound,
         steps_over_bound=mean_success / mean_bound if mean_success and mean_bound else None,
         mean_repush=_mean([float(r.n_repush) for r in results]) or 0.0,
+        mean_return=_mean([r.episode_return for r in results]) or 0.0,
         compute_seconds=run.compute_seconds,
     )
 
@@ -212,6 +216,69 @@ def noise_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
             for s in summaries
         ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def versus_reference(runs: Mapping[str, PolicyRun], reference: str) -> dict[str, dict[str, float]]:
+    """Every policy against ``reference`` on the paired episodes: McNemar on success (``only`` /
+    ``reference_only``: episodes solved by one of them only) and the paired permutation test on
+    the return (``return_difference``: mean of the policy's return minus the reference's, i.e.
+    the reference's time minus the policy's, a failure paying its cost) [steps]."""
+    if reference not in runs:
+        raise ValueError(f"reference policy {reference!r} is not among the runs {list(runs)}")
+    ref = runs[reference]
+    out = {}
+    for label, run in runs.items():
+        _check_paired(run, ref)
+        only, ref_only = discordant_pairs([r.success for r in run.results], [r.success for r in ref.results])
+        difference, p_return = paired_permutation_test(
+            [r.episode_return for r in run.results], [r.episode_return for r in ref.results]
+        )
+        out[label] = {
+            "only": only,
+            "reference_only": ref_only,
+            "p_success": mcnemar_exact(only, ref_only),
+            "return_difference": difference,
+            "p_return": p_return,
+        }
+    return out
+
+
+def threshold_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown: per protocol, every threshold's success, steps and return against the reference.
+
+    A document is ``results_document``'s plus ``reference`` (its label), ``versus``
+    (``versus_reference``), ``thresholds_deg`` (fixed label -> phi_a [deg]) and ``never`` (the
+    push-only label or None); ``scripts.threshold_sweep`` writes them."""
+    lines: list[str] = []
+    for d in documents:
+        ref = d["reference"]
+        lines += [
+            f"### `{d['protocol']}`: {d['description']} ({d['episodes']} episodes), against `{ref}`",
+            "",
+            "| policy | phi_a [deg] | successes | success rate [95 % Wilson] | mean steps, successes | "
+            f"mean return | solved only by it / only by `{ref}`, McNemar p | "
+            f"mean return minus `{ref}`'s, permutation p |",
+            "|---|---:|---:|---|---:|---:|---|---|",
+        ]
+        for s in d["summary"]:
+            v = d["versus"][s["policy"]]
+            phi = d["thresholds_deg"].get(s["policy"])
+            phi_text = "never" if s["policy"] == d.get("never") else ("value (eq. 9)" if phi is None else f"{phi:g}")
+            paired = "-" if s["policy"] == ref else f"{v['only']} / {v['reference_only']}, {_fmt_p(v['p_success'])}"
+            returns = "-" if s["policy"] == ref else f"{v['return_difference']:+.1f}, {_fmt_p(v['p_return'])}"
+            lines.append(
+                f"| {s['policy']} | {phi_text} | {s['successes']}/{s['episodes']} | "
+                f"{100 * s['success_rate']:.1f} % [{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}] | "
+                f"{_fmt(s['mean_steps_success'])} | {_fmt(s['mean_return'])} | {paired} | {returns} |"
+            )
+        lines.append("")
+    lines.append(
+        "Return: the env's, -1 per step and, for leaving the workspace, minus the failure cost too "
+        "(the paper's objective, time, with a failure as a retry); a positive difference is time saved "
+        "against the reference. Both tests are two-sided on the same seeds: McNemar exact, the paired "
+        "permutation test with 20,000 seeded sign flips."
+    )
     return "\n".join(lines) + "\n"
 
 

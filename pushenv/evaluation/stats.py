@@ -2,9 +2,11 @@
 
 Every policy of a protocol runs on the same seeds, so two policies' outcomes come in pairs and
 the right test of "A succeeds more often than B" is McNemar's exact test on the discordant
-pairs (episodes where exactly one of them succeeded). Fisher's exact test treats the two
+pairs (episodes where exactly one of them succeeded). For a per-episode number such as the
+return (time, with a failure's cost) the paired permutation test compares the mean
+(``paired_permutation_test``). Fisher's exact test treats the two
 samples as independent; it is here for comparing against the paper's numbers (SPEC §2), where
-only counts are known. Pure Python (``math.comb``): no scipy needed at run time.
+only counts are known. Pure Python and numpy: no scipy needed at run time.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-__all__ = ["Z95", "wilson_interval", "mcnemar_exact", "fisher_exact", "discordant_pairs"]
+import numpy as np
+
+__all__ = ["Z95", "wilson_interval", "mcnemar_exact", "fisher_exact", "discordant_pairs", "paired_permutation_test"]
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
@@ -91,3 +95,38 @@ def fisher_exact(successes_a: int, n_a: int, successes_b: int, n_b: int) -> floa
     observed = prob(successes_a)
     p = sum(q for q in (prob(x) for x in range(lo, hi + 1)) if q <= observed * (1.0 + 1e-7))
     return min(1.0, p)
+
+
+PERMUTATIONS = 20_000  # sign flips drawn by ``paired_permutation_test``
+
+
+def paired_permutation_test(
+    a: Sequence[float], b: Sequence[float], resamples: int = PERMUTATIONS, seed: int = 0
+) -> tuple[float, float]:
+    """``(mean(a - b), p)``: two-sided paired permutation (sign-flip) test of a zero mean difference.
+
+    Under the null hypothesis each pair's difference is as likely to have either sign, so the
+    observed mean is compared with those of ``resamples`` random sign flips (seeded: the same
+    data give the same p), p = (1 + #{|flipped mean| >= |observed|}) / (1 + resamples). Unlike a
+    sign test it weighs each pair by its size, so a failure's cost counts in full against many
+    one-step gains: it tests the mean, which is what an expected return is.
+    """
+    x = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    if np.shape(a) != np.shape(b) or x.ndim != 1:
+        raise ValueError(f"paired values must be two sequences of one length, got {np.shape(a)} and {np.shape(b)}")
+    if not np.isfinite(x).all():
+        raise ValueError("paired_permutation_test: values must be finite")
+    if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 1:
+        raise ValueError(f"resamples must be an int >= 1, got {resamples!r}")
+    if x.size == 0:
+        return 0.0, 1.0
+    observed = float(x.mean())
+    if not np.any(x):
+        return 0.0, 1.0
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for start in range(0, resamples, 1000):  # chunks: memory n x 1000
+        k = min(1000, resamples - start)
+        signs = rng.integers(0, 2, size=(k, x.size), dtype=np.int8) * 2 - 1
+        hits += int(np.count_nonzero(np.abs(signs @ x) / x.size >= abs(observed) * (1 - 1e-12)))
+    return observed, (1 + hits) / (1 + resamples)

@@ -1,0 +1,133 @@
+"""Fixed re-push thresholds against the value-based rule of eq. 9: what does the value buy?
+
+    python -m scripts.threshold_sweep                      # best planners: random, noisy .. noisy-4x
+    python -m scripts.threshold_sweep --variant paper --protocols paper random
+    python -m scripts.threshold_sweep --quick              # the protocols' 50-episode variants
+
+The paper compares its value-based threshold with two fixed ones, 10 and 20 deg. This runs
+every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
+(``push-only[-best]``) and the value-based rule (``repush[-best]``, the reference) on the same
+seeds, and tests each against the reference: McNemar on success, the sign test on the return
+(time, a failure also paying its cost: the paper's objective). ``--variant best`` uses our best
+planners (the ``-best`` names), ``paper`` the paper's discretization.
+
+Writes ``<out>/<protocol>.json`` (the comparison's record, plus ``reference``, ``versus``,
+``thresholds_deg`` and ``never``), ``<out>/thresholds.md`` (the table it prints) and
+``<out>/thresholds.png`` (``figures.threshold_sweep_figure``). docs/evaluation.md records the
+results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from planners.repush import fixed_threshold_name
+from pushenv.evaluation import figures
+from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.protocols import get_protocol, protocol_names
+from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
+from pushenv.evaluation.runner import default_workers, evaluate
+from pushenv.io import atomic_write_json, atomic_write_text
+from scripts.cli import add_run_options, check_run_options, run_main
+
+DEFAULT_THRESHOLDS = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)  # [deg]
+DEFAULT_PROTOCOLS = ("random", "noisy", "noisy-2x", "noisy-3x", "noisy-4x")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m scripts.threshold_sweep",
+        description="Fixed re-push thresholds against the value-based rule (eq. 9) on the same seeds.",
+        epilog=f"Protocols: {', '.join(protocol_names())}.",
+    )
+    parser.add_argument(
+        "--protocols", nargs="+", default=list(DEFAULT_PROTOCOLS), metavar="NAME", help="default: %(default)s"
+    )
+    parser.add_argument(
+        "--thresholds",
+        nargs="+",
+        type=float,
+        default=list(DEFAULT_THRESHOLDS),
+        metavar="DEG",
+        help="fixed thresholds phi_a [deg], each in (0, 90] (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--variant", choices=("best", "paper"), default="best", help="planner settings (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/thresholds"), help="output directory (default: %(default)s)"
+    )
+    parser.add_argument("--quick", action="store_true", help="each protocol's 50-episode variant (<name>-small)")
+    add_run_options(parser)
+    return parser
+
+
+def sweep_policies(
+    thresholds_deg: Sequence[float], variant: str
+) -> tuple[list[PolicySpec], dict[str, float], str, str]:
+    """(specs, fixed label -> phi_a [deg], the push-only label, the reference label) for a variant."""
+    best = variant == "best"
+    suffix = "-best" if best else ""
+    fixed = {}
+    for deg in sorted(set(thresholds_deg)):
+        if not (math.isfinite(deg) and 0.0 < deg <= 90.0):
+            raise ValueError(f"--thresholds: each must be in (0, 90] deg, got {deg:g}")
+        fixed[fixed_threshold_name(math.radians(deg), best)] = deg
+    never, reference = f"push-only{suffix}", f"repush{suffix}"
+    specs = [PolicySpec(label) for label in (*fixed, never, reference)]
+    return specs, fixed, never, reference
+
+
+def resolve(args: argparse.Namespace) -> list[str]:
+    """The protocol names to run (``--quick``: their ``-small`` variants), checked before any work."""
+    names = []
+    for name in args.protocols:
+        small = f"{name}-small"
+        names.append(small if args.quick and small in protocol_names() else name)
+    unknown = [n for n in names if n not in protocol_names()]
+    if unknown:
+        raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
+    check_run_options(args)
+    return names
+
+
+def run(args: argparse.Namespace) -> list[dict[str, Any]]:
+    names = resolve(args)
+    specs, fixed, never, reference = sweep_policies(args.thresholds, args.variant)
+    workers = args.workers or default_workers()
+    out: Path = args.out
+    print(
+        f"thresholds [deg]: {', '.join(f'{d:g}' for d in fixed.values())}; reference: {reference}; "
+        f"protocols: {', '.join(names)}; workers: {workers}"
+    )
+    documents = []
+    for name in names:
+        protocol = get_protocol(name)
+        start = time.perf_counter()
+        runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress)
+        document = results_document(protocol, runs, time.perf_counter() - start, workers)
+        document.update(
+            reference=reference, never=never, thresholds_deg=fixed, versus=versus_reference(runs, reference)
+        )
+        atomic_write_json(out / f"{name}.json", document)
+        documents.append(document)
+    table = threshold_sweep_table(documents)
+    print("\n" + table)
+    atomic_write_text(out / "thresholds.md", table)
+    figure = figures.threshold_sweep_figure(documents, out / "thresholds.png")
+    print(f"wrote {out / 'thresholds.md'}, {figure} and one JSON per protocol in {out}")
+    return documents
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_main(build_parser(), run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
