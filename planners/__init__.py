@@ -60,6 +60,7 @@ __all__ = [
     "load_push_planner",
     "make_policy",
     "policy_families",
+    "policy_family",
     "policy_names",
     "is_policy_name",
     "register_policy",
@@ -70,7 +71,7 @@ __all__ = [
 
 _PLUGINS = ("planners.repush",)  # modules that register more planner names when imported
 _FACTORIES: dict[str, Callable[..., Any]] = {}
-_FAMILIES: list[tuple[str, Callable[[str], bool], Callable[..., Any]]] = []
+_FAMILIES: dict[str, tuple[str, Callable[[str], bool], Callable[..., Any]]] = {}  # prefix -> family
 _MEMO: dict[tuple[Any, ...], Any] = {}
 
 
@@ -81,23 +82,34 @@ def register_policy(name: str, factory: Callable[..., Any]) -> None:
     _FACTORIES[name] = factory
 
 
-def register_policy_family(describe: str, matches: Callable[[str], bool], factory: Callable[..., Any]) -> None:
-    """Names a list cannot hold (``planners.repush``'s ``fixed-<deg>``): ``make_policy(name, ...)``
-    calls ``factory(name, scenario=scenario, **kwargs)`` for a name that ``matches(name)``;
-    ``describe`` (e.g. ``"fixed-<deg>[-best]"``) is shown in errors."""
-    _FAMILIES.append((describe, matches, factory))
+def register_policy_family(
+    prefix: str, describe: str, matches: Callable[[str], bool], factory: Callable[..., Any]
+) -> None:
+    """Names a list cannot hold (``planners.repush``'s ``fixed-<deg>[-best]``).
+
+    ``make_policy(name, ...)`` calls ``factory(name, scenario=scenario, **kwargs)`` for a name
+    that ``matches(name)``. Names starting with ``prefix`` belong to the family: one that does
+    not match gets the family's ``describe`` (how its names look) in the error.
+    """
+    _FAMILIES[prefix] = (describe, matches, factory)
 
 
 def policy_families() -> list[str]:
     """How the registered families' names look (e.g. ``"fixed-<deg>[-best]"``)."""
     _load_plugins()
-    return [describe for describe, _, _ in _FAMILIES]
+    return [describe for describe, _, _ in _FAMILIES.values()]
+
+
+def policy_family(name: str) -> str | None:
+    """The ``describe`` of the family whose prefix ``name`` has (valid name or not), else None."""
+    _load_plugins()
+    return next((family[0] for prefix, family in _FAMILIES.items() if name.startswith(prefix)), None)
 
 
 def is_policy_name(name: str) -> bool:
     """Whether ``make_policy`` knows ``name`` (a listed name or one of a registered family)."""
     _load_plugins()
-    return name in _FACTORIES or any(matches(name) for _, matches, _ in _FAMILIES)
+    return name in _FACTORIES or any(matches(name) for _, matches, _ in _FAMILIES.values())
 
 
 def _load_plugins() -> None:
@@ -242,8 +254,8 @@ def make_policy(name: str, scenario: str = "paper", **kwargs: Any) -> Any:
         _load_plugins()
     if name in _FACTORIES:
         return _FACTORIES[name](scenario=scenario, **kwargs)
-    for _, matches, factory in _FAMILIES:
+    for _, matches, factory in _FAMILIES.values():
         if matches(name):
             return factory(name, scenario=scenario, **kwargs)
-    families = "".join(f" or {describe}" for describe, _, _ in _FAMILIES)
+    families = "".join(f" or {describe}" for describe, _, _ in _FAMILIES.values())
     raise ValueError(f"unknown planner {name!r}; choose one of {sorted(_FACTORIES)}{families}")

@@ -73,6 +73,7 @@ __all__ = [
     "FIXED_FAMILY",
     "is_repush_policy_name",
     "fixed_threshold_name",
+    "fixed_threshold",
     "make_repush_policy",
     "write_figures",
 ]
@@ -741,35 +742,48 @@ REPUSH_POLICY_NAMES = (
 
 
 # Any fixed threshold by name: "fixed-7.5" (the paper's discretization), "fixed-7.5-best" (ours) [deg].
-FIXED_FAMILY = "fixed-<deg>[-best]"
-_FIXED_NAME = re.compile(r"fixed-(\d+(?:\.\d+)?)(-best)?")
 MAX_FIXED_DEG = 90.0  # a larger threshold is push-only
+FIXED_FAMILY = f"fixed-<deg>[-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: 7.5, not 07.5 or 7.50)"
+_FIXED_NAME = re.compile(r"fixed-([0-9]+(?:\.[0-9]+)?)(-best)?")
+
+
+def _fixed_degrees(name: str) -> float | None:
+    """phi_a [deg] of a valid ``fixed-<deg>[-best]`` name (one spelling per threshold), else None."""
+    match = _FIXED_NAME.fullmatch(name)
+    if match is None:
+        return None
+    deg = float(match.group(1))
+    return deg if 0.0 < deg <= MAX_FIXED_DEG and match.group(1) == f"{deg:g}" else None
 
 
 def is_repush_policy_name(name: str) -> bool:
-    """A listed name (``REPUSH_POLICY_NAMES``) or ``fixed-<deg>[-best]`` with 0 < deg <= 90."""
-    if name in REPUSH_POLICY_NAMES:
-        return True
-    match = _FIXED_NAME.fullmatch(name)
-    return match is not None and 0.0 < float(match.group(1)) <= MAX_FIXED_DEG
+    """A listed name (``REPUSH_POLICY_NAMES``) or a valid ``fixed-<deg>[-best]`` (``FIXED_FAMILY``)."""
+    return name in REPUSH_POLICY_NAMES or _fixed_degrees(name) is not None
 
 
 def _rule_name(name: str) -> tuple[str, bool]:
     if not is_repush_policy_name(name):
-        raise ValueError(
-            f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)} "
-            f"and {FIXED_FAMILY} with 0 < deg <= {MAX_FIXED_DEG:g}"
-        )
+        raise ValueError(f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)} and {FIXED_FAMILY}")
     best = name.endswith("-best")
     return (name[: -len("-best")] if best else name), best
 
 
 def fixed_threshold_name(phi_a: float, best: bool = True) -> str:
-    """The policy name of the fixed threshold ``phi_a`` [rad], e.g. ``fixed-7.5-best``."""
-    name = f"fixed-{math.degrees(phi_a):.6g}" + ("-best" if best else "")
+    """The policy name of the fixed threshold ``phi_a`` [rad], e.g. ``fixed-7.5-best`` (degrees
+    to 6 significant digits; ValueError outside (0, 90] deg or below 1e-4 deg)."""
+    deg = math.degrees(phi_a)
+    name = f"fixed-{deg:g}" + ("-best" if best else "")
     if not is_repush_policy_name(name):
-        raise ValueError(f"fixed threshold must be in (0, {MAX_FIXED_DEG:g}] deg, got {math.degrees(phi_a):g} deg")
+        raise ValueError(f"a fixed threshold must be in [1e-4, {MAX_FIXED_DEG:g}] deg, got {deg:g} deg")
     return name
+
+
+def fixed_threshold(name: str) -> float:
+    """phi_a [rad] of a ``fixed-<deg>[-best]`` name (ValueError if it is none)."""
+    deg = _fixed_degrees(name)
+    if deg is None:
+        raise ValueError(f"{name!r} is not a fixed-threshold name: {FIXED_FAMILY}")
+    return math.radians(deg)
 
 
 def _planner_kwargs(best: bool, overrides: dict[str, Any]) -> dict[str, Any]:
@@ -891,7 +905,7 @@ def make_repush_policy(
     elif rule_name == "push-only":
         rule = FixedThreshold(math.inf)
     else:
-        rule = FixedThreshold(math.radians(float(rule_name.split("-")[1])))
+        rule = FixedThreshold(fixed_threshold(name))
     return RepushPolicy(approach, push, rule, config.backoff_steps, name, arrived=arrived)
 
 
@@ -916,7 +930,7 @@ def _register() -> None:
         def family_factory(name: str, scenario: str = "paper", **kwargs: Any) -> RepushPolicy:
             return make_repush_policy(name, scenario, **kwargs)
 
-        register_family(FIXED_FAMILY, is_repush_policy_name, family_factory)
+        register_family("fixed-", FIXED_FAMILY, is_repush_policy_name, family_factory)
 
 
 def write_figures(out: Path, policy: RepushPolicy, label: str | None = None, stem: str | None = None) -> list[Path]:

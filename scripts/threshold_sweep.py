@@ -2,17 +2,17 @@
 
     python -m scripts.threshold_sweep                      # best planners: random, noisy .. noisy-4x
     python -m scripts.threshold_sweep --variant paper --protocols paper random
-    python -m scripts.threshold_sweep --quick              # the protocols' 50-episode variants
+    python -m scripts.threshold_sweep --quick              # the protocols' small variants (50 episodes)
 
 The paper compares its value-based threshold with two fixed ones, 10 and 20 deg. This runs
 every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
 (``push-only[-best]``) and the value-based rule (``repush[-best]``, the reference) on the same
-seeds, and tests each against the reference: McNemar on success, the sign test on the return
-(time, a failure also paying its cost: the paper's objective). ``--variant best`` uses our best
+seeds, and tests each against the reference: McNemar on success, the paired permutation test
+on the return (time, a failure also paying its cost: the paper's objective). ``--variant best`` uses our best
 planners (the ``-best`` names), ``paper`` the paper's discretization.
 
 Writes ``<out>/<protocol>.json`` (the comparison's record, plus ``reference``, ``versus``,
-``thresholds_deg`` and ``never``), ``<out>/thresholds.md`` (the table it prints) and
+``phi_a`` (fixed label -> rad) and ``never``), ``<out>/thresholds.md`` (the table it prints) and
 ``<out>/thresholds.png`` (``figures.threshold_sweep_figure``). docs/evaluation.md records the
 results.
 """
@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from planners.repush import fixed_threshold_name
+from planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name
 from pushenv.evaluation import figures
 from pushenv.evaluation.policies import PolicySpec
 from pushenv.evaluation.protocols import get_protocol, protocol_names
@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=list(DEFAULT_THRESHOLDS),
         metavar="DEG",
-        help="fixed thresholds phi_a [deg], each in (0, 90] (default: %(default)s)",
+        help=f"fixed thresholds phi_a [deg], each in (0, {MAX_FIXED_DEG:g}] (default: %(default)s)",
     )
     parser.add_argument(
         "--variant", choices=("best", "paper"), default="best", help="planner settings (default: %(default)s)"
@@ -63,22 +63,27 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--out", type=Path, default=Path("results/thresholds"), help="output directory (default: %(default)s)"
     )
-    parser.add_argument("--quick", action="store_true", help="each protocol's 50-episode variant (<name>-small)")
+    parser.add_argument(
+        "--quick", action="store_true", help="each protocol's small variant (<name>-small: 50 episodes, paper-small 5)"
+    )
     add_run_options(parser)
     return parser
 
 
-def sweep_policies(
-    thresholds_deg: Sequence[float], variant: str
-) -> tuple[list[PolicySpec], dict[str, float], str, str]:
-    """(specs, fixed label -> phi_a [deg], the push-only label, the reference label) for a variant."""
+def sweep_policies(thresholds: Sequence[float], variant: str) -> tuple[list[PolicySpec], dict[str, float], str, str]:
+    """(specs, fixed label -> phi_a [rad] as its name gives it, the push-only label, the reference
+    label) for ``thresholds`` [rad] and a variant ("best" or "paper")."""
     best = variant == "best"
+    fixed: dict[str, float] = {}
+    for phi_a in sorted(thresholds):
+        try:
+            name = fixed_threshold_name(phi_a, best)
+        except ValueError as exc:
+            raise ValueError(f"--thresholds: {exc}") from exc
+        if name in fixed:
+            raise ValueError(f"--thresholds: {math.degrees(phi_a):g} deg names {name} a second time")
+        fixed[name] = fixed_threshold(name)
     suffix = "-best" if best else ""
-    fixed = {}
-    for deg in sorted(set(thresholds_deg)):
-        if not (math.isfinite(deg) and 0.0 < deg <= 90.0):
-            raise ValueError(f"--thresholds: each must be in (0, 90] deg, got {deg:g}")
-        fixed[fixed_threshold_name(math.radians(deg), best)] = deg
     never, reference = f"push-only{suffix}", f"repush{suffix}"
     specs = [PolicySpec(label) for label in (*fixed, never, reference)]
     return specs, fixed, never, reference
@@ -93,17 +98,19 @@ def resolve(args: argparse.Namespace) -> list[str]:
     unknown = [n for n in names if n not in protocol_names()]
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--protocols repeats a protocol: {names}")
     check_run_options(args)
     return names
 
 
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     names = resolve(args)
-    specs, fixed, never, reference = sweep_policies(args.thresholds, args.variant)
+    specs, fixed, never, reference = sweep_policies([math.radians(d) for d in args.thresholds], args.variant)
     workers = args.workers or default_workers()
     out: Path = args.out
     print(
-        f"thresholds [deg]: {', '.join(f'{d:g}' for d in fixed.values())}; reference: {reference}; "
+        f"thresholds [deg]: {', '.join(f'{math.degrees(p):g}' for p in fixed.values())}; reference: {reference}; "
         f"protocols: {', '.join(names)}; workers: {workers}"
     )
     documents = []
@@ -112,9 +119,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         start = time.perf_counter()
         runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress)
         document = results_document(protocol, runs, time.perf_counter() - start, workers)
-        document.update(
-            reference=reference, never=never, thresholds_deg=fixed, versus=versus_reference(runs, reference)
-        )
+        document.update(reference=reference, never=never, phi_a=fixed, versus=versus_reference(runs, reference))
         atomic_write_json(out / f"{name}.json", document)
         documents.append(document)
     table = threshold_sweep_table(documents)

@@ -129,7 +129,13 @@ def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
     build_policy(PolicySpec("repush-best"), "noisy", loud)
     build_policy(PolicySpec("approach-push"), "noisy", loud)
     build_policy(PolicySpec("fixed-10-best"), "noisy")
-    assert seen == [("repush-best", {"noise": loud}), ("approach-push", {}), ("fixed-10-best", {})]
+    build_policy(PolicySpec("fixed-7.5-best"), "noisy", loud)  # a name of the fixed-<deg> family
+    assert seen == [
+        ("repush-best", {"noise": loud}),
+        ("approach-push", {}),
+        ("fixed-10-best", {}),
+        ("fixed-7.5-best", {"noise": loud}),
+    ]
 
 
 def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypatch):
@@ -264,6 +270,7 @@ def test_summary_and_paired_tests():
     assert s.mean_steps_success == pytest.approx(np.mean(10 + np.arange(6)))
     assert s.mean_steps_all == pytest.approx(np.mean(10 + np.arange(8)))
     assert s.steps_over_bound == pytest.approx(s.mean_steps_success / 8)
+    assert s.mean_return == pytest.approx(-np.mean(10 + np.arange(8)))
     tests = pairwise_mcnemar({"a": a, "b": b})
     assert tests["a"]["b"] == {"a_only": 5, "b_only": 1, "p": pytest.approx(mcnemar_exact(5, 1))}
     doc = results_document(get_protocol("paper"), {"a": a, "b": b}, 1.0, 1)

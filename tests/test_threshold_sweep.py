@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import planners
-from planners.repush import FixedThreshold, fixed_threshold_name, is_repush_policy_name
-from pushenv.evaluation.policies import check_policy_names
+from planners.repush import FixedThreshold, fixed_threshold, fixed_threshold_name, is_repush_policy_name
+from pushenv.evaluation import figures
+from pushenv.evaluation.policies import PolicySpec, build_policy, check_policy_names
 from pushenv.evaluation.stats import paired_permutation_test
 from pushenv.io import load_json
 from scripts import threshold_sweep
@@ -21,13 +22,23 @@ def test_any_fixed_threshold_is_a_policy_name():
     assert is_repush_policy_name("fixed-7.5-best") and is_repush_policy_name("fixed-3")
     for bad in ("fixed-0", "fixed-90.5-best", "fixed--5", "fixed-x", "fixed-10-better", "fixed-1e1"):
         assert not is_repush_policy_name(bad), bad
+    for other_spelling in ("fixed-07", "fixed-10.0-best", "fixed-7.50", "fixed-\u0661\u0660"):  # one name per threshold
+        assert not is_repush_policy_name(other_spelling), other_spelling
+    assert fixed_threshold("fixed-7.5-best") == pytest.approx(math.radians(7.5))
     assert fixed_threshold_name(math.radians(7.5)) == "fixed-7.5-best"
     assert fixed_threshold_name(math.radians(10), best=False) == "fixed-10"
-    with pytest.raises(ValueError, match=r"\(0, 90\] deg, got 120"):
+    assert fixed_threshold_name(math.radians(12.3456789)) == "fixed-12.3457-best"  # 6 digits
+    with pytest.raises(ValueError, match=r"\[1e-4, 90\] deg, got 120 deg"):
         fixed_threshold_name(math.radians(120))
+    with pytest.raises(ValueError, match=r"got 1e-05 deg"):
+        fixed_threshold_name(math.radians(1e-5))
     check_policy_names(["fixed-7.5-best", "fixed-3"])
-    with pytest.raises(ValueError, match=r"'fixed-0-best': unknown policy.*any fixed-<deg>\[-best\]"):
-        check_policy_names(["fixed-0-best"])
+    # Bad names of the family are named as such (not taken for model files by their dot).
+    for bad in ("fixed-0-best", "fixed-95.5", "fixed-7.5-worst", "fixed-07"):
+        with pytest.raises(ValueError, match=rf"'{bad}': not a valid name of the form fixed-<deg>\[-best\]"):
+            check_policy_names([bad])
+    with pytest.raises(ValueError, match=r"policy 'fixed-95.5': not a valid name of the form fixed-<deg>"):
+        build_policy(PolicySpec("fixed-95.5"), "paper")
     with pytest.raises(ValueError, match=r"unknown planner 'fixed-95'.*or fixed-<deg>\[-best\]"):
         planners.make_policy("fixed-95")
     assert planners.is_policy_name("fixed-2.5") and not planners.is_policy_name("fixed-2.5-worst")
@@ -50,9 +61,18 @@ def test_a_fixed_threshold_by_name_builds_that_threshold():
 def test_paired_permutation_test_by_hand():
     # Differences (1, 2, 3): of the 8 equally likely sign patterns, only +++ and --- reach |mean| = 2.
     difference, p = paired_permutation_test([1.0, 2.0, 3.0], [0.0, 0.0, 0.0])
-    assert difference == pytest.approx(2.0) and p == pytest.approx(0.25, abs=0.01)
-    _, p_same_sign = paired_permutation_test(np.ones(10), np.zeros(10))
-    assert p_same_sign == pytest.approx(2 / 1024, abs=0.001)
+    assert difference == pytest.approx(2.0) and p == 0.25  # few pairs: every sign pattern, exact
+    assert paired_permutation_test([1.0, 2.0, 3.0, 0.0], [0.0] * 4) == (pytest.approx(1.5), 0.25)  # ties drop out
+    assert paired_permutation_test(np.ones(10), np.zeros(10))[1] == 2 / 1024
+    # Many pairs: sampled sign flips, p = (1 + hits) / (1 + resamples) >= its floor.
+    _, p_sampled = paired_permutation_test(np.ones(40), np.zeros(40), resamples=999)
+    assert p_sampled == pytest.approx(1 / 1000)
+    # Sampling agrees with enumeration where both can run (14 pairs: 16384 patterns).
+    d = np.arange(1.0, 15.0) * np.where(np.arange(14) % 3 == 0, -1.0, 1.0)
+    exact = paired_permutation_test(d, np.zeros(14))[1]
+    sampled = paired_permutation_test(d, np.zeros(14), resamples=2**14 - 1)[1]
+    assert exact == paired_permutation_test(d, np.zeros(14), resamples=2**14)[1]
+    assert sampled == pytest.approx(exact, abs=0.02)
     # Many one-step gains do not outweigh one failure's cost: the mean decides, not the count.
     a = np.r_[np.full(30, -20.0), -420.0]
     b = np.r_[np.full(30, -21.0), -21.0]
@@ -60,8 +80,8 @@ def test_paired_permutation_test_by_hand():
     assert difference == pytest.approx((30 * 1 - 399) / 31) and p > 0.5
     assert paired_permutation_test([1.0, 2.0], [1.0, 2.0]) == (0.0, 1.0)
     assert paired_permutation_test(a, b) == paired_permutation_test(a, b)  # seeded
-    with pytest.raises(ValueError, match="same length|one length"):
-        paired_permutation_test([1.0, 2.0], [1.0])
+    with pytest.raises(ValueError, match="same length, got 3 and 2"):
+        paired_permutation_test([1.0, 2.0, 3.0], [1.0, 2.0])
     with pytest.raises(ValueError, match="finite"):
         paired_permutation_test([1.0, math.nan], [1.0, 2.0])
 
@@ -96,7 +116,10 @@ def test_threshold_sweep_writes_json_table_and_figure(coarse_repush, tmp_path, c
     labels = ["fixed-10-best", "fixed-20-best", "push-only-best", "repush-best"]
     assert [s["policy"] for s in doc["summary"]] == labels
     assert doc["reference"] == "repush-best" and doc["never"] == "push-only-best"
-    assert doc["thresholds_deg"] == {"fixed-10-best": 10.0, "fixed-20-best": 20.0}
+    assert doc["phi_a"] == {
+        "fixed-10-best": pytest.approx(math.radians(10)),
+        "fixed-20-best": pytest.approx(math.radians(20)),
+    }
     for label in labels:
         v = doc["versus"][label]
         runs, ref = doc["runs"][label], doc["runs"]["repush-best"]
@@ -123,7 +146,11 @@ def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):
     assert threshold_sweep.main(["--protocols", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown protocol(s) ['nope']" in capsys.readouterr().err
     assert threshold_sweep.main(["--thresholds", "0", "--out", str(tmp_path)]) == 2
-    assert "each must be in (0, 90] deg, got 0" in capsys.readouterr().err
+    assert "--thresholds: a fixed threshold must be in [1e-4, 90] deg, got 0 deg" in capsys.readouterr().err
+    assert threshold_sweep.main(["--thresholds", "7.5", "7.5000001", "--out", str(tmp_path)]) == 2
+    assert "names fixed-7.5-best a second time" in capsys.readouterr().err
+    assert threshold_sweep.main(["--protocols", "noisy", "noisy", "--out", str(tmp_path)]) == 2
+    assert "--protocols repeats a protocol" in capsys.readouterr().err
     assert threshold_sweep.main(["--workers", "0", "--out", str(tmp_path)]) == 2
     assert "--workers must be >= 1" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
@@ -132,3 +159,34 @@ def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):
 def test_threshold_sweep_help_runs_as_a_module():
     result = subprocess.run([sys.executable, "-m", "scripts.threshold_sweep", "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "--thresholds" in result.stdout and "--variant" in result.stdout
+
+
+def _sweep_document(protocol, rows, never="never-rule"):
+    """A minimal threshold-sweep document: rows (label, phi_a [rad] or None, success rate, mean return)."""
+    summary = [
+        {
+            "policy": label,
+            "success_rate": rate,
+            "wilson_low": rate - 0.05,
+            "wilson_high": min(1.0, rate + 0.05),
+            "mean_return": ret,
+        }
+        for label, _, rate, ret in rows
+    ]
+    phi_a = {label: phi for label, phi, _, _ in rows if phi is not None and label != never}
+    return {"protocol": protocol, "summary": summary, "phi_a": phi_a, "never": never, "reference": "ref"}
+
+
+def test_threshold_sweep_figure_edge_cases(tmp_path):
+    rows = [("f5", math.radians(5), 0.9, -40.0), ("f10", math.radians(10), 0.95, -35.0), ("ref", None, 0.96, -34.0)]
+    one = _sweep_document("only", rows, never=None)  # one protocol, no push-only
+    path = figures.threshold_sweep_figure([one], tmp_path / "one.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    with_never = _sweep_document("two", [*rows, ("never-rule", None, 0.5, -200.0)])
+    assert figures.threshold_sweep_figure([one, with_never], tmp_path / "two.png").exists()
+    no_reference = _sweep_document("bad", rows[:2], never=None)
+    with pytest.raises(ValueError, match="reference 'ref' not in"):
+        figures.threshold_sweep_figure([no_reference], tmp_path / "bad.png")
+    with pytest.raises(ValueError, match="at least one protocol"):
+        figures.threshold_sweep_figure([], tmp_path / "none.png")
+    assert not (tmp_path / "bad.png").exists()

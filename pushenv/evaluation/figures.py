@@ -237,15 +237,19 @@ def threshold_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -
     rule, ``document["reference"]``) as a dashed level line with its interval shaded."""
     if not documents:
         raise ValueError("threshold_sweep_figure needs at least one protocol")
-    finite = sorted({float(phi) for d in documents for phi in d["thresholds_deg"].values()})
+    for d in documents:
+        labels = [s["policy"] for s in d["summary"]]
+        if d["reference"] not in labels:
+            raise ValueError(f"threshold_sweep_figure: {d['protocol']}: reference {d['reference']!r} not in {labels}")
+    finite = sorted({float(phi) for d in documents for phi in d["phi_a"].values()})  # [rad]
     position = {phi: float(i) for i, phi in enumerate(finite)}  # evenly spaced: thresholds cluster at 5-15 deg
-    never_x = float(len(finite))  # where "never" (push-only) is drawn
+    never_x = float(len(finite))  # where "never" (push-only) is drawn, if any document has it
     fig, (ax_rate, ax_cost) = plt.subplots(1, 2, figsize=(12.0, 4.6))
     fig.subplots_adjust(wspace=0.3)
     for k, d in enumerate(documents):
         colour = PROTOCOL_COLOURS[k % len(PROTOCOL_COLOURS)]
         rows = {s["policy"]: s for s in d["summary"]}
-        at = {label: position[float(phi)] for label, phi in d["thresholds_deg"].items()}
+        at = {label: position[float(phi)] for label, phi in d["phi_a"].items()}
         if d.get("never"):
             at[d["never"]] = never_x
         points = sorted(((phi, rows[label]) for label, phi in at.items() if label in rows), key=lambda p: p[0])
@@ -261,8 +265,11 @@ def threshold_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -
         ax_rate.axhline(100 * ref["success_rate"], color=colour, linestyle="--", linewidth=1)
         ax_rate.axhspan(100 * ref["wilson_low"], 100 * ref["wilson_high"], color=colour, alpha=0.08)
         ax_cost.axhline(-ref["mean_return"], color=colour, linestyle="--", linewidth=1)
+    ticks, names = list(position.values()), [f"{np.degrees(t):g}" for t in finite]
+    if any(d.get("never") for d in documents):
+        ticks, names = [*ticks, never_x], [*names, "never"]
     for ax in (ax_rate, ax_cost):
-        ax.set_xticks([*position.values(), never_x], [f"{t:g}" for t in finite] + ["never"])
+        ax.set_xticks(ticks, names)
         ax.set_xlabel("fixed re-push threshold phi_a [deg]")
         ax.grid(alpha=0.3)
     ax_rate.set_ylabel("success rate [%] (95 % Wilson interval)")

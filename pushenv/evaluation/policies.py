@@ -112,6 +112,13 @@ def _is_planner_name(name: str) -> bool:
     return bool(check(name)) if callable(check) else name in planner_names()
 
 
+def _planner_family(name: str) -> str | None:
+    """The planner family whose prefix ``name`` has (``fixed-``), valid or not: such a name is no model path."""
+    planners = _optional_module("planners")
+    family = getattr(planners, "policy_family", None)
+    return family(name) if callable(family) else None
+
+
 def _is_model_path(name: str) -> bool:
     return name.endswith(".zip") or "/" in name or Path(name).suffix != ""
 
@@ -158,7 +165,10 @@ def check_policy_names(names: list[str], scenarios: tuple[str, ...] = ()) -> Non
     for name in names:
         if name in BUILTIN_POLICIES or _is_planner_name(name):
             continue
-        if name in AGENT_NAMES:
+        family = _planner_family(name)
+        if family is not None:
+            problems.append(f"{name!r}: not a valid name of the form {family}")
+        elif name in AGENT_NAMES:
             for scenario in scenarios or ("paper",):
                 missing = missing_agent_model(name, scenario)
                 if missing:
@@ -223,6 +233,9 @@ def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = No
         if not kwargs:
             raise
         raise ValueError(f"policy {spec.label!r}: bad keyword arguments {sorted(kwargs)} ({exc})") from exc
+    family = _planner_family(spec.name)
+    if family is not None:
+        raise ValueError(f"policy {spec.name!r}: not a valid name of the form {family}")
     agents = _optional_module("agents")
     if agents is not None and hasattr(agents, "load_agent") and (spec.name in AGENT_NAMES or _is_model_path(spec.name)):
         try:

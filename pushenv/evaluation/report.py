@@ -17,7 +17,14 @@ from typing import Any
 
 from pushenv.evaluation.protocols import Protocol
 from pushenv.evaluation.runner import PolicyRun
-from pushenv.evaluation.stats import discordant_pairs, mcnemar_exact, paired_permutation_test, wilson_interval
+from pushenv.evaluation.stats import (
+    PERMUTATIONS,
+    discordant_pairs,
+    mcnemar_exact,
+    paired_permutation_test,
+    permutation_floor,
+    wilson_interval,
+)
 from pushenv.io import atomic_write_json, atomic_write_text
 
 __all__ = [
@@ -248,7 +255,7 @@ def threshold_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
     """Markdown: per protocol, every threshold's success, steps and return against the reference.
 
     A document is ``results_document``'s plus ``reference`` (its label), ``versus``
-    (``versus_reference``), ``thresholds_deg`` (fixed label -> phi_a [deg]) and ``never`` (the
+    (``versus_reference``), ``phi_a`` (fixed label -> threshold [rad]) and ``never`` (the
     push-only label or None); ``scripts.threshold_sweep`` writes them."""
     lines: list[str] = []
     for d in documents:
@@ -263,10 +270,13 @@ def threshold_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
         ]
         for s in d["summary"]:
             v = d["versus"][s["policy"]]
-            phi = d["thresholds_deg"].get(s["policy"])
-            phi_text = "never" if s["policy"] == d.get("never") else ("value (eq. 9)" if phi is None else f"{phi:g}")
+            phi = d["phi_a"].get(s["policy"])
+            phi_text = "value (eq. 9)" if phi is None else f"{math.degrees(phi):g}"
+            phi_text = "never" if s["policy"] == d.get("never") else phi_text
             paired = "-" if s["policy"] == ref else f"{v['only']} / {v['reference_only']}, {_fmt_p(v['p_success'])}"
-            returns = "-" if s["policy"] == ref else f"{v['return_difference']:+.1f}, {_fmt_p(v['p_return'])}"
+            p_return = v["p_return"]
+            p_text = f"<= {_fmt_p(p_return)}" if p_return <= permutation_floor() * (1 + 1e-9) else _fmt_p(p_return)
+            returns = "-" if s["policy"] == ref else f"{v['return_difference']:+.1f}, {p_text}"
             lines.append(
                 f"| {s['policy']} | {phi_text} | {s['successes']}/{s['episodes']} | "
                 f"{100 * s['success_rate']:.1f} % [{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}] | "
@@ -277,7 +287,7 @@ def threshold_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
         "Return: the env's, -1 per step and, for leaving the workspace, minus the failure cost too "
         "(the paper's objective, time, with a failure as a retry); a positive difference is time saved "
         "against the reference. Both tests are two-sided on the same seeds: McNemar exact, the paired "
-        "permutation test with 20,000 seeded sign flips."
+        f"permutation test with {PERMUTATIONS:,} seeded sign flips (its smallest p: {permutation_floor():.0e})."
     )
     return "\n".join(lines) + "\n"
 

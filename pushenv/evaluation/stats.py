@@ -16,7 +16,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["Z95", "wilson_interval", "mcnemar_exact", "fisher_exact", "discordant_pairs", "paired_permutation_test"]
+__all__ = [
+    "Z95",
+    "wilson_interval",
+    "mcnemar_exact",
+    "fisher_exact",
+    "discordant_pairs",
+    "paired_permutation_test",
+    "permutation_floor",
+    "PERMUTATIONS",
+]
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
@@ -105,28 +114,40 @@ def paired_permutation_test(
 ) -> tuple[float, float]:
     """``(mean(a - b), p)``: two-sided paired permutation (sign-flip) test of a zero mean difference.
 
-    Under the null hypothesis each pair's difference is as likely to have either sign, so the
-    observed mean is compared with those of ``resamples`` random sign flips (seeded: the same
-    data give the same p), p = (1 + #{|flipped mean| >= |observed|}) / (1 + resamples). Unlike a
-    sign test it weighs each pair by its size, so a failure's cost counts in full against many
-    one-step gains: it tests the mean, which is what an expected return is.
+    Under the null hypothesis each pair's difference is as likely to have either sign. With at
+    most log2(``resamples``) nonzero differences every sign pattern is enumerated (exact p);
+    otherwise the observed mean is compared with those of ``resamples`` seeded random flips
+    (the same data give the same p), p = (1 + hits) / (1 + resamples), so p >= 1 / (1 +
+    resamples) (``permutation_floor``). Unlike a sign test it weighs each pair by its size: a
+    failure's cost counts in full against many one-step gains, as in an expected return.
     """
+    if len(a) != len(b):
+        raise ValueError(f"paired values must have the same length, got {len(a)} and {len(b)}")
     x = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-    if np.shape(a) != np.shape(b) or x.ndim != 1:
-        raise ValueError(f"paired values must be two sequences of one length, got {np.shape(a)} and {np.shape(b)}")
+    if x.ndim != 1:
+        raise ValueError(f"paired values must be flat sequences, got shape {x.shape}")
     if not np.isfinite(x).all():
         raise ValueError("paired_permutation_test: values must be finite")
     if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 1:
         raise ValueError(f"resamples must be an int >= 1, got {resamples!r}")
-    if x.size == 0:
+    nonzero = x[x != 0.0]
+    if nonzero.size == 0:
         return 0.0, 1.0
     observed = float(x.mean())
-    if not np.any(x):
-        return 0.0, 1.0
+    limit = abs(float(nonzero.sum())) * (1 - 1e-12)  # |sum| of the observed signs, rounding-tolerant
+    if 2**nonzero.size <= resamples:
+        patterns = (np.arange(2**nonzero.size)[:, None] >> np.arange(nonzero.size)[None, :]) & 1
+        sums = (2 * patterns - 1) @ nonzero
+        return observed, float(np.count_nonzero(np.abs(sums) >= limit)) / 2**nonzero.size
     rng = np.random.default_rng(seed)
     hits = 0
     for start in range(0, resamples, 1000):  # chunks: memory n x 1000
         k = min(1000, resamples - start)
-        signs = rng.integers(0, 2, size=(k, x.size), dtype=np.int8) * 2 - 1
-        hits += int(np.count_nonzero(np.abs(signs @ x) / x.size >= abs(observed) * (1 - 1e-12)))
+        signs = rng.integers(0, 2, size=(k, nonzero.size), dtype=np.int8) * 2 - 1
+        hits += int(np.count_nonzero(np.abs(signs @ nonzero) >= limit))
     return observed, (1 + hits) / (1 + resamples)
+
+
+def permutation_floor(resamples: int = PERMUTATIONS) -> float:
+    """The smallest p ``paired_permutation_test`` reports when it samples: 1 / (1 + resamples)."""
+    return 1.0 / (1 + resamples)
