@@ -23,8 +23,8 @@ value after backing off (as the paper's "based on the value"), or, with
 ``RepushPolicy`` is the mode machine of Fig. 5 with SB3's ``predict``: approach (approach
 planner) until push contact, push (push planner) while |psi| <= phi_a, else back off one step
 straight back and approach again. The threshold rule is eq. 9's ("repush"), fixed 10 or 20 deg
-("fixed-10", "fixed-20"; any ``fixed-<deg>``), or never ("push-only": re-approaches only when the push itself lost
-contact). Its memory per environment lives in ``state`` (an (N, 6) array, see ``RepushPolicy``),
+("fixed-10", "fixed-20"; any ``fixed-<deg>``), or never ("push-only": re-approaches only when
+the push itself lost contact). Its memory per environment lives in ``state`` (an (N, 6) array, see ``RepushPolicy``),
 reset where ``episode_start``.
 
 Units: mm, rad; costs in steps.

@@ -8,8 +8,8 @@ The paper compares its value-based threshold with two fixed ones, 10 and 20 deg.
 every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
 (``push-only[-best]``) and the value-based rule (``repush[-best]``, the reference) on the same
 seeds, and tests each against the reference: McNemar on success, the paired permutation test
-on the return (time, a failure also paying its cost: the paper's objective). ``--variant best`` uses our best
-planners (the ``-best`` names), ``paper`` the paper's discretization.
+on the return (time, a failure also paying its cost: the paper's objective). ``--variant best``
+uses our best planners (the ``-best`` names), ``paper`` the paper's discretization.
 
 Writes ``<out>/<protocol>.json`` (the comparison's record, plus ``reference``, ``versus``,
 ``phi_a`` (fixed label -> rad) and ``never``), ``<out>/thresholds.md`` (the table it prints) and

@@ -233,8 +233,9 @@ PROTOCOL_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purpl
 def threshold_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Left: success rate [%] (95 % Wilson) of each fixed threshold against phi_a [deg]; right:
     mean cost per episode [steps] (minus the return: time, a failure also paying its cost). One
-    colour per protocol; "never" (``document["never"]``, push-only) at the right end; the reference (the value-based
-    rule, ``document["reference"]``) as a dashed level line with its interval shaded."""
+    colour per protocol; "never" (``document["never"]``, push-only) at the right end; the
+    reference (the value-based rule, ``document["reference"]``) as a dashed level line with its
+    interval shaded."""
     if not documents:
         raise ValueError("threshold_sweep_figure needs at least one protocol")
     for d in documents:
