@@ -1,0 +1,140 @@
+"""The layers import one way, read from the source (ast), so that strings handed to
+``importlib.import_module`` or ``__import__`` count as imports too.
+
+    pushenv   <-  planners, agents  <-  scripts (the policy registry, the comparison, the CLIs)
+
+``pushenv`` imports nothing of the others; ``planners`` and ``agents`` import ``pushenv`` and
+neither each other nor ``scripts``. No package loads our own modules by name at run time.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+OURS = ("pushenv", "planners", "agents", "scripts")
+FORBIDDEN = {
+    "pushenv": {"planners", "agents", "scripts"},
+    "planners": {"agents", "scripts"},
+    "agents": {"planners", "scripts"},
+    "scripts": set(),
+}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _resolve(module: str, is_package: bool, level: int, name: str | None) -> str:
+    """The absolute module of ``from <level dots><name> import ...`` inside ``module``."""
+    if level == 0:
+        return name or ""
+    base = module.split(".") if is_package else module.split(".")[:-1]
+    base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([name] if name else []))
+
+
+def imports_of(path: Path) -> list[tuple[int, str, str]]:
+    """(line, imported module, how) for every import of ``path``, static or by name."""
+    module = _module_name(path)
+    is_package = path.name == "__init__.py"
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name, "import") for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(module, is_package, node.level, node.module)
+            found.append((node.lineno, target, "from-import"))
+            # ``from scripts import compare`` names a module too
+            found += [(node.lineno, f"{target}.{alias.name}", "from-import") for alias in node.names]
+        elif isinstance(node, ast.Call):
+            func = node.func
+            called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+            if called in ("import_module", "__import__") and node.args:
+                arg = node.args[0]
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    found.append((node.lineno, arg.value, f"{called}(string)"))
+                else:
+                    found.append((node.lineno, "<computed>", f"{called}(computed name)"))
+    return found
+
+
+def _sources(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+@pytest.mark.parametrize("package", OURS)
+def test_imports_flow_one_way(package: str) -> None:
+    bad = []
+    for path in _sources(package):
+        for line, target, how in imports_of(path):
+            top = target.split(".")[0]
+            if top in FORBIDDEN[package]:
+                bad.append(f"{path.relative_to(ROOT)}:{line} {how} {target}")
+    assert not bad, f"{package} must not import {sorted(FORBIDDEN[package])}:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("package", OURS)
+def test_no_import_by_name_of_our_modules(package: str) -> None:
+    """Plugin loading hides the dependency graph: every import of our code is a static one."""
+    bad = []
+    for path in _sources(package):
+        for line, target, how in imports_of(path):
+            if "(" in how and (target == "<computed>" or target.split(".")[0] in OURS):
+                bad.append(f"{path.relative_to(ROOT)}:{line} {how} {target}")
+    assert not bad, "imports by name at run time:\n" + "\n".join(bad)
+
+
+def test_the_checker_sees_every_kind_of_import(tmp_path: Path) -> None:
+    """The ast reader itself: static, relative and by-name imports are all found."""
+    probe = ROOT / "pushenv" / "_layers_probe.py"
+    source = (
+        "import planners.grid\n"
+        "from agents import load_agent\n"
+        "from .evaluation import runner\n"
+        "import importlib\n"
+        "importlib.import_module('scripts.compare')\n"
+        "__import__(name)\n"
+    )
+    probe.write_text(source)
+    try:
+        found = {(target, how) for _, target, how in imports_of(probe)}
+    finally:
+        probe.unlink()
+    assert ("planners.grid", "import") in found
+    assert ("agents", "from-import") in found
+    assert ("pushenv.evaluation.runner", "from-import") in found
+    assert ("scripts.compare", "import_module(string)") in found
+    assert ("<computed>", "__import__(computed name)") in found
+
+
+def test_env_alone_imports_no_plotting_or_learning_library() -> None:
+    """``gym.make`` and an episode's steps load neither matplotlib nor torch nor SB3."""
+    code = (
+        "import sys, gymnasium as gym, pushenv\n"
+        "env = gym.make('pushenv/Push-v0', scenario='random', render_mode='rgb_array')\n"
+        "env.reset(seed=0); env.step(6); env.render()\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('matplotlib', 'torch', 'stable_baselines3'))\n"
+        "print(','.join(heavy))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "", f"the env imported {out.stdout.strip()}"
+
+
+def test_no_generic_top_level_module_is_installed() -> None:
+    """``scripts`` is a checkout's folder: installed, it goes by a name of its own."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    included = config.get("packages", {}).get("find", {}).get("include", [])
+    explicit = config.get("packages", []) if isinstance(config.get("packages"), list) else []
+    names = [p.rstrip("*").rstrip(".") for p in included] + list(explicit)
+    assert not any(name == "scripts" or name.startswith("scripts.") for name in names), names
+    assert config.get("package-dir", {}).get("pushenv_scripts") == "scripts"
