@@ -69,6 +69,7 @@ def observation_space(workspace_size: float = 250.0) -> spaces.Box:
 
 
 _ONE_HOT = np.eye(3, dtype=np.float64)
+_MODE_COLUMNS = slice(INDEX["mode_approach"], INDEX["mode_approach"] + len(MODE_NAMES))
 
 
 def encode(
@@ -100,12 +101,26 @@ class DecodedState(NamedTuple):
 
 
 def decode(observation: Any) -> DecodedState:
-    """Decode one observation (10,) or a batch (N, 10); ValueError on a wrong shape."""
-    obs = np.asarray(observation, dtype=np.float64)
+    """Decode one observation (10,) or a batch (N, 10), N >= 0, as every policy reads it.
+
+    ValueError, the same for every policy, on a wrong shape, a non-numeric or non-finite value,
+    or mode columns that are not one-hot.
+    """
+    try:
+        obs = np.asarray(observation, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"observation must be numeric, of shape ({OBS_SIZE},) or (N, {OBS_SIZE}): {exc}") from None
     if obs.ndim == 1:
         obs = obs[None, :]
     if obs.ndim != 2 or obs.shape[1] != OBS_SIZE:
         raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {np.shape(observation)}")
+    bad = ~np.isfinite(obs).all(axis=1)
+    if bad.any():
+        raise ValueError(f"observation has non-finite values (NaN or inf) in row(s) {np.flatnonzero(bad)[:10].tolist()}")
+    modes = obs[:, _MODE_COLUMNS]
+    bad = ~(((modes == 0.0) | (modes == 1.0)).all(axis=1) & (modes.sum(axis=1) == 1.0))
+    if bad.any():
+        raise ValueError(f"observation's mode columns are not one-hot in row(s) {np.flatnonzero(bad)[:10].tolist()}")
     return DecodedState(
         robot_x=obs[:, 0],
         robot_y=obs[:, 1],
@@ -114,5 +129,5 @@ def decode(observation: Any) -> DecodedState:
         object_y=obs[:, 4],
         goal_x=obs[:, 5],
         goal_y=obs[:, 6],
-        mode=np.argmax(obs[:, 7:], axis=1).astype(np.int64),
+        mode=np.argmax(modes, axis=1).astype(np.int64),
     )
