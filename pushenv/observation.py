@@ -116,7 +116,8 @@ def decode(observation: Any) -> DecodedState:
         raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {np.shape(observation)}")
     bad = ~np.isfinite(obs).all(axis=1)
     if bad.any():
-        raise ValueError(f"observation has non-finite values (NaN or inf) in row(s) {np.flatnonzero(bad)[:10].tolist()}")
+        rows = np.flatnonzero(bad)[:10].tolist()
+        raise ValueError(f"observation has non-finite values (NaN or inf) in row(s) {rows}")
     modes = obs[:, _MODE_COLUMNS]
     bad = ~(((modes == 0.0) | (modes == 1.0)).all(axis=1) & (modes.sum(axis=1) == 1.0))
     if bad.any():

@@ -1,4 +1,4 @@
-"""pushenv's speed against its peers, every ratio measured in this one run (issue 6).
+"""pushenv's speed against its peers, every ratio measured in this one run.
 
     python -m scripts.bench [--quick] [--scenario random] [--num-envs 256] [--scaling] [--skip-ppo] [--skip-dp]
 
@@ -9,8 +9,7 @@
 (c) SB3 PPO training steps/s (``learn()`` wall time, rollouts and updates) on the native vector env
     through ``pushenv.sb3_vec`` against ``DummyVecEnv`` of single envs: same n_envs, same PPO
     config, ``torch.set_num_threads(1)``;
-(d) the DP solve against the scipy.sparse baseline, from ``scripts.bench_dp.run_benchmark`` when
-    the planners provide it.
+(d) the DP solve against the scipy.sparse baseline (``scripts.bench_dp.run_benchmark``).
 
 Every env measurement steps pre-drawn uniform random actions (the same for the compared envs)
 and keeps the best of ``--repeats`` interleaved runs. A table prints each ratio beside its target.
@@ -19,8 +18,6 @@ and keeps the best of ``--repeats`` interleaved runs. A table prints each ratio 
 from __future__ import annotations
 
 import argparse
-import importlib
-import inspect
 import platform
 import subprocess
 import time
@@ -31,7 +28,8 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
-from scripts.bench_env import steps_per_second
+
+from .bench_env import steps_per_second
 
 
 class Row(NamedTuple):
@@ -190,32 +188,15 @@ def bench_ppo(args: argparse.Namespace) -> list[Row]:
 
 
 def bench_dp(args: argparse.Namespace) -> list[Row]:
-    try:
-        module = importlib.import_module("scripts.bench_dp")
-        run = module.run_benchmark
-    except (ImportError, AttributeError) as exc:
-        print(f"(d) DP solve vs scipy.sparse: not available ({exc})")
-        return [Row("(d) DP solve vs scipy.sparse", "n/a", "n/a", None, None)]
-    params = inspect.signature(run).parameters
-    try:
-        result = run(quick=args.quick) if "quick" in params else run()
-    except Exception as exc:  # the other rows still print; the failure is reported, not hidden
-        print(f"(d) scripts.bench_dp.run_benchmark failed: {type(exc).__name__}: {exc}")
-        return [Row("(d) DP solve vs scipy.sparse (failed, see above)", "n/a", "n/a", None, None)]
-    print(f"(d) scripts.bench_dp.run_benchmark returned: {result!r}")
-    ratio = _ratio_of(result)
-    return [Row("(d) DP solve speed vs scipy.sparse baseline", "see above", "see above", ratio, None)]
+    """(d) Value iteration on Table 1's push MDP against the scipy.sparse baseline, per scheme."""
+    from .bench_dp import run_benchmark  # scipy (the dev extra) and the planners' full MDP builds
 
-
-def _ratio_of(result: Any) -> float | None:
-    """A speed ratio from bench_dp's result: a number, or a mapping with a 'ratio'/'speedup' key."""
-    if isinstance(result, (int, float)):
-        return float(result)
-    if isinstance(result, dict):
-        for key in ("ratio", "speedup"):
-            if isinstance(result.get(key), (int, float)):
-                return float(result[key])
-    return None
+    result = run_benchmark(total=False)
+    return [
+        Row(f"(d) DP solve, {r['scheme']} successors, vs scipy.sparse", f"{r['solve_s']:.2f} s",
+            f"{r['baseline_solve_s']:.2f} s", r["speedup"], None)
+        for r in result["schemes"]
+    ]
 
 
 def machine() -> str:

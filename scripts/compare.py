@@ -16,27 +16,25 @@ seeds: ``pushenv.evaluation.protocols``; docs/evaluation.md records the results.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import agents
+import planners
+from planners.repush import RepushPolicy, ValueThreshold, write_figures
 from pushenv.evaluation import figures
-from pushenv.evaluation.policies import (
-    AGENT_NAMES,
-    PolicySpec,
-    available_policies,
-    check_policy_names,
-    missing_agent_model,
-    parse_policy,
-)
-from pushenv.evaluation.protocols import DEFAULT_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
+from pushenv.evaluation.manifest import ResultsFolder
+from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicySpec, parse_policy
+from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, default_workers, evaluate, get_policy, run_episodes
 from pushenv.io import atomic_write_text
-from scripts.cli import add_run_options, check_run_options, run_main
+
+from .cli import add_run_options, check_run_options, output_dir, run_main
+from .policies import ProjectPolicies, available_policies, check_policy_names, missing_agent_model
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
@@ -49,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
         "A policy is a name, optionally with keyword arguments: name:key=value,key=value.",
     )
     parser.add_argument(
-        "--protocols", nargs="+", default=list(DEFAULT_PROTOCOLS), metavar="NAME", help="default: %(default)s"
+        "--protocols", nargs="+", default=list(COMPARISON_PROTOCOLS), metavar="NAME", help="default: %(default)s"
     )
     parser.add_argument(
         "--policies",
@@ -58,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="policy names or agent model paths (default: every available policy)",
     )
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default: results/)")
+    parser.add_argument("--out", type=output_dir, default=Path("results"), help="output directory (default: results/)")
     parser.add_argument(
         "--quick", action="store_true", help="smoke run: " + ", ".join(f"{a} -> {b}" for a, b in QUICK_VARIANT.items())
     )
@@ -70,8 +68,8 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
     """Protocols and policy specs, checked before any work starts (ValueError names the bad ones).
 
     With explicit ``--policies`` every policy must build on every protocol's scenario. With the
-    default (every available policy) an agent without a shipped model for some scenario is
-    skipped there, and the returned notes say so.
+    default (every available policy) an agent that cannot run (no learning libraries, or no
+    shipped model for some scenario) is skipped, and the returned notes say so in one line each.
     """
     protocols = [QUICK_VARIANT.get(p, p) if args.quick else p for p in args.protocols]
     unknown = [p for p in protocols if p not in protocol_names()]
@@ -84,16 +82,18 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
         check_policy_names([s.name for s in specs], scenarios)
     else:
         specs = [PolicySpec(name) for name in available_policies()]
-        for name in AGENT_NAMES:
-            if name not in [s.name for s in specs]:
-                notes.append(f"{name}: {missing_agent_model(name, scenarios[0])}; not compared")
+        skipped = [name for name in agents.AGENT_NAMES if name not in [s.name for s in specs]]
+        if skipped:
+            notes.append(f"agents {', '.join(skipped)} skipped: {missing_agent_model(skipped[0], scenarios[0])}")
     if len({s.label for s in specs}) != len(specs):
         raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
     check_run_options(args)
-    for spec in specs:  # policies given keyword arguments are built now, so bad ones fail first
-        if spec.kwargs:
+    build = ProjectPolicies(progress=not args.no_progress)
+    for spec in specs:  # model files, and policies given keyword arguments, are built now: bad ones fail first
+        if spec.kwargs or not (planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
             for scenario in scenarios:
-                get_policy(spec, scenario)
+                if spec.name not in agents.AGENT_NAMES or missing_agent_model(spec.name, scenario) is None:
+                    get_policy(spec, scenario, build=build)
     return protocols, specs, notes
 
 
@@ -101,7 +101,7 @@ def specs_for(specs: Sequence[PolicySpec], scenario: str, explicit: bool, notes:
     """The policies that run on ``scenario``: default agents need a shipped model for it."""
     kept = []
     for spec in specs:
-        missing = missing_agent_model(spec.name, scenario) if spec.name in AGENT_NAMES else None
+        missing = missing_agent_model(spec.name, scenario) if spec.name in agents.AGENT_NAMES else None
         if missing and not explicit:
             notes.append(f"{spec.name}: {missing}; skipped on this protocol")
             continue
@@ -113,56 +113,49 @@ def _safe(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
-def planner_figures(specs: Sequence[PolicySpec], protocols: Sequence[Any], out: Path) -> list[Path]:
+def planner_figures(
+    specs: Sequence[PolicySpec], protocols: Sequence[Any], out: Path, build: ProjectPolicies
+) -> list[Path]:
     """Particles (Fig. 8) and value map (Fig. 9) of the re-push policies in the comparison, on the
     first protocol (``<policy>_value_map.png``); and for every later protocol whose noise gives a
     value-based policy other tables (a noise sweep: the ``-best`` ones model the noise),
     ``<policy>_<protocol>_value_map.png`` and ``..._particles.png`` too."""
-    try:
-        repush: Any = importlib.import_module("planners.repush")
-    except ImportError:
-        return []
     paths: list[Path] = []
     drawn: set[tuple[PolicySpec, Any]] = set()
     for k, protocol in enumerate(protocols):
         for spec in specs:
-            policy = get_policy(spec, protocol.scenario, protocol.noise)
-            if not isinstance(policy, repush.RepushPolicy):
+            policy = get_policy(spec, protocol.scenario, protocol.noise, build)
+            if not isinstance(policy, RepushPolicy):
                 continue
-            value_based = isinstance(policy.rule, repush.ValueThreshold)
+            value_based = isinstance(policy.rule, ValueThreshold)
             if k == 0 and (value_based or spec.name == "push-only"):
-                paths += repush.write_figures(out, policy, spec.label)
+                paths += write_figures(out, policy, spec.label)
             elif value_based and (spec, policy.rule.config) not in drawn:
                 label = f"{spec.label} on {protocol.name}"
-                paths += repush.write_figures(out, policy, label, stem=f"{_safe(spec.label)}_{protocol.name}")
+                paths += write_figures(out, policy, label, stem=f"{_safe(spec.label)}_{protocol.name}")
             if value_based:
                 drawn.add((spec, policy.rule.config))
     return paths
 
 
 def agent_figures(specs: Sequence[PolicySpec], out: Path) -> list[Path]:
-    """The shipped agents' learning curves (``agents.plot_learning_curves``), when agents are compared."""
-    if not any(s.name in AGENT_NAMES for s in specs):
+    """The shipped agents' learning curves, when agents are compared."""
+    if not any(s.name in agents.AGENT_NAMES for s in specs):
         return []
     try:
-        agents: Any = importlib.import_module("agents")
-        plot = agents.plot_learning_curves
-    except (ImportError, AttributeError):
-        return []
-    try:
-        return [Path(plot(out / "agents_learning_curves.png"))]
+        return [Path(agents.plot_learning_curves(out / "agents_learning_curves.png"))]
     except (FileNotFoundError, ValueError) as exc:  # no training logs shipped
         print(f"note: no learning curves ({exc})")
         return []
 
 
-def trajectory_episode(protocol: Any, policy_run: PolicyRun) -> EpisodeResult:
+def trajectory_episode(protocol: Any, policy_run: PolicyRun, build: ProjectPolicies) -> EpisodeResult:
     """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
     index among equals), else ``TRAJECTORY_EPISODE``; re-run here with its trajectory recorded
     (episodes are deterministic given their seed, so it is the same episode)."""
     wins = [r for r in policy_run.results if r.success]
     index = max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
-    policy = get_policy(policy_run.spec, protocol.scenario, protocol.noise)
+    policy = get_policy(policy_run.spec, protocol.scenario, protocol.noise, build)
     (episode,) = run_episodes(
         policy,
         policy_run.spec.label,
@@ -186,50 +179,61 @@ def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
     ]
 
 
+def run_protocol(name: str, specs: list[PolicySpec], args: argparse.Namespace, folder: ResultsFolder) -> dict[str, Any]:
+    """One protocol: evaluate, write its JSON, table and figures, print its summary table."""
+    protocol = get_protocol(name)
+    build = ProjectPolicies(progress=not args.no_progress)
+    workers = args.workers or default_workers()
+    start = time.perf_counter()
+    runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress, build=build)
+    wall = time.perf_counter() - start
+    document = results_document(protocol, runs, wall, workers)
+    for path in write_results(folder.out, document):
+        folder.record(path)
+    folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
+    for label, policy_run in runs.items():
+        episode = trajectory_episode(protocol, policy_run, build)
+        title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
+        title += f", {episode.n_repush} re-push(es)"
+        assert episode.trajectory is not None
+        path = folder.out / f"{name}_trajectory_{_safe(label)}.png"
+        folder.record(figures.trajectory_figure(episode.trajectory, path, title))
+    print()
+    print(markdown_table(document, pairwise=False))
+    print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; pairwise tests in {name}.md")
+    return document
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     protocols, all_specs, notes = resolve(args)
     workers = args.workers or default_workers()
-    out: Path = args.out
     print(f"policies: {', '.join(s.label for s in all_specs)}; protocols: {', '.join(protocols)}; workers: {workers}")
     for note in notes:
         print(f"note: {note}")
+    settings = {"protocols": protocols, "policies": [s.label for s in all_specs], "workers": workers}
     documents = {}
-    figure_paths: list[Path] = []
-    for name in protocols:
-        protocol = get_protocol(name)
-        protocol_notes: list[str] = []
-        specs = specs_for(all_specs, protocol.scenario, args.policies is not None, protocol_notes)
-        for note in protocol_notes:
-            print(f"note ({name}): {note}")
-        start = time.perf_counter()
-        runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress)
-        wall = time.perf_counter() - start
-        document = results_document(protocol, runs, wall, workers)
-        json_path, md_path = write_results(out, document)
-        figure_paths.append(figures.success_figure(document, out / f"{name}_success.png"))
-        for label, policy_run in runs.items():
-            episode = trajectory_episode(protocol, policy_run)
-            title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
-            title += f", {episode.n_repush} re-push(es)"
-            path = out / f"{name}_trajectory_{_safe(label)}.png"
-            assert episode.trajectory is not None
-            figure_paths.append(figures.trajectory_figure(episode.trajectory, path, title))
-        print()
-        print(markdown_table(document))
-        print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; wrote {json_path}, {md_path}")
-        documents[name] = document
-    sweeps = noise_sweeps([get_protocol(p) for p in protocols])
-    for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
-        stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
-        table = noise_sweep_table([documents[p] for p in group])
-        print("\n" + table)
-        atomic_write_text(out / f"{stem}.md", table)
-        figure_paths.append(figures.noise_sweep_figure([documents[p] for p in group], out / f"{stem}.png"))
-    figure_paths += planner_figures(all_specs, [get_protocol(p) for p in protocols], out)
-    figure_paths += agent_figures(all_specs, out)
-    print("\nfigures:")
-    for path in figure_paths:
-        print(f"  {path}")
+    with ResultsFolder(args.out, settings) as folder:
+        for name in protocols:
+            protocol_notes: list[str] = []
+            specs = specs_for(all_specs, get_protocol(name).scenario, args.policies is not None, protocol_notes)
+            for note in protocol_notes:
+                print(f"note ({name}): {note}")
+            documents[name] = run_protocol(name, specs, args, folder)
+        sweeps = noise_sweeps([get_protocol(p) for p in protocols])
+        for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
+            stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
+            table = noise_sweep_table([documents[p] for p in group])
+            print("\n" + table)
+            atomic_write_text(args.out / f"{stem}.md", table)
+            folder.record(args.out / f"{stem}.md")
+            folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
+        build = ProjectPolicies(progress=not args.no_progress)
+        for path in planner_figures(all_specs, [get_protocol(p) for p in protocols], args.out, build):
+            folder.record(path)
+        for path in agent_figures(all_specs, args.out):
+            folder.record(path)
+    manifest = args.out / "manifest.json"
+    print(f"\nwrote {len(folder.document['files'])} files to {args.out} (list and hashes: {manifest})")
     return documents
 
 

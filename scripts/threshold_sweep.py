@@ -29,15 +29,18 @@ from typing import Any
 
 from planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name
 from pushenv.evaluation import figures
+from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import PolicySpec
-from pushenv.evaluation.protocols import get_protocol, protocol_names
+from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, get_protocol, protocol_names
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import default_workers, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
-from scripts.cli import add_run_options, check_run_options, run_main
+
+from .cli import add_run_options, check_run_options, output_dir, run_main
+from .policies import ProjectPolicies
 
 DEFAULT_THRESHOLDS = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)  # [deg]
-DEFAULT_PROTOCOLS = ("random", "noisy", "noisy-2x", "noisy-3x", "noisy-4x")
+SWEEP_PROTOCOLS = tuple(p for p in COMPARISON_PROTOCOLS if p != "paper")  # random and the noise sweep
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=f"Protocols: {', '.join(protocol_names())}.",
     )
     parser.add_argument(
-        "--protocols", nargs="+", default=list(DEFAULT_PROTOCOLS), metavar="NAME", help="default: %(default)s"
+        "--protocols", nargs="+", default=list(SWEEP_PROTOCOLS), metavar="NAME", help="default: %(default)s"
     )
     parser.add_argument(
         "--thresholds",
@@ -61,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--variant", choices=("best", "paper"), default="best", help="planner settings (default: %(default)s)"
     )
     parser.add_argument(
-        "--out", type=Path, default=Path("results/thresholds"), help="output directory (default: %(default)s)"
+        "--out", type=output_dir, default=Path("results/thresholds"), help="output directory (default: %(default)s)"
     )
     parser.add_argument(
         "--quick", action="store_true", help="each protocol's small variant (<name>-small: 50 episodes, paper-small 5)"
@@ -113,20 +116,25 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         f"thresholds [deg]: {', '.join(f'{math.degrees(p):g}' for p in fixed.values())}; reference: {reference}; "
         f"protocols: {', '.join(names)}; workers: {workers}"
     )
+    build = ProjectPolicies(progress=not args.no_progress)
+    settings = {"protocols": names, "variant": args.variant, "phi_a": fixed, "workers": workers}
     documents = []
-    for name in names:
-        protocol = get_protocol(name)
-        start = time.perf_counter()
-        runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress)
-        document = results_document(protocol, runs, time.perf_counter() - start, workers)
-        document.update(reference=reference, never=never, phi_a=fixed, versus=versus_reference(runs, reference))
-        atomic_write_json(out / f"{name}.json", document)
-        documents.append(document)
-    table = threshold_sweep_table(documents)
-    print("\n" + table)
-    atomic_write_text(out / "thresholds.md", table)
-    figure = figures.threshold_sweep_figure(documents, out / "thresholds.png")
-    print(f"wrote {out / 'thresholds.md'}, {figure} and one JSON per protocol in {out}")
+    with ResultsFolder(out, settings) as folder:
+        for name in names:
+            protocol = get_protocol(name)
+            start = time.perf_counter()
+            runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress, build=build)
+            document = results_document(protocol, runs, time.perf_counter() - start, workers)
+            document.update(reference=reference, never=never, phi_a=fixed, versus=versus_reference(runs, reference))
+            atomic_write_json(out / f"{name}.json", document)
+            folder.record(out / f"{name}.json")
+            documents.append(document)
+        table = threshold_sweep_table(documents)
+        print("\n" + table)
+        atomic_write_text(out / "thresholds.md", table)
+        folder.record(out / "thresholds.md")
+        figure = folder.record(figures.threshold_sweep_figure(documents, out / "thresholds.png"))
+    print(f"wrote {out / 'thresholds.md'}, {figure} and one JSON per protocol in {out} (manifest.json lists them)")
     return documents
 
 

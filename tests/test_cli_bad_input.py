@@ -18,8 +18,9 @@ def test_compare_names_a_bad_policy_keyword(tmp_path, capsys):
 def test_compare_refuses_an_out_path_that_is_a_file(tmp_path, capsys):
     target = tmp_path / "results"
     target.write_text("not a directory")
-    rc = compare_main(["--policies", "straight", "--protocols", "paper-small", "--out", str(target), "--no-progress"])
-    assert rc == 2 and "is not a directory" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        compare_main(["--policies", "straight", "--protocols", "paper-small", "--out", str(target), "--no-progress"])
+    assert exit_.value.code == 2 and "argument --out:" in capsys.readouterr().err
     assert target.read_text() == "not a directory"
 
 

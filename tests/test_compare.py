@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from pushenv.evaluation.manifest import check_folder
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.io import load_json
 from scripts import compare
@@ -37,7 +38,11 @@ def test_compare_writes_json_table_and_figures(tmp_path, capsys):
     for name in ("paper-small_success.png", "paper-small_trajectory_straight.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = capsys.readouterr().out
-    assert "| straight | 5 | 1 |" in out and "paper-small_success.png" in out
+    assert "| straight | 5 | 1 |" in out and "manifest.json" in out
+    assert "McNemar" not in out
+    state = check_folder(tmp_path)
+    assert state.complete and not state.foreign
+    assert {"paper-small.json", "paper-small.md", "paper-small_success.png"} <= set(state.files)
 
 
 def test_compare_writes_the_noise_sweep(tmp_path, capsys):
@@ -52,7 +57,7 @@ def test_compare_writes_the_noise_sweep(tmp_path, capsys):
     assert "| straight | 0/50, 0.0 %" in table
     assert (tmp_path / "noise_sweep.png").read_bytes()[:4] == b"\x89PNG"
     assert compare.noise_sweeps([get_protocol("random-small"), get_protocol("noisy-small")]) == []
-    assert "noise_sweep.png" in capsys.readouterr().out
+    assert {"noise_sweep.md", "noise_sweep.png"} <= set(check_folder(tmp_path).files)
 
 
 def test_compare_rejects_bad_names_before_any_work(tmp_path, capsys):
@@ -80,7 +85,7 @@ def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_plan
     coarse = coarse_planners
     for name in ("repush", "fixed-10", "push-only"):
         planners.register_policy(
-            f"test-{name}", lambda scenario="paper", _n=name, **kw: make_repush_policy(_n, scenario, **coarse, **kw)
+            f"test-{name}", lambda scenario="paper", _n=name, **kw: make_repush_policy(_n, scenario, **{**coarse, **kw})
         )
     out = tmp_path / "results"
     names = ["test-repush", "test-fixed-10", "test-push-only"]
@@ -97,4 +102,4 @@ def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_plan
     trajectory = doc["runs"]["test-repush"][0]
     assert trajectory["seed"] == 0 and not math.isnan(trajectory["steps"])
     assert any((tmp_path / "cache" / "repush").glob("repush-*.npz"))  # the eq. 9 tables were cached
-    assert "test-repush_value_map.png" in capsys.readouterr().out
+    assert "test-repush_value_map.png" in check_folder(out).files

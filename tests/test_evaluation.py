@@ -13,7 +13,6 @@ from pushenv.evaluation import (
     EVAL_SEED_FLOOR,
     PROTOCOLS,
     PolicySpec,
-    check_policy_names,
     evaluate,
     get_protocol,
     parse_policy,
@@ -118,26 +117,6 @@ def test_runner_applies_the_protocols_noise():
     assert outcomes("noisy", scaled_noise(3)) != outcomes("noisy")
 
 
-def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
-    """build_policy hands a sweep's noise to the re-push planners only (they push particles under it)."""
-    import planners
-    from pushenv.evaluation.policies import build_policy
-
-    seen = []
-    monkeypatch.setattr(planners, "make_policy", lambda name, scenario, **kw: seen.append((name, kw)) or name)
-    loud = scaled_noise(3)
-    build_policy(PolicySpec("repush-best"), "noisy", loud)
-    build_policy(PolicySpec("approach-push"), "noisy", loud)
-    build_policy(PolicySpec("fixed-10-best"), "noisy")
-    build_policy(PolicySpec("fixed-7.5-best"), "noisy", loud)  # a name of the fixed-<deg> family
-    assert seen == [
-        ("repush-best", {"noise": loud}),
-        ("approach-push", {}),
-        ("fixed-10-best", {}),
-        ("fixed-7.5-best", {"noise": loud}),
-    ]
-
-
 def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypatch):
     """evaluate hands the protocol's noise to the policy factory and to the envs of its episodes."""
     from pushenv.evaluation import runner
@@ -148,21 +127,25 @@ def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypa
         built.append((spec.name, scenario, noise))
         return _SeedEcho()
 
-    monkeypatch.setattr(runner, "build_policy", build)
     monkeypatch.setattr(runner, "_POLICIES", {})
     protocol = get_protocol("noisy-3x-small").subset("tiny", tuple(range(4)))
-    runs = evaluate(protocol, [PolicySpec("echo")], workers=1, progress=False)
+    runs = evaluate(protocol, [PolicySpec("echo")], workers=1, progress=False, build=build)
     assert built == [("echo", "noisy", scaled_noise(3))]
     direct = run_episodes(_SeedEcho(), "echo", "noisy", list(enumerate(protocol.episodes)), noise=scaled_noise(3))
     assert [r.steps for r in runs["echo"].results] == [r.steps for r in direct]
 
 
-def test_policy_names_are_checked_before_work():
-    check_policy_names(["straight"])
-    with pytest.raises(ValueError, match="'bogus': unknown policy"):
-        check_policy_names(["straight", "bogus"])
-    with pytest.raises(ValueError, match="model file not found"):
-        check_policy_names(["/nonexistent/model.zip"])
+def test_the_default_builder_knows_the_baseline_only():
+    from pushenv.evaluation import build_builtin
+
+    assert isinstance(build_builtin(PolicySpec("straight"), "paper"), StraightPolicy)
+    with pytest.raises(ValueError, match="unknown policy 'repush'"):
+        build_builtin(PolicySpec("repush"), "paper")
+    with pytest.raises(ValueError, match="bad keyword arguments"):
+        build_builtin(PolicySpec("straight", (("speed", 2),)), "paper")
+
+
+def test_policy_specs_parse():
     assert parse_policy("repush:scheme=interp,n=3,x=0.5,flag=true") == PolicySpec(
         "repush", (("scheme", "interp"), ("n", 3), ("x", 0.5), ("flag", True))
     )

@@ -12,10 +12,10 @@ from __future__ import annotations
 import ast
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
+import tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
 OURS = ("pushenv", "planners", "agents", "scripts")
@@ -131,10 +131,17 @@ def test_env_alone_imports_no_plotting_or_learning_library() -> None:
 
 
 def test_no_generic_top_level_module_is_installed() -> None:
-    """``scripts`` is a checkout's folder: installed, it goes by a name of its own."""
+    """``scripts`` is a checkout's folder: installed, it goes by a name of its own, and every
+    package of the tree is installed (a package list that forgot one would break the wheel)."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
-    included = config.get("packages", {}).get("find", {}).get("include", [])
-    explicit = config.get("packages", []) if isinstance(config.get("packages"), list) else []
-    names = [p.rstrip("*").rstrip(".") for p in included] + list(explicit)
-    assert not any(name == "scripts" or name.startswith("scripts.") for name in names), names
-    assert config.get("package-dir", {}).get("pushenv_scripts") == "scripts"
+    installed = set(config["packages"])
+    assert "scripts" not in installed and not any(p.startswith("scripts.") for p in installed)
+    assert config["package-dir"] == {"pushenv_scripts": "scripts"}
+    in_tree = set()
+    for package in OURS:
+        for init in (ROOT / package).rglob("__init__.py"):
+            name = _module_name(init)
+            in_tree.add("pushenv_scripts" + name[len("scripts") :] if name.split(".")[0] == "scripts" else name)
+    assert installed == in_tree
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert all(target.startswith("pushenv_scripts.") for target in scripts.values()), scripts

@@ -12,10 +12,11 @@ import pytest
 import planners
 from planners.repush import FixedThreshold, fixed_threshold, fixed_threshold_name, is_repush_policy_name
 from pushenv.evaluation import figures
-from pushenv.evaluation.policies import PolicySpec, build_policy, check_policy_names
+from pushenv.evaluation.policies import PolicySpec
 from pushenv.evaluation.stats import paired_permutation_test
 from pushenv.io import load_json
 from scripts import threshold_sweep
+from scripts.policies import build_policy, check_policy_names
 
 
 def test_any_fixed_threshold_is_a_policy_name():
@@ -92,7 +93,7 @@ def coarse_repush(monkeypatch, coarse_planners):
     make = planners.repush.make_repush_policy
 
     def coarse(name, scenario="paper", **kwargs):
-        return make(name, scenario, **coarse_planners, **kwargs)
+        return make(name, scenario, **{**coarse_planners, **kwargs})
 
     monkeypatch.setattr(planners.repush, "make_repush_policy", coarse)
 
@@ -151,8 +152,9 @@ def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):
     assert "names fixed-7.5-best a second time" in capsys.readouterr().err
     assert threshold_sweep.main(["--protocols", "noisy", "noisy", "--out", str(tmp_path)]) == 2
     assert "--protocols repeats a protocol" in capsys.readouterr().err
-    assert threshold_sweep.main(["--workers", "0", "--out", str(tmp_path)]) == 2
-    assert "--workers must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        threshold_sweep.main(["--workers", "0", "--out", str(tmp_path)])
+    assert exit_.value.code == 2 and "argument --workers: must be an integer >= 1, got 0" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
 
 

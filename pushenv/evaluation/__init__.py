@@ -1,10 +1,12 @@
 """Evaluation of policies on fixed protocols: runner, statistics, reports and figures.
 
-``evaluate(get_protocol("paper"), [PolicySpec("straight")])`` runs a protocol; ``report``
-turns the runs into the JSON record and Markdown table; ``scripts.compare`` is the command.
+``evaluate(get_protocol("paper"), [PolicySpec("straight")])`` runs a protocol for the built-in
+baseline; ``evaluate(..., build=scripts.policies.build_policy)`` for every name of the project
+(planners, agents). ``report`` turns the runs into the JSON record and Markdown table;
+``scripts.compare`` is the command. Nothing here imports the planners or the agents.
 """
 
-from pushenv.evaluation.policies import PolicySpec, available_policies, build_policy, check_policy_names, parse_policy
+from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicySpec, StraightPolicy, build_builtin, parse_policy
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR, PROTOCOLS, Episode, Protocol, get_protocol
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, evaluate, run_episodes, straight_line_bound
 from pushenv.evaluation.stats import fisher_exact, mcnemar_exact, wilson_interval
@@ -17,9 +19,10 @@ __all__ = [
     "PolicyRun",
     "PolicySpec",
     "Protocol",
-    "available_policies",
-    "build_policy",
-    "check_policy_names",
+    "Policy",
+    "PolicyBuilder",
+    "StraightPolicy",
+    "build_builtin",
     "evaluate",
     "fisher_exact",
     "get_protocol",

@@ -39,6 +39,7 @@ from typing import Any
 from pushenv.scenarios import NOISY_DEFAULT, SCENARIOS, NoiseConfig, paper_start
 
 __all__ = [
+    "COMPARISON_PROTOCOLS",
     "EVAL_SEED_FLOOR",
     "Episode",
     "Protocol",
@@ -156,8 +157,8 @@ def _build() -> dict[str, Protocol]:
 
 NOISE_SWEEP = (2, 3, 4)  # multiples of the noisy scenario's noise with a protocol of their own
 PROTOCOLS: dict[str, Protocol] = _build()
-DEFAULT_PROTOCOLS = ("paper", "random", "noisy", "noisy-2x", "noisy-3x", "noisy-4x")
-QUICK_VARIANT = {name: f"{name}-small" for name in DEFAULT_PROTOCOLS if name != "paper"}  # what --quick runs
+COMPARISON_PROTOCOLS = ("paper", "random", "noisy", "noisy-2x", "noisy-3x", "noisy-4x")  # the main job's
+QUICK_VARIANT = {name: f"{name}-small" for name in COMPARISON_PROTOCOLS if name != "paper"}  # what --quick runs
 
 
 def protocol_names() -> list[str]:

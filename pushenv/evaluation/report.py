@@ -146,8 +146,9 @@ def _fmt_p(p: float) -> str:
     return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
 
 
-def markdown_table(document: Mapping[str, Any]) -> str:
-    """The Markdown report of one protocol (what ``scripts.compare`` prints and writes)."""
+def markdown_table(document: Mapping[str, Any], pairwise: bool = True) -> str:
+    """The Markdown report of one protocol (``scripts.compare`` writes it whole and prints it
+    without the ``pairwise`` McNemar matrix)."""
     lines = [
         f"### `{document['protocol']}`: {document['description']} ({document['episodes']} episodes)",
         "",
@@ -169,7 +170,7 @@ def markdown_table(document: Mapping[str, Any]) -> str:
         "the fewest steps any policy could need.",
     ]
     labels = [s["policy"] for s in document["summary"]]
-    if len(labels) > 1:
+    if pairwise and len(labels) > 1:
         lines += [
             "",
             "Exact McNemar p-values on the paired episodes (row vs column; in brackets: episodes only the row "

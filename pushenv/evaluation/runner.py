@@ -9,7 +9,9 @@ step for many episodes. Chunks are fixed by episode index and each episode is re
 own seed, so results do not depend on the number of workers or on scheduling.
 
 Chunks run in worker processes (``multiprocessing`` with the forkserver context where it
-exists, spawn otherwise); each worker builds a policy once from its picklable ``PolicySpec``.
+exists, spawn otherwise); each worker builds a policy once from its picklable ``PolicySpec``
+with the caller's builder (``pushenv.evaluation.policies.PolicyBuilder``: the built-in
+baselines by default, every name of the project with ``scripts.policies.build_policy``).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 import pushenv
-from pushenv.evaluation.policies import PolicySpec, build_policy
+from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicySpec, build_builtin
 from pushenv.evaluation.protocols import Episode, Protocol
 from pushenv.motions import STEP_LENGTH
 from pushenv.physics import PhysicsParams
@@ -180,24 +182,26 @@ def _append(traj: dict[str, list[Any]], info: dict[str, Any], action: int, plan_
 
 # -- parallel evaluation ------------------------------------------------------------------------
 
-_POLICIES: dict[tuple[PolicySpec, str, NoiseConfig | None], Any] = {}  # per process: each worker builds a policy once
+_POLICIES: dict[tuple[Any, PolicySpec, str, NoiseConfig | None], Policy] = {}  # per process: built once
 
 
-def get_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None) -> Any:
-    """The policy for (spec, scenario, noise), built on first use in this process."""
-    key = (spec, scenario, noise)
+def get_policy(
+    spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = build_builtin
+) -> Policy:
+    """The policy for (spec, scenario, noise) from ``build``, built on first use in this process."""
+    key = (build, spec, scenario, noise)
     if key not in _POLICIES:
-        _POLICIES[key] = build_policy(spec, scenario, noise)
+        _POLICIES[key] = build(spec, scenario, noise)
     return _POLICIES[key]
 
 
-Task = tuple[PolicySpec, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
+Task = tuple[PolicyBuilder, PolicySpec, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
 
 
 def _execute(task: Task) -> tuple[PolicySpec, list[EpisodeResult], float]:
-    spec, scenario, noise, chunk, record = task
+    build, spec, scenario, noise, chunk, record = task
     start = time.perf_counter()
-    results = run_episodes(get_policy(spec, scenario, noise), spec.label, scenario, chunk, record, noise)
+    results = run_episodes(get_policy(spec, scenario, noise, build), spec.label, scenario, chunk, record, noise)
     return spec, results, time.perf_counter() - start
 
 
@@ -240,9 +244,11 @@ def evaluate(
     workers: int | None = None,
     record: Iterable[int] = (),
     progress: bool = True,
+    build: PolicyBuilder = build_builtin,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
 
+    ``build(spec, scenario, noise)`` makes each policy (module-level, so that it pickles).
     ``workers`` processes (default: the machine's cores; 1 runs in this process). ``record``:
     protocol indices whose trajectories are kept. Each policy is built once here first, so that
     bad arguments fail before any episode runs and the planners' caches are warm.
@@ -252,14 +258,14 @@ def evaluate(
         raise ValueError(f"workers must be >= 1, got {workers}")
     record = tuple(sorted(set(record)))
     for spec in specs:
-        get_policy(spec, protocol.scenario, protocol.noise)
+        get_policy(spec, protocol.scenario, protocol.noise, build)
     indexed = list(enumerate(protocol.episodes))
     tasks: list[Task] = []
     for spec in specs:
         for k in range(0, len(indexed), CHUNK):
             chunk = tuple(indexed[k : k + CHUNK])
             recorded = tuple(i for i in record if k <= i < k + CHUNK)
-            tasks.append((spec, protocol.scenario, protocol.noise, chunk, recorded))
+            tasks.append((build, spec, protocol.scenario, protocol.noise, chunk, recorded))
     collected: dict[PolicySpec, list[EpisodeResult]] = {spec: [] for spec in specs}
     seconds: dict[PolicySpec, float] = {spec: 0.0 for spec in specs}
     bar = tqdm(

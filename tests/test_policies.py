@@ -1,0 +1,122 @@
+"""The project's policy registry (``scripts.policies``): names from every layer, checked
+before work, built with the protocol's noise; every policy reads observations the same way."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import planners
+import pushenv
+from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.protocols import scaled_noise
+from scripts import policies
+from scripts.policies import ProjectPolicies, build_policy, check_policy_names
+
+
+def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
+    """build_policy hands a sweep's noise to the re-push planners only (they push particles under it)."""
+    seen = []
+    monkeypatch.setattr(planners, "make_policy", lambda name, scenario, **kw: seen.append((name, kw)) or name)
+    loud = scaled_noise(3)
+    build_policy(PolicySpec("repush-best"), "noisy", loud)
+    build_policy(PolicySpec("approach-push"), "noisy", loud)
+    build_policy(PolicySpec("fixed-10-best"), "noisy")
+    build_policy(PolicySpec("fixed-7.5-best"), "noisy", loud)  # a name of the fixed-<deg> family
+    ProjectPolicies(progress=False)(PolicySpec("approach-push"), "random")
+    assert seen == [
+        ("repush-best", {"noise": loud}),
+        ("approach-push", {}),
+        ("fixed-10-best", {}),
+        ("fixed-7.5-best", {"noise": loud}),
+        ("approach-push", {"progress": False}),
+    ]
+
+
+def test_policy_names_are_checked_before_work():
+    check_policy_names(["straight", "repush-best", "fixed-12.5", "ppo"], ("paper", "random"))
+    with pytest.raises(ValueError, match="'bogus': unknown policy"):
+        check_policy_names(["straight", "bogus"])
+    with pytest.raises(ValueError, match="model file not found"):
+        check_policy_names(["/nonexistent/model.zip"])
+
+
+def test_agents_without_their_libraries_are_named_with_the_extra(monkeypatch):
+    monkeypatch.setattr(policies, "agents_installed", lambda: False)
+    assert policies.agent_names() == []
+    assert "straight" in policies.available_policies() and "repush-best" in policies.available_policies()
+    with pytest.raises(ValueError, match=r"'ppo': the agents need stable-baselines3 and torch \(pip install"):
+        check_policy_names(["ppo"])
+    with pytest.raises(ValueError, match=r"pushenv\[rl\]"):
+        build_policy(PolicySpec("dqn"), "random")
+
+
+def test_project_policies_pickle_by_reference():
+    import pickle
+
+    build = ProjectPolicies(progress=False)
+    assert pickle.loads(pickle.dumps(build)) == build
+
+
+def _observations(n: int) -> np.ndarray:
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    obs = [env.reset(seed=seed)[0] for seed in range(max(n, 1))]
+    return np.array(obs[:n]).reshape(n, pushenv.observation.OBS_SIZE)
+
+
+@pytest.fixture(scope="module")
+def every_kind_of_policy(tmp_path_factory):
+    """A built-in, planners of each family (coarse grids) and a shipped agent."""
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid
+
+    coarse = {
+        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
+        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
+        "cache_dir": tmp_path_factory.mktemp("cache"),
+        "progress": False,
+    }
+    built = {"straight": build_policy(PolicySpec("straight"), "paper")}
+    for name in ("approach-push", "repush-best", "fixed-10", "push-only-best"):
+        built[name] = build_policy(PolicySpec(name, tuple(coarse.items())), "paper")
+    for name in ("ppo", "dqn"):
+        built[name] = build_policy(PolicySpec(name), "paper")
+    return built
+
+
+@pytest.mark.parametrize("bad", ["nan", "inf", "shape", "mode"])
+def test_every_policy_refuses_a_bad_observation_the_same_way(every_kind_of_policy, bad):
+    obs = _observations(3)
+    if bad == "nan":
+        obs[1, 0] = np.nan
+        expected = r"non-finite values \(NaN or inf\) in row\(s\) \[1\]"
+    elif bad == "inf":
+        obs[2, 4] = np.inf
+        expected = r"non-finite values \(NaN or inf\) in row\(s\) \[2\]"
+    elif bad == "shape":
+        obs = obs[:, :9]
+        expected = r"observation must have shape \(10,\) or \(N, 10\), got \(3, 9\)"
+    else:
+        obs[0, 7:] = (1.0, 1.0, 0.0)
+        expected = r"mode columns are not one-hot in row\(s\) \[0\]"
+    for name, policy in every_kind_of_policy.items():
+        with pytest.raises(ValueError, match=expected):
+            policy.predict(obs, deterministic=True)
+        assert name
+
+
+@pytest.mark.parametrize("n", [0, 1, 5])
+def test_every_policy_gives_one_action_per_observation(every_kind_of_policy, n):
+    obs = _observations(n)
+    for name, policy in every_kind_of_policy.items():
+        actions, _ = policy.predict(obs, deterministic=True)
+        assert actions.shape == (n,) and actions.dtype == np.int64, (name, actions.shape, actions.dtype)
+        assert ((0 <= actions) & (actions < pushenv.N_MOTIONS)).all(), name
+
+
+def test_every_policy_gives_one_action_for_one_unbatched_observation(every_kind_of_policy):
+    obs = _observations(1)[0]
+    for name, policy in every_kind_of_policy.items():
+        action, _ = policy.predict(obs, deterministic=True)
+        assert np.shape(action) == () and 0 <= int(action) < pushenv.N_MOTIONS, (name, np.shape(action))
