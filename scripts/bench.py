@@ -30,6 +30,7 @@ import numpy as np
 import pushenv
 
 from .bench_env import steps_per_second
+from .cli import positive_int
 
 
 class Row(NamedTuple):
@@ -224,8 +225,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs (about a minute), noisier ratios")
     parser.add_argument("--scenario", default="random", choices=sorted(pushenv.SCENARIOS))
-    parser.add_argument("--num-envs", type=int, default=256, help="N of the vector benchmarks")
-    parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best is kept")
+    parser.add_argument("--num-envs", type=positive_int, default=256, help="N of the vector benchmarks")
+    parser.add_argument("--repeats", type=positive_int, default=3, help="interleaved repeats; the best is kept")
     parser.add_argument("--scaling", action="store_true", help="also print native vs Sync over N = 1 ... 256")
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument("--skip-dp", action="store_true")

@@ -32,6 +32,8 @@ import numpy as np
 from planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
 from planners.value_iteration import Solution, baseline_value_iteration, solve, to_sparse
 
+from .cli import output_file, positive_float, positive_int
+
 SCHEMES = ("snap", "interp")
 
 
@@ -267,13 +269,13 @@ def _print(result: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--tol", type=float, default=1e-3, help="stopping tolerance [steps]")
+    parser.add_argument("--tol", type=positive_float, default=1e-3, help="stopping tolerance [steps]")
     parser.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=SCHEMES)
     parser.add_argument("--skip-baseline", action="store_true", help="do not run the scipy baseline")
     parser.add_argument("--skip-total", action="store_true", help="do not time approach + push for both schemes")
     parser.add_argument("--rates", action="store_true", help="also measure approach-push success rates")
-    parser.add_argument("--seeds", type=int, default=100, help="random-scenario seeds for --rates")
-    parser.add_argument("--json", default=None, help="write the numbers to this JSON file")
+    parser.add_argument("--seeds", type=positive_int, default=100, help="random-scenario seeds for --rates")
+    parser.add_argument("--json", type=output_file, default=None, help="write the numbers to this JSON file")
     parser.add_argument("--progress", action="store_true", help="show tqdm progress bars of the builds")
     args = parser.parse_args(argv)
     result = run_benchmark(tuple(args.schemes), args.tol, not args.skip_baseline, not args.skip_total, args.progress)

@@ -17,6 +17,8 @@ import numpy as np
 
 import pushenv
 
+from .cli import positive_int
+
 
 def steps_per_second(env: gym.Env, actions: list[int], seed: int = 0) -> float:
     env.reset(seed=seed)
@@ -31,8 +33,8 @@ def steps_per_second(env: gym.Env, actions: list[int], seed: int = 0) -> float:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=100_000, help="steps per measurement")
-    parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best is kept")
+    parser.add_argument("--steps", type=positive_int, default=100_000, help="steps per measurement")
+    parser.add_argument("--repeats", type=positive_int, default=3, help="interleaved repeats; the best is kept")
     parser.add_argument("--scenario", default="random", choices=sorted(pushenv.SCENARIOS))
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)

@@ -7,8 +7,9 @@ cannot be written is found here, before the first episode, not after the last.
 from __future__ import annotations
 
 import argparse
-import os
+import math
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,54 +17,67 @@ from typing import Any
 from pushenv.evaluation.runner import default_workers
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1."""
+def _int_at_least(text: str, low: int) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+        raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
     return value
 
 
-def _writable_parent(path: Path) -> None:
-    """ArgumentTypeError unless ``path`` could be created: its nearest existing ancestor is a
-    writable folder."""
-    ancestor = path.absolute().parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise argparse.ArgumentTypeError(f"{path}: {ancestor} is not a directory")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise argparse.ArgumentTypeError(f"{path}: {ancestor} is not writable")
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0 (a seed, or a count where 0 skips)."""
+    return _int_at_least(text, 0)
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {value}")
+    return value
+
+
+def _writable_folder(folder: Path, what: Path) -> None:
+    """Make ``folder`` (and its parents) and write a probe file in it: ArgumentTypeError naming
+    ``what`` if either fails (a file in the way, a read-only or system path, no permission)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{what}: cannot write there ({exc.strerror or exc})") from None
 
 
 def output_dir(text: str) -> Path:
-    """A folder that exists and is writable, or can be made."""
+    """A folder that is writable (made now if missing)."""
     if not text.strip():
         raise argparse.ArgumentTypeError("must name a folder, got an empty string")
     path = Path(text)
-    if path.exists():
-        if not path.is_dir():
-            raise argparse.ArgumentTypeError(f"{path} exists and is not a directory")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise argparse.ArgumentTypeError(f"{path} is not writable")
-        return path
-    _writable_parent(path)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} exists and is not a directory")
+    _writable_folder(path, path)
     return path
 
 
 def output_file(text: str) -> Path:
-    """A file path that can be written (a folder of that name is refused)."""
+    """A file path that can be written (its folder made now if missing; a folder is refused)."""
     if not text.strip():
         raise argparse.ArgumentTypeError("must name a file, got an empty string")
     path = Path(text)
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{path} is a directory")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise argparse.ArgumentTypeError(f"{path} is not writable")
-    _writable_parent(path)
+    _writable_folder(path.absolute().parent, path)
     return path
 
 

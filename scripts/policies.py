@@ -15,6 +15,7 @@ names every bad policy before any work starts.
 from __future__ import annotations
 
 import importlib.util
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,9 +40,15 @@ __all__ = [
 RL_EXTRA = 'pip install "pushenv[rl]"'  # what brings stable-baselines3 and torch
 
 
+def _installed(module: str) -> bool:
+    if module in sys.modules:  # imported already, or blocked (None)
+        return sys.modules[module] is not None
+    return importlib.util.find_spec(module) is not None
+
+
 def agents_installed() -> bool:
     """Whether the agents' learning libraries (stable-baselines3, torch) are installed."""
-    return all(importlib.util.find_spec(module) is not None for module in ("stable_baselines3", "torch"))
+    return all(_installed(module) for module in ("stable_baselines3", "torch"))
 
 
 def _is_model_path(name: str) -> bool:

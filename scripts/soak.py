@@ -36,7 +36,6 @@ import time
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -47,6 +46,8 @@ import pushenv
 from pushenv.io import atomic_write_json
 from pushenv.motions import N_MOTIONS, STRAIGHT
 from pushenv.observation import APPROACH, MODE_NAMES, PUSH, REPUSH, observation_space
+
+from .cli import nonnegative_int, output_file, positive_int
 
 SCENARIOS = sorted(pushenv.SCENARIOS)
 INFO_KEYS = ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush")
@@ -562,12 +563,14 @@ def _plain(value: Any) -> Any:
 
 def main(argv: Iterable[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=1_000_000, help="single-env steps (at least)")
-    parser.add_argument("--vector-steps", type=int, default=1_000_000, help="vector sub-env steps (0: skip)")
-    parser.add_argument("--num-envs", type=int, default=64, help="sub-envs of the vector env")
-    parser.add_argument("--seed", type=int, default=0, help="master seed of episodes and motions")
+    parser.add_argument("--steps", type=positive_int, default=1_000_000, help="single-env steps (at least)")
+    parser.add_argument(
+        "--vector-steps", type=nonnegative_int, default=1_000_000, help="vector sub-env steps (0: skip)"
+    )
+    parser.add_argument("--num-envs", type=positive_int, default=64, help="sub-envs of the vector env")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="master seed of episodes and motions")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the counts as JSON")
+    parser.add_argument("--json", type=output_file, default=None, metavar="PATH", help="also write the counts as JSON")
     args = parser.parse_args(None if argv is None else list(argv))
     if args.steps < 0 or args.vector_steps < 0 or args.num_envs < 1:
         parser.error("--steps and --vector-steps must be >= 0 and --num-envs >= 1")

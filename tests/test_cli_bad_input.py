@@ -31,3 +31,41 @@ def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):
     assert hit
     with pytest.raises(TypeError, match="cache_dir"):
         cached_arrays("t", {"k": 1}, lambda: {"v": np.arange(3)}, 5)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "flag"),
+    [
+        ("compare", ["--workers", "0"], "--workers"),
+        ("compare", ["--out", ""], "--out"),
+        ("compare", ["--out", "/proc/pushenv-results"], "--out"),
+        ("threshold_sweep", ["--workers", "-2"], "--workers"),
+        ("threshold_sweep", ["--out", "{file}/sub"], "--out"),
+        ("soak", ["--steps", "0"], "--steps"),
+        ("soak", ["--vector-steps", "-1"], "--vector-steps"),
+        ("soak", ["--num-envs", "x"], "--num-envs"),
+        ("soak", ["--seed", "-1"], "--seed"),
+        ("soak", ["--json", "{file}/counts.json"], "--json"),
+        ("soak", ["--json", ""], "--json"),
+        ("bench", ["--num-envs", "0"], "--num-envs"),
+        ("bench", ["--repeats", "-3"], "--repeats"),
+        ("bench_dp", ["--tol", "nan"], "--tol"),
+        ("bench_dp", ["--tol", "0"], "--tol"),
+        ("bench_dp", ["--seeds", "0"], "--seeds"),
+        ("bench_dp", ["--json", "{file}/x.json"], "--json"),
+        ("bench_env", ["--steps", "1.5"], "--steps"),
+    ],
+)
+def test_every_bad_flag_of_every_command_is_an_argparse_error_naming_it(tmp_path, capsys, module, argv, flag):
+    """Found while parsing, before any work: exit code 2 and the flag named on stderr."""
+    import importlib
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    argv = [a.replace("{file}", str(blocker)) for a in argv]
+    main = importlib.import_module(f"scripts.{module}").main
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    assert f"argument {flag}:" in capsys.readouterr().err
+    assert blocker.read_text() == ""

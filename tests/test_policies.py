@@ -120,3 +120,23 @@ def test_every_policy_gives_one_action_for_one_unbatched_observation(every_kind_
     for name, policy in every_kind_of_policy.items():
         action, _ = policy.predict(obs, deterministic=True)
         assert np.shape(action) == () and 0 <= int(action) < pushenv.N_MOTIONS, (name, np.shape(action))
+
+
+def test_a_core_install_compares_the_planners_and_names_the_skipped_agents_in_one_line():
+    """Without stable-baselines3 (a core install), the default comparison leaves the agents out."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['stable_baselines3'] = None\n"
+        "from scripts import compare\n"
+        "args = compare.build_parser().parse_args(['--protocols', 'paper-small', '--out', 'unused'])\n"
+        "protocols, specs, notes = compare.resolve(args)\n"
+        "print([s.name for s in specs]); print(notes)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    names, notes = out.splitlines()
+    assert "'ppo'" not in names and "'dqn'" not in names and "'repush-best'" in names and "'straight'" in names
+    assert notes == (
+        "['agents ppo, dqn skipped: the agents need stable-baselines3 and torch (pip install \"pushenv[rl]\")']"
+    )
