@@ -20,9 +20,10 @@ import math
 import multiprocessing as mp
 import os
 import time
-from collections.abc import Iterable, Sequence
+import typing
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -35,7 +36,20 @@ from pushenv.motions import STEP_LENGTH
 from pushenv.physics import PhysicsParams
 from pushenv.scenarios import NoiseConfig
 
-__all__ = ["CHUNK", "EpisodeResult", "straight_line_bound", "run_episodes", "evaluate", "default_workers"]
+__all__ = [
+    "CHUNK",
+    "Backend",
+    "EpisodeResult",
+    "LocalPool",
+    "default_workers",
+    "episode_tasks",
+    "evaluate",
+    "run_episodes",
+    "straight_line_bound",
+]
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 CHUNK = 25  # episodes per task, fixed so that results never depend on the worker count
 
@@ -229,6 +243,39 @@ def _context() -> Any:
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+class Backend(typing.Protocol):
+    """Where tasks run: ``map_unordered(fn, tasks)`` yields ``fn(task)`` for each task, in any order.
+
+    ``fn`` and the tasks pickle; results do not depend on the backend or on its worker count,
+    since every task is fixed by its episodes' indices and seeds.
+    """
+
+    @property
+    def workers(self) -> int:
+        """How many tasks run at once."""
+        ...
+
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]: ...
+
+
+@dataclass(frozen=True)
+class LocalPool:
+    """The default backend: ``workers`` processes of this machine (1: in this process)."""
+
+    workers: int
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
+
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]:
+        if self.workers == 1 or len(tasks) <= 1:
+            yield from map(fn, tasks)
+            return
+        with _context().Pool(min(self.workers, len(tasks)), initializer=_worker_init) as pool:
+            yield from pool.imap_unordered(fn, tasks)
+
+
 @dataclass
 class PolicyRun:
     """All episodes of one policy on one protocol, in protocol order."""
@@ -245,20 +292,43 @@ def evaluate(
     record: Iterable[int] = (),
     progress: bool = True,
     build: PolicyBuilder = build_builtin,
+    backend: Backend | None = None,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
 
     ``build(spec, scenario, noise)`` makes each policy (module-level, so that it pickles).
-    ``workers`` processes (default: the machine's cores; 1 runs in this process). ``record``:
-    protocol indices whose trajectories are kept. Each policy is built once here first, so that
-    bad arguments fail before any episode runs and the planners' caches are warm.
+    ``backend`` runs the chunks (default: ``LocalPool(workers)``, ``workers`` defaulting to the
+    machine's cores). ``record``: protocol indices whose trajectories are kept. Each policy is
+    built once here first, so that bad arguments fail before any episode runs and the planners'
+    caches are warm.
     """
-    workers = default_workers() if workers is None else workers
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+    if backend is None:
+        backend = LocalPool(default_workers() if workers is None else workers)
     record = tuple(sorted(set(record)))
     for spec in specs:
         get_policy(spec, protocol.scenario, protocol.noise, build)
+    tasks = episode_tasks(protocol, specs, record, build)
+    collected: dict[PolicySpec, list[EpisodeResult]] = {spec: [] for spec in specs}
+    seconds: dict[PolicySpec, float] = {spec: 0.0 for spec in specs}
+    bar = tqdm(
+        total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
+    )
+    try:
+        for spec, results, sec in backend.map_unordered(_execute, tasks):
+            collected[spec].extend(results)
+            seconds[spec] += sec
+            bar.update(len(results))
+    finally:
+        bar.close()
+    return {
+        spec.label: PolicyRun(spec, sorted(collected[spec], key=lambda r: r.index), seconds[spec]) for spec in specs
+    }
+
+
+def episode_tasks(
+    protocol: Protocol, specs: Sequence[PolicySpec], record: Sequence[int], build: PolicyBuilder
+) -> list[Task]:
+    """The protocol's work as tasks of ``CHUNK`` episodes per policy, fixed by episode index."""
     indexed = list(enumerate(protocol.episodes))
     tasks: list[Task] = []
     for spec in specs:
@@ -266,28 +336,4 @@ def evaluate(
             chunk = tuple(indexed[k : k + CHUNK])
             recorded = tuple(i for i in record if k <= i < k + CHUNK)
             tasks.append((build, spec, protocol.scenario, protocol.noise, chunk, recorded))
-    collected: dict[PolicySpec, list[EpisodeResult]] = {spec: [] for spec in specs}
-    seconds: dict[PolicySpec, float] = {spec: 0.0 for spec in specs}
-    bar = tqdm(
-        total=len(indexed) * len(specs), unit="episode", desc=f"{protocol.name}", disable=not progress, leave=False
-    )
-    try:
-        if workers == 1 or len(tasks) == 1:
-            outputs: Iterable[tuple[PolicySpec, list[EpisodeResult], float]] = map(_execute, tasks)
-            for spec, results, sec in outputs:
-                collected[spec].extend(results)
-                seconds[spec] += sec
-                bar.update(len(results))
-        else:
-            with _context().Pool(min(workers, len(tasks)), initializer=_worker_init) as pool:
-                for spec, results, sec in pool.imap_unordered(_execute, tasks):
-                    collected[spec].extend(results)
-                    seconds[spec] += sec
-                    bar.update(len(results))
-    finally:
-        bar.close()
-    runs = {}
-    for spec in specs:
-        ordered = sorted(collected[spec], key=lambda r: r.index)
-        runs[spec.label] = PolicyRun(spec, ordered, seconds[spec])
-    return runs
+    return tasks
