@@ -4,7 +4,7 @@
 
 Both envs are built with ``gym.make`` (so both carry the same wrappers) and stepped with the same
 pre-drawn random actions, resetting on episode end; the best of ``--repeats`` interleaved runs
-is kept for each, and the ratio pushenv / CartPole is printed. Target (issue 2): >= 0.5.
+is kept for each, and the ratio pushenv / CartPole is printed. Target: >= 0.5.
 """
 
 from __future__ import annotations

@@ -57,7 +57,7 @@ OPTIONS_FRACTION = 0.2  # single-env episodes started from random valid reset op
 PENETRATION_TOLERANCE = 1e-9  # [mm] rounding allowed below the contact distance
 EDGE = 1e-9  # [mm] / [1]: rows this close to a flag's threshold are not judged (rounding decides)
 
-# The documented constants the checks hold the env to (SPEC §1, PushEnv docstring).
+# The documented constants the checks hold the env to (docs/model.md, PushEnv docstring).
 CONTACT_DISTANCE = 40.0  # robot radius 25 mm + object radius 15 mm
 CONTACT_TOLERANCE = 1e-6  # [mm]
 PUSH_HALF_ANGLE = math.radians(30.0)

@@ -29,8 +29,8 @@ from pushenv.scenarios import NOISY_DEFAULT, NoiseConfig
 # -- statistics ----------------------------------------------------------------------------------
 
 
-def test_wilson_interval_matches_spec_numbers():
-    # SPEC §2: 15/21 is 50-86 %, 12/21 is 36-76 %.
+def test_wilson_interval_matches_hand_computed_values():
+    # Table 2's counts: 15/21 is 50-86 %, 12/21 is 36-76 %.
     low, high = wilson_interval(15, 21)
     assert low == pytest.approx(0.5004, abs=1e-4) and high == pytest.approx(0.8619, abs=1e-4)
     low, high = wilson_interval(12, 21)
@@ -57,8 +57,8 @@ def test_mcnemar_exact_by_hand():
     assert discordant_pairs([True, True, False, False], [True, False, True, True]) == (1, 2)
 
 
-def test_fisher_exact_matches_spec_numbers():
-    # SPEC §2: 15/21 vs 11/21 gives p = 0.34, vs 12/21 gives 0.52 (scipy agrees to 1e-12).
+def test_fisher_exact_matches_scipy():
+    # Table 2's counts: 15/21 vs 11/21 gives p = 0.34, vs 12/21 gives 0.52 (scipy agrees to 1e-12).
     assert fisher_exact(15, 21, 11, 21) == pytest.approx(0.34079199794, abs=1e-9)
     assert fisher_exact(15, 21, 12, 21) == pytest.approx(0.52039657335, abs=1e-9)
     assert fisher_exact(3, 3, 0, 3) == pytest.approx(0.1)  # 2 / C(6, 3)

@@ -25,8 +25,8 @@ scenario's wheel slip and push deflection (a protocol's ``noise`` overrides its 
 for the planners that model noise). Where the default noise leaves almost no failure, the
 harsher levels show whether the policies still differ.
 
-500 episodes tell a 71 % success rate from 57 % with room to spare (SPEC §2: about 175 per
-policy are needed); the ``-small`` ones are for smoke runs (``--quick``) and tests.
+500 episodes tell a 71 % success rate from 57 % with room to spare (a two-sided test at 5 % with 80 %
+power needs about 175 per policy); the ``-small`` ones are for smoke runs (``--quick``) and tests.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ the right test of "A succeeds more often than B" is McNemar's exact test on the 
 pairs (episodes where exactly one of them succeeded). For a per-episode number such as the
 return (time, with a failure's cost) the paired permutation test compares the mean
 (``paired_permutation_test``). Fisher's exact test treats the two
-samples as independent; it is here for comparing against the paper's numbers (SPEC §2), where
+samples as independent; it is here for comparing against the paper's numbers (Table 2), where
 only counts are known. Pure Python and numpy: no scipy needed at run time.
 """
 
