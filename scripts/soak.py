@@ -33,9 +33,7 @@ import hashlib
 import math
 import sys
 import time
-from collections import Counter
 from collections.abc import Iterable
-from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -45,209 +43,36 @@ from tqdm import tqdm
 import pushenv
 from pushenv.io import atomic_write_json
 from pushenv.motions import N_MOTIONS, STRAIGHT
-from pushenv.observation import APPROACH, MODE_NAMES, PUSH, REPUSH, observation_space
+from pushenv.observation import MODE_NAMES
+from pushenv.vector import PushVectorEnv
 
 from .cli import nonnegative_int, output_file, positive_int
+from .soak_checks import (
+    CONTACT_DISTANCE,
+    ELAPSED,
+    GOAL_HALF,
+    INFO_OK,
+    INFO_REPUSH,
+    IS_RESET,
+    N_COLUMNS,
+    OBS,
+    PREV_OBS,
+    PREV_REPUSH,
+    REWARD,
+    STEP_LIMIT,
+    TERM,
+    TRUNC,
+    WORKSPACE,
+    SoakReport,
+    check_rows,
+    transition_row,
+)
 
 SCENARIOS = sorted(pushenv.SCENARIOS)
 INFO_KEYS = ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush")
 STICKY = 0.8  # probability that a sticky episode repeats its previous motion
 FORWARD_BIAS = 0.9  # probability that a forward episode drives straight ahead
 OPTIONS_FRACTION = 0.2  # single-env episodes started from random valid reset options
-PENETRATION_TOLERANCE = 1e-9  # [mm] rounding allowed below the contact distance
-EDGE = 1e-9  # [mm] / [1]: rows this close to a flag's threshold are not judged (rounding decides)
-
-# The documented constants the checks hold the env to (docs/model.md, PushEnv docstring).
-CONTACT_DISTANCE = 40.0  # robot radius 25 mm + object radius 15 mm
-CONTACT_TOLERANCE = 1e-6  # [mm]
-PUSH_HALF_ANGLE = math.radians(30.0)
-WORKSPACE = 250.0  # [mm]
-GOAL_HALF = 10.0  # half the 20 mm goal square [mm]
-STEP_LIMIT = pushenv.DEFAULT_MAX_EPISODE_STEPS  # 400: the TimeLimit and the default failure cost
-STEP_REWARD = -1.0
-FAILURE_REWARD = -1.0 - STEP_LIMIT
-
-VIOLATIONS = (
-    "exception",
-    "non_finite",
-    "outside_observation_space",
-    "interpenetration",
-    "theta_not_wrapped",
-    "info_keys_missing",
-    "info_disagrees_with_observation",
-    "mode_not_one_hot",
-    "contact_inconsistent",
-    "push_mode_inconsistent",
-    "is_success_inconsistent",
-    "termination_inconsistent",
-    "truncation_inconsistent",
-    "reward_unexpected",
-    "mode_transition_forbidden",
-    "repush_count_inconsistent",
-    "goal_moved",
-    "reset_state_inconsistent",
-)
-
-# Columns of a transition row (one step of one env), built by ``_row`` / ``_vector_rows``.
-_PREV = slice(0, 10)  # observation before the step
-_OBS = slice(10, 20)  # observation after the step (or after the reset)
-_REWARD, _TERM, _TRUNC, _ELAPSED, _IS_RESET = 20, 21, 22, 23, 24
-_INFO_POSE = slice(25, 32)  # info robot (3), object (2), goal (2)
-_INFO_MODE, _INFO_CONTACT, _INFO_SUCCESS, _INFO_REPUSH, _PREV_REPUSH, _INFO_OK = 32, 33, 34, 35, 36, 37
-N_COLUMNS = 38
-
-
-@dataclass
-class SoakReport:
-    """What a soak counted: violations by kind (all must be zero), coverage, speed."""
-
-    label: str
-    steps: int = 0
-    episodes: int = 0
-    seconds: float = 0.0
-    violations: Counter[str] = field(default_factory=Counter)
-    coverage: Counter[str] = field(default_factory=Counter)
-    examples: dict[str, str] = field(default_factory=dict)  # first offending row per kind
-
-    @property
-    def total_violations(self) -> int:
-        return sum(self.violations.values())
-
-    def count(self, kind: str, n: int, example: str) -> None:
-        if n:
-            self.violations[kind] += int(n)
-            self.examples.setdefault(kind, example)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The report as plain JSON-able data (for ``--json``)."""
-        return {
-            "label": self.label,
-            "steps": self.steps,
-            "episodes": self.episodes,
-            "seconds": round(self.seconds, 3),
-            "steps_per_second": round(self.steps / self.seconds) if self.seconds else None,
-            "violations": {kind: self.violations[kind] for kind in VIOLATIONS},
-            "coverage": dict(sorted(self.coverage.items())),
-            "examples": self.examples,
-        }
-
-    def summary(self) -> str:
-        rate = self.steps / self.seconds if self.seconds else float("nan")
-        lines = [
-            f"{self.label}: {self.steps} steps, {self.episodes} episodes, {self.seconds:.1f} s, {rate:,.0f} steps/s"
-        ]
-        lines += [f"  {kind:34s} {self.violations[kind]}" for kind in VIOLATIONS]
-        lines.append("  coverage: " + ", ".join(f"{k} {v}" for k, v in sorted(self.coverage.items())))
-        for kind, example in self.examples.items():
-            lines.append(f"  first {kind}: {example}")
-        return "\n".join(lines)
-
-
-# -- the invariants, checked on blocks of transition rows -------------------------------------
-
-
-def check_rows(rows: np.ndarray, report: SoakReport) -> None:
-    """Count every invariant violation in ``rows`` (shape (K, N_COLUMNS)) into ``report``."""
-    if rows.size == 0:
-        return
-    space = observation_space(WORKSPACE)
-    prev, obs = rows[:, _PREV], rows[:, _OBS]
-    reward, term, trunc = rows[:, _REWARD], rows[:, _TERM] > 0, rows[:, _TRUNC] > 0
-    is_reset, stepped = rows[:, _IS_RESET] > 0, rows[:, _IS_RESET] == 0
-    rx, ry, th, ox, oy, gx, gy = (obs[:, i] for i in range(7))
-    flags = obs[:, 7:10]
-    dist = np.sqrt((ox - rx) ** 2 + (oy - ry) ** 2)
-
-    def count(kind: str, bad: Any) -> None:
-        bad = np.asarray(bad, dtype=bool)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            report.count(kind, int(bad.sum()), f"row {np.array2string(rows[i], precision=17, max_line_width=10**6)}")
-
-    finite = np.isfinite(obs).all(axis=1) & np.isfinite(reward)
-    count("non_finite", ~finite)
-    with np.errstate(invalid="ignore"):
-        count("outside_observation_space", ~((obs >= space.low) & (obs <= space.high)).all(axis=1))
-        count("interpenetration", dist < CONTACT_DISTANCE - PENETRATION_TOLERANCE)
-        count("theta_not_wrapped", ~((th >= -math.pi) & (th < math.pi)))
-    one_hot = np.isin(flags, (0.0, 1.0)).all(axis=1) & (flags.sum(axis=1) == 1.0)
-    count("mode_not_one_hot", ~one_hot)
-    mode = np.where(one_hot, np.argmax(flags, axis=1), -1)
-    info_ok = rows[:, _INFO_OK] > 0
-    count("info_keys_missing", ~info_ok)
-    agrees = (rows[:, _INFO_POSE] == obs[:, :7]).all(axis=1) & (rows[:, _INFO_MODE] == mode)
-    count("info_disagrees_with_observation", info_ok & ~agrees)
-
-    contact_limit = CONTACT_DISTANCE + CONTACT_TOLERANCE
-    clear = np.abs(dist - contact_limit) > EDGE
-    contact = dist <= contact_limit
-    count("contact_inconsistent", info_ok & clear & ((rows[:, _INFO_CONTACT] > 0) != contact))
-    phi = np.arctan2(oy - ry, ox - rx) - th
-    phi = np.abs((phi + math.pi) % (2 * math.pi) - math.pi)
-    clear_phi = clear & (np.abs(phi - PUSH_HALF_ANGLE) > EDGE)
-    pushing = contact & (phi <= PUSH_HALF_ANGLE)
-    count("push_mode_inconsistent", one_hot & clear_phi & ((mode == PUSH) != pushing))
-    in_goal = (np.abs(ox - gx) <= GOAL_HALF) & (np.abs(oy - gy) <= GOAL_HALF)
-    count("is_success_inconsistent", info_ok & ((rows[:, _INFO_SUCCESS] > 0) != in_goal))
-
-    outside = ((np.stack((rx, ry, ox, oy)) < 0.0) | (np.stack((rx, ry, ox, oy)) > WORKSPACE)).any(axis=0)
-    count("termination_inconsistent", stepped & (term != (in_goal | outside)))
-    count("truncation_inconsistent", stepped & (trunc != (rows[:, _ELAPSED] >= STEP_LIMIT)))
-    expected_reward = np.where(outside & ~in_goal, FAILURE_REWARD, STEP_REWARD)
-    count("reward_unexpected", stepped & (reward != expected_reward))
-    prev_mode = np.argmax(prev[:, 7:10], axis=1)
-    forbidden = (mode == APPROACH) & (prev_mode != APPROACH)
-    count("mode_transition_forbidden", stepped & one_hot & forbidden)
-    repushes = rows[:, _INFO_REPUSH] - rows[:, _PREV_REPUSH]
-    entered = (prev_mode == PUSH) & (mode == REPUSH)
-    count("repush_count_inconsistent", stepped & info_ok & (repushes != entered))
-    count("goal_moved", stepped & (obs[:, 5:7] != prev[:, 5:7]).any(axis=1))
-    bad_reset = (mode == REPUSH) | (rows[:, _INFO_REPUSH] != 0) | (rows[:, _INFO_SUCCESS] > 0) | in_goal
-    bad_reset |= (reward != 0.0) | term | trunc | (rows[:, _ELAPSED] != 0)
-    count("reset_state_inconsistent", is_reset & bad_reset)
-
-    report.coverage["contact_steps"] += int((stepped & contact).sum())
-    report.coverage["push_steps"] += int((stepped & (mode == PUSH)).sum())
-    report.coverage["repush_steps"] += int((stepped & (mode == REPUSH)).sum())
-    report.coverage["repush_entries"] += int((stepped & entered).sum())
-    report.coverage["successes"] += int((stepped & term & in_goal).sum())
-    report.coverage["failures"] += int((stepped & term & ~in_goal).sum())
-    report.coverage["truncations"] += int((stepped & trunc & ~term).sum())
-
-
-def _info_fields(info: dict[str, Any]) -> tuple[list[float], int, float, float, float, float]:
-    """(pose list, mode index, contact, is_success, n_repush, keys ok) of one single-env info."""
-    try:
-        pose = [*info["robot"], *info["object"], *info["goal"]]
-        ok = len(pose) == 7 and isinstance(info["contact"], bool) and isinstance(info["is_success"], bool)
-        mode = MODE_NAMES.index(info["mode"]) if info["mode"] in MODE_NAMES else -2
-        ok = ok and isinstance(info["n_repush"], int) and mode >= 0
-        return pose, mode, float(info["contact"]), float(info["is_success"]), float(info["n_repush"]), float(ok)
-    except (KeyError, TypeError, ValueError):
-        return [math.nan] * 7, -2, math.nan, math.nan, math.nan, 0.0
-
-
-def _row(
-    prev: np.ndarray,
-    obs: Any,
-    reward: float,
-    term: bool,
-    trunc: bool,
-    elapsed: int,
-    is_reset: bool,
-    info: dict[str, Any],
-    prev_repush: float,
-) -> np.ndarray:
-    pose, mode, contact, success, repush, ok = _info_fields(info)
-    obs_arr = np.asarray(obs)
-    shape_ok = obs_arr.shape == (10,) and obs_arr.dtype == np.float64
-    if not shape_ok:
-        obs_arr = np.full(10, np.inf)  # counted as outside the observation space (and non-finite)
-    head = (reward, float(term), float(trunc), float(elapsed), float(is_reset))
-    tail = (mode, contact, success, repush, prev_repush, ok)
-    return np.concatenate((prev, obs_arr, head, pose, tail))
-
-
 # -- random motions -----------------------------------------------------------------------------
 
 
@@ -331,9 +156,9 @@ def _single_episode(
     except Exception as exc:  # noqa: BLE001 - a soak counts every exception
         report.count("exception", 1, f"reset(seed={seed}, options={options}): {type(exc).__name__}: {exc}")
         return np.empty((0, N_COLUMNS)), 0, True
-    first = _row(np.asarray(obs, dtype=np.float64), obs, 0.0, False, False, 0, True, info, 0.0)
+    first = transition_row(np.asarray(obs, dtype=np.float64), obs, 0.0, False, False, 0, True, info, 0.0)
     rows = [first]
-    prev, prev_repush = first[_OBS], first[_INFO_REPUSH]
+    prev, prev_repush = first[OBS], first[INFO_REPUSH]
     step = env.step
     for k, action in enumerate(actions, start=1):
         try:
@@ -341,9 +166,9 @@ def _single_episode(
         except Exception as exc:  # noqa: BLE001
             report.count("exception", 1, f"seed {seed} step {k} action {action}: {type(exc).__name__}: {exc}")
             return np.array(rows), k, True
-        row = _row(prev, obs, float(reward), bool(term), bool(trunc), k, False, info, prev_repush)
+        row = transition_row(prev, obs, float(reward), bool(term), bool(trunc), k, False, info, prev_repush)
         rows.append(row)
-        prev, prev_repush = row[_OBS], row[_INFO_REPUSH]
+        prev, prev_repush = row[OBS], row[INFO_REPUSH]
         if term or trunc:
             return np.array(rows), k, True
     return np.array(rows), len(actions), False
@@ -352,23 +177,13 @@ def _single_episode(
 # -- vector env -------------------------------------------------------------------------------
 
 
-def vector_env_class() -> type | None:
-    """``pushenv.vector.PushVectorEnv`` if that module exists, else None."""
-    try:
-        from pushenv.vector import PushVectorEnv
-    except ImportError:
-        return None
-    return PushVectorEnv
-
-
 AUTORESET_MODES = ("NextStep", "SameStep")  # Gymnasium's AutoresetMode values the vector env supports
 
 
 def make_vector_env(num_envs: int, scenario: str, autoreset_mode: str = "NextStep") -> Any:
     """``gym.make_vec`` of the registered id: the native ``PushVectorEnv`` (checked)."""
-    cls = vector_env_class()
     env = gym.make_vec(pushenv.ENV_ID, num_envs=num_envs, scenario=scenario, autoreset_mode=autoreset_mode)
-    if cls is None or not isinstance(env, cls):
+    if not isinstance(env, PushVectorEnv):
         raise RuntimeError(f"gym.make_vec({pushenv.ENV_ID!r}) built {type(env).__name__}, not PushVectorEnv")
     return env
 
@@ -430,11 +245,11 @@ def _vector_infos(info: dict[str, Any], n: int, rows: np.ndarray | None = None) 
 def _vector_rows(prev: np.ndarray, obs: Any, fields: np.ndarray, prev_repush: np.ndarray, n: int) -> np.ndarray:
     """Transition rows (n, N_COLUMNS) with observations and info columns filled, the rest zero."""
     rows = np.zeros((n, N_COLUMNS))
-    rows[:, _PREV] = prev
+    rows[:, PREV_OBS] = prev
     obs = np.asarray(obs)
-    rows[:, _OBS] = obs if obs.shape == (n, 10) and obs.dtype == np.float64 else np.inf
-    rows[:, 25:36], rows[:, _INFO_OK] = fields[:, :11], fields[:, 11]
-    rows[:, _PREV_REPUSH] = prev_repush
+    rows[:, OBS] = obs if obs.shape == (n, 10) and obs.dtype == np.float64 else np.inf
+    rows[:, 25:36], rows[:, INFO_OK] = fields[:, :11], fields[:, 11]
+    rows[:, PREV_REPUSH] = prev_repush
     return rows
 
 
@@ -450,10 +265,10 @@ def _vector_chunk(
         report.count("exception", 1, f"vector reset(seed={seed}): {type(exc).__name__}: {exc}")
         return 0
     rows = _vector_rows(obs, obs, _vector_infos(info, n), np.zeros(n), n)
-    rows[:, _IS_RESET] = 1.0
+    rows[:, IS_RESET] = 1.0
     check_rows(rows, report)
     report.episodes += n
-    prev, prev_repush = rows[:, _OBS].copy(), rows[:, _INFO_REPUSH].copy()
+    prev, prev_repush = rows[:, OBS].copy(), rows[:, INFO_REPUSH].copy()
     elapsed = np.zeros(n, dtype=np.int64)
     done = np.zeros(n, dtype=bool)
     actions = rng.integers(0, N_MOTIONS, n)
@@ -487,17 +302,17 @@ def _vector_chunk(
             rows = _vector_rows(prev, result_obs, fields, prev_repush, n)
         else:
             rows = _vector_rows(prev, obs, _vector_infos(info, n), prev_repush, n)
-        rows[:, _REWARD], rows[:, _TERM], rows[:, _TRUNC] = reward, term, trunc
-        rows[:, _ELAPSED], rows[:, _IS_RESET] = elapsed, is_reset
+        rows[:, REWARD], rows[:, TERM], rows[:, TRUNC] = reward, term, trunc
+        rows[:, ELAPSED], rows[:, IS_RESET] = elapsed, is_reset
         block.append(rows)
         report.episodes += int(is_reset.sum())
-        prev, prev_repush = rows[:, _OBS].copy(), rows[:, _INFO_REPUSH].copy()
+        prev, prev_repush = rows[:, OBS].copy(), rows[:, INFO_REPUSH].copy()
         if same_step and ended.any():
-            resets = _vector_rows(rows[:, _OBS], obs, _vector_infos(info, n), np.zeros(n), n)[ended]
-            resets[:, _IS_RESET] = 1.0
+            resets = _vector_rows(rows[:, OBS], obs, _vector_infos(info, n), np.zeros(n), n)[ended]
+            resets[:, IS_RESET] = 1.0
             block.append(resets)
             report.episodes += int(ended.sum())
-            prev[ended], prev_repush[ended] = resets[:, _OBS], resets[:, _INFO_REPUSH]
+            prev[ended], prev_repush[ended] = resets[:, OBS], resets[:, INFO_REPUSH]
             elapsed[ended] = 0
         done = ended
         if sum(len(b) for b in block) >= 8192:
@@ -578,10 +393,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     if args.steps:
         reports.append(soak_single(args.steps, args.seed, progress=not args.no_progress))
     if args.vector_steps:
-        if vector_env_class() is None:
-            print("vector env: pushenv.vector does not exist; skipped", file=sys.stderr)
-        else:
-            reports.append(soak_vector(args.vector_steps, args.num_envs, args.seed, progress=not args.no_progress))
+        reports.append(soak_vector(args.vector_steps, args.num_envs, args.seed, progress=not args.no_progress))
     for report in reports:
         print(report.summary())
     total = sum(r.total_violations for r in reports)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from pushenv.io import load_json
-from scripts import soak
+from scripts import soak, soak_checks
 
 SHORT = 20_000
 
 
-def assert_clean(report: soak.SoakReport) -> None:
+def assert_clean(report: soak_checks.SoakReport) -> None:
     assert report.steps >= SHORT
     assert report.total_violations == 0, report.summary()
     assert report.coverage["contact_steps"] > 0 and report.coverage["repush_entries"] > 0, report.summary()
@@ -47,10 +47,10 @@ class DropFinalObs:
 def test_the_vector_soak_checks_same_step_final_observations():
     env = soak.make_vector_env(8, "random", "SameStep")
     rng, kinds = np.random.default_rng(0), np.zeros(8, dtype=np.int64)
-    clean = soak.SoakReport("clean")
+    clean = soak_checks.SoakReport("clean")
     soak._vector_chunk(env, 0, 300, rng, kinds, clean)
     assert clean.total_violations == 0 and clean.coverage["failures"] > 0, clean.summary()
-    broken = soak.SoakReport("broken")
+    broken = soak_checks.SoakReport("broken")
     soak._vector_chunk(DropFinalObs(env), 0, 300, np.random.default_rng(0), kinds, broken)
     assert broken.violations["info_keys_missing"] > 0, broken.summary()
 
@@ -62,10 +62,10 @@ def clean_rows() -> np.ndarray:
 
     import pushenv
 
-    report = soak.SoakReport("rows")
+    report = soak_checks.SoakReport("rows")
     env = gym.make(pushenv.ENV_ID, scenario="paper")
     rows, _, _ = soak._single_episode(env, 3, [6] * 5 + [15] * 3 + [6] * 5, report)
-    soak.check_rows(rows, report)
+    soak_checks.check_rows(rows, report)
     assert report.total_violations == 0 and len(rows) == 14, report.summary()
     return rows
 
@@ -79,43 +79,43 @@ def _set(rows: np.ndarray, column: int, value: float, row: int = 3) -> np.ndarra
 @pytest.mark.parametrize(
     "mutate, kind",
     [
-        (lambda r: _set(r, soak._OBS.start + 2, math.pi), "theta_not_wrapped"),
-        (lambda r: _set(r, soak._OBS.start + 0, math.nan), "non_finite"),
-        (lambda r: _set(r, soak._OBS.start + 0, 400.0), "outside_observation_space"),
+        (lambda r: _set(r, soak_checks.OBS.start + 2, math.pi), "theta_not_wrapped"),
+        (lambda r: _set(r, soak_checks.OBS.start + 0, math.nan), "non_finite"),
+        (lambda r: _set(r, soak_checks.OBS.start + 0, 400.0), "outside_observation_space"),
         (
-            lambda r: _set(_set(r, soak._OBS.start + 3, r[3, 10] + 10.0), soak._OBS.start + 4, r[3, 11]),
+            lambda r: _set(_set(r, soak_checks.OBS.start + 3, r[3, 10] + 10.0), soak_checks.OBS.start + 4, r[3, 11]),
             "interpenetration",
         ),
-        (lambda r: _set(r, soak._OBS.start + 9, 1.0), "mode_not_one_hot"),
-        (lambda r: _set(r, soak._INFO_OK, 0.0), "info_keys_missing"),
+        (lambda r: _set(r, soak_checks.OBS.start + 9, 1.0), "mode_not_one_hot"),
+        (lambda r: _set(r, soak_checks.INFO_OK, 0.0), "info_keys_missing"),
         (
-            lambda r: _set(r, soak._INFO_POSE.start, r[3, soak._INFO_POSE.start] + 1e-12),
+            lambda r: _set(r, soak_checks.INFO_POSE.start, r[3, soak_checks.INFO_POSE.start] + 1e-12),
             "info_disagrees_with_observation",
         ),
-        (lambda r: _set(r, soak._INFO_CONTACT, 1.0 - r[3, soak._INFO_CONTACT]), "contact_inconsistent"),
-        (lambda r: _set(r, soak._INFO_SUCCESS, 1.0), "is_success_inconsistent"),
-        (lambda r: _set(r, soak._TERM, 1.0), "termination_inconsistent"),
-        (lambda r: _set(r, soak._TRUNC, 1.0), "truncation_inconsistent"),
-        (lambda r: _set(r, soak._REWARD, -2.0), "reward_unexpected"),
-        (lambda r: _set(r, soak._INFO_REPUSH, 5.0), "repush_count_inconsistent"),
-        (lambda r: _set(r, soak._OBS.start + 5, 199.0), "goal_moved"),
-        (lambda r: _set(r, soak._REWARD, -1.0, row=0), "reset_state_inconsistent"),
+        (lambda r: _set(r, soak_checks.INFO_CONTACT, 1.0 - r[3, soak_checks.INFO_CONTACT]), "contact_inconsistent"),
+        (lambda r: _set(r, soak_checks.INFO_SUCCESS, 1.0), "is_success_inconsistent"),
+        (lambda r: _set(r, soak_checks.TERM, 1.0), "termination_inconsistent"),
+        (lambda r: _set(r, soak_checks.TRUNC, 1.0), "truncation_inconsistent"),
+        (lambda r: _set(r, soak_checks.REWARD, -2.0), "reward_unexpected"),
+        (lambda r: _set(r, soak_checks.INFO_REPUSH, 5.0), "repush_count_inconsistent"),
+        (lambda r: _set(r, soak_checks.OBS.start + 5, 199.0), "goal_moved"),
+        (lambda r: _set(r, soak_checks.REWARD, -1.0, row=0), "reset_state_inconsistent"),
     ],
 )
 def test_the_checker_counts_each_kind_of_violation(clean_rows, mutate, kind):
-    report = soak.SoakReport("mutated")
-    soak.check_rows(mutate(clean_rows), report)
+    report = soak_checks.SoakReport("mutated")
+    soak_checks.check_rows(mutate(clean_rows), report)
     assert report.violations[kind] >= 1, report.summary()
 
 
 def test_the_checker_sees_forbidden_mode_changes(clean_rows):
     """push/repush -> approach is forbidden by Fig. 5; push flags without contact are inconsistent."""
-    report = soak.SoakReport("mutated")
+    report = soak_checks.SoakReport("mutated")
     bad = clean_rows.copy()
-    i = next(i for i in range(1, len(bad)) if bad[i, soak._PREV.start + 8] == 1.0)  # previous mode: push
-    bad[i, soak._OBS.start + 7 : soak._OBS.stop] = (1.0, 0.0, 0.0)
-    bad[i, soak._INFO_MODE] = 0.0
-    soak.check_rows(bad, report)
+    i = next(i for i in range(1, len(bad)) if bad[i, soak_checks.PREV_OBS.start + 8] == 1.0)  # previous mode: push
+    bad[i, soak_checks.OBS.start + 7 : soak_checks.OBS.stop] = (1.0, 0.0, 0.0)
+    bad[i, soak_checks.INFO_MODE] = 0.0
+    soak_checks.check_rows(bad, report)
     assert report.violations["mode_transition_forbidden"] >= 1, report.summary()
 
 
@@ -123,11 +123,11 @@ def test_soak_cli_prints_every_count_and_exits_non_zero_exactly_on_violations(ca
     argv = ["--steps", "2000", "--vector-steps", "2000", "--num-envs", "8", "--no-progress"]
     status = soak.main([*argv, "--json", str(tmp_path / "soak.json")])
     out = capsys.readouterr().out
-    for kind in soak.VIOLATIONS:
+    for kind in soak_checks.VIOLATIONS:
         assert kind in out
     assert "steps/s" in out
     total = int(out.rsplit("total violations:", 1)[1])
     assert status == (1 if total else 0)
     record = load_json(tmp_path / "soak.json")
     assert record["total"] == total and all(r["steps"] >= 2000 for r in record["reports"])
-    assert set(record["reports"][0]["violations"]) == set(soak.VIOLATIONS)
+    assert set(record["reports"][0]["violations"]) == set(soak_checks.VIOLATIONS)
