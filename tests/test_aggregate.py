@@ -10,8 +10,20 @@ from pushenv.evaluation.aggregate import iqm, probability_of_improvement, strati
 # A fixed sample (5 seeds x 3 tasks) and what rliable 1.2.0 (with pandas 2) gave for it:
 # get_interval_estimates(..., reps=50000) of aggregate_iqm / aggregate_mean, and
 # probability_of_improvement's point estimate.
-PPO = [[0.944, 0.985, 0.966], [0.884, 0.895, 0.981], [0.851, 0.973, 0.97], [0.92, 0.895, 0.892], [0.888, 0.917, 0.926]]
-DQN = [[0.771, 0.948, 0.867], [0.799, 0.946, 0.636], [0.614, 0.795, 0.568], [0.564, 0.756, 0.736], [0.917, 0.802, 0.756]]
+PPO = [
+    [0.944, 0.985, 0.966],
+    [0.884, 0.895, 0.981],
+    [0.851, 0.973, 0.97],
+    [0.92, 0.895, 0.892],
+    [0.888, 0.917, 0.926],
+]
+DQN = [
+    [0.771, 0.948, 0.867],
+    [0.799, 0.946, 0.636],
+    [0.614, 0.795, 0.568],
+    [0.564, 0.756, 0.736],
+    [0.917, 0.802, 0.756],
+]
 RLIABLE = {
     "ppo_iqm": (0.925, 0.90222, 0.94967),
     "ppo_mean": (0.9258, 0.90827, 0.94307),
