@@ -43,7 +43,7 @@ from tqdm.auto import tqdm
 
 from planners.grid import INTERPOLATIONS, Axis, Grid, table1_push_grid
 from planners.value_iteration import TabularMDP
-from pushenv.motions import make_motions
+from pushenv.motions import STEP_LENGTH, make_motions
 from pushenv.physics import (
     PhysicsParams,
     contact_state,
@@ -156,14 +156,6 @@ class PushProblem:
         object.__setattr__(self, "goal", goal)
         if self.frame == "goal" and (self.grid.axes[0].high > 0 or self.grid.axes[1].high > 0):
             raise ValueError("PushProblem with frame='goal' needs x, y axes within [-extent, 0] (see goal_push_grid)")
-
-    @classmethod
-    def for_scenario(cls, scenario: str = "paper", **kwargs: Any) -> PushProblem:
-        """The paper's absolute problem for ``"paper"``, the goal frame for any other scenario."""
-        if scenario == "paper":
-            return cls(**kwargs)
-        kwargs.setdefault("grid", goal_push_grid())
-        return cls(frame="goal", **kwargs)
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -433,7 +425,7 @@ def approach_step(problem: ApproachProblem, coords: np.ndarray, actions: np.ndar
     gap = np.sqrt(x * x + y * y) - params.contact_distance
     # Far states take one exact arc; near ones the contact substeps. Split so that the far
     # majority does not loop over the near ones' substeps (step_bodies is per-element exact).
-    near = gap < 2.0 * 10.0 + params.contact_tolerance  # > any motion's travel [mm]
+    near = gap < 2.0 * STEP_LENGTH + params.contact_tolerance  # > any motion's travel [mm]
     for mask in (near, ~near):
         if not mask.any():
             continue

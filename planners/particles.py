@@ -57,11 +57,6 @@ class ApproachError:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ApproachError.{name} must be a finite number >= 0, got {value!r}")
 
-    @classmethod
-    def of_cell(cls, cell_mm: float, cell_rad: float) -> ApproachError:
-        """The error of a grid with cells of ``cell_mm`` [mm] and ``cell_rad`` [rad]."""
-        return cls(0.5 * cell_mm, 0.5 * cell_rad)
-
 
 class Particles(NamedTuple):
     """World states of N particles; every field has shape (N,) [mm, rad]."""
@@ -103,7 +98,7 @@ def particles_after_approach(
     goal: tuple[float, float],
     error: ApproachError,
     rng: np.random.Generator,
-    params: PhysicsParams | None = None,
+    params: PhysicsParams,
 ) -> Particles:
     """Fig. 6: N outcomes of an approach to the pre-push pose behind ``obj`` (touching, facing the goal).
 
@@ -111,7 +106,6 @@ def particles_after_approach(
     would make the bodies overlap, the contact rule moves the object out (the physics of the
     step that ended the approach).
     """
-    params = params or PhysicsParams()
     ux, uy = goal[0] - obj[0], goal[1] - obj[1]
     norm = math.hypot(ux, uy)
     heading = math.atan2(uy, ux)
@@ -127,12 +121,11 @@ def particles_at_deviation(
     psi: np.ndarray,
     robot: tuple[float, float],
     goal: tuple[float, float],
-    params: PhysicsParams | None = None,
+    params: PhysicsParams,
     heading_offset: np.ndarray | float = 0.0,
 ) -> Particles:
     """Particles with the robot at ``robot`` facing the goal (plus ``heading_offset`` [rad]) and the
     object touching it at deviation ``psi`` [rad] (array (N,)): the states (r, psi) of eq. 9."""
-    params = params or PhysicsParams()
     psi = np.asarray(psi, dtype=np.float64)
     n = psi.shape[0]
     to_goal = math.atan2(goal[1] - robot[1], goal[0] - robot[0])
@@ -160,7 +153,7 @@ def push_particles(
     policy: Any,
     particles: Particles,
     steps: int,
-    params: PhysicsParams | None = None,
+    params: PhysicsParams,
     noise: NoiseConfig | None = None,
     rng: np.random.Generator | None = None,
 ) -> PushPaths:
@@ -168,10 +161,10 @@ def push_particles(
 
     A particle stops (its state frozen) once its object is in the goal or a body left the
     workspace. Vectorized: one ``predict`` and one ``world_step`` per step for all particles.
-    With ``noise`` (the env's wheel slip and push deflection, SPEC §1) every particle draws its
-    own noise each step from ``rng`` (default: seeded 0), as ``pushenv.world`` applies it.
+    With ``noise`` (the env's wheel slip and push deflection, docs/model.md "Noise") every
+    particle draws its own noise each step from ``rng`` (default: seeded 0), as ``pushenv.world``
+    applies it.
     """
-    params = params or PhysicsParams()
     motions = make_motions(params)
     generator = rng if rng is not None else np.random.default_rng(0)
     p = particles

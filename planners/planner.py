@@ -28,6 +28,7 @@ from planners.cache import cache_key, cached_arrays
 from planners.mdp import (
     INTERIOR,
     SCHEMES,
+    SHOVE_TOLERANCE,
     ApproachProblem,
     PushProblem,
     approach_coords,
@@ -320,7 +321,7 @@ class ApproachPlanner(_Planner):
         """(N, A): step cost + exit cost or interpolated V_approach after each motion."""
         states = _arrays(rx, ry, th, ox, oy, gx, gy)
         rep, (rx1, ry1, th1, ox1, oy1) = self._successors(states)
-        moved = np.hypot(ox1 - rep[3], oy1 - rep[4]) > 1e-6
+        moved = np.hypot(ox1 - rep[3], oy1 - rep[4]) > SHOVE_TOLERANCE
         coords = approach_coords(rx1, ry1, th1, rep[3], rep[4], rep[5], rep[6])
         status, cost = classify_approach(self.problem, coords, moved)
         return self._lookahead_value(cost.copy(), status, coords, states[0].shape[0])

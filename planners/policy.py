@@ -2,8 +2,10 @@
 
 A policy decodes the world from the observation alone (``pushenv.observation.decode``), so that
 ``stable_baselines3.common.evaluation.evaluate_policy`` runs it exactly as it runs PPO. Batched:
-observations (N, 10) give actions (N,) int64; a single (10,) observation gives a 0-d action.
-These policies are stateless (the returned ``state`` is None).
+observations (N, 10), N >= 0, give actions (N,) int64; a single (10,) observation gives a 0-d
+action, as SB3's ``BasePolicy.predict`` does. These policies are stateless: ``state`` is returned
+as given (None stays None). A malformed observation (wrong shape, NaN or inf, mode columns not
+one-hot) raises ``decode``'s ValueError before any work.
 
 - ``ApproachPolicy``: the approach planner alone.
 - ``PushPolicy``: the push planner alone (acts as if in push contact).
@@ -49,10 +51,9 @@ class PlannerPolicy:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        actions = np.asarray(self.choose(decode(obs)), dtype=np.int64)
-        return (actions.reshape(()) if single else actions), None
+        d = decode(observation)  # ValueError on a malformed observation, before anything else
+        actions = np.asarray(self.choose(d), dtype=np.int64).reshape(d.robot_x.shape[0])
+        return (actions.reshape(()) if np.ndim(observation) == 1 else actions), state  # state: as given, as SB3
 
 
 class ApproachPolicy(PlannerPolicy):
@@ -79,12 +80,6 @@ class ApproachPushPolicy(PlannerPolicy):
     def __init__(self, approach: ApproachPlanner, push: PushPlanner, act: str = "lookahead") -> None:
         super().__init__(act)
         self.approach, self.push = approach, push
-
-    def pushing(self, d: DecodedState) -> np.ndarray:
-        """True where the push planner acts: in push contact, or at the pre-push pose."""
-        args = state_args(d)
-        _, in_push = contact_state(args[0], args[1], args[2], args[3], args[4], self.push.problem.params)
-        return np.asarray(in_push) | self.approach.at_target(*args)
 
     def choose(self, d: DecodedState) -> np.ndarray:
         args = state_args(d)

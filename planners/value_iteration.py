@@ -1,7 +1,7 @@
 """Value iteration on tabulated MDPs (the paper's Algorithm 1 with its errata fixed), made fast.
 
-Costs are minimized (the paper's "cost" is its reward times -1) with the corrected optimal
-Bellman backup of SPEC §3::
+Costs are minimized (the paper's "cost" is its reward times -1) with the optimal Bellman
+backup (docs/planners.md, "Value iteration, fast")::
 
     V(s) <- min_a [ C(s, a) + gamma * sum_k w(s, a, k) V(c(s, a, k)) ]
 

@@ -45,7 +45,7 @@ class Builder:
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("PUSHENV_CACHE", str(tmp_path))
-    return tmp_path / "repush"
+    return tmp_path
 
 
 def cache_file(cache_root):

@@ -96,5 +96,5 @@ def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_plan
         assert (out / figure).read_bytes()[:4] == b"\x89PNG"
     trajectory = doc["runs"]["test-repush"][0]
     assert trajectory["seed"] == 0 and not math.isnan(trajectory["steps"])
-    assert any((tmp_path / "cache" / "repush").glob("repush-*.npz"))  # the eq. 9 tables were cached
+    assert any((tmp_path / "cache").glob("repush-*.npz"))  # the eq. 9 tables were cached
     assert "test-repush_value_map.png" in capsys.readouterr().out

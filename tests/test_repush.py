@@ -187,10 +187,9 @@ def test_make_repush_policy_noise_goes_into_the_best_tables_config():
     with pytest.raises(TypeError, match="noise must be a NoiseConfig"):
         make_repush_policy("fixed-10-best", "noisy", planners, noise=0.2)
     assert made == []  # refused before any planner was built
-    push = _Constant(STRAIGHT)
-    assert default_config(True, push, "noisy", loud).noise == loud
-    assert default_config(True, push, "noisy").noise == NOISY_DEFAULT
-    assert default_config(False, push, "noisy", loud).noise == NoiseConfig()  # eq. 9 as printed: no noise
+    assert default_config(True, None, "noisy", loud).noise == loud
+    assert default_config(True, None, "noisy").noise == NOISY_DEFAULT
+    assert default_config(False, None, "noisy", loud).noise == NoiseConfig()  # eq. 9 as printed: no noise
 
 
 def test_push_only_never_backs_off_while_in_contact():

@@ -89,12 +89,13 @@ def test_paired_permutation_test_by_hand():
 @pytest.fixture
 def coarse_repush(monkeypatch, coarse_planners):
     """Every re-push name builds on coarse grids (the sweep's names stay as they are)."""
-    make = planners.repush.make_repush_policy
+    make = planners.make_policy
 
     def coarse(name, scenario="paper", **kwargs):
-        return make(name, scenario, **coarse_planners, **kwargs)
+        extra = coarse_planners if planners.is_repush_policy_name(name) else {}
+        return make(name, scenario, **extra, **kwargs)
 
-    monkeypatch.setattr(planners.repush, "make_repush_policy", coarse)
+    monkeypatch.setattr(planners, "make_policy", coarse)
 
 
 def test_threshold_sweep_writes_json_table_and_figure(coarse_repush, tmp_path, capsys):

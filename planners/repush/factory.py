@@ -1,0 +1,136 @@
+"""Building a re-push policy by name: its planners, its config, its (cached) tables, its rule."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planners.cache import CODE_VERSION as PLANNERS_CODE_VERSION
+from planners.loading import make_planner_policy
+from planners.policy import ApproachPolicy, PushPolicy
+from planners.repush.config import RepushConfig, default_config
+from planners.repush.names import fixed_threshold, planner_kwargs, rule_name
+from planners.repush.policy import RepushPolicy
+from planners.repush.rules import FixedThreshold, ValueThreshold
+from planners.repush.tables import CACHE_VERSION, build_tables, cached_tables
+from planners.repush.walls import WallAwareApproach
+from pushenv.observation import decode
+from pushenv.physics import PhysicsParams
+from pushenv.scenarios import NoiseConfig
+
+__all__ = ["make_repush_policy"]
+
+# Keywords of the planners that do not shape their tables (left out of the re-push cache key).
+NOT_IN_KEY = ("cache_dir", "progress")
+
+
+def _planner_of(policy: Any) -> Any:
+    """The solved planner under one of our planner policies (None for any other policy)."""
+    if isinstance(policy, WallAwareApproach):
+        return policy.approach
+    if isinstance(policy, ApproachPolicy):
+        return policy.approach
+    if isinstance(policy, PushPolicy):
+        return policy.push
+    return None
+
+
+def _planner_identity(planner_policy: Any) -> dict[str, Any]:
+    """What a planner policy's solved table is: its problem, scheme, act and a hash of its values."""
+    ident: dict[str, Any] = {"type": type(planner_policy).__name__}
+    planner = _planner_of(planner_policy)
+    if planner is not None:
+        ident["act"] = planner_policy.act
+        ident["problem"] = planner.problem.describe()
+        ident["scheme"] = planner.scheme
+        ident["values_sha256"] = hashlib.sha256(np.ascontiguousarray(planner.values).tobytes()).hexdigest()
+    return ident
+
+
+def _arrival_test(approach: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The approach planner's own target test on observations (None for a policy without one)."""
+    planner = _planner_of(approach)
+    if planner is None:
+        return None
+
+    def arrived(observations: np.ndarray) -> np.ndarray:
+        d = decode(observations)
+        args = (d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y)
+        return np.asarray(planner.at_target(*args), dtype=bool)
+
+    return arrived
+
+
+def _value_rule(
+    approach: Any,
+    push: Any,
+    config: RepushConfig,
+    params: PhysicsParams,
+    scenario: str,
+    kwargs: dict[str, Any],
+    arrived: Callable[[np.ndarray], np.ndarray] | None,
+) -> ValueThreshold:
+    """Eq. 9's rule: its tables from the cache, or built, keyed by everything that shapes them."""
+    key = {
+        "version": CACHE_VERSION,
+        "planners_code_version": PLANNERS_CODE_VERSION,
+        "config": config.describe(),
+        "params": params.as_dict(),
+        "planner_kwargs": {k: repr(v) for k, v in sorted(kwargs.items()) if k not in NOT_IN_KEY},
+        "scenario": scenario,
+        "approach": _planner_identity(approach),
+        "push": _planner_identity(push),
+    }
+    planner = _planner_of(approach)
+
+    def build() -> Any:
+        return build_tables(approach, push, config, params, arrived=arrived, approach_planner=planner)
+
+    return ValueThreshold(cached_tables(key, build, kwargs.get("cache_dir")), config)
+
+
+def make_repush_policy(
+    name: str,
+    scenario: str = "paper",
+    make_planner: Callable[..., Any] | None = None,
+    config: RepushConfig | None = None,
+    noise: NoiseConfig | None = None,
+    **planner_overrides: Any,
+) -> RepushPolicy:
+    """The policy called ``name`` (``REPUSH_POLICY_NAMES``, or ``fixed-<deg>[-best]`` for any
+    fixed threshold, e.g. ``fixed-7.5-best``) on ``scenario``.
+
+    ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planner policies
+    (default: ``planners.loading.make_planner_policy``); ``planner_overrides`` override the
+    variant's planner settings (``scheme``, ``act``, grids, ``params``: see ``planners``).
+    ``noise``: the world's noise when it is not the scenario's (a noise sweep); the ``-best``
+    variants push their particles under it. The eq. 9 tables are cached on disk, keyed by the
+    re-push settings and by the planners' problems and solved values.
+    """
+    rule, best = rule_name(name)
+    if config is not None and noise is not None:
+        raise ValueError("make_repush_policy: give the noise in config, or noise without config, not both")
+    if noise is not None and not isinstance(noise, NoiseConfig):
+        raise TypeError(f"make_repush_policy: noise must be a NoiseConfig or None, got {noise!r}")
+    make = make_planner_policy if make_planner is None else make_planner
+    kwargs = planner_kwargs(best, planner_overrides)
+    params = kwargs.get("params") or PhysicsParams()
+    approach = make("approach", scenario, **kwargs)
+    if best and isinstance(approach, ApproachPolicy) and approach.act == "lookahead":
+        approach = WallAwareApproach(approach)
+    push = make("push", scenario, **kwargs)
+    push_problem = push.push.problem if isinstance(push, PushPolicy) else None
+    config = config or default_config(best, push_problem, scenario, noise)
+    arrived = _arrival_test(approach)
+    threshold_rule: Any
+    if rule == "repush":
+        threshold_rule = _value_rule(approach, push, config, params, scenario, kwargs, arrived)
+    elif rule == "push-only":
+        threshold_rule = FixedThreshold(math.inf)
+    else:
+        threshold_rule = FixedThreshold(fixed_threshold(name))
+    return RepushPolicy(approach, push, threshold_rule, config.backoff_steps, name, arrived=arrived, params=params)

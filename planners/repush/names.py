@@ -1,0 +1,92 @@
+"""The re-push policies' names: the listed variants and the ``fixed-<deg>[-best]`` family.
+
+Each name is a threshold rule ("repush": eq. 9's; "fixed-<deg>": a fixed phi_a; "push-only":
+never) over planners with the paper's discretization, or with ours (the ``-best`` suffix).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any
+
+__all__ = [
+    "BEST_SETTINGS",
+    "FIXED_FAMILY",
+    "MAX_FIXED_DEG",
+    "PAPER_SETTINGS",
+    "REPUSH_POLICY_NAMES",
+    "fixed_threshold",
+    "fixed_threshold_name",
+    "is_repush_policy_name",
+    "planner_kwargs",
+    "rule_name",
+]
+
+# The planners' settings of each variant: the paper's discretization, and our best.
+PAPER_SETTINGS: dict[str, Any] = {"scheme": "snap", "act": "cell"}
+BEST_SETTINGS: dict[str, Any] = {"scheme": "interp", "act": "lookahead"}
+
+REPUSH_POLICY_NAMES = (
+    "repush",
+    "fixed-10",
+    "fixed-20",
+    "push-only",
+    "repush-best",
+    "fixed-10-best",
+    "fixed-20-best",
+    "push-only-best",
+)
+
+
+# Any fixed threshold by name: "fixed-7.5" (the paper's discretization), "fixed-7.5-best" (ours) [deg].
+MAX_FIXED_DEG = 90.0  # a larger threshold is push-only
+FIXED_FAMILY = f"fixed-<deg>[-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: 7.5, not 07.5 or 7.50)"
+_FIXED_NAME = re.compile(r"fixed-([0-9]+(?:\.[0-9]+)?)(-best)?")
+
+
+def _fixed_degrees(name: str) -> float | None:
+    """phi_a [deg] of a valid ``fixed-<deg>[-best]`` name (one spelling per threshold), else None."""
+    match = _FIXED_NAME.fullmatch(name)
+    if match is None:
+        return None
+    deg = float(match.group(1))
+    return deg if 0.0 < deg <= MAX_FIXED_DEG and match.group(1) == f"{deg:g}" else None
+
+
+def is_repush_policy_name(name: str) -> bool:
+    """A listed name (``REPUSH_POLICY_NAMES``) or a valid ``fixed-<deg>[-best]`` (``FIXED_FAMILY``)."""
+    return name in REPUSH_POLICY_NAMES or _fixed_degrees(name) is not None
+
+
+def rule_name(name: str) -> tuple[str, bool]:
+    """(the rule's name, whether the -best planners) of a re-push policy name; ValueError if none."""
+    if not is_repush_policy_name(name):
+        raise ValueError(f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)} and {FIXED_FAMILY}")
+    best = name.endswith("-best")
+    return (name[: -len("-best")] if best else name), best
+
+
+def fixed_threshold_name(phi_a: float, best: bool = True) -> str:
+    """The policy name of the fixed threshold ``phi_a`` [rad], e.g. ``fixed-7.5-best`` (degrees
+    to 6 significant digits; ValueError outside (0, 90] deg or below 1e-4 deg)."""
+    deg = math.degrees(phi_a)
+    name = f"fixed-{deg:g}" + ("-best" if best else "")
+    if not is_repush_policy_name(name):
+        raise ValueError(f"a fixed threshold must be in [1e-4, {MAX_FIXED_DEG:g}] deg, got {deg:g} deg")
+    return name
+
+
+def fixed_threshold(name: str) -> float:
+    """phi_a [rad] of a ``fixed-<deg>[-best]`` name (ValueError if it is none)."""
+    deg = _fixed_degrees(name)
+    if deg is None:
+        raise ValueError(f"{name!r} is not a fixed-threshold name: {FIXED_FAMILY}")
+    return math.radians(deg)
+
+
+def planner_kwargs(best: bool, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The planners' settings of the variant, with ``overrides`` on top."""
+    kwargs = dict(BEST_SETTINGS if best else PAPER_SETTINGS)
+    kwargs.update(overrides)
+    return kwargs
