@@ -5,6 +5,7 @@ reported by a warning naming the path, the folder from XDG_CACHE_HOME."""
 from __future__ import annotations
 
 import json
+import os
 import re
 import sys
 import warnings
@@ -153,6 +154,19 @@ def test_an_unwritable_entry_warns_and_builds_in_memory(tmp_path):
         arrays, hit = cache.cached_arrays("t", {"k": 1}, Counter().arrays, tmp_path)
     assert not hit and arrays["v"][0] == 1.0
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name], "no temporary files left"
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="needs a user that permissions stop")
+def test_an_unwritable_folder_warns_and_builds_in_memory(tmp_path):
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        with pytest.warns(cache.CacheWarning, match=f"{re.escape(str(folder))} \\(not writable\\)"):
+            arrays, hit = cache.cached_arrays("t", {"k": 1}, Counter().arrays, folder)
+    finally:
+        folder.chmod(0o700)
+    assert not hit and arrays["v"][0] == 1.0 and not any(folder.iterdir())
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="XDG_CACHE_HOME is the Linux convention")

@@ -143,9 +143,9 @@ def claimed_starts(name: str) -> list[int]:
 
     Our discretization (interpolated values, lookahead; the default of ``push`` and
     ``approach-push``, and every ``-best`` variant): every start, except that a fixed threshold
-    below 10 deg and up to 10 deg itself claims only the starts within it (|phi_0| < phi_a: the
-    others begin with a re-push). The paper's (snapped values, cell actions): the straight start
-    phi_0 = 0 (docs/planners.md: its sub-cell drift loses the others).
+    of at most 10 deg claims only the starts strictly within it (|phi_0| < phi_a; the others
+    begin with a re-push, which these grids do not promise). The paper's (snapped values, cell
+    actions): the straight start phi_0 = 0 (docs/planners.md: its sub-cell drift loses the others).
     """
     best = name.endswith("-best") or name in ("push", "approach-push")
     if not best:
@@ -197,3 +197,19 @@ def test_the_approach_planner_reaches_the_pre_push_pose_on_random_small(solve_kw
                 break
         assert np.allclose(obs[3:5], start_object), f"episode {episode.seed}: the approach moved the object"
     assert len(reached) == 10, f"reached the pre-push pose in episodes {reached} only"
+
+
+@pytest.mark.parametrize("name", ["approach-push", "fixed-10", "repush-best"])
+def test_the_physics_parameters_reach_every_planner(name, coarse):
+    """``params`` given at the entry point is the one every part of the policy uses."""
+    from pushenv.physics import PhysicsParams
+
+    params = PhysicsParams(object_radius=18.0)
+    policy = planners.make_policy(name, "paper", params=params, **coarse)
+    if isinstance(policy, RepushPolicy):
+        assert policy.params == params  # equal: the planners are memoized by their problem
+        assert policy.push.push.problem.params == params and policy.approach.approach.problem.params == params
+        default = planners.make_policy(name, "paper", **coarse)
+        assert default.params == PhysicsParams() and default.push is not policy.push
+    else:
+        assert policy.push.problem.params == params and policy.approach.problem.params == params
