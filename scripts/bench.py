@@ -2,7 +2,8 @@
 
     python -m scripts.bench [--quick] [--scenario random] [--num-envs 256] [--scaling] [--skip-ppo] [--skip-dp]
 
-(a) single env steps/s against CartPole-v1, both through ``gym.make`` (``scripts.bench_env``);
+(a) single env steps/s against CartPole-v1, both through ``gym.make`` (``scripts.bench_env``),
+    and ``render()`` frames/s in ``rgb_array`` mode against CartPole-v1's;
 (b) vector env-steps/s at N = 256: ``gym.make_vec("pushenv/Push-v0")`` (the native
     ``PushVectorEnv``) against CartPole-v1's native vector env and against Gymnasium's
     ``SyncVectorEnv`` of our single env;
@@ -70,6 +71,29 @@ def bench_single(args: argparse.Namespace) -> list[Row]:
         args.repeats, lambda: steps_per_second(ours, ours_actions), lambda: steps_per_second(pole, pole_actions)
     )
     return [Row("(a) single env steps/s vs CartPole-v1", f"{a:,.0f}", f"{b:,.0f}", a / b, 1.0)]
+
+
+def render_fps(args: argparse.Namespace) -> list[Row]:
+    """``render()`` frames/s in rgb_array mode against CartPole-v1's, on states of random-action episodes."""
+
+    def measure(env: Any, n_actions: int, frames: int) -> float:
+        rng = np.random.default_rng(2)
+        env.reset(seed=0)
+        spent = 0.0
+        for _ in range(frames):
+            _, _, terminated, truncated, _ = env.step(int(rng.integers(0, n_actions)))
+            if terminated or truncated:
+                env.reset()
+            start = time.perf_counter()
+            env.render()
+            spent += time.perf_counter() - start
+        return frames / spent
+
+    frames = 500 if args.quick else 3_000
+    ours = gym.make(pushenv.ENV_ID, scenario=args.scenario, render_mode="rgb_array")
+    pole = gym.make("CartPole-v1", render_mode="rgb_array")
+    a, b = best_of(args.repeats, lambda: measure(ours, pushenv.N_MOTIONS, frames), lambda: measure(pole, 2, frames))
+    return [Row("(a) rgb_array render() frames/s vs CartPole-v1", f"{a:,.0f}", f"{b:,.0f}", a / b, 1.0)]
 
 
 def bench_vector(args: argparse.Namespace) -> list[Row]:
@@ -254,7 +278,7 @@ def main(argv: list[str] | None = None) -> None:
     args.ppo_rollouts = 1 if args.quick else 4  # PPO updates per run (n_envs x n_steps steps each)
     args.ppo_repeats = 1 if args.quick else 2
     print(f"machine: {machine()}; scenario {args.scenario!r}")
-    rows = bench_single(args) + bench_vector(args)
+    rows = bench_single(args) + render_fps(args) + bench_vector(args)
     if not args.skip_ppo:
         rows += bench_ppo(args)
     if not args.skip_dp:
