@@ -22,10 +22,12 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
-from pushenv.evaluation.policies import PolicySpec, build_policy, check_policy_names, parse_policy
+from pushenv.evaluation.policies import PolicySpec, parse_policy
 from pushenv.evaluation.protocols import Protocol, get_protocol, protocol_names
 from pushenv.io import atomic_path
 from pushenv.render import BACKGROUND, GOAL, HEADING, MODE_COLOURS, OBJECT, OUTSIDE
+
+from .policies import build_policy, check_policy_names
 
 DEFAULT_FPS = 10.0  # the env's metadata["render_fps"]
 PALETTE = (BACKGROUND, OUTSIDE, GOAL, OBJECT, HEADING, *MODE_COLOURS.values())  # every colour the renderer uses

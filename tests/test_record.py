@@ -3,10 +3,11 @@
 import pytest
 from PIL import Image, ImageSequence
 
-from pushenv.evaluation.policies import PolicySpec, build_policy
+from pushenv.evaluation.policies import PolicySpec
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
 from scripts import record as rec
+from scripts.policies import build_policy
 
 
 def gif_facts(path):
