@@ -1,25 +1,29 @@
-"""``PushEnv``: the Gymnasium adapter around the pure world functions of ``pushenv.world``."""
+"""``PushEnv``: the Gymnasium adapter over the world model of ``pushenv.world``."""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from pushenv import observation as obs_layout
-from pushenv.motions import N_MOTIONS, STEP_LENGTH, make_motions
+from pushenv.motions import N_MOTIONS
 from pushenv.observation import MODE_NAMES
-from pushenv.physics import START_IN_GOAL, START_OVERLAP, PhysicsParams, _start_problem
+from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, PhysicsParams
 from pushenv.render import HumanWindow, draw_state
-from pushenv.scenarios import NoiseConfig, Scenario, Start, get_scenario
-from pushenv.world import draw_noise, initial_state, potential, world_step
+from pushenv.scenarios import RESET_OPTIONS, Scenario, check_start, validate_options
+from pushenv.world import WorldParams, WorldState, draw_noise, initial, transition
 
-DEFAULT_MAX_EPISODE_STEPS = 400  # step limit of the registered ids (TimeLimit) [steps]
-RESET_OPTIONS = ("robot", "object", "goal")
+STEP_AFTER_END = (
+    "You are calling 'step()' even though this environment has already returned terminated = True. "
+    "You should always call 'reset()' once you receive 'terminated = True': PushEnv stays in the terminal "
+    "state (same observation and info, reward 0, terminated = True) until reset()."
+)
+
+__all__ = ["DEFAULT_MAX_EPISODE_STEPS", "RESET_OPTIONS", "PushEnv", "check_start", "validate_options"]
 
 
 class PushEnv(gym.Env[np.ndarray, np.int64]):
@@ -136,19 +140,6 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    # World state as Python floats: the fast path of the physics [mm, rad].
-    _rx: float
-    _ry: float
-    _th: float
-    _ox: float
-    _oy: float
-    _gx: float
-    _gy: float
-    _mode: int
-    _contact: bool
-    _success: bool
-    _n_repush: int
-
     def __init__(
         self,
         scenario: str = "paper",
@@ -160,38 +151,47 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         failure_cost: float | None = None,
         params: PhysicsParams | None = None,
     ) -> None:
-        self.scenario: Scenario = get_scenario(scenario)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if params is not None and not isinstance(params, PhysicsParams):
-            raise TypeError(f"params must be a PhysicsParams, got {type(params).__name__}")
-        for name, value in (("shaping_weight", shaping_weight), ("shaping_gamma", shaping_gamma)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if shaping_gamma > 1:
-            raise ValueError(f"shaping_gamma must be in [0, 1], got {shaping_gamma!r}")
-        if failure_cost is not None and not (
-            isinstance(failure_cost, (int, float)) and math.isfinite(failure_cost) and failure_cost >= 0
-        ):
-            raise ValueError(f"failure_cost must be a finite number >= 0 or None, got {failure_cost!r}")
-        self.render_mode = render_mode
-        self.params = params or PhysicsParams()
-        default = self.scenario.noise
-        self.noise = NoiseConfig(
-            default.wheel_slip_std if wheel_slip_std is None else wheel_slip_std,
-            default.push_deflection_std if push_deflection_std is None else push_deflection_std,
+        self.world = WorldParams.from_env_arguments(
+            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
         )
-        self.shaping_weight = float(shaping_weight)
-        self.shaping_gamma = float(shaping_gamma)
-        self._failure_cost = failure_cost
-        self.motions = make_motions(self.params)
-        self._motion_rows = [tuple(map(float, row)) for row in self.motions]
+        self.render_mode = render_mode
         self.action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = obs_layout.observation_space(self.params.workspace_size)
         self._window: HumanWindow | None = None
-        self._set_state(Start((70.0, 70.0, 0.0), (150.0, 150.0), (200.0, 200.0)))
+        self._state: WorldState | None = None  # None until the first reset
+        self._ended = False  # the episode has terminated (the state is absorbing until reset)
+        self._warned = False  # STEP_AFTER_END was logged in this episode
 
-    # -- public properties -----------------------------------------------------------------
+    # -- the world's parameters, by name -------------------------------------------------------
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.world.scenario
+
+    @property
+    def params(self) -> PhysicsParams:
+        """The physical constants (``PhysicsParams``)."""
+        return self.world.physics
+
+    @property
+    def noise(self) -> Any:
+        """The noise levels (``NoiseConfig``)."""
+        return self.world.noise
+
+    @property
+    def motions(self) -> np.ndarray:
+        """The (20, 2) motion table (omega_l, omega_r) [rad/s]."""
+        return self.world.motions
+
+    @property
+    def shaping_weight(self) -> float:
+        return self.world.reward.shaping_weight
+
+    @property
+    def shaping_gamma(self) -> float:
+        return self.world.reward.shaping_gamma
 
     @property
     def dt(self) -> float:
@@ -206,7 +206,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         registration's constant (400); with ``gym.make(..., max_episode_steps=M)`` for M > 400,
         pass ``failure_cost=M`` too, so that no failure scores better than a success.
         """
-        return float(DEFAULT_MAX_EPISODE_STEPS if self._failure_cost is None else self._failure_cost)
+        return self.world.reward.failure_cost
 
     # -- gymnasium API ------------------------------------------------------------------------
 
@@ -217,12 +217,11 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         saved_rng = (self._np_random, self._np_random_seed)
         super().reset(seed=seed)
         try:
-            start = self.scenario.sample(self.np_random, fixed, self.params)
-            check_start(start, self.params)
+            _, self._state = initial(self.world, self.np_random, fixed)
         except ValueError:
             self._np_random, self._np_random_seed = saved_rng
             raise
-        self._set_state(start)
+        self._ended = self._warned = False
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info()
@@ -231,48 +230,26 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         a = action if type(action) is int else _as_action(action)
         if not 0 <= a < N_MOTIONS:
             raise ValueError(f"action must be an integer in [0, {N_MOTIONS}), got {action!r}")
-        omega_l, omega_r = self._motion_rows[a]
-        slip_l, slip_r, slide = draw_noise(self.np_random, self.noise)
-        r = world_step(
-            self._rx,
-            self._ry,
-            self._th,
-            self._ox,
-            self._oy,
-            self._gx,
-            self._gy,
-            self._mode,
-            omega_l * slip_l,
-            omega_r * slip_r,
-            self.params,
-            slide,
-        )
-        terminated = bool(r.success or r.failure)
-        reward = -1.0
-        if r.failure and not r.success:
-            reward -= self.failure_cost
-        if self.shaping_weight:
-            before = potential(self._rx, self._ry, self._ox, self._oy, self._gx, self._gy, self.params)
-            after = (
-                0.0
-                if terminated
-                else potential(r.robot_x, r.robot_y, r.object_x, r.object_y, self._gx, self._gy, self.params)
-            )
-            reward += self.shaping_weight * (self.shaping_gamma * after - before) / STEP_LENGTH
-        self._rx, self._ry, self._th, self._ox, self._oy = r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y
-        self._mode, self._contact, self._success = r.mode, r.contact, r.success
-        self._n_repush += int(r.entered_repush)
+        if self._state is None:
+            raise ResetNeeded("PushEnv.step() called before reset()")
+        if self._ended:  # the terminal state is absorbing: no motion, no draw, reward 0
+            if not self._warned:
+                gym.logger.warn(STEP_AFTER_END)
+                self._warned = True
+            return self._observation(), 0.0, True, False, self._info()
+        t = transition(self.world, self._state, a, draw_noise(self.np_random, self.noise))
+        self._state, self._ended = t.state, t.terminated
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, False, self._info()
+        return self._observation(), t.reward, t.terminated, False, self._info()
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'.")
             return None
-        frame = draw_state(
-            (self._rx, self._ry, self._th), (self._ox, self._oy), (self._gx, self._gy), self._mode, self.params
-        )
+        s = self._current()
+        frame = draw_state((s.robot_x, s.robot_y, s.robot_theta), (s.object_x, s.object_y), (s.goal_x, s.goal_y),
+                           s.mode, self.params)  # fmt: skip
         if self.render_mode == "rgb_array":
             return frame
         if self._window is None:
@@ -287,32 +264,25 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     # -- state --------------------------------------------------------------------------------
 
-    def _set_state(self, start: Start) -> None:
-        s = initial_state(start, self.params)
-        self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy = (
-            s.robot_x,
-            s.robot_y,
-            s.robot_theta,
-            s.object_x,
-            s.object_y,
-            s.goal_x,
-            s.goal_y,
-        )
-        self._mode, self._contact, self._success = s.mode, s.contact, s.success
-        self._n_repush = 0
+    def _current(self) -> WorldState:
+        if self._state is None:
+            raise ResetNeeded("call PushEnv.reset() first: the world has no state yet")
+        return self._state
 
     def _observation(self) -> np.ndarray:
-        return obs_layout.encode(self._rx, self._ry, self._th, self._ox, self._oy, self._gx, self._gy, self._mode)
+        s = self._current()
+        return obs_layout.encode(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7])
 
     def _info(self) -> dict[str, Any]:
+        s = self._current()
         return {
-            "robot": (self._rx, self._ry, self._th),
-            "object": (self._ox, self._oy),
-            "goal": (self._gx, self._gy),
-            "mode": MODE_NAMES[self._mode],
-            "contact": bool(self._contact),
-            "is_success": bool(self._success),
-            "n_repush": self._n_repush,
+            "robot": (s.robot_x, s.robot_y, s.robot_theta),
+            "object": (s.object_x, s.object_y),
+            "goal": (s.goal_x, s.goal_y),
+            "mode": MODE_NAMES[s.mode],
+            "contact": bool(s.contact),
+            "is_success": bool(s.success),
+            "n_repush": s.n_repush,
         }
 
 
@@ -325,51 +295,3 @@ def _as_action(action: Any) -> int:
     if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
         return int(action.reshape(()))
     raise TypeError(f"action must be an integer in [0, {N_MOTIONS}), got {action!r} of type {type(action).__name__}")
-
-
-def _finite_tuple(name: str, value: Any, size: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"reset option {name!r} must be {size} numbers, got {value!r}") from None
-    if arr.shape != (size,):
-        raise ValueError(f"reset option {name!r} must have shape ({size},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"reset option {name!r} must be finite, got {value!r}")
-    return tuple(float(v) for v in arr)
-
-
-def validate_options(options: Mapping[str, Any] | None, params: PhysicsParams) -> dict[str, Any]:
-    """Check ``reset`` options; return the fixed parts as float tuples. ValueError names the option."""
-    if options is None:
-        return {}
-    if not isinstance(options, Mapping):
-        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(RESET_OPTIONS), key=repr)  # keys of any type, e.g. {1: ..., "x": ...}
-    if unknown:
-        raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
-    fixed: dict[str, Any] = {}
-    size = params.workspace_size
-    for name, n in (("robot", 3), ("object", 2), ("goal", 2)):
-        if name not in options or options[name] is None:
-            continue
-        value = _finite_tuple(name, options[name], n)
-        if not (0 <= value[0] <= size and 0 <= value[1] <= size):
-            raise ValueError(f"reset option {name!r} = {value[:2]} lies outside the workspace [0, {size}]^2 mm")
-        fixed[name] = value
-    return fixed
-
-
-def check_start(start: Start, params: PhysicsParams) -> None:
-    """ValueError if the bodies overlap or the object starts in the goal (naming the options)."""
-    (rx, ry, _), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
-    problem = _start_problem(rx, ry, ox, oy, gx, gy, params.kernel_constants)
-    if problem == START_OVERLAP:
-        dx, dy = ox - rx, oy - ry
-        dist = math.sqrt(dx * dx + dy * dy)  # for the message; the test is the kernel's
-        raise ValueError(
-            f"reset options 'robot' and 'object' overlap: centres {dist:.3f} mm apart, "
-            f"they need at least {params.contact_distance} mm"
-        )
-    if problem == START_IN_GOAL:
-        raise ValueError("reset options 'object' and 'goal': the object starts inside the goal square")

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from pushenv.physics import PhysicsParams
+from pushenv.params import PhysicsParams
 
 STEP_LENGTH = 10.0  # robot-centre path length of a forward/backward motion [mm]
 TURN_STEP = math.radians(10.0)  # heading change of a turn in place [rad]

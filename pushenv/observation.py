@@ -10,7 +10,7 @@ index  name              unit    bounds               meaning
 4      object_y          mm      [-100, 350]
 5      goal_x            mm      [0, 250]             goal square centre
 6      goal_y            mm      [0, 250]
-7      mode_approach     1       {0, 1}               one-hot mode flags (SPEC §1)
+7      mode_approach     1       {0, 1}               one-hot mode flags (docs/model.md)
 8      mode_push         1       {0, 1}
 9      mode_repush       1       {0, 1}
 =====  ================  ======  ===================  ===========================================
@@ -116,7 +116,8 @@ def decode(observation: Any) -> DecodedState:
         raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {np.shape(observation)}")
     bad = ~np.isfinite(obs).all(axis=1)
     if bad.any():
-        raise ValueError(f"observation has non-finite values (NaN or inf) in row(s) {np.flatnonzero(bad)[:10].tolist()}")
+        rows = np.flatnonzero(bad)[:10].tolist()
+        raise ValueError(f"observation has non-finite values (NaN or inf) in row(s) {rows}")
     modes = obs[:, _MODE_COLUMNS]
     bad = ~(((modes == 0.0) | (modes == 1.0)).all(axis=1) & (modes.sum(axis=1) == 1.0))
     if bad.any():

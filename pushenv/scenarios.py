@@ -1,20 +1,27 @@
-"""Scenarios: how an episode starts, and how noisy the world is (SPEC §2).
+"""Scenarios: how an episode starts, and how noisy the world is (docs/model.md).
 
 A scenario is data: a name, a noise level and a sampling function that draws the start from the
 env's generator. ``paper`` is §5.1 of the paper, ``random`` a solvable random start, ``noisy``
 ``random`` with slip. Every sampler takes an ``np.random.Generator``: no other randomness.
+
+Every start, sampled or given by reset options, passes ``check_start``: each centre inside the
+workspace (the test a fixed option gets from ``validate_options``), the bodies not overlapping,
+the object not in the goal.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from pushenv.physics import PhysicsParams, _pre_push_point, _random_try
+from pushenv._start_kernels import pre_push_point as _pre_push_point
+from pushenv._start_kernels import random_try as _random_try
+from pushenv.params import NoiseConfig, PhysicsParams
+from pushenv.physics import object_in_goal, outside_workspace
 
 Pose = tuple[float, float, float]  # (x [mm], y [mm], theta [rad])
 Point = tuple[float, float]  # (x [mm], y [mm])
@@ -27,32 +34,6 @@ class Start:
     robot: Pose
     object: Point
     goal: Point
-
-
-@dataclass(frozen=True)
-class NoiseConfig:
-    """Per-step noise of the world (SPEC §1, beyond the paper). Zero means the paper's model.
-
-    wheel_slip_std: std of the relative error of each wheel speed, drawn per wheel and step
-        [dimensionless: 0.05 is 5 % of the commanded speed].
-    push_deflection_std: std of the angle [rad] by which a step's push deflects the object from
-        the line of centres, drawn per step (as friction at the contact would).
-    """
-
-    wheel_slip_std: float = 0.0
-    push_deflection_std: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("wheel_slip_std", "push_deflection_std"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.push_deflection_std >= math.pi / 4:
-            raise ValueError(f"push_deflection_std must be below pi/4 rad, got {self.push_deflection_std!r}")
-
-    @property
-    def enabled(self) -> bool:
-        return self.wheel_slip_std > 0 or self.push_deflection_std > 0
 
 
 Sampler = Callable[[np.random.Generator, Mapping[str, Any], PhysicsParams], Start]
@@ -132,9 +113,10 @@ def _sample_random(rng: np.random.Generator, fixed: Mapping[str, Any], params: P
     if fixed:  # the fixed parts as a start (the free ones are placeholders)
         robot, obj = fixed.get("robot", (0.0, 0.0, 0.0)), fixed.get("object", (0.0, 0.0))
         given = tuple(map(float, (*robot, *obj, *fixed.get("goal", (0.0, 0.0)))))
-    k = params.kernel_constants
+    reach, size = float(params.contact_distance), float(params.workspace_size)
     for _ in range(MAX_TRIES):
-        accepted, s = _random_try(rng.random(n_draws), free_goal, free_object, free_robot, given, RANDOM_LIMITS, k)
+        u = rng.random(n_draws)
+        accepted, s = _random_try(u, free_goal, free_object, free_robot, given, RANDOM_LIMITS, reach, size)
         if accepted:
             return Start(robot=(s[0], s[1], s[2]), object=(s[3], s[4]), goal=(s[5], s[6]))
     raise ValueError(
@@ -172,3 +154,72 @@ def get_scenario(name: str) -> Scenario:
         return SCENARIOS[name]
     except (KeyError, TypeError):
         raise ValueError(f"unknown scenario {name!r}; choose one of {sorted(SCENARIOS)}") from None
+
+
+# -- the start check ---------------------------------------------------------------------------
+
+RESET_OPTIONS = ("robot", "object", "goal")
+
+
+def _finite_tuple(name: str, value: Any, size: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"reset option {name!r} must be {size} numbers, got {value!r}") from None
+    if arr.shape != (size,):
+        raise ValueError(f"reset option {name!r} must have shape ({size},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"reset option {name!r} must be finite, got {value!r}")
+    return tuple(float(v) for v in arr)
+
+
+def validate_options(options: Mapping[str, Any] | None, params: PhysicsParams) -> dict[str, Any]:
+    """Check ``reset`` options; return the fixed parts as float tuples. ValueError names the option."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=repr)  # keys of any type, e.g. {1: ..., "x": ...}
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
+    fixed: dict[str, Any] = {}
+    for name, n in (("robot", 3), ("object", 2), ("goal", 2)):
+        if name not in options or options[name] is None:
+            continue
+        value = _finite_tuple(name, options[name], n)
+        if outside_workspace(value[0], value[1], params):
+            raise ValueError(f"reset option {name!r} = {value[:2]} lies outside the workspace {_square(params)}")
+        fixed[name] = value
+    return fixed
+
+
+def _square(params: PhysicsParams) -> str:
+    return f"[0, {params.workspace_size}]^2 mm"
+
+
+def check_start(start: Start, params: PhysicsParams, fixed: Collection[str] = RESET_OPTIONS) -> None:
+    """ValueError if a centre lies outside the workspace, the bodies overlap (by more than the
+    contact tolerance) or the object starts in the goal. The message names the reset options:
+    ``fixed`` are the parts the options gave (all, by default); a sampled part outside the
+    workspace is reported with the options it was placed from."""
+    centres = {"robot": start.robot[:2], "object": start.object, "goal": start.goal}
+    for name, (x, y) in centres.items():
+        if not outside_workspace(x, y, params):
+            continue
+        if name in fixed:
+            raise ValueError(f"reset option {name!r} = {(x, y)} lies outside the workspace {_square(params)}")
+        given = sorted(set(fixed) & set(RESET_OPTIONS))
+        raise ValueError(
+            f"the sampled {name} centre {(x, y)} lies outside the workspace {_square(params)}: "
+            f"it was placed from the reset option(s) {given}; choose them farther from the walls"
+        )
+    (rx, ry, _), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
+    dx, dy = ox - rx, oy - ry
+    dist = math.sqrt(dx * dx + dy * dy)
+    if dist < params.contact_distance - params.contact_tolerance:
+        raise ValueError(
+            f"reset options 'robot' and 'object' overlap: centres {dist:.3f} mm apart, "
+            f"they need at least {params.contact_distance} mm"
+        )
+    if object_in_goal(ox, oy, gx, gy, params):
+        raise ValueError("reset options 'object' and 'goal': the object starts inside the goal square")

@@ -1,13 +1,13 @@
 """``PushVectorEnv``: N pushing worlds stepped at once on arrays of shape (N,).
 
 ``gym.make_vec("pushenv/Push-v0", num_envs=N)`` builds it (the registration's
-``vector_entry_point``). It runs the single env's compiled kernels, not a second copy: a step is
-one compiled call (``pushenv.physics._vector_step``) that applies ``world_step``'s kernel to
-every world in place and gives the env's reward and episode ends; resets draw from the
-scenario's sampler, are checked by ``pushenv.env.check_start`` and set by ``initial_state``'s
-kernel (``_reset_many``, all sub-envs that reset in a step in one call); noise is
-``pushenv.world.noise_factors`` (``draw_noise``'s), shaping ``potential``. The state lives in the
-observation array (``pushenv.observation``'s layout), so an observation is one copy. Every
+``vector_entry_point``). It is an adapter over the world model of ``pushenv.world``, as
+``PushEnv`` is: a step is one compiled call (``pushenv._kernels.vector_step``) that applies
+``transition``'s kernel, reward included, to every world in place; resets draw from the
+scenario's sampler, are checked by ``check_start`` and set by ``initial_state``'s kernel (all
+sub-envs that reset in a step in one call); noise is ``pushenv.world.noise_factors``
+(``draw_noise``'s). The state lives in the observation array (``pushenv.observation``'s
+layout), so an observation is one copy. Every
 sub-env owns its generator, seeded as the i-th env of a ``SyncVectorEnv`` would be
 (``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its starts and its noise in the
 same order as a single ``PushEnv`` (noise is read ahead 32 steps at a time and the generator
@@ -30,16 +30,19 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pushenv.env import DEFAULT_MAX_EPISODE_STEPS, PushEnv, check_start, validate_options
-from pushenv.motions import N_MOTIONS, STEP_LENGTH
+from pushenv import _kernels as K
+from pushenv import observation as obs_layout
+from pushenv.motions import N_MOTIONS
 from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
-from pushenv.physics import PhysicsParams, _reset_many, _vector_step
+from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, PhysicsParams
 from pushenv.render import draw_state
-from pushenv.world import noise_factors, potential
+from pushenv.scenarios import validate_options
+from pushenv.world import WorldParams, noise_factors, sample_start
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
 # The observation columns of the info's robot (x, y, theta), object (x, y) and goal (x, y).
@@ -94,33 +97,23 @@ class PushVectorEnv(VectorEnv):
             ) from None
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
-        # A single env validates the arguments and resolves the defaults: one place for both.
-        proto = PushEnv(
-            scenario=scenario,
-            render_mode=render_mode,
-            wheel_slip_std=wheel_slip_std,
-            push_deflection_std=push_deflection_std,
-            shaping_weight=shaping_weight,
-            shaping_gamma=shaping_gamma,
-            failure_cost=failure_cost,
-            params=params,
+        self.world = WorldParams.from_env_arguments(
+            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
         )
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = render_mode
-        self.scenario = proto.scenario
-        self.params = proto.params
-        self.noise = proto.noise
-        self.shaping_weight = proto.shaping_weight
-        self.shaping_gamma = proto.shaping_gamma
-        self.motions = proto.motions
+        self.scenario = self.world.scenario
+        self.params = self.world.physics
+        self.noise = self.world.noise
+        self.shaping_weight = self.world.reward.shaping_weight
+        self.shaping_gamma = self.world.reward.shaping_gamma
+        self.failure_cost = self.world.reward.failure_cost
+        self.motions = self.world.motions
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        # The single env's rule, resolved by the single env (under gym.make its own spec carries
-        # no step limit, so the default is DEFAULT_MAX_EPISODE_STEPS whatever the TimeLimit).
-        self.failure_cost = proto.failure_cost
-        self.single_observation_space = proto.observation_space
-        self.single_action_space = proto.action_space
+        self.single_observation_space = obs_layout.observation_space(self.params.workspace_size)
+        self.single_action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._motions = np.array(self.motions, dtype=np.float64, order="C")  # (20, 2) [rad/s], writable for numba
@@ -241,20 +234,14 @@ class PushVectorEnv(VectorEnv):
             restart = np.flatnonzero(self._needs_reset)
         noise = self._noise_factors() if self.noise.enabled else self._no_noise
         obs = self._obs
-        if self.shaping_weight:
-            before = self._potential()
         n = self.num_envs
         reward, ends = np.empty(n), np.empty((2, n), dtype=bool)
-        limit = self.max_episode_steps or 0  # read at every step, as it was; 0: no limit
-        n_ended = _vector_step(
-            obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed,
-            a, self._motions, noise, self._needs_reset, self.failure_cost, limit,
-            self.params.kernel_constants, reward, ends,
+        limit = self.max_episode_steps or 0  # 0: no limit
+        n_ended = K.vector_step(
+            obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed, a, self._motions, noise,
+            self._needs_reset, limit, self.params.kernel_constants, self.world.reward.kernel_constants, reward, ends,
         )  # fmt: skip
         terminated, truncated = ends[0], ends[1]
-        if self.shaping_weight:
-            after = np.where(terminated, 0.0, self._potential())
-            reward = reward + self.shaping_weight * (self.shaping_gamma * after - before) / STEP_LENGTH
         if restart is not None:  # these sub-envs start a new episode instead of stepping
             self._reset_worlds(restart, {})
             reward[restart] = 0.0
@@ -309,11 +296,6 @@ class PushVectorEnv(VectorEnv):
         factors[0, index], factors[1, index], factors[2, index] = noise_factors(z[:, 0], z[:, 1], z[:, 2], self.noise)
         return factors
 
-    def _potential(self) -> np.ndarray:
-        """The shaping potential of every sub-env's state [mm]."""
-        (rx, ry, _), (ox, oy), (gx, gy) = self._obs[:, _ROBOT].T, self._obs[:, _OBJECT].T, self._obs[:, _GOAL].T
-        return potential(rx, ry, ox, oy, gx, gy, self.params)
-
     def _reset_worlds(self, index: np.ndarray, fixed: dict[str, Any]) -> None:
         """Draw new starts for the sub-envs ``index`` (in order) and set their state.
 
@@ -322,13 +304,10 @@ class PushVectorEnv(VectorEnv):
         """
         if index.size == 0:
             return
-        sample = self.scenario.sample
-        starts = [sample(self._rng(i), fixed, self.params) for i in index.tolist()]
-        for start in starts:
-            check_start(start, self.params)
+        starts = [sample_start(self.world, self._rng(i), fixed) for i in index.tolist()]
         rows = np.array([(*s.robot, *s.object, *s.goal) for s in starts], dtype=np.float64)
         k = self.params.kernel_constants
-        _reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
+        K.reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
     def _observations(self) -> np.ndarray:
         return self._obs.copy()

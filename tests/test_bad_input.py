@@ -186,7 +186,7 @@ def test_a_reset_heading_just_below_minus_pi_is_wrapped_into_range():
     [
         ({"wheel_slip_std": math.nan}, ValueError, "wheel_slip_std"),
         ({"push_deflection_std": math.inf}, ValueError, "push_deflection_std"),
-        ({"push_deflection_std": 1.0}, ValueError, "push_deflection_std must be below pi/4"),
+        ({"push_deflection_std": 1.0}, ValueError, r"push_deflection_std must be in \[0, pi/4\)"),
         ({"wheel_slip_std": "0.1"}, ValueError, "wheel_slip_std"),
         ({"shaping_weight": math.nan}, ValueError, "shaping_weight"),
         ({"shaping_gamma": "0.9"}, ValueError, "shaping_gamma"),

@@ -53,7 +53,9 @@ def test_seeded_rollout_is_deterministic_whatever_ran_before(scenario):
     first = rollout(env)
     env.reset(seed=999)
     for a in actions[:50]:
-        env.step(int(a))
+        *_, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            break
     assert np.array_equal(rollout(env), first)
     assert np.array_equal(rollout(make(scenario)), first)
 
@@ -166,7 +168,7 @@ def test_shaping_is_potential_based_and_off_by_default():
     phi0 = -(math.dist((50, 50), (150, 100)) - 40 + math.dist((150, 100), (200, 200)))
     _, r_plain, *_ = plain.step(STRAIGHT)
     _, r_shaped, *_ = shaped.step(STRAIGHT)
-    rx, ry, _ = base._rx, base._ry, base._th
+    rx, ry = base._state.robot_x, base._state.robot_y
     phi1 = -(math.dist((rx, ry), (150, 100)) - 40 + math.dist((150, 100), (200, 200)))
     assert r_plain == -1.0
     assert r_shaped == pytest.approx(-1.0 + (phi1 - phi0) / 10.0)

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from pushenv import physics
+from pushenv import _kernels, physics
 from pushenv.motions import make_motions
 from pushenv.physics import PhysicsParams, contact_state, integrate_arc, step_bodies, wrap_angle
 from pushenv.scenarios import Start
@@ -119,7 +119,7 @@ def test_spawned_processes_run_the_compiled_physics():
 
 
 def test_kernels_are_ieee_compiled_and_cached():
-    for kernel in (physics._step_one, physics._step_many, physics._contact_one, physics._wrap_one):
+    for kernel in (_kernels.step_one, _kernels.step_many, _kernels.contact_one, _kernels.wrap_one):
         assert kernel.targetoptions.get("fastmath") in (None, False)  # no FMA contraction, no reordering
         assert kernel._cache.__class__.__name__ == "FunctionCache"  # cache=True
 
