@@ -136,7 +136,6 @@ def substep_count(travel: float, gap: float, k: Any) -> int:
     return max(math.ceil(ratio), 1)
 
 
-
 @_jit(_nt.UniTuple(F, 5)(F, F, F, F, F, F, F, F, KT))
 def step_one(rx: float, ry: float, th: float, ox: float, oy: float, omega_l: float, omega_r: float,
              slide_ratio: float, k: Any) -> Any:  # fmt: skip

@@ -114,28 +114,42 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     (``info["is_success"]``), failure when the robot or object centre leaves the workspace.
     Truncation: at 400 steps, by the ``TimeLimit`` of the registration.
 
+    The terminal state is absorbing: a ``step()`` after ``terminated=True`` without ``reset()``
+    logs Gymnasium's warning (once per episode, as CartPole does) and returns the terminal
+    observation and info again with reward 0 and ``terminated=True``; the world does not move and
+    the generator draws nothing. ``step()`` before the first ``reset()`` raises
+    ``gymnasium.error.ResetNeeded``.
+
     ## Arguments
 
     >>> import gymnasium as gym
     >>> import pushenv
-    >>> env = gym.make("pushenv/Push-v0", scenario="random", render_mode="rgb_array")
+    >>> env = gym.make("pushenv/PushRandom-v0", render_mode="rgb_array")
     >>> obs, info = env.reset(seed=0)
     >>> obs.shape, sorted(info)[:4]
     ((10,), ['contact', 'goal', 'is_success', 'mode'])
 
+    Registered ids: ``pushenv/Push-v0`` (``scenario`` by keyword, ``"paper"`` by default) and
+    one id per scenario, ``pushenv/PushPaper-v0``, ``pushenv/PushRandom-v0`` and
+    ``pushenv/PushNoisy-v0``; each has a 400-step TimeLimit and a native vector env
+    (``gym.make_vec(id, num_envs=N)``). Keywords (a value outside its range raises a ValueError
+    naming the argument and the range):
+
     - ``scenario``: ``"paper"`` (default), ``"random"`` or ``"noisy"``.
     - ``render_mode``: ``None``, ``"rgb_array"`` (uint8 (540, 540, 3), no display needed) or
       ``"human"`` (a pygame window: ``pip install "pushenv[render]"``).
-    - ``wheel_slip_std`` [1], ``push_deflection_std`` [rad]: noise levels; ``None`` takes the
-      scenario's (zero except for ``noisy``).
-    - ``shaping_weight`` [1], ``shaping_gamma`` [1]: optional potential-based shaping.
-    - ``failure_cost`` [steps]: extra cost of leaving the workspace; ``None`` uses the registered
-      step limit, 400 (pass it when you raise ``max_episode_steps``).
-    - ``params``: a ``PhysicsParams`` to change the physical constants.
+    - ``wheel_slip_std`` [1], in [0, 1], ``push_deflection_std`` [rad], in [0, pi/4): noise
+      levels; ``None`` takes the scenario's (zero except for ``noisy``).
+    - ``shaping_weight`` [1], in [0, 1e6], ``shaping_gamma`` [1], in [0, 1]: optional
+      potential-based shaping.
+    - ``failure_cost`` [steps], in [0, 1e9]: extra cost of leaving the workspace; ``None`` uses
+      the registered step limit, 400 (pass it when you raise ``max_episode_steps``).
+    - ``params``: a ``PhysicsParams`` to change the physical constants (each with its range,
+      see ``pushenv.params``).
 
     ## Version History
 
-    - v0: initial version.
+    - v0: first version.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

@@ -79,24 +79,7 @@ class PushVectorEnv(VectorEnv):
         max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(
-                f"autoreset_mode must be {AutoresetMode.NEXT_STEP} or {AutoresetMode.SAME_STEP}, got {autoreset_mode!r}"
-            ) from None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
+        mode = _check_arguments(num_envs, render_mode, max_episode_steps, autoreset_mode)
         self.world = WorldParams.from_env_arguments(
             scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
         )
@@ -335,6 +318,29 @@ class PushVectorEnv(VectorEnv):
         for key, row in zip(list(info), masks):
             info["_" + key] = row
         return info
+
+
+def _check_arguments(num_envs: Any, render_mode: Any, max_episode_steps: Any, autoreset_mode: Any) -> AutoresetMode:
+    """ValueError naming the vector env's own argument that is invalid; the autoreset mode."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
+    if max_episode_steps is not None and (
+        isinstance(max_episode_steps, bool)
+        or not isinstance(max_episode_steps, (int, np.integer))
+        or max_episode_steps < 1
+    ):
+        raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+    try:
+        mode = AutoresetMode(autoreset_mode)
+    except ValueError:
+        raise ValueError(
+            f"autoreset_mode must be {AutoresetMode.NEXT_STEP} or {AutoresetMode.SAME_STEP}, got {autoreset_mode!r}"
+        ) from None
+    if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
+    return mode
 
 
 def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -302,4 +302,3 @@ def world_step(
     run_loop(K.world_many, args, shape, (params.kernel_constants,), state, modes, flags)
     s, f = [row.reshape(shape) for row in state], [row.reshape(shape) for row in flags]
     return StepResult(s[0], s[1], s[2], s[3], s[4], modes[0].reshape(shape), f[0], f[1], f[2], f[3])
-
