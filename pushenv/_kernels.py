@@ -8,8 +8,11 @@ differently); ``sin``, ``cos``, ``sqrt`` and ``tan`` are libm's, as Python's ``m
 
 All of them live in this one file because numba's cache is keyed by the source file of each
 kernel: a cached kernel in another file would keep running an old copy of the kernels it inlines
-after this file changed. The first import compiles them (some seconds); later imports and spawned
-worker processes load them from ``__pycache__``.
+after this file changed. For the same reason the constants the kernels read are defined here;
+the only ones read from another module are ``pushenv.observation``'s mode codes and column order,
+frozen into the cache (a change there needs ``__pycache__`` cleared). The first import compiles
+the kernels (some seconds); later imports and spawned worker processes load them from
+``__pycache__``.
 
 Physical constants arrive as one tuple ``k`` (``PhysicsParams.kernel_constants``) read by the
 named indices below (``k[CONTACT_DISTANCE]``), the reward's as ``r`` (``RewardParams``). Units:

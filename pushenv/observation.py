@@ -40,35 +40,47 @@ class Field(NamedTuple):
     high: float
 
 
-def fields(workspace_size: float = 250.0) -> tuple[Field, ...]:
-    lo, hi = -POSITION_SLACK, workspace_size + POSITION_SLACK
-    return (
-        Field("robot_x", "mm", lo, hi),
-        Field("robot_y", "mm", lo, hi),
-        Field("robot_theta", "rad", -math.pi, math.pi),
-        Field("object_x", "mm", lo, hi),
-        Field("object_y", "mm", lo, hi),
-        Field("goal_x", "mm", 0.0, workspace_size),
-        Field("goal_y", "mm", 0.0, workspace_size),
-        Field("mode_approach", "1", 0.0, 1.0),
-        Field("mode_push", "1", 0.0, 1.0),
-        Field("mode_repush", "1", 0.0, 1.0),
-    )
+# (name, unit, kind) of each column; the kind gives the bounds (``fields``).
+_LAYOUT = (
+    ("robot_x", "mm", "position"),
+    ("robot_y", "mm", "position"),
+    ("robot_theta", "rad", "angle"),
+    ("object_x", "mm", "position"),
+    ("object_y", "mm", "position"),
+    ("goal_x", "mm", "goal"),
+    ("goal_y", "mm", "goal"),
+    *((f"mode_{m}", "1", "flag") for m in MODE_NAMES),
+)
 
 
-FIELD_NAMES = tuple(f.name for f in fields())
+def fields(workspace_size: float | None = None) -> tuple[Field, ...]:
+    """The table above for a workspace of ``workspace_size`` [mm] (default: PhysicsParams')."""
+    if workspace_size is None:
+        from pushenv.params import PhysicsParams  # here: pushenv.params' kernels import this module
+
+        workspace_size = float(PhysicsParams().workspace_size)
+    bounds = {
+        "position": (-POSITION_SLACK, workspace_size + POSITION_SLACK),
+        "angle": (-math.pi, math.pi),
+        "goal": (0.0, workspace_size),
+        "flag": (0.0, 1.0),
+    }
+    return tuple(Field(name, unit, *bounds[kind]) for name, unit, kind in _LAYOUT)
+
+
+FIELD_NAMES = tuple(name for name, _, _ in _LAYOUT)
 INDEX = {name: i for i, name in enumerate(FIELD_NAMES)}
 OBS_SIZE = len(FIELD_NAMES)
 
 
-def observation_space(workspace_size: float = 250.0) -> spaces.Box:
+def observation_space(workspace_size: float | None = None) -> spaces.Box:
     table = fields(workspace_size)
     low = np.array([f.low for f in table], dtype=np.float64)
     high = np.array([f.high for f in table], dtype=np.float64)
     return spaces.Box(low=low, high=high, dtype=np.float64)
 
 
-_ONE_HOT = np.eye(3, dtype=np.float64)
+_ONE_HOT = np.eye(len(MODE_NAMES), dtype=np.float64)
 _MODE_COLUMNS = slice(INDEX["mode_approach"], INDEX["mode_approach"] + len(MODE_NAMES))
 
 

@@ -1,20 +1,18 @@
-"""The one implementation of pushenv's physics: differential-drive kinematics and contact.
+"""The public physics of pushenv: differential-drive kinematics and contact (docs/model.md).
 
 Every function here is pure and works on Python floats (the single env's fast path) and on
 numpy arrays of any broadcastable shapes (the vector env and the planners' models). Each
-operation is ONE scalar kernel compiled by numba (IEEE arithmetic: no fastmath, so no
-reordering and no FMA contraction): floats call it directly, arrays call a compiled loop that
-applies the same kernel to every element. So a float state and the same state
-inside an array step to bit-identical results (``tests/test_physics.py`` checks this), and the
-kernels perform the operations, in the order, of the numpy/float code they replaced (checked to
-the bit, docs/performance.md). ``atan2`` and ``hypot`` are avoided on purpose (libm's and numpy's
-round differently); ``sin``, ``cos`` and ``sqrt`` are libm's, as Python's ``math``.
-
-The kernels live in ``pushenv._kernels`` (compiled once, cached on disk).
+operation is ONE scalar kernel of ``pushenv._kernels`` (compiled by numba, IEEE arithmetic: no
+fastmath, so no reordering and no FMA contraction): floats call it directly, arrays call a
+compiled loop that applies the same kernel to every element, so a float state and the same state
+inside an array step to bit-identical results (``tests/test_physics.py`` checks this).
+``atan2`` and ``hypot`` are avoided on purpose (libm's and numpy's round differently); ``sin``,
+``cos`` and ``sqrt`` are libm's, as Python's ``math``.
 
 Units: millimetres, seconds, radians.
 
-Kinematics (the standard form; the paper's eq. 1 writes 1/R and eq. 4 drops R/L, see SPEC §1)::
+Kinematics (the standard form; the paper's eq. 1 writes 1/R and eq. 4 drops R/L, typos that
+docs/model.md notes)::
 
     v         = R (omega_r + omega_l) / 2        [mm/s]
     theta_dot = R (omega_r - omega_l) / L        [rad/s]
@@ -26,10 +24,11 @@ Contact (paper appendix, eqs. 10-11): whenever the robot disk overlaps the objec
 ``d = (r_robot + r_object) - |p_o - p_r| > 0`` the object centre moves by ``d`` along the line
 from the robot centre to the object centre; the robot is never moved by the object. The rule is
 applied after each of ``n`` equal substeps of the robot's exact motion, with ``n`` chosen so that
-the robot centre travels at most ``max_substep_travel`` per substep (and ``n`` at most
-``PhysicsParams.max_substeps``, which no motion reaches within the parameters' ranges). Only the robot centre's
-path matters (the robot is a disk), so a turn in place never moves the object, and a step whose
-start is farther than its travel from contact is integrated in one piece.
+the robot centre travels at most ``max_substep_travel`` per substep, and at most
+``PhysicsParams.max_substeps`` (a bound no motion reaches with parameters in their ranges). Only
+the robot centre's path matters (the robot is a disk), so a turn in place never moves the
+object, and a step whose start is farther than its travel from contact is integrated in one
+piece.
 """
 
 from __future__ import annotations

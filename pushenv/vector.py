@@ -42,7 +42,7 @@ from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
 from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, PhysicsParams
 from pushenv.render import draw_state
 from pushenv.scenarios import validate_options
-from pushenv.world import WorldParams, noise_factors, sample_start
+from pushenv.world import NO_NOISE, WorldParams, noise_factors, sample_start
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
 # The observation columns of the info's robot (x, y, theta), object (x, y) and goal (x, y).
@@ -116,7 +116,7 @@ class PushVectorEnv(VectorEnv):
         self._n_repush = np.zeros(n, dtype=np.int64)
         self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
         self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
-        self._no_noise = np.array([np.ones(n), np.ones(n), np.zeros(n)])  # wheel factors, slide ratio
+        self._no_noise = np.repeat(np.array(NO_NOISE)[:, None], n, axis=1)  # wheel factors, slide ratio (3, N)
         self._has_reset = False
 
     # -- seeding --------------------------------------------------------------------------

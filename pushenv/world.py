@@ -146,9 +146,6 @@ class WorldState(NamedTuple):
     n_repush: Any  # entries into repush since the start (int)
 
 
-InitialState = WorldState  # what ``initial_state`` returns
-
-
 class Transition(NamedTuple):
     """One step of ``transition``."""
 
