@@ -72,11 +72,14 @@ class RewardParams:
     shaping_gamma: float = 1.0  # the agent's discount [1], in [0, 1]
     shaping_length: float = STEP_LENGTH  # the potential's unit: one motion's path [mm], in (0, 1e6]
 
-    def __post_init__(self) -> None:
-        check_range("failure_cost", self.failure_cost, 0.0, 1e9, unit="steps")
-        check_range("shaping_weight", self.shaping_weight, 0.0, 1e6)
-        check_range("shaping_gamma", self.shaping_gamma, 0.0, 1.0)
-        check_range("shaping_length", self.shaping_length, 0.0, 1e6, open_low=True, unit="mm")
+    def __post_init__(self) -> None:  # checked, and stored as floats
+        for name, value in (
+            ("failure_cost", check_range("failure_cost", self.failure_cost, 0.0, 1e9, unit="steps")),
+            ("shaping_weight", check_range("shaping_weight", self.shaping_weight, 0.0, 1e6)),
+            ("shaping_gamma", check_range("shaping_gamma", self.shaping_gamma, 0.0, 1.0)),
+            ("shaping_length", check_range("shaping_length", self.shaping_length, 0.0, 1e6, open_low=True, unit="mm")),
+        ):
+            object.__setattr__(self, name, value)
 
     @cached_property
     def kernel_constants(self) -> tuple[float, ...]:
@@ -92,6 +95,13 @@ class WorldParams:
     physics: PhysicsParams = PhysicsParams()
     noise: NoiseConfig = NoiseConfig()
     reward: RewardParams = RewardParams()
+
+    def __post_init__(self) -> None:
+        for name, kind in (("scenario", Scenario), ("physics", PhysicsParams), ("noise", NoiseConfig),
+                           ("reward", RewardParams)):  # fmt: skip
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                raise TypeError(f"WorldParams.{name} must be a {kind.__name__}, got {type(value).__name__}")
 
     @classmethod
     def from_env_arguments(
