@@ -66,7 +66,7 @@ _TWO_PI = 2.0 * math.pi
 N_MODES = len(MODE_NAMES)
 
 
-def _jit(*signatures: Any) -> Any:
+def jit(*signatures: Any) -> Any:
     """Compile eagerly for these signatures, cached on disk, IEEE arithmetic (no fastmath)."""
     return numba.njit(list(signatures), cache=True, fastmath=False, nogil=True)
 
@@ -74,7 +74,7 @@ def _jit(*signatures: Any) -> Any:
 # -- physics: kinematics and contact ------------------------------------------------------------
 
 
-@_jit(F(F))
+@jit(F(F))
 def wrap_one(angle: float) -> float:
     """``physics.wrap_angle`` of one angle."""
     if -_PI <= angle < _PI:
@@ -83,18 +83,18 @@ def wrap_one(angle: float) -> float:
     return wrapped - _TWO_PI if wrapped >= _PI else wrapped
 
 
-@_jit(F(F))
+@jit(F(F))
 def _sinc(u: float) -> float:
     """sin(u) / u with sinc(0) = 1."""
     return math.sin(u) / u if u != 0.0 else 1.0
 
 
-@_jit(F(F, F))
+@jit(F(F, F))
 def _max(a: float, b: float) -> float:
     return a if a > b else b
 
 
-@_jit(F(F, F, F, F))
+@jit(F(F, F, F, F))
 def centre_distance(ax: float, ay: float, bx: float, by: float) -> float:
     """Distance between two points [mm]."""
     dx = ax - bx
@@ -102,7 +102,7 @@ def centre_distance(ax: float, ay: float, bx: float, by: float) -> float:
     return math.sqrt(dx * dx + dy * dy)
 
 
-@_jit(_nt.UniTuple(F, 2)(F, F, F, F, F, F))
+@jit(_nt.UniTuple(F, 2)(F, F, F, F, F, F))
 def resolve_one(rx: float, ry: float, ox: float, oy: float, slide_ratio: float, contact_distance: float) -> Any:
     """``physics.resolve_contact`` of one pair of bodies."""
     dx = ox - rx
@@ -115,7 +115,7 @@ def resolve_one(rx: float, ry: float, ox: float, oy: float, slide_ratio: float, 
     return ox + depth * (nx - slide_ratio * ny), oy + depth * (ny + slide_ratio * nx)
 
 
-@_jit(_nt.UniTuple(F, 3)(F, F, F, F, F, F, KT))
+@jit(_nt.UniTuple(F, 3)(F, F, F, F, F, F, KT))
 def arc_one(x: float, y: float, theta: float, omega_l: float, omega_r: float, duration: float, k: Any) -> Any:
     """``physics.integrate_arc`` of one pose."""
     v = k[WHEEL_RADIUS] * (omega_r + omega_l) * 0.5
@@ -126,7 +126,7 @@ def arc_one(x: float, y: float, theta: float, omega_l: float, omega_r: float, du
     return x + chord * math.cos(mid), y + chord * math.sin(mid), wrap_one(theta + w * duration)
 
 
-@_jit(N(F, F, KT))
+@jit(N(F, F, KT))
 def substep_count(travel: float, gap: float, k: Any) -> int:
     """Contact substeps of a step whose robot centre travels ``travel`` [mm] from ``gap`` [mm] off
     contact: 1 when the object is out of reach, else enough for ``max_substep_travel`` each, at
@@ -139,7 +139,7 @@ def substep_count(travel: float, gap: float, k: Any) -> int:
     return max(math.ceil(ratio), 1)
 
 
-@_jit(_nt.UniTuple(F, 5)(F, F, F, F, F, F, F, F, KT))
+@jit(_nt.UniTuple(F, 5)(F, F, F, F, F, F, F, F, KT))
 def step_one(rx: float, ry: float, th: float, ox: float, oy: float, omega_l: float, omega_r: float,
              slide_ratio: float, k: Any) -> Any:  # fmt: skip
     """``physics.step_bodies`` of one world: the substep count, the arc substeps, the contact rule."""
@@ -162,7 +162,7 @@ def step_one(rx: float, ry: float, th: float, ox: float, oy: float, omega_l: flo
     return rx, ry, wrap_one(th), ox, oy
 
 
-@_jit(_nt.UniTuple(B, 2)(F, F, F, F, F, KT))
+@jit(_nt.UniTuple(B, 2)(F, F, F, F, F, KT))
 def contact_one(rx: float, ry: float, th: float, ox: float, oy: float, k: Any) -> Any:
     """``physics.contact_state`` of one world: (touching, touching with |phi| <= the push limit)."""
     dx = ox - rx
@@ -173,13 +173,13 @@ def contact_one(rx: float, ry: float, th: float, ox: float, oy: float, k: Any) -
     return contact, contact and ahead >= k[COS_PUSH_HALF_ANGLE] * dist
 
 
-@_jit(B(F, F, F, F, F))
+@jit(B(F, F, F, F, F))
 def in_goal_one(ox: float, oy: float, gx: float, gy: float, goal_half_size: float) -> bool:
     """``physics.object_in_goal`` of one object."""
     return abs(ox - gx) <= goal_half_size and abs(oy - gy) <= goal_half_size
 
 
-@_jit(B(F, F, F))
+@jit(B(F, F, F))
 def outside_one(x: float, y: float, workspace_size: float) -> bool:
     """``physics.outside_workspace`` of one point."""
     return x < 0.0 or x > workspace_size or y < 0.0 or y > workspace_size
@@ -188,7 +188,7 @@ def outside_one(x: float, y: float, workspace_size: float) -> bool:
 # -- the world: noise, mode machine, transition, reward -----------------------------------------
 
 
-@_jit(F(F, F))
+@jit(F(F, F))
 def slide_one(z_push: float, push_deflection_std: float) -> float:
     """The slide ratio tan(deflection) of one step, the deflection clipped to +-MAX_DEFLECTION."""
     deflection = push_deflection_std * z_push
@@ -199,7 +199,7 @@ def slide_one(z_push: float, push_deflection_std: float) -> float:
     return math.tan(deflection)
 
 
-@_jit(N(N, B))
+@jit(N(N, B))
 def next_mode_one(previous: int, pushing: bool) -> int:
     """``world.next_mode`` of one world (Fig. 5)."""
     if pushing:
@@ -207,7 +207,7 @@ def next_mode_one(previous: int, pushing: bool) -> int:
     return APPROACH if previous == APPROACH else REPUSH
 
 
-@_jit(_nt.Tuple((F, N, B, B))(F, F, F, F, F, F, F, KT))
+@jit(_nt.Tuple((F, N, B, B))(F, F, F, F, F, F, F, KT))
 def initial_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float, gy: float, k: Any) -> Any:
     """``world.initial_state``'s (wrapped heading, mode, contact, success)."""
     th = wrap_one(th)
@@ -218,7 +218,7 @@ def initial_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float
 WORLD_OUT = _nt.Tuple((F, F, F, F, F, N, B, B, B, B))
 
 
-@_jit(WORLD_OUT(F, F, F, F, F, F, F, N, F, F, F, KT))
+@jit(WORLD_OUT(F, F, F, F, F, F, F, N, F, F, F, KT))
 def world_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float, gy: float, mode: int,
               omega_l: float, omega_r: float, slide_ratio: float, k: Any) -> Any:  # fmt: skip
     """``world.world_step`` of one world, the fields of ``StepResult`` in order."""
@@ -230,7 +230,7 @@ def world_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float, 
     return rx, ry, th, ox, oy, new_mode, contact, success, failure, new_mode == REPUSH and mode == PUSH
 
 
-@_jit(F(F, F, F, F, F, F, F))
+@jit(F(F, F, F, F, F, F, F))
 def potential_one(rx: float, ry: float, ox: float, oy: float, gx: float, gy: float, contact_distance: float) -> float:
     """Shaping potential [mm]: minus (robot-object gap + object-goal distance)."""
     rox, roy = ox - rx, oy - ry
@@ -239,7 +239,7 @@ def potential_one(rx: float, ry: float, ox: float, oy: float, gx: float, gy: flo
     return -(gap + math.sqrt(ogx * ogx + ogy * ogy))
 
 
-@_jit(F(F, F, F, F, F, F, F, F, F, F, B, B, KT, RT))
+@jit(F(F, F, F, F, F, F, F, F, F, F, B, B, KT, RT))
 def reward_one(rx: float, ry: float, ox: float, oy: float, nrx: float, nry: float, nox: float, noy: float,
                gx: float, gy: float, success: bool, failure: bool, k: Any, r: Any) -> float:  # fmt: skip
     """``world.reward`` of one step from bodies (rx, ry, ox, oy) to (nrx, nry, nox, noy)."""
@@ -254,7 +254,7 @@ def reward_one(rx: float, ry: float, ox: float, oy: float, nrx: float, nry: floa
 TRANSITION_OUT = _nt.Tuple((F, F, F, F, F, N, B, B, B, B, F))
 
 
-@_jit(TRANSITION_OUT(F, F, F, F, F, F, F, N, F, F, F, KT, RT))
+@jit(TRANSITION_OUT(F, F, F, F, F, F, F, N, F, F, F, KT, RT))
 def transition_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float, gy: float, mode: int,
                    omega_l: float, omega_r: float, slide_ratio: float, k: Any, r: Any) -> Any:  # fmt: skip
     """``world.transition`` of one world: ``world_one``'s fields, then the reward."""
@@ -273,7 +273,7 @@ assert FIELD_NAMES[:7] == ("robot_x", "robot_y", "robot_theta", "object_x", "obj
 assert FIELD_NAMES[MODE_COLUMN : MODE_COLUMN + N_MODES] == tuple(f"mode_{m}" for m in MODE_NAMES)
 
 
-@_jit(_nt.void(F[:, ::1], N, N))
+@jit(_nt.void(F[:, ::1], N, N))
 def _set_mode(obs: Any, i: int, mode: int) -> None:
     """Write the one-hot mode flags of row ``i`` of an observation array."""
     for m in range(N_MODES):
@@ -287,7 +287,7 @@ _VSTEP_SIG = N(
 )  # fmt: skip
 
 
-@_jit(_VSTEP_SIG)
+@jit(_VSTEP_SIG)
 def vector_step(obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any, elapsed: Any, actions: Any,
                 motions: Any, noise: Any, skip: Any, max_steps: int, k: Any, r: Any, reward: Any,
                 ends: Any) -> int:  # fmt: skip
@@ -322,7 +322,7 @@ def vector_step(obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any, 
     return n_ended
 
 
-@_jit(_nt.void(F[:, ::1], N[::1], KT, F[:, ::1], N[::1], B[::1], B[::1], N[::1], N[::1]))
+@jit(_nt.void(F[:, ::1], N[::1], KT, F[:, ::1], N[::1], B[::1], B[::1], N[::1], N[::1]))
 def reset_many(starts: Any, index: Any, k: Any, obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any,
                elapsed: Any) -> None:  # fmt: skip
     """Set world ``index[j]`` to the initial state of ``starts[j]`` (robot x, y, theta, object
@@ -343,27 +343,27 @@ def reset_many(starts: Any, index: Any, k: Any, obs: Any, mode: Any, contact: An
 # them). One exact argument type per loop keeps numba's dispatch fast.
 
 
-@_jit(_nt.void(INP, N, N, F[:, ::1]))
+@jit(_nt.void(INP, N, N, F[:, ::1]))
 def wrap_many(inp: Any, start: int, count: int, out: Any) -> None:
     for i in range(count):
         out[0, start + i] = wrap_one(inp[0, i])
 
 
-@_jit(_nt.void(INP, N, N, KT, F[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, F[:, ::1]))
 def resolve_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
     for i in range(count):
         j = start + i
         out[0, j], out[1, j] = resolve_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], k[CONTACT_DISTANCE])
 
 
-@_jit(_nt.void(INP, N, N, KT, F[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, F[:, ::1]))
 def arc_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
     for i in range(count):
         j = start + i
         out[0, j], out[1, j], out[2, j] = arc_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], inp[5, i], k)
 
 
-@_jit(_nt.void(INP, N, N, KT, F[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, F[:, ::1]))
 def step_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
     for i in range(count):
         j = start + i
@@ -372,37 +372,37 @@ def step_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
         )
 
 
-@_jit(_nt.void(INP, N, N, KT, B[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, B[:, ::1]))
 def contact_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
     for i in range(count):
         out[0, start + i], out[1, start + i] = contact_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], inp[4, i], k)
 
 
-@_jit(_nt.void(INP, N, N, KT, B[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, B[:, ::1]))
 def in_goal_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
     for i in range(count):
         out[0, start + i] = in_goal_one(inp[0, i], inp[1, i], inp[2, i], inp[3, i], k[GOAL_HALF_SIZE])
 
 
-@_jit(_nt.void(INP, N, N, KT, B[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, B[:, ::1]))
 def outside_many(inp: Any, start: int, count: int, k: Any, out: Any) -> None:
     for i in range(count):
         out[0, start + i] = outside_one(inp[0, i], inp[1, i], k[WORKSPACE_SIZE])
 
 
-@_jit(_nt.void(INP, N, N, F, F[:, ::1]))
+@jit(_nt.void(INP, N, N, F, F[:, ::1]))
 def slide_many(inp: Any, start: int, count: int, push_deflection_std: float, out: Any) -> None:
     for i in range(count):
         out[0, start + i] = slide_one(inp[0, i], push_deflection_std)
 
 
-@_jit(_nt.void(INP, N, N, N[:, ::1]))
+@jit(_nt.void(INP, N, N, N[:, ::1]))
 def next_mode_many(inp: Any, start: int, count: int, out: Any) -> None:
     for i in range(count):
         out[0, start + i] = next_mode_one(int(inp[0, i]), inp[1, i] != 0.0)
 
 
-@_jit(_nt.void(INP, N, N, KT, F[:, ::1], N[:, ::1], B[:, ::1]))
+@jit(_nt.void(INP, N, N, KT, F[:, ::1], N[:, ::1], B[:, ::1]))
 def world_many(inp: Any, start: int, count: int, k: Any, state: Any, mode: Any, flags: Any) -> None:
     for i in range(count):
         j = start + i

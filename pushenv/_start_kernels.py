@@ -9,15 +9,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba
-from numba import types as _nt
+from pushenv._kernels import B, F, _nt
+from pushenv._kernels import jit as _jit  # the decorator only: no kernel of that file is called here
 
-F, B = _nt.float64, _nt.boolean
 START = _nt.UniTuple(F, 7)  # a start: robot x, y, theta, object x, y, goal x, y [mm, rad]
-
-
-def _jit(*signatures: Any) -> Any:
-    return numba.njit(list(signatures), cache=True, fastmath=False, nogil=True)
 
 
 @_jit(F(F, F, F, F))

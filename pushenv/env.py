@@ -107,6 +107,10 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     at least 50 mm from the goal, pre-push pose inside the workspace); ``noisy`` is ``random``
     with 5 % wheel slip and 5 deg push deflection (std per step). ``reset(options=...)`` fixes
     any of ``robot`` (x, y, theta), ``object`` (x, y), ``goal`` (x, y); the rest is sampled.
+    Every start, sampled or fixed, passes ``check_start``: each centre inside the workspace, the
+    bodies not overlapping, the object not in the goal; otherwise ``reset`` raises a ValueError
+    naming the options and leaves the env as it was (e.g. ``paper`` with a fixed robot facing a
+    near corner, which would place the object outside).
 
     ## Episode End
 

@@ -209,10 +209,10 @@ def check_start(start: Start, params: PhysicsParams, fixed: Collection[str] = RE
         if name in fixed:
             raise ValueError(f"reset option {name!r} = {(x, y)} lies outside the workspace {_square(params)}")
         given = sorted(set(fixed) & set(RESET_OPTIONS))
-        raise ValueError(
-            f"the sampled {name} centre {(x, y)} lies outside the workspace {_square(params)}: "
-            f"it was placed from the reset option(s) {given}; choose them farther from the walls"
-        )
+        cause = f"it was placed from the reset option(s) {given}; choose them farther from the walls" if given else (
+            "the scenario's sampler placed it there"
+        )  # fmt: skip
+        raise ValueError(f"the sampled {name} centre {(x, y)} lies outside the workspace {_square(params)}: {cause}")
     (rx, ry, _), (ox, oy), (gx, gy) = start.robot, start.object, start.goal
     dx, dy = ox - rx, oy - ry
     dist = math.sqrt(dx * dx + dy * dy)
