@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 
 import pushenv
 from pushenv.env import PushEnv
-from pushenv.motions import STRAIGHT
+from pushenv.motions import STEP_LENGTH, STRAIGHT
 from pushenv.params import NoiseConfig, PhysicsParams
 from pushenv.physics import step_bodies
 from pushenv.scenarios import PAPER_PROTOCOL_PHI0, Start, check_start, paper_start
@@ -255,3 +255,24 @@ def test_world_params_validate_and_resolve_the_env_defaults():
     assert world.reward.failure_cost == pushenv.DEFAULT_MAX_EPISODE_STEPS
     with pytest.raises(TypeError, match="params must be a PhysicsParams"):
         WorldParams.from_env_arguments(params={"dt": 1.0})  # type: ignore[arg-type]
+
+
+def test_the_vector_env_builds_no_single_env(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("PushVectorEnv built a PushEnv")
+
+    monkeypatch.setattr(PushEnv, "__init__", refuse)
+    venv = PushVectorEnv(4, scenario="noisy", shaping_weight=1.0)
+    assert venv.world == WorldParams.from_env_arguments("noisy", shaping_weight=1.0)
+    venv.reset(seed=0)
+    venv.step(np.full(4, STRAIGHT))
+
+
+def test_kernel_constants_are_named():
+    from pushenv import _kernels
+
+    k = dict(zip(_kernels.KERNEL_CONSTANTS, P.kernel_constants))
+    assert k["contact_distance"] == P.contact_distance and k["goal_half_size"] == P.goal_size / 2
+    assert k["max_substeps"] == P.max_substeps and P.kernel_constants[_kernels.WORKSPACE_SIZE] == P.workspace_size
+    r = dict(zip(_kernels.REWARD_CONSTANTS, RewardParams(7.0, 2.0, 0.5).kernel_constants))
+    assert r == {"failure_cost": 7.0, "shaping_weight": 2.0, "shaping_gamma": 0.5, "shaping_length": STEP_LENGTH}
