@@ -151,6 +151,9 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     - ``params``: a ``PhysicsParams`` to change the physical constants (each with its range,
       see ``pushenv.params``).
 
+    ``env.unwrapped.world`` is the resulting ``pushenv.world.WorldParams`` (scenario, physics,
+    noise, reward); the env is an adapter over that model's ``initial`` and ``transition``.
+
     ## Version History
 
     - v0: first version.

@@ -90,15 +90,15 @@ def test_env_keyword_arguments_out_of_range_are_refused(kwargs, name):
 
 @pytest.mark.parametrize("travel", [1e-9, 1e-300])
 def test_a_vanishing_substep_travel_is_refused(travel):
-    """1e-9 used to take 2e10 substeps per step (a hang), 1e-300 overflowed the count (a
-    different physics at once)."""
+    """1e-9 would ask for 2e10 substeps per step, 1e-300 for more than an int64 holds."""
     with pytest.raises(ValueError, match=r"max_substep_travel must be in \[0\.001, 1e\+06\] mm"):
         PhysicsParams(max_substep_travel=travel)
 
 
 def test_the_substep_loop_is_bounded_whatever_the_wheel_speeds():
-    """A step in contact at absurd wheel speeds used to loop 4e10 times in compiled code (no
-    Ctrl-C); now at most ``max_substeps``. Run in a child so that the old code fails by timeout."""
+    """A step in contact at absurd wheel speeds would ask for 4e10 substeps of compiled code,
+    which Ctrl-C cannot stop; it takes at most ``max_substeps``. Run in a child process, so that
+    an unbounded loop fails by timeout instead of hanging the suite."""
     code = (
         "from pushenv.physics import PhysicsParams, step_bodies\n"
         "print(step_bodies(100.0, 100.0, 0.0, 140.0, 100.0, 1e9, 1e9, PhysicsParams()))\n"
@@ -123,7 +123,7 @@ def test_within_the_ranges_no_motion_reaches_the_substep_cap():
 
 def test_paper_with_a_robot_in_a_corner_is_refused_naming_the_option():
     """The paper scenario puts the object ahead of a fixed robot: near a corner, facing it, that
-    object lay outside the workspace and the episode started in push mode."""
+    object would lie outside the workspace, in push contact."""
     env = gym.make(pushenv.ENV_ID, scenario="paper")
     env.reset(seed=0)
     before = env.unwrapped.np_random.bit_generator.state
