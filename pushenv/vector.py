@@ -1,13 +1,13 @@
 """``PushVectorEnv``: N pushing worlds stepped at once on arrays of shape (N,).
 
 ``gym.make_vec("pushenv/Push-v0", num_envs=N)`` builds it (the registration's
-``vector_entry_point``). It runs the single env's compiled kernels, not a second copy: a step is
-one compiled call (``pushenv.physics._vector_step``) that applies ``world_step``'s kernel to
-every world in place and gives the env's reward and episode ends; resets draw from the
-scenario's sampler, are checked by ``pushenv.env.check_start`` and set by ``initial_state``'s
-kernel (``_reset_many``, all sub-envs that reset in a step in one call); noise is
-``pushenv.world.noise_factors`` (``draw_noise``'s), shaping ``potential``. The state lives in the
-observation array (``pushenv.observation``'s layout), so an observation is one copy. Every
+``vector_entry_point``). It is an adapter over the world model of ``pushenv.world``, as
+``PushEnv`` is: a step is one compiled call (``pushenv._kernels.vector_step``) that applies
+``transition``'s kernel, reward included, to every world in place; resets draw from the
+scenario's sampler, are checked by ``check_start`` and set by ``initial_state``'s kernel (all
+sub-envs that reset in a step in one call); noise is ``pushenv.world.noise_factors``
+(``draw_noise``'s). The state lives in the observation array (``pushenv.observation``'s
+layout), so an observation is one copy. Every
 sub-env owns its generator, seeded as the i-th env of a ``SyncVectorEnv`` would be
 (``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its starts and its noise in the
 same order as a single ``PushEnv`` (noise is read ahead 32 steps at a time and the generator
@@ -30,16 +30,19 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pushenv.env import DEFAULT_MAX_EPISODE_STEPS, PushEnv, check_start, validate_options
-from pushenv.motions import N_MOTIONS, STEP_LENGTH
+from pushenv import _kernels as K
+from pushenv import observation as obs_layout
+from pushenv.motions import N_MOTIONS
 from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
-from pushenv.physics import PhysicsParams, _reset_many, _vector_step
+from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, PhysicsParams
 from pushenv.render import draw_state
-from pushenv.world import noise_factors, potential
+from pushenv.scenarios import validate_options
+from pushenv.world import NO_NOISE, WorldParams, noise_factors, sample_start
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
 # The observation columns of the info's robot (x, y, theta), object (x, y) and goal (x, y).
@@ -76,51 +79,24 @@ class PushVectorEnv(VectorEnv):
         max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(
-                f"autoreset_mode must be {AutoresetMode.NEXT_STEP} or {AutoresetMode.SAME_STEP}, got {autoreset_mode!r}"
-            ) from None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
-        # A single env validates the arguments and resolves the defaults: one place for both.
-        proto = PushEnv(
-            scenario=scenario,
-            render_mode=render_mode,
-            wheel_slip_std=wheel_slip_std,
-            push_deflection_std=push_deflection_std,
-            shaping_weight=shaping_weight,
-            shaping_gamma=shaping_gamma,
-            failure_cost=failure_cost,
-            params=params,
+        mode = _check_arguments(num_envs, render_mode, max_episode_steps, autoreset_mode)
+        self.world = WorldParams.from_env_arguments(
+            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
         )
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = render_mode
-        self.scenario = proto.scenario
-        self.params = proto.params
-        self.noise = proto.noise
-        self.shaping_weight = proto.shaping_weight
-        self.shaping_gamma = proto.shaping_gamma
-        self.motions = proto.motions
+        self.scenario = self.world.scenario
+        self.params = self.world.physics
+        self.noise = self.world.noise
+        self.shaping_weight = self.world.reward.shaping_weight
+        self.shaping_gamma = self.world.reward.shaping_gamma
+        self.failure_cost = self.world.reward.failure_cost
+        self.motions = self.world.motions
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        # The single env's rule, resolved by the single env (under gym.make its own spec carries
-        # no step limit, so the default is DEFAULT_MAX_EPISODE_STEPS whatever the TimeLimit).
-        self.failure_cost = proto.failure_cost
-        self.single_observation_space = proto.observation_space
-        self.single_action_space = proto.action_space
+        self.single_observation_space = obs_layout.observation_space(self.params.workspace_size)
+        self.single_action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._motions = np.array(self.motions, dtype=np.float64, order="C")  # (20, 2) [rad/s], writable for numba
@@ -140,7 +116,7 @@ class PushVectorEnv(VectorEnv):
         self._n_repush = np.zeros(n, dtype=np.int64)
         self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
         self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
-        self._no_noise = np.array([np.ones(n), np.ones(n), np.zeros(n)])  # wheel factors, slide ratio
+        self._no_noise = np.repeat(np.array(NO_NOISE)[:, None], n, axis=1)  # wheel factors, slide ratio (3, N)
         self._has_reset = False
 
     # -- seeding --------------------------------------------------------------------------
@@ -241,20 +217,14 @@ class PushVectorEnv(VectorEnv):
             restart = np.flatnonzero(self._needs_reset)
         noise = self._noise_factors() if self.noise.enabled else self._no_noise
         obs = self._obs
-        if self.shaping_weight:
-            before = self._potential()
         n = self.num_envs
         reward, ends = np.empty(n), np.empty((2, n), dtype=bool)
-        limit = self.max_episode_steps or 0  # read at every step, as it was; 0: no limit
-        n_ended = _vector_step(
-            obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed,
-            a, self._motions, noise, self._needs_reset, self.failure_cost, limit,
-            self.params.kernel_constants, reward, ends,
+        limit = self.max_episode_steps or 0  # 0: no limit
+        n_ended = K.vector_step(
+            obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed, a, self._motions, noise,
+            self._needs_reset, limit, self.params.kernel_constants, self.world.reward.kernel_constants, reward, ends,
         )  # fmt: skip
         terminated, truncated = ends[0], ends[1]
-        if self.shaping_weight:
-            after = np.where(terminated, 0.0, self._potential())
-            reward = reward + self.shaping_weight * (self.shaping_gamma * after - before) / STEP_LENGTH
         if restart is not None:  # these sub-envs start a new episode instead of stepping
             self._reset_worlds(restart, {})
             reward[restart] = 0.0
@@ -309,11 +279,6 @@ class PushVectorEnv(VectorEnv):
         factors[0, index], factors[1, index], factors[2, index] = noise_factors(z[:, 0], z[:, 1], z[:, 2], self.noise)
         return factors
 
-    def _potential(self) -> np.ndarray:
-        """The shaping potential of every sub-env's state [mm]."""
-        (rx, ry, _), (ox, oy), (gx, gy) = self._obs[:, _ROBOT].T, self._obs[:, _OBJECT].T, self._obs[:, _GOAL].T
-        return potential(rx, ry, ox, oy, gx, gy, self.params)
-
     def _reset_worlds(self, index: np.ndarray, fixed: dict[str, Any]) -> None:
         """Draw new starts for the sub-envs ``index`` (in order) and set their state.
 
@@ -322,13 +287,10 @@ class PushVectorEnv(VectorEnv):
         """
         if index.size == 0:
             return
-        sample = self.scenario.sample
-        starts = [sample(self._rng(i), fixed, self.params) for i in index.tolist()]
-        for start in starts:
-            check_start(start, self.params)
+        starts = [sample_start(self.world, self._rng(i), fixed) for i in index.tolist()]
         rows = np.array([(*s.robot, *s.object, *s.goal) for s in starts], dtype=np.float64)
         k = self.params.kernel_constants
-        _reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
+        K.reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
     def _observations(self) -> np.ndarray:
         return self._obs.copy()
@@ -356,6 +318,29 @@ class PushVectorEnv(VectorEnv):
         for key, row in zip(list(info), masks):
             info["_" + key] = row
         return info
+
+
+def _check_arguments(num_envs: Any, render_mode: Any, max_episode_steps: Any, autoreset_mode: Any) -> AutoresetMode:
+    """ValueError naming the vector env's own argument that is invalid; the autoreset mode."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env, got {render_mode!r}")
+    if max_episode_steps is not None and (
+        isinstance(max_episode_steps, bool)
+        or not isinstance(max_episode_steps, (int, np.integer))
+        or max_episode_steps < 1
+    ):
+        raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+    try:
+        mode = AutoresetMode(autoreset_mode)
+    except ValueError:
+        raise ValueError(
+            f"autoreset_mode must be {AutoresetMode.NEXT_STEP} or {AutoresetMode.SAME_STEP}, got {autoreset_mode!r}"
+        ) from None
+    if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
+    return mode
 
 
 def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:
