@@ -49,18 +49,23 @@ def positive_float(text: str) -> float:
 
 
 def _writable_folder(folder: Path, what: Path) -> None:
-    """Make ``folder`` (and its parents) and write a probe file in it: ArgumentTypeError naming
-    ``what`` if either fails (a file in the way, a read-only or system path, no permission)."""
+    """ArgumentTypeError naming ``what`` unless a probe file can be written in ``folder`` or, if
+    it does not exist yet, in its nearest existing ancestor (a file in the way, a read-only or
+    system path, no permission). Nothing is left behind."""
+    probe = folder.absolute()
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise argparse.ArgumentTypeError(f"{what}: {probe} is not a directory")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
+        with tempfile.TemporaryFile(dir=probe):
             pass
     except OSError as exc:
         raise argparse.ArgumentTypeError(f"{what}: cannot write there ({exc.strerror or exc})") from None
 
 
 def output_dir(text: str) -> Path:
-    """A folder that is writable (made now if missing)."""
+    """A folder that is writable, or can be made."""
     if not text.strip():
         raise argparse.ArgumentTypeError("must name a folder, got an empty string")
     path = Path(text)
@@ -71,7 +76,7 @@ def output_dir(text: str) -> Path:
 
 
 def output_file(text: str) -> Path:
-    """A file path that can be written (its folder made now if missing; a folder is refused)."""
+    """A file path that can be written (a folder is refused)."""
     if not text.strip():
         raise argparse.ArgumentTypeError("must name a file, got an empty string")
     path = Path(text)

@@ -91,7 +91,8 @@ def test_frames_of_real_episodes_match_the_definition():
     for _ in range(40):
         _, _, terminated, truncated, info = env.step(int(rng.integers(0, pushenv.N_MOTIONS)))
         u = env.unwrapped
-        expected = oracle(info["robot"], info["object"], info["goal"], u._mode, u.params)
+        mode = pushenv.MODE_NAMES.index(info["mode"])
+        expected = oracle(info["robot"], info["object"], info["goal"], mode, u.params)
         assert np.array_equal(env.render(), expected)
         if terminated or truncated:
             env.reset()
