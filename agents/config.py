@@ -16,7 +16,7 @@ from typing import Any
 
 from pushenv.scenarios import SCENARIOS
 
-ALGOS = ("ppo", "dqn")
+ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
 
 
 def _check_positive_int(obj: Any, *names: str) -> None:
@@ -122,6 +122,10 @@ class DQNConfig:
         return kwargs
 
 
+ALGO_CONFIGS: dict[str, type[PPOConfig] | type[DQNConfig]] = {"ppo": PPOConfig, "dqn": DQNConfig}
+assert tuple(ALGO_CONFIGS) == ALGOS
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. ``algo_config`` is a ``PPOConfig`` or ``DQNConfig`` (default by ``algo``)."""
@@ -165,7 +169,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.output_dir must be a non-empty path, got {self.output_dir!r}")
         if self.vec_env not in ("dummy", "native"):
             raise ValueError(f"TrainConfig.vec_env must be 'dummy' or 'native', got {self.vec_env!r}")
-        expected = PPOConfig if self.algo == "ppo" else DQNConfig
+        expected = ALGO_CONFIGS[self.algo]
         if self.algo_config is None:
             object.__setattr__(self, "algo_config", expected())
         elif not isinstance(self.algo_config, expected):
@@ -200,7 +204,7 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     data = dict(data)
     algo_data = dict(data.pop("algo_config", None) or {})
     algo = data.get("algo", "ppo")
-    cls: type[PPOConfig] | type[DQNConfig] = PPOConfig if algo == "ppo" else DQNConfig
+    cls = ALGO_CONFIGS.get(algo, PPOConfig)  # an unknown algo is refused by TrainConfig
     if "net_arch" in algo_data:
         algo_data["net_arch"] = tuple(algo_data["net_arch"])
     known = {f.name for f in dataclasses.fields(TrainConfig)}

@@ -35,7 +35,7 @@ index  name            definition (W = workspace size, 250 mm; robot frame: x ah
 22     mode_repush                                                                    {0, 1}
 =====  ==============  =============================================================  ========
 
-The pre-push point (SPEC §3) is where the robot centre sits touching the object from behind,
+The pre-push point is where the robot centre sits touching the object from behind,
 40 mm from the object centre on the goal-object line, on the far side from the goal.
 
 Ranges are those of states inside the workspace; the last observation of a failed episode may
@@ -80,7 +80,7 @@ FEATURE_NAMES = (
     "mode_repush",
 )
 N_FEATURES = len(FEATURE_NAMES)
-FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode's last step [1]
+FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode's last step (see above)
 
 
 def egocentric_features(observation: Any, params: PhysicsParams | None = None) -> np.ndarray:

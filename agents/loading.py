@@ -8,6 +8,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from agents.config import ALGOS
+from agents.features import N_FEATURES
 from pushenv.io import CorruptFileError
 
 
@@ -48,7 +50,7 @@ def load_sb3_model(path: str | Path, algo: str | None = None, **kwargs: Any) -> 
     from stable_baselines3 import DQN, PPO
 
     algo = algo or detect_algo(path)
-    if algo not in ("ppo", "dqn"):
+    if algo not in ALGOS:
         raise ValueError(f"algo must be 'ppo' or 'dqn', got {algo!r}")
     check_zip(path)
     cls = PPO if algo == "ppo" else DQN
@@ -65,3 +67,15 @@ def load_sb3_model(path: str | Path, algo: str | None = None, **kwargs: Any) -> 
         raise CorruptFileError(
             f"{path}: cannot load as an SB3 {algo.upper()} model ({type(exc).__name__}: {exc})"
         ) from exc
+
+
+def load_model(path: Path) -> Any:
+    """A model of ``agents.train`` for prediction; ValueError naming ``path`` if it is not one."""
+    model = load_sb3_model(path)
+    shape = getattr(model.observation_space, "shape", None)
+    if shape != (N_FEATURES,):
+        raise ValueError(
+            f"{path}: the model observes shape {shape}, not the {N_FEATURES} features of agents.features; "
+            "it was not trained by agents.train"
+        )
+    return model

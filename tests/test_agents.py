@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import re
-import shutil
 from pathlib import Path
 
 import gymnasium as gym
@@ -12,6 +11,7 @@ import numpy as np
 import pytest
 
 import agents
+import agents.paths
 import pushenv
 from agents import features as features_module
 from agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict, config_to_dict
@@ -240,10 +240,21 @@ def test_shipped_model_cards_name_their_command() -> None:
 
 
 def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    monkeypatch.setattr(agents, "MODELS_DIR", tmp_path)
+    monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "shipped")
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
     with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random"):
         agents.load_agent("dqn", "noisy")
-    shutil.rmtree(tmp_path)
+
+
+def test_agent_names_and_model_folder_have_one_source() -> None:
+    import agents.config
+    import agents.paths
+
+    assert agents.AGENT_NAMES is agents.config.ALGOS
+    assert agents.SHIPPED_MODELS_DIR is agents.paths.SHIPPED_MODELS_DIR
+    sources = [p.read_text() for p in Path(agents.__file__).parent.glob("*.py")]
+    assert sum(s.count('("ppo", "dqn")') for s in sources) == 1
+    assert sum(s.count('/ "models"') for s in sources) == 2  # the shipped folder and the user's
 
 
 def test_training_is_reproducible_from_its_seed(tmp_path: Path) -> None:

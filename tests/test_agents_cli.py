@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 import agents.train
-from agents.train import main, parse_hyperparameters
+from agents.cli import parse_hyperparameters
+from agents.train import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,0 +1,183 @@
+"""The command line of ``python -m scripts.train``: options, ``--hp`` items, the saved run of ``--resume``.
+
+Bad input is an argparse error (exit code 2, the message on stderr) before any env, model or file is made.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pushenv
+from agents.config import ALGO_CONFIGS, ALGOS, TrainConfig, config_from_dict
+from agents.ship import check_ship_name
+from pushenv.io import load_json
+
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _parse_value(name: str, text: str, default: Any) -> Any:
+    """``text`` as the type of ``default``; ValueError naming ``--hp name=text`` if it is not one."""
+    bad = f"--hp {name}={text!r}"
+    if isinstance(default, bool):
+        if text.lower() not in _TRUE + _FALSE:
+            raise ValueError(f"{bad}: expected true or false")
+        return text.lower() in _TRUE
+    if isinstance(default, int):
+        try:
+            number = float(text)  # accepts 1e4 and 10000
+        except ValueError:
+            raise ValueError(f"{bad}: expected an integer") from None
+        if not number.is_integer():  # 1.5 (or inf, nan) is refused, not truncated
+            raise ValueError(f"{bad}: expected an integer")
+        return int(number)
+    if isinstance(default, float):
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"{bad}: expected a number") from None
+    if isinstance(default, tuple):
+        try:
+            return tuple(int(v) for v in text.split(","))
+        except ValueError:
+            raise ValueError(f"{bad}: expected comma-separated integers like 64,64") from None
+    return text
+
+
+def parse_hyperparameters(items: Sequence[str], algo: str) -> dict[str, Any]:
+    """``--hp NAME=VALUE`` items as typed keyword arguments of the algorithm's config class.
+
+    ValueError naming the item: no '=', a NAME that is not a field of ``PPOConfig``/``DQNConfig``
+    (an other algorithm's field is named as such), or a VALUE that is not of the field's type.
+    The values' ranges are checked by the config class itself.
+    """
+    algo_cls = ALGO_CONFIGS[algo]
+    others = [cls for cls in ALGO_CONFIGS.values() if cls is not algo_cls]
+    defaults = {f.name: f.default for f in dataclasses.fields(algo_cls)}
+    overrides: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--hp {item!r}: expected NAME=VALUE, e.g. --hp learning_rate=1e-3")
+        if name not in defaults:
+            hint = ""
+            for other_cls in others:
+                if name in {f.name for f in dataclasses.fields(other_cls)}:
+                    hint = f" ({name!r} is a {other_cls.__name__} hyperparameter; is --algo right?)"
+            raise ValueError(
+                f"--hp {item!r}: unknown {algo_cls.__name__} hyperparameter {name!r}{hint}; known: {sorted(defaults)}"
+            )
+        overrides[name] = _parse_value(name, value.strip(), defaults[name])
+    return overrides
+
+
+def _load_saved_config(output_dir: str, total_timesteps: int | None) -> TrainConfig:
+    """The configuration of the run in ``output_dir`` (for --resume); ValueError naming the problem."""
+    directory = Path(output_dir)
+    saved_path = directory / "config.json"
+    if not directory.exists():
+        raise ValueError(
+            f"--resume: {output_dir!r} does not exist, so there is no run to resume; "
+            "drop --resume to start a new run there"
+        )
+    if not saved_path.is_file():
+        raise ValueError(
+            f"--resume: {output_dir!r} holds no previous run (no config.json); drop --resume to start a new run there"
+        )
+    try:
+        saved = load_json(saved_path)
+        if not isinstance(saved, dict):
+            raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
+        fields = {k: v for k, v in saved.items() if k not in ("command", "resumed_by", "wall_time_s")}
+        config = config_from_dict(fields)
+        if total_timesteps is not None:  # a resume may extend the budget
+            config = dataclasses.replace(config, total_timesteps=total_timesteps)
+    except (ValueError, TypeError, OSError) as exc:  # CorruptFileError is a ValueError
+        raise ValueError(f"--resume: cannot use the saved run {saved_path}: {exc}") from None
+    return config
+
+
+RESUME_HELP = (
+    "continue the run in --output-dir from its newest readable checkpoint (from step 0 if it has none yet), "
+    "with the run's saved configuration: the other options are ignored except --total-timesteps (extends "
+    "the budget) and --ship-as, though --hp items are still checked. It is an error if --output-dir "
+    "holds no run (no config.json): a mistyped directory never silently starts a new run"
+)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse.Namespace]:
+    """The run's configuration and the parsed options; argparse error (exit 2) on any bad input."""
+    defaults = TrainConfig()
+    parser = argparse.ArgumentParser(
+        prog="python -m scripts.train",
+        description="Train a PPO or DQN agent on pushenv. Hyperparameters: --hp name=value "
+        "(names of agents.config.PPOConfig / DQNConfig, e.g. --hp learning_rate=1e-3 --hp net_arch=64,64). "
+        "Bad input is refused (exit code 2) before training starts.",
+    )
+    parser.add_argument("--algo", choices=ALGOS, default=defaults.algo)
+    parser.add_argument("--scenario", choices=sorted(pushenv.SCENARIOS), default=defaults.scenario)
+    parser.add_argument(
+        "--total-timesteps", type=int, default=None, help=f"env steps in all (default {defaults.total_timesteps})"
+    )
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: 8 PPO, 4 DQN)")
+    parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--eval-freq", type=int, default=defaults.eval_freq, help="env steps between evaluations")
+    parser.add_argument("--n-eval-episodes", type=int, default=defaults.n_eval_episodes)
+    parser.add_argument("--checkpoint-freq", type=int, default=defaults.checkpoint_freq, help="env steps")
+    parser.add_argument("--shaping-weight", type=float, default=defaults.shaping_weight, help="0 = no shaping")
+    parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale)
+    parser.add_argument(
+        "--train-episode-steps", type=int, default=defaults.train_episode_steps, help="TimeLimit of the training envs"
+    )
+    parser.add_argument("--output-dir", default=None, help="default: runs/<algo>-<scenario>")
+    parser.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE", help="algorithm hyperparameter")
+    parser.add_argument("--resume", action="store_true", help=RESUME_HELP)
+    parser.add_argument(
+        "--ship-as",
+        default=None,
+        metavar="NAME",
+        help="copy the best model to NAME.zip in the user's model folder (agents.paths.user_models_dir(): "
+        "$XDG_DATA_HOME/pushenv/models on Linux), where load_agent finds it by NAME "
+        "(NAME: lowercase letters, digits, '_', '.', '-')",
+    )
+    parser.add_argument("--no-progress-bar", action="store_true")
+    args = parser.parse_args(argv)
+
+    try:  # every check before any work: a bad name must not cost a whole training run
+        if args.ship_as is not None:
+            check_ship_name(args.ship_as)
+        output_dir = args.output_dir or f"runs/{args.algo}-{args.scenario}"
+        if Path(output_dir).exists() and not Path(output_dir).is_dir():
+            raise ValueError(f"--output-dir {output_dir!r} is a file, not a directory")
+        if args.resume:
+            config = _load_saved_config(output_dir, args.total_timesteps)
+            parse_hyperparameters(args.hp, config.algo)  # checked (against the saved algo), not applied
+            return config, args
+        overrides = parse_hyperparameters(args.hp, args.algo)
+        if (Path(output_dir) / "config.json").exists():
+            raise ValueError(
+                f"--output-dir {output_dir!r} already holds a run; pass --resume to continue it or choose another"
+            )
+        algo_cls = ALGO_CONFIGS[args.algo]
+        config = TrainConfig(
+            algo=args.algo,
+            scenario=args.scenario,
+            total_timesteps=defaults.total_timesteps if args.total_timesteps is None else args.total_timesteps,
+            n_envs=args.n_envs,
+            seed=args.seed,
+            eval_freq=args.eval_freq,
+            n_eval_episodes=args.n_eval_episodes,
+            checkpoint_freq=args.checkpoint_freq,
+            shaping_weight=args.shaping_weight,
+            reward_scale=args.reward_scale,
+            train_episode_steps=args.train_episode_steps,
+            output_dir=output_dir,
+            algo_config=algo_cls(**overrides),
+        )
+    except ValueError as exc:
+        parser.error(str(exc))
+    return config, args

@@ -1,0 +1,59 @@
+"""The agents' training and evaluation envs: pushenv -> Monitor -> reward scale -> egocentric features."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import pushenv
+from agents.features import EgocentricFeatures
+from pushenv.evaluation.protocols import EVAL_SEED_FLOOR
+
+EVAL_SEED_OFFSET = 5_000  # eval env seed = seed + this: not a training env seed (seed + rank), and
+# below EVAL_SEED_FLOOR (the evaluation protocols' seeds) for seeds < 5_000, so model selection never sees them
+assert EVAL_SEED_OFFSET < EVAL_SEED_FLOOR
+
+
+class ScaleReward(gym.RewardWrapper[np.ndarray, np.int64]):
+    """Multiply rewards by a positive constant (keeps the optimal policy; tames value targets)."""
+
+    def __init__(self, env: gym.Env[np.ndarray, np.int64], scale: float) -> None:
+        super().__init__(env)
+        self.scale = float(scale)
+
+    def reward(self, reward: Any) -> float:
+        return float(reward) * self.scale
+
+
+def make_env_fn(
+    scenario: str,
+    shaping_weight: float = 0.0,
+    gamma: float = 1.0,
+    reward_scale: float = 1.0,
+    max_episode_steps: int = pushenv.DEFAULT_MAX_EPISODE_STEPS,
+) -> Callable:
+    """A factory for DummyVecEnv: pushenv -> Monitor -> reward scale -> egocentric features.
+
+    The failure cost is pinned to the registered step limit (400) whatever ``max_episode_steps``
+    is, so that a shorter training TimeLimit changes how often episodes restart, not the task.
+    """
+    from stable_baselines3.common.monitor import Monitor
+
+    def make() -> gym.Env:
+        env = gym.make(
+            pushenv.ENV_ID,
+            scenario=scenario,
+            shaping_weight=shaping_weight,
+            shaping_gamma=gamma,
+            failure_cost=float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
+            max_episode_steps=max_episode_steps,
+        )
+        env = Monitor(env)  # episode return/length/success for SB3's rollout/* logs
+        if reward_scale != 1.0:
+            env = ScaleReward(env, reward_scale)
+        return EgocentricFeatures(env)
+
+    return make

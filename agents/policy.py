@@ -1,0 +1,94 @@
+"""``load_agent``: a model file (or a shipped agent's name) as a policy on the env's raw observation."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.config import ALGOS
+from agents.features import egocentric_features
+from agents.paths import MODEL_NAME, MODEL_SCENARIO, check_scenario, find_model, model_dirs, model_path, model_stem
+
+
+class AgentPolicy:
+    """An SB3 model behind the raw-observation ``predict`` of every pushenv policy.
+
+    ``predict(observation (N, 10) or (10,), state, episode_start, deterministic)`` ->
+    ``(actions (N,) int64, or a 0-d int64 array for one (10,) observation as SB3 returns, state)``.
+    The observation is decoded (``pushenv.observation.decode``: ValueError for a wrong shape,
+    non-finite values or mode columns that are not one-hot) before the network sees it. The
+    policies are memoryless: ``state`` is passed through.
+    """
+
+    def __init__(self, model: Any, name: str, path: Path) -> None:
+        self.model = model
+        self.name = name
+        self.path = path
+
+    def __repr__(self) -> str:
+        return f"AgentPolicy({self.name!r}, path={str(self.path)!r})"
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        features = egocentric_features(observation)
+        if features.ndim == 2 and features.shape[0] == 0:  # SB3 cannot predict an empty batch
+            return np.empty(0, dtype=np.int64), state
+        actions, _ = self.model.predict(features, deterministic=deterministic)
+        return np.asarray(actions, dtype=np.int64), state
+
+
+def _resolve(name_or_path: str | os.PathLike[str], scenario: str) -> tuple[str, Path]:
+    """(policy name, model file) for ``load_agent``'s argument; the errors it documents."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise TypeError(f"load_agent needs an agent name or a model path (str), got {type(name_or_path).__name__}")
+    text = os.fspath(name_or_path)
+    if not isinstance(text, str) or not text:
+        raise ValueError(f"load_agent needs an agent name {list(ALGOS)} or a model path, got {name_or_path!r}")
+    if text in ALGOS:
+        path = model_path(text, scenario)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"the {text} model for scenario {scenario!r} is missing (looked for {path.name} in "
+                f"{', '.join(map(str, model_dirs()))}); train it with python -m scripts.train --algo {text} "
+                f"--scenario {MODEL_SCENARIO[scenario]} --ship-as {model_stem(text, scenario)} (docs/agents.md)"
+            )
+        return text, path
+    path = Path(text)
+    if path.is_dir():
+        raise ValueError(f"{text!r} is a directory; give the model's .zip file (e.g. {text}/best_model.zip)")
+    if path.exists():
+        return path.stem, path
+    if MODEL_NAME.fullmatch(text) and not text.endswith(".zip"):
+        found = find_model(text)
+        if found is not None:
+            return text, found
+        raise ValueError(
+            f"unknown agent {text!r}: not {list(ALGOS)} and no model {text}.zip in "
+            f"{', '.join(map(str, model_dirs()))}; or give a model path"
+        )
+    raise FileNotFoundError(f"model file {text!r} does not exist")
+
+
+def load_agent(name_or_path: str | os.PathLike[str], scenario: str = "paper") -> AgentPolicy:
+    """A policy from a shipped agent name (``"ppo"``, ``"dqn"``), a model name, or a model file.
+
+    ``"ppo"``/``"dqn"`` mean ``<algo>-<scenario>.zip`` (``noisy`` -> the ``random`` model); any
+    other simple name (``"ppo-mine"``) is a file stem; both are searched in ``agents.paths``'
+    folders (shipped first, then the user's). Nothing in the file is unpickled
+    (``agents.loading``). ValueError for an unknown name or scenario or a model that does not fit
+    the env, FileNotFoundError for a missing file, ``pushenv.io.CorruptFileError`` for a damaged
+    or unsafe one; every message names the file.
+    """
+    from agents.loading import load_model
+
+    check_scenario(scenario)
+    name, path = _resolve(name_or_path, scenario)
+    return AgentPolicy(load_model(path), name, path)
