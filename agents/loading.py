@@ -1,32 +1,60 @@
-"""Checked loading of SB3 model files: a bad file is a clear error here, never a crash inside SB3."""
+"""Loading SB3 model files without running anything they contain.
+
+An SB3 model zip holds ``data`` (JSON; the entries SB3 could not write as JSON are cloudpickle
+pickles, base64 under a ``":serialized:"`` key), the network weights and optimizer state
+(``*.pth``) and two text files. Unpickling runs whatever code the pickle names, so a crafted
+``data`` entry would run inside ``SB3.load`` before any check. Nothing here unpickles:
+
+- ``data`` is read as JSON; every serialized entry is replaced through SB3's ``custom_objects``
+  (which SB3 then uses instead of unpickling) by a stand-in built here: the spaces are the env's
+  (after checking the JSON description SB3 writes beside each pickle against them), the policy
+  and buffer classes come from a fixed list of SB3 classes (identified by reading, not running,
+  the pickle: it must be a bare reference to one of them), the schedules are rebuilt from the
+  plain JSON values (or the run's configuration), and the transient training state (last
+  observations, episode-info buffers) is left empty, as SB3 itself resets it before training;
+- a serialized entry that has no stand-in is refused (``CorruptFileError`` naming the file and
+  the entry), never unpickled;
+- the ``*.pth`` members are read by SB3 with ``torch.load(weights_only=True)`` (tensors only).
+
+A model that does not fit the env (another observation or action space) is a ``ValueError``
+naming the file, before any network is built.
+"""
 
 from __future__ import annotations
 
+import base64
+import binascii
 import json
-import warnings
+import pickletools
+import re
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.config import ALGOS
-from agents.features import N_FEATURES
+import numpy as np
+from gymnasium import spaces
+
+from agents.config import ALGOS, DQNConfig, TrainConfig
+from agents.features import feature_space
 from pushenv.io import CorruptFileError
+from pushenv.motions import N_MOTIONS
 
-
-def detect_algo(path: str | Path) -> str:
-    """``"ppo"`` or ``"dqn"`` from an SB3 zip's stored policy class; CorruptFileError if unreadable."""
-    check_zip(path)
-    with zipfile.ZipFile(path) as zf:
-        try:
-            data = json.loads(zf.read("data").decode("utf-8"))
-        except (KeyError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CorruptFileError(f"{path}: not an SB3 model (no readable 'data' member: {exc})") from exc
-    policy = json.dumps(data.get("policy_class", ""))
-    if "dqn.policies" in policy:
-        return "dqn"
-    if "ActorCriticPolicy" in policy:
-        return "ppo"
-    raise ValueError(f"{path}: an SB3 model of an algorithm the agents do not know (policy {policy[:120]})")
+SERIALIZED = ":serialized:"
+# The SB3 classes a model file may name, by (module, qualified name), and the algorithm each means.
+POLICY_CLASSES = {
+    ("stable_baselines3.common.policies", "ActorCriticPolicy"): "ppo",
+    ("stable_baselines3.dqn.policies", "DQNPolicy"): "dqn",
+}
+BUFFER_CLASSES = {
+    "rollout_buffer_class": {("stable_baselines3.common.buffers", "RolloutBuffer")},
+    "replay_buffer_class": {
+        ("stable_baselines3.common.buffers", "ReplayBuffer"),
+        ("stable_baselines3.common.buffers", "NStepReplayBuffer"),
+    },
+}
+_SB3_DEFAULT = object()  # a stand-in of None: SB3 sets the entry up itself (or before training)
+EMPTY_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
 
 
 def check_zip(path: str | Path) -> None:
@@ -45,37 +73,236 @@ def check_zip(path: str | Path) -> None:
         raise CorruptFileError(f"{p}: member {bad!r} fails its CRC check; the file is corrupt")
 
 
-def load_sb3_model(path: str | Path, algo: str | None = None, **kwargs: Any) -> Any:
-    """Load a PPO or DQN model (``algo`` detected when None) with every failure made clear."""
+def read_data(path: str | Path) -> dict[str, Any]:
+    """The ``data`` member of a checked SB3 zip as JSON (nothing unpickled)."""
+    check_zip(path)
+    with zipfile.ZipFile(path) as zf:
+        try:
+            data = json.loads(zf.read("data").decode("utf-8"))
+        except (KeyError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise CorruptFileError(f"{path}: not an SB3 model (no readable 'data' member: {exc})") from exc
+    if not isinstance(data, dict):
+        raise CorruptFileError(f"{path}: not an SB3 model ('data' is not a JSON object)")
+    return data
+
+
+def is_serialized(entry: Any) -> bool:
+    return isinstance(entry, dict) and SERIALIZED in entry
+
+
+def global_reference(entry: Any) -> tuple[str, str] | None:
+    """(module, name) if the pickle of ``entry`` is nothing but a reference to a global (a class
+    pickled by name), read with ``pickletools`` without running it; else None."""
+    if not is_serialized(entry) or not isinstance(entry[SERIALIZED], str):
+        return None
+    try:
+        raw = base64.b64decode(entry[SERIALIZED].encode(), validate=True)
+        ops = list(pickletools.genops(raw))
+    except (binascii.Error, ValueError, EOFError, UnicodeError):
+        return None
+    strings: list[str] = []
+    found: tuple[str, str] | None = None
+    for op, arg, _ in ops:
+        if op.name in ("PROTO", "FRAME", "MEMOIZE", "STOP"):
+            continue
+        if op.name in ("SHORT_BINUNICODE", "BINUNICODE", "UNICODE") and found is None:
+            strings.append(str(arg))
+        elif op.name == "STACK_GLOBAL" and found is None and len(strings) == 2:
+            found = (strings[0], strings[1])
+        elif op.name == "GLOBAL" and found is None and not strings:
+            module, _, name = str(arg).partition(" ")
+            found = (module, name)
+        else:
+            return None
+    return found
+
+
+def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
+    """``"ppo"`` or ``"dqn"`` from the policy class an SB3 zip names; CorruptFileError otherwise."""
+    data = read_data(path) if data is None else data
+    reference = global_reference(data.get("policy_class"))
+    if reference not in POLICY_CLASSES:
+        shown = reference or json.dumps(data.get("policy_class", ""))[:120]
+        raise CorruptFileError(
+            f"{path}: its policy class {shown} is not one of the SB3 policies the agents load "
+            f"({', '.join(f'{m}.{n}' for m, n in POLICY_CLASSES)}); not loaded"
+        )
+    return POLICY_CLASSES[reference]
+
+
+def _described_array(text: Any) -> np.ndarray | None:
+    """The numbers of SB3's JSON description of a space's bound (``str`` of the numpy array)."""
+    if not isinstance(text, str):
+        return None
+    try:
+        return np.array(text.replace("[", " ").replace("]", " ").split(), dtype=np.float64)
+    except ValueError:
+        return None
+
+
+def _space_mismatch(entry: Any, expected: spaces.Space[Any]) -> str | None:
+    """Why the JSON description of a saved space differs from ``expected`` (None: it matches)."""
+    if not isinstance(entry, dict):
+        return "no description"
+    kind = entry.get(":type:", "")
+    if isinstance(expected, spaces.Box):
+        if kind != "<class 'gymnasium.spaces.box.Box'>":
+            return f"a {kind or 'space of unknown type'}, not a Box"
+        shape = tuple(entry.get("_shape") or ())
+        if shape != expected.shape:
+            return f"a Box of shape {shape}, not {expected.shape}"
+        if entry.get("dtype") != str(expected.dtype):
+            return f"a Box of dtype {entry.get('dtype')}, not {expected.dtype}"
+        low, high = _described_array(entry.get("low")), _described_array(entry.get("high"))
+        for name, saved, want in (("low", low, expected.low), ("high", high, expected.high)):
+            if saved is None or saved.shape != (want.size,) or not np.array_equal(saved, want.ravel()):
+                return f"a Box with other bounds ({name} {entry.get(name)!r})"
+        return None
+    if isinstance(expected, spaces.Discrete):
+        if kind != "<class 'gymnasium.spaces.discrete.Discrete'>":
+            return f"a {kind or 'space of unknown type'}, not Discrete"
+        n, start = entry.get("n"), entry.get("start", "0")
+        if str(n) != str(int(expected.n)) or str(start) != str(int(expected.start)):
+            return f"Discrete({n}, start={start}), not Discrete({int(expected.n)})"
+        return None
+    return f"an unsupported space ({expected})"
+
+
+def check_spaces(
+    path: str | Path, data: dict[str, Any], observation: spaces.Space[Any], action: spaces.Space[Any]
+) -> None:
+    """ValueError naming ``path`` unless the saved observation and action spaces are the expected ones."""
+    for key, expected, what in (("observation_space", observation, "observes"), ("action_space", action, "acts in")):
+        why = _space_mismatch(data.get(key), expected)
+        if why is not None:
+            raise ValueError(
+                f"{path}: the model does not fit the env: it {what} {why} (expected {expected}); "
+                "it was not trained by agents.train on pushenv"
+            )
+
+
+def _constant(entry: Any) -> float | None:
+    """The value of a saved ``FloatSchedule(ConstantSchedule(val=x))``, from its JSON description."""
+    if not isinstance(entry, dict):
+        return None
+    match = re.fullmatch(r"ConstantSchedule\(val=([-+0-9.eE]+|inf)\)", str(entry.get("value_schedule", "")))
+    return float(match.group(1)) if match else None
+
+
+def custom_objects(
+    path: str | Path,
+    data: dict[str, Any],
+    algo: str,
+    observation: spaces.Space[Any],
+    action: spaces.Space[Any],
+    config: TrainConfig | None = None,
+) -> dict[str, Any]:
+    """A stand-in for every serialized entry of ``data`` (see the module docstring); CorruptFileError
+    naming the entry for one that has none."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
+    from stable_baselines3.dqn.policies import DQNPolicy
+
+    policies: dict[str, type] = {"ppo": ActorCriticPolicy, "dqn": DQNPolicy}
+    hyper = config.hyper if config is not None else None
+
+    def learning_rate() -> Any:
+        value = data.get("learning_rate")
+        return FloatSchedule(float(value)) if isinstance(value, (int, float)) else None
+
+    def clip(key: str) -> Callable[[], Any]:
+        def make() -> Any:
+            if key == "clip_range" and hyper is not None and hasattr(hyper, "clip_range"):
+                return hyper.clip_range
+            return _constant(data.get(key))
+
+        return make
+
+    def exploration() -> Any:
+        values = [data.get(k) for k in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction")]
+        if not all(isinstance(v, (int, float)) for v in values):
+            return None
+        return LinearSchedule(float(values[0]), float(values[1]), float(values[2]))  # type: ignore[arg-type]
+
+    def train_freq() -> Any:
+        return hyper.train_freq if isinstance(hyper, DQNConfig) else DQNConfig().train_freq  # only used to train
+
+    def buffer_class(key: str) -> Callable[[], Any]:
+        def make() -> Any:
+            if global_reference(data.get(key)) not in BUFFER_CLASSES[key]:
+                return None
+            n_step = global_reference(data.get(key)) == ("stable_baselines3.common.buffers", "NStepReplayBuffer")
+            if key == "replay_buffer_class" and n_step != (int(data.get("n_steps", 1)) > 1):
+                return None
+            return _SB3_DEFAULT  # SB3 picks the same class again from n_steps
+
+        return make
+
+    makers: dict[str, Callable[[], Any]] = {
+        "observation_space": lambda: observation,
+        "action_space": lambda: action,
+        "policy_class": lambda: policies[algo],
+        "lr_schedule": learning_rate,
+        "clip_range": clip("clip_range"),
+        "clip_range_vf": clip("clip_range_vf"),
+        "exploration_schedule": exploration,
+        "train_freq": train_freq,
+        "rollout_buffer_class": buffer_class("rollout_buffer_class"),
+        "replay_buffer_class": buffer_class("replay_buffer_class"),
+        **{key: lambda: _SB3_DEFAULT for key in EMPTY_STATE},
+    }
+    objects: dict[str, Any] = {}
+    for key, entry in data.items():
+        if not is_serialized(entry):
+            continue
+        value = makers[key]() if key in makers else None
+        if value is None:
+            kind = entry.get(":type:", "an object")
+            raise CorruptFileError(
+                f"{path}: its data entry {key!r} is a pickled {kind} that the agents cannot rebuild "
+                "without unpickling it (which would run code from the file); not loaded"
+            )
+        objects[key] = None if value is _SB3_DEFAULT else value
+    return objects
+
+
+def load_sb3_model(
+    path: str | Path,
+    algo: str | None = None,
+    *,
+    config: TrainConfig | None = None,
+    observation: spaces.Space[Any] | None = None,
+    action: spaces.Space[Any] | None = None,
+    **kwargs: Any,
+) -> Any:
+    """Load a PPO or DQN model without unpickling anything from ``path`` (module docstring).
+
+    ``algo``: the expected algorithm (None: the one the file names). ``observation``/``action``:
+    the spaces the model must have (default: ``agents.features.feature_space()`` and the env's
+    ``Discrete(N_MOTIONS)``). ``config``: the run's configuration, for the training-only
+    entries of a model that will be trained further. ``kwargs`` go to ``SB3.load`` (``env``, ...).
+    """
     from stable_baselines3 import DQN, PPO
 
-    algo = algo or detect_algo(path)
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be 'ppo' or 'dqn', got {algo!r}")
-    check_zip(path)
-    cls = PPO if algo == "ppo" else DQN
+    data = read_data(path)
+    found = detect_algo(path, data)
+    if algo is not None and algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    if algo is not None and found != algo:
+        raise ValueError(f"{path}: a {found.upper()} model, not {algo.upper()}")
+    observation = feature_space() if observation is None else observation
+    action = spaces.Discrete(N_MOTIONS) if action is None else action
+    check_spaces(path, data, observation, action)
+    objects = custom_objects(path, data, found, observation, action, config)
+    cls = PPO if found == "ppo" else DQN
     try:
-        with warnings.catch_warnings():
-            # An n-step DQN stores replay_buffer_class=NStepReplayBuffer *and* its kwargs
-            # ({"n_steps": n, "gamma": g}); SB3 warns on load that n_steps is ignored, but the
-            # stored kwargs set it up exactly as trained.
-            warnings.filterwarnings(
-                "ignore", message=r"`n_steps=\d+` is ignored because a custom", category=UserWarning
-            )
-            return cls.load(str(path), device="cpu", **kwargs)
-    except Exception as exc:  # pickle, torch and key errors from a damaged or foreign file
+        return cls.load(str(path), device="cpu", custom_objects=objects, **kwargs)
+    except Exception as exc:  # torch and key errors from a damaged or foreign file
         raise CorruptFileError(
-            f"{path}: cannot load as an SB3 {algo.upper()} model ({type(exc).__name__}: {exc})"
+            f"{path}: cannot load as an SB3 {found.upper()} model ({type(exc).__name__}: {exc})"
         ) from exc
 
 
 def load_model(path: Path) -> Any:
-    """A model of ``agents.train`` for prediction; ValueError naming ``path`` if it is not one."""
-    model = load_sb3_model(path)
-    shape = getattr(model.observation_space, "shape", None)
-    if shape != (N_FEATURES,):
-        raise ValueError(
-            f"{path}: the model observes shape {shape}, not the {N_FEATURES} features of agents.features; "
-            "it was not trained by agents.train"
-        )
-    return model
+    """A model of ``agents.train`` for prediction (the errors of ``load_sb3_model``)."""
+    return load_sb3_model(path)

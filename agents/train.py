@@ -59,7 +59,7 @@ def resume_model(config: TrainConfig, env: Any, out: Path) -> tuple[Any, int] | 
     """The newest readable checkpoint loaded onto ``env`` and its step count, or None."""
     for steps, path in checkpoints(out / "checkpoints"):
         try:
-            model = load_sb3_model(path, config.algo, env=env, tensorboard_log=str(out / "tb"))
+            model = load_sb3_model(path, config.algo, config=config, env=env, tensorboard_log=str(out / "tb"))
             buffer = path.with_name(f"ckpt_{steps}_buffer.pkl")
             if config.algo == "dqn" and buffer.exists():
                 model.load_replay_buffer(buffer)

@@ -1,0 +1,182 @@
+"""Loading a model file runs nothing from it, and a model that does not fit the env is refused.
+
+The malicious files are copies of a shipped model whose ``data`` JSON carries a pickle that would
+create a marker file when unpickled; the marker must never appear.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import agents
+import pushenv
+from agents.features import feature_space
+from agents.loading import global_reference
+from pushenv.io import CorruptFileError
+
+
+class CreatesMarker:
+    """Unpickling this opens (creates) the marker file: stands for any code a pickle can run."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = str(marker)
+
+    def __reduce__(self) -> tuple[Any, tuple[str, str]]:
+        return (open, (self.marker, "w"))
+
+
+def payload(marker: Path, **described: Any) -> dict[str, Any]:
+    """A ``data`` entry as SB3 writes one: a description and the base64 pickle under ':serialized:'."""
+    return {**described, ":serialized:": base64.b64encode(pickle.dumps(CreatesMarker(marker))).decode()}
+
+
+def rewrite(source: Path, target: Path, edit: Any) -> Path:
+    """Copy the SB3 zip ``source`` to ``target`` with ``edit(data)`` applied to its JSON ``data``."""
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            content = zin.read(item.filename)
+            if item.filename == "data":
+                data = json.loads(content)
+                edit(data)
+                content = json.dumps(data).encode()
+            zout.writestr(item, content)
+    return target
+
+
+def observations(n: int = 20) -> np.ndarray:
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    return np.stack([env.reset(seed=s)[0] for s in range(n)])
+
+
+@pytest.fixture
+def no_unpickling(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Any unpickling by SB3's loader fails the test."""
+    import stable_baselines3.common.save_util as save_util
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("the loader unpickled an entry of the model file")
+
+    monkeypatch.setattr(save_util.cloudpickle, "loads", refuse)
+    monkeypatch.setattr(pickle, "loads", refuse)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_shipped_models_load_without_unpickling_anything(algo: str, no_unpickling: None) -> None:
+    for scenario in ("paper", "random"):
+        policy = agents.load_agent(algo, scenario)
+        actions, _ = policy.predict(observations(5))
+        assert actions.shape == (5,)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+@pytest.mark.parametrize("key", ["observation_space", "action_space", "lr_schedule", "ep_info_buffer"])
+def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(algo: str, key: str, tmp_path: Path) -> None:
+    """The entry's pickle is replaced by a crafted one; the loader supplies the entry itself."""
+    marker = tmp_path / "marker"
+    source = agents.shipped_model_path(algo, "random")
+
+    def edit(data: dict[str, Any]) -> None:
+        data[key] = payload(marker, **{k: v for k, v in data[key].items() if k != ":serialized:"})
+
+    evil = rewrite(source, tmp_path / "evil.zip", edit)
+    policy = agents.load_agent(evil)
+    assert not marker.exists()
+    obs = observations()
+    np.testing.assert_array_equal(policy.predict(obs)[0], agents.load_agent(source).predict(obs)[0])
+
+
+@pytest.mark.parametrize(
+    ("key", "message"),
+    [
+        ("policy_class", "policy class"),  # the one entry naming what to build: a bare class reference only
+        ("policy_kwargs", "'policy_kwargs' is a pickled"),  # JSON in every model of agents.train
+        ("evil", "'evil' is a pickled"),  # an entry SB3 does not even know
+        ("_last_obs", None),  # a known entry: replaced (empty), not run
+    ],
+)
+def test_a_pickle_in_any_other_entry_is_refused_or_replaced(key: str, message: str | None, tmp_path: Path) -> None:
+    marker = tmp_path / "marker"
+
+    def edit(data: dict[str, Any]) -> None:
+        data[key] = payload(marker, **{":type:": "<class 'builtins.object'>"})
+
+    evil = rewrite(agents.shipped_model_path("ppo", "paper"), tmp_path / "evil.zip", edit)
+    if message is None:
+        agents.load_agent(evil)
+    else:
+        with pytest.raises(CorruptFileError, match=message) as error:
+            agents.load_agent(evil)
+        assert "evil.zip" in str(error.value)
+    assert not marker.exists()
+
+
+def test_a_policy_class_naming_another_global_is_refused(tmp_path: Path) -> None:
+    """A pickle that only names a global (here ``os.system``) is read, not run, and refused."""
+
+    def edit(data: dict[str, Any]) -> None:
+        data["policy_class"][":serialized:"] = base64.b64encode(pickle.dumps(os.system)).decode()
+
+    evil = rewrite(agents.shipped_model_path("dqn", "paper"), tmp_path / "evil.zip", edit)
+    with pytest.raises(CorruptFileError, match=r"evil\.zip.*policy class \('(posix|os)', 'system'\)"):
+        agents.load_agent(evil)
+
+
+def test_global_reference_reads_class_pickles_without_running_them(tmp_path: Path) -> None:
+    import cloudpickle
+    from stable_baselines3.dqn.policies import DQNPolicy
+
+    entry = {":serialized:": base64.b64encode(cloudpickle.dumps(DQNPolicy)).decode()}
+    assert global_reference(entry) == ("stable_baselines3.dqn.policies", "DQNPolicy")
+    assert global_reference(payload(tmp_path / "marker")) is None
+    assert global_reference({":serialized:": "not base64 !"}) is None
+    assert not (tmp_path / "marker").exists()
+
+
+# -- models that do not fit the env ----------------------------------------------------------------
+
+
+class FakeEnv(gym.Env[np.ndarray, np.int64]):
+    def __init__(self, observation_space: spaces.Box, action_space: spaces.Discrete) -> None:
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action: np.int64) -> tuple[np.ndarray, float, bool, bool, dict]:
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+@pytest.mark.parametrize(
+    ("observation_space", "action_space", "message"),
+    [
+        (feature_space(), spaces.Discrete(5), r"acts in Discrete\(5, start=0\), not Discrete\(20\)"),
+        (spaces.Box(-1, 1, (10,), np.float32), spaces.Discrete(20), r"observes a Box of shape \(10,\), not \(23,\)"),
+        (spaces.Box(-5, 5, (23,), np.float32), spaces.Discrete(20), "observes a Box with other bounds"),
+    ],
+)
+def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
+    algo: str, observation_space: spaces.Box, action_space: spaces.Discrete, message: str, tmp_path: Path
+) -> None:
+    from stable_baselines3 import DQN, PPO
+
+    cls = PPO if algo == "ppo" else DQN
+    extra = {"n_steps": 16, "batch_size": 16} if algo == "ppo" else {"buffer_size": 100}
+    path = tmp_path / f"other-{algo}.zip"
+    cls("MlpPolicy", FakeEnv(observation_space, action_space), device="cpu", **extra).save(path)
+    with pytest.raises(ValueError, match=message) as error:
+        agents.load_agent(path)
+    assert str(path) in str(error.value) and "does not fit the env" in str(error.value)
