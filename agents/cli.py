@@ -94,6 +94,9 @@ def _load_saved_config(output_dir: str, total_timesteps: int | None) -> TrainCon
             raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
         fields = {k: v for k, v in saved.items() if k not in ("command", "resumed_by", "wall_time_s")}
         config = config_from_dict(fields)
+        # The run continues in the folder given, wherever it was started: a moved or copied run
+        # never writes back into the folder its config.json names.
+        config = dataclasses.replace(config, output_dir=output_dir)
         if total_timesteps is not None:  # a resume may extend the budget
             config = dataclasses.replace(config, total_timesteps=total_timesteps)
     except (ValueError, TypeError, OSError) as exc:  # CorruptFileError is a ValueError
@@ -103,6 +106,7 @@ def _load_saved_config(output_dir: str, total_timesteps: int | None) -> TrainCon
 
 RESUME_HELP = (
     "continue the run in --output-dir from its newest readable checkpoint (from step 0 if it has none yet), "
+    "writing only inside --output-dir (a moved or copied run continues where it is now), "
     "with the run's saved configuration: the other options are ignored except --total-timesteps (extends "
     "the budget) and --ship-as, though --hp items are still checked. It is an error if --output-dir "
     "holds no run (no config.json): a mistyped directory never silently starts a new run"

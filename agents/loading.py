@@ -57,6 +57,18 @@ _SB3_DEFAULT = object()  # a stand-in of None: SB3 sets the entry up itself (or 
 EMPTY_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
 
 
+RL_EXTRA = 'pip install "pushenv[rl]"'
+
+
+def require_rl() -> None:
+    """ImportError in one line naming the extra to install if stable-baselines3 or torch is missing."""
+    try:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(f"the agents need the rl extra (stable-baselines3, torch): {RL_EXTRA} ({exc})") from None
+
+
 def check_zip(path: str | Path) -> None:
     """FileNotFoundError if missing; CorruptFileError if not a complete zip (truncated, altered)."""
     p = Path(path)
@@ -282,6 +294,7 @@ def load_sb3_model(
     ``Discrete(N_MOTIONS)``). ``config``: the run's configuration, for the training-only
     entries of a model that will be trained further. ``kwargs`` go to ``SB3.load`` (``env``, ...).
     """
+    require_rl()
     from stable_baselines3 import DQN, PPO
 
     data = read_data(path)

@@ -39,7 +39,7 @@ from agents.callbacks import checkpoints, make_callbacks
 from agents.cli import parse_args
 from agents.config import TrainConfig, config_to_dict
 from agents.envs import EVAL_SEED_OFFSET, make_env_fn
-from agents.loading import load_sb3_model
+from agents.loading import load_sb3_model, require_rl
 from agents.ship import ship
 from pushenv.io import CorruptFileError, atomic_path, atomic_write_json, load_json
 
@@ -138,7 +138,13 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m scripts.train``: exit 0, 2 on bad input (argparse), 1 without the rl extra."""
     config, args = parse_args(argv)
+    try:
+        require_rl()
+    except ImportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     command = "python -m scripts.train " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     out = train(config, resume=args.resume, command=command, progress_bar=not args.no_progress_bar)
     print(f"trained {config.algo} on {config.scenario}: {out}/best_model.zip, curve {out}/learning_curve.json")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -269,3 +272,133 @@ def test_training_is_reproducible_from_its_seed(tmp_path: Path) -> None:
         model = agents.load_agent(out / "final_model.zip", "random").model
         params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
     assert torch.equal(params[0], params[1])
+
+
+def _snapshot(directory: Path) -> dict[str, tuple[bytes, int]]:
+    return {
+        str(p.relative_to(directory)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in directory.rglob("*")
+        if p.is_file()
+    }
+
+
+def test_resume_of_a_copied_run_writes_only_into_the_copy(tmp_path: Path) -> None:
+    """``--resume --output-dir COPY`` continues in COPY, although COPY/config.json names the original."""
+    from agents.train import main, train
+
+    original, copy = tmp_path / "original", tmp_path / "copy"
+    train(tiny_config("dqn", original, 128), progress_bar=False)
+    shutil.copytree(original, copy)
+    before = _snapshot(original)
+    assert pushenv.io.load_json(copy / "config.json")["output_dir"] == str(original)
+
+    assert main(["--resume", "--output-dir", str(copy), "--total-timesteps", "256", "--no-progress-bar"]) == 0
+    assert _snapshot(original) == before  # not a byte nor a timestamp changed, nothing added
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "original"]
+    saved = pushenv.io.load_json(copy / "config.json")
+    assert saved["output_dir"] == str(copy) and saved["total_timesteps"] == 256
+    assert (copy / "checkpoints" / "ckpt_256.zip").is_file()
+    assert agents.load_agent(copy / "final_model.zip", "random").model.num_timesteps >= 256
+
+
+# -- user models and the rl extra -------------------------------------------------------------------
+
+
+def test_ship_writes_to_the_user_folder_which_load_agent_searches_after_the_shipped_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from agents.ship import ship
+    from agents.train import train
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    user = tmp_path / "data" / "pushenv" / "models"
+    assert agents.user_models_dir() == user
+    shipped_before = _snapshot(agents.SHIPPED_MODELS_DIR)
+    out = train(tiny_config("ppo", tmp_path / "run", 128), progress_bar=False)
+
+    mine = ship(out, "ppo-mine")
+    assert mine == user / "ppo-mine.zip" and (user / "ppo-mine.json").is_file()
+    assert agents.load_agent("ppo-mine").path == mine
+    ship(out, "ppo-paper")  # the shipped name: the shipped file still comes first
+    assert agents.load_agent("ppo", "paper").path == agents.shipped_model_path("ppo", "paper")
+    assert _snapshot(agents.SHIPPED_MODELS_DIR) == shipped_before  # the package is never written
+
+    monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "no-shipped-models")
+    assert agents.load_agent("ppo", "paper").path == user / "ppo-paper.zip"  # fills in a missing shipped one
+    assert agents.model_path("ppo", "paper") == user / "ppo-paper.zip"
+    with pytest.raises(ValueError, match=r"no model ppo-other\.zip in .*no-shipped-models.*data/pushenv/models"):
+        agents.load_agent("ppo-other")
+
+
+def test_training_without_the_rl_extra_names_it_in_one_line(tmp_path: Path) -> None:
+    code = (
+        "import sys\n"
+        "sys.modules['stable_baselines3'] = None  # as if not installed\n"
+        "from agents.train import main\n"
+        f"sys.exit(main(['--algo', 'ppo', '--output-dir', {str(tmp_path / 'run')!r}]))\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=120)
+    assert done.returncode == 1
+    assert done.stdout == ""
+    assert done.stderr.strip().count("\n") == 0 and "Traceback" not in done.stderr
+    assert 'pip install "pushenv[rl]"' in done.stderr
+    assert not (tmp_path / "run").exists()
+
+
+# -- predict on any batch, and on bad observations ---------------------------------------------------
+
+
+def _bad_observations() -> dict[str, object]:
+    good = np.stack([gym.make(pushenv.ENV_ID, scenario="random").reset(seed=s)[0] for s in range(3)])
+    nan, inf, two_modes, half_mode = good.copy(), good.copy(), good.copy(), good.copy()
+    nan[1, 0] = np.nan
+    inf[2, 5] = -np.inf
+    two_modes[0, 7:10] = [1.0, 1.0, 0.0]
+    half_mode[1, 7:10] = [0.5, 0.5, 0.0]
+    return {
+        "nan": nan,
+        "inf": inf,
+        "two modes": two_modes,
+        "half mode": half_mode,
+        "9 columns": good[:, :9],
+        "3-d": good[None],
+        "0-d": np.float64(1.0),
+        "text": [["a"] * 10],
+    }
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_predict_refuses_bad_observations_with_the_decoders_error(algo: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pushenv.observation import decode
+
+    policy = agents.load_agent(algo, "random")
+
+    def network_must_not_run(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the network saw a bad observation")
+
+    monkeypatch.setattr(policy.model, "predict", network_must_not_run)
+    for what, bad in _bad_observations().items():
+        with pytest.raises(ValueError) as expected:
+            decode(bad)
+        with pytest.raises(ValueError) as got:
+            policy.predict(bad)
+        assert str(got.value) == str(expected.value), what
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+@pytest.mark.parametrize("scenario", ["paper", "random"])
+def test_predict_gives_one_int64_action_per_observation_for_any_batch(algo: str, scenario: str) -> None:
+    policy = agents.load_agent(algo, scenario)
+    env = gym.make(pushenv.ENV_ID, scenario=scenario)
+    batch = np.stack([env.reset(seed=s)[0] for s in range(5)])
+    every = policy.predict(batch)[0]
+    for n in (0, 1, 5):
+        actions, state = policy.predict(batch[:n])
+        assert actions.shape == (n,) and actions.dtype == np.int64 and state is None
+        np.testing.assert_array_equal(actions, every[:n])
+    one, _ = policy.predict(batch[2])
+    assert one.shape == () and one.dtype == np.int64 and int(one) == every[2]  # 0-d, as SB3 for one observation
+    raw, _ = policy.model.predict(egocentric_features(batch[2]), deterministic=True)
+    assert np.shape(raw) == one.shape
+    assert policy.predict(batch.tolist())[0].tolist() == every.tolist()  # lists are observations too

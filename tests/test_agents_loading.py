@@ -174,7 +174,7 @@ def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
     from stable_baselines3 import DQN, PPO
 
     cls = PPO if algo == "ppo" else DQN
-    extra = {"n_steps": 16, "batch_size": 16} if algo == "ppo" else {"buffer_size": 100}
+    extra: dict[str, Any] = {"n_steps": 16, "batch_size": 16} if algo == "ppo" else {"buffer_size": 100}
     path = tmp_path / f"other-{algo}.zip"
     cls("MlpPolicy", FakeEnv(observation_space, action_space), device="cpu", **extra).save(path)
     with pytest.raises(ValueError, match=message) as error:
