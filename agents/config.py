@@ -80,7 +80,7 @@ class DQNConfig:
     """``stable_baselines3.DQN`` arguments (names as SB3's)."""
 
     learning_rate: float = 1e-4  # SB3's default; 5e-4 learned faster but oscillated between 0 and 86 %
-    buffer_size: int = 300_000  # a whole paper run (55 MB of float32 features); 100 k made no difference
+    buffer_size: int = 300_000  # a whole paper run (48 MB: two float64 observations per step); 100 k made no difference
     learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
     batch_size: int = 128
     tau: float = 1.0  # hard target updates (SB3 default)

@@ -1,4 +1,4 @@
-"""The agents' training and evaluation envs: pushenv -> Monitor -> reward scale -> egocentric features."""
+"""The agents' training and evaluation envs: pushenv -> Monitor -> reward scale (the policy computes the features)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
-from agents.features import EgocentricFeatures
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR
 
 EVAL_SEED_OFFSET = 5_000  # eval env seed = seed + this: not a training env seed (seed + rank), and
@@ -35,7 +34,7 @@ def make_env_fn(
     reward_scale: float = 1.0,
     max_episode_steps: int = pushenv.DEFAULT_MAX_EPISODE_STEPS,
 ) -> Callable:
-    """A factory for DummyVecEnv: pushenv -> Monitor -> reward scale -> egocentric features.
+    """A factory for DummyVecEnv: pushenv -> Monitor -> reward scale, observing the env's observation.
 
     The failure cost is pinned to the registered step limit (400) whatever ``max_episode_steps``
     is, so that a shorter training TimeLimit changes how often episodes restart, not the task.
@@ -54,6 +53,6 @@ def make_env_fn(
         env = Monitor(env)  # episode return/length/success for SB3's rollout/* logs
         if reward_scale != 1.0:
             env = ScaleReward(env, reward_scale)
-        return EgocentricFeatures(env)
+        return env
 
     return make

@@ -3,9 +3,9 @@
 The env observes the absolute state (``pushenv.observation``: robot x, y, theta [mm, rad],
 object x, y, goal x, y [mm], 3 mode flags). A network learns far faster from what matters to a
 pusher: where the object and the goal are *relative to the robot's heading*, scaled to about
-[-1, 1]. The same function runs in training (``EgocentricFeatures``, a gymnasium
-``ObservationWrapper``) and inside the predictor of ``agents.load_agent``, so every policy takes
-the env's raw observation through one code path.
+[-1, 1]. This function is the features extractor of the agents' SB3 policies
+(``agents.extractor``): the models observe the env's own observation, in training, in
+``agents.load_agent`` and in plain SB3 alike.
 
 =====  ==============  =============================================================  ========
 index  name            definition (W = workspace size, 250 mm; robot frame: x ahead)   range
@@ -47,7 +47,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -138,15 +137,3 @@ def egocentric_features(observation: Any, params: PhysicsParams | None = None) -
 def feature_space() -> spaces.Box:
     """The Box the features live in (float32, [-2, 2]^23)."""
     return spaces.Box(-FEATURE_BOUND, FEATURE_BOUND, shape=(N_FEATURES,), dtype=np.float32)
-
-
-class EgocentricFeatures(gym.ObservationWrapper[np.ndarray, np.int64, np.ndarray]):
-    """Wrap a pushenv env so that it observes ``egocentric_features`` of its raw observation."""
-
-    def __init__(self, env: gym.Env[np.ndarray, np.int64]) -> None:
-        super().__init__(env)
-        self._params: PhysicsParams = env.unwrapped.params  # type: ignore[attr-defined]
-        self.observation_space = feature_space()
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        return egocentric_features(observation, self._params)

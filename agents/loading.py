@@ -8,10 +8,11 @@ pickles, base64 under a ``":serialized:"`` key), the network weights and optimiz
 - ``data`` is read as JSON; every serialized entry is replaced through SB3's ``custom_objects``
   (which SB3 then uses instead of unpickling) by a stand-in built here: the spaces are the env's
   (after checking the JSON description SB3 writes beside each pickle against them), the policy
-  and buffer classes come from a fixed list of SB3 classes (identified by reading, not running,
-  the pickle: it must be a bare reference to one of them), the schedules are rebuilt from the
-  plain JSON values (or the run's configuration), and the transient training state (last
-  observations, episode-info buffers) is left empty, as SB3 itself resets it before training;
+  class is one of ``agents.extractor``'s and the buffer classes SB3's (each identified by
+  reading, not running, the pickle: it must be a bare reference to a class of that fixed list),
+  the schedules are rebuilt from the plain JSON values (or the run's configuration), and the
+  transient training state (last observations, episode-info buffers) is left empty, as SB3
+  itself resets it before training;
 - a serialized entry that has no stand-in is refused (``CorruptFileError`` naming the file and
   the entry), never unpickled;
 - the ``*.pth`` members are read by SB3 with ``torch.load(weights_only=True)`` (tensors only).
@@ -36,13 +37,17 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.config import ALGOS, DQNConfig, TrainConfig
-from agents.features import feature_space
 from pushenv.io import CorruptFileError
 from pushenv.motions import N_MOTIONS
+from pushenv.observation import observation_space
 
 SERIALIZED = ":serialized:"
-# The SB3 classes a model file may name, by (module, qualified name), and the algorithm each means.
+# The policy classes a model file may name, by (module, qualified name), and the algorithm of each.
 POLICY_CLASSES = {
+    ("agents.extractor", "EgocentricActorCriticPolicy"): "ppo",
+    ("agents.extractor", "EgocentricDQNPolicy"): "dqn",
+}
+FEATURE_POLICIES = {  # models of SB3's own MLP policies on the features, converted by agents.convert
     ("stable_baselines3.common.policies", "ActorCriticPolicy"): "ppo",
     ("stable_baselines3.dqn.policies", "DQNPolicy"): "dqn",
 }
@@ -133,6 +138,12 @@ def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
     """``"ppo"`` or ``"dqn"`` from the policy class an SB3 zip names; CorruptFileError otherwise."""
     data = read_data(path) if data is None else data
     reference = global_reference(data.get("policy_class"))
+    if reference in FEATURE_POLICIES:
+        raise ValueError(
+            f"{path}: a model of SB3's plain MLP policy on the 23 features of agents.features, which the "
+            f"agents now compute inside the policy; convert it (same weights, same actions) with "
+            f"python -m agents.convert {path} NEW.zip"
+        )
     if reference not in POLICY_CLASSES:
         shown = reference or json.dumps(data.get("policy_class", ""))[:120]
         raise CorruptFileError(
@@ -167,7 +178,8 @@ def _space_mismatch(entry: Any, expected: spaces.Space[Any]) -> str | None:
             return f"a Box of dtype {entry.get('dtype')}, not {expected.dtype}"
         low, high = _described_array(entry.get("low")), _described_array(entry.get("high"))
         for name, saved, want in (("low", low, expected.low), ("high", high, expected.high)):
-            if saved is None or saved.shape != (want.size,) or not np.array_equal(saved, want.ravel()):
+            # SB3 describes the bounds with numpy's str (8 significant digits)
+            if saved is None or saved.shape != (want.size,) or not np.allclose(saved, want.ravel(), rtol=1e-7, atol=0):
                 return f"a Box with other bounds ({name} {entry.get(name)!r})"
         return None
     if isinstance(expected, spaces.Discrete):
@@ -211,11 +223,10 @@ def custom_objects(
 ) -> dict[str, Any]:
     """A stand-in for every serialized entry of ``data`` (see the module docstring); CorruptFileError
     naming the entry for one that has none."""
-    from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
-    from stable_baselines3.dqn.policies import DQNPolicy
 
-    policies: dict[str, type] = {"ppo": ActorCriticPolicy, "dqn": DQNPolicy}
+    from agents.extractor import POLICIES
+
     hyper = config.hyper if config is not None else None
 
     def learning_rate() -> Any:
@@ -253,7 +264,7 @@ def custom_objects(
     makers: dict[str, Callable[[], Any]] = {
         "observation_space": lambda: observation,
         "action_space": lambda: action,
-        "policy_class": lambda: policies[algo],
+        "policy_class": lambda: POLICIES[algo],
         "lr_schedule": learning_rate,
         "clip_range": clip("clip_range"),
         "clip_range_vf": clip("clip_range_vf"),
@@ -290,8 +301,8 @@ def load_sb3_model(
     """Load a PPO or DQN model without unpickling anything from ``path`` (module docstring).
 
     ``algo``: the expected algorithm (None: the one the file names). ``observation``/``action``:
-    the spaces the model must have (default: ``agents.features.feature_space()`` and the env's
-    ``Discrete(N_MOTIONS)``). ``config``: the run's configuration, for the training-only
+    the spaces the model must have (default: the env's, ``pushenv.observation.observation_space()``
+    and ``Discrete(N_MOTIONS)``). ``config``: the run's configuration, for the training-only
     entries of a model that will be trained further. ``kwargs`` go to ``SB3.load`` (``env``, ...).
     """
     require_rl()
@@ -303,7 +314,7 @@ def load_sb3_model(
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
     if algo is not None and found != algo:
         raise ValueError(f"{path}: a {found.upper()} model, not {algo.upper()}")
-    observation = feature_space() if observation is None else observation
+    observation = observation_space() if observation is None else observation
     action = spaces.Discrete(N_MOTIONS) if action is None else action
     check_spaces(path, data, observation, action)
     objects = custom_objects(path, data, found, observation, action, config)

@@ -9,12 +9,13 @@ from typing import Any
 import numpy as np
 
 from agents.config import ALGOS
-from agents.features import egocentric_features
 from agents.paths import MODEL_NAME, MODEL_SCENARIO, check_scenario, find_model, model_dirs, model_path, model_stem
+from pushenv.observation import decode
 
 
 class AgentPolicy:
-    """An SB3 model behind the raw-observation ``predict`` of every pushenv policy.
+    """An SB3 model (its policy computes the features, ``agents.extractor``) behind the
+    ``predict`` of every pushenv policy.
 
     ``predict(observation (N, 10) or (10,), state, episode_start, deterministic)`` ->
     ``(actions (N,) int64, or a 0-d int64 array for one (10,) observation as SB3 returns, state)``.
@@ -38,10 +39,11 @@ class AgentPolicy:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        features = egocentric_features(observation)
-        if features.ndim == 2 and features.shape[0] == 0:  # SB3 cannot predict an empty batch
+        decode(observation)  # refuses a malformed observation before the network sees it
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim == 2 and obs.shape[0] == 0:  # SB3 cannot predict an empty batch
             return np.empty(0, dtype=np.int64), state
-        actions, _ = self.model.predict(features, deterministic=deterministic)
+        actions, _ = self.model.predict(obs, deterministic=deterministic)
         return np.asarray(actions, dtype=np.int64), state
 
 

@@ -11,8 +11,11 @@ import shutil
 from pathlib import Path
 
 from agents.callbacks import score
+from agents.loading import global_reference, read_data
 from agents.paths import MODEL_NAME, user_models_dir
 from pushenv.io import atomic_path, atomic_write_json, load_json
+
+OBSERVATION = "the env's observation (10,); the policy computes the 23 features of agents.features"
 
 
 def check_ship_name(name: str) -> None:
@@ -36,12 +39,15 @@ def ship(out: Path, name: str, models_dir: Path | None = None) -> Path:
     with atomic_path(target) as tmp:
         shutil.copyfile(out / "best_model.zip", tmp)
     best = max(curve, key=score) if curve else None
+    policy = global_reference(read_data(target).get("policy_class"))
     atomic_write_json(
         models_dir / f"{name}.json",
         {
             "name": name,
             "algo": card["algo"],
             "scenario": card["scenario"],
+            "policy": ".".join(policy) if policy else None,
+            "observation": OBSERVATION,
             "command": card.get("command", ""),
             "training_wall_time_s": card.get("wall_time_s"),
             "selected_checkpoint": best,

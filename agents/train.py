@@ -47,11 +47,20 @@ __all__ = ["build_model", "resume_model", "train", "main", "checkpoints", "parse
 
 
 def build_model(config: TrainConfig, env: Any, tb_dir: Path) -> Any:
+    """A new model whose policy computes the egocentric features from the env's observation."""
     from stable_baselines3 import DQN, PPO
 
+    from agents.extractor import POLICIES
+
     cls = PPO if config.algo == "ppo" else DQN
+    policy: Any = POLICIES[config.algo]
     return cls(
-        "MlpPolicy", env, seed=config.seed, tensorboard_log=str(tb_dir), device="cpu", **config.hyper.to_sb3_kwargs()
+        policy,
+        env,
+        seed=config.seed,
+        tensorboard_log=str(tb_dir),
+        device="cpu",
+        **config.hyper.to_sb3_kwargs(),
     )
 
 

@@ -18,7 +18,7 @@ import agents.paths
 import pushenv
 from agents import features as features_module
 from agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict, config_to_dict
-from agents.features import FEATURE_NAMES, N_FEATURES, EgocentricFeatures, egocentric_features
+from agents.features import FEATURE_NAMES, N_FEATURES, egocentric_features, feature_space
 from pushenv.io import CorruptFileError
 from pushenv.observation import encode
 
@@ -71,17 +71,39 @@ def test_features_of_a_hand_computed_state() -> None:
 
 
 def test_features_batched_equal_single_and_lie_in_the_space() -> None:
-    env = EgocentricFeatures(gym.make(pushenv.ENV_ID, scenario="random"))
-    raw_env = env.unwrapped
-    raws, feats = [], []
-    for seed in range(20):
-        f, _ = env.reset(seed=seed)
-        raws.append(raw_env._observation())  # type: ignore[attr-defined]
-        feats.append(f)
-        assert env.observation_space.contains(f)
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    raws = [env.reset(seed=seed)[0] for seed in range(20)]
+    singles = [egocentric_features(raw) for raw in raws]
+    assert all(f.shape == (N_FEATURES,) and feature_space().contains(f) for f in singles)
     batch = egocentric_features(np.stack(raws))
     assert batch.shape == (20, N_FEATURES) and batch.dtype == np.float32
-    np.testing.assert_array_equal(batch, np.stack(feats))
+    np.testing.assert_array_equal(batch, np.stack(singles))
+
+
+def test_the_policies_extractor_computes_exactly_the_features() -> None:
+    """Float64 observations reach the extractor unrounded, in every SB3 path, for both policies."""
+    import torch as th
+    from stable_baselines3 import DQN, PPO
+
+    from agents.extractor import EgocentricActorCriticPolicy, EgocentricDQNPolicy, EgocentricExtractor
+
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    obs = np.stack([env.reset(seed=seed)[0] for seed in range(20)])
+    assert obs.dtype == np.float64
+    expected = th.as_tensor(egocentric_features(obs))
+    extractor = EgocentricExtractor(env.observation_space)
+    assert extractor.features_dim == N_FEATURES and not list(extractor.parameters())
+    assert th.equal(extractor(th.as_tensor(obs)), expected)
+    seen: list[th.Tensor] = []
+    ppo = PPO(EgocentricActorCriticPolicy, env, n_steps=16, batch_size=16, device="cpu")
+    dqn = DQN(EgocentricDQNPolicy, env, buffer_size=100, device="cpu")
+    for extractor in (ppo.policy.features_extractor, dqn.q_net.features_extractor):
+        extractor.register_forward_hook(lambda module, args, out: seen.append(out))
+    ppo.predict(obs)
+    ppo.policy.predict_values(th.as_tensor(obs))
+    ppo.policy.evaluate_actions(th.as_tensor(obs), th.zeros(20))
+    dqn.predict(obs)
+    assert len(seen) == 4 and all(th.equal(features, expected) for features in seen)
 
 
 # -- configuration --------------------------------------------------------------------------------
@@ -399,6 +421,6 @@ def test_predict_gives_one_int64_action_per_observation_for_any_batch(algo: str,
         np.testing.assert_array_equal(actions, every[:n])
     one, _ = policy.predict(batch[2])
     assert one.shape == () and one.dtype == np.int64 and int(one) == every[2]  # 0-d, as SB3 for one observation
-    raw, _ = policy.model.predict(egocentric_features(batch[2]), deterministic=True)
+    raw, _ = policy.model.predict(batch[2], deterministic=True)
     assert np.shape(raw) == one.shape
     assert policy.predict(batch.tolist())[0].tolist() == every.tolist()  # lists are observations too

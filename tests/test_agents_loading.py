@@ -10,6 +10,7 @@ import base64
 import json
 import os
 import pickle
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from gymnasium import spaces
 
 import agents
 import pushenv
+import pushenv.observation
 from agents.features import feature_space
 from agents.loading import global_reference
 from pushenv.io import CorruptFileError
@@ -159,24 +161,76 @@ class FakeEnv(gym.Env[np.ndarray, np.int64]):
         return self.observation_space.sample(), 0.0, True, False, {}
 
 
+ENV_SPACE = pushenv.observation.observation_space()
+
+
+def _save(algo: str, observation_space: spaces.Box, action_space: spaces.Discrete, path: Path, policy: Any) -> Path:
+    from stable_baselines3 import DQN, PPO
+
+    cls = PPO if algo == "ppo" else DQN
+    extra: dict[str, Any] = {"n_steps": 16, "batch_size": 16} if algo == "ppo" else {"buffer_size": 100}
+    cls(policy, FakeEnv(observation_space, action_space), device="cpu", **extra).save(path)
+    return path
+
+
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
 @pytest.mark.parametrize(
     ("observation_space", "action_space", "message"),
     [
-        (feature_space(), spaces.Discrete(5), r"acts in Discrete\(5, start=0\), not Discrete\(20\)"),
-        (spaces.Box(-1, 1, (10,), np.float32), spaces.Discrete(20), r"observes a Box of shape \(10,\), not \(23,\)"),
-        (spaces.Box(-5, 5, (23,), np.float32), spaces.Discrete(20), "observes a Box with other bounds"),
+        (ENV_SPACE, spaces.Discrete(5), r"acts in Discrete\(5, start=0\), not Discrete\(20\)"),
+        (feature_space(), spaces.Discrete(20), r"observes a Box of shape \(23,\), not \(10,\)"),
+        (spaces.Box(-1e3, 1e3, (10,), np.float64), spaces.Discrete(20), "observes a Box with other bounds"),
+        (spaces.Box(-100.0, 350.0, (10,), np.float32), spaces.Discrete(20), "of dtype float32"),
     ],
 )
 def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
     algo: str, observation_space: spaces.Box, action_space: spaces.Discrete, message: str, tmp_path: Path
 ) -> None:
-    from stable_baselines3 import DQN, PPO
+    from agents.extractor import POLICIES
 
-    cls = PPO if algo == "ppo" else DQN
-    extra: dict[str, Any] = {"n_steps": 16, "batch_size": 16} if algo == "ppo" else {"buffer_size": 100}
-    path = tmp_path / f"other-{algo}.zip"
-    cls("MlpPolicy", FakeEnv(observation_space, action_space), device="cpu", **extra).save(path)
+    path = _save(algo, observation_space, action_space, tmp_path / f"other-{algo}.zip", POLICIES[algo])
     with pytest.raises(ValueError, match=message) as error:
         agents.load_agent(path)
     assert str(path) in str(error.value) and "does not fit the env" in str(error.value)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_a_model_of_the_features_format_is_refused_then_converted_to_the_same_actions(
+    algo: str, tmp_path: Path
+) -> None:
+    """SB3's own MLP policy on the 23 features: load_agent names the converter, which keeps every action."""
+    from stable_baselines3 import DQN, PPO
+
+    from agents.convert import main as convert_main
+    from agents.features import egocentric_features
+
+    old = _save(algo, feature_space(), spaces.Discrete(20), tmp_path / "old.zip", "MlpPolicy")
+    with pytest.raises(ValueError, match=r"old\.zip.*python -m agents\.convert"):
+        agents.load_agent(old)
+    assert convert_main([str(old), str(tmp_path / "new.zip")]) == 0
+    policy = agents.load_agent(tmp_path / "new.zip")
+    obs = observations(50)
+    original = (PPO if algo == "ppo" else DQN).load(old, device="cpu")  # the test's own file: plain SB3
+    np.testing.assert_array_equal(
+        policy.predict(obs)[0], original.predict(egocentric_features(obs), deterministic=True)[0]
+    )
+    with pytest.raises(CorruptFileError, match="nothing to convert"):
+        convert_main([str(tmp_path / "new.zip"), str(tmp_path / "again.zip")])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_shipped_models_run_in_plain_sb3_on_the_plain_env(algo: str) -> None:
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    path = agents.shipped_model_path(algo, "random")
+    with warnings.catch_warnings():  # SB3's own notice on n-step DQN files: the stored kwargs set it up as trained
+        warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
+        model = (PPO if algo == "ppo" else DQN).load(path, device="cpu")  # a shipped (trusted) file
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    rewards, lengths = evaluate_policy(model, env, n_eval_episodes=3, return_episode_rewards=True, warn=False)
+    assert isinstance(lengths, list) and len(lengths) == 3 and all(1 <= n <= 400 for n in lengths)
+    obs = observations()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], agents.load_agent(path).predict(obs)[0])
+    card = pushenv.io.load_json(path.with_suffix(".json"))
+    assert card["policy"] == f"agents.extractor.{type(model.policy).__name__}"

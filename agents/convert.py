@@ -1,0 +1,65 @@
+"""Convert a model of SB3's plain MLP policy on the 23 features into one on the env's observation.
+
+    python -m agents.convert OLD.zip NEW.zip
+
+A model trained on ``agents.features`` outside the network (observation space: the features'
+Box, policy: SB3's ``ActorCriticPolicy`` or ``DQNPolicy``) gets the policy of
+``agents.extractor`` and the env's observation space; nothing else changes. Only the ``data``
+JSON is edited (its ``observation_space`` and ``policy_class`` entries, and the last
+observations, which no longer fit the space, are emptied); the weights, the optimizer state
+and every other member are copied byte for byte. As the extractor computes the same features
+as before, the converted model acts exactly like the original. The file is read as JSON
+(``agents.loading``): nothing in it is unpickled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from gymnasium import spaces
+
+from agents.features import feature_space
+from agents.loading import FEATURE_POLICIES, check_spaces, global_reference, read_data
+from pushenv.io import CorruptFileError, atomic_path
+from pushenv.motions import N_MOTIONS
+from pushenv.observation import observation_space
+
+
+def convert(source: str | Path, target: str | Path) -> Path:
+    """Write the converted ``source`` to ``target`` (atomically); return ``target``."""
+    from stable_baselines3.common.save_util import data_to_json
+
+    from agents.extractor import POLICIES
+
+    source, target = Path(source), Path(target)
+    data = read_data(source)
+    algo = FEATURE_POLICIES.get(global_reference(data.get("policy_class")) or ("", ""))
+    if algo is None:
+        raise CorruptFileError(f"{source}: not a model of SB3's MLP policy on the 23 features; nothing to convert")
+    check_spaces(source, data, feature_space(), spaces.Discrete(N_MOTIONS))
+    data.update(json.loads(data_to_json({"observation_space": observation_space(), "policy_class": POLICIES[algo]})))
+    for key in ("_last_obs", "_last_original_obs"):
+        if key in data:
+            data[key] = None
+    with zipfile.ZipFile(source) as zin, atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w") as zout:
+        for item in zin.infolist():
+            content = json.dumps(data, indent=4).encode() if item.filename == "data" else zin.read(item.filename)
+            zout.writestr(item, content)
+    return target
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.convert", description=__doc__.split("\n")[0])
+    parser.add_argument("source", type=Path)
+    parser.add_argument("target", type=Path)
+    args = parser.parse_args(argv)
+    print(f"converted {args.source} -> {convert(args.source, args.target)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
