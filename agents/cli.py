@@ -113,8 +113,8 @@ RESUME_HELP = (
 )
 
 
-def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse.Namespace]:
-    """The run's configuration and the parsed options; argparse error (exit 2) on any bad input."""
+def build_parser() -> argparse.ArgumentParser:
+    """The options of ``python -m scripts.train`` (defaults: ``TrainConfig``'s)."""
     defaults = TrainConfig()
     parser = argparse.ArgumentParser(
         prog="python -m scripts.train",
@@ -149,6 +149,13 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
         "(NAME: lowercase letters, digits, '_', '.', '-')",
     )
     parser.add_argument("--no-progress-bar", action="store_true")
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse.Namespace]:
+    """The run's configuration and the parsed options; argparse error (exit 2) on any bad input."""
+    defaults = TrainConfig()
+    parser = build_parser()
     args = parser.parse_args(argv)
 
     try:  # every check before any work: a bad name must not cost a whole training run

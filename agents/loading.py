@@ -213,16 +213,14 @@ def _constant(entry: Any) -> float | None:
     return float(match.group(1)) if match else None
 
 
-def custom_objects(
-    path: str | Path,
+def stand_ins(
     data: dict[str, Any],
     algo: str,
     observation: spaces.Space[Any],
     action: spaces.Space[Any],
-    config: TrainConfig | None = None,
-) -> dict[str, Any]:
-    """A stand-in for every serialized entry of ``data`` (see the module docstring); CorruptFileError
-    naming the entry for one that has none."""
+    config: TrainConfig | None,
+) -> dict[str, Callable[[], Any]]:
+    """{entry: a function making its stand-in, or None if ``data`` gives no safe way to make it}."""
     from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
 
     from agents.extractor import POLICIES
@@ -261,7 +259,7 @@ def custom_objects(
 
         return make
 
-    makers: dict[str, Callable[[], Any]] = {
+    return {
         "observation_space": lambda: observation,
         "action_space": lambda: action,
         "policy_class": lambda: POLICIES[algo],
@@ -274,6 +272,19 @@ def custom_objects(
         "replay_buffer_class": buffer_class("replay_buffer_class"),
         **{key: lambda: _SB3_DEFAULT for key in EMPTY_STATE},
     }
+
+
+def custom_objects(
+    path: str | Path,
+    data: dict[str, Any],
+    algo: str,
+    observation: spaces.Space[Any],
+    action: spaces.Space[Any],
+    config: TrainConfig | None = None,
+) -> dict[str, Any]:
+    """A stand-in for every serialized entry of ``data`` (see the module docstring); CorruptFileError
+    naming the entry for one that has none."""
+    makers = stand_ins(data, algo, observation, action, config)
     objects: dict[str, Any] = {}
     for key, entry in data.items():
         if not is_serialized(entry):

@@ -234,3 +234,19 @@ def test_shipped_models_run_in_plain_sb3_on_the_plain_env(algo: str) -> None:
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], agents.load_agent(path).predict(obs)[0])
     card = pushenv.io.load_json(path.with_suffix(".json"))
     assert card["policy"] == f"agents.extractor.{type(model.policy).__name__}"
+
+
+def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: Path) -> None:
+    """``scripts.compare --policies FILE.zip`` loads through ``load_agent``: the pickle is never run."""
+    from scripts.compare import main as compare_main
+
+    marker = tmp_path / "marker"
+
+    def edit(data: dict[str, Any]) -> None:
+        data["observation_space"] = payload(marker, **data["observation_space"])
+
+    evil = rewrite(agents.shipped_model_path("ppo", "paper"), tmp_path / "evil.zip", edit)
+    argv = ["--protocols", "paper-small", "--policies", str(evil), "--out", str(tmp_path / "out"), "--workers", "1"]
+    assert compare_main([*argv, "--no-progress"]) == 0
+    assert not marker.exists()
+    assert (tmp_path / "out" / "paper-small.json").is_file()
