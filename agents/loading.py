@@ -74,6 +74,10 @@ def require_rl() -> None:
         raise ImportError(f"the agents need the rl extra (stable-baselines3, torch): {RL_EXTRA} ({exc})") from None
 
 
+class FeatureFormatError(ValueError):
+    """A model of SB3's plain MLP policy on the 23 features: ``python -m agents.convert`` converts it."""
+
+
 def check_zip(path: str | Path) -> None:
     """FileNotFoundError if missing; CorruptFileError if not a complete zip (truncated, altered)."""
     p = Path(path)
@@ -139,7 +143,7 @@ def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
     data = read_data(path) if data is None else data
     reference = global_reference(data.get("policy_class"))
     if reference in FEATURE_POLICIES:
-        raise ValueError(
+        raise FeatureFormatError(
             f"{path}: a model of SB3's plain MLP policy on the 23 features of agents.features, which the "
             f"agents now compute inside the policy; convert it (same weights, same actions) with "
             f"python -m agents.convert {path} NEW.zip"

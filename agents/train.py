@@ -39,7 +39,7 @@ from agents.callbacks import checkpoints, make_callbacks
 from agents.cli import parse_args
 from agents.config import TrainConfig, config_to_dict
 from agents.envs import EVAL_SEED_OFFSET, make_env_fn
-from agents.loading import load_sb3_model, require_rl
+from agents.loading import FeatureFormatError, load_sb3_model, require_rl
 from agents.ship import ship
 from pushenv.io import CorruptFileError, atomic_path, atomic_write_json, load_json
 
@@ -65,13 +65,19 @@ def build_model(config: TrainConfig, env: Any, tb_dir: Path) -> Any:
 
 
 def resume_model(config: TrainConfig, env: Any, out: Path) -> tuple[Any, int] | None:
-    """The newest readable checkpoint loaded onto ``env`` and its step count, or None."""
+    """The newest readable checkpoint loaded onto ``env`` and its step count, or None.
+
+    A damaged checkpoint is skipped; one of the 23-feature format stops the resume
+    (``FeatureFormatError``): skipping it would restart the run from scratch in its folder.
+    """
     for steps, path in checkpoints(out / "checkpoints"):
         try:
             model = load_sb3_model(path, config.algo, config=config, env=env, tensorboard_log=str(out / "tb"))
             buffer = path.with_name(f"ckpt_{steps}_buffer.pkl")
             if config.algo == "dqn" and buffer.exists():
                 model.load_replay_buffer(buffer)
+        except FeatureFormatError:
+            raise
         except (CorruptFileError, OSError, EOFError, ValueError) as exc:
             print(f"skipping unreadable checkpoint {path}: {exc}", file=sys.stderr)
             continue
@@ -147,7 +153,8 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m scripts.train``: exit 0, 2 on bad input (argparse), 1 without the rl extra."""
+    """``python -m scripts.train``: exit 0; 2 on bad input (argparse) or a run of checkpoints to
+    convert first; 1 without the rl extra."""
     config, args = parse_args(argv)
     try:
         require_rl()
@@ -155,7 +162,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     command = "python -m scripts.train " + shlex.join(sys.argv[1:] if argv is None else list(argv))
-    out = train(config, resume=args.resume, command=command, progress_bar=not args.no_progress_bar)
+    try:
+        out = train(config, resume=args.resume, command=command, progress_bar=not args.no_progress_bar)
+    except FeatureFormatError as exc:
+        print(f"error: --resume: {exc}", file=sys.stderr)
+        return 2
     print(f"trained {config.algo} on {config.scenario}: {out}/best_model.zip, curve {out}/learning_curve.json")
     if args.ship_as:
         print(f"shipped {ship(out, args.ship_as)}")

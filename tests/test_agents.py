@@ -424,3 +424,22 @@ def test_predict_gives_one_int64_action_per_observation_for_any_batch(algo: str,
     raw, _ = policy.model.predict(batch[2], deterministic=True)
     assert np.shape(raw) == one.shape
     assert policy.predict(batch.tolist())[0].tolist() == every.tolist()  # lists are observations too
+
+
+def test_resume_from_a_checkpoint_of_the_features_format_stops_instead_of_restarting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from stable_baselines3 import PPO
+
+    from agents.train import main, train
+
+    out = tmp_path / "run"
+    train(tiny_config("ppo", out, 128), progress_bar=False)
+    for path in (out / "checkpoints").glob("*.zip"):  # as made before the features moved into the policy
+        old = PPO("MlpPolicy", gym.make(pushenv.ENV_ID), n_steps=16, batch_size=16, device="cpu")
+        old.observation_space = feature_space()
+        old.save(path)
+    before = _snapshot(out)
+    assert main(["--resume", "--output-dir", str(out), "--total-timesteps", "256", "--no-progress-bar"]) == 2
+    assert "python -m agents.convert" in capsys.readouterr().err
+    assert _snapshot(out) == before
