@@ -209,6 +209,24 @@ def check_spaces(
             )
 
 
+MAX_LAYERS, MAX_WIDTH = 8, 4096  # bounds on a file's network: building it allocates before any weight is read
+
+
+def check_sizes(path: str | Path, data: dict[str, Any]) -> None:
+    """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``."""
+    kwargs = data.get("policy_kwargs", {})
+    arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
+    if not isinstance(kwargs, dict) or set(kwargs) - {"net_arch"}:
+        raise CorruptFileError(f"{path}: policy_kwargs other than net_arch ({kwargs!r:.120}); not loaded")
+    layers: list[Any] = list(arch.values()) if isinstance(arch, dict) else [] if arch is None else [arch]
+    for layer in layers:
+        ok = isinstance(layer, list) and len(layer) <= MAX_LAYERS
+        if not (ok and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_WIDTH for n in layer)):
+            raise CorruptFileError(
+                f"{path}: net_arch {arch!r:.120} is not at most {MAX_LAYERS} layers of 1..{MAX_WIDTH} units; not loaded"
+            )
+
+
 def _constant(entry: Any) -> float | None:
     """The value of a saved ``FloatSchedule(ConstantSchedule(val=x))``, from its JSON description."""
     if not isinstance(entry, dict):
@@ -332,6 +350,7 @@ def load_sb3_model(
     observation = observation_space() if observation is None else observation
     action = spaces.Discrete(N_MOTIONS) if action is None else action
     check_spaces(path, data, observation, action)
+    check_sizes(path, data)
     objects = custom_objects(path, data, found, observation, action, config)
     cls = PPO if found == "ppo" else DQN
     try:
@@ -343,5 +362,10 @@ def load_sb3_model(
 
 
 def load_model(path: Path) -> Any:
-    """A model of ``agents.train`` for prediction (the errors of ``load_sb3_model``)."""
-    return load_sb3_model(path)
+    """A model of ``agents.train`` for prediction (the errors of ``load_sb3_model``).
+
+    A DQN gets a one-transition replay buffer: prediction never uses it, and the file's
+    ``buffer_size`` (300 000 for the shipped models, 48 MB) then costs nothing.
+    """
+    kwargs: dict[str, Any] = {"buffer_size": 1} if detect_algo(path) == "dqn" else {}
+    return load_sb3_model(path, **kwargs)

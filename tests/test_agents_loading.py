@@ -102,7 +102,7 @@ def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(algo: str, key: str, 
     ("key", "message"),
     [
         ("policy_class", "policy class"),  # the one entry naming what to build: a bare class reference only
-        ("policy_kwargs", "'policy_kwargs' is a pickled"),  # JSON in every model of agents.train
+        ("policy_kwargs", "policy_kwargs other than net_arch"),  # plain JSON net_arch in every model of agents.train
         ("evil", "'evil' is a pickled"),  # an entry SB3 does not even know
         ("_last_obs", None),  # a known entry: replaced (empty), not run
     ],
@@ -250,3 +250,27 @@ def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: P
     assert compare_main([*argv, "--no-progress"]) == 0
     assert not marker.exists()
     assert (tmp_path / "out" / "paper-small.json").is_file()
+
+
+@pytest.mark.parametrize(
+    "policy_kwargs",
+    [
+        {"net_arch": [10**9, 10**9]},  # building it would allocate before any weight is read
+        {"net_arch": {"pi": [64] * 50, "vf": [64]}},
+        {"net_arch": [64, 64], "activation_fn": "Tanh"},  # only net_arch is ever needed
+        ["net_arch"],
+    ],
+)
+def test_a_file_asking_for_an_outsized_or_unusual_network_is_refused(policy_kwargs: Any, tmp_path: Path) -> None:
+    def edit(data: dict[str, Any]) -> None:
+        data["policy_kwargs"] = policy_kwargs
+
+    big = rewrite(agents.shipped_model_path("ppo", "paper"), tmp_path / "big.zip", edit)
+    with pytest.raises(CorruptFileError, match=r"big\.zip.*not loaded"):
+        agents.load_agent(big)
+
+
+def test_a_dqn_loaded_for_prediction_gets_no_replay_buffer_of_the_files_size() -> None:
+    policy = agents.load_agent("dqn", "random")
+    assert policy.model.replay_buffer.buffer_size == 1
+    assert pushenv.io.load_json(policy.path.with_suffix(".json"))["config"]["algo_config"]["buffer_size"] == 600_000
