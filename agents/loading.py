@@ -275,7 +275,8 @@ def stand_ins(
             if global_reference(data.get(key)) not in BUFFER_CLASSES[key]:
                 return None
             n_step = global_reference(data.get(key)) == ("stable_baselines3.common.buffers", "NStepReplayBuffer")
-            if key == "replay_buffer_class" and n_step != (int(data.get("n_steps", 1)) > 1):
+            n_steps = data.get("n_steps", 1)
+            if key == "replay_buffer_class" and (not isinstance(n_steps, int) or n_step != (n_steps > 1)):
                 return None
             return _SB3_DEFAULT  # SB3 picks the same class again from n_steps
 
