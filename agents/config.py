@@ -16,7 +16,7 @@ from typing import Any
 
 from pushenv.scenarios import SCENARIOS
 
-ALGOS = ("ppo", "dqn")
+ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
 
 
 def _check_positive_int(obj: Any, *names: str) -> None:
@@ -80,7 +80,7 @@ class DQNConfig:
     """``stable_baselines3.DQN`` arguments (names as SB3's)."""
 
     learning_rate: float = 1e-4  # SB3's default; 5e-4 learned faster but oscillated between 0 and 86 %
-    buffer_size: int = 300_000  # a whole paper run (55 MB of float32 features); 100 k made no difference
+    buffer_size: int = 300_000  # a whole paper run (48 MB: two float64 observations per step); 100 k made no difference
     learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
     batch_size: int = 128
     tau: float = 1.0  # hard target updates (SB3 default)
@@ -120,6 +120,10 @@ class DQNConfig:
         kwargs = dataclasses.asdict(self)
         kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
         return kwargs
+
+
+ALGO_CONFIGS: dict[str, type[PPOConfig] | type[DQNConfig]] = {"ppo": PPOConfig, "dqn": DQNConfig}
+assert tuple(ALGO_CONFIGS) == ALGOS
 
 
 @dataclass(frozen=True)
@@ -165,7 +169,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.output_dir must be a non-empty path, got {self.output_dir!r}")
         if self.vec_env not in ("dummy", "native"):
             raise ValueError(f"TrainConfig.vec_env must be 'dummy' or 'native', got {self.vec_env!r}")
-        expected = PPOConfig if self.algo == "ppo" else DQNConfig
+        expected = ALGO_CONFIGS[self.algo]
         if self.algo_config is None:
             object.__setattr__(self, "algo_config", expected())
         elif not isinstance(self.algo_config, expected):
@@ -200,7 +204,7 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     data = dict(data)
     algo_data = dict(data.pop("algo_config", None) or {})
     algo = data.get("algo", "ppo")
-    cls: type[PPOConfig] | type[DQNConfig] = PPOConfig if algo == "ppo" else DQNConfig
+    cls = ALGO_CONFIGS.get(algo, PPOConfig)  # an unknown algo is refused by TrainConfig
     if "net_arch" in algo_data:
         algo_data["net_arch"] = tuple(algo_data["net_arch"])
     known = {f.name for f in dataclasses.fields(TrainConfig)}
