@@ -59,10 +59,14 @@ def missing_agent_model(name: str, scenario: str) -> str | None:
     """Why shipped agent ``name`` cannot run on ``scenario`` (no learning libraries, no model), else None."""
     if not agents_installed():
         return f"the agents need stable-baselines3 and torch ({RL_EXTRA})"
-    path = agents.shipped_model_path(name, scenario)
+    path = agents.model_path(name, scenario)
     if path.is_file():
         return None
-    return f"no shipped {name} model for scenario {scenario!r} ({path}; train one with `python -m scripts.train`)"
+    stem = agents.shipped_model_path(name, scenario).stem
+    return (
+        f"no {name} model for scenario {scenario!r} ({path}, nor in {agents.user_models_dir()}; train one with "
+        f"`python -m scripts.train --algo {name} --ship-as {stem}`)"
+    )
 
 
 def agent_names(scenario: str | None = None) -> list[str]:
