@@ -16,6 +16,8 @@ from typing import Any
 
 from pushenv.evaluation.runner import default_workers
 
+from .backends import add_backend_options
+
 
 def _int_at_least(text: str, low: int) -> int:
     try:
@@ -82,10 +84,15 @@ def output_file(text: str) -> Path:
 
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
-    """``--workers`` and ``--no-progress`` (the output directory is each command's own)."""
+    """``--workers``, ``--ray``, ``--ray-address`` and ``--no-progress`` (the output directory is
+    each command's own; ``scripts.backends.open_backend`` turns the first three into a backend)."""
     parser.add_argument(
-        "--workers", type=positive_int, default=None, help=f"worker processes (default: the cores, {default_workers()})"
+        "--workers",
+        type=positive_int,
+        default=None,
+        help=f"tasks at once: worker processes, or Ray CPUs (default: the cores, {default_workers()})",
     )
+    add_backend_options(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bars, the planners' builds included")
 
 

@@ -30,9 +30,10 @@ from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicySpec, parse_policy
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
-from pushenv.evaluation.runner import EpisodeResult, PolicyRun, default_workers, evaluate, get_policy, run_episodes
+from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluate, get_policy, run_episodes
 from pushenv.io import atomic_write_text
 
+from .backends import RayBackend, open_backend
 from .cli import add_run_options, check_run_options, output_dir, run_main
 from .policies import ProjectPolicies, available_policies, check_policy_names, missing_agent_model
 
@@ -179,15 +180,16 @@ def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
     ]
 
 
-def run_protocol(name: str, specs: list[PolicySpec], args: argparse.Namespace, folder: ResultsFolder) -> dict[str, Any]:
-    """One protocol: evaluate, write its JSON, table and figures, print its summary table."""
+def run_protocol(
+    name: str, specs: list[PolicySpec], args: argparse.Namespace, folder: ResultsFolder, backend: Backend
+) -> dict[str, Any]:
+    """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary table."""
     protocol = get_protocol(name)
     build = ProjectPolicies(progress=not args.no_progress)
-    workers = args.workers or default_workers()
     start = time.perf_counter()
-    runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress, build=build)
+    runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
     wall = time.perf_counter() - start
-    document = results_document(protocol, runs, wall, workers)
+    document = results_document(protocol, runs, wall, backend.workers)
     for path in write_results(folder.out, document):
         folder.record(path)
     folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
@@ -206,8 +208,16 @@ def run_protocol(name: str, specs: list[PolicySpec], args: argparse.Namespace, f
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     protocols, all_specs, notes = resolve(args)
-    workers = args.workers or default_workers()
-    print(f"policies: {', '.join(s.label for s in all_specs)}; protocols: {', '.join(protocols)}; workers: {workers}")
+    with open_backend(args) as backend:
+        return _run_on(backend, protocols, all_specs, notes, args)
+
+
+def _run_on(
+    backend: Backend, protocols: list[str], all_specs: list[PolicySpec], notes: list[str], args: argparse.Namespace
+) -> dict[str, Any]:
+    workers = backend.workers
+    where = f"{workers} on Ray" if isinstance(backend, RayBackend) else str(workers)
+    print(f"policies: {', '.join(s.label for s in all_specs)}; protocols: {', '.join(protocols)}; workers: {where}")
     for note in notes:
         print(f"note: {note}")
     settings = {"protocols": protocols, "policies": [s.label for s in all_specs], "workers": workers}
@@ -218,7 +228,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             specs = specs_for(all_specs, get_protocol(name).scenario, args.policies is not None, protocol_notes)
             for note in protocol_notes:
                 print(f"note ({name}): {note}")
-            documents[name] = run_protocol(name, specs, args, folder)
+            documents[name] = run_protocol(name, specs, args, folder, backend)
         sweeps = noise_sweeps([get_protocol(p) for p in protocols])
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"

@@ -33,9 +33,10 @@ from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import PolicySpec
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, get_protocol, protocol_names
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
-from pushenv.evaluation.runner import default_workers, evaluate
+from pushenv.evaluation.runner import Backend, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
 
+from .backends import RayBackend, open_backend
 from .cli import add_run_options, check_run_options, output_dir, run_main
 from .policies import ProjectPolicies
 
@@ -109,12 +110,19 @@ def resolve(args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     names = resolve(args)
+    sweep_policies([math.radians(d) for d in args.thresholds], args.variant)  # bad thresholds fail before Ray starts
+    with open_backend(args) as backend:
+        return _run_on(backend, names, args)
+
+
+def _run_on(backend: Backend, names: list[str], args: argparse.Namespace) -> list[dict[str, Any]]:
     specs, fixed, never, reference = sweep_policies([math.radians(d) for d in args.thresholds], args.variant)
-    workers = args.workers or default_workers()
+    workers = backend.workers
     out: Path = args.out
+    where = f"{workers} on Ray" if isinstance(backend, RayBackend) else str(workers)
     print(
         f"thresholds [deg]: {', '.join(f'{math.degrees(p):g}' for p in fixed.values())}; reference: {reference}; "
-        f"protocols: {', '.join(names)}; workers: {workers}"
+        f"protocols: {', '.join(names)}; workers: {where}"
     )
     build = ProjectPolicies(progress=not args.no_progress)
     settings = {"protocols": names, "variant": args.variant, "phi_a": fixed, "workers": workers}
@@ -123,7 +131,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         for name in names:
             protocol = get_protocol(name)
             start = time.perf_counter()
-            runs = evaluate(protocol, specs, workers=workers, progress=not args.no_progress, build=build)
+            runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
             document = results_document(protocol, runs, time.perf_counter() - start, workers)
             document.update(reference=reference, never=never, phi_a=fixed, versus=versus_reference(runs, reference))
             atomic_write_json(out / f"{name}.json", document)

@@ -1,0 +1,161 @@
+"""A training sweep's grid: algorithm x training scenario x seed x hyperparameter values.
+
+``Grid`` is what a sweep was asked, stored in ``<sweep>/sweep.json`` so that the same folder is
+never continued with another grid; ``Grid.trials()`` lists its trials in a fixed order, each
+with a folder name (``Trial.id``) that says what it is: ``ppo-paper-seed0-n_steps=64``.
+
+A hyperparameter axis is ``NAME=VALUE`` given once per value (``n_steps=64 n_steps=128``); it
+applies to every algorithm whose config (``agents.config.PPOConfig`` / ``DQNConfig``) has that
+field, the others run without it. The same keys can come from a JSON or TOML file
+(``--grid FILE``), where ``hp`` maps each name to a list of values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .trial import hyperparameter_defaults
+
+__all__ = ["Grid", "Trial", "grid_from_file", "parse_hp_items"]
+
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One training run of the grid and its evaluation."""
+
+    algo: str
+    scenario: str
+    seed: int
+    hp: tuple[tuple[str, Any], ...]  # (name, value) overrides of the algorithm's config, sorted by name
+
+    @property
+    def id(self) -> str:
+        """The trial's folder name inside the sweep."""
+        parts = [self.algo, self.scenario, f"seed{self.seed}"]
+        parts += [f"{k}={'x'.join(map(str, v)) if isinstance(v, (tuple, list)) else v}" for k, v in self.hp]
+        return re.sub(r"[^A-Za-z0-9._=-]", "_", "-".join(parts))
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The sweep's axes and the settings every trial shares."""
+
+    algos: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    hp: Mapping[str, tuple[Any, ...]] = field(default_factory=dict)  # name -> its values
+    total_timesteps: int = 20_000  # env steps per trial
+    n_envs: int | None = None  # training envs per trial (None: the algorithm's default)
+    eval_freq: int = 5_000  # env steps between the training's own evaluations
+    n_eval_episodes: int = 10  # episodes per training evaluation
+    checkpoint_freq: int = 5_000  # env steps between resumable checkpoints
+    protocols: tuple[str, ...] = ("paper-small", "random-small")  # evaluated after training
+
+    def trials(self) -> list[Trial]:
+        """Every trial, in a fixed order (algo, scenario, hyperparameter values, seed)."""
+        defaults = {algo: hyperparameter_defaults(algo) for algo in self.algos}
+        found: list[Trial] = []
+        for algo in self.algos:
+            names = sorted(n for n in self.hp if n in defaults[algo])
+            for values in itertools.product(*(self.hp[n] for n in names)):
+                for scenario in self.scenarios:
+                    for seed in self.seeds:
+                        found.append(Trial(algo, scenario, seed, tuple(zip(names, values))))
+        order = {algo: k for k, algo in enumerate(self.algos)}
+        return sorted(found, key=lambda t: (order[t.algo], self.scenarios.index(t.scenario), repr(t.hp), t.seed))
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready, in a canonical form: two grids of the same trials give equal dicts."""
+        data = dataclasses.asdict(self)
+        data["hp"] = {k: [list(v) if isinstance(v, tuple) else v for v in vs] for k, vs in sorted(self.hp.items())}
+        for key in ("algos", "scenarios", "seeds", "protocols"):
+            data[key] = list(data[key])
+        return json.loads(json.dumps(data))
+
+    def check(self) -> None:
+        """ValueError naming a bad axis (empty, repeated, an unknown hyperparameter)."""
+        for key in ("algos", "scenarios", "seeds", "protocols"):
+            values = getattr(self, key)
+            if not values:
+                raise ValueError(f"--{key}: give at least one")
+            if len(set(values)) != len(values):
+                raise ValueError(f"--{key} repeats a value: {list(values)}")
+        known = {name for algo in self.algos for name in hyperparameter_defaults(algo)}
+        unknown = sorted(set(self.hp) - known)
+        if unknown:
+            raise ValueError(f"--hp: {unknown} is no hyperparameter of {list(self.algos)}; known: {sorted(known)}")
+        for name, values in self.hp.items():
+            if len(set(map(repr, values))) != len(values):
+                raise ValueError(f"--hp {name}: a value is given twice: {list(values)}")
+
+
+def _typed(name: str, text: str, default: Any) -> Any:
+    """``text`` as the type of the field's ``default``; ValueError naming ``name=text``."""
+    bad = f"--hp {name}={text!r}"
+    if isinstance(default, bool):
+        if text.lower() not in _TRUE + _FALSE:
+            raise ValueError(f"{bad}: expected true or false")
+        return text.lower() in _TRUE
+    try:
+        if isinstance(default, int):
+            number = float(text)
+            if not number.is_integer():
+                raise ValueError
+            return int(number)
+        if isinstance(default, float):
+            return float(text)
+        if isinstance(default, tuple):
+            return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        kind = {int: "an integer", float: "a number", tuple: "comma-separated integers like 64,64"}
+        raise ValueError(f"{bad}: expected {kind[type(default)]}") from None
+    return text
+
+
+def parse_hp_items(items: Sequence[str], algos: Sequence[str]) -> dict[str, tuple[Any, ...]]:
+    """``NAME=VALUE`` items as axes: name -> its values, typed by the first algorithm that has it."""
+    defaults: dict[str, Any] = {}
+    for algo in reversed(algos):
+        defaults.update(hyperparameter_defaults(algo))
+    axes: dict[str, list[Any]] = {}
+    for item in items:
+        name, sep, value = (s.strip() for s in item.partition("="))
+        if not sep or not name or not value:
+            raise ValueError(f"--hp {item!r}: expected NAME=VALUE, e.g. --hp n_steps=64")
+        if name not in defaults:
+            raise ValueError(
+                f"--hp {item!r}: {name!r} is no hyperparameter of {list(algos)}; known: {sorted(defaults)}"
+            )
+        axes.setdefault(name, []).append(_typed(name, value, defaults[name]))
+    return {name: tuple(values) for name, values in axes.items()}
+
+
+def grid_from_file(path: Path) -> dict[str, Any]:
+    """The keys of a JSON or TOML grid file (those of ``Grid``); ValueError if unreadable or unknown."""
+    try:
+        text = path.read_text(encoding="utf-8")
+        if path.suffix == ".toml":
+            import tomllib  # Python >= 3.11; on 3.10 a JSON grid does the same
+
+            data = tomllib.loads(text)
+        else:
+            data = json.loads(text)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--grid {path}: cannot read it ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--grid {path}: expected a table of grid keys, got {type(data).__name__}")
+    unknown = sorted(set(data) - {f.name for f in dataclasses.fields(Grid)})
+    if unknown:
+        raise ValueError(
+            f"--grid {path}: unknown key(s) {unknown}; known: {[f.name for f in dataclasses.fields(Grid)]}"
+        )
+    return data

@@ -1,0 +1,147 @@
+"""The Ray backend: the same documents as the local pool, its tasks in Ray's workers, bad flags.
+
+One local Ray of 2 CPUs for the module. A planner name registered here exists only in this
+process, so the Ray workers get it from a setup hook (a closure: pickled by value).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from pushenv.io import load_json
+from scripts import compare
+
+ray = pytest.importorskip("ray")
+
+TIME_FIELDS = ("created_utc", "wall_seconds", "workers", "compute_seconds")  # when, how long, on what
+
+
+@pytest.fixture(scope="module")
+def coarse(tmp_path_factory):
+    from planners.grid import table1_push_grid
+    from planners.mdp import approach_grid
+
+    return {
+        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
+        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
+        "cache_dir": tmp_path_factory.mktemp("cache"),
+        "progress": False,
+    }
+
+
+@pytest.fixture(scope="module")
+def local_ray(coarse):
+    def register(kwargs=coarse):
+        import planners
+
+        planners.register_policy(
+            "test-approach-push",
+            lambda scenario="paper", **kw: planners.make_policy("approach-push", scenario, **kwargs),
+        )
+
+    register()
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        runtime_env={"worker_process_setup_hook": register},
+    )
+    yield ray
+    ray.shutdown()
+
+
+def _without_times(value):
+    if isinstance(value, dict):
+        return {k: _without_times(v) for k, v in value.items() if k not in TIME_FIELDS}
+    if isinstance(value, list):
+        return [_without_times(v) for v in value]
+    return value
+
+
+def _documents(out, names):
+    docs = {}
+    for name in names:
+        doc = load_json(out / f"{name}.json")
+        assert doc["runs"] and "compute_seconds" in doc["summary"][0], name
+        docs[name] = _without_times(doc)
+    return docs
+
+
+@pytest.mark.parametrize(
+    ("protocol", "policies", "local_workers"),
+    [("paper-small", ["straight", "test-approach-push"], "1"), ("random-small", ["straight"], "2")],
+)
+def test_compare_on_ray_writes_the_documents_of_the_local_pool(
+    local_ray, tmp_path, capsys, protocol, policies, local_workers
+):
+    """Bit for bit: every episode, summary and test (the test planner: in-process locally)."""
+    common = ["--protocols", protocol, "--policies", *policies, "--no-progress"]
+    assert compare.main([*common, "--out", str(tmp_path / "local"), "--workers", local_workers]) == 0
+    assert compare.main([*common, "--out", str(tmp_path / "ray"), "--ray", "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert f"workers: {local_workers}\n" in out and "workers: 2 on Ray\n" in out
+    local, on_ray = _documents(tmp_path / "local", [protocol]), _documents(tmp_path / "ray", [protocol])
+    assert local == on_ray
+    assert load_json(tmp_path / "ray" / f"{protocol}.json")["workers"] == 2
+    assert {r["policy"] for r in on_ray[protocol]["summary"]} == set(policies)
+
+
+def test_ray_backend_runs_each_task_once_in_a_worker_with_one_thread(local_ray):
+    from scripts.backends import RayBackend
+
+    backend = RayBackend(workers=2)
+    assert backend.workers == 2
+    results = list(backend.map_unordered(lambda x: (x, os.getpid(), os.environ.get("OMP_NUM_THREADS")), range(7)))
+    assert sorted(r[0] for r in results) == list(range(7))
+    assert all(pid != os.getpid() for _, pid, _ in results) and {r[2] for r in results} == {"1"}
+    backend.close()
+    assert ray.is_initialized(), "a backend does not shut down a Ray it did not start"
+
+
+def test_an_error_in_a_task_reaches_the_caller(local_ray):
+    from scripts.backends import RayBackend
+
+    with pytest.raises(ZeroDivisionError):
+        list(RayBackend().map_unordered(lambda x: 1 // x, [1, 0, 2]))
+
+
+@pytest.mark.parametrize("module", ["compare", "threshold_sweep", "sweep"])
+def test_an_unreachable_address_is_an_argparse_error(tmp_path, capsys, module):
+    import importlib
+
+    main = importlib.import_module(f"scripts.{module}").main
+    with pytest.raises(SystemExit) as exit_:
+        main(["--out", str(tmp_path / "out"), "--ray-address", "127.0.0.1:1"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --ray-address: no Ray cluster answers at 127.0.0.1:1" in err
+    assert not (tmp_path / "out" / "manifest.json").exists() and not (tmp_path / "out" / "sweep.json").exists()
+
+
+def _run(code: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=120
+    )
+
+
+@pytest.mark.parametrize("module", ["compare", "sweep"])
+def test_ray_flag_without_ray_says_how_to_install_it(tmp_path, module):
+    code = (
+        f"import sys; sys.modules['ray'] = None\nfrom scripts.{module} import main\n"
+        f"sys.exit(main(['--out', {str(tmp_path)!r}, '--ray']))"
+    )
+    result = _run(code)
+    assert result.returncode == 2, result.stderr
+    assert 'argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"' in result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unreachable_ray_address_variable_is_an_argparse_error(tmp_path):
+    code = f"import sys\nfrom scripts.compare import main\nsys.exit(main(['--out', {str(tmp_path)!r}, '--ray']))"
+    result = _run(code, {"RAY_ADDRESS": "127.0.0.1:1"})
+    assert result.returncode == 2
+    assert "argument --ray: RAY_ADDRESS='127.0.0.1:1': no Ray cluster answers" in result.stderr
