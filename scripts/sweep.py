@@ -175,10 +175,12 @@ def run(args: argparse.Namespace) -> int:
         for task in todo:
             trials[task.trial_id] = {"status": "pending"}
         write_record(out, grid, trials, "running", argv)
-        with open_backend(args) as backend:
-            done = len(tasks) - len(todo)
-            print(f"sweep {out}: {len(tasks)} trials, {done} finished already; {backend.workers} at once")
-            failed = _run_trials(backend, todo, trials, out, grid, argv, not args.no_progress)
+        print(f"sweep {out}: {len(tasks)} trials, {len(tasks) - len(todo)} finished already")
+        failed: list[str] = []
+        if todo:
+            with open_backend(args) as backend:
+                print(f"running {len(todo)} trial(s), {backend.workers} at once")
+                failed = _run_trials(backend, todo, trials, out, grid, argv, not args.no_progress)
         write_record(out, grid, trials, "failed" if failed else "complete", argv)
     print("\n" + summary_tables(grid, trials))
     if failed:

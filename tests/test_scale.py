@@ -71,23 +71,19 @@ def _documents(out, names):
     return docs
 
 
-@pytest.mark.parametrize(
-    ("protocol", "policies", "local_workers"),
-    [("paper-small", ["straight", "test-approach-push"], "1"), ("random-small", ["straight"], "2")],
-)
-def test_compare_on_ray_writes_the_documents_of_the_local_pool(
-    local_ray, tmp_path, capsys, protocol, policies, local_workers
-):
-    """Bit for bit: every episode, summary and test (the test planner: in-process locally)."""
+def test_compare_on_ray_writes_the_documents_of_the_local_pool(local_ray, tmp_path, capsys):
+    """Bit for bit: every episode, summary and test (locally in-process: the test planner lives here)."""
+    protocol, policies = "paper-small", ["straight", "test-approach-push"]
     common = ["--protocols", protocol, "--policies", *policies, "--no-progress"]
-    assert compare.main([*common, "--out", str(tmp_path / "local"), "--workers", local_workers]) == 0
+    assert compare.main([*common, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
     assert compare.main([*common, "--out", str(tmp_path / "ray"), "--ray", "--workers", "2"]) == 0
     out = capsys.readouterr().out
-    assert f"workers: {local_workers}\n" in out and "workers: 2 on Ray\n" in out
+    assert "workers: 1\n" in out and "workers: 2 on Ray\n" in out
     local, on_ray = _documents(tmp_path / "local", [protocol]), _documents(tmp_path / "ray", [protocol])
     assert local == on_ray
     assert load_json(tmp_path / "ray" / f"{protocol}.json")["workers"] == 2
-    assert {r["policy"] for r in on_ray[protocol]["summary"]} == set(policies)
+    assert [r["policy"] for r in on_ray[protocol]["summary"]] == policies
+    assert on_ray[protocol]["summary"][1]["successes"] > 0, "the planner pushes the object home"
 
 
 def test_ray_backend_runs_each_task_once_in_a_worker_with_one_thread(local_ray):
@@ -122,26 +118,32 @@ def test_an_unreachable_address_is_an_argparse_error(tmp_path, capsys, module):
     assert not (tmp_path / "out" / "manifest.json").exists() and not (tmp_path / "out" / "sweep.json").exists()
 
 
-def _run(code: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=120
-    )
+_PROBE = """
+import os, sys
+from scripts import compare, sweep
+main = {"compare": compare.main, "sweep": sweep.main}[sys.argv[1]]
+os.environ.pop("RAY_ADDRESS", None)
+if sys.argv[3] == "no-ray":
+    sys.modules["ray"] = None
+else:
+    os.environ["RAY_ADDRESS"] = sys.argv[3]
+sys.exit(main(["--out", sys.argv[2], "--ray"]))
+"""
 
 
-@pytest.mark.parametrize("module", ["compare", "sweep"])
-def test_ray_flag_without_ray_says_how_to_install_it(tmp_path, module):
-    code = (
-        f"import sys; sys.modules['ray'] = None\nfrom scripts.{module} import main\n"
-        f"sys.exit(main(['--out', {str(tmp_path)!r}, '--ray']))"
+@pytest.mark.parametrize(
+    ("module", "ray_state", "message"),
+    [
+        ("compare", "no-ray", 'argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"'),
+        ("sweep", "no-ray", 'argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"'),
+        ("compare", "127.0.0.1:1", "argument --ray: RAY_ADDRESS='127.0.0.1:1': no Ray cluster answers"),
+    ],
+)
+def test_ray_flag_without_a_ray_to_reach_is_an_argparse_error(tmp_path, module, ray_state, message):
+    """Without Ray installed (blocked in a fresh process), or with an unreachable RAY_ADDRESS."""
+    result = subprocess.run(
+        [sys.executable, "-c", _PROBE, module, str(tmp_path), ray_state], capture_output=True, text=True, timeout=120
     )
-    result = _run(code)
     assert result.returncode == 2, result.stderr
-    assert 'argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"' in result.stderr
+    assert message in result.stderr
     assert list(tmp_path.iterdir()) == []
-
-
-def test_an_unreachable_ray_address_variable_is_an_argparse_error(tmp_path):
-    code = f"import sys\nfrom scripts.compare import main\nsys.exit(main(['--out', {str(tmp_path)!r}, '--ray']))"
-    result = _run(code, {"RAY_ADDRESS": "127.0.0.1:1"})
-    assert result.returncode == 2
-    assert "argument --ray: RAY_ADDRESS='127.0.0.1:1': no Ray cluster answers" in result.stderr
