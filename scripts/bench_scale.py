@@ -41,6 +41,14 @@ def _noop(task: int) -> int:
     return task
 
 
+def _warm(task: int) -> int:
+    """Import the learning libraries in a worker (held 1 s, so that every worker gets one)."""
+    import stable_baselines3  # noqa: F401
+
+    time.sleep(1.0)
+    return task
+
+
 def _outcomes(runs: dict[str, Any]) -> dict[str, list[tuple[Any, ...]]]:
     return {k: [(r.seed, r.success, r.steps, r.episode_return) for r in run.results] for k, run in runs.items()}
 
@@ -122,6 +130,7 @@ def bench_sweep(args: argparse.Namespace, ray_backend: RayBackend) -> dict[str, 
         protocols=("paper-small",),
     )
     results, figures = {}, {}
+    list(ray_backend.map_unordered(_warm, range(ray_backend.workers)))  # imports outside the timings
     for workers in (1, ray_backend.workers):
         backend = RayBackend(workers=workers)
         with tempfile.TemporaryDirectory() as folder:

@@ -32,6 +32,7 @@ from tqdm import tqdm
 from agents.config import ALGOS
 from pushenv.evaluation.manifest import versions
 from pushenv.evaluation.protocols import protocol_names
+from pushenv.evaluation.runner import Backend
 from pushenv.io import CorruptFileError, atomic_write_json, atomic_write_text, load_json
 from pushenv.scenarios import SCENARIOS
 
@@ -163,8 +164,6 @@ def write_record(out: Path, grid: Grid, trials: dict[str, Any], status: str, arg
 
 def run(args: argparse.Namespace) -> int:
     """The sweep; 0 if every trial finished, 1 if any failed."""
-    if not agents_installed():
-        raise ValueError(f"training needs stable-baselines3 and torch ({RL_EXTRA})")
     grid = grid_of(args)
     out: Path = args.out
     tasks = tasks_of(grid, out)
@@ -178,9 +177,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"sweep {out}: {len(tasks)} trials, {len(tasks) - len(todo)} finished already")
         failed: list[str] = []
         if todo:
-            with open_backend(args) as backend:
-                print(f"running {len(todo)} trial(s), {backend.workers} at once")
-                failed = _run_trials(backend, todo, trials, out, grid, argv, not args.no_progress)
+            try:
+                with open_backend(args) as backend:
+                    print(f"running {len(todo)} trial(s), {backend.workers} at once")
+                    failed = _run_trials(backend, todo, trials, out, grid, argv, not args.no_progress)
+            except KeyboardInterrupt:
+                write_record(out, grid, trials, "interrupted", argv)
+                print(f"\ninterrupted: run the same command again to finish {out}", file=sys.stderr)
+                raise
         write_record(out, grid, trials, "failed" if failed else "complete", argv)
     print("\n" + summary_tables(grid, trials))
     if failed:
@@ -189,7 +193,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_trials(
-    backend: Any, todo: list[TrialTask], trials: dict[str, Any], out: Path, grid: Grid, argv: list[str], progress: bool
+    backend: Backend,
+    todo: list[TrialTask],
+    trials: dict[str, Any],
+    out: Path,
+    grid: Grid,
+    argv: list[str],
+    progress: bool,
 ) -> list[str]:
     failed = []
     with tqdm(total=len(todo), unit="trial", desc="sweep", disable=not progress) as bar:
@@ -211,7 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = argv
     try:
-        grid_of(args)
+        if not agents_installed():
+            raise ValueError(f"training needs stable-baselines3 and torch ({RL_EXTRA})")
         tasks_of(grid_of(args), args.out)
     except ValueError as exc:
         parser.error(str(exc))
