@@ -10,7 +10,9 @@ Measures, in one run on one local Ray of ``--workers`` CPUs:
 2. the Ray backend's per-task overhead: the round trip of a no-op task, alone and in a stream of
    ``--tiny-tasks``, against the evaluator's chunk (``CHUNK`` episodes) as measured in 1;
 3. a sweep of ``--trials`` PPO trials of ``--sweep-steps`` steps on 1 worker and on ``--workers``:
-   wall times and the speed-up (the trials' results must be equal).
+   wall times and the speed-up (the trials' results must be equal);
+4. a control: as many pure-Python tasks of ~1 s on 1 worker and on ``--workers``, the speed-up
+   the machine's free cores allow at the time.
 
 Not a test: the machine's load moves the numbers. ``--json FILE`` keeps them.
 """
@@ -47,6 +49,26 @@ def _warm(task: int) -> int:
 
     time.sleep(1.0)
     return task
+
+
+def _busy(task: int) -> float:
+    """A fixed amount of pure-Python work (about 1 s on one free core); its duration [s]."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(12_000_000):
+        total += i & 7
+    return time.perf_counter() - start + 0 * total
+
+
+def bench_control(ray_backend: RayBackend, tasks: int) -> dict[str, float]:
+    """What the machine gives now: ``tasks`` CPU-bound tasks on 1 worker and on all, the speed-up."""
+    figures = {}
+    for workers in (1, ray_backend.workers):
+        start = time.perf_counter()
+        list(RayBackend(workers=workers).map_unordered(_busy, range(tasks)))
+        figures[f"control_{workers}_workers_s"] = time.perf_counter() - start
+    figures["control_speedup"] = figures["control_1_workers_s"] / figures[f"control_{ray_backend.workers}_workers_s"]
+    return figures
 
 
 def _outcomes(runs: dict[str, Any]) -> dict[str, list[tuple[Any, ...]]]:
@@ -156,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=positive_int, default=2, help="local processes and Ray CPUs")
     parser.add_argument("--tiny-tasks", type=positive_int, default=500, help="no-op tasks of the overhead test")
     parser.add_argument("--trials", type=positive_int, default=4, help="PPO trials of the sweep")
-    parser.add_argument("--sweep-steps", type=positive_int, default=3000, help="env steps per trial")
+    parser.add_argument("--sweep-steps", type=positive_int, default=4000, help="env steps per trial")
     parser.add_argument("--json", type=output_file, default=None, help="also write the figures here")
     return parser
 
@@ -172,6 +194,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         figures.update(bench_compare(args, backend))
         figures.update(bench_overhead(args, backend, figures["ray_chunk_s"], figures["ray_episode_s"]))
         figures.update(bench_sweep(args, backend))
+        figures.update(bench_control(backend, args.trials))
     finally:
         backend.close()
     figures["ray_version"] = ray.__version__
