@@ -231,6 +231,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130  # what a shell reports for SIGINT; sweep.json says "interrupted"
 
 
 if __name__ == "__main__":

@@ -118,32 +118,34 @@ def test_an_unreachable_address_is_an_argparse_error(tmp_path, capsys, module):
     assert not (tmp_path / "out" / "manifest.json").exists() and not (tmp_path / "out" / "sweep.json").exists()
 
 
-_PROBE = """
-import os, sys
+_WITHOUT_RAY = """
+import contextlib, io, sys
+sys.modules["ray"] = None  # as if Ray were not installed
 from scripts import compare, sweep
-main = {"compare": compare.main, "sweep": sweep.main}[sys.argv[1]]
-os.environ.pop("RAY_ADDRESS", None)
-if sys.argv[3] == "no-ray":
-    sys.modules["ray"] = None
-else:
-    os.environ["RAY_ADDRESS"] = sys.argv[3]
-sys.exit(main(["--out", sys.argv[2], "--ray"]))
+for main in (compare.main, sweep.main):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.suppress(SystemExit):
+        main(["--out", sys.argv[1], "--ray"])
+    print(err.getvalue().strip().splitlines()[-1])
 """
 
 
-@pytest.mark.parametrize(
-    ("module", "ray_state", "message"),
-    [
-        ("compare", "no-ray", 'argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"'),
-        ("sweep", "no-ray", 'argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"'),
-        ("compare", "127.0.0.1:1", "argument --ray: RAY_ADDRESS='127.0.0.1:1': no Ray cluster answers"),
-    ],
-)
-def test_ray_flag_without_a_ray_to_reach_is_an_argparse_error(tmp_path, module, ray_state, message):
-    """Without Ray installed (blocked in a fresh process), or with an unreachable RAY_ADDRESS."""
+def test_ray_flag_without_ray_says_how_to_install_it(tmp_path):
+    """In a fresh process where ``import ray`` fails: compare and sweep refuse ``--ray`` while parsing."""
     result = subprocess.run(
-        [sys.executable, "-c", _PROBE, module, str(tmp_path), ray_state], capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", _WITHOUT_RAY, str(tmp_path)], capture_output=True, text=True, timeout=120
     )
-    assert result.returncode == 2, result.stderr
-    assert message in result.stderr
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    message = 'error: argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"'
+    assert lines == [f"python -m scripts.compare: {message}", f"python -m scripts.sweep: {message}"]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unreachable_ray_address_variable_is_an_argparse_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
+    with pytest.raises(SystemExit) as exit_:
+        compare.main(["--out", str(tmp_path / "out"), "--ray"])
+    assert exit_.value.code == 2
+    assert "argument --ray: RAY_ADDRESS='127.0.0.1:1': no Ray cluster answers" in capsys.readouterr().err
+    assert list((tmp_path / "out").iterdir()) == []

@@ -39,7 +39,7 @@ def _wait_for(condition, timeout: float, proc: subprocess.Popen) -> None:
         time.sleep(0.1)
 
 
-def test_a_killed_sweep_resumes_and_reruns_nothing_finished(tmp_path):
+def test_a_killed_sweep_resumes_and_reruns_nothing_finished(tmp_path, capsys):
     """SIGKILL mid-way through the second trial (local pool of 1: in the command's process)."""
     out = tmp_path / "sweep"
     command = [sys.executable, "-m", "scripts.sweep", "--out", str(out), *TINY, "--seeds", "0", "1"]
@@ -55,9 +55,9 @@ def test_a_killed_sweep_resumes_and_reruns_nothing_finished(tmp_path):
     assert not (second / "eval.json").exists()
     finished = {name: (first / name).stat().st_mtime_ns for name in ("eval.json", "best_model.zip", "config.json")}
 
-    result = subprocess.run(command, capture_output=True, text=True, timeout=180)
-    assert result.returncode == 0, result.stderr
-    assert "2 trials, 1 finished already" in result.stdout and "running 1 trial(s)" in result.stdout
+    assert sweep.main(command[3:]) == 0  # the same command again (in this process: the pool of 1 runs here)
+    printed = capsys.readouterr().out
+    assert "2 trials, 1 finished already" in printed and "running 1 trial(s)" in printed
     assert {name: (first / name).stat().st_mtime_ns for name in finished} == finished  # not run again
     document = load_json(out / "sweep.json")
     assert document["status"] == "complete"
