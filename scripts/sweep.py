@@ -29,7 +29,6 @@ from typing import Any
 
 from tqdm import tqdm
 
-from agents.config import ALGOS
 from pushenv.evaluation.manifest import versions
 from pushenv.evaluation.protocols import protocol_names
 from pushenv.evaluation.runner import Backend
@@ -41,7 +40,7 @@ from .cli import add_run_options, nonnegative_int, output_dir, positive_int
 from .policies import RL_EXTRA, agents_installed
 from .sweep_grid import Grid, grid_from_file, parse_hp_items
 from .sweep_report import summary_tables
-from .trial import TrialTask, eval_is_valid, run_trial, train_config
+from .trial import ALGORITHMS, TrialTask, eval_is_valid, run_trial, train_config
 
 __all__ = ["build_parser", "grid_of", "main", "run", "tasks_of"]
 
@@ -58,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=output_dir, required=True, help="the sweep's folder")
     parser.add_argument("--grid", type=Path, default=None, metavar="FILE", help="grid keys from a JSON or TOML file")
-    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=None, help="default: ppo")
+    parser.add_argument("--algos", nargs="+", choices=tuple(ALGORITHMS), default=None, help="default: ppo")
     parser.add_argument("--scenarios", nargs="+", choices=sorted(SCENARIOS), default=None, help="default: paper")
     parser.add_argument("--seeds", nargs="+", type=nonnegative_int, default=None, help="default: 0")
     parser.add_argument(
@@ -122,7 +121,8 @@ def tasks_of(grid: Grid, out: Path) -> list[TrialTask]:
 
 @contextlib.contextmanager
 def locked(out: Path) -> Iterator[None]:
-    """Hold ``<out>/.lock`` exclusively; ValueError if another sweep holds it."""
+    """Hold ``<out>/.lock`` exclusively (``out`` made if missing); ValueError if another sweep holds it."""
+    out.mkdir(parents=True, exist_ok=True)
     fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:

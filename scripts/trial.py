@@ -30,15 +30,15 @@ from pushenv.io import CorruptFileError, atomic_write_json, load_json
 
 from .policies import ProjectPolicies
 
-__all__ = ["TrialTask", "eval_is_valid", "hyperparameter_defaults", "run_trial", "train_config"]
+__all__ = ["ALGORITHMS", "TrialTask", "eval_is_valid", "hyperparameter_defaults", "run_trial", "train_config"]
 
 MODEL = "best_model.zip"  # the model evaluated: the training's best on its own evaluations
+ALGORITHMS: dict[str, type[PPOConfig] | type[DQNConfig]] = {"ppo": PPOConfig, "dqn": DQNConfig}
 
 
 def hyperparameter_defaults(algo: str) -> dict[str, Any]:
     """Field name -> default of the algorithm's config class (``PPOConfig`` or ``DQNConfig``)."""
-    cls = PPOConfig if algo == "ppo" else DQNConfig
-    return {f.name: f.default for f in dataclasses.fields(cls)}
+    return {f.name: f.default for f in dataclasses.fields(ALGORITHMS[algo])}
 
 
 @dataclass(frozen=True)

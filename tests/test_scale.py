@@ -115,7 +115,7 @@ def test_an_unreachable_address_is_an_argparse_error(tmp_path, capsys, module):
     assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert "argument --ray-address: no Ray cluster answers at 127.0.0.1:1" in err
-    assert not (tmp_path / "out" / "manifest.json").exists() and not (tmp_path / "out" / "sweep.json").exists()
+    assert not (tmp_path / "out").exists(), "nothing made before the flags are checked"
 
 
 _WITHOUT_RAY = """
@@ -148,4 +148,4 @@ def test_an_unreachable_ray_address_variable_is_an_argparse_error(tmp_path, caps
         compare.main(["--out", str(tmp_path / "out"), "--ray"])
     assert exit_.value.code == 2
     assert "argument --ray: RAY_ADDRESS='127.0.0.1:1': no Ray cluster answers" in capsys.readouterr().err
-    assert list((tmp_path / "out").iterdir()) == []
+    assert not (tmp_path / "out").exists()

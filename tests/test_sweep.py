@@ -116,7 +116,7 @@ def test_bad_flags_are_argparse_errors_before_any_work(tmp_path, capsys, argv, m
         sweep.main(["--out", str(tmp_path / "out"), *argv])
     assert exit_.value.code == 2
     assert message in capsys.readouterr().err
-    assert list((tmp_path / "out").iterdir()) == []
+    assert not (tmp_path / "out").exists(), "nothing made before the flags are checked"
 
 
 def test_a_grid_file_gives_the_trials_of_the_flags(tmp_path):
