@@ -3,9 +3,9 @@
 The env observes the absolute state (``pushenv.observation``: robot x, y, theta [mm, rad],
 object x, y, goal x, y [mm], 3 mode flags). A network learns far faster from what matters to a
 pusher: where the object and the goal are *relative to the robot's heading*, scaled to about
-[-1, 1]. The same function runs in training (``EgocentricFeatures``, a gymnasium
-``ObservationWrapper``) and inside the predictor of ``agents.load_agent``, so every policy takes
-the env's raw observation through one code path.
+[-1, 1]. This function is the features extractor of the agents' SB3 policies
+(``agents.extractor``): the models observe the env's own observation, in training, in
+``agents.load_agent`` and in plain SB3 alike.
 
 =====  ==============  =============================================================  ========
 index  name            definition (W = workspace size, 250 mm; robot frame: x ahead)   range
@@ -35,7 +35,7 @@ index  name            definition (W = workspace size, 250 mm; robot frame: x ah
 22     mode_repush                                                                    {0, 1}
 =====  ==============  =============================================================  ========
 
-The pre-push point (SPEC §3) is where the robot centre sits touching the object from behind,
+The pre-push point is where the robot centre sits touching the object from behind,
 40 mm from the object centre on the goal-object line, on the far side from the goal.
 
 Ranges are those of states inside the workspace; the last observation of a failed episode may
@@ -47,7 +47,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -80,7 +79,7 @@ FEATURE_NAMES = (
     "mode_repush",
 )
 N_FEATURES = len(FEATURE_NAMES)
-FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode's last step [1]
+FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode's last step (see above)
 
 
 def egocentric_features(observation: Any, params: PhysicsParams | None = None) -> np.ndarray:
@@ -138,15 +137,3 @@ def egocentric_features(observation: Any, params: PhysicsParams | None = None) -
 def feature_space() -> spaces.Box:
     """The Box the features live in (float32, [-2, 2]^23)."""
     return spaces.Box(-FEATURE_BOUND, FEATURE_BOUND, shape=(N_FEATURES,), dtype=np.float32)
-
-
-class EgocentricFeatures(gym.ObservationWrapper[np.ndarray, np.int64, np.ndarray]):
-    """Wrap a pushenv env so that it observes ``egocentric_features`` of its raw observation."""
-
-    def __init__(self, env: gym.Env[np.ndarray, np.int64]) -> None:
-        super().__init__(env)
-        self._params: PhysicsParams = env.unwrapped.params  # type: ignore[attr-defined]
-        self.observation_space = feature_space()
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        return egocentric_features(observation, self._params)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -12,10 +14,11 @@ import numpy as np
 import pytest
 
 import agents
+import agents.paths
 import pushenv
 from agents import features as features_module
 from agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict, config_to_dict
-from agents.features import FEATURE_NAMES, N_FEATURES, EgocentricFeatures, egocentric_features
+from agents.features import FEATURE_NAMES, N_FEATURES, egocentric_features, feature_space
 from pushenv.io import CorruptFileError
 from pushenv.observation import encode
 
@@ -68,17 +71,39 @@ def test_features_of_a_hand_computed_state() -> None:
 
 
 def test_features_batched_equal_single_and_lie_in_the_space() -> None:
-    env = EgocentricFeatures(gym.make(pushenv.ENV_ID, scenario="random"))
-    raw_env = env.unwrapped
-    raws, feats = [], []
-    for seed in range(20):
-        f, _ = env.reset(seed=seed)
-        raws.append(raw_env._observation())  # type: ignore[attr-defined]
-        feats.append(f)
-        assert env.observation_space.contains(f)
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    raws = [env.reset(seed=seed)[0] for seed in range(20)]
+    singles = [egocentric_features(raw) for raw in raws]
+    assert all(f.shape == (N_FEATURES,) and feature_space().contains(f) for f in singles)
     batch = egocentric_features(np.stack(raws))
     assert batch.shape == (20, N_FEATURES) and batch.dtype == np.float32
-    np.testing.assert_array_equal(batch, np.stack(feats))
+    np.testing.assert_array_equal(batch, np.stack(singles))
+
+
+def test_the_policies_extractor_computes_exactly_the_features() -> None:
+    """Float64 observations reach the extractor unrounded, in every SB3 path, for both policies."""
+    import torch as th
+    from stable_baselines3 import DQN, PPO
+
+    from agents.extractor import EgocentricActorCriticPolicy, EgocentricDQNPolicy, EgocentricExtractor
+
+    env = gym.make(pushenv.ENV_ID, scenario="random")
+    obs = np.stack([env.reset(seed=seed)[0] for seed in range(20)])
+    assert obs.dtype == np.float64
+    expected = th.as_tensor(egocentric_features(obs))
+    extractor = EgocentricExtractor(env.observation_space)
+    assert extractor.features_dim == N_FEATURES and not list(extractor.parameters())
+    assert th.equal(extractor(th.as_tensor(obs)), expected)
+    seen: list[th.Tensor] = []
+    ppo = PPO(EgocentricActorCriticPolicy, env, n_steps=16, batch_size=16, device="cpu")
+    dqn = DQN(EgocentricDQNPolicy, env, buffer_size=100, device="cpu")
+    for extractor in (ppo.policy.features_extractor, dqn.q_net.features_extractor):
+        extractor.register_forward_hook(lambda module, args, out: seen.append(out))
+    ppo.predict(obs)
+    ppo.policy.predict_values(th.as_tensor(obs))
+    ppo.policy.evaluate_actions(th.as_tensor(obs), th.zeros(20))
+    dqn.predict(obs)
+    assert len(seen) == 4 and all(th.equal(features, expected) for features in seen)
 
 
 # -- configuration --------------------------------------------------------------------------------
@@ -240,10 +265,21 @@ def test_shipped_model_cards_name_their_command() -> None:
 
 
 def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    monkeypatch.setattr(agents, "MODELS_DIR", tmp_path)
+    monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "shipped")
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
     with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random"):
         agents.load_agent("dqn", "noisy")
-    shutil.rmtree(tmp_path)
+
+
+def test_agent_names_and_model_folder_have_one_source() -> None:
+    import agents.config
+    import agents.paths
+
+    assert agents.AGENT_NAMES is agents.config.ALGOS
+    assert agents.SHIPPED_MODELS_DIR is agents.paths.SHIPPED_MODELS_DIR
+    sources = [p.read_text() for p in Path(agents.__file__).parent.glob("*.py")]
+    assert sum(s.count('("ppo", "dqn")') for s in sources) == 1
+    assert sum(s.count('/ "models"') for s in sources) == 2  # the shipped folder and the user's
 
 
 def test_training_is_reproducible_from_its_seed(tmp_path: Path) -> None:
@@ -258,3 +294,152 @@ def test_training_is_reproducible_from_its_seed(tmp_path: Path) -> None:
         model = agents.load_agent(out / "final_model.zip", "random").model
         params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
     assert torch.equal(params[0], params[1])
+
+
+def _snapshot(directory: Path) -> dict[str, tuple[bytes, int]]:
+    return {
+        str(p.relative_to(directory)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in directory.rglob("*")
+        if p.is_file()
+    }
+
+
+def test_resume_of_a_copied_run_writes_only_into_the_copy(tmp_path: Path) -> None:
+    """``--resume --output-dir COPY`` continues in COPY, although COPY/config.json names the original."""
+    from agents.train import main, train
+
+    original, copy = tmp_path / "original", tmp_path / "copy"
+    train(tiny_config("dqn", original, 128), progress_bar=False)
+    shutil.copytree(original, copy)
+    before = _snapshot(original)
+    assert pushenv.io.load_json(copy / "config.json")["output_dir"] == str(original)
+
+    assert main(["--resume", "--output-dir", str(copy), "--total-timesteps", "256", "--no-progress-bar"]) == 0
+    assert _snapshot(original) == before  # not a byte nor a timestamp changed, nothing added
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "original"]
+    saved = pushenv.io.load_json(copy / "config.json")
+    assert saved["output_dir"] == str(copy) and saved["total_timesteps"] == 256
+    assert (copy / "checkpoints" / "ckpt_256.zip").is_file()
+    assert agents.load_agent(copy / "final_model.zip", "random").model.num_timesteps >= 256
+
+
+# -- user models and the rl extra -------------------------------------------------------------------
+
+
+def test_ship_writes_to_the_user_folder_which_load_agent_searches_after_the_shipped_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from agents.ship import ship
+    from agents.train import train
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    user = tmp_path / "data" / "pushenv" / "models"
+    assert agents.user_models_dir() == user
+    shipped_before = _snapshot(agents.SHIPPED_MODELS_DIR)
+    out = train(tiny_config("ppo", tmp_path / "run", 128), progress_bar=False)
+
+    mine = ship(out, "ppo-mine")
+    assert mine == user / "ppo-mine.zip" and (user / "ppo-mine.json").is_file()
+    assert agents.load_agent("ppo-mine").path == mine
+    ship(out, "ppo-paper")  # the shipped name: the shipped file still comes first
+    assert agents.load_agent("ppo", "paper").path == agents.shipped_model_path("ppo", "paper")
+    assert _snapshot(agents.SHIPPED_MODELS_DIR) == shipped_before  # the package is never written
+
+    monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "no-shipped-models")
+    assert agents.load_agent("ppo", "paper").path == user / "ppo-paper.zip"  # fills in a missing shipped one
+    assert agents.model_path("ppo", "paper") == user / "ppo-paper.zip"
+    with pytest.raises(ValueError, match=r"no model ppo-other\.zip in .*no-shipped-models.*data/pushenv/models"):
+        agents.load_agent("ppo-other")
+
+
+def test_training_without_the_rl_extra_names_it_in_one_line(tmp_path: Path) -> None:
+    code = (
+        "import sys\n"
+        "sys.modules['stable_baselines3'] = None  # as if not installed\n"
+        "from agents.train import main\n"
+        f"sys.exit(main(['--algo', 'ppo', '--output-dir', {str(tmp_path / 'run')!r}]))\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=120)
+    assert done.returncode == 1
+    assert done.stdout == ""
+    assert done.stderr.strip().count("\n") == 0 and "Traceback" not in done.stderr
+    assert 'pip install "pushenv[rl]"' in done.stderr
+    assert not (tmp_path / "run").exists()
+
+
+# -- predict on any batch, and on bad observations ---------------------------------------------------
+
+
+def _bad_observations() -> dict[str, object]:
+    good = np.stack([gym.make(pushenv.ENV_ID, scenario="random").reset(seed=s)[0] for s in range(3)])
+    nan, inf, two_modes, half_mode = good.copy(), good.copy(), good.copy(), good.copy()
+    nan[1, 0] = np.nan
+    inf[2, 5] = -np.inf
+    two_modes[0, 7:10] = [1.0, 1.0, 0.0]
+    half_mode[1, 7:10] = [0.5, 0.5, 0.0]
+    return {
+        "nan": nan,
+        "inf": inf,
+        "two modes": two_modes,
+        "half mode": half_mode,
+        "9 columns": good[:, :9],
+        "3-d": good[None],
+        "0-d": np.float64(1.0),
+        "text": [["a"] * 10],
+    }
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_predict_refuses_bad_observations_with_the_decoders_error(algo: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pushenv.observation import decode
+
+    policy = agents.load_agent(algo, "random")
+
+    def network_must_not_run(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the network saw a bad observation")
+
+    monkeypatch.setattr(policy.model, "predict", network_must_not_run)
+    for what, bad in _bad_observations().items():
+        with pytest.raises(ValueError) as expected:
+            decode(bad)
+        with pytest.raises(ValueError) as got:
+            policy.predict(bad)
+        assert str(got.value) == str(expected.value), what
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+@pytest.mark.parametrize("scenario", ["paper", "random"])
+def test_predict_gives_one_int64_action_per_observation_for_any_batch(algo: str, scenario: str) -> None:
+    policy = agents.load_agent(algo, scenario)
+    env = gym.make(pushenv.ENV_ID, scenario=scenario)
+    batch = np.stack([env.reset(seed=s)[0] for s in range(5)])
+    every = policy.predict(batch)[0]
+    for n in (0, 1, 5):
+        actions, state = policy.predict(batch[:n])
+        assert actions.shape == (n,) and actions.dtype == np.int64 and state is None
+        np.testing.assert_array_equal(actions, every[:n])
+    one, _ = policy.predict(batch[2])
+    assert one.shape == () and one.dtype == np.int64 and int(one) == every[2]  # 0-d, as SB3 for one observation
+    raw, _ = policy.model.predict(batch[2], deterministic=True)
+    assert np.shape(raw) == one.shape
+    assert policy.predict(batch.tolist())[0].tolist() == every.tolist()  # lists are observations too
+
+
+def test_resume_from_a_checkpoint_of_the_features_format_stops_instead_of_restarting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from stable_baselines3 import PPO
+
+    from agents.train import main, train
+
+    out = tmp_path / "run"
+    train(tiny_config("ppo", out, 128), progress_bar=False)
+    for path in (out / "checkpoints").glob("*.zip"):  # as made before the features moved into the policy
+        old = PPO("MlpPolicy", gym.make(pushenv.ENV_ID), n_steps=16, batch_size=16, device="cpu")
+        old.observation_space = feature_space()
+        old.save(path)
+    before = _snapshot(out)
+    assert main(["--resume", "--output-dir", str(out), "--total-timesteps", "256", "--no-progress-bar"]) == 2
+    assert "python -m agents.convert" in capsys.readouterr().err
+    assert _snapshot(out) == before
