@@ -218,13 +218,8 @@ def bench_dp(args: argparse.Namespace) -> list[Row]:
 
     result = run_benchmark(total=False)
     return [
-        Row(
-            f"(d) DP solve, {r['scheme']} successors, vs scipy.sparse",
-            f"{r['solve_s']:.2f} s",
-            f"{r['baseline_solve_s']:.2f} s",
-            r["speedup"],
-            None,
-        )
+        Row(f"(d) DP solve, {r['scheme']} successors, vs scipy.sparse", f"{r['solve_s']:.2f} s",
+            f"{r['baseline_solve_s']:.2f} s", r["speedup"], None)
         for r in result["schemes"]
     ]
 
