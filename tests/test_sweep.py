@@ -43,8 +43,8 @@ def test_a_killed_sweep_resumes_and_reruns_nothing_finished(tmp_path, capsys):
     """SIGKILL mid-way through the second trial (local pool of 1: in the command's process)."""
     out = tmp_path / "sweep"
     command = [sys.executable, "-m", "scripts.sweep", "--out", str(out), *TINY, "--seeds", "0", "1"]
-    command += ["--hp", "n_steps=32", "--workers", "1"]
-    first, second = out / "ppo-paper-seed0-n_steps=32", out / "ppo-paper-seed1-n_steps=32"
+    command += ["--hp", "n_steps=32", "batch_size=64", "--workers", "1", "--total-timesteps", "512"]
+    first, second = out / "ppo-paper-seed0-batch_size=64-n_steps=32", out / "ppo-paper-seed1-batch_size=64-n_steps=32"
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait_for(lambda: (first / "eval.json").exists(), 120, proc)
@@ -53,6 +53,8 @@ def test_a_killed_sweep_resumes_and_reruns_nothing_finished(tmp_path, capsys):
         proc.send_signal(signal.SIGKILL)
         proc.communicate()
     assert not (second / "eval.json").exists()
+    trained = (second / "trained.json").exists()  # killed while evaluating: then only that runs again
+    started = (second / "config.json").stat().st_mtime_ns
     finished = {name: (first / name).stat().st_mtime_ns for name in ("eval.json", "best_model.zip", "config.json")}
 
     assert sweep.main(command[3:]) == 0  # the same command again (in this process: the pool of 1 runs here)
@@ -62,9 +64,12 @@ def test_a_killed_sweep_resumes_and_reruns_nothing_finished(tmp_path, capsys):
     document = load_json(out / "sweep.json")
     assert document["status"] == "complete"
     assert [t["status"] for t in document["trials"].values()] == ["done", "done"]
-    assert load_json(second / "config.json")["resumed_by"], "the killed trial was resumed by the training code"
+    if trained:
+        assert (second / "config.json").stat().st_mtime_ns == started, "a finished training is not rerun"
+    else:
+        assert load_json(second / "config.json")["resumed_by"], "the killed trial was resumed by the training code"
     assert load_json(second / "eval.json")["protocols"]["paper-small"]["summary"]["episodes"] == 5
-    assert "| n_steps=32 | 1 | " in (out / "sweep.md").read_text()
+    assert "| batch_size=64, n_steps=32 | 1 | " in (out / "sweep.md").read_text()
 
 
 def test_a_failing_trial_is_reported_and_the_others_finish(local_ray, tmp_path, capsys):
