@@ -23,9 +23,9 @@ Solvers, all stopping on the max-norm change of V (``tol``) and returning a ``So
 - ``"compiled"``: the same algorithm with each sweep one numba-compiled loop over the states
   (fresh values used at once, the min over actions fused in the loop), about 3x faster.
 - ``"jacobi"``: plain vectorized synchronous sweeps from V = 0 (for tests and comparison).
-- ``baseline_value_iteration(P, R)``: the reference, Jacobi sweeps written with scipy.sparse
-  matrix-vector products on the MDP-toolbox convention (a list of A sparse S x S matrices P and
-  R of shape S x A); ``to_sparse`` exports any ``TabularMDP`` to it.
+- ``planners.baseline.baseline_value_iteration(P, R)``: the reference, Jacobi sweeps written with
+  scipy.sparse on the MDP-toolbox convention (``planners.baseline.to_sparse`` exports any
+  ``TabularMDP`` to it).
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
+
+from planners.sweeps import full_sweep, greedy, policy_sweep, renumber
 
 __all__ = [
     "TabularMDP",
@@ -45,8 +46,6 @@ __all__ = [
     "bellman_backup",
     "greedy_policy",
     "argmin_preferring",
-    "to_sparse",
-    "baseline_value_iteration",
     "SOLVERS",
 ]
 
@@ -360,111 +359,6 @@ def _ordered(
     raise RuntimeError(f"ordered value iteration did not converge to {tol} in {max_sweeps} sweeps")
 
 
-@numba.njit(cache=True, nogil=True)
-def _renumber(
-    successors: np.ndarray, weights: np.ndarray, costs: np.ndarray, order: np.ndarray, inverse: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The tables in the new numbering (new state i is old state order[i]), state-major:
-    successors int32 (S, A, K), weights float32 (S, A, K), costs float32 (S, A)."""
-    k, n, n_actions = successors.shape
-    succ = np.empty((n, n_actions, k), dtype=np.int32)
-    w = np.empty((n, n_actions, k), dtype=np.float32)
-    c = np.empty((n, n_actions), dtype=np.float32)
-    for i in range(n):
-        old = order[i]
-        for a in range(n_actions):
-            c[i, a] = costs[old, a]
-            for j in range(k):
-                succ[i, a, j] = inverse[successors[j, old, a]]
-                w[i, a, j] = weights[j, old, a]
-    return succ, w, c
-
-
-@numba.njit(cache=True, nogil=True)
-def _full_sweep(
-    v: np.ndarray,
-    succ: np.ndarray,
-    weights: np.ndarray,
-    costs: np.ndarray,
-    gamma: float,
-    policy_succ: np.ndarray,
-    policy_weights: np.ndarray,
-    policy_costs: np.ndarray,
-) -> float:
-    """One in-place Gauss-Seidel sweep over states 0..S-1 (min over actions); returns max |change|.
-
-    v: float64 (S + 1,), the sink last (0); succ, weights: (S, A, K); costs: (S, A) [steps]. Each
-    state's new value is stored at once, so later states in the sweep read it. The greedy
-    action's row is copied to ``policy_*`` ((S, K), (S, K), (S,)) for ``_policy_sweep``.
-    """
-    n, n_actions, k = succ.shape
-    change = 0.0
-    for s in range(n):
-        best = np.inf
-        arg = 0
-        for a in range(n_actions):
-            acc = 0.0
-            for j in range(k):
-                acc += weights[s, a, j] * v[succ[s, a, j]]
-            q = costs[s, a] + gamma * acc
-            if q < best:
-                best = q
-                arg = a
-        for j in range(k):
-            policy_succ[s, j] = succ[s, arg, j]
-            policy_weights[s, j] = weights[s, arg, j]
-        policy_costs[s] = costs[s, arg]
-        diff = abs(best - v[s])
-        if diff > change:
-            change = diff
-        v[s] = best
-    return change
-
-
-@numba.njit(cache=True, nogil=True)
-def _policy_sweep(v: np.ndarray, succ: np.ndarray, weights: np.ndarray, costs: np.ndarray, gamma: float) -> float:
-    """One in-place Gauss-Seidel sweep of a fixed policy (its rows: succ, weights (S, K), costs
-    (S,)); returns max |change|."""
-    n, k = succ.shape
-    change = 0.0
-    for s in range(n):
-        acc = 0.0
-        for j in range(k):
-            acc += weights[s, j] * v[succ[s, j]]
-        q = costs[s] + gamma * acc
-        diff = abs(q - v[s])
-        if diff > change:
-            change = diff
-        v[s] = q
-    return change
-
-
-@numba.njit(cache=True, nogil=True)
-def _greedy(
-    v: np.ndarray, succ: np.ndarray, weights: np.ndarray, costs: np.ndarray, gamma: float, preference: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(policy (S,) int16, T V (S,)) of a synchronous backup; ties go to the action first in
-    ``preference``. The same float64 arithmetic, in the same order, as ``greedy_policy``."""
-    n, n_actions, k = succ.shape
-    policy = np.empty(n, dtype=np.int16)
-    backed = np.empty(n, dtype=np.float64)
-    for s in range(n):
-        best = np.inf
-        arg = preference[0]
-        for i in range(n_actions):
-            a = preference[i]
-            acc = 0.0
-            for j in range(k):
-                acc += weights[s, a, j] * v[succ[s, a, j]]
-            q = costs[s, a] + gamma * acc
-            if q < best:
-                best = q
-                arg = a
-        policy[s] = arg
-        backed[s] = best
-    return policy, backed
-
-
 def _compiled(
     mdp: TabularMDP,
     tol: float,
@@ -477,9 +371,9 @@ def _compiled(
 
     The same renumbering (``_value_order``), start (the cheapest-exit upper bound) and stopping
     rule (a full sweep changes no value by ``tol`` or more) as ``_ordered``; each full sweep
-    (``_full_sweep``: every state reads the values updated earlier in the same sweep, the min over
+    (``full_sweep``: every state reads the values updated earlier in the same sweep, the min over
     the actions fused in the loop) is followed by up to ``eval_sweeps`` in-place sweeps of its
-    greedy policy alone (``_policy_sweep``). Tables are renumbered into a state-major (S, A, K)
+    greedy policy alone (``policy_sweep``). Tables are renumbered into a state-major (S, A, K)
     layout so that a state's reads are contiguous; values are float64. Returns (values, greedy
     policy, T V of a final synchronous backup, full sweeps).
     """
@@ -489,7 +383,7 @@ def _compiled(
     inverse[order] = np.arange(n, dtype=np.int32)
     inverse[n] = n
     weights = np.ones((1, n, mdp.n_actions), dtype=np.float32) if mdp.weights is None else mdp.weights
-    succ, w, costs = _renumber(
+    succ, w, costs = renumber(
         np.ascontiguousarray(mdp.successors, dtype=np.int32),
         np.ascontiguousarray(weights, dtype=np.float32),
         np.ascontiguousarray(mdp.costs, dtype=np.float32),
@@ -504,13 +398,13 @@ def _compiled(
     p_cost = np.empty(n, dtype=np.float32)
     preference = np.arange(mdp.n_actions) if action_order is None else np.asarray(action_order, dtype=np.int64)
     for sweep in range(1, max_sweeps + 1):
-        if _full_sweep(v, succ, w, costs, gamma, p_succ, p_w, p_cost) < tol:
-            policy, backed = _greedy(v, succ, w, costs, gamma, preference)
+        if full_sweep(v, succ, w, costs, gamma, p_succ, p_w, p_cost) < tol:
+            policy, backed = greedy(v, succ, w, costs, gamma, preference)
             values, out_policy, out_backed = np.empty(n), np.empty(n, dtype=np.int16), np.empty(n)
             values[order], out_policy[order], out_backed[order] = v[:-1], policy, backed
             return values, out_policy, out_backed, sweep
         for _ in range(eval_sweeps):
-            if _policy_sweep(v, p_succ, p_w, p_cost, gamma) < 0.25 * tol:
+            if policy_sweep(v, p_succ, p_w, p_cost, gamma) < 0.25 * tol:
                 break
     raise RuntimeError(f"compiled value iteration did not converge to {tol} in {max_sweeps} sweeps")
 
@@ -554,54 +448,3 @@ def solve(
     else:
         values, sweeps = _ordered(mdp, tol, max_sweeps, init, blocks)
     return _finish(mdp, values, sweeps, t0, method, action_order)
-
-
-# -- the MDP-toolbox convention and the scipy baseline --------------------------------------------
-
-
-def to_sparse(mdp: TabularMDP) -> tuple[list[Any], np.ndarray]:
-    """(P, R): a list of A scipy.sparse CSR matrices of shape (S, S) and R of shape (S, A).
-
-    The sink is folded away: a terminal transition has no successor in P (its row sums to less
-    than one by the terminal probability) and its cost is in R, the convention of MDP toolboxes
-    for absorbing exits with value 0. R[s, a] is the expected cost of (s, a).
-    """
-    import scipy.sparse as sp
-
-    s, a = mdp.n_states, mdp.n_actions
-    k = mdp.n_corners
-    weights = np.ones((k, s, a), dtype=np.float64) if mdp.weights is None else mdp.weights.astype(np.float64)
-    if mdp.gamma != 1.0:
-        weights = weights * mdp.gamma
-    rows = np.broadcast_to(np.arange(s)[None, :], (k, s))
-    matrices = []
-    for act in range(a):
-        cols = mdp.successors[:, :, act]
-        w = weights[:, :, act]
-        keep = cols != s
-        m = sp.csr_matrix((w[keep], (rows[keep], cols[keep])), shape=(s, s))
-        m.sum_duplicates()
-        matrices.append(m)
-    return matrices, mdp.costs.astype(np.float64)
-
-
-def baseline_value_iteration(
-    P: list[Any], R: np.ndarray, tol: float = 1e-3, max_sweeps: int = 100_000
-) -> tuple[np.ndarray, np.ndarray, int, float]:
-    """Reference Jacobi value iteration with scipy.sparse products (gamma folded into P).
-
-    Returns (values (S,), policy (S,), sweeps, seconds), stopping when max |V' - V| < tol.
-    """
-    t0 = time.perf_counter()
-    s, a = R.shape
-    v = np.zeros(s)
-    q = np.empty((s, a))
-    for sweep in range(1, max_sweeps + 1):
-        for act in range(a):
-            q[:, act] = R[:, act] + P[act] @ v
-        new = q.min(axis=1)
-        change = float(np.max(np.abs(new - v)))
-        v = new
-        if change < tol:
-            return v, np.argmin(q, axis=1), sweep, time.perf_counter() - t0
-    raise RuntimeError(f"baseline value iteration did not converge to {tol} in {max_sweeps} sweeps")

@@ -29,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from planners.baseline import baseline_value_iteration, to_sparse
 from planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
-from planners.value_iteration import Solution, baseline_value_iteration, solve, to_sparse
+from planners.value_iteration import Solution, solve
 
 from .cli import output_file, positive_float, positive_int
 

@@ -3,16 +3,10 @@
 import numpy as np
 import pytest
 
+from planners.baseline import baseline_value_iteration, to_sparse
 from planners.grid import table1_push_grid
 from planners.mdp import PushProblem, build_push_mdp
-from planners.value_iteration import (
-    TabularMDP,
-    baseline_value_iteration,
-    bellman_backup,
-    greedy_policy,
-    solve,
-    to_sparse,
-)
+from planners.value_iteration import TabularMDP, bellman_backup, greedy_policy, solve
 
 METHODS = ("auto", "dial", "compiled", "ordered", "jacobi")
 
