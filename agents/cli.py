@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -148,8 +149,25 @@ def build_parser() -> argparse.ArgumentParser:
         "$XDG_DATA_HOME/pushenv/models on Linux), where load_agent finds it by NAME "
         "(NAME: lowercase letters, digits, '_', '.', '-')",
     )
-    parser.add_argument("--no-progress-bar", action="store_true")
+    parser.add_argument(
+        "--no-progress", "--no-progress-bar", dest="no_progress_bar", action="store_true", help="no progress bar"
+    )
     return parser
+
+
+def _check_writable(folder: Path) -> None:
+    """ValueError unless a file can be written in ``folder`` or, if it does not exist yet, in its
+    nearest existing ancestor (a probe file, removed at once)."""
+    probe = folder.absolute()
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"--output-dir {str(folder)!r}: {probe} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--output-dir {str(folder)!r}: cannot write there ({exc.strerror or exc})") from None
 
 
 def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse.Namespace]:
@@ -164,6 +182,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
         output_dir = args.output_dir or f"runs/{args.algo}-{args.scenario}"
         if Path(output_dir).exists() and not Path(output_dir).is_dir():
             raise ValueError(f"--output-dir {output_dir!r} is a file, not a directory")
+        _check_writable(Path(output_dir))
         if args.resume:
             config = _load_saved_config(output_dir, args.total_timesteps)
             parse_hyperparameters(args.hp, config.algo)  # checked (against the saved algo), not applied

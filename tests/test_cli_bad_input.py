@@ -69,3 +69,15 @@ def test_every_bad_flag_of_every_command_is_an_argparse_error_naming_it(tmp_path
     assert exit_.value.code == 2
     assert f"argument {flag}:" in capsys.readouterr().err
     assert blocker.read_text() == ""
+
+
+@pytest.mark.parametrize("out", ["/proc/pushenv-run", "{file}/run"])
+def test_train_refuses_an_output_dir_it_cannot_write_before_any_work(tmp_path, capsys, out):
+    from scripts import train
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit) as exit_:
+        train.main(["--algo", "ppo", "--scenario", "paper", "--output-dir", out.replace("{file}", str(blocker))])
+    assert exit_.value.code == 2 and "--output-dir" in capsys.readouterr().err
+    assert blocker.read_text() == ""
