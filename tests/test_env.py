@@ -1,4 +1,4 @@
-"""The Gymnasium contract of SPEC §4 on every registered configuration."""
+"""The Gymnasium contract (checkers, seeding, spaces, infos, rendering) on every registered configuration."""
 
 import math
 import pickle
