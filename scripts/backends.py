@@ -24,7 +24,7 @@ import socket
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
-from pushenv.evaluation.runner import Backend, LocalPool, default_workers
+from pushenv.evaluation.runner import Backend, LocalPool, default_workers, one_thread_per_worker
 
 __all__ = [
     "RAY_EXTRA",
@@ -116,19 +116,8 @@ def add_backend_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _one_thread() -> None:
-    """One thread per task for numpy/torch, as ``LocalPool``'s workers: the tasks fill the cores."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
-
-
 def _call(fn: Callable[[T], R], task: T) -> R:
-    _one_thread()
+    one_thread_per_worker()
     return fn(task)
 
 

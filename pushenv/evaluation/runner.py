@@ -42,6 +42,7 @@ __all__ = [
     "EpisodeResult",
     "LocalPool",
     "default_workers",
+    "one_thread_per_worker",
     "episode_tasks",
     "evaluate",
     "run_episodes",
@@ -219,8 +220,8 @@ def _execute(task: Task) -> tuple[PolicySpec, list[EpisodeResult], float]:
     return spec, results, time.perf_counter() - start
 
 
-def _worker_init() -> None:
-    """One thread per worker for numpy/torch: the workers already fill the cores."""
+def one_thread_per_worker() -> None:
+    """One thread per worker for numpy/torch: the workers already fill the cores (any backend's)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         import torch
@@ -272,7 +273,7 @@ class LocalPool:
         if self.workers == 1 or len(tasks) <= 1:
             yield from map(fn, tasks)
             return
-        with _context().Pool(min(self.workers, len(tasks)), initializer=_worker_init) as pool:
+        with _context().Pool(min(self.workers, len(tasks)), initializer=one_thread_per_worker) as pool:
             yield from pool.imap_unordered(fn, tasks)
 
 
