@@ -10,15 +10,25 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import pytest  # noqa: E402
 
 
-@pytest.fixture
-def coarse_planners(tmp_path):
-    """Planner keyword arguments for small, quick grids, cached in this test's tmp dir."""
+def _coarse_planner_kwargs(cache_dir):
     from planners.grid import table1_push_grid
     from planners.mdp import approach_grid
 
     return {
         "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
         "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
-        "cache_dir": tmp_path / "cache",
+        "cache_dir": cache_dir,
         "progress": False,
     }
+
+
+@pytest.fixture
+def coarse_planners(tmp_path):
+    """Planner keyword arguments for small, quick grids, cached in this test's tmp dir."""
+    return _coarse_planner_kwargs(tmp_path / "cache")
+
+
+@pytest.fixture(scope="module")
+def coarse(tmp_path_factory):
+    """The same coarse grids with one cache for the whole module (its planners built once)."""
+    return _coarse_planner_kwargs(tmp_path_factory.mktemp("cache"))

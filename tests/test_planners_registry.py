@@ -22,17 +22,6 @@ FAMILY_EXAMPLES = ["fixed-7.5", "fixed-12.5-best"]  # names of the fixed-<deg>[-
 NAMES = planners.policy_names() + FAMILY_EXAMPLES
 
 
-@pytest.fixture(scope="module")
-def coarse(tmp_path_factory):
-    """The coarse grids of ``conftest.coarse_planners``, one cache for the module (planners shared)."""
-    return {
-        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
-        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
-        "cache_dir": tmp_path_factory.mktemp("cache"),
-        "progress": False,
-    }
-
-
 def _observations(n: int, seed: int = 0) -> np.ndarray:
     env = gym.make("pushenv/Push-v0", scenario="paper")
     rows = []

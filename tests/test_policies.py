@@ -66,17 +66,8 @@ def _observations(n: int) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def every_kind_of_policy(tmp_path_factory):
+def every_kind_of_policy(coarse):
     """A built-in, planners of each family (coarse grids) and a shipped agent."""
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid
-
-    coarse = {
-        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
-        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
-        "cache_dir": tmp_path_factory.mktemp("cache"),
-        "progress": False,
-    }
     built = {"straight": build_policy(PolicySpec("straight"), "paper")}
     for name in ("approach-push", "repush-best", "fixed-10", "push-only-best"):
         built[name] = build_policy(PolicySpec(name, tuple(coarse.items())), "paper")

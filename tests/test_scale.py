@@ -21,19 +21,6 @@ TIME_FIELDS = ("created_utc", "wall_seconds", "workers", "compute_seconds")  # w
 
 
 @pytest.fixture(scope="module")
-def coarse(tmp_path_factory):
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid
-
-    return {
-        "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
-        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
-        "cache_dir": tmp_path_factory.mktemp("cache"),
-        "progress": False,
-    }
-
-
-@pytest.fixture(scope="module")
 def local_ray(coarse):
     def register(kwargs=coarse):
         import planners
