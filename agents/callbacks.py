@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,7 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
             return True
 
     started = time.monotonic()
+    warnings.filterwarnings("ignore", "Training and eval env are not of the same type")  # by design: see agents.envs
     evaluation = EvalCallback(
         eval_env,
         callback_after_eval=RecordEvaluation(),

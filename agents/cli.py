@@ -126,9 +126,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--algo", choices=ALGOS, default=defaults.algo)
     parser.add_argument("--scenario", choices=sorted(pushenv.SCENARIOS), default=defaults.scenario)
     parser.add_argument(
-        "--total-timesteps", type=int, default=None, help=f"env steps in all (default {defaults.total_timesteps})"
+        "--total-timesteps", type=int, default=None, help="env steps in all (default: the recipe's, RECIPE_TIMESTEPS)"
     )
-    parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: 8 PPO, 4 DQN)")
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: RECIPE_N_ENVS)")
+    parser.add_argument(
+        "--vec-env",
+        choices=("native", "dummy"),
+        default=defaults.vec_env,
+        help="training vector env (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--noise-scales",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LOW", "HIGH"),
+        help="each episode at a noise level drawn in [LOW, HIGH] x the scenario's (default on noisy: 1 4)",
+    )
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--eval-freq", type=int, default=defaults.eval_freq, help="env steps between evaluations")
     parser.add_argument("--n-eval-episodes", type=int, default=defaults.n_eval_episodes)
@@ -172,7 +186,6 @@ def _check_writable(folder: Path) -> None:
 
 def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse.Namespace]:
     """The run's configuration and the parsed options; argparse error (exit 2) on any bad input."""
-    defaults = TrainConfig()
     parser = build_parser()
     args = parser.parse_args(argv)
 
@@ -196,8 +209,10 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
         config = TrainConfig(
             algo=args.algo,
             scenario=args.scenario,
-            total_timesteps=defaults.total_timesteps if args.total_timesteps is None else args.total_timesteps,
+            total_timesteps=args.total_timesteps,
             n_envs=args.n_envs,
+            vec_env=args.vec_env,
+            noise_scales=None if args.noise_scales is None else tuple(args.noise_scales),
             seed=args.seed,
             eval_freq=args.eval_freq,
             n_eval_episodes=args.n_eval_episodes,

@@ -122,6 +122,21 @@ class DQNConfig:
         return kwargs
 
 
+# -- the recipe: what a run gets when these are not given ----------------------------------------
+
+RECIPE_N_ENVS = {"ppo": 64, "dqn": 16}  # native sub-envs
+RECIPE_TIMESTEPS = {
+    ("ppo", "paper"): 500_000,
+    ("ppo", "random"): 1_500_000,
+    ("ppo", "noisy"): 1_500_000,
+    ("dqn", "paper"): 600_000,
+    ("dqn", "random"): 1_000_000,
+    ("dqn", "noisy"): 1_000_000,
+}
+RECIPE_NOISE_SCALES = (1.0, 4.0)  # noise-trained agents: each episode at 1x to 4x the noisy scenario's
+# noise, the range of the noise-sweep protocols (noisy .. noisy-4x), so one model serves all four
+assert set(RECIPE_TIMESTEPS) == {(a, s) for a in ALGOS for s in SCENARIOS}
+
 ALGO_CONFIGS: dict[str, type[PPOConfig] | type[DQNConfig]] = {"ppo": PPOConfig, "dqn": DQNConfig}
 assert tuple(ALGO_CONFIGS) == ALGOS
 
@@ -132,9 +147,8 @@ class TrainConfig:
 
     algo: str = "ppo"
     scenario: str = "paper"  # training scenario ("paper", "random" or "noisy")
-    total_timesteps: int = 300_000  # env steps over all training envs
-    n_envs: int | None = None  # parallel training envs; None: 8 for PPO (8 x 256-step rollouts), 4 for
-    # DQN (with train_freq 1: a gradient step per 4 env steps). DummyVecEnv: the env is fast, the net is the cost
+    total_timesteps: int | None = None  # env steps over all training envs; None: the recipe's (RECIPE_TIMESTEPS)
+    n_envs: int | None = None  # parallel training envs; None: the recipe's (RECIPE_N_ENVS)
     seed: int = 0  # seeds torch, numpy, the training envs (seed + rank) and the eval env (seed + 5_000)
     eval_freq: int = 20_000  # env steps between evaluations (learning-curve points)
     n_eval_episodes: int = 50  # evaluation episodes per point, on the unshaped env
@@ -148,7 +162,11 @@ class TrainConfig:
     reward_scale: float = 0.1  # training rewards x this (a positive constant keeps the optimal policy;
     # -401 failures at scale 1 give value targets in the hundreds, which slows the value nets)
     output_dir: str = "runs/ppo-paper"
-    vec_env: str = "dummy"  # "dummy" (SB3 DummyVecEnv) or "native" (pushenv.sb3_vec, if available)
+    vec_env: str = "native"  # "native" (pushenv.sb3_vec: one vectorized env, no N Python envs) or
+    # "dummy" (SB3's DummyVecEnv of single envs: the same episodes, slower)
+    noise_scales: tuple[float, float] | None = None  # (low, high): each training and evaluation episode
+    # runs at a noise level drawn uniformly in [low, high] x the scenario's (native only). None: the
+    # recipe's, RECIPE_NOISE_SCALES on a noisy scenario with the native env, else the scenario's own
     algo_config: PPOConfig | DQNConfig | None = field(default=None)
 
     def __post_init__(self) -> None:
@@ -157,7 +175,12 @@ class TrainConfig:
         if self.scenario not in SCENARIOS:
             raise ValueError(f"TrainConfig.scenario must be one of {sorted(SCENARIOS)}, got {self.scenario!r}")
         if self.n_envs is None:
-            object.__setattr__(self, "n_envs", 8 if self.algo == "ppo" else 4)
+            object.__setattr__(self, "n_envs", RECIPE_N_ENVS[self.algo])
+        if self.total_timesteps is None:
+            object.__setattr__(self, "total_timesteps", RECIPE_TIMESTEPS[self.algo, self.scenario])
+        noisy = SCENARIOS[self.scenario].noise.enabled
+        if self.noise_scales is None and noisy and self.vec_env == "native":
+            object.__setattr__(self, "noise_scales", RECIPE_NOISE_SCALES)
         _check_positive_int(
             self, "total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq", "train_episode_steps"
         )
@@ -169,6 +192,18 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.output_dir must be a non-empty path, got {self.output_dir!r}")
         if self.vec_env not in ("dummy", "native"):
             raise ValueError(f"TrainConfig.vec_env must be 'dummy' or 'native', got {self.vec_env!r}")
+        if self.noise_scales is not None:
+            scales = self.noise_scales
+            ok = isinstance(scales, tuple) and len(scales) == 2
+            ok = ok and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in scales
+            )
+            if not (ok and 0 <= scales[0] <= scales[1]):
+                raise ValueError(f"TrainConfig.noise_scales must be (low, high) with 0 <= low <= high, got {scales!r}")
+            if self.vec_env != "native":
+                raise ValueError("TrainConfig.noise_scales needs vec_env='native' (the noise level is set per sub-env)")
+            if not SCENARIOS[self.scenario].noise.enabled:
+                raise ValueError(f"TrainConfig.noise_scales: scenario {self.scenario!r} has no noise to scale")
         expected = ALGO_CONFIGS[self.algo]
         if self.algo_config is None:
             object.__setattr__(self, "algo_config", expected())
@@ -207,6 +242,8 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     cls = ALGO_CONFIGS.get(algo, PPOConfig)  # an unknown algo is refused by TrainConfig
     if "net_arch" in algo_data:
         algo_data["net_arch"] = tuple(algo_data["net_arch"])
+    if isinstance(data.get("noise_scales"), list):
+        data["noise_scales"] = tuple(data["noise_scales"])
     known = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(data) - known)
     if unknown:

@@ -56,3 +56,43 @@ def make_env_fn(
         return env
 
     return make
+
+
+def make_native_env(
+    scenario: str,
+    n_envs: int,
+    seed: int,
+    shaping_weight: float = 0.0,
+    gamma: float = 1.0,
+    reward_scale: float = 1.0,
+    max_episode_steps: int = pushenv.DEFAULT_MAX_EPISODE_STEPS,
+    noise_scales: tuple[float, float] | None = None,
+    fixed_episodes: bool = False,
+) -> Any:
+    """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> reward scale.
+
+    The same envs as ``make_env_fn``'s (the failure cost pinned to the registered step limit,
+    sub-env i seeded ``seed + i``), without N Python env objects. ``noise_scales`` = (low, high):
+    each episode runs at a noise level drawn uniformly in [low, high] times the scenario's.
+    ``fixed_episodes``: every ``reset()`` reseeds with ``seed`` (an evaluation env: the same
+    ``n_envs`` episodes, one per sub-env, at every evaluation).
+    """
+    from agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, ScaleVecReward
+    from pushenv.sb3_vec import make_sb3_vec_env
+
+    env = make_sb3_vec_env(
+        n_envs,
+        seed=seed,
+        scenario=scenario,
+        shaping_weight=shaping_weight,
+        shaping_gamma=gamma,
+        failure_cost=float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
+        max_episode_steps=max_episode_steps,
+    )
+    if noise_scales is not None:
+        env = RandomNoiseLevel(env, noise_scales, seed)
+    if reward_scale != 1.0:
+        env = ScaleVecReward(env, reward_scale)
+    if fixed_episodes:
+        env = FixedEpisodes(env, seed)
+    return env

@@ -45,12 +45,14 @@ float32, SB3's network dtype.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
-from pushenv.observation import decode
+from pushenv.observation import INDEX, OBS_SIZE, decode
 from pushenv.physics import PhysicsParams
 
 FEATURE_NAMES = (
@@ -79,59 +81,72 @@ FEATURE_NAMES = (
     "mode_repush",
 )
 N_FEATURES = len(FEATURE_NAMES)
+MODE0 = INDEX["mode_approach"]  # the first of the three mode columns
+assert [INDEX[k] for k in ("robot_x", "robot_y", "robot_theta", "object_x", "object_y", "goal_x", "goal_y")] == [
+    *range(7)
+], "the kernel reads the observation's first seven columns as robot x, y, theta, object x, y, goal x, y"
 FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode's last step (see above)
 
 
 def egocentric_features(observation: Any, params: PhysicsParams | None = None) -> np.ndarray:
-    """Features (N, 23) float32 from raw observations (N, 10), or (23,) from one (10,)."""
+    """Features (N, 23) float32 from raw observations (N, 10), or (23,) from one (10,).
+
+    One compiled pass over the rows (``_features``: the networks call this on every batch, and
+    ~30 numpy calls cost ~1 ms a batch). A malformed observation gets ``decode``'s ValueError,
+    the same as every policy's.
+    """
     params = params or PhysicsParams()
-    single = np.ndim(observation) == 1
-    s = decode(observation)
-    w = params.workspace_size
-    c, sn = np.cos(s.robot_theta), np.sin(s.robot_theta)
-
-    def to_robot_frame(dx: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return c * dx + sn * dy, -sn * dx + c * dy
-
-    ro_x, ro_y = s.object_x - s.robot_x, s.object_y - s.robot_y
-    og_x, og_y = s.goal_x - s.object_x, s.goal_y - s.object_y
-    obj_a, obj_l = to_robot_frame(ro_x, ro_y)
-    goal_a, goal_l = to_robot_frame(s.goal_x - s.robot_x, s.goal_y - s.robot_y)
-    push_a, push_l = to_robot_frame(og_x, og_y)
-    phi = np.arctan2(obj_l, obj_a)
-    psi = np.arctan2(push_l, push_a)
-    centre_distance = np.hypot(ro_x, ro_y)
-    og_dist = np.hypot(og_x, og_y)
-    back = params.contact_distance / np.maximum(og_dist, 1e-9)  # pre-push point: object - 40 mm x unit(goal - object)
-    pre_a, pre_l = obj_a - back * push_a, obj_l - back * push_l
-    mode_flags = np.eye(3)[s.mode]
-    feats = np.column_stack(
-        [
-            obj_a / w,
-            obj_l / w,
-            goal_a / w,
-            goal_l / w,
-            push_a / w,
-            push_l / w,
-            np.cos(phi),
-            np.sin(phi),
-            np.cos(psi),
-            np.sin(psi),
-            (centre_distance - params.contact_distance) / w,
-            og_dist / w,
-            pre_a / w,
-            pre_l / w,
-            2 * s.robot_x / w - 1,
-            2 * s.robot_y / w - 1,
-            c,
-            sn,
-            2 * s.object_x / w - 1,
-            2 * s.object_y / w - 1,
-            mode_flags,
-        ]
-    ).astype(np.float32)
-    np.clip(feats, -FEATURE_BOUND, FEATURE_BOUND, out=feats)
+    obs = np.asarray(observation, dtype=np.float64) if isinstance(observation, np.ndarray) else None
+    if obs is None or obs.ndim not in (1, 2) or obs.shape[-1] != OBS_SIZE:
+        decode(observation)  # raises for what cannot be an observation
+        obs = np.asarray(observation, dtype=np.float64)
+    single = obs.ndim == 1
+    rows = np.ascontiguousarray(obs.reshape(-1, OBS_SIZE))
+    feats = np.empty((rows.shape[0], N_FEATURES), dtype=np.float32)
+    if _features(rows, float(params.workspace_size), float(params.contact_distance), FEATURE_BOUND, feats) >= 0:
+        decode(rows)  # a non-finite value or mode flags that are not one-hot: decode's error
+        raise AssertionError("the feature kernel and decode disagree on an observation")  # pragma: no cover
     return feats[0] if single else feats
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _features(obs: np.ndarray, w: float, d: float, bound: float, out: np.ndarray) -> int:  # pragma: no cover
+    """Fill ``out`` (N, 23) from ``obs`` (N, 10); the first malformed row's index, or -1."""
+    for i in range(obs.shape[0]):
+        for j in range(OBS_SIZE):
+            if not math.isfinite(obs[i, j]):
+                return i
+        m0, m1, m2 = obs[i, MODE0], obs[i, MODE0 + 1], obs[i, MODE0 + 2]
+        for m in (m0, m1, m2):
+            if m != 0.0 and m != 1.0:
+                return i
+        if m0 + m1 + m2 != 1.0:
+            return i
+        rx, ry, th = obs[i, 0], obs[i, 1], obs[i, 2]
+        ox, oy, gx, gy = obs[i, 3], obs[i, 4], obs[i, 5], obs[i, 6]
+        c, sn = math.cos(th), math.sin(th)
+        ro_x, ro_y = ox - rx, oy - ry
+        og_x, og_y = gx - ox, gy - oy
+        obj_a, obj_l = c * ro_x + sn * ro_y, -sn * ro_x + c * ro_y
+        goal_a, goal_l = c * (gx - rx) + sn * (gy - ry), -sn * (gx - rx) + c * (gy - ry)
+        push_a, push_l = c * og_x + sn * og_y, -sn * og_x + c * og_y
+        phi = math.atan2(obj_l, obj_a)
+        psi = math.atan2(push_l, push_a)
+        centre_distance = math.hypot(ro_x, ro_y)
+        og_dist = math.hypot(og_x, og_y)
+        back = d / max(og_dist, 1e-9)  # pre-push point: object - 40 mm x unit(goal - object)
+        values = (
+            obj_a / w, obj_l / w, goal_a / w, goal_l / w, push_a / w, push_l / w,
+            math.cos(phi), math.sin(phi), math.cos(psi), math.sin(psi),
+            (centre_distance - d) / w, og_dist / w,
+            (obj_a - back * push_a) / w, (obj_l - back * push_l) / w,
+            2 * rx / w - 1, 2 * ry / w - 1, c, sn, 2 * ox / w - 1, 2 * oy / w - 1,
+            m0, m1, m2,
+        )  # fmt: skip
+        for j in range(N_FEATURES):
+            v = np.float32(values[j])
+            out[i, j] = min(max(v, np.float32(-bound)), np.float32(bound))
+    return -1
 
 
 def feature_space() -> spaces.Box:

@@ -38,7 +38,7 @@ from typing import Any
 from agents.callbacks import checkpoints, make_callbacks
 from agents.cli import parse_args
 from agents.config import TrainConfig, config_to_dict
-from agents.envs import EVAL_SEED_OFFSET, make_env_fn
+from agents.envs import EVAL_SEED_OFFSET, make_env_fn, make_native_env
 from agents.loading import FeatureFormatError, load_sb3_model, require_rl
 from agents.ship import ship
 from pushenv.io import CorruptFileError, atomic_path, atomic_write_json, load_json
@@ -106,15 +106,29 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
 
     # -- envs: shaped and scaled for training, unshaped for evaluation ------------------------
     gamma = config.hyper.gamma
-    train_env = DummyVecEnv(
-        [
-            make_env_fn(config.scenario, config.shaping_weight, gamma, config.reward_scale, config.train_episode_steps)
-            for _ in range(config.num_envs)
-        ]
-    )
-    train_env.seed(config.seed)  # env i gets seed + i
-    eval_env = DummyVecEnv([make_env_fn(config.scenario)])
-    eval_env.seed(config.seed + EVAL_SEED_OFFSET)
+    train_env: Any
+    eval_env: Any
+    if config.vec_env == "native":  # env i gets seed + i in both kinds
+        train_env = make_native_env(
+            config.scenario, config.num_envs, config.seed, config.shaping_weight, gamma, config.reward_scale,
+            config.train_episode_steps, config.noise_scales,
+        )  # fmt: skip
+        eval_env = make_native_env(  # one episode per sub-env, the same ones at every evaluation
+            config.scenario, config.n_eval_episodes, config.seed + EVAL_SEED_OFFSET,
+            noise_scales=config.noise_scales, fixed_episodes=True,
+        )  # fmt: skip
+    else:
+        train_env = DummyVecEnv(
+            [
+                make_env_fn(
+                    config.scenario, config.shaping_weight, gamma, config.reward_scale, config.train_episode_steps
+                )
+                for _ in range(config.num_envs)
+            ]
+        )
+        train_env.seed(config.seed)
+        eval_env = DummyVecEnv([make_env_fn(config.scenario)])
+        eval_env.seed(config.seed + EVAL_SEED_OFFSET)
 
     # -- model: new, or resumed from the newest readable checkpoint ----------------------------
     curve: list[dict[str, Any]] = []

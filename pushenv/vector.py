@@ -39,7 +39,7 @@ from pushenv import _kernels as K
 from pushenv import observation as obs_layout
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
-from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, PhysicsParams
+from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, NoiseConfig, PhysicsParams
 from pushenv.render import draw_state
 from pushenv.scenarios import validate_options
 from pushenv.world import NO_NOISE, WorldParams, noise_factors, sample_start
@@ -117,6 +117,7 @@ class PushVectorEnv(VectorEnv):
         self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
         self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
         self._no_noise = np.repeat(np.array(NO_NOISE)[:, None], n, axis=1)  # wheel factors, slide ratio (3, N)
+        self._noise_scale: np.ndarray | None = None  # per-sub-env multiplier of the noise stds (None: all 1)
         self._has_reset = False
 
     # -- seeding --------------------------------------------------------------------------
@@ -275,9 +276,41 @@ class PushVectorEnv(VectorEnv):
         stepping = ~self._needs_reset
         index = np.flatnonzero(stepping) if not stepping.all() else np.arange(self.num_envs)
         z = self._step_normals(index)
+        if self._noise_scale is not None:  # scaling the normals scales both stds
+            z = z * self._noise_scale[index, None]
         factors = self._no_noise.copy()
         factors[0, index], factors[1, index], factors[2, index] = noise_factors(z[:, 0], z[:, 1], z[:, 2], self.noise)
         return factors
+
+    @property
+    def noise_scale(self) -> np.ndarray:
+        """(N,) multipliers of the noise stds, per sub-env (a copy; all 1 unless set)."""
+        return np.ones(self.num_envs) if self._noise_scale is None else self._noise_scale.copy()
+
+    def set_noise_scale(self, scale: Any, index: Any = None) -> None:
+        """Multiply sub-envs' noise stds (wheel slip and push deflection) by ``scale`` from their next step on
+        (a noiseless scenario stays noiseless).
+
+        ``scale``: a number or one per index; ``index``: sub-env indices (None: all). For
+        domain randomization (e.g. a noise level drawn per episode by a training wrapper); the
+        draws of the generators do not change, only their scale. ValueError if a scale is not
+        finite and >= 0, or takes a std out of ``NoiseConfig``'s range.
+        """
+        rows = np.arange(self.num_envs) if index is None else np.asarray(index, dtype=np.int64).reshape(-1)
+        if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
+            raise ValueError(f"noise scale index must be in [0, {self.num_envs}), got {rows.tolist()}")
+        values = np.broadcast_to(np.asarray(scale, dtype=np.float64), rows.shape)
+        if not np.all(np.isfinite(values)) or np.any(values < 0):
+            raise ValueError(f"noise scale must be finite and >= 0, got {np.asarray(scale).tolist()}")
+        if values.size:
+            top = float(values.max())
+            try:
+                NoiseConfig(self.noise.wheel_slip_std * top, self.noise.push_deflection_std * top)
+            except ValueError as exc:
+                raise ValueError(f"noise scale {top} is too large for {self.noise}: {exc}") from None
+        current = self.noise_scale
+        current[rows] = values
+        self._noise_scale = current
 
     def _reset_worlds(self, index: np.ndarray, fixed: dict[str, Any]) -> None:
         """Draw new starts for the sub-envs ``index`` (in order) and set their state.

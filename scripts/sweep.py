@@ -29,6 +29,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from agents.config import TrainConfig
 from pushenv.evaluation.manifest import versions
 from pushenv.evaluation.protocols import protocol_names
 from pushenv.evaluation.runner import Backend
@@ -63,11 +64,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--hp", nargs="+", action="extend", default=None, metavar="NAME=VALUE", help="one axis value per item"
     )
-    parser.add_argument("--total-timesteps", type=positive_int, default=None, help=f"default: {d.total_timesteps}")
+    parser.add_argument(
+        "--total-timesteps",
+        type=positive_int,
+        default=None,
+        help="default: the recipe's (agents.config.RECIPE_TIMESTEPS)",
+    )
     parser.add_argument("--n-envs", type=positive_int, default=None, help="default: the algorithm's")
-    parser.add_argument("--eval-freq", type=positive_int, default=None, help=f"env steps (default: {d.eval_freq})")
-    parser.add_argument("--n-eval-episodes", type=positive_int, default=None, help=f"default: {d.n_eval_episodes}")
-    parser.add_argument("--checkpoint-freq", type=positive_int, default=None, help=f"default: {d.checkpoint_freq}")
+    parser.add_argument(
+        "--eval-freq", type=positive_int, default=None, help=f"env steps (default: {TrainConfig.eval_freq})"
+    )
+    parser.add_argument(
+        "--n-eval-episodes", type=positive_int, default=None, help=f"default: {TrainConfig.n_eval_episodes}"
+    )
+    parser.add_argument(
+        "--checkpoint-freq", type=positive_int, default=None, help=f"default: {TrainConfig.checkpoint_freq}"
+    )
     parser.add_argument(
         "--protocols", nargs="+", choices=protocol_names(), default=None, metavar="NAME", help=f"default: {d.protocols}"
     )
@@ -106,9 +118,8 @@ def grid_of(args: argparse.Namespace) -> Grid:
 
 def tasks_of(grid: Grid, out: Path) -> list[TrialTask]:
     """One task per trial, each configuration checked by the training code's config classes."""
-    settings = {k: getattr(grid, k) for k in ("total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq")}
-    if grid.n_envs is not None:
-        settings["n_envs"] = grid.n_envs
+    names = ("total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq")
+    settings = {k: getattr(grid, k) for k in names if getattr(grid, k) is not None}  # None: TrainConfig's
     tasks = []
     for trial in grid.trials():
         try:

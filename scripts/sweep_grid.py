@@ -53,11 +53,11 @@ class Grid:
     scenarios: tuple[str, ...]
     seeds: tuple[int, ...]
     hp: Mapping[str, tuple[Any, ...]] = field(default_factory=dict)  # name -> its values
-    total_timesteps: int = 20_000  # env steps per trial
-    n_envs: int | None = None  # training envs per trial (None: the algorithm's default)
-    eval_freq: int = 5_000  # env steps between the training's own evaluations
-    n_eval_episodes: int = 10  # episodes per training evaluation
-    checkpoint_freq: int = 5_000  # env steps between resumable checkpoints
+    total_timesteps: int | None = None  # env steps per trial (None: the recipe's, agents.config.RECIPE_TIMESTEPS)
+    n_envs: int | None = None  # training envs per trial (None: the recipe's)
+    eval_freq: int | None = None  # env steps between the training's own evaluations (None: TrainConfig's)
+    n_eval_episodes: int | None = None  # episodes per training evaluation (None: TrainConfig's)
+    checkpoint_freq: int | None = None  # env steps between resumable checkpoints (None: TrainConfig's)
     protocols: tuple[str, ...] = ("paper-small", "random-small")  # evaluated after training
 
     def trials(self) -> list[Trial]:

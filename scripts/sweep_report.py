@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from agents.config import TrainConfig
+
 from .sweep_grid import Grid
 
 __all__ = ["summary_tables"]
@@ -24,13 +26,17 @@ def summary_tables(grid: Grid, trials: Mapping[str, Mapping[str, Any]]) -> str:
     for algo in grid.algos:
         for scenario in grid.scenarios:
             rows = [t for t in grid.trials() if t.algo == algo and t.scenario == scenario]
-            lines += [f"### {algo} trained on `{scenario}` ({grid.total_timesteps} steps per trial)", ""]
-            lines.append("| hyperparameters | seed | " + " | ".join(f"`{p}`" for p in grid.protocols) + " |")
-            lines.append("|---|---:|" + "---|" * len(grid.protocols))
+            steps = TrainConfig(algo=algo, scenario=scenario, total_timesteps=grid.total_timesteps).total_timesteps
+            lines += [f"### {algo} trained on `{scenario}` ({steps} steps per trial)", ""]
+            lines.append(
+                "| hyperparameters | seed | " + " | ".join(f"`{p}`" for p in grid.protocols) + " | train [s] |"
+            )
+            lines.append("|---|---:|" + "---|" * len(grid.protocols) + "---:|")
             for trial in rows:
                 record = trials.get(trial.id, {})
                 hp = ", ".join(f"{k}={v}" for k, v in trial.hp) or "defaults"
                 cells = " | ".join(_cell(record, p) for p in grid.protocols)
-                lines.append(f"| {hp} | {trial.seed} | {cells} |")
+                seconds = record.get("train_seconds")
+                lines.append(f"| {hp} | {trial.seed} | {cells} | {'-' if seconds is None else f'{seconds:.0f}'} |")
             lines.append("")
     return "\n".join(lines)

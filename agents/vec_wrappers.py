@@ -1,0 +1,92 @@
+"""SB3 ``VecEnv`` wrappers of the native training env: reward scale, and a noise level per episode."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+
+from pushenv.sb3_vec import PushSB3VecEnv
+from pushenv.vector import PushVectorEnv
+
+
+class ScaleVecReward(VecEnvWrapper):
+    """Multiply a VecEnv's rewards by a positive constant (``agents.envs.ScaleReward`` for vector envs)."""
+
+    def __init__(self, venv: VecEnv, scale: float) -> None:
+        super().__init__(venv)
+        self.scale = float(scale)
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = self.venv.step_wait()
+        return obs, (reward * self.scale).astype(np.float32), done, infos
+
+
+class RandomNoiseLevel(VecEnvWrapper):
+    """Domain randomization of the noise: each episode of each sub-env runs at a level drawn
+    uniformly in ``[low, high]`` times the scenario's noise (``PushVectorEnv.set_noise_scale``).
+
+    The levels come from this wrapper's own generator, seeded with ``seed``, so the envs' own
+    draws (starts, per-step normals) are those of the unrandomized env. An episode keeps its
+    level from its first step to its last: SB3 resets an ended sub-env inside ``step_wait``, and
+    the new level is set before the next step.
+    """
+
+    def __init__(self, venv: VecEnv, scales: tuple[float, float], seed: int) -> None:
+        super().__init__(venv)
+        low, high = (float(s) for s in scales)
+        if not (np.isfinite(low) and np.isfinite(high) and 0.0 <= low <= high):
+            raise ValueError(f"noise_scales must be (low, high) with 0 <= low <= high, got {scales!r}")
+        self.low, self.high = low, high
+        self.rng = np.random.default_rng([seed, 0x6E6F6973])  # a stream of its own ("nois")
+        self.target = native_vector_env(venv)
+
+    def seed(self, seed: int | None = None) -> Any:
+        """Seed the envs (sub-env i: ``seed + i``) and, from ``seed``, this wrapper's levels."""
+        if seed is not None:
+            self.rng = np.random.default_rng([seed, 0x6E6F6973])
+        return self.venv.seed(seed)
+
+    def _draw(self, index: np.ndarray) -> None:
+        if index.size:
+            self.target.set_noise_scale(self.rng.uniform(self.low, self.high, size=index.size), index)
+
+    def reset(self) -> Any:
+        self._draw(np.arange(self.num_envs))
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = self.venv.step_wait()
+        self._draw(np.flatnonzero(done))  # the episodes that start now
+        return obs, reward, done, infos
+
+
+class FixedEpisodes(VecEnvWrapper):
+    """Every ``reset()`` reseeds the envs with ``seed`` first: each evaluation of a training run
+    plays the same episodes (one per sub-env: the same starts, the same noise), so checkpoints are
+    compared on equal terms."""
+
+    def __init__(self, venv: VecEnv, seed: int) -> None:
+        super().__init__(venv)
+        self.base_seed = int(seed)
+
+    def reset(self) -> Any:
+        self.venv.seed(self.base_seed)
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
+
+
+def native_vector_env(venv: VecEnv) -> PushVectorEnv:
+    """The ``PushVectorEnv`` under a stack of VecEnv wrappers; ValueError if there is none."""
+    while isinstance(venv, VecEnvWrapper):
+        venv = venv.venv
+    if not isinstance(venv, PushSB3VecEnv):
+        raise ValueError(f"needs pushenv's native vector env (pushenv.sb3_vec), got {type(venv).__name__}")
+    return venv.venv

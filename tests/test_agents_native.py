@@ -1,0 +1,146 @@
+"""Training on the native vector env: per-sub-env noise levels, the wrappers, the training path."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.config import PPOConfig, TrainConfig  # noqa: E402
+from agents.envs import make_native_env  # noqa: E402
+from agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, native_vector_env  # noqa: E402
+from pushenv.vector import PushVectorEnv  # noqa: E402
+from pushenv.world import WorldParams  # noqa: E402
+
+
+def _run(venv: PushVectorEnv, steps: int, seed: int = 3) -> np.ndarray:
+    venv.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(steps):
+        obs, *_ = venv.step(rng.integers(0, 20, size=venv.num_envs))
+        out.append(obs)
+    return np.stack(out)
+
+
+def test_noise_scale_one_changes_nothing_and_scale_k_equals_k_times_the_noise() -> None:
+    base = PushVectorEnv(3, scenario="noisy")
+    unit = PushVectorEnv(3, scenario="noisy")
+    unit.set_noise_scale(1.0)
+    assert np.array_equal(_run(base, 30), _run(unit, 30))  # bit for bit
+
+    noise = WorldParams.from_env_arguments("noisy").noise
+    doubled = PushVectorEnv(
+        3, scenario="noisy", wheel_slip_std=2 * noise.wheel_slip_std, push_deflection_std=2 * noise.push_deflection_std
+    )
+    scaled = PushVectorEnv(3, scenario="noisy")
+    scaled.set_noise_scale(2.0)
+    assert np.allclose(_run(doubled, 30), _run(scaled, 30), atol=1e-6)  # rounding of std * z only
+
+    mixed = PushVectorEnv(3, scenario="noisy")
+    mixed.set_noise_scale([1.0, 2.0], index=[0, 2])
+    assert mixed.noise_scale.tolist() == [1.0, 1.0, 2.0]
+    run = _run(mixed, 30)
+    assert np.array_equal(run[:, 0], _run(base, 30)[:, 0]) and not np.array_equal(run[:, 2], _run(base, 30)[:, 2])
+
+
+@pytest.mark.parametrize(
+    "scale, index, match",
+    [
+        (math.nan, None, "finite"),
+        (-1.0, None, ">= 0"),
+        (50.0, None, "too large"),
+        (1.0, [5], r"index must be in \[0, 3\)"),
+    ],
+)
+def test_bad_noise_scales_are_refused(scale: float, index: list[int] | None, match: str) -> None:
+    venv = PushVectorEnv(3, scenario="noisy")
+    with pytest.raises(ValueError, match=match):
+        venv.set_noise_scale(scale, index)
+    assert venv.noise_scale.tolist() == [1.0, 1.0, 1.0]
+
+
+def test_random_noise_level_draws_per_episode_and_keeps_it_within_the_episode() -> None:
+    env = make_native_env("noisy", 4, seed=0, max_episode_steps=5, noise_scales=(1.0, 4.0))
+    target = native_vector_env(env)
+    env.reset()
+    levels = [target.noise_scale]
+    ends = []
+    for _ in range(12):
+        env.step_async(np.zeros(4, dtype=np.int64))
+        _, _, done, _ = env.step_wait()
+        levels.append(target.noise_scale)
+        ends.append(done)
+    for t, done in enumerate(ends):  # a level changes exactly where an episode ended
+        assert np.array_equal(levels[t + 1] != levels[t], done)
+    drawn = np.concatenate(levels)
+    assert drawn.min() >= 1.0 and drawn.max() <= 4.0 and len(np.unique(drawn)) > 4
+
+    again = make_native_env("noisy", 4, seed=0, max_episode_steps=5, noise_scales=(1.0, 4.0))
+    again.reset()
+    assert np.array_equal(native_vector_env(again).noise_scale, levels[0])  # seeded
+
+
+def test_fixed_episodes_replays_the_same_episodes_at_every_reset() -> None:
+    env = make_native_env("noisy", 3, seed=5_000, noise_scales=(1.0, 4.0), fixed_episodes=True)
+    assert isinstance(env, FixedEpisodes)
+    runs = []
+    for _ in range(2):
+        obs = [env.reset()]
+        for _ in range(10):
+            env.step_async(np.full(3, 7, dtype=np.int64))
+            obs.append(env.step_wait()[0])
+        runs.append(np.stack(obs))
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_wrappers_refuse_what_they_cannot_handle() -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.envs import make_env_fn
+
+    with pytest.raises(ValueError, match="native vector env"):
+        RandomNoiseLevel(DummyVecEnv([make_env_fn("noisy")]), (1.0, 2.0), 0)
+    with pytest.raises(ValueError, match="low <= high"):
+        make_native_env("noisy", 2, seed=0, noise_scales=(3.0, 1.0))
+
+
+@pytest.mark.parametrize(
+    "fields, match",
+    [
+        ({"noise_scales": (1.0, 4.0), "vec_env": "dummy"}, "needs vec_env='native'"),
+        ({"noise_scales": (1.0, 4.0), "scenario": "random"}, "no noise to scale"),
+        ({"noise_scales": (4.0, 1.0)}, "low <= high"),
+        ({"noise_scales": (1.0, math.inf)}, "low <= high"),
+    ],
+)
+def test_bad_noise_scales_in_the_configuration(fields: dict, match: str) -> None:
+    base = {"scenario": "noisy", "vec_env": "native"}
+    with pytest.raises(ValueError, match=match):
+        TrainConfig(**{**base, **fields})
+
+
+def test_native_training_with_noise_levels_writes_a_run(tmp_path: Path) -> None:
+    from agents.train import train
+
+    config = TrainConfig(
+        algo="ppo",
+        scenario="noisy",
+        total_timesteps=256,
+        n_envs=4,
+        vec_env="native",
+        noise_scales=(1.0, 4.0),
+        eval_freq=128,
+        n_eval_episodes=3,
+        checkpoint_freq=128,
+        output_dir=str(tmp_path / "run"),
+        algo_config=PPOConfig(n_steps=32, batch_size=64, n_epochs=1),
+    )
+    out = train(config, progress_bar=False)
+    curve = __import__("json").loads((out / "learning_curve.json").read_text())["points"]
+    assert [p["timesteps"] for p in curve] == [128, 256] and all(p["n_episodes"] == 3 for p in curve)
+    assert (out / "best_model.zip").is_file()
