@@ -32,9 +32,12 @@ __all__ = [
 ]
 
 
-def plot_learning_curves(out_path: str | os.PathLike[str], models_dir: str | os.PathLike[str] | None = None) -> Path:
-    """Figure of evaluation success rate vs env steps for every model card in ``models_dir``
-    (default: the shipped models); saved atomically."""
+def plot_learning_curves(
+    out_dir: str | os.PathLike[str], models_dir: str | os.PathLike[str] | None = None
+) -> list[Path]:
+    """One learning-curve figure per training scenario, ``out_dir/learning_curves_<scenario>.png``,
+    from every model card in ``models_dir`` (default: the shipped models), the seeds' mean and its
+    95 % bootstrap band (``agents.plots``); saved atomically. Returns the files written."""
     from agents.plots import plot_learning_curves as _plot
 
-    return _plot(out_path, SHIPPED_MODELS_DIR if models_dir is None else Path(models_dir))
+    return _plot(out_dir, SHIPPED_MODELS_DIR if models_dir is None else models_dir)
