@@ -196,7 +196,7 @@ def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Pat
     shipped = ship(out, f"{algo}-tiny", models_dir=tmp_path / "models")
     card = pushenv.io.load_json(shipped.with_suffix(".json"))
     assert card["algo"] == algo and card["learning_curve"]
-    figure = agents.plot_learning_curves(tmp_path / "curves.png", models_dir=tmp_path / "models")
+    (figure,) = agents.plot_learning_curves(tmp_path / "figures", models_dir=tmp_path / "models")
     assert figure.stat().st_size > 1000
 
 

@@ -92,3 +92,10 @@ def test_probability_of_improvement_of_identical_and_dominating_score_sets():
     assert probability_of_improvement(seeds, planner) == pytest.approx(expected)
     with pytest.raises(ValueError, match="same tasks"):
         probability_of_improvement(seeds, planner[:, :3])
+
+
+def test_the_batched_statistics_equal_one_call_per_resample():
+    for statistic in (iqm, np.mean):
+        batched = stratified_bootstrap_ci(PPO, statistic, reps=400, seed=2)
+        looped = stratified_bootstrap_ci(PPO, lambda x, f=statistic: float(f(x)), reps=400, seed=2)
+        assert batched == pytest.approx(looped, abs=1e-12)

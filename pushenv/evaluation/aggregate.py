@@ -39,6 +39,20 @@ def iqm(scores: Any) -> float:
     return float(flat[cut : flat.size - cut].mean())
 
 
+def _iqm_batched(samples: np.ndarray) -> np.ndarray:
+    flat = np.sort(samples.reshape(samples.shape[0], -1), axis=1)
+    cut = int(0.25 * flat.shape[1])
+    return flat[:, cut : flat.shape[1] - cut].mean(axis=1)
+
+
+def _mean_batched(samples: np.ndarray) -> np.ndarray:
+    return samples.reshape(samples.shape[0], -1).mean(axis=1)
+
+
+# The statistics evaluated on all resamples at once (the same values as one call per resample).
+_BATCHED: dict[Callable[..., Any], Callable[[np.ndarray], np.ndarray]] = {iqm: _iqm_batched, np.mean: _mean_batched}
+
+
 def stratified_bootstrap_ci(
     scores: Any,
     statistic: Callable[[np.ndarray], float] = iqm,
@@ -55,11 +69,10 @@ def stratified_bootstrap_ci(
         raise ValueError(f"reps must be >= 1, got {reps}")
     rng = np.random.default_rng(seed)
     runs, tasks = data.shape
-    columns = np.arange(tasks)
-    estimates = np.empty(reps)
-    for r in range(reps):
-        rows = rng.integers(0, runs, size=(runs, tasks))
-        estimates[r] = statistic(data[rows, columns])
+    rows = rng.integers(0, runs, size=(reps, runs, tasks))  # every resample's rows, in one draw
+    samples = data[rows, np.arange(tasks)]  # (reps, runs, tasks)
+    batched = _BATCHED.get(statistic)
+    estimates = batched(samples) if batched is not None else np.array([statistic(sample) for sample in samples])
     tail = 100.0 * (1.0 - confidence) / 2.0
     low, high = np.percentile(estimates, [tail, 100.0 - tail])
     return float(statistic(data)), float(low), float(high)
