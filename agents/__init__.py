@@ -3,10 +3,12 @@
 ``load_agent(name_or_path, scenario)`` returns a policy with SB3's ``predict`` signature that
 takes the env's *raw* observation, exactly like a planner: the egocentric feature transform
 (``agents.features``) runs inside ``predict``. ``"ppo"`` and ``"dqn"`` (``AGENT_NAMES``, the one
-list of agent names) name the shipped models ``<algo>-<scenario>.zip`` (``agents.paths``: the
-package's ``agents/models/``, then the user's model folder); the ``noisy`` scenario uses the
-``random`` models (trained without noise: how they cope with it is part of the comparison).
-Training: ``python -m scripts.train --help`` (docs/agents.md).
+list of agent names) name the models ``<algo>-<scenario>-seed<k>.zip``, one per training seed
+(``agents.paths``: the package's ``agents/models/``, then the user's model folder, or one
+``models_dir`` given instead): ``load_agent("ppo", "random", seed=3)``; without ``seed`` the
+lowest seed there is. ``available_seeds(algo, scenario)`` lists them. The ``noisy`` scenario
+has models of its own, trained under noise. Training: ``python -m scripts.train --help``, a
+sweep of seeds ``python -m scripts.sweep`` and ``python -m scripts.ship_sweep`` (docs/agents.md).
 
 Importing this package loads neither torch nor stable-baselines3; loading a model does.
 """
@@ -17,13 +19,14 @@ import os
 from pathlib import Path
 
 from agents.config import ALGOS as AGENT_NAMES
-from agents.paths import SHIPPED_MODELS_DIR, model_path, shipped_model_path, user_models_dir
+from agents.paths import SHIPPED_MODELS_DIR, available_seeds, model_path, shipped_model_path, user_models_dir
 from agents.policy import AgentPolicy, load_agent
 
 __all__ = [
     "AGENT_NAMES",
     "SHIPPED_MODELS_DIR",
     "AgentPolicy",
+    "available_seeds",
     "load_agent",
     "model_path",
     "shipped_model_path",

@@ -1,4 +1,4 @@
-"""``load_agent``: a model file (or a shipped agent's name) as a policy on the env's raw observation."""
+"""``load_agent``: a model file, or an agent's name and training seed, as a policy on the raw observation."""
 
 from __future__ import annotations
 
@@ -9,7 +9,18 @@ from typing import Any
 import numpy as np
 
 from agents.config import ALGOS
-from agents.paths import MODEL_NAME, MODEL_SCENARIO, check_scenario, find_model, model_dirs, model_path, model_stem
+from agents.paths import (
+    MODEL_NAME,
+    MODEL_SCENARIO,
+    ModelsDir,
+    available_seeds,
+    check_scenario,
+    check_seed,
+    find_model,
+    model_dirs,
+    model_path,
+    model_stem,
+)
 from pushenv.observation import decode
 
 
@@ -47,7 +58,9 @@ class AgentPolicy:
         return np.asarray(actions, dtype=np.int64), state
 
 
-def _resolve(name_or_path: str | os.PathLike[str], scenario: str) -> tuple[str, Path]:
+def _resolve(
+    name_or_path: str | os.PathLike[str], scenario: str, seed: int | None, models_dir: ModelsDir
+) -> tuple[str, Path]:
     """(policy name, model file) for ``load_agent``'s argument; the errors it documents."""
     if not isinstance(name_or_path, (str, os.PathLike)):
         raise TypeError(f"load_agent needs an agent name or a model path (str), got {type(name_or_path).__name__}")
@@ -55,42 +68,60 @@ def _resolve(name_or_path: str | os.PathLike[str], scenario: str) -> tuple[str, 
     if not isinstance(text, str) or not text:
         raise ValueError(f"load_agent needs an agent name {list(ALGOS)} or a model path, got {name_or_path!r}")
     if text in ALGOS:
-        path = model_path(text, scenario)
+        seeds = available_seeds(text, scenario, models_dir)
+        if seed is None and seeds:
+            seed = seeds[0]
+        path = model_path(text, scenario, seed, models_dir)
         if not path.is_file():
+            stem = model_stem(text, scenario, 0 if seed is None else seed)
+            which = "" if seed is None else f" seed {seed}"
+            have = f"available seeds: {seeds}" if seeds else "no seed of it is there"
             raise FileNotFoundError(
-                f"the {text} model for scenario {scenario!r} is missing (looked for {path.name} in "
-                f"{', '.join(map(str, model_dirs()))}); train it with python -m scripts.train --algo {text} "
-                f"--scenario {MODEL_SCENARIO[scenario]} --ship-as {model_stem(text, scenario)} (docs/agents.md)"
+                f"the {text} model{which} for scenario {scenario!r} is missing (looked for {path.name} in "
+                f"{', '.join(map(str, model_dirs(models_dir)))}; {have}); train it with python -m scripts.train "
+                f"--algo {text} --scenario {MODEL_SCENARIO[scenario]} --seed {0 if seed is None else seed} "
+                f"--ship-as {stem} (docs/agents.md)"
             )
-        return text, path
+        return text if seed is None else f"{text}@{seed}", path
+    if seed is not None:
+        raise ValueError(f"seed={seed!r} applies to the agent names {list(ALGOS)} only, not to {text!r}")
     path = Path(text)
     if path.is_dir():
         raise ValueError(f"{text!r} is a directory; give the model's .zip file (e.g. {text}/best_model.zip)")
     if path.exists():
         return path.stem, path
     if MODEL_NAME.fullmatch(text) and not text.endswith(".zip"):
-        found = find_model(text)
+        found = find_model(text, models_dir)
         if found is not None:
             return text, found
         raise ValueError(
             f"unknown agent {text!r}: not {list(ALGOS)} and no model {text}.zip in "
-            f"{', '.join(map(str, model_dirs()))}; or give a model path"
+            f"{', '.join(map(str, model_dirs(models_dir)))}; or give a model path"
         )
     raise FileNotFoundError(f"model file {text!r} does not exist")
 
 
-def load_agent(name_or_path: str | os.PathLike[str], scenario: str = "paper") -> AgentPolicy:
+def load_agent(
+    name_or_path: str | os.PathLike[str],
+    scenario: str = "paper",
+    seed: int | None = None,
+    models_dir: ModelsDir = None,
+) -> AgentPolicy:
     """A policy from a shipped agent name (``"ppo"``, ``"dqn"``), a model name, or a model file.
 
-    ``"ppo"``/``"dqn"`` mean ``<algo>-<scenario>.zip`` (``noisy`` -> the ``random`` model); any
-    other simple name (``"ppo-mine"``) is a file stem; both are searched in ``agents.paths``'
-    folders (shipped first, then the user's). Nothing in the file is unpickled
-    (``agents.loading``). ValueError for an unknown name or scenario or a model that does not fit
-    the env, FileNotFoundError for a missing file, ``pushenv.io.CorruptFileError`` for a damaged
-    or unsafe one; every message names the file.
+    ``"ppo"``/``"dqn"`` mean ``<algo>-<scenario>-seed<seed>.zip`` (``agents.paths``; ``seed``
+    None: the lowest training seed there is); any other simple name (``"ppo-mine"``) is a file
+    stem; both are searched in ``agents.paths``' folders (shipped first, then the user's), or in
+    ``models_dir`` alone if given. ``seed`` is for the agent names only. Nothing in the file is
+    unpickled (``agents.loading``). ValueError for an unknown name, scenario or seed, or a model
+    that does not fit the env, FileNotFoundError for a missing file (for a missing seed: naming
+    the seeds there are), ``pushenv.io.CorruptFileError`` for a damaged or unsafe one; every
+    message names the file.
     """
     from agents.loading import load_model
 
     check_scenario(scenario)
-    name, path = _resolve(name_or_path, scenario)
+    if seed is not None:
+        check_seed(seed)
+    name, path = _resolve(name_or_path, scenario, seed, models_dir)
     return AgentPolicy(load_model(path), name, path)

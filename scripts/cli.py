@@ -77,6 +77,16 @@ def output_dir(text: str) -> Path:
     return path
 
 
+def input_dir(text: str) -> Path:
+    """A folder that exists (to read from)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty string")
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is not a directory" if path.exists() else f"{path} does not exist")
+    return path
+
+
 def output_file(text: str) -> Path:
     """A file path that can be written (a folder is refused)."""
     if not text.strip():

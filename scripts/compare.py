@@ -3,6 +3,7 @@
     python -m scripts.compare                                  # all protocols, all available policies
     python -m scripts.compare --quick                          # random, noisy .. noisy-4x on 50 episodes each
     python -m scripts.compare --protocols paper --policies repush fixed-10 fixed-20 push-only
+    python -m scripts.compare --protocols paper --policies ppo repush-best --agent-models runs/models
 
 For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, every episode),
 ``<out>/<protocol>.md`` (the table it prints) and PNG figures beside them: success rates with
@@ -11,6 +12,14 @@ re-push planner also its particles (Fig. 8) and value map (Fig. 9). Protocols th
 their starts at different noise (``noisy``, ``noisy-2x`` .. ``noisy-4x``) also give
 ``<out>/noise_sweep.md`` and ``noise_sweep.png``: success against noise. Protocols and their
 seeds: ``pushenv.evaluation.protocols``; docs/evaluation.md records the results.
+
+An agent named ``ppo`` or ``dqn`` (given, or in the default "every available policy") runs once
+per training seed it has a model of for the protocol's scenario (``ppo@0`` .. ``ppo@4``, each
+on the same episodes as every policy); with two seeds or more the results keep every seed's
+runs and report the agent across seeds (``pushenv.evaluation.seeds``: mean and IQM of the
+seeds' success rates with bootstrap intervals, the probability of improvement over
+``repush-best``). ``ppo@3`` is that one seed, an ordinary policy. ``--agent-models DIR`` takes
+the agents' models from ``DIR`` instead of the shipped and the user's model folders.
 """
 
 from __future__ import annotations
@@ -34,8 +43,15 @@ from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluat
 from pushenv.io import atomic_write_text
 
 from .backends import RayBackend, open_backend
-from .cli import add_run_options, check_run_options, output_dir, run_main
-from .policies import ProjectPolicies, available_policies, check_policy_names, missing_agent_model
+from .cli import add_run_options, check_run_options, input_dir, output_dir, run_main
+from .policies import (
+    ProjectPolicies,
+    agent_seed,
+    agent_seeds,
+    available_policies,
+    check_policy_names,
+    missing_agent_model,
+)
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
@@ -57,6 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="policy names or agent model paths (default: every available policy)",
     )
+    parser.add_argument(
+        "--agent-models",
+        type=input_dir,
+        default=None,
+        metavar="DIR",
+        help="take the agents' models (<algo>-<scenario>-seed<k>.zip) from DIR only "
+        "(default: the shipped models, then the user's model folder)",
+    )
     parser.add_argument("--out", type=output_dir, default=Path("results"), help="output directory (default: results/)")
     parser.add_argument(
         "--quick", action="store_true", help="smoke run: " + ", ".join(f"{a} -> {b}" for a, b in QUICK_VARIANT.items())
@@ -70,44 +94,71 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
 
     With explicit ``--policies`` every policy must build on every protocol's scenario. With the
     default (every available policy) an agent that cannot run (no learning libraries, or no
-    shipped model for some scenario) is skipped, and the returned notes say so in one line each.
+    model for some scenario) is skipped, and the returned notes say so in one line each. An
+    agent's ``ppo`` spec stays one spec here; ``specs_for`` expands it per protocol into its seeds.
     """
     protocols = [QUICK_VARIANT.get(p, p) if args.quick else p for p in args.protocols]
     unknown = [p for p in protocols if p not in protocol_names()]
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
     scenarios = tuple(dict.fromkeys(get_protocol(p).scenario for p in protocols))
+    models = getattr(args, "agent_models", None)
     notes: list[str] = []
     if args.policies is not None:
         specs = [parse_policy(t) for t in args.policies]
-        check_policy_names([s.name for s in specs], scenarios)
+        check_policy_names([s.name for s in specs], scenarios, models)
     else:
-        specs = [PolicySpec(name) for name in available_policies()]
+        specs = [PolicySpec(name) for name in available_policies(models_dir=models)]
         skipped = [name for name in agents.AGENT_NAMES if name not in [s.name for s in specs]]
         if skipped:
-            notes.append(f"agents {', '.join(skipped)} skipped: {missing_agent_model(skipped[0], scenarios[0])}")
+            why = missing_agent_model(skipped[0], scenarios[0], models)
+            notes.append(f"agents {', '.join(skipped)} skipped: {why}")
     if len({s.label for s in specs}) != len(specs):
         raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
     check_run_options(args)
-    build = ProjectPolicies(progress=not args.no_progress)
-    for spec in specs:  # model files, and policies given keyword arguments, are built now: bad ones fail first
-        if spec.kwargs or not (planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
-            for scenario in scenarios:
-                if spec.name not in agents.AGENT_NAMES or missing_agent_model(spec.name, scenario) is None:
+    build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
+    for scenario in scenarios:
+        expanded, _ = expand_agents(specs, scenario, models)
+        labels = [s.label for s in expanded]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"policy list repeats a policy once the agents' seeds are listed ({scenario}): {labels}")
+        for spec in expanded:  # model files, and policies given keyword arguments, are built now: bad ones fail first
+            if spec.kwargs or not (planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
+                if agent_seed(spec.name) is None or missing_agent_model(spec.name, scenario, models) is None:
                     get_policy(spec, scenario, build=build)
     return protocols, specs, notes
 
 
-def specs_for(specs: Sequence[PolicySpec], scenario: str, explicit: bool, notes: list[str]) -> list[PolicySpec]:
-    """The policies that run on ``scenario``: default agents need a shipped model for it."""
+def expand_agents(
+    specs: Sequence[PolicySpec], scenario: str, models_dir: Path | None = None
+) -> tuple[list[PolicySpec], list[str]]:
+    """``specs`` with each agent name (``ppo``, ``dqn``) replaced by one spec per training seed it
+    has a model of for ``scenario`` (``ppo@0``, ``ppo@1``, ...), and the names so expanded."""
+    out: list[PolicySpec] = []
+    expanded: list[str] = []
+    for spec in specs:
+        if spec.name in agents.AGENT_NAMES:
+            seeds = agent_seeds(spec.name, scenario, models_dir)
+            out += [PolicySpec(f"{spec.name}@{k}", spec.kwargs) for k in seeds]
+            expanded.append(spec.name)
+        else:
+            out.append(spec)
+    return out, expanded
+
+
+def specs_for(
+    specs: Sequence[PolicySpec], scenario: str, explicit: bool, notes: list[str], models_dir: Path | None = None
+) -> tuple[list[PolicySpec], list[str]]:
+    """The policies that run on ``scenario`` (default agents need a model for it), every agent
+    expanded into its seeds (``expand_agents``), and the agent names so expanded."""
     kept = []
     for spec in specs:
-        missing = missing_agent_model(spec.name, scenario) if spec.name in agents.AGENT_NAMES else None
+        missing = missing_agent_model(spec.name, scenario, models_dir) if spec.name in agents.AGENT_NAMES else None
         if missing and not explicit:
             notes.append(f"{spec.name}: {missing}; skipped on this protocol")
             continue
         kept.append(spec)
-    return kept
+    return expand_agents(kept, scenario, models_dir)
 
 
 def _safe(label: str) -> str:
@@ -139,12 +190,13 @@ def planner_figures(
     return paths
 
 
-def agent_figures(specs: Sequence[PolicySpec], out: Path) -> list[Path]:
-    """The shipped agents' learning curves, when agents are compared."""
-    if not any(s.name in agents.AGENT_NAMES for s in specs):
+def agent_figures(specs: Sequence[PolicySpec], out: Path, models_dir: Path | None = None) -> list[Path]:
+    """The agents' learning curves (of every model card in the shipped folder, or ``models_dir``),
+    when agents are compared."""
+    if not any(agent_seed(s.name) is not None for s in specs):
         return []
     try:
-        return [Path(agents.plot_learning_curves(out / "agents_learning_curves.png"))]
+        return [Path(agents.plot_learning_curves(out / "agents_learning_curves.png", models_dir))]
     except (FileNotFoundError, ValueError) as exc:  # no training logs shipped
         print(f"note: no learning curves ({exc})")
         return []
@@ -181,15 +233,21 @@ def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
 
 
 def run_protocol(
-    name: str, specs: list[PolicySpec], args: argparse.Namespace, folder: ResultsFolder, backend: Backend
+    name: str,
+    specs: list[PolicySpec],
+    args: argparse.Namespace,
+    folder: ResultsFolder,
+    backend: Backend,
+    aggregate: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary table."""
+    """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary
+    table; ``aggregate``: the agents whose seed runs (``ppo@k``) are reported across seeds."""
     protocol = get_protocol(name)
-    build = ProjectPolicies(progress=not args.no_progress)
+    build = ProjectPolicies(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
     start = time.perf_counter()
     runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
     wall = time.perf_counter() - start
-    document = results_document(protocol, runs, wall, backend.workers)
+    document = results_document(protocol, runs, wall, backend.workers, aggregate)
     for path in write_results(folder.out, document):
         folder.record(path)
     folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
@@ -220,15 +278,19 @@ def _run_on(
     print(f"policies: {', '.join(s.label for s in all_specs)}; protocols: {', '.join(protocols)}; workers: {where}")
     for note in notes:
         print(f"note: {note}")
-    settings = {"protocols": protocols, "policies": [s.label for s in all_specs], "workers": workers}
+    models = getattr(args, "agent_models", None)
+    settings: dict[str, Any] = {"protocols": protocols, "policies": [s.label for s in all_specs], "workers": workers}
+    if models is not None:
+        settings["agent_models"] = str(models)
     documents = {}
     with ResultsFolder(args.out, settings) as folder:
         for name in protocols:
             protocol_notes: list[str] = []
-            specs = specs_for(all_specs, get_protocol(name).scenario, args.policies is not None, protocol_notes)
+            explicit = args.policies is not None
+            specs, aggregate = specs_for(all_specs, get_protocol(name).scenario, explicit, protocol_notes, models)
             for note in protocol_notes:
                 print(f"note ({name}): {note}")
-            documents[name] = run_protocol(name, specs, args, folder, backend)
+            documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
         sweeps = noise_sweeps([get_protocol(p) for p in protocols])
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
@@ -237,10 +299,11 @@ def _run_on(
             atomic_write_text(args.out / f"{stem}.md", table)
             folder.record(args.out / f"{stem}.md")
             folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
-        build = ProjectPolicies(progress=not args.no_progress)
-        for path in planner_figures(all_specs, [get_protocol(p) for p in protocols], args.out, build):
+        build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
+        planner_specs = [s for s in all_specs if planners.is_policy_name(s.name)]
+        for path in planner_figures(planner_specs, [get_protocol(p) for p in protocols], args.out, build):
             folder.record(path)
-        for path in agent_figures(all_specs, args.out):
+        for path in agent_figures(all_specs, args.out, models):
             folder.record(path)
     manifest = args.out / "manifest.json"
     print(f"\nwrote {len(folder.document['files'])} files to {args.out} (list and hashes: {manifest})")

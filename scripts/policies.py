@@ -5,8 +5,8 @@ Three sources of names, each asked through its own package's API (no probing):
 - the evaluator's built-in baseline (``"straight"``: ``pushenv.evaluation.policies``);
 - the planners (``planners.make_policy(name, scenario, **kwargs)``: ``"approach-push"``,
   ``"repush-best"``, ``"fixed-12.5"``, ...);
-- the agents (``agents.load_agent(name_or_path, scenario)``: ``"ppo"``, ``"dqn"``, or the path
-  of a model file).
+- the agents (``agents.load_agent(name_or_path, scenario, seed=k)``: ``"ppo"``, ``"dqn"``,
+  ``"ppo@3"`` (training seed 3), or the path of a model file).
 
 ``build_policy`` is the builder handed to ``pushenv.evaluation.evaluate``; ``check_policy_names``
 names every bad policy before any work starts.
@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import agents
+import agents.paths
 import planners
 from planners.repush import is_repush_policy_name
 from pushenv.evaluation.policies import BUILTIN_POLICIES, Policy, PolicySpec, build_builtin
@@ -30,6 +31,8 @@ __all__ = [
     "RL_EXTRA",
     "ProjectPolicies",
     "agent_names",
+    "agent_seed",
+    "agent_seeds",
     "agents_installed",
     "available_policies",
     "build_policy",
@@ -55,43 +58,93 @@ def _is_model_path(name: str) -> bool:
     return name.endswith(".zip") or "/" in name or Path(name).suffix != ""
 
 
-def missing_agent_model(name: str, scenario: str) -> str | None:
-    """Why shipped agent ``name`` cannot run on ``scenario`` (no learning libraries, no model), else None."""
+def agent_seed(name: str) -> tuple[str, int | None] | None:
+    """``(algo, seed)`` for an agent's policy name: ``"ppo"`` -> ("ppo", None) (the lowest seed, or
+    in the comparison every seed), ``"ppo@3"`` -> ("ppo", 3); None for a name of no agent.
+    ValueError for ``<agent>@<not a seed>``."""
+    if name in agents.AGENT_NAMES:
+        return name, None
+    if name.endswith(".zip") or "/" in name:  # a model file
+        return None
+    algo, at, seed = name.partition("@")
+    if not at or algo not in agents.AGENT_NAMES:
+        return None
+    if not (seed.isascii() and seed.isdigit()) or (len(seed) > 1 and seed[0] == "0"):
+        raise ValueError(f"policy {name!r}: not a valid name of the form {algo}@<seed> (a seed is an integer >= 0)")
+    return algo, int(seed)
+
+
+def missing_agent_model(name: str, scenario: str, models_dir: str | Path | None = None) -> str | None:
+    """Why agent ``name`` (``ppo``, ``ppo@3``) cannot run on ``scenario`` (no learning libraries, no
+    model for it or for that seed), else None."""
+    parsed = agent_seed(name)
+    if parsed is None:
+        raise ValueError(f"{name!r} is no agent name: {list(agents.AGENT_NAMES)}, optionally with @<seed>")
+    algo, seed = parsed
     if not agents_installed():
         return f"the agents need stable-baselines3 and torch ({RL_EXTRA})"
-    path = agents.model_path(name, scenario)
-    if path.is_file():
+    seeds = agents.available_seeds(algo, scenario, models_dir)
+    if seed is None and seeds:
         return None
-    stem = agents.shipped_model_path(name, scenario).stem
+    if seed is not None and seed in seeds:
+        return None
+    folders = ", ".join(map(str, agents.paths.model_dirs(models_dir)))
+    stem = agents.paths.model_stem(algo, scenario, 0 if seed is None else seed)
+    command = (
+        f"`python -m scripts.train --algo {algo} --scenario {agents.paths.MODEL_SCENARIO[scenario]} "
+        f"--seed {0 if seed is None else seed} --ship-as {stem}`"
+    )
+    if seed is None:
+        return f"no {algo} model for scenario {scenario!r} (no {stem}.zip nor other seed in {folders}; train {command})"
     return (
-        f"no {name} model for scenario {scenario!r} ({path}, nor in {agents.user_models_dir()}; train one with "
-        f"`python -m scripts.train --algo {name} --ship-as {stem}`)"
+        f"no {algo} model of seed {seed} for scenario {scenario!r} ({stem}.zip is in none of {folders}); "
+        f"available seeds: {seeds or 'none'}"
     )
 
 
-def agent_names(scenario: str | None = None) -> list[str]:
-    """Shipped agents that can run now, on ``scenario`` (on any scenario if None)."""
+def agent_seeds(name: str, scenario: str, models_dir: str | Path | None = None) -> list[int]:
+    """The training seeds agent ``name`` (``ppo``, ``dqn``) has a model of for ``scenario``."""
+    return agents.available_seeds(name, scenario, models_dir) if agents_installed() else []
+
+
+def agent_names(scenario: str | None = None, models_dir: str | Path | None = None) -> list[str]:
+    """Agents that can run now, on ``scenario`` (on any scenario if None): a model of some seed exists."""
     scenarios = [scenario] if scenario is not None else ["paper", "random", "noisy"]
-    return [n for n in agents.AGENT_NAMES if any(missing_agent_model(n, s) is None for s in scenarios)]
+    return [n for n in agents.AGENT_NAMES if any(missing_agent_model(n, s, models_dir) is None for s in scenarios)]
 
 
-def available_policies(scenario: str | None = None) -> list[str]:
-    """Every policy name that would build now: built-ins, planners, shipped agents (for ``scenario``)."""
-    return list(BUILTIN_POLICIES) + planners.policy_names() + agent_names(scenario)
+def available_policies(
+    scenario: str | None = None, models_dir: str | Path | None = None, seeds: bool = False
+) -> list[str]:
+    """Every policy name that would build now: built-ins, planners, agents (for ``scenario``).
+
+    ``seeds``: also every agent's ``<agent>@<seed>`` names (on ``scenario``, or on any scenario)."""
+    names = list(BUILTIN_POLICIES) + planners.policy_names() + agent_names(scenario, models_dir)
+    if seeds:
+        scenarios = [scenario] if scenario is not None else ["paper", "random", "noisy"]
+        for algo in agent_names(scenario, models_dir):
+            found = sorted({k for s in scenarios for k in agent_seeds(algo, s, models_dir)})
+            names += [f"{algo}@{k}" for k in found]
+    return names
 
 
-def check_policy_names(names: list[str], scenarios: tuple[str, ...] = ()) -> None:
+def check_policy_names(names: list[str], scenarios: tuple[str, ...] = (), models_dir: str | Path | None = None) -> None:
     """ValueError naming every unknown policy or missing model (for any of ``scenarios``), before any work."""
     problems = []
     for name in names:
         if name in BUILTIN_POLICIES or planners.is_policy_name(name):
             continue
         family = planners.policy_family(name)
+        try:
+            agent = agent_seed(name)
+        except ValueError as exc:
+            problems.append(str(exc).removeprefix("policy "))
+            continue
         if family is not None:
             problems.append(f"{name!r}: not a valid name of the form {family}")
-        elif name in agents.AGENT_NAMES:
+        elif agent is not None:
             for scenario in scenarios or ("paper",):
-                missing = missing_agent_model(name, scenario)
+                missing = missing_agent_model(name, scenario, models_dir)
                 if missing:
                     problems.append(f"{name!r}: {missing}")
         elif _is_model_path(name):
@@ -103,16 +156,27 @@ def check_policy_names(names: list[str], scenarios: tuple[str, ...] = ()) -> Non
             problems.append(f"{name!r}: unknown policy")
     if problems:
         more = "".join(f", and any {f}" for f in planners.policy_families())
-        raise ValueError("bad policy name(s): " + "; ".join(problems) + f". Available: {available_policies()}{more}")
+        more += ", and <agent>@<seed> for an agent's training seed"
+        available = available_policies(models_dir=models_dir, seeds=True)
+        raise ValueError("bad policy name(s): " + "; ".join(problems) + f". Available: {available}{more}")
 
 
-def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None, progress: bool = True) -> Policy:
+def build_policy(
+    spec: PolicySpec,
+    scenario: str,
+    noise: NoiseConfig | None = None,
+    progress: bool = True,
+    models_dir: str | Path | None = None,
+) -> Policy:
     """The policy object for ``spec`` on ``scenario`` (built-in, planner or agent).
 
     ``noise`` (None: the scenario's) is the world's noise where it differs from the scenario's
     (a noise-sweep protocol); it is handed to the re-push planners, of which the ``-best``
     variants model it (their particles are pushed under it). The agents and the other planners
-    act the same under any noise. ``progress``: the planners' build bars.
+    act the same under any noise. ``progress``: the planners' build bars. An agent is ``ppo``
+    (its lowest training seed), ``ppo@3`` (seed 3; ValueError naming the seeds there are if it
+    is missing) or a model file; ``models_dir``: the one folder its models are taken from
+    (None: the shipped folder, then the user's).
     """
     if spec.name in BUILTIN_POLICIES:
         return build_builtin(spec, scenario, noise)
@@ -132,14 +196,22 @@ def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = No
     family = planners.policy_family(spec.name)
     if family is not None:
         raise ValueError(f"policy {spec.name!r}: not a valid name of the form {family}")
-    if spec.name in agents.AGENT_NAMES or _is_model_path(spec.name):
+    agent = agent_seed(spec.name)
+    if agent is not None or _is_model_path(spec.name):
         if not agents_installed():
             raise ValueError(f"policy {spec.name!r}: the agents need stable-baselines3 and torch ({RL_EXTRA})")
+        if agent is not None:
+            algo, seed = agent
+            missing = missing_agent_model(spec.name, scenario, models_dir)
+            if missing:
+                raise ValueError(f"policy {spec.name!r}: {missing}")
+            agent_policy: Any = agents.load_agent(algo, scenario, seed=seed, models_dir=models_dir, **kwargs)
+            return agent_policy
         try:
-            agent: Any = agents.load_agent(spec.name, scenario, **kwargs)
+            agent_policy = agents.load_agent(spec.name, scenario, **kwargs)
         except FileNotFoundError as exc:
             raise ValueError(f"policy {spec.name!r}: model not found ({exc})") from exc
-        return agent
+        return agent_policy
     raise ValueError(f"unknown policy {spec.name!r}; available: {available_policies()}")
 
 
@@ -147,10 +219,13 @@ def build_policy(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = No
 class ProjectPolicies:
     """The evaluator's builder for every name of the project (picklable, so workers get it).
 
-    ``ProjectPolicies(progress=False)`` silences the planners' build bars too.
+    ``ProjectPolicies(progress=False)`` silences the planners' build bars too;
+    ``ProjectPolicies(models_dir=DIR)`` takes the agents' models from ``DIR`` alone
+    (``scripts.compare --agent-models DIR``).
     """
 
     progress: bool = True
+    models_dir: Path | None = None
 
     def __call__(self, spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None) -> Policy:
-        return build_policy(spec, scenario, noise, self.progress)
+        return build_policy(spec, scenario, noise, self.progress, self.models_dir)

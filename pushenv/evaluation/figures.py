@@ -1,6 +1,7 @@
 """The comparison's figures (matplotlib, Agg backend, PNG written atomically beside the results).
 
-- ``success_figure``: success rate with its 95 % Wilson interval for every policy;
+- ``success_figure``: success rate with its 95 % Wilson interval for every policy (an agent
+  run with several training seeds: the seeds' mean with its bootstrap interval, and a dot per seed);
 - ``trajectory_figure``: one episode split into its phases, robot and object drawn at every
   step, coloured by mode as in the paper's Fig. 10 (robot blue when pushing, green when
   approaching, teal when re-approaching; object red);
@@ -27,7 +28,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
-from pushenv.evaluation.report import noise_sweep  # noqa: E402
+from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
 from pushenv.io import atomic_path  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
 
@@ -54,21 +55,36 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
-    """Bar chart of success rates with 95 % Wilson intervals, one bar per policy."""
-    summary = document["summary"]
-    labels = [s["policy"] for s in summary]
-    rate = np.array([100 * s["success_rate"] for s in summary])
-    low = np.clip(rate - np.array([100 * s["wilson_low"] for s in summary]), 0.0, None)
-    high = np.clip(np.array([100 * s["wilson_high"] for s in summary]) - rate, 0.0, None)
+    """Bar chart of success rates with 95 % Wilson intervals, one bar per policy; an agent run
+    with several training seeds is one bar: the mean of its seeds' rates with the 95 %
+    bootstrap interval over seeds, each seed's rate drawn as a dot."""
+    rows = table_rows(document)
+    labels = [row_label(r) for r in rows]
+    intervals = np.array([[100 * v for v in rate_interval(r)] for r in rows]).reshape(len(rows), 3)
+    rate = intervals[:, 0]
+    low = np.clip(rate - intervals[:, 1], 0.0, None)
+    high = np.clip(intervals[:, 2] - rate, 0.0, None)
     fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(labels) + 2), 3.6))
     x = np.arange(len(labels))
     ax.bar(x, rate, color="tab:blue", alpha=0.75)
     ax.errorbar(x, rate, yerr=np.vstack([low, high]), fmt="none", ecolor="black", capsize=4)
-    for xi, s in zip(x, summary):
-        ax.text(float(xi), 2, f"{s['successes']}/{s['episodes']}", ha="center", va="bottom", fontsize=8, color="white")
+    across = False
+    for xi, s in zip(x, rows):
+        if "runs" in s:
+            across = True
+            per_seed = 100 * np.asarray(s["success_rate"]["per_seed"])
+            spread = np.linspace(-0.2, 0.2, per_seed.size) if per_seed.size > 1 else np.zeros(1)
+            ax.plot(xi + spread, per_seed, "o", ms=4, color="tab:orange", mec="black", mew=0.5, zorder=3)
+            text = f"{len(s['seeds'])} seeds"
+        else:
+            text = f"{s['successes']}/{s['episodes']}"
+        ax.text(float(xi), 2, text, ha="center", va="bottom", fontsize=8, color="white")
     ax.set_xticks(x, labels, rotation=30, ha="right")
     ax.set_ylim(0, 105)
-    ax.set_ylabel("success rate [%] (95 % Wilson interval)")
+    if across:
+        ax.set_ylabel("success rate [%] (95 % Wilson interval;\nagents: mean of seeds, 95 % bootstrap; dots: seeds)")
+    else:
+        ax.set_ylabel("success rate [%] (95 % Wilson interval)")
     ax.set_title(f"{document['protocol']}: {document['episodes']} episodes")
     ax.grid(axis="y", alpha=0.3)
     return _save(fig, path)
@@ -89,7 +105,8 @@ def _sweep_style(label: str, k: int) -> dict[str, Any]:
 
 def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Success rate [%] with 95 % Wilson intervals against the push deflection std [deg] (the wheel
-    slip grows in proportion), one line per policy present in every document."""
+    slip grows in proportion), one line per policy present in every document (an agent run with
+    several training seeds: the seeds' mean with its bootstrap interval)."""
     if len(documents) < 2:
         raise ValueError(f"noise_sweep_figure needs at least 2 protocols, got {len(documents)}")
     docs, series = noise_sweep(documents)
@@ -98,13 +115,13 @@ def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Pa
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
     low_ones, others = [], 0
     for k, label in enumerate(labels):
-        rows = series[label]
-        rate = np.array([100 * r["success_rate"] for r in rows])
+        intervals = 100 * np.array([rate_interval(r) for r in series[label]])
+        rate = intervals[:, 0]
         if rate.max() < SWEEP_FLOOR:
             low_ones.append(label)
             continue
-        low = np.clip(rate - np.array([100 * r["wilson_low"] for r in rows]), 0.0, None)
-        high = np.clip(np.array([100 * r["wilson_high"] for r in rows]) - rate, 0.0, None)
+        low = np.clip(rate - intervals[:, 1], 0.0, None)
+        high = np.clip(intervals[:, 2] - rate, 0.0, None)
         shift = (k - (len(labels) - 1) / 2) * 0.06  # [deg]: keep the interval bars apart
         style = _sweep_style(label, others)
         others += style["linestyle"] == ":"

@@ -4,6 +4,12 @@ Mean steps are given two ways, since they answer different questions: over succe
 episodes only (how fast a policy is when it works; the paper's "average of steps" is most
 likely this) and over all episodes (failures count with the steps they took before leaving
 the workspace or hitting the step limit).
+
+An agent trained with several seeds runs as one policy per seed (``ppo@0``, ``ppo@1``, ...);
+``results_document(..., aggregate=["ppo"])`` keeps every seed's summary and episodes and adds
+its across-seed record (``pushenv.evaluation.seeds``) under ``aggregates``. The tables show
+such an agent as one row of across-seed statistics, and ``markdown_table`` adds the table
+"Across training seeds" with every seed's rate.
 """
 
 from __future__ import annotations
@@ -15,8 +21,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from pushenv.evaluation.aggregate import BOOTSTRAP_REPS
 from pushenv.evaluation.protocols import Protocol
 from pushenv.evaluation.runner import PolicyRun
+from pushenv.evaluation.seeds import CONFIDENCE, REFERENCE, aggregate_seeds, seed_groups
 from pushenv.evaluation.stats import (
     PERMUTATIONS,
     discordant_pairs,
@@ -32,9 +40,14 @@ __all__ = [
     "summarize",
     "pairwise_mcnemar",
     "results_document",
+    "rate_interval",
+    "table_rows",
+    "seed_aggregates",
+    "seeds_table",
     "markdown_table",
     "noise_sweep",
     "noise_sweep_table",
+    "row_label",
     "versus_reference",
     "threshold_sweep_table",
     "write_results",
@@ -112,11 +125,58 @@ def _check_paired(a: PolicyRun, b: PolicyRun) -> None:
         raise ValueError(f"policies {a.spec.label!r} and {b.spec.label!r} did not run on the same seeds")
 
 
+def seed_aggregates(runs: Mapping[str, PolicyRun], names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """The across-seed record of each of ``names`` whose runs ``<name>@<seed>`` (at least two
+    seeds) are among ``runs``; its probability of improvement is over ``REFERENCE`` if it ran."""
+    reference = runs.get(REFERENCE)
+    out = {}
+    for name, pairs in seed_groups(runs, names).items():
+        seed_runs = [runs[label] for _, label in pairs]
+        for run in seed_runs:
+            if reference is not None:
+                _check_paired(run, reference)
+            _check_paired(run, seed_runs[0])
+        out[name] = aggregate_seeds(
+            name,
+            [k for k, _ in pairs],
+            [summarize(run).as_dict() for run in seed_runs],
+            [[r.episode_return for r in run.results] for run in seed_runs],
+            None if reference is None else (REFERENCE, [r.episode_return for r in reference.results]),
+        )
+    return out
+
+
+AGGREGATE_NOTE = (
+    "an agent run with several training seeds (runs <name>@<seed>): success rate mean and IQM across the seeds' "
+    f"rates with {100 * CONFIDENCE:g} % stratified-bootstrap intervals over seeds ({BOOTSTRAP_REPS} resamples); "
+    "steps and counts: means of the seeds' values; probability_of_improvement: P(a seed's episode return > "
+    "the reference's on the same episode) + P(tie) / 2, averaged over episodes and seeds, bootstrap over seeds"
+)
+
+
 def results_document(
-    protocol: Protocol, runs: Mapping[str, PolicyRun], wall_seconds: float, workers: int
+    protocol: Protocol,
+    runs: Mapping[str, PolicyRun],
+    wall_seconds: float,
+    workers: int,
+    aggregate: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """The JSON-ready record of one protocol: summaries, paired tests, every episode."""
-    return {
+    """The JSON-ready record of one protocol: summaries, paired tests, every episode; and, for
+    each name of ``aggregate`` run with several training seeds (labels ``<name>@<seed>``), its
+    across-seed record under ``aggregates`` (``seed_aggregates``; the key is there only then)."""
+    aggregates = seed_aggregates(runs, aggregate)
+    in_aggregates = {label for agg in aggregates.values() for label in agg["runs"]}
+    notes = {
+        "mean_steps_success": "mean steps over successful episodes only",
+        "mean_steps_all": "mean steps over all episodes (failures count the steps they took)",
+        "bound": "straight-line bound: ceil(object start to goal square distance / 10 mm) [steps]",
+        "success_interval": "95 % Wilson score interval",
+        "mcnemar": "two-sided exact McNemar test on paired episodes (same seeds); a_only = a succeeded, b failed",
+    }
+    if aggregates:
+        notes["aggregates"] = AGGREGATE_NOTE
+        notes["mcnemar"] += "; the runs of an across-seed aggregate are left out"
+    document: dict[str, Any] = {
         "protocol": protocol.name,
         "scenario": protocol.scenario,
         "description": protocol.description,
@@ -125,17 +185,29 @@ def results_document(
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": wall_seconds,
         "workers": workers,
-        "notes": {
-            "mean_steps_success": "mean steps over successful episodes only",
-            "mean_steps_all": "mean steps over all episodes (failures count the steps they took)",
-            "bound": "straight-line bound: ceil(object start to goal square distance / 10 mm) [steps]",
-            "success_interval": "95 % Wilson score interval",
-            "mcnemar": "two-sided exact McNemar test on paired episodes (same seeds); a_only = a succeeded, b failed",
-        },
+        "notes": notes,
         "summary": [summarize(run).as_dict() for run in runs.values()],
-        "mcnemar": pairwise_mcnemar(runs),
+        "mcnemar": pairwise_mcnemar({k: v for k, v in runs.items() if k not in in_aggregates}),
         "runs": {label: [r.as_dict() for r in run.results] for label, run in runs.items()},
     }
+    if aggregates:
+        document["aggregates"] = aggregates
+    return document
+
+
+def table_rows(document: Mapping[str, Any]) -> list[Mapping[str, Any]]:
+    """The document's table rows in order: each summary of a single run, and in place of an
+    agent's seed runs (at its first) its across-seed record (a dict with ``"runs"``)."""
+    aggregates = document.get("aggregates", {})
+    owner = {label: name for name, agg in aggregates.items() for label in agg["runs"]}
+    out: list[Mapping[str, Any]] = []
+    for s in document["summary"]:
+        name = owner.get(s["policy"])
+        if name is None:
+            out.append(s)
+        elif s["policy"] == aggregates[name]["runs"][0]:
+            out.append(aggregates[name])
+    return out
 
 
 def _fmt(value: float | None, digits: int = 1) -> str:
@@ -156,7 +228,10 @@ def markdown_table(document: Mapping[str, Any], pairwise: bool = True) -> str:
         "steps / bound, successes | mean steps, all episodes | mean re-pushes | left workspace | step limit |",
         "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for s in document["summary"]:
+    for s in table_rows(document):
+        if "runs" in s:
+            lines.append(_aggregate_row(s))
+            continue
         lines.append(
             f"| {s['policy']} | {s['episodes']} | {s['successes']} | "
             f"{100 * s['success_rate']:.1f} % [{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}] | "
@@ -169,7 +244,10 @@ def markdown_table(document: Mapping[str, Any], pairwise: bool = True) -> str:
         "failures count the steps they took. Bound: ceil(object-to-goal-square distance / 10 mm), "
         "the fewest steps any policy could need.",
     ]
-    labels = [s["policy"] for s in document["summary"]]
+    aggregates = document.get("aggregates", {})
+    if aggregates:
+        lines += ["", _AGGREGATE_ROWS_NOTE, "", *seeds_table(document)]
+    labels = [s["policy"] for s in table_rows(document) if "runs" not in s]
     if pairwise and len(labels) > 1:
         lines += [
             "",
@@ -188,22 +266,98 @@ def markdown_table(document: Mapping[str, Any], pairwise: bool = True) -> str:
                     t = document["mcnemar"][a][b]
                     cells.append(f"{_fmt_p(t['p'])} ({t['a_only']}/{t['b_only']})")
             lines.append(f"| {a} | " + " | ".join(cells) + " |")
+        if aggregates:
+            lines += ["", "(An agent run with several training seeds is compared across seeds above, not here.)"]
     return "\n".join(lines) + "\n"
+
+
+_AGGREGATE_ROWS_NOTE = (
+    "A row `<agent> (k seeds)` is an agent trained with k seeds, every seed run on the same episodes: its "
+    f"success rate is the mean of the seeds' rates [{100 * CONFIDENCE:g} % stratified-bootstrap interval over "
+    "seeds], marked *across seeds*; episodes are k x the protocol's, and the other columns are the means of "
+    "the seeds' values."
+)
+
+
+def _pct_interval(interval: Mapping[str, float]) -> str:
+    return f"{100 * interval['estimate']:.1f} % [{100 * interval['low']:.1f}, {100 * interval['high']:.1f}]"
+
+
+def _aggregate_row(agg: Mapping[str, Any]) -> str:
+    mean = {field: agg[field]["mean"] for field in ("successes", "mean_steps_success", "steps_over_bound")}
+    mean.update({field: agg[field]["mean"] for field in ("mean_steps_all", "mean_repush", "failures", "truncated")})
+    return (
+        f"| {agg['label']} | {len(agg['seeds'])} x {agg['episodes']} | {_fmt(mean['successes'])} | "
+        f"{_pct_interval(agg['success_rate']['mean'])} *across seeds* | "
+        f"{_fmt(mean['mean_steps_success'])} | {_fmt(mean['steps_over_bound'], 3)} | {_fmt(mean['mean_steps_all'])} | "
+        f"{_fmt(mean['mean_repush'], 2)} | {_fmt(mean['failures'])} | {_fmt(mean['truncated'])} |"
+    )
+
+
+def seeds_table(document: Mapping[str, Any]) -> list[str]:
+    """The lines of the table "Across training seeds": per agent run with several seeds, every
+    seed's success rate, the mean and IQM across seeds with their intervals, the mean steps and
+    the probability of improvement over ``REFERENCE``."""
+    aggregates = document.get("aggregates", {})
+    ref = next(
+        (a["probability_of_improvement"]["reference"] for a in aggregates.values() if a["probability_of_improvement"]),
+        REFERENCE,
+    )
+    lines = [
+        f"Across training seeds ({100 * CONFIDENCE:g} % stratified-bootstrap intervals over seeds, "
+        f"{BOOTSTRAP_REPS} resamples):",
+        "",
+        "| agent | seeds | success rate per seed | mean [95 % CI] | IQM [95 % CI] | mean steps, successes | "
+        f"P(better than `{ref}`) [95 % CI] |",
+        "|---|---|---|---|---|---:|---|",
+    ]
+    for name, agg in aggregates.items():
+        per_seed = ", ".join(f"{100 * r:.1f} %" for r in agg["success_rate"]["per_seed"])
+        poi = agg["probability_of_improvement"]
+        poi_text = "-" if poi is None else f"{poi['estimate']:.2f} [{poi['low']:.2f}, {poi['high']:.2f}]"
+        rate = agg["success_rate"]
+        lines.append(
+            f"| {name} | {', '.join(map(str, agg['seeds']))} | {per_seed} | {_pct_interval(rate['mean'])} | "
+            f"{_pct_interval(rate['iqm'])} | {_fmt(agg['mean_steps_success']['mean'])} | {poi_text} |"
+        )
+    lines += [
+        "",
+        f"P(better than `{ref}`): the probability that a seed's episode return (-1 per step, a failure also "
+        f"paying its cost) beats `{ref}`'s on the same episode, ties counting half, averaged over episodes and "
+        f"seeds ('-': `{ref}` was not run). IQM: the mean of the middle half of the seeds' rates.",
+    ]
+    return lines
+
+
+def rate_interval(row: Mapping[str, Any]) -> tuple[float, float, float]:
+    """(success rate, low, high) of a table row (``table_rows``): a run's rate with its Wilson
+    interval, or an across-seed record's mean rate with its bootstrap interval."""
+    if "runs" in row:
+        mean = row["success_rate"]["mean"]
+        return mean["estimate"], mean["low"], mean["high"]
+    return row["success_rate"], row["wilson_low"], row["wilson_high"]
+
+
+def row_label(row: Mapping[str, Any]) -> str:
+    """A table row's label: the run's policy label, or the across-seed record's (``ppo (5 seeds)``)."""
+    return str(row["label"] if "runs" in row else row["policy"])
 
 
 def noise_sweep(
     documents: Sequence[Mapping[str, Any]],
 ) -> tuple[list[Mapping[str, Any]], dict[str, list[Mapping[str, Any]]]]:
-    """The documents of a noise sweep in order of noise, and per policy present in all of them its
-    summaries in that order (for ``noise_sweep_table`` and ``figures.noise_sweep_figure``)."""
+    """The documents of a noise sweep in order of noise, and per row label present in all of them
+    its rows (``table_rows``: a run's summary, or an agent's across-seed record) in that order
+    (for ``noise_sweep_table`` and ``figures.noise_sweep_figure``)."""
     docs = sorted(documents, key=lambda d: d["noise"]["push_deflection_std"])
-    by_doc = [{s["policy"]: s for s in d["summary"]} for d in docs]
+    by_doc = [{row_label(r): r for r in table_rows(d)} for d in docs]
     rows = {label: [b[label] for b in by_doc] for label in by_doc[0] if all(label in b for b in by_doc)}
     return docs, rows
 
 
 def noise_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
-    """Markdown: successes per policy (rows) at each noise level (columns)."""
+    """Markdown: successes per policy (rows) at each noise level (columns); an agent run with
+    several training seeds is one row, its mean rate across seeds with a bootstrap interval."""
     docs, rows = noise_sweep(documents)
     head = [
         f"`{d['protocol']}` ({100 * d['noise']['wheel_slip_std']:g} %, "
@@ -217,13 +371,25 @@ def noise_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
         "| policy | " + " | ".join(head) + " |",
         "|---|" + "---|" * len(docs),
     ]
+    across = False
     for label, summaries in rows.items():
-        cells = [
-            f"{s['successes']}/{s['episodes']}, {100 * s['success_rate']:.1f} % "
-            f"[{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}]"
-            for s in summaries
-        ]
+        cells = []
+        for s in summaries:
+            if "runs" in s:
+                across = True
+                cells.append(f"mean {_pct_interval(s['success_rate']['mean'])} *across seeds*")
+            else:
+                cells.append(
+                    f"{s['successes']}/{s['episodes']}, {100 * s['success_rate']:.1f} % "
+                    f"[{100 * s['wilson_low']:.1f}, {100 * s['wilson_high']:.1f}]"
+                )
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if across:
+        lines += [
+            "",
+            "A row `<agent> (k seeds)`: the mean of the k training seeds' success rates "
+            f"[{100 * CONFIDENCE:g} % stratified-bootstrap interval over seeds].",
+        ]
     return "\n".join(lines) + "\n"
 
 
