@@ -1,0 +1,120 @@
+"""Ship a training sweep's finished trials as models, one per training seed.
+
+    python -m scripts.ship_sweep runs/sweep                         # into the user's model folder
+    python -m scripts.ship_sweep runs/sweep --into agents/models    # how the project ships its own
+    python -m scripts.compare --policies ppo repush-best --agent-models DIR   # then compare them
+
+Every finished trial of ``SWEEP_DIR`` (``scripts.sweep``: its ``eval.json`` is there) becomes
+``<into>/<algo>-<scenario>-seed<k>.zip`` with its JSON card beside it (``agents.ship.ship``:
+the trial's best model and its training record), the name ``load_agent(algo, scenario,
+seed=k)`` and the policy names ``ppo``/``ppo@k`` look for. Unfinished trials are listed and left
+out. Refused, before anything is written: a folder that holds no ``sweep.json``, and a sweep
+in which two trials (the same algorithm, scenario and seed with other hyperparameters) would
+get the same name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from agents.paths import user_models_dir
+from agents.ship import ship
+from pushenv.io import CorruptFileError, load_json
+
+from .cli import input_dir, output_dir
+
+__all__ = ["build_parser", "main", "model_names", "ship_sweep"]
+
+SWEEP_FILE = "sweep.json"
+TRIAL_ID = re.compile(r"(?P<algo>[a-z0-9]+)-(?P<scenario>[a-z0-9]+)-seed(?P<seed>0|[1-9][0-9]*)(?:-.*)?")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m scripts.ship_sweep",
+        description="Ship a training sweep's finished trials as <algo>-<scenario>-seed<k> models.",
+    )
+    parser.add_argument("sweep", type=input_dir, metavar="SWEEP_DIR", help="the folder of python -m scripts.sweep")
+    parser.add_argument(
+        "--into",
+        type=output_dir,
+        default=None,
+        metavar="DIR",
+        help="model folder (default: the user's, agents.paths.user_models_dir(); the project's: agents/models)",
+    )
+    return parser
+
+
+def model_names(sweep: Path) -> dict[str, str]:
+    """Trial id -> model name (``ppo-paper-seed3``) of every trial of the sweep in ``sweep``;
+    ValueError for a folder that is no sweep, a trial id of another form, or two trials that
+    would get the same name."""
+    path = sweep / SWEEP_FILE
+    if not path.is_file():
+        raise ValueError(f"{sweep} is no sweep: it holds no {SWEEP_FILE} (python -m scripts.sweep writes it)")
+    try:
+        trials = load_json(path)["trials"]
+        ids = list(trials)
+    except (CorruptFileError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: not a sweep record ({exc})") from None
+    names: dict[str, str] = {}
+    for trial_id in ids:
+        match = TRIAL_ID.fullmatch(trial_id)
+        if match is None:
+            raise ValueError(f"{path}: trial {trial_id!r} is not named <algo>-<scenario>-seed<k>[-hyperparameters]")
+        names[trial_id] = f"{match['algo']}-{match['scenario']}-seed{match['seed']}"
+    by_name: dict[str, list[str]] = {}
+    for trial_id, name in names.items():
+        by_name.setdefault(name, []).append(trial_id)
+    clashes = {name: found for name, found in by_name.items() if len(found) > 1}
+    if clashes:
+        shown = "; ".join(f"{name}: {', '.join(found)}" for name, found in clashes.items())
+        raise ValueError(
+            f"{sweep}: trials with other hyperparameters would ship under the same name ({shown}); "
+            "ship a sweep of one hyperparameter setting (each setting its own sweep folder)"
+        )
+    return names
+
+
+def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[str]]:
+    """Ship every finished trial of ``sweep`` into ``into`` (default: ``user_models_dir()``);
+    (the model files written, the unfinished trials left out). ValueError as ``model_names``,
+    and for a finished trial whose training record names another algorithm, scenario or seed."""
+    names = model_names(sweep)
+    into = user_models_dir() if into is None else into
+    finished = {t: n for t, n in names.items() if (sweep / t / "eval.json").is_file()}
+    for trial_id, name in finished.items():
+        try:
+            config = load_json(sweep / trial_id / "config.json")
+            recorded = f"{config['algo']}-{config['scenario']}-seed{config['seed']}"
+        except (OSError, CorruptFileError, KeyError, TypeError) as exc:
+            raise ValueError(f"trial {trial_id}: no readable training record config.json ({exc})") from None
+        if recorded != name:
+            raise ValueError(f"trial {trial_id}: its config.json is of {recorded}, not {name}")
+    shipped = [ship(sweep / trial_id, name, into) for trial_id, name in finished.items()]
+    return shipped, [t for t in names if t not in finished]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        shipped, unfinished = ship_sweep(args.sweep, args.into)
+    except ValueError as exc:
+        parser.error(str(exc))
+    for path in shipped:
+        print(f"shipped {path} (+ {path.with_suffix('.json').name})")
+    if unfinished:
+        print(f"not finished, not shipped: {', '.join(unfinished)}")
+    if not shipped:
+        print(f"no finished trial in {args.sweep}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
