@@ -236,7 +236,7 @@ def test_corrupt_model_files_give_corrupt_file_error(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
-@pytest.mark.parametrize("scenario", ["paper", "random", "noisy"])
+@pytest.mark.parametrize("scenario", ["paper", "random"])
 def test_shipped_models_load_and_act_in_the_action_space(algo: str, scenario: str) -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
@@ -267,8 +267,10 @@ def test_shipped_model_cards_name_their_command() -> None:
 def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "shipped")
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
-    with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random"):
-        agents.load_agent("dqn", "noisy")
+    with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random --seed 0"):
+        agents.load_agent("dqn", "random")
+    with pytest.raises(FileNotFoundError, match="--scenario noisy --seed 2 --ship-as dqn-noisy-seed2"):
+        agents.load_agent("dqn", "noisy", seed=2)  # the noisy scenario's agents are trained under noise
 
 
 def test_agent_names_and_model_folder_have_one_source() -> None:
@@ -341,13 +343,13 @@ def test_ship_writes_to_the_user_folder_which_load_agent_searches_after_the_ship
     mine = ship(out, "ppo-mine")
     assert mine == user / "ppo-mine.zip" and (user / "ppo-mine.json").is_file()
     assert agents.load_agent("ppo-mine").path == mine
-    ship(out, "ppo-paper")  # the shipped name: the shipped file still comes first
+    ship(out, "ppo-paper-seed0")  # the shipped name: the shipped file still comes first
     assert agents.load_agent("ppo", "paper").path == agents.shipped_model_path("ppo", "paper")
     assert _snapshot(agents.SHIPPED_MODELS_DIR) == shipped_before  # the package is never written
 
     monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "no-shipped-models")
-    assert agents.load_agent("ppo", "paper").path == user / "ppo-paper.zip"  # fills in a missing shipped one
-    assert agents.model_path("ppo", "paper") == user / "ppo-paper.zip"
+    assert agents.load_agent("ppo", "paper").path == user / "ppo-paper-seed0.zip"  # fills in a missing shipped one
+    assert agents.model_path("ppo", "paper") == user / "ppo-paper-seed0.zip"
     with pytest.raises(ValueError, match=r"no model ppo-other\.zip in .*no-shipped-models.*data/pushenv/models"):
         agents.load_agent("ppo-other")
 
