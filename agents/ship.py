@@ -1,8 +1,9 @@
 """``--ship-as NAME``: a run's best model and its JSON card, copied into the user's model folder.
 
 The folder is ``agents.paths.user_models_dir()``, outside the installed package; ``load_agent``
-searches it after the shipped models (``load_agent(NAME)``, or ``"ppo"``/``"dqn"`` when the
-shipped file of that name is missing).
+searches it after the shipped models (``load_agent(NAME)``; or ``"ppo"``/``"dqn"`` of training
+seed ``k`` for the name ``<algo>-<scenario>-seed<k>``, when the shipped file of that name is
+missing). ``python -m scripts.ship_sweep`` ships a sweep's trials so, one per seed.
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ OBSERVATION = "the env's observation (10,); the policy computes the 23 features 
 
 
 def check_ship_name(name: str) -> None:
-    """ValueError unless ``name`` is a simple lowercase file stem (no path), like 'ppo-paper'."""
+    """ValueError unless ``name`` is a simple lowercase file stem (no path), like 'ppo-paper-seed0'."""
     if not isinstance(name, str) or not MODEL_NAME.fullmatch(name):
         raise ValueError(
-            f"--ship-as must be a simple lowercase name like 'ppo-paper' "
+            f"--ship-as must be a simple lowercase name like 'ppo-paper-seed0' "
             f"(letters a-z, digits, '_', '.', '-'; no path), got {name!r}"
         )
 
