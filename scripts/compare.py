@@ -191,12 +191,13 @@ def planner_figures(
 
 
 def agent_figures(specs: Sequence[PolicySpec], out: Path, models_dir: Path | None = None) -> list[Path]:
-    """The agents' learning curves (of every model card in the shipped folder, or ``models_dir``),
-    when agents are compared."""
+    """The agents' learning curves across seeds, one figure per training scenario
+    (``learning_curves_<scenario>.png``, from the model cards of the shipped folder or
+    ``models_dir``), when agents are compared."""
     if not any(agent_seed(s.name) is not None for s in specs):
         return []
     try:
-        return [Path(agents.plot_learning_curves(out / "agents_learning_curves.png", models_dir))]
+        return agents.plot_learning_curves(out, models_dir)
     except (FileNotFoundError, ValueError) as exc:  # no training logs shipped
         print(f"note: no learning curves ({exc})")
         return []

@@ -207,4 +207,4 @@ def test_a_two_seed_sweep_shipped_and_compared_across_seeds(
     printed = capsys.readouterr().out
     assert "| ppo (2 seeds) |" in printed
     assert (out / "paper-small_success.png").read_bytes()[:4] == b"\x89PNG"
-    assert (out / "agents_learning_curves.png").is_file()  # the cards of --agent-models
+    assert (out / "learning_curves_paper.png").is_file()  # the cards of --agent-models, across seeds
