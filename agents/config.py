@@ -16,6 +16,7 @@ from typing import Any
 
 from pushenv.scenarios import SCENARIOS
 
+FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
 ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
 
 
@@ -46,8 +47,9 @@ class PPOConfig:
     """``stable_baselines3.PPO`` arguments (names as SB3's)."""
 
     learning_rate: float = 3e-4  # SB3/Schulman default; stable with Adam on small MLPs
-    n_steps: int = 256  # rollout per env; x 8 envs = 2048 steps per update, ~40 paper episodes
-    batch_size: int = 256  # 8 minibatches per epoch of a 2048-step rollout
+    n_steps: int = 32  # rollout per env; x 64 native envs = 2048 steps per update, ~40 paper episodes
+    batch_size: int = 512  # 4 minibatches per epoch of a 2048-step rollout (256 learned no better per
+    # env step on random and cost more per step; 1024 with 5 epochs learned ~2x slower: docs/agents.md)
     n_epochs: int = 10  # SB3 default
     gamma: float = 0.999  # see DQNConfig.gamma
     gae_lambda: float = 0.95  # SB3 default
@@ -71,7 +73,7 @@ class PPOConfig:
         """Keyword arguments for ``PPO(policy, env, **kwargs)``."""
         kwargs = dataclasses.asdict(self)
         arch = list(kwargs.pop("net_arch"))
-        kwargs["policy_kwargs"] = {"net_arch": {"pi": arch, "vf": arch}}
+        kwargs["policy_kwargs"] = {"net_arch": {"pi": arch, "vf": arch}, "optimizer_kwargs": FUSED_ADAM}
         return kwargs
 
 
@@ -79,7 +81,7 @@ class PPOConfig:
 class DQNConfig:
     """``stable_baselines3.DQN`` arguments (names as SB3's)."""
 
-    learning_rate: float = 1e-4  # SB3's default; 5e-4 learned faster but oscillated between 0 and 86 %
+    learning_rate: float = 2e-4  # 1e-4 (SB3's) learned slower; 5e-4 oscillated between 0 and 86 %
     buffer_size: int = 300_000  # a whole paper run (48 MB: two float64 observations per step); 100 k made no difference
     learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
     batch_size: int = 128
@@ -87,8 +89,8 @@ class DQNConfig:
     gamma: float = 0.999  # the shaping's gamma too: with Phi ~ -300..0 mm, standing still earns
     # w (1 - gamma) |Phi| / 10 mm of shaping per step; at 0.99 and w = 10 that beat the -1 step cost
     # and both agents learned to dawdle until the time limit; at 0.999 it is <= 0.3 < 1
-    train_freq: int = 1  # per vec-env step: with --n-envs 4, one gradient step per 4 env steps
-    gradient_steps: int = 1
+    train_freq: int = 1  # per vec-env step: with 8 envs and 2 gradient steps, one per 4 env steps
+    gradient_steps: int = 2  # (one per 8 env steps with batch 256 learned ~3x slower per env step)
     n_steps: int = 5  # n-step returns: with gamma 0.999, 1-step targets learned too slowly that
     # looping (turning back and forth) is bad, and the greedy policy collapsed into loops
     target_update_interval: int = 10_000  # env steps between hard target updates (2000 oscillated more)
@@ -118,20 +120,20 @@ class DQNConfig:
     def to_sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``DQN(policy, env, **kwargs)``."""
         kwargs = dataclasses.asdict(self)
-        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch"))}
+        kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch")), "optimizer_kwargs": FUSED_ADAM}
         return kwargs
 
 
 # -- the recipe: what a run gets when these are not given ----------------------------------------
 
-RECIPE_N_ENVS = {"ppo": 64, "dqn": 16}  # native sub-envs
+RECIPE_N_ENVS = {"ppo": 64, "dqn": 8}  # native sub-envs (PPO: 64 x 32-step rollouts; DQN: see train_freq)
 RECIPE_TIMESTEPS = {
     ("ppo", "paper"): 500_000,
-    ("ppo", "random"): 1_500_000,
-    ("ppo", "noisy"): 1_500_000,
-    ("dqn", "paper"): 600_000,
-    ("dqn", "random"): 1_000_000,
-    ("dqn", "noisy"): 1_000_000,
+    ("ppo", "random"): 1_000_000,
+    ("ppo", "noisy"): 1_000_000,
+    ("dqn", "paper"): 300_000,
+    ("dqn", "random"): 600_000,
+    ("dqn", "noisy"): 600_000,
 }
 RECIPE_NOISE_SCALES = (1.0, 4.0)  # noise-trained agents: each episode at 1x to 4x the noisy scenario's
 # noise, the range of the noise-sweep protocols (noisy .. noisy-4x), so one model serves all four
@@ -150,9 +152,11 @@ class TrainConfig:
     total_timesteps: int | None = None  # env steps over all training envs; None: the recipe's (RECIPE_TIMESTEPS)
     n_envs: int | None = None  # parallel training envs; None: the recipe's (RECIPE_N_ENVS)
     seed: int = 0  # seeds torch, numpy, the training envs (seed + rank) and the eval env (seed + 5_000)
-    eval_freq: int = 20_000  # env steps between evaluations (learning-curve points)
-    n_eval_episodes: int = 50  # evaluation episodes per point, on the unshaped env
-    checkpoint_freq: int = 50_000  # env steps between resumable checkpoints
+    eval_freq: int = 25_000  # env steps between evaluations (learning-curve points, candidate models)
+    n_eval_episodes: int = 100  # evaluation episodes per point, on the unshaped env: with the native env
+    # the same 100 episodes (seeds seed + 5000 + i, one per sub-env) at every point, so the best model
+    # is chosen on equal terms
+    checkpoint_freq: int = 200_000  # env steps between resumable checkpoints (a DQN one holds its ~50 MB buffer)
     shaping_weight: float = 10.0  # potential-based shaping w (0 = none); shaping_gamma := the agent's gamma.
     # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
     # taught both agents only to avoid failing (they timed out instead)

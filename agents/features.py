@@ -85,6 +85,7 @@ MODE0 = INDEX["mode_approach"]  # the first of the three mode columns
 assert [INDEX[k] for k in ("robot_x", "robot_y", "robot_theta", "object_x", "object_y", "goal_x", "goal_y")] == [
     *range(7)
 ], "the kernel reads the observation's first seven columns as robot x, y, theta, object x, y, goal x, y"
+DEFAULT_PARAMS = PhysicsParams()  # built once: the networks call egocentric_features on every batch
 FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode's last step (see above)
 
 
@@ -95,7 +96,7 @@ def egocentric_features(observation: Any, params: PhysicsParams | None = None) -
     ~30 numpy calls cost ~1 ms a batch). A malformed observation gets ``decode``'s ValueError,
     the same as every policy's.
     """
-    params = params or PhysicsParams()
+    params = params or DEFAULT_PARAMS
     obs = np.asarray(observation, dtype=np.float64) if isinstance(observation, np.ndarray) else None
     if obs is None or obs.ndim not in (1, 2) or obs.shape[-1] != OBS_SIZE:
         decode(observation)  # raises for what cannot be an observation

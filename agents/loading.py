@@ -213,11 +213,15 @@ MAX_LAYERS, MAX_WIDTH = 8, 4096  # bounds on a file's network: building it alloc
 
 
 def check_sizes(path: str | Path, data: dict[str, Any]) -> None:
-    """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``."""
+    """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``
+    (and the optimizer switch the training code sets, ``optimizer_kwargs={"fused": bool}``)."""
     kwargs = data.get("policy_kwargs", {})
     arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
-    if not isinstance(kwargs, dict) or set(kwargs) - {"net_arch"}:
+    if not isinstance(kwargs, dict) or set(kwargs) - {"net_arch", "optimizer_kwargs"}:
         raise CorruptFileError(f"{path}: policy_kwargs other than net_arch ({kwargs!r:.120}); not loaded")
+    optimizer = kwargs.get("optimizer_kwargs", {"fused": False})
+    if not (isinstance(optimizer, dict) and set(optimizer) == {"fused"} and isinstance(optimizer["fused"], bool)):
+        raise CorruptFileError(f"{path}: optimizer_kwargs other than fused ({optimizer!r:.120}); not loaded")
     layers: list[Any] = list(arch.values()) if isinstance(arch, dict) else [] if arch is None else [arch]
     for layer in layers:
         ok = isinstance(layer, list) and len(layer) <= MAX_LAYERS

@@ -258,6 +258,8 @@ def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: P
         {"net_arch": [10**9, 10**9]},  # building it would allocate before any weight is read
         {"net_arch": {"pi": [64] * 50, "vf": [64]}},
         {"net_arch": [64, 64], "activation_fn": "Tanh"},  # only net_arch is ever needed
+        {"net_arch": [64, 64], "optimizer_kwargs": {"fused": True, "lr": 1.0}},  # only the fused switch
+        {"net_arch": [64, 64], "optimizer_kwargs": {"fused": "yes"}},
         ["net_arch"],
     ],
 )
