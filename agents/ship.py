@@ -28,9 +28,11 @@ def check_ship_name(name: str) -> None:
         )
 
 
-def ship(out: Path, name: str, models_dir: Path | None = None) -> Path:
+def ship(out: Path, name: str, models_dir: Path | None = None, command: str | None = None) -> Path:
     """Copy ``out``'s best model to ``models_dir/name.zip`` (default: ``agents.paths.user_models_dir()``,
-    never the installed package) with its JSON card ``name.json``; return the zip."""
+    never the installed package) with its JSON card ``name.json``; return the zip. ``command``:
+    the command the card names (default: the run's own, from its ``config.json``), e.g. the
+    sweep that trained it."""
     check_ship_name(name)
     models_dir = user_models_dir() if models_dir is None else models_dir
     models_dir.mkdir(parents=True, exist_ok=True)
@@ -49,7 +51,7 @@ def ship(out: Path, name: str, models_dir: Path | None = None) -> Path:
             "scenario": card["scenario"],
             "policy": ".".join(policy) if policy else None,
             "observation": OBSERVATION,
-            "command": card.get("command", ""),
+            "command": card.get("command", "") if command is None else command,
             "training_wall_time_s": card.get("wall_time_s"),
             "selected_checkpoint": best,
             "resumed_by": card.get("resumed_by", []),

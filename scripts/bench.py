@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
+from agents.config import RECIPE_N_ENVS, PPOConfig
 
 from .bench_env import steps_per_second
 from .cli import positive_int
@@ -127,8 +128,8 @@ class PPOSetting(NamedTuple):
 
 
 PPO_SETTINGS = (
-    # The agents' training config (agents/config.py: 8 envs x 256 steps, minibatch 256, 10 epochs).
-    PPOSetting("agents' config", 8, 256, 256, 10),
+    # The agents' training recipe (agents/config.py: 64 envs x 32 steps, minibatch 512, 10 epochs).
+    PPOSetting("agents' config", RECIPE_N_ENVS["ppo"], PPOConfig.n_steps, PPOConfig.batch_size, PPOConfig.n_epochs),
     # Many envs, as a vector env is used for: the N of (b), 16 steps each, 4 epochs.
     PPOSetting("many envs", 256, 16, 1024, 4),
 )

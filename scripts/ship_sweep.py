@@ -6,7 +6,7 @@
 
 Every finished trial of ``SWEEP_DIR`` (``scripts.sweep``: its ``eval.json`` is there) becomes
 ``<into>/<algo>-<scenario>-seed<k>.zip`` with its JSON card beside it (``agents.ship.ship``:
-the trial's best model and its training record), the name ``load_agent(algo, scenario,
+the trial's best model and its training record, the sweep's command), the name ``load_agent(algo, scenario,
 seed=k)`` and the policy names ``ppo``/``ppo@k`` look for. Unfinished trials are listed and left
 out. Refused, before anything is written: a folder that holds no ``sweep.json``, and a sweep
 in which two trials (the same algorithm, scenario and seed with other hyperparameters) would
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,6 +87,8 @@ def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[
     and for a finished trial whose training record names another algorithm, scenario or seed."""
     names = model_names(sweep)
     into = user_models_dir() if into is None else into
+    argv = load_json(sweep / SWEEP_FILE).get("command") or []
+    command = "python -m scripts.sweep " + shlex.join(map(str, argv[1:])) if argv else None  # argv[0]: the module
     finished = {t: n for t, n in names.items() if (sweep / t / "eval.json").is_file()}
     for trial_id, name in finished.items():
         try:
@@ -95,7 +98,7 @@ def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[
             raise ValueError(f"trial {trial_id}: no readable training record config.json ({exc})") from None
         if recorded != name:
             raise ValueError(f"trial {trial_id}: its config.json is of {recorded}, not {name}")
-    shipped = [ship(sweep / trial_id, name, into) for trial_id, name in finished.items()]
+    shipped = [ship(sweep / trial_id, name, into, command) for trial_id, name in finished.items()]
     return shipped, [t for t in names if t not in finished]
 
 
