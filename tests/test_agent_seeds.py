@@ -47,7 +47,7 @@ def models(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 def test_model_files_are_named_per_seed_and_listed(models: Path) -> None:
     assert agents.available_seeds("ppo", "paper", models) == [0, 2]
     assert agents.available_seeds("ppo", "random", models) == []
-    assert agents.available_seeds("ppo", "paper") == [0]  # the shipped folder (the user's is empty)
+    assert agents.available_seeds("ppo", "paper") == [0, 1, 2, 3, 4]  # the shipped folder (the user's is empty)
     assert agents.paths.model_stem("dqn", "noisy", 4) == "dqn-noisy-seed4"
     assert agents.paths.MODEL_SCENARIO["noisy"] == "noisy"
     assert agents.model_path("ppo", "paper", models_dir=models) == models / "ppo-paper-seed0.zip"
@@ -79,10 +79,10 @@ def test_the_user_folder_fills_in_a_missing_seed(tmp_path: Path, monkeypatch: py
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
     user = agents.user_models_dir()
     user.mkdir(parents=True)
-    shutil.copyfile(agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed3.zip")
+    shutil.copyfile(agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed7.zip")
     shutil.copyfile(agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed0.zip")
-    assert agents.available_seeds("ppo", "paper") == [0, 3]
-    assert agents.model_path("ppo", "paper", 3) == user / "ppo-paper-seed3.zip"
+    assert agents.available_seeds("ppo", "paper") == [0, 1, 2, 3, 4, 7]  # shipped 0-4, the user's 7
+    assert agents.model_path("ppo", "paper", 7) == user / "ppo-paper-seed7.zip"
     assert agents.model_path("ppo", "paper", 0) == agents.shipped_model_path("ppo", "paper", 0)  # shipped first
 
 

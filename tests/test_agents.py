@@ -236,7 +236,7 @@ def test_corrupt_model_files_give_corrupt_file_error(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
-@pytest.mark.parametrize("scenario", ["paper", "random"])
+@pytest.mark.parametrize("scenario", ["paper", "random", "noisy"])
 def test_shipped_models_load_and_act_in_the_action_space(algo: str, scenario: str) -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
@@ -255,13 +255,15 @@ def test_shipped_models_load_and_act_in_the_action_space(algo: str, scenario: st
 
 def test_shipped_model_cards_name_their_command() -> None:
     for algo in ("ppo", "dqn"):
-        for scenario in ("paper", "random"):
-            card = pushenv.io.load_json(agents.shipped_model_path(algo, scenario).with_suffix(".json"))
-            assert card["algo"] == algo and card["scenario"] == scenario
-            assert (
-                card["command"].startswith("python -m scripts.train ") and f"--scenario {scenario}" in card["command"]
-            )
-            assert card["learning_curve"], "a learning curve for the figure"
+        for scenario in ("paper", "random", "noisy"):
+            seeds = agents.available_seeds(algo, scenario, models_dir=agents.SHIPPED_MODELS_DIR)
+            assert len(seeds) >= 5, f"{algo} on {scenario}: five training seeds shipped"
+            for seed in seeds:
+                card = pushenv.io.load_json(agents.shipped_model_path(algo, scenario, seed).with_suffix(".json"))
+                assert card["algo"] == algo and card["scenario"] == scenario and card["config"]["seed"] == seed
+                command = card["command"]
+                assert command.startswith("python -m scripts.sweep ") and scenario in command.split("--scenarios")[1]
+                assert card["learning_curve"], "a learning curve for the figure"
 
 
 def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]

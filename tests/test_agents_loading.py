@@ -275,4 +275,4 @@ def test_a_file_asking_for_an_outsized_or_unusual_network_is_refused(policy_kwar
 def test_a_dqn_loaded_for_prediction_gets_no_replay_buffer_of_the_files_size() -> None:
     policy = agents.load_agent("dqn", "random")
     assert policy.model.replay_buffer.buffer_size == 1
-    assert pushenv.io.load_json(policy.path.with_suffix(".json"))["config"]["algo_config"]["buffer_size"] == 600_000
+    assert pushenv.io.load_json(policy.path.with_suffix(".json"))["config"]["algo_config"]["buffer_size"] == 300_000
