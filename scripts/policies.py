@@ -109,7 +109,7 @@ def agent_seeds(name: str, scenario: str, models_dir: str | Path | None = None) 
 
 def agent_names(scenario: str | None = None, models_dir: str | Path | None = None) -> list[str]:
     """Agents that can run now, on ``scenario`` (on any scenario if None): a model of some seed exists."""
-    scenarios = [scenario] if scenario is not None else ["paper", "random", "noisy"]
+    scenarios = [scenario] if scenario is not None else list(agents.paths.MODEL_SCENARIO)
     return [n for n in agents.AGENT_NAMES if any(missing_agent_model(n, s, models_dir) is None for s in scenarios)]
 
 
@@ -121,7 +121,7 @@ def available_policies(
     ``seeds``: also every agent's ``<agent>@<seed>`` names (on ``scenario``, or on any scenario)."""
     names = list(BUILTIN_POLICIES) + planners.policy_names() + agent_names(scenario, models_dir)
     if seeds:
-        scenarios = [scenario] if scenario is not None else ["paper", "random", "noisy"]
+        scenarios = [scenario] if scenario is not None else list(agents.paths.MODEL_SCENARIO)
         for algo in agent_names(scenario, models_dir):
             found = sorted({k for s in scenarios for k in agent_seeds(algo, s, models_dir)})
             names += [f"{algo}@{k}" for k in found]

@@ -24,7 +24,7 @@ from typing import Any
 from pushenv.evaluation.aggregate import BOOTSTRAP_REPS
 from pushenv.evaluation.protocols import Protocol
 from pushenv.evaluation.runner import PolicyRun
-from pushenv.evaluation.seeds import CONFIDENCE, REFERENCE, aggregate_seeds, seed_groups
+from pushenv.evaluation.seeds import CONFIDENCE, MEANS, REFERENCE, aggregate_seeds, seed_groups
 from pushenv.evaluation.stats import (
     PERMUTATIONS,
     discordant_pairs,
@@ -284,8 +284,7 @@ def _pct_interval(interval: Mapping[str, float]) -> str:
 
 
 def _aggregate_row(agg: Mapping[str, Any]) -> str:
-    mean = {field: agg[field]["mean"] for field in ("successes", "mean_steps_success", "steps_over_bound")}
-    mean.update({field: agg[field]["mean"] for field in ("mean_steps_all", "mean_repush", "failures", "truncated")})
+    mean = {field: agg[field]["mean"] for field in MEANS}  # the seeds' means (pushenv.evaluation.seeds)
     return (
         f"| {agg['label']} | {len(agg['seeds'])} x {agg['episodes']} | {_fmt(mean['successes'])} | "
         f"{_pct_interval(agg['success_rate']['mean'])} *across seeds* | "
