@@ -57,7 +57,8 @@ class PPOConfig:
     ent_coef: float = 0.003  # a little entropy bonus; 0.01 kept the policy near uniform over the 20 motions
     vf_coef: float = 0.5  # SB3 default
     max_grad_norm: float = 0.5  # SB3 default
-    net_arch: tuple[int, ...] = (64, 64)  # separate pi and vf MLPs: ~10k weights, a ~150 KB zip
+    net_arch: tuple[int, ...] = (128, 128)  # separate pi and vf MLPs: ~41k weights, a ~0.5 MB zip. 64-64
+    # plateaued at 94-96 % on random (1000 training-side episodes); 128-128 reached 98-99 % (docs/agents.md)
 
     def __post_init__(self) -> None:
         _check_positive_int(self, "n_steps", "batch_size", "n_epochs")
@@ -129,8 +130,8 @@ class DQNConfig:
 RECIPE_N_ENVS = {"ppo": 64, "dqn": 8}  # native sub-envs (PPO: 64 x 32-step rollouts; DQN: see train_freq)
 RECIPE_TIMESTEPS = {
     ("ppo", "paper"): 500_000,
-    ("ppo", "random"): 1_000_000,
-    ("ppo", "noisy"): 1_000_000,
+    ("ppo", "random"): 750_000,
+    ("ppo", "noisy"): 750_000,
     ("dqn", "paper"): 300_000,
     ("dqn", "random"): 600_000,
     ("dqn", "noisy"): 600_000,
