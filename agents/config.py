@@ -17,6 +17,7 @@ from typing import Any
 from pushenv.scenarios import SCENARIOS
 
 FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
+ACTIVATIONS = ("relu", "tanh")  # PPOConfig.activation (DQN's Q-network is SB3's, ReLU)
 ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
 
 
@@ -58,7 +59,9 @@ class PPOConfig:
     vf_coef: float = 0.5  # SB3 default
     max_grad_norm: float = 0.5  # SB3 default
     net_arch: tuple[int, ...] = (128, 128)  # separate pi and vf MLPs: ~41k weights, a ~0.5 MB zip. 64-64
-    # plateaued at 94-96 % on random (1000 training-side episodes); 128-128 reached 98-99 % (docs/agents.md)
+    # plateaued at 94-96 % on random (held-out training-side episodes); 128-128 reached 97-99 % (docs/agents.md)
+    activation: str = "relu"  # of the hidden layers, "relu" or "tanh" (SB3's PPO default). At 128-128, ReLU
+    # learned about 2x faster per env step than tanh on random and made an update ~25 % cheaper
 
     def __post_init__(self) -> None:
         _check_positive_int(self, "n_steps", "batch_size", "n_epochs")
@@ -69,12 +72,19 @@ class PPOConfig:
         for name in ("ent_coef", "vf_coef", "max_grad_norm"):
             _check_range(self, name, 0.0, 1e6)
         _check_net_arch(self)
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"PPOConfig.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
 
     def to_sb3_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for ``PPO(policy, env, **kwargs)``."""
+        """Keyword arguments for ``PPO(policy, env, **kwargs)`` (imports torch for the activation)."""
         kwargs = dataclasses.asdict(self)
         arch = list(kwargs.pop("net_arch"))
-        kwargs["policy_kwargs"] = {"net_arch": {"pi": arch, "vf": arch}, "optimizer_kwargs": FUSED_ADAM}
+        policy_kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "vf": arch}, "optimizer_kwargs": FUSED_ADAM}
+        if kwargs.pop("activation") == "relu":  # tanh is SB3's default: its files keep a plain-JSON policy_kwargs
+            import torch.nn
+
+            policy_kwargs["activation_fn"] = torch.nn.ReLU
+        kwargs["policy_kwargs"] = policy_kwargs
         return kwargs
 
 
@@ -130,8 +140,8 @@ class DQNConfig:
 RECIPE_N_ENVS = {"ppo": 64, "dqn": 8}  # native sub-envs (PPO: 64 x 32-step rollouts; DQN: see train_freq)
 RECIPE_TIMESTEPS = {
     ("ppo", "paper"): 500_000,
-    ("ppo", "random"): 750_000,
-    ("ppo", "noisy"): 750_000,
+    ("ppo", "random"): 800_000,
+    ("ppo", "noisy"): 800_000,
     ("dqn", "paper"): 300_000,
     ("dqn", "random"): 600_000,
     ("dqn", "noisy"): 600_000,

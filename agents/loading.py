@@ -10,7 +10,9 @@ pickles, base64 under a ``":serialized:"`` key), the network weights and optimiz
   (after checking the JSON description SB3 writes beside each pickle against them), the policy
   class is one of ``agents.extractor``'s and the buffer classes SB3's (each identified by
   reading, not running, the pickle: it must be a bare reference to a class of that fixed list),
-  the schedules are rebuilt from the plain JSON values (or the run's configuration), and the
+  the schedules are rebuilt from the plain JSON values (or the run's configuration), the policy
+  keyword arguments from the JSON description SB3 writes beside their pickle (an activation
+  class only from a fixed list, by name), and the
   transient training state (last observations, episode-info buffers) is left empty, as SB3
   itself resets it before training;
 - a serialized entry that has no stand-in is refused (``CorruptFileError`` naming the file and
@@ -210,15 +212,45 @@ def check_spaces(
 
 
 MAX_LAYERS, MAX_WIDTH = 8, 4096  # bounds on a file's network: building it allocates before any weight is read
+POLICY_KWARGS = {"net_arch", "optimizer_kwargs", "activation_fn"}  # what agents.config ever sets
+ACTIVATIONS = {  # the activation classes a file may name (as SB3 describes a class: its str), by torch.nn name
+    "<class 'torch.nn.modules.activation.ReLU'>": "ReLU",
+    "<class 'torch.nn.modules.activation.Tanh'>": "Tanh",
+}
+
+
+def plain_policy_kwargs(data: dict[str, Any]) -> dict[str, Any] | None:
+    """``policy_kwargs`` as plain values, never unpickled: the JSON entry itself or, when SB3 had to
+    pickle it (an ``activation_fn`` class inside), the JSON description SB3 writes beside the
+    pickle, with ``activation_fn`` as its ``torch.nn`` name. None if it is neither."""
+    kwargs = data.get("policy_kwargs", {})
+    if not isinstance(kwargs, dict):
+        return None
+    if SERIALIZED not in kwargs:  # a class cannot be plain JSON: an activation_fn here is not SB3's
+        return None if "activation_fn" in kwargs else kwargs
+    if kwargs.get(":type:") != "<class 'dict'>":
+        return None
+    plain = {k: v for k, v in kwargs.items() if k not in (":type:", SERIALIZED)}
+    if "activation_fn" in plain:
+        name = ACTIVATIONS.get(plain["activation_fn"]) if isinstance(plain["activation_fn"], str) else None
+        if name is None:
+            return None
+        plain["activation_fn"] = name
+    return plain
 
 
 def check_sizes(path: str | Path, data: dict[str, Any]) -> None:
-    """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``
-    (and the optimizer switch the training code sets, ``optimizer_kwargs={"fused": bool}``)."""
-    kwargs = data.get("policy_kwargs", {})
+    """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``,
+    the optimizer switch the training code sets (``optimizer_kwargs={"fused": bool}``) and a ReLU
+    or Tanh ``activation_fn``."""
+    kwargs = plain_policy_kwargs(data)
     arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
-    if not isinstance(kwargs, dict) or set(kwargs) - {"net_arch", "optimizer_kwargs"}:
-        raise CorruptFileError(f"{path}: policy_kwargs other than net_arch ({kwargs!r:.120}); not loaded")
+    if not isinstance(kwargs, dict) or set(kwargs) - POLICY_KWARGS:
+        shown = data.get("policy_kwargs")
+        raise CorruptFileError(
+            f"{path}: policy_kwargs other than net_arch, optimizer_kwargs and a ReLU or Tanh activation_fn "
+            f"({shown!r:.120}); not loaded"
+        )
     optimizer = kwargs.get("optimizer_kwargs", {"fused": False})
     if not (isinstance(optimizer, dict) and set(optimizer) == {"fused"} and isinstance(optimizer["fused"], bool)):
         raise CorruptFileError(f"{path}: optimizer_kwargs other than fused ({optimizer!r:.120}); not loaded")
@@ -271,6 +303,17 @@ def stand_ins(
             return None
         return LinearSchedule(float(values[0]), float(values[1]), float(values[2]))  # type: ignore[arg-type]
 
+    def policy_kwargs() -> Any:
+        plain = plain_policy_kwargs(data)  # checked by check_sizes first
+        if plain is None:
+            return None
+        import torch.nn
+
+        kwargs = dict(plain)
+        if "activation_fn" in kwargs:
+            kwargs["activation_fn"] = getattr(torch.nn, kwargs["activation_fn"])
+        return kwargs
+
     def train_freq() -> Any:
         return hyper.train_freq if isinstance(hyper, DQNConfig) else DQNConfig().train_freq  # only used to train
 
@@ -294,6 +337,7 @@ def stand_ins(
         "clip_range": clip("clip_range"),
         "clip_range_vf": clip("clip_range_vf"),
         "exploration_schedule": exploration,
+        "policy_kwargs": policy_kwargs,
         "train_freq": train_freq,
         "rollout_buffer_class": buffer_class("rollout_buffer_class"),
         "replay_buffer_class": buffer_class("replay_buffer_class"),

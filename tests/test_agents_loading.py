@@ -66,6 +66,10 @@ def no_unpickling(monkeypatch: pytest.MonkeyPatch) -> None:
     """Any unpickling by SB3's loader fails the test."""
     import stable_baselines3.common.save_util as save_util
 
+    from agents.features import egocentric_features
+
+    egocentric_features(observations(1))  # numba reads its on-disk cache of the compiled features with pickle: first
+
     def refuse(*args: Any, **kwargs: Any) -> None:
         raise AssertionError("the loader unpickled an entry of the model file")
 

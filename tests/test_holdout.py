@@ -1,0 +1,49 @@
+"""scripts.holdout: held-out training-side episodes, never the protocols' seeds."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pushenv.evaluation.protocols import EVAL_SEED_FLOOR
+from pushenv.scenarios import SCENARIOS
+from scripts.holdout import holdout_protocol, main
+
+
+def test_holdout_protocol_is_the_block_of_seeds_asked_for() -> None:
+    protocol = holdout_protocol("random", 5, 8000)
+    assert [e.seed for e in protocol.episodes] == [8000, 8001, 8002, 8003, 8004]
+    assert protocol.scenario == "random" and protocol.noise is None
+
+
+def test_holdout_noise_scale_multiplies_the_scenario_noise() -> None:
+    base = SCENARIOS["noisy"].noise
+    noise = holdout_protocol("noisy", 2, 0, noise_scale=3.0).world_noise
+    assert noise.wheel_slip_std == pytest.approx(3 * base.wheel_slip_std)
+    assert noise.push_deflection_std == pytest.approx(3 * base.push_deflection_std)
+
+
+def test_holdout_refuses_the_protocols_seeds_and_noise_without_noise() -> None:
+    holdout_protocol("random", 2, EVAL_SEED_FLOOR - 2)  # the last seed below the floor is allowed
+    with pytest.raises(ValueError, match=f"reaches seed {EVAL_SEED_FLOOR}.*below {EVAL_SEED_FLOOR}"):
+        holdout_protocol("random", 2, EVAL_SEED_FLOOR - 1)
+    with pytest.raises(ValueError, match="'random' has no noise"):
+        holdout_protocol("random", 2, 0, noise_scale=2.0)
+
+
+def test_holdout_command_prints_the_table_and_writes_the_record(tmp_path, capsys) -> None:
+    out = tmp_path / "holdout.json"
+    code = main(["straight", "--scenario", "random", "--episodes", "3", "--workers", "1", "--no-progress",
+                 "--json", str(out)])  # fmt: skip
+    assert code == 0
+    assert "| straight | 3 |" in capsys.readouterr().out
+    record = json.loads(out.read_text())
+    assert [e["seed"] for e in record["runs"]["straight"]] == [8000, 8001, 8002]
+
+
+def test_holdout_command_bad_input_is_exit_2_naming_it(capsys) -> None:
+    assert main(["straight", "--scenario", "random", "--first-seed", "9999", "--episodes", "2"]) == 2
+    assert "below 10000" in capsys.readouterr().err
+    assert main(["no-such-policy", "--scenario", "random", "--episodes", "2"]) == 2
+    assert "no-such-policy" in capsys.readouterr().err
