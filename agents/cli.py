@@ -150,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--shaping-weight", type=float, default=defaults.shaping_weight, help="0 = no shaping")
     parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale)
     parser.add_argument(
+        "--failure-cost", type=float, default=defaults.failure_cost, help="of the training envs [steps]"
+    )
+    parser.add_argument(
         "--train-episode-steps", type=int, default=defaults.train_episode_steps, help="TimeLimit of the training envs"
     )
     parser.add_argument("--output-dir", default=None, help="default: runs/<algo>-<scenario>")
@@ -219,6 +222,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             checkpoint_freq=args.checkpoint_freq,
             shaping_weight=args.shaping_weight,
             reward_scale=args.reward_scale,
+            failure_cost=args.failure_cost,
             train_episode_steps=args.train_episode_steps,
             output_dir=output_dir,
             algo_config=algo_cls(**overrides),

@@ -172,8 +172,12 @@ class TrainConfig:
     # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
     # taught both agents only to avoid failing (they timed out instead)
     train_episode_steps: int = 200  # TimeLimit of the training envs [steps]; shorter = more starts per
-    # update. Truncation is bootstrapped by SB3 and the failure cost stays the env's 400, so the task
-    # is unchanged; evaluation always uses the registered 400-step limit.
+    # update. Truncation is bootstrapped by SB3 (the limit is not the task's end); evaluation always
+    # uses the registered 400-step limit.
+    failure_cost: float = 400.0  # of the training envs [steps]; evaluation always uses the env's 400. Truncation
+    # is bootstrapped, so a training episode that never ends is worth -1 / (1 - gamma) = -1000 steps at
+    # gamma 0.999, and leaving the workspace (-401) looks better than going on: one PPO seed of five on
+    # random learned only that. 1000 removed it but taught another seed to dawdle (docs/agents.md)
     reward_scale: float = 0.1  # training rewards x this (a positive constant keeps the optimal policy;
     # -401 failures at scale 1 give value targets in the hundreds, which slows the value nets)
     output_dir: str = "runs/ppo-paper"
@@ -203,6 +207,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.seed must be an integer >= 0, got {self.seed!r}")
         _check_range(self, "shaping_weight", 0.0, 100.0)
         _check_range(self, "reward_scale", 0.0, 100.0, low_open=True)
+        _check_range(self, "failure_cost", 0.0, 1e9)
         if not isinstance(self.output_dir, str) or not self.output_dir:
             raise ValueError(f"TrainConfig.output_dir must be a non-empty path, got {self.output_dir!r}")
         if self.vec_env not in ("dummy", "native"):
@@ -257,6 +262,8 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     cls = ALGO_CONFIGS.get(algo, PPOConfig)  # an unknown algo is refused by TrainConfig
     if "net_arch" in algo_data:
         algo_data["net_arch"] = tuple(algo_data["net_arch"])
+    if algo == "ppo" and algo_data:  # a PPO configuration without the field had SB3's default tanh layers
+        algo_data.setdefault("activation", "tanh")
     if isinstance(data.get("noise_scales"), list):
         data["noise_scales"] = tuple(data["noise_scales"])
     known = {f.name for f in dataclasses.fields(TrainConfig)}

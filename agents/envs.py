@@ -33,11 +33,13 @@ def make_env_fn(
     gamma: float = 1.0,
     reward_scale: float = 1.0,
     max_episode_steps: int = pushenv.DEFAULT_MAX_EPISODE_STEPS,
+    failure_cost: float = float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
 ) -> Callable:
     """A factory for DummyVecEnv: pushenv -> Monitor -> reward scale, observing the env's observation.
 
-    The failure cost is pinned to the registered step limit (400) whatever ``max_episode_steps``
-    is, so that a shorter training TimeLimit changes how often episodes restart, not the task.
+    The failure cost is the registered step limit's (400) unless given, whatever ``max_episode_steps``
+    is, so that a shorter training TimeLimit changes how often episodes restart, not the task
+    (``TrainConfig.failure_cost``: the training envs' own).
     """
     from stable_baselines3.common.monitor import Monitor
 
@@ -47,7 +49,7 @@ def make_env_fn(
             scenario=scenario,
             shaping_weight=shaping_weight,
             shaping_gamma=gamma,
-            failure_cost=float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
+            failure_cost=failure_cost,
             max_episode_steps=max_episode_steps,
         )
         env = Monitor(env)  # episode return/length/success for SB3's rollout/* logs
@@ -68,11 +70,12 @@ def make_native_env(
     max_episode_steps: int = pushenv.DEFAULT_MAX_EPISODE_STEPS,
     noise_scales: tuple[float, float] | None = None,
     fixed_episodes: bool = False,
+    failure_cost: float = float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
 ) -> Any:
     """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> reward scale.
 
-    The same envs as ``make_env_fn``'s (the failure cost pinned to the registered step limit,
-    sub-env i seeded ``seed + i``), without N Python env objects. ``noise_scales`` = (low, high):
+    The same envs as ``make_env_fn``'s (the failure cost that of the registered step limit unless
+    given, sub-env i seeded ``seed + i``), without N Python env objects. ``noise_scales`` = (low, high):
     each episode runs at a noise level drawn uniformly in [low, high] times the scenario's.
     ``fixed_episodes``: every ``reset()`` reseeds with ``seed`` (an evaluation env: the same
     ``n_envs`` episodes, one per sub-env, at every evaluation).
@@ -86,7 +89,7 @@ def make_native_env(
         scenario=scenario,
         shaping_weight=shaping_weight,
         shaping_gamma=gamma,
-        failure_cost=float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
+        failure_cost=failure_cost,
         max_episode_steps=max_episode_steps,
     )
     if noise_scales is not None:

@@ -111,7 +111,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     if config.vec_env == "native":  # env i gets seed + i in both kinds
         train_env = make_native_env(
             config.scenario, config.num_envs, config.seed, config.shaping_weight, gamma, config.reward_scale,
-            config.train_episode_steps, config.noise_scales,
+            config.train_episode_steps, config.noise_scales, failure_cost=config.failure_cost,
         )  # fmt: skip
         eval_env = make_native_env(  # one episode per sub-env, the same ones at every evaluation
             config.scenario, config.n_eval_episodes, config.seed + EVAL_SEED_OFFSET,
@@ -121,8 +121,9 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         train_env = DummyVecEnv(
             [
                 make_env_fn(
-                    config.scenario, config.shaping_weight, gamma, config.reward_scale, config.train_episode_steps
-                )
+                    config.scenario, config.shaping_weight, gamma, config.reward_scale, config.train_episode_steps,
+                    config.failure_cost,
+                )  # fmt: skip
                 for _ in range(config.num_envs)
             ]
         )

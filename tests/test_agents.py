@@ -115,6 +115,7 @@ def test_the_policies_extractor_computes_exactly_the_features() -> None:
         lambda: PPOConfig(gamma=1.5),
         lambda: PPOConfig(n_steps=0),
         lambda: PPOConfig(net_arch=()),
+        lambda: PPOConfig(activation="gelu"),
         lambda: DQNConfig(learning_rate=float("nan")),
         lambda: DQNConfig(learning_starts=-1),
         lambda: TrainConfig(algo="sac"),
@@ -134,6 +135,14 @@ def test_configuration_round_trips_and_maps_onto_sb3() -> None:
         assert config_from_dict(config_to_dict(config)) == config
         kwargs = config.hyper.to_sb3_kwargs()
         assert "policy_kwargs" in kwargs and "net_arch" not in kwargs
+
+
+def test_ppo_activation_maps_onto_sb3s_activation_fn() -> None:
+    import torch as th
+
+    relu = PPOConfig(activation="relu").to_sb3_kwargs()
+    assert relu["policy_kwargs"]["activation_fn"] is th.nn.ReLU and "activation" not in relu
+    assert "activation_fn" not in PPOConfig(activation="tanh").to_sb3_kwargs()["policy_kwargs"]  # SB3's default
 
 
 def test_train_command_help_and_bad_hyperparameter(capsys) -> None:  # type: ignore[no-untyped-def]

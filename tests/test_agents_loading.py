@@ -106,7 +106,7 @@ def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(algo: str, key: str, 
     ("key", "message"),
     [
         ("policy_class", "policy class"),  # the one entry naming what to build: a bare class reference only
-        ("policy_kwargs", "policy_kwargs other than net_arch"),  # plain JSON net_arch in every model of agents.train
+        ("policy_kwargs", "policy_kwargs other than net_arch"),  # a pickled object, not a described dict
         ("evil", "'evil' is a pickled"),  # an entry SB3 does not even know
         ("_last_obs", None),  # a known entry: replaced (empty), not run
     ],
@@ -124,6 +124,52 @@ def test_a_pickle_in_any_other_entry_is_refused_or_replaced(key: str, message: s
         with pytest.raises(CorruptFileError, match=message) as error:
             agents.load_agent(evil)
         assert "evil.zip" in str(error.value)
+    assert not marker.exists()
+
+
+def described(entry: dict[str, Any], **changes: Any) -> dict[str, Any]:
+    """A serialized entry's JSON description (everything but the pickle), with ``changes``."""
+    return {**{k: v for k, v in entry.items() if k != ":serialized:"}, **changes}
+
+
+def test_policy_kwargs_are_rebuilt_from_their_description_not_unpickled(tmp_path: Path) -> None:
+    """A ReLU PPO's policy_kwargs is a pickle (it holds a class); its JSON description rebuilds it."""
+    import torch
+
+    marker = tmp_path / "marker"
+    source = agents.shipped_model_path("ppo", "random")
+
+    def edit(data: dict[str, Any]) -> None:
+        assert data["policy_kwargs"]["activation_fn"] == "<class 'torch.nn.modules.activation.ReLU'>"
+        data["policy_kwargs"] = payload(marker, **described(data["policy_kwargs"]))
+
+    evil = rewrite(source, tmp_path / "evil.zip", edit)
+    policy = agents.load_agent(evil)
+    assert not marker.exists()
+    assert isinstance(policy.model.policy.mlp_extractor.policy_net[1], torch.nn.ReLU)
+    obs = observations()
+    np.testing.assert_array_equal(policy.predict(obs)[0], agents.load_agent(source).predict(obs)[0])
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"activation_fn": "<class 'torch.nn.modules.activation.GELU'>"},  # a class off the list
+        {"activation_fn": "<built-in function system>"},
+        {"activation_fn": 3},
+        {":type:": "<class 'builtins.object'>"},  # not a dict
+        {"lr": 1.0},  # a key the training code never sets
+    ],
+)
+def test_policy_kwargs_off_the_list_are_refused(change: dict[str, Any], tmp_path: Path) -> None:
+    marker = tmp_path / "marker"
+
+    def edit(data: dict[str, Any]) -> None:
+        data["policy_kwargs"] = payload(marker, **described(data["policy_kwargs"], **change))
+
+    evil = rewrite(agents.shipped_model_path("ppo", "random"), tmp_path / "evil.zip", edit)
+    with pytest.raises(CorruptFileError, match=r"evil\.zip: policy_kwargs other than net_arch, optimizer_kwargs"):
+        agents.load_agent(evil)
     assert not marker.exists()
 
 
