@@ -58,10 +58,10 @@ class PPOConfig:
     ent_coef: float = 0.003  # a little entropy bonus; 0.01 kept the policy near uniform over the 20 motions
     vf_coef: float = 0.5  # SB3 default
     max_grad_norm: float = 0.5  # SB3 default
-    net_arch: tuple[int, ...] = (128, 128)  # separate pi and vf MLPs: ~41k weights, a ~0.5 MB zip. 64-64
-    # plateaued at 94-96 % on random (held-out training-side episodes); 128-128 reached 97-99 % (docs/agents.md)
+    net_arch: tuple[int, ...] = (128, 128)  # separate pi and vf MLPs: ~41k weights, a ~0.5 MB zip. On held-out
+    # random episodes 64-64 seeds spread over 94-98.5 % after 1 M steps, 128-128 ones reached 97-99 %
     activation: str = "relu"  # of the hidden layers, "relu" or "tanh" (SB3's PPO default). At 128-128, ReLU
-    # learned about 2x faster per env step than tanh on random and made an update ~25 % cheaper
+    # learned about 2x faster per env step than tanh and made an update cheaper (docs/agents.md)
 
     def __post_init__(self) -> None:
         _check_positive_int(self, "n_steps", "batch_size", "n_epochs")
