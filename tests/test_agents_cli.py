@@ -163,3 +163,12 @@ def test_the_script_exits_2_with_the_message_on_stderr(tmp_path: Path) -> None:
     assert "--hp learning_rate='abc': expected a number" in result.stderr
     assert result.stdout == ""
     assert not (tmp_path / "r").exists()
+
+
+def test_failure_cost_flag_sets_the_training_envs_cost(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from agents.cli import parse_args
+
+    config, _ = parse_args(["--failure-cost", "1000", "--output-dir", str(tmp_path / "run")])
+    assert config.failure_cost == 1000.0
+    message = run_main_expecting_usage_error(["--failure-cost", "-5", "--output-dir", str(tmp_path / "bad")], capsys)
+    assert "failure_cost" in message and "-5" in message

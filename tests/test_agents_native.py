@@ -144,3 +144,22 @@ def test_native_training_with_noise_levels_writes_a_run(tmp_path: Path) -> None:
     curve = __import__("json").loads((out / "learning_curve.json").read_text())["points"]
     assert [p["timesteps"] for p in curve] == [128, 256] and all(p["n_episodes"] == 3 for p in curve)
     assert (out / "best_model.zip").is_file()
+
+
+def test_the_training_failure_cost_prices_a_failure_in_the_training_envs() -> None:
+    """``make_native_env(failure_cost=...)`` (``TrainConfig.failure_cost``): a failing step pays
+    -1 - cost (no shaping here); the default is the env's 400, which evaluation always uses."""
+    for cost in (400.0, 1000.0):
+        env = make_native_env("random", 16, 0, failure_cost=cost)
+        env.reset()
+        rng = np.random.default_rng(0)
+        paid: set[float] = set()
+        for _ in range(400):
+            _, reward, dones, infos = env.step(rng.integers(0, 20, size=16))
+            for k in np.flatnonzero(dones):
+                if not infos[k].get("is_success") and not infos[k].get("TimeLimit.truncated"):
+                    paid.add(float(reward[k]))
+        assert paid == {-1.0 - cost}
+    assert TrainConfig().failure_cost == 400.0
+    with pytest.raises(ValueError, match="failure_cost"):
+        TrainConfig(failure_cost=-1.0)
