@@ -255,15 +255,22 @@ def config_to_dict(config: TrainConfig) -> dict[str, Any]:
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainConfig:
-    """Inverse of ``config_to_dict`` (used to resume a run); ValueError on unknown fields."""
+    """Inverse of ``config_to_dict`` (for resuming a run); ValueError on unknown fields.
+
+    A partial ``algo_config`` (a sweep trial's overrides) takes the dataclass defaults for the
+    fields it leaves out. A full PPO dump (every other PPOConfig field) that lacks ``activation``
+    describes a run with SB3's default tanh hidden layers, so it gets ``activation="tanh"``.
+    """
     data = dict(data)
     algo_data = dict(data.pop("algo_config", None) or {})
     algo = data.get("algo", "ppo")
     cls = ALGO_CONFIGS.get(algo, PPOConfig)  # an unknown algo is refused by TrainConfig
     if "net_arch" in algo_data:
         algo_data["net_arch"] = tuple(algo_data["net_arch"])
-    if algo == "ppo" and algo_data:  # a PPO configuration without the field had SB3's default tanh layers
-        algo_data.setdefault("activation", "tanh")
+    if algo == "ppo" and "activation" not in algo_data:
+        other_fields = {f.name for f in dataclasses.fields(PPOConfig)} - {"activation"}
+        if other_fields <= set(algo_data):
+            algo_data["activation"] = "tanh"
     if isinstance(data.get("noise_scales"), list):
         data["noise_scales"] = tuple(data["noise_scales"])
     known = {f.name for f in dataclasses.fields(TrainConfig)}

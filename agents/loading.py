@@ -219,38 +219,60 @@ ACTIVATIONS = {  # the activation classes a file may name (as SB3 describes a cl
 }
 
 
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a file's entries may be any length)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _read_policy_kwargs(data: dict[str, Any]) -> tuple[dict[str, Any] | None, str]:
+    """``(plain, "")`` with ``plain`` as ``plain_policy_kwargs`` returns it, or ``(None, why)``
+    with ``why`` naming what in the entry is not accepted (never the pickle itself)."""
+    kwargs = data.get("policy_kwargs", {})
+    if not isinstance(kwargs, dict):
+        return None, f"is a JSON {type(kwargs).__name__}, not an object"
+    if SERIALIZED not in kwargs:  # a class cannot be plain JSON: an activation_fn here is not SB3's
+        if "activation_fn" in kwargs:
+            return None, f"has a plain-JSON activation_fn {_short(kwargs['activation_fn'])}"
+        plain = kwargs
+    else:
+        described = kwargs.get(":type:")
+        if described != "<class 'dict'>":
+            shown = described[:60] if isinstance(described, str) else "object of no described type"
+            return None, f"is a pickled {shown}, not a dict"
+        plain = {k: v for k, v in kwargs.items() if k not in (":type:", SERIALIZED)}
+        if "activation_fn" in plain:
+            value = plain["activation_fn"]
+            name = ACTIVATIONS.get(value) if isinstance(value, str) else None
+            if name is None:
+                return None, f"has activation_fn {_short(value)}, which is neither ReLU nor Tanh"
+            plain["activation_fn"] = name
+    extra = sorted(map(str, set(plain) - POLICY_KWARGS))
+    if extra:
+        shown = ", ".join(_short(k, 40) for k in extra[:5]) + (f" and {len(extra) - 5} more" if len(extra) > 5 else "")
+        return None, f"has unexpected key(s) {shown}"
+    return plain, ""
+
+
 def plain_policy_kwargs(data: dict[str, Any]) -> dict[str, Any] | None:
     """``policy_kwargs`` as plain values, never unpickled: the JSON entry itself or, when SB3 had to
     pickle it (an ``activation_fn`` class inside), the JSON description SB3 writes beside the
-    pickle, with ``activation_fn`` as its ``torch.nn`` name. None if it is neither."""
-    kwargs = data.get("policy_kwargs", {})
-    if not isinstance(kwargs, dict):
-        return None
-    if SERIALIZED not in kwargs:  # a class cannot be plain JSON: an activation_fn here is not SB3's
-        return None if "activation_fn" in kwargs else kwargs
-    if kwargs.get(":type:") != "<class 'dict'>":
-        return None
-    plain = {k: v for k, v in kwargs.items() if k not in (":type:", SERIALIZED)}
-    if "activation_fn" in plain:
-        name = ACTIVATIONS.get(plain["activation_fn"]) if isinstance(plain["activation_fn"], str) else None
-        if name is None:
-            return None
-        plain["activation_fn"] = name
-    return plain
+    pickle, with ``activation_fn`` as its ``torch.nn`` name. None if it is neither, or if it holds
+    a key other than ``POLICY_KWARGS``."""
+    return _read_policy_kwargs(data)[0]
 
 
 def check_sizes(path: str | Path, data: dict[str, Any]) -> None:
     """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``,
     the optimizer switch the training code sets (``optimizer_kwargs={"fused": bool}``) and a ReLU
-    or Tanh ``activation_fn``."""
-    kwargs = plain_policy_kwargs(data)
-    arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
-    if not isinstance(kwargs, dict) or set(kwargs) - POLICY_KWARGS:
-        shown = data.get("policy_kwargs")
+    or Tanh ``activation_fn`` (in SB3's serialized description form)."""
+    kwargs, why = _read_policy_kwargs(data)
+    if kwargs is None:
         raise CorruptFileError(
-            f"{path}: policy_kwargs other than net_arch, optimizer_kwargs and a ReLU or Tanh activation_fn "
-            f"({shown!r:.120}); not loaded"
+            f"{path}: policy_kwargs {why}; only net_arch, optimizer_kwargs and activation_fn are accepted, "
+            "and an activation_fn only in SB3's serialized description form (ReLU or Tanh); not loaded"
         )
+    arch = kwargs.get("net_arch")
     optimizer = kwargs.get("optimizer_kwargs", {"fused": False})
     if not (isinstance(optimizer, dict) and set(optimizer) == {"fused"} and isinstance(optimizer["fused"], bool)):
         raise CorruptFileError(f"{path}: optimizer_kwargs other than fused ({optimizer!r:.120}); not loaded")

@@ -6,12 +6,14 @@
 A recipe, a budget or a selection rule chosen by looking at the evaluation protocols' episodes
 (seeds >= ``EVAL_SEED_FLOOR``) would be fitted to the test set. This command runs policies (any
 name of the comparison, or a model file) through the same evaluator on ``--episodes`` episodes
-seeded ``--first-seed`` .. ``--first-seed + episodes - 1``, all below ``EVAL_SEED_FLOOR``; the
-default block 8000..8999 is none of the seeds training uses (training env i: seed + i; the
-training-side evaluation: seed + 5000 + i, for training seeds below 1000). It prints the
-comparison's table; ``--json FILE`` also writes the protocol's record (as ``scripts.compare``
-does, atomically). ``--noise-scale K`` runs a noisy scenario at K times its noise, as the
-``noisy-Kx`` protocols do.
+seeded ``--first-seed`` .. ``--first-seed + episodes - 1``, all below ``EVAL_SEED_FLOOR``. As in
+the comparison, an agent named ``ppo`` or ``dqn`` runs once per training seed it has a model of
+for the scenario (``ppo@0``, ``ppo@1``, ...) and is reported across seeds; ``ppo@3`` is that one
+seed; a policy given twice is refused. The default block 8000..8999 is none of the seeds
+training uses (training env i: seed + i; the training-side evaluation: seed + 5000 + i, for
+training seeds below 1000). It prints the comparison's table; ``--json FILE`` also writes the
+protocol's record (as ``scripts.compare`` does, atomically). ``--noise-scale K`` runs a noisy
+scenario at K times its noise, as the ``noisy-Kx`` protocols do.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from pushenv.scenarios import SCENARIOS
 
 from .backends import open_backend
 from .cli import add_run_options, nonnegative_int, output_file, positive_float, positive_int, run_main
+from .compare import expand_agents
 from .policies import ProjectPolicies, check_policy_names
 
 DEFAULT_FIRST_SEED = 8_000
@@ -41,7 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m scripts.holdout",
         description="Success rates on held-out training-side episodes (seeds below the protocols'), for tuning.",
     )
-    parser.add_argument("policies", nargs="+", help="policy names (as scripts.compare) or model files (.zip)")
+    parser.add_argument(
+        "policies",
+        nargs="+",
+        help="policy names (as scripts.compare) or model files (.zip); an agent name ppo or dqn runs every "
+        "seed it has a model of for --scenario (ppo@0, ppo@1, ...), ppo@K only seed K",
+    )
     parser.add_argument("--scenario", required=True, choices=sorted(SCENARIOS))
     parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES, help="default: %(default)s")
     parser.add_argument("--first-seed", type=nonnegative_int, default=DEFAULT_FIRST_SEED, help="default: %(default)s")
@@ -79,16 +87,26 @@ def holdout_protocol(scenario: str, episodes: int, first_seed: int, noise_scale:
     )
 
 
+def _refuse_repeats(labels: list[str], when: str) -> None:
+    """ValueError naming the policies that ``labels`` lists more than once."""
+    repeated = sorted({label for label in labels if labels.count(label) > 1})
+    if repeated:
+        raise ValueError(f"policy list repeats a policy{when}: {repeated} in {labels}; give each policy once")
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     protocol = holdout_protocol(args.scenario, args.episodes, args.first_seed, args.noise_scale)
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (protocol.scenario,))
+    _refuse_repeats([s.label for s in specs], "")
+    specs, aggregate = expand_agents(specs, protocol.scenario)
+    _refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
     builder = ProjectPolicies(progress=not args.no_progress)
     started = time.monotonic()
     with open_backend(args) as backend:
         runs = evaluate(protocol, specs, progress=not args.no_progress, build=builder, backend=backend)
         workers = backend.workers
-    document = results_document(protocol, runs, time.monotonic() - started, workers)
+    document = results_document(protocol, runs, time.monotonic() - started, workers, aggregate)
     print(markdown_table(document, pairwise=False))
     if args.json is not None:
         atomic_write_json(args.json, document)

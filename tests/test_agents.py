@@ -137,6 +137,25 @@ def test_configuration_round_trips_and_maps_onto_sb3() -> None:
         assert "policy_kwargs" in kwargs and "net_arch" not in kwargs
 
 
+def test_a_sweep_trials_partial_ppo_overrides_keep_the_recipes_activation(tmp_path: Path) -> None:
+    from scripts.trial import train_config
+
+    data = train_config("ppo", "random", 0, {"ent_coef": 0.01}, {}, tmp_path / "trial")
+    config = config_from_dict(data)
+    assert isinstance(config.hyper, PPOConfig)
+    assert config.hyper.ent_coef == 0.01
+    assert config.hyper.activation == "relu" == PPOConfig().activation
+
+
+def test_a_full_saved_ppo_dump_without_activation_gets_tanh() -> None:
+    saved = config_to_dict(TrainConfig(algo="ppo", seed=1))
+    del saved["algo_config"]["activation"]
+    config = config_from_dict(saved)
+    assert isinstance(config.hyper, PPOConfig)
+    assert config.hyper.activation == "tanh"
+    assert config.hyper == PPOConfig(activation="tanh")
+
+
 def test_ppo_activation_maps_onto_sb3s_activation_fn() -> None:
     import torch as th
 

@@ -10,6 +10,7 @@ import base64
 import json
 import os
 import pickle
+import re
 import warnings
 import zipfile
 from pathlib import Path
@@ -106,7 +107,7 @@ def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(algo: str, key: str, 
     ("key", "message"),
     [
         ("policy_class", "policy class"),  # the one entry naming what to build: a bare class reference only
-        ("policy_kwargs", "policy_kwargs other than net_arch"),  # a pickled object, not a described dict
+        ("policy_kwargs", "policy_kwargs is a pickled <class 'builtins.object'>, not a dict"),  # not a described dict
         ("evil", "'evil' is a pickled"),  # an entry SB3 does not even know
         ("_last_obs", None),  # a known entry: replaced (empty), not run
     ],
@@ -135,6 +136,7 @@ def described(entry: dict[str, Any], **changes: Any) -> dict[str, Any]:
 def test_policy_kwargs_are_rebuilt_from_their_description_not_unpickled(tmp_path: Path) -> None:
     """A ReLU PPO's policy_kwargs is a pickle (it holds a class); its JSON description rebuilds it."""
     import torch
+    from stable_baselines3 import PPO
 
     marker = tmp_path / "marker"
     source = agents.shipped_model_path("ppo", "random")
@@ -147,30 +149,63 @@ def test_policy_kwargs_are_rebuilt_from_their_description_not_unpickled(tmp_path
     policy = agents.load_agent(evil)
     assert not marker.exists()
     assert isinstance(policy.model.policy.mlp_extractor.policy_net[1], torch.nn.ReLU)
+    trusted = PPO.load(source, device="cpu")  # a shipped (trusted) file, unpickled by SB3 itself
+    assert isinstance(trusted.policy.mlp_extractor.policy_net[1], torch.nn.ReLU)
     obs = observations()
-    np.testing.assert_array_equal(policy.predict(obs)[0], agents.load_agent(source).predict(obs)[0])
+    np.testing.assert_array_equal(policy.predict(obs)[0], trusted.predict(obs, deterministic=True)[0])
+    with torch.no_grad():
+        probs = [
+            m.policy.get_distribution(m.policy.obs_to_tensor(obs)[0]).distribution.probs
+            for m in (policy.model, trusted)
+        ]
+    torch.testing.assert_close(probs[0], probs[1], rtol=0, atol=0)
+
+
+ONLY_SERIALIZED = re.escape(
+    "only net_arch, optimizer_kwargs and activation_fn are accepted, "
+    "and an activation_fn only in SB3's serialized description form (ReLU or Tanh); not loaded"
+)
 
 
 @pytest.mark.parametrize(
-    "change",
+    ("change", "why"),
     [
-        {"activation_fn": "<class 'torch.nn.modules.activation.GELU'>"},  # a class off the list
-        {"activation_fn": "<built-in function system>"},
-        {"activation_fn": 3},
-        {":type:": "<class 'builtins.object'>"},  # not a dict
-        {"lr": 1.0},  # a key the training code never sets
+        (  # a class off the list
+            {"activation_fn": "<class 'torch.nn.modules.activation.GELU'>"},
+            "has activation_fn \"<class 'torch.nn.modules.activation.GELU'>\", which is neither ReLU nor Tanh",
+        ),
+        ({"activation_fn": "<built-in function system>"}, "has activation_fn '<built-in function system>', which is"),
+        ({"activation_fn": 3}, "has activation_fn 3, which is neither ReLU nor Tanh"),
+        ({":type:": "<class 'builtins.object'>"}, "is a pickled <class 'builtins.object'>, not a dict"),
+        ({"lr": 1.0}, "has unexpected key(s) 'lr'"),  # a key the training code never sets
     ],
 )
-def test_policy_kwargs_off_the_list_are_refused(change: dict[str, Any], tmp_path: Path) -> None:
+def test_policy_kwargs_off_the_list_are_refused(change: dict[str, Any], why: str, tmp_path: Path) -> None:
     marker = tmp_path / "marker"
+    entry: dict[str, Any] = {}
 
     def edit(data: dict[str, Any]) -> None:
-        data["policy_kwargs"] = payload(marker, **described(data["policy_kwargs"], **change))
+        entry.update(payload(marker, **described(data["policy_kwargs"], **change)))
+        data["policy_kwargs"] = entry
 
     evil = rewrite(agents.shipped_model_path("ppo", "random"), tmp_path / "evil.zip", edit)
-    with pytest.raises(CorruptFileError, match=r"evil\.zip: policy_kwargs other than net_arch, optimizer_kwargs"):
+    with pytest.raises(
+        CorruptFileError, match=r"evil\.zip: policy_kwargs " + re.escape(why) + ".*" + ONLY_SERIALIZED
+    ) as error:
         agents.load_agent(evil)
+    assert entry[":serialized:"][:20] not in str(error.value)  # the pickle is not shown
     assert not marker.exists()
+
+
+def test_a_plain_json_activation_fn_is_refused_naming_the_accepted_form(tmp_path: Path) -> None:
+    def edit(data: dict[str, Any]) -> None:
+        data["policy_kwargs"] = {"net_arch": {"pi": [128, 128], "vf": [128, 128]}, "activation_fn": "Tanh"}
+
+    plain = rewrite(agents.shipped_model_path("ppo", "random"), tmp_path / "plain.zip", edit)
+    with pytest.raises(
+        CorruptFileError, match=r"plain\.zip: policy_kwargs has a plain-JSON activation_fn 'Tanh'; " + ONLY_SERIALIZED
+    ):
+        agents.load_agent(plain)
 
 
 def test_a_policy_class_naming_another_global_is_refused(tmp_path: Path) -> None:
@@ -307,7 +342,7 @@ def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: P
     [
         {"net_arch": [10**9, 10**9]},  # building it would allocate before any weight is read
         {"net_arch": {"pi": [64] * 50, "vf": [64]}},
-        {"net_arch": [64, 64], "activation_fn": "Tanh"},  # only net_arch is ever needed
+        {"net_arch": [64, 64], "activation_fn": "Tanh"},  # a class cannot be plain JSON: SB3 pickles an activation_fn
         {"net_arch": [64, 64], "optimizer_kwargs": {"fused": True, "lr": 1.0}},  # only the fused switch
         {"net_arch": [64, 64], "optimizer_kwargs": {"fused": "yes"}},
         ["net_arch"],

@@ -163,3 +163,47 @@ def test_the_training_failure_cost_prices_a_failure_in_the_training_envs() -> No
     assert TrainConfig().failure_cost == 400.0
     with pytest.raises(ValueError, match="failure_cost"):
         TrainConfig(failure_cost=-1.0)
+
+
+@pytest.mark.parametrize("vec_env", ["native", "dummy"])
+def test_train_hands_the_configured_failure_cost_to_the_training_envs(
+    vec_env: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``train`` builds its training envs with ``TrainConfig.failure_cost`` and its evaluation env
+    with the env's default (400), on either kind of vector env."""
+    import inspect
+
+    import agents.train
+
+    received: list[float] = []
+
+    def recording(real):  # type: ignore[no-untyped-def]
+        signature = inspect.signature(real)
+
+        def wrapper(*args, **kwargs):  # type: ignore[no-untyped-def]
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()
+            received.append(bound.arguments["failure_cost"])
+            return real(*args, **kwargs)
+
+        return wrapper
+
+    name = "make_native_env" if vec_env == "native" else "make_env_fn"
+    monkeypatch.setattr(agents.train, name, recording(getattr(agents.train, name)))
+    config = TrainConfig(
+        algo="ppo",
+        scenario="random",
+        total_timesteps=64,
+        n_envs=2,
+        vec_env=vec_env,
+        failure_cost=1234.0,
+        eval_freq=1_000_000,
+        n_eval_episodes=2,
+        checkpoint_freq=1_000_000,
+        output_dir=str(tmp_path / "run"),
+        algo_config=PPOConfig(n_steps=32, batch_size=64, n_epochs=1),
+    )
+    agents.train.train(config, progress_bar=False)
+    training = [1234.0] if vec_env == "native" else [1234.0, 1234.0]  # one vector env, or one factory per env
+    assert received == [*training, 400.0]
+    assert (tmp_path / "run" / "final_model.zip").is_file()

@@ -47,3 +47,31 @@ def test_holdout_command_bad_input_is_exit_2_naming_it(capsys) -> None:
     assert "below 10000" in capsys.readouterr().err
     assert main(["no-such-policy", "--scenario", "random", "--episodes", "2"]) == 2
     assert "no-such-policy" in capsys.readouterr().err
+
+
+def test_holdout_refuses_a_repeated_policy_naming_it(tmp_path, capsys) -> None:
+    out = tmp_path / "holdout.json"
+    assert main(["straight", "straight", "--scenario", "random", "--episodes", "2", "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "repeats a policy: ['straight']" in err
+    assert not out.exists()  # refused before any episode ran
+
+
+def test_holdout_runs_an_agent_name_on_every_shipped_seed(tmp_path, monkeypatch, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    import agents
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))  # the shipped models only
+    seeds = agents.available_seeds("ppo", "random")
+    assert len(seeds) >= 2
+    out = tmp_path / "holdout.json"
+    code = main(["ppo", "--scenario", "random", "--episodes", "1", "--workers", "1", "--no-progress",
+                 "--json", str(out)])  # fmt: skip
+    assert code == 0
+    table = capsys.readouterr().out
+    record = json.loads(out.read_text())
+    assert list(record["runs"]) == [f"ppo@{k}" for k in seeds]
+    assert f"| ppo ({len(seeds)} seeds) | {len(seeds)} x 1 |" in table
+    assert set(record["aggregates"]["ppo"]["runs"]) == set(record["runs"])
+    assert main(["ppo", "ppo@0", "--scenario", "random", "--episodes", "1"]) == 2
+    assert "repeats a policy once the agents' seeds are listed: ['ppo@0']" in capsys.readouterr().err
