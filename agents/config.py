@@ -143,7 +143,7 @@ RECIPE_TIMESTEPS = {
     ("ppo", "random"): 800_000,
     ("ppo", "noisy"): 800_000,
     ("dqn", "paper"): 300_000,
-    ("dqn", "random"): 600_000,
+    ("dqn", "random"): 700_000,  # ~7 min a seed; on held-out episodes 700 k gave a median seed of 95.7 %, 600 k 94.7 %
     ("dqn", "noisy"): 600_000,
 }
 RECIPE_NOISE_SCALES = (1.0, 4.0)  # noise-trained agents: each episode at 1x to 4x the noisy scenario's
