@@ -59,7 +59,8 @@ class PPOConfig:
     vf_coef: float = 0.5  # SB3 default
     max_grad_norm: float = 0.5  # SB3 default
     net_arch: tuple[int, ...] = (128, 128)  # separate pi and vf MLPs: ~41k weights, a ~0.5 MB zip. On held-out
-    # random episodes 64-64 seeds spread over 94-98.5 % after 1 M steps, 128-128 ones reached 97-99 %
+    # random episodes 64-64 tanh seeds spread over 94-98.5 % after 1 M steps; 128-128 ReLU ones reached
+    # 96.7-98.3 % after 800 k, and one seed of five collapsed (0.3 %: docs/agents.md)
     activation: str = "relu"  # of the hidden layers, "relu" or "tanh" (SB3's PPO default). At 128-128, ReLU
     # learned about 2x faster per env step than tanh and made an update cheaper (docs/agents.md)
 
