@@ -155,6 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--train-episode-steps", type=int, default=defaults.train_episode_steps, help="TimeLimit of the training envs"
     )
+    parser.add_argument(
+        "--bootstrap-time-limit",
+        action=argparse.BooleanOptionalAction,
+        default=defaults.bootstrap_time_limit,
+        help="bootstrap the value at the training envs' TimeLimit (--no-bootstrap-time-limit: a terminal state)",
+    )
     parser.add_argument("--output-dir", default=None, help="default: runs/<algo>-<scenario>")
     parser.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE", help="algorithm hyperparameter")
     parser.add_argument("--resume", action="store_true", help=RESUME_HELP)
@@ -224,6 +230,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             reward_scale=args.reward_scale,
             failure_cost=args.failure_cost,
             train_episode_steps=args.train_episode_steps,
+            bootstrap_time_limit=args.bootstrap_time_limit,
             output_dir=output_dir,
             algo_config=algo_cls(**overrides),
         )

@@ -173,12 +173,18 @@ class TrainConfig:
     # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
     # taught both agents only to avoid failing (they timed out instead)
     train_episode_steps: int = 200  # TimeLimit of the training envs [steps]; shorter = more starts per
-    # update. Truncation is bootstrapped by SB3 (the limit is not the task's end); evaluation always
+    # update. Truncation is bootstrapped by SB3 (the limit is not the task's end) unless
+    # bootstrap_time_limit is False; evaluation always
     # uses the registered 400-step limit.
     failure_cost: float = 400.0  # of the training envs [steps]; evaluation always uses the env's 400. Truncation
     # is bootstrapped, so a training episode that never ends is worth -1 / (1 - gamma) = -1000 steps at
     # gamma 0.999, and leaving the workspace (-401) looks better than going on: one PPO seed of five on
-    # random learned only that. 1000 removed it but taught another seed to dawdle (docs/agents.md)
+    # random learned only that. 1000 removed it but taught another seed to dawdle, and 700 slowed
+    # learning on 5 seeds of 6 (docs/agents.md)
+    bootstrap_time_limit: bool = True  # False: the training step limit ends an episode as a terminal state
+    # (agents.vec_wrappers.TerminalTimeLimit), so a never-ending episode is worth at most -train_episode_steps.
+    # On 15 PPO seeds that removed the collapse but slowed learning: 8 of 15 were at <= 12 % after
+    # 200 k steps, against 1 of 20 with the bootstrap (docs/agents.md)
     reward_scale: float = 0.1  # training rewards x this (a positive constant keeps the optimal policy;
     # -401 failures at scale 1 give value targets in the hundreds, which slows the value nets)
     output_dir: str = "runs/ppo-paper"
@@ -209,6 +215,9 @@ class TrainConfig:
         _check_range(self, "shaping_weight", 0.0, 100.0)
         _check_range(self, "reward_scale", 0.0, 100.0, low_open=True)
         _check_range(self, "failure_cost", 0.0, 1e9)
+        if not isinstance(self.bootstrap_time_limit, bool):
+            value = self.bootstrap_time_limit
+            raise ValueError(f"TrainConfig.bootstrap_time_limit must be True or False, got {value!r}")
         if not isinstance(self.output_dir, str) or not self.output_dir:
             raise ValueError(f"TrainConfig.output_dir must be a non-empty path, got {self.output_dir!r}")
         if self.vec_env not in ("dummy", "native"):

@@ -91,6 +91,8 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    from agents.vec_wrappers import TerminalTimeLimit
+
     out = Path(config.output_dir)
     saved_config = out / "config.json"
     if saved_config.exists() and not resume:
@@ -130,6 +132,8 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         train_env.seed(config.seed)
         eval_env = DummyVecEnv([make_env_fn(config.scenario)])
         eval_env.seed(config.seed + EVAL_SEED_OFFSET)
+    if not config.bootstrap_time_limit:  # the training limit as a terminal state (evaluation keeps the env's)
+        train_env = TerminalTimeLimit(train_env)
 
     # -- model: new, or resumed from the newest readable checkpoint ----------------------------
     curve: list[dict[str, Any]] = []

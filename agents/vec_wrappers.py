@@ -1,4 +1,4 @@
-"""SB3 ``VecEnv`` wrappers of the native training env: reward scale, and a noise level per episode."""
+"""SB3 ``VecEnv`` wrappers of the training envs: reward scale, a noise level per episode, a terminal step limit."""
 
 from __future__ import annotations
 
@@ -81,6 +81,24 @@ class FixedEpisodes(VecEnvWrapper):
 
     def step_wait(self) -> VecEnvStepReturn:
         return self.venv.step_wait()
+
+
+class TerminalTimeLimit(VecEnvWrapper):
+    """The training envs' step limit as a terminal state: an episode cut by it is reported with
+    ``infos[i]["TimeLimit.truncated"] = False``, so SB3 (PPO's rollouts, DQN's replay buffer) does
+    not bootstrap its value there. For the agent an episode that never ends is then worth at most
+    the limit's steps, not -1 / (1 - gamma). Works on any VecEnv that follows SB3's info
+    conventions (the native env, ``DummyVecEnv``)."""
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = self.venv.step_wait()
+        for i in np.flatnonzero(done).tolist():
+            if infos[i].get("TimeLimit.truncated"):
+                infos[i]["TimeLimit.truncated"] = False
+        return obs, reward, done, infos
 
 
 def native_vector_env(venv: VecEnv) -> PushVectorEnv:

@@ -172,3 +172,12 @@ def test_failure_cost_flag_sets_the_training_envs_cost(tmp_path: Path, capsys: p
     assert config.failure_cost == 1000.0
     message = run_main_expecting_usage_error(["--failure-cost", "-5", "--output-dir", str(tmp_path / "bad")], capsys)
     assert "failure_cost" in message and "-5" in message
+
+
+def test_bootstrap_time_limit_flag(tmp_path: Path) -> None:
+    from agents.cli import parse_args
+
+    config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
+    assert config.bootstrap_time_limit is True
+    config, _ = parse_args(["--no-bootstrap-time-limit", "--output-dir", str(tmp_path / "b")])
+    assert config.bootstrap_time_limit is False

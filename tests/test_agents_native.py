@@ -12,7 +12,7 @@ pytest.importorskip("stable_baselines3")
 
 from agents.config import PPOConfig, TrainConfig  # noqa: E402
 from agents.envs import make_native_env  # noqa: E402
-from agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, native_vector_env  # noqa: E402
+from agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, TerminalTimeLimit, native_vector_env  # noqa: E402
 from pushenv.vector import PushVectorEnv  # noqa: E402
 from pushenv.world import WorldParams  # noqa: E402
 
@@ -207,3 +207,60 @@ def test_train_hands_the_configured_failure_cost_to_the_training_envs(
     training = [1234.0] if vec_env == "native" else [1234.0, 1234.0]  # one vector env, or one factory per env
     assert received == [*training, 400.0]
     assert (tmp_path / "run" / "final_model.zip").is_file()
+
+
+def test_terminal_time_limit_reports_the_training_limit_as_terminal() -> None:
+    """``TerminalTimeLimit`` changes only the truncation flag: the same observations, rewards,
+    dones and terminal observations, and SB3 is told not to bootstrap at the limit."""
+    plain = make_native_env("paper", 4, 0, max_episode_steps=3)
+    terminal = TerminalTimeLimit(make_native_env("paper", 4, 0, max_episode_steps=3))
+    np.testing.assert_array_equal(plain.reset(), terminal.reset())
+    actions = np.array([0, 5, 10, 19])
+    for _ in range(3):
+        obs_p, rew_p, done_p, infos_p = plain.step(actions)
+        obs_t, rew_t, done_t, infos_t = terminal.step(actions)
+        np.testing.assert_array_equal(obs_p, obs_t)
+        np.testing.assert_array_equal(rew_p, rew_t)
+        np.testing.assert_array_equal(done_p, done_t)
+    assert done_p.all()  # the paper starts cannot be solved or failed in 3 steps: every episode hit the limit
+    assert all(info["TimeLimit.truncated"] for info in infos_p)
+    assert not any(info["TimeLimit.truncated"] for info in infos_t)
+    for info_p, info_t in zip(infos_p, infos_t, strict=True):
+        np.testing.assert_array_equal(info_p["terminal_observation"], info_t["terminal_observation"])
+
+
+@pytest.mark.parametrize(("vec_env", "bootstrap"), [("native", False), ("dummy", False), ("native", True)])
+def test_train_makes_the_training_limit_terminal_only_without_the_bootstrap(
+    vec_env: str, bootstrap: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``TrainConfig.bootstrap_time_limit=False`` wraps the training envs (not the evaluation env)
+    in ``TerminalTimeLimit``; the default leaves them as they are."""
+    import agents.train
+    import agents.vec_wrappers
+
+    wrapped: list[int] = []
+
+    class Recording(TerminalTimeLimit):
+        def __init__(self, venv):  # type: ignore[no-untyped-def]
+            wrapped.append(venv.num_envs)
+            super().__init__(venv)
+
+    monkeypatch.setattr(agents.vec_wrappers, "TerminalTimeLimit", Recording)
+    config = TrainConfig(
+        algo="ppo",
+        scenario="random",
+        total_timesteps=64,
+        n_envs=2,
+        vec_env=vec_env,
+        bootstrap_time_limit=bootstrap,
+        eval_freq=1_000_000,
+        n_eval_episodes=3,
+        checkpoint_freq=1_000_000,
+        output_dir=str(tmp_path / "run"),
+        algo_config=PPOConfig(n_steps=32, batch_size=64, n_epochs=1),
+    )
+    agents.train.train(config, progress_bar=False)
+    assert wrapped == ([] if bootstrap else [2])  # the 2 training envs, never the 3-episode evaluation env
+    assert TrainConfig().bootstrap_time_limit is True
+    with pytest.raises(ValueError, match="bootstrap_time_limit"):
+        TrainConfig(bootstrap_time_limit=1)  # type: ignore[arg-type]
