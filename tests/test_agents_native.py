@@ -165,6 +165,21 @@ def test_the_training_failure_cost_prices_a_failure_in_the_training_envs() -> No
         TrainConfig(failure_cost=-1.0)
 
 
+def tiny_ppo_run(tmp_path: Path, vec_env: str, **fields: object) -> TrainConfig:
+    """A 64-step PPO run on 2 ``random`` envs into ``tmp_path / "run"``, no evaluation or checkpoint."""
+    settings: dict = {"eval_freq": 1_000_000, "checkpoint_freq": 1_000_000, **fields}
+    return TrainConfig(
+        algo="ppo",
+        scenario="random",
+        total_timesteps=64,
+        n_envs=2,
+        vec_env=vec_env,
+        output_dir=str(tmp_path / "run"),
+        algo_config=PPOConfig(n_steps=32, batch_size=64, n_epochs=1),
+        **settings,
+    )
+
+
 @pytest.mark.parametrize("vec_env", ["native", "dummy"])
 def test_train_hands_the_configured_failure_cost_to_the_training_envs(
     vec_env: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
@@ -190,20 +205,7 @@ def test_train_hands_the_configured_failure_cost_to_the_training_envs(
 
     name = "make_native_env" if vec_env == "native" else "make_env_fn"
     monkeypatch.setattr(agents.train, name, recording(getattr(agents.train, name)))
-    config = TrainConfig(
-        algo="ppo",
-        scenario="random",
-        total_timesteps=64,
-        n_envs=2,
-        vec_env=vec_env,
-        failure_cost=1234.0,
-        eval_freq=1_000_000,
-        n_eval_episodes=2,
-        checkpoint_freq=1_000_000,
-        output_dir=str(tmp_path / "run"),
-        algo_config=PPOConfig(n_steps=32, batch_size=64, n_epochs=1),
-    )
-    agents.train.train(config, progress_bar=False)
+    agents.train.train(tiny_ppo_run(tmp_path, vec_env, failure_cost=1234.0, n_eval_episodes=2), progress_bar=False)
     training = [1234.0] if vec_env == "native" else [1234.0, 1234.0]  # one vector env, or one factory per env
     assert received == [*training, 400.0]
     assert (tmp_path / "run" / "final_model.zip").is_file()
@@ -246,20 +248,9 @@ def test_train_makes_the_training_limit_terminal_only_without_the_bootstrap(
             super().__init__(venv)
 
     monkeypatch.setattr(agents.vec_wrappers, "TerminalTimeLimit", Recording)
-    config = TrainConfig(
-        algo="ppo",
-        scenario="random",
-        total_timesteps=64,
-        n_envs=2,
-        vec_env=vec_env,
-        bootstrap_time_limit=bootstrap,
-        eval_freq=1_000_000,
-        n_eval_episodes=3,
-        checkpoint_freq=1_000_000,
-        output_dir=str(tmp_path / "run"),
-        algo_config=PPOConfig(n_steps=32, batch_size=64, n_epochs=1),
+    agents.train.train(
+        tiny_ppo_run(tmp_path, vec_env, bootstrap_time_limit=bootstrap, n_eval_episodes=3), progress_bar=False
     )
-    agents.train.train(config, progress_bar=False)
     assert wrapped == ([] if bootstrap else [2])  # the 2 training envs, never the 3-episode evaluation env
     assert TrainConfig().bootstrap_time_limit is True
     with pytest.raises(ValueError, match="bootstrap_time_limit"):
