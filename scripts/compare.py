@@ -47,10 +47,11 @@ from .cli import add_run_options, check_run_options, input_dir, output_dir, run_
 from .policies import (
     ProjectPolicies,
     agent_seed,
-    agent_seeds,
     available_policies,
     check_policy_names,
+    expand_agents,
     missing_agent_model,
+    refuse_repeats,
 )
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
@@ -113,37 +114,17 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
         if skipped:
             why = missing_agent_model(skipped[0], scenarios[0], models)
             notes.append(f"agents {', '.join(skipped)} skipped: {why}")
-    if len({s.label for s in specs}) != len(specs):
-        raise ValueError(f"policy list repeats a policy: {[s.label for s in specs]}")
+    refuse_repeats([s.label for s in specs])
     check_run_options(args)
     build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
     for scenario in scenarios:
         expanded, _ = expand_agents(specs, scenario, models)
-        labels = [s.label for s in expanded]
-        if len(set(labels)) != len(labels):
-            raise ValueError(f"policy list repeats a policy once the agents' seeds are listed ({scenario}): {labels}")
+        refuse_repeats([s.label for s in expanded], f" once the agents' seeds are listed ({scenario})")
         for spec in expanded:  # model files, and policies given keyword arguments, are built now: bad ones fail first
             if spec.kwargs or not (planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
                 if agent_seed(spec.name) is None or missing_agent_model(spec.name, scenario, models) is None:
                     get_policy(spec, scenario, build=build)
     return protocols, specs, notes
-
-
-def expand_agents(
-    specs: Sequence[PolicySpec], scenario: str, models_dir: Path | None = None
-) -> tuple[list[PolicySpec], list[str]]:
-    """``specs`` with each agent name (``ppo``, ``dqn``) replaced by one spec per training seed it
-    has a model of for ``scenario`` (``ppo@0``, ``ppo@1``, ...), and the names so expanded."""
-    out: list[PolicySpec] = []
-    expanded: list[str] = []
-    for spec in specs:
-        if spec.name in agents.AGENT_NAMES:
-            seeds = agent_seeds(spec.name, scenario, models_dir)
-            out += [PolicySpec(f"{spec.name}@{k}", spec.kwargs) for k in seeds]
-            expanded.append(spec.name)
-        else:
-            out.append(spec)
-    return out, expanded
 
 
 def specs_for(

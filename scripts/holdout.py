@@ -32,8 +32,7 @@ from pushenv.scenarios import SCENARIOS
 
 from .backends import open_backend
 from .cli import add_run_options, nonnegative_int, output_file, positive_float, positive_int, run_main
-from .compare import expand_agents
-from .policies import ProjectPolicies, check_policy_names
+from .policies import ProjectPolicies, check_policy_names, expand_agents, refuse_repeats
 
 DEFAULT_FIRST_SEED = 8_000
 DEFAULT_EPISODES = 1_000
@@ -87,20 +86,13 @@ def holdout_protocol(scenario: str, episodes: int, first_seed: int, noise_scale:
     )
 
 
-def _refuse_repeats(labels: list[str], when: str) -> None:
-    """ValueError naming the policies that ``labels`` lists more than once."""
-    repeated = sorted({label for label in labels if labels.count(label) > 1})
-    if repeated:
-        raise ValueError(f"policy list repeats a policy{when}: {repeated} in {labels}; give each policy once")
-
-
 def run(args: argparse.Namespace) -> dict[str, Any]:
     protocol = holdout_protocol(args.scenario, args.episodes, args.first_seed, args.noise_scale)
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (protocol.scenario,))
-    _refuse_repeats([s.label for s in specs], "")
+    refuse_repeats([s.label for s in specs])
     specs, aggregate = expand_agents(specs, protocol.scenario)
-    _refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
+    refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
     builder = ProjectPolicies(progress=not args.no_progress)
     started = time.monotonic()
     with open_backend(args) as backend:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,9 @@ __all__ = [
     "available_policies",
     "build_policy",
     "check_policy_names",
+    "expand_agents",
     "missing_agent_model",
+    "refuse_repeats",
 ]
 
 RL_EXTRA = 'pip install "pushenv[rl]"'  # what brings stable-baselines3 and torch
@@ -105,6 +108,30 @@ def missing_agent_model(name: str, scenario: str, models_dir: str | Path | None 
 def agent_seeds(name: str, scenario: str, models_dir: str | Path | None = None) -> list[int]:
     """The training seeds agent ``name`` (``ppo``, ``dqn``) has a model of for ``scenario``."""
     return agents.available_seeds(name, scenario, models_dir) if agents_installed() else []
+
+
+def expand_agents(
+    specs: Sequence[PolicySpec], scenario: str, models_dir: Path | None = None
+) -> tuple[list[PolicySpec], list[str]]:
+    """``specs`` with each agent name (``ppo``, ``dqn``) replaced by one spec per training seed it
+    has a model of for ``scenario`` (``ppo@0``, ``ppo@1``, ...), and the names so expanded."""
+    out: list[PolicySpec] = []
+    expanded: list[str] = []
+    for spec in specs:
+        if spec.name in agents.AGENT_NAMES:
+            seeds = agent_seeds(spec.name, scenario, models_dir)
+            out += [PolicySpec(f"{spec.name}@{k}", spec.kwargs) for k in seeds]
+            expanded.append(spec.name)
+        else:
+            out.append(spec)
+    return out, expanded
+
+
+def refuse_repeats(labels: list[str], when: str = "") -> None:
+    """ValueError naming the policies that ``labels`` lists more than once (``when``: where)."""
+    repeated = sorted({label for label in labels if labels.count(label) > 1})
+    if repeated:
+        raise ValueError(f"policy list repeats a policy{when}: {repeated} in {labels}; give each policy once")
 
 
 def agent_names(scenario: str | None = None, models_dir: str | Path | None = None) -> list[str]:
