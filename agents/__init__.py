@@ -2,9 +2,9 @@
 
 ``load_agent(name_or_path, scenario)`` returns a policy with SB3's ``predict`` signature that
 takes the env's *raw* observation, exactly like a planner: the egocentric feature transform
-(``agents.features``) runs inside ``predict``. ``"ppo"`` and ``"dqn"`` (``AGENT_NAMES``, the one
+(``pushenv_agents.features``) runs inside ``predict``. ``"ppo"`` and ``"dqn"`` (``AGENT_NAMES``, the one
 list of agent names) name the models ``<algo>-<scenario>-seed<k>.zip``, one per training seed
-(``agents.paths``: the package's ``agents/models/``, then the user's model folder, or one
+(``pushenv_agents.paths``: the package's ``agents/models/``, then the user's model folder, or one
 ``models_dir`` given instead): ``load_agent("ppo", "random", seed=3)``; without ``seed`` the
 lowest seed there is. ``available_seeds(algo, scenario)`` lists them. The ``noisy`` scenario
 has models of its own, trained under noise. Training: ``python -m scripts.train --help``, a
@@ -18,9 +18,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from agents.config import ALGOS as AGENT_NAMES
-from agents.paths import SHIPPED_MODELS_DIR, available_seeds, model_path, shipped_model_path, user_models_dir
-from agents.policy import AgentPolicy, load_agent
+from pushenv_agents.config import ALGOS as AGENT_NAMES
+from pushenv_agents.paths import SHIPPED_MODELS_DIR, available_seeds, model_path, shipped_model_path, user_models_dir
+from pushenv_agents.policy import AgentPolicy, load_agent
 
 __all__ = [
     "AGENT_NAMES",
@@ -40,7 +40,7 @@ def plot_learning_curves(
 ) -> list[Path]:
     """One learning-curve figure per training scenario, ``out_dir/learning_curves_<scenario>.png``,
     from every model card in ``models_dir`` (default: the shipped models), the seeds' mean and its
-    95 % bootstrap band (``agents.plots``); saved atomically. Returns the files written."""
-    from agents.plots import plot_learning_curves as _plot
+    95 % bootstrap band (``pushenv_agents.plots``); saved atomically. Returns the files written."""
+    from pushenv_agents.plots import plot_learning_curves as _plot
 
     return _plot(out_dir, SHIPPED_MODELS_DIR if models_dir is None else models_dir)

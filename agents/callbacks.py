@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.config import TrainConfig
 from pushenv.io import atomic_path, atomic_write_json
+from pushenv_agents.config import TrainConfig
 
 
 def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[dict[str, Any]]) -> list[Any]:

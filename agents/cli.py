@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import pushenv
-from agents.config import ALGO_CONFIGS, ALGOS, TrainConfig, config_from_dict
-from agents.ship import check_ship_name
 from pushenv.io import load_json
+from pushenv_agents.config import ALGO_CONFIGS, ALGOS, TrainConfig, config_from_dict
+from pushenv_agents.ship import check_ship_name
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 

@@ -1,15 +1,15 @@
 """Convert a model of SB3's plain MLP policy on the 23 features into one on the env's observation.
 
-    python -m agents.convert OLD.zip NEW.zip
+    python -m pushenv_agents.convert OLD.zip NEW.zip
 
-A model trained on ``agents.features`` outside the network (observation space: the features'
+A model trained on ``pushenv_agents.features`` outside the network (observation space: the features'
 Box, policy: SB3's ``ActorCriticPolicy`` or ``DQNPolicy``) gets the policy of
-``agents.extractor`` and the env's observation space; nothing else changes. Only the ``data``
+``pushenv_agents.extractor`` and the env's observation space; nothing else changes. Only the ``data``
 JSON is edited (its ``observation_space`` and ``policy_class`` entries, and the last
 observations, which no longer fit the space, are emptied); the weights, the optimizer state
 and every other member are copied byte for byte. As the extractor computes the same features
 as before, the converted model acts exactly like the original. The file is read as JSON
-(``agents.loading``): nothing in it is unpickled.
+(``pushenv_agents.loading``): nothing in it is unpickled.
 """
 
 from __future__ import annotations
@@ -22,18 +22,18 @@ from pathlib import Path
 
 from gymnasium import spaces
 
-from agents.features import feature_space
-from agents.loading import FEATURE_POLICIES, check_spaces, global_reference, read_data
 from pushenv.io import CorruptFileError, atomic_path
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
+from pushenv_agents.features import feature_space
+from pushenv_agents.loading import FEATURE_POLICIES, check_spaces, global_reference, read_data
 
 
 def convert(source: str | Path, target: str | Path) -> Path:
     """Write the converted ``source`` to ``target`` (atomically); return ``target``."""
     from stable_baselines3.common.save_util import data_to_json
 
-    from agents.extractor import POLICIES
+    from pushenv_agents.extractor import POLICIES
 
     source, target = Path(source), Path(target)
     data = read_data(source)
@@ -53,7 +53,7 @@ def convert(source: str | Path, target: str | Path) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.convert", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m pushenv_agents.convert", description=__doc__.split("\n")[0])
     parser.add_argument("source", type=Path)
     parser.add_argument("target", type=Path)
     args = parser.parse_args(argv)

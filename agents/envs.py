@@ -80,8 +80,8 @@ def make_native_env(
     ``fixed_episodes``: every ``reset()`` reseeds with ``seed`` (an evaluation env: the same
     ``n_envs`` episodes, one per sub-env, at every evaluation).
     """
-    from agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, ScaleVecReward
     from pushenv.sb3_vec import make_sb3_vec_env
+    from pushenv_agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, ScaleVecReward
 
     env = make_sb3_vec_env(
         n_envs,

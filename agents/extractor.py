@@ -7,7 +7,7 @@ A model built with these policies observes the env's own observation (the 10-dim
     evaluate_policy(model, gym.make("pushenv/Push-v0", scenario="random"))
 
 ``EgocentricExtractor`` is an SB3 ``BaseFeaturesExtractor`` with no parameters: it runs
-``agents.features.egocentric_features`` (the one definition of the features, numpy, float64)
+``pushenv_agents.features.egocentric_features`` (the one definition of the features, numpy, float64)
 on the observation and hands the 23 float32 features to the networks. The policies give it the
 observation as it arrives (float64): SB3's default preprocessing would first round it to
 float32, and the features would then differ in their last bits from ``egocentric_features`` of
@@ -27,11 +27,11 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.dqn.policies import DQNPolicy, QNetwork
 
-from agents.features import N_FEATURES, egocentric_features
+from pushenv_agents.features import N_FEATURES, egocentric_features
 
 
 class EgocentricExtractor(BaseFeaturesExtractor):
-    """Raw observations (N, 10) -> egocentric features (N, 23) float32 (``agents.features``)."""
+    """Raw observations (N, 10) -> egocentric features (N, 23) float32 (``pushenv_agents.features``)."""
 
     def __init__(self, observation_space: gym.Space[Any]) -> None:
         super().__init__(observation_space, features_dim=N_FEATURES)

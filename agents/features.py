@@ -4,8 +4,8 @@ The env observes the absolute state (``pushenv.observation``: robot x, y, theta 
 object x, y, goal x, y [mm], 3 mode flags). A network learns far faster from what matters to a
 pusher: where the object and the goal are *relative to the robot's heading*, scaled to about
 [-1, 1]. This function is the features extractor of the agents' SB3 policies
-(``agents.extractor``): the models observe the env's own observation, in training, in
-``agents.load_agent`` and in plain SB3 alike.
+(``pushenv_agents.extractor``): the models observe the env's own observation, in training, in
+``pushenv_agents.load_agent`` and in plain SB3 alike.
 
 =====  ==============  =============================================================  ========
 index  name            definition (W = workspace size, 250 mm; robot frame: x ahead)   range

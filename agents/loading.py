@@ -8,7 +8,7 @@ pickles, base64 under a ``":serialized:"`` key), the network weights and optimiz
 - ``data`` is read as JSON; every serialized entry is replaced through SB3's ``custom_objects``
   (which SB3 then uses instead of unpickling) by a stand-in built here: the spaces are the env's
   (after checking the JSON description SB3 writes beside each pickle against them), the policy
-  class is one of ``agents.extractor``'s and the buffer classes SB3's (each identified by
+  class is one of ``pushenv_agents.extractor``'s and the buffer classes SB3's (each identified by
   reading, not running, the pickle: it must be a bare reference to a class of that fixed list),
   the schedules are rebuilt from the plain JSON values (or the run's configuration), the policy
   keyword arguments from the JSON description SB3 writes beside their pickle (an activation
@@ -38,14 +38,17 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from agents.config import ALGOS, DQNConfig, TrainConfig
 from pushenv.io import CorruptFileError
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
+from pushenv_agents.config import ALGOS, DQNConfig, TrainConfig
 
 SERIALIZED = ":serialized:"
 # The policy classes a model file may name, by (module, qualified name), and the algorithm of each.
 POLICY_CLASSES = {
+    ("pushenv_agents.extractor", "EgocentricActorCriticPolicy"): "ppo",
+    ("pushenv_agents.extractor", "EgocentricDQNPolicy"): "dqn",
+    # the same classes under the import name they had before the package was installed as pushenv_agents
     ("agents.extractor", "EgocentricActorCriticPolicy"): "ppo",
     ("agents.extractor", "EgocentricDQNPolicy"): "dqn",
 }
@@ -77,7 +80,7 @@ def require_rl() -> None:
 
 
 class FeatureFormatError(ValueError):
-    """A model of SB3's plain MLP policy on the 23 features: ``python -m agents.convert`` converts it."""
+    """A model of SB3's plain MLP policy on the 23 features: ``python -m pushenv_agents.convert`` converts it."""
 
 
 def check_zip(path: str | Path) -> None:
@@ -148,7 +151,7 @@ def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
         raise FeatureFormatError(
             f"{path}: a model of SB3's plain MLP policy on the 23 features of agents.features, which the "
             f"agents now compute inside the policy; convert it (same weights, same actions) with "
-            f"python -m agents.convert {path} NEW.zip"
+            f"python -m pushenv_agents.convert {path} NEW.zip"
         )
     if reference not in POLICY_CLASSES:
         shown = reference or json.dumps(data.get("policy_class", ""))[:120]
@@ -303,7 +306,7 @@ def stand_ins(
     """{entry: a function making its stand-in, or None if ``data`` gives no safe way to make it}."""
     from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
 
-    from agents.extractor import POLICIES
+    from pushenv_agents.extractor import POLICIES
 
     hyper = config.hyper if config is not None else None
 
@@ -433,7 +436,7 @@ def load_sb3_model(
 
 
 def load_model(path: Path) -> Any:
-    """A model of ``agents.train`` for prediction (the errors of ``load_sb3_model``).
+    """A model of ``pushenv_agents.train`` for prediction (the errors of ``load_sb3_model``).
 
     A DQN gets a one-transition replay buffer: prediction never uses it, and the file's
     ``buffer_size`` (300 000 for the shipped models, 48 MB) then costs nothing.

@@ -1,7 +1,7 @@
 """Where model files live, and which file an agent name (and training seed) means.
 
 Every training seed of an agent is a file of its own: ``<algo>-<scenario>-seed<k>.zip`` with
-its JSON card ``<algo>-<scenario>-seed<k>.json`` beside it (``agents.ship.ship`` writes both),
+its JSON card ``<algo>-<scenario>-seed<k>.json`` beside it (``pushenv_agents.ship.ship`` writes both),
 for the training scenario ``MODEL_SCENARIO[scenario]`` of the scenario asked for.
 
 Two folders, searched in this order:
@@ -25,7 +25,7 @@ import os
 import re
 from pathlib import Path
 
-from agents.config import ALGOS
+from pushenv_agents.config import ALGOS
 
 SHIPPED_MODELS_DIR = Path(__file__).resolve().parent / "models"
 MODEL_NAME = re.compile(r"[a-z0-9][a-z0-9_.-]*")  # a model file's stem, as --ship-as takes it

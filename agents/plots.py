@@ -1,6 +1,6 @@
 """Learning curves across training seeds: one figure per training scenario.
 
-The model cards (``<name>.json`` beside each shipped model, written by ``agents.ship.ship``)
+The model cards (``<name>.json`` beside each shipped model, written by ``pushenv_agents.ship.ship``)
 hold each run's learning curve: the evaluations made during training (deterministic policy on
 the unshaped env, the run's evaluation seeds), one point per evaluation. Cards are grouped by
 their ``algo``, ``scenario`` and ``config.seed`` fields, whatever their file names.
@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.config import ALGOS
 from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, stratified_bootstrap_ci
 from pushenv.io import atomic_path, load_json
 from pushenv.scenarios import SCENARIOS
+from pushenv_agents.config import ALGOS
 
 __all__ = [
     "METRICS",
@@ -173,7 +173,7 @@ def read_learning_curves(models_dir: str | os.PathLike[str]) -> dict[tuple[str, 
     a malformed one a ``ValueError``, each naming the file. Two cards of the same algorithm,
     scenario and seed count once if their curves are equal, and are a ``ValueError`` otherwise.
     Keys come in the order of the scenarios (``pushenv.scenarios.SCENARIOS``) and algorithms
-    (``agents.AGENT_NAMES``), unknown names after them.
+    (``pushenv_agents.AGENT_NAMES``), unknown names after them.
     """
     found: dict[tuple[str, str, int], SeedCurve] = {}
     for path in sorted(Path(models_dir).glob("*.json")):

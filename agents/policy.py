@@ -8,8 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.config import ALGOS
-from agents.paths import (
+from pushenv.observation import decode
+from pushenv_agents.config import ALGOS
+from pushenv_agents.paths import (
     MODEL_NAME,
     MODEL_SCENARIO,
     ModelsDir,
@@ -21,11 +22,10 @@ from agents.paths import (
     model_path,
     model_stem,
 )
-from pushenv.observation import decode
 
 
 class AgentPolicy:
-    """An SB3 model (its policy computes the features, ``agents.extractor``) behind the
+    """An SB3 model (its policy computes the features, ``pushenv_agents.extractor``) behind the
     ``predict`` of every pushenv policy.
 
     ``predict(observation (N, 10) or (10,), state, episode_start, deterministic)`` ->
@@ -109,16 +109,16 @@ def load_agent(
 ) -> AgentPolicy:
     """A policy from a shipped agent name (``"ppo"``, ``"dqn"``), a model name, or a model file.
 
-    ``"ppo"``/``"dqn"`` mean ``<algo>-<scenario>-seed<seed>.zip`` (``agents.paths``; ``seed``
+    ``"ppo"``/``"dqn"`` mean ``<algo>-<scenario>-seed<seed>.zip`` (``pushenv_agents.paths``; ``seed``
     None: the lowest training seed there is); any other simple name (``"ppo-mine"``) is a file
-    stem; both are searched in ``agents.paths``' folders (shipped first, then the user's), or in
+    stem; both are searched in ``pushenv_agents.paths``' folders (shipped first, then the user's), or in
     ``models_dir`` alone if given. ``seed`` is for the agent names only. Nothing in the file is
-    unpickled (``agents.loading``). ValueError for an unknown name, scenario or seed, or a model
+    unpickled (``pushenv_agents.loading``). ValueError for an unknown name, scenario or seed, or a model
     that does not fit the env, FileNotFoundError for a missing file (for a missing seed: naming
     the seeds there are), ``pushenv.io.CorruptFileError`` for a damaged or unsafe one; every
     message names the file.
     """
-    from agents.loading import load_model
+    from pushenv_agents.loading import load_model
 
     check_scenario(scenario)
     if seed is not None:

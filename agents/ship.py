@@ -1,6 +1,6 @@
 """``--ship-as NAME``: a run's best model and its JSON card, copied into the user's model folder.
 
-The folder is ``agents.paths.user_models_dir()``, outside the installed package; ``load_agent``
+The folder is ``pushenv_agents.paths.user_models_dir()``, outside the installed package; ``load_agent``
 searches it after the shipped models (``load_agent(NAME)``; or ``"ppo"``/``"dqn"`` of training
 seed ``k`` for the name ``<algo>-<scenario>-seed<k>``, when the shipped file of that name is
 missing). ``python -m scripts.ship_sweep`` ships a sweep's trials so, one per seed.
@@ -11,10 +11,10 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from agents.callbacks import score
-from agents.loading import global_reference, read_data
-from agents.paths import MODEL_NAME, user_models_dir
 from pushenv.io import atomic_path, atomic_write_json, load_json
+from pushenv_agents.callbacks import score
+from pushenv_agents.loading import global_reference, read_data
+from pushenv_agents.paths import MODEL_NAME, user_models_dir
 
 OBSERVATION = "the env's observation (10,); the policy computes the 23 features of agents.features"
 
@@ -29,7 +29,7 @@ def check_ship_name(name: str) -> None:
 
 
 def ship(out: Path, name: str, models_dir: Path | None = None, command: str | None = None) -> Path:
-    """Copy ``out``'s best model to ``models_dir/name.zip`` (default: ``agents.paths.user_models_dir()``,
+    """Copy ``out``'s best model to ``models_dir/name.zip`` (default: ``pushenv_agents.paths.user_models_dir()``,
     never the installed package) with its JSON card ``name.json``; return the zip. ``command``:
     the command the card names (default: the run's own, from its ``config.json``), e.g. the
     sweep that trained it."""

@@ -2,8 +2,8 @@
 
 ``train`` reads top to bottom like a cleanrl script: one seeding block, the training envs, the
 evaluation env and callbacks, the model (new or resumed), ``learn``, and the files written. The
-parts live beside it: ``agents.cli`` (the command line), ``agents.envs`` (env factories),
-``agents.callbacks`` (evaluation, learning curve, checkpoints), ``agents.ship`` (``--ship-as``).
+parts live beside it: ``pushenv_agents.cli`` (the command line), ``pushenv_agents.envs`` (env factories),
+``pushenv_agents.callbacks`` (evaluation, learning curve, checkpoints), ``pushenv_agents.ship`` (``--ship-as``).
 
 Output directory layout (``TrainConfig.output_dir``)::
 
@@ -17,7 +17,7 @@ Output directory layout (``TrainConfig.output_dir``)::
 Every file is written atomically (``pushenv.io``). ``--resume`` continues from the newest
 readable checkpoint with the saved configuration; it is an error if ``--output-dir`` holds no run
 (no ``config.json``), so a mistyped directory never silently starts a new run. ``--ship-as NAME``
-copies the best model to ``NAME.zip`` in the user's model folder (``agents.paths``; never into the
+copies the best model to ``NAME.zip`` in the user's model folder (``pushenv_agents.paths``; never into the
 installed package) with ``NAME.json`` (configuration, command, training time, learning curve) beside it.
 
 Bad command-line input (a malformed or unknown ``--hp``, a bad ``--ship-as`` name, ``--resume``
@@ -35,13 +35,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.callbacks import checkpoints, make_callbacks
-from agents.cli import parse_args
-from agents.config import TrainConfig, config_to_dict
-from agents.envs import EVAL_SEED_OFFSET, make_env_fn, make_native_env
-from agents.loading import FeatureFormatError, load_sb3_model, require_rl
-from agents.ship import ship
 from pushenv.io import CorruptFileError, atomic_path, atomic_write_json, load_json
+from pushenv_agents.callbacks import checkpoints, make_callbacks
+from pushenv_agents.cli import parse_args
+from pushenv_agents.config import TrainConfig, config_to_dict
+from pushenv_agents.envs import EVAL_SEED_OFFSET, make_env_fn, make_native_env
+from pushenv_agents.loading import FeatureFormatError, load_sb3_model, require_rl
+from pushenv_agents.ship import ship
 
 __all__ = ["build_model", "resume_model", "train", "main", "checkpoints", "parse_args", "ship"]
 
@@ -50,7 +50,7 @@ def build_model(config: TrainConfig, env: Any, tb_dir: Path) -> Any:
     """A new model whose policy computes the egocentric features from the env's observation."""
     from stable_baselines3 import DQN, PPO
 
-    from agents.extractor import POLICIES
+    from pushenv_agents.extractor import POLICIES
 
     cls = PPO if config.algo == "ppo" else DQN
     policy: Any = POLICIES[config.algo]
@@ -91,7 +91,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.vec_wrappers import TerminalTimeLimit
+    from pushenv_agents.vec_wrappers import TerminalTimeLimit
 
     out = Path(config.output_dir)
     saved_config = out / "config.json"
@@ -123,7 +123,11 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         train_env = DummyVecEnv(
             [
                 make_env_fn(
-                    config.scenario, config.shaping_weight, gamma, config.reward_scale, config.train_episode_steps,
+                    config.scenario,
+                    config.shaping_weight,
+                    gamma,
+                    config.reward_scale,
+                    config.train_episode_steps,
                     config.failure_cost,
                 )  # fmt: skip
                 for _ in range(config.num_envs)

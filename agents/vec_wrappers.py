@@ -13,7 +13,7 @@ from pushenv.vector import PushVectorEnv
 
 
 class ScaleVecReward(VecEnvWrapper):
-    """Multiply a VecEnv's rewards by a positive constant (``agents.envs.ScaleReward`` for vector envs)."""
+    """Multiply a VecEnv's rewards by a positive constant (``pushenv_agents.envs.ScaleReward`` for vector envs)."""
 
     def __init__(self, venv: VecEnv, scale: float) -> None:
         super().__init__(venv)

@@ -4,9 +4,9 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
 
 - ``make_policy(name, scenario="paper", **kwargs)`` -> an SB3-style policy with
   ``predict(obs, state=None, episode_start=None, deterministic=True)``. Names: ``"approach"``,
-  ``"push"``, ``"approach-push"``, the re-push policies of ``planners.repush`` (``"repush"``,
+  ``"push"``, ``"approach-push"``, the re-push policies of ``pushenv_planners.repush`` (``"repush"``,
   ``"repush-best"``, ``"push-only"``, ``"fixed-10"``, ... and the ``fixed-<deg>[-best]`` family),
-  listed in ``planners.registry``.
+  listed in ``pushenv_planners.registry``.
   kwargs: ``scheme`` ("interp" | "snap"), ``act`` ("lookahead" | "cell"), ``push_grid``,
   ``approach_grid``, ``frame`` ("absolute" for the paper's fixed goal, "goal" for any goal;
   default by scenario), ``costs``, ``params``, ``cache_dir``, ``progress``. The paper's
@@ -23,22 +23,22 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
 - ``policy_names()``, ``is_policy_name(name)``, ``policy_family(name)``, ``policy_families()``:
   the names; ``register_policy(name, factory)`` adds one (called as
   ``factory(scenario=..., **kwargs)``), ``register_policy_family`` a family.
-- From ``planners.repush``: ``MAX_FIXED_DEG``, ``fixed_threshold``, ``fixed_threshold_name``,
+- From ``pushenv_planners.repush``: ``MAX_FIXED_DEG``, ``fixed_threshold``, ``fixed_threshold_name``,
   ``is_repush_policy_name``.
-- Lower levels: ``planners.grid`` (Grid, snapping, multilinear/Kuhn weights), ``planners.mdp``
-  (problems and MDP builds, outcome classification), ``planners.value_iteration`` (solvers,
-  (P, R) export, scipy baseline), ``planners.cache`` (the disk cache of every table),
-  ``planners.loading`` (planners by scenario), ``planners.particles``, ``planners.repush``.
+- Lower levels: ``pushenv_planners.grid`` (Grid, snapping, multilinear/Kuhn weights), ``pushenv_planners.mdp``
+  (problems and MDP builds, outcome classification), ``pushenv_planners.value_iteration`` (solvers,
+  (P, R) export, scipy baseline), ``pushenv_planners.cache`` (the disk cache of every table),
+  ``pushenv_planners.loading`` (planners by scenario), ``pushenv_planners.particles``, ``pushenv_planners.repush``.
 """
 
 from __future__ import annotations
 
-from planners.grid import Axis, Grid, table1_approach_grid, table1_push_grid
-from planners.loading import load_approach_planner, load_planners, load_push_planner
-from planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
-from planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
-from planners.policy import ApproachPolicy, ApproachPushPolicy, PlannerPolicy, PushPolicy
-from planners.registry import (
+from pushenv_planners.grid import Axis, Grid, table1_approach_grid, table1_push_grid
+from pushenv_planners.loading import load_approach_planner, load_planners, load_push_planner
+from pushenv_planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
+from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
+from pushenv_planners.policy import ApproachPolicy, ApproachPushPolicy, PlannerPolicy, PushPolicy
+from pushenv_planners.registry import (
     is_policy_name,
     make_policy,
     policy_families,
@@ -47,7 +47,7 @@ from planners.registry import (
     register_policy,
     register_policy_family,
 )
-from planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
+from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
 
 __all__ = [
     "ACT_MODES",

@@ -11,9 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from planners.value_iteration import TabularMDP
+from pushenv_planners.value_iteration import TabularMDP
 
 __all__ = ["baseline_value_iteration", "to_sparse"]
+
 
 def to_sparse(mdp: TabularMDP) -> tuple[list[Any], np.ndarray]:
     """(P, R): a list of A scipy.sparse CSR matrices of shape (S, S) and R of shape (S, A).

@@ -1,7 +1,7 @@
 """Solved tables cached on disk: one cache for every table the planners build.
 
-Every entry (the DP tables of ``planners.planner``, the re-push tables of
-``planners.repush.tables``) goes through ``cached_arrays(name, description, build, directory)``:
+Every entry (the DP tables of ``pushenv_planners.planner``, the re-push tables of
+``pushenv_planners.repush.tables``) goes through ``cached_arrays(name, description, build, directory)``:
 
 - **Key**: the SHA-256 (hex) of the JSON of ``description`` (everything that shapes the table:
   problem, grid, physics constants, costs, motions, scheme, tolerance, ...) plus

@@ -2,9 +2,9 @@
 
 ``load_planners`` / ``load_push_planner`` / ``load_approach_planner`` choose the problems of a
 scenario (the push frame "absolute" for ``paper``, "goal" otherwise), solve them or load them
-from the disk cache (``planners.cache``), and keep them for the process. ``approach_policy``,
+from the disk cache (``pushenv_planners.cache``), and keep them for the process. ``approach_policy``,
 ``push_policy`` and ``approach_push_policy`` are the factories of the names ``"approach"``,
-``"push"`` and ``"approach-push"`` (``planners.registry``).
+``"push"`` and ``"approach-push"`` (``pushenv_planners.registry``).
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from planners.grid import Grid, table1_push_grid
-from planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
-from planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
-from planners.policy import ApproachPolicy, ApproachPushPolicy, PushPolicy
 from pushenv.physics import PhysicsParams
 from pushenv.scenarios import SCENARIOS
+from pushenv_planners.grid import Grid, table1_push_grid
+from pushenv_planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
+from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
+from pushenv_planners.policy import ApproachPolicy, ApproachPushPolicy, PushPolicy
 
 __all__ = [
     "BASIC_POLICIES",

@@ -41,8 +41,6 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from planners.grid import INTERPOLATIONS, Axis, Grid, table1_push_grid
-from planners.value_iteration import TabularMDP
 from pushenv.motions import STEP_LENGTH, make_motions
 from pushenv.physics import (
     PhysicsParams,
@@ -54,6 +52,8 @@ from pushenv.physics import (
     wrap_angle,
 )
 from pushenv.scenarios import PAPER_GOAL
+from pushenv_planners.grid import INTERPOLATIONS, Axis, Grid, table1_push_grid
+from pushenv_planners.value_iteration import TabularMDP
 
 __all__ = [
     "Costs",

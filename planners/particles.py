@@ -5,7 +5,7 @@ An approach planner on a grid reaches its pre-push pose only up to the grid's di
 one such outcome: a full world state (robot pose, object, goal) simulated with the env's own
 physics (``pushenv.world.world_step`` on arrays: one physics) while a push policy acts on it
 through its ordinary ``predict``. How the particles spread while pushing (Fig. 8) is what the
-re-push planner (``planners.repush``) reasons about.
+re-push planner (``pushenv_planners.repush``) reasons about.
 
 The angle that matters is the *deviation* psi: the object's bearing from the robot centre
 relative to the goal's bearing from the robot centre. psi = 0 means robot, object and goal lie

@@ -1,6 +1,6 @@
 """Solved approach and push planners: value functions and action choice at continuous states.
 
-``PushPlanner`` and ``ApproachPlanner`` wrap a problem (``planners.mdp``), build and solve its MDP
+``PushPlanner`` and ``ApproachPlanner`` wrap a problem (``pushenv_planners.mdp``), build and solve its MDP
 (or load the solution from the disk cache) and answer, for batches of world states given as
 arrays (robot x, y, theta, object x, y, goal x, y) [mm, rad]:
 
@@ -24,8 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from planners.cache import cache_key, cached_arrays
-from planners.mdp import (
+from pushenv.motions import BACKWARD, FORWARD, MIRROR, TURN_LEFT, TURN_RIGHT, make_motions
+from pushenv.physics import contact_state, step_bodies
+from pushenv_planners.cache import cache_key, cached_arrays
+from pushenv_planners.mdp import (
     INTERIOR,
     SCHEMES,
     SHOVE_TOLERANCE,
@@ -39,9 +41,7 @@ from planners.mdp import (
     in_approach_target,
     push_coords,
 )
-from planners.value_iteration import argmin_preferring, solve
-from pushenv.motions import BACKWARD, FORWARD, MIRROR, TURN_LEFT, TURN_RIGHT, make_motions
-from pushenv.physics import contact_state, step_bodies
+from pushenv_planners.value_iteration import argmin_preferring, solve
 
 __all__ = [
     "SolveStats",

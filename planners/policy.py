@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 from pushenv.motions import STRAIGHT
 from pushenv.observation import DecodedState, decode
 from pushenv.physics import contact_state
+from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 
 __all__ = ["PlannerPolicy", "ApproachPolicy", "PushPolicy", "ApproachPushPolicy", "state_args"]
 

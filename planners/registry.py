@@ -1,7 +1,7 @@
-"""The planner names of ``planners.make_policy``: a static table of names and factories.
+"""The planner names of ``pushenv_planners.make_policy``: a static table of names and factories.
 
-Listed names: ``"approach"``, ``"push"``, ``"approach-push"`` (``planners.loading``) and the
-re-push policies ``REPUSH_POLICY_NAMES`` (``planners.repush``). A family covers names a list
+Listed names: ``"approach"``, ``"push"``, ``"approach-push"`` (``pushenv_planners.loading``) and the
+re-push policies ``REPUSH_POLICY_NAMES`` (``pushenv_planners.repush``). A family covers names a list
 cannot hold: ``fixed-<deg>[-best]``, any fixed re-push threshold. ``register_policy`` and
 ``register_policy_family`` add more at run time (tests, experiments).
 """
@@ -12,9 +12,9 @@ from collections.abc import Callable
 from functools import partial
 from typing import Any, NamedTuple
 
-from planners.loading import approach_policy, approach_push_policy, push_policy
-from planners.repush.factory import make_repush_policy
-from planners.repush.names import FIXED_FAMILY, REPUSH_POLICY_NAMES, is_repush_policy_name
+from pushenv_planners.loading import approach_policy, approach_push_policy, push_policy
+from pushenv_planners.repush.factory import make_repush_policy
+from pushenv_planners.repush.names import FIXED_FAMILY, REPUSH_POLICY_NAMES, is_repush_policy_name
 
 __all__ = [
     "is_policy_name",

@@ -1,7 +1,7 @@
 """The compiled (numba) loops of value iteration's ``"compiled"`` solver: the tables renumbered
 state-major, one in-place Gauss-Seidel sweep with the min over actions fused, a sweep of a fixed
 policy, and the greedy policy of the final values. Arrays only (float32 tables, float64 values
-[steps]); ``planners.value_iteration`` drives them.
+[steps]); ``pushenv_planners.value_iteration`` drives them.
 """
 
 from __future__ import annotations

@@ -23,8 +23,8 @@ Solvers, all stopping on the max-norm change of V (``tol``) and returning a ``So
 - ``"compiled"``: the same algorithm with each sweep one numba-compiled loop over the states
   (fresh values used at once, the min over actions fused in the loop), about 3x faster.
 - ``"jacobi"``: plain vectorized synchronous sweeps from V = 0 (for tests and comparison).
-- ``planners.baseline.baseline_value_iteration(P, R)``: the reference, Jacobi sweeps written with
-  scipy.sparse on the MDP-toolbox convention (``planners.baseline.to_sparse`` exports any
+- ``pushenv_planners.baseline.baseline_value_iteration(P, R)``: the reference, Jacobi sweeps written with
+  scipy.sparse on the MDP-toolbox convention (``pushenv_planners.baseline.to_sparse`` exports any
   ``TabularMDP`` to it).
 """
 
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from planners.sweeps import full_sweep, greedy, policy_sweep, renumber
+from pushenv_planners.sweeps import full_sweep, greedy, policy_sweep, renumber
 
 __all__ = [
     "TabularMDP",

@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
-from agents.config import RECIPE_N_ENVS, PPOConfig
+from pushenv_agents.config import RECIPE_N_ENVS, PPOConfig
 
 from .bench_env import steps_per_second
 from .cli import positive_int
@@ -219,8 +219,13 @@ def bench_dp(args: argparse.Namespace) -> list[Row]:
 
     result = run_benchmark(total=False)
     return [
-        Row(f"(d) DP solve, {r['scheme']} successors, vs scipy.sparse", f"{r['solve_s']:.2f} s",
-            f"{r['baseline_solve_s']:.2f} s", r["speedup"], None)
+        Row(
+            f"(d) DP solve, {r['scheme']} successors, vs scipy.sparse",
+            f"{r['solve_s']:.2f} s",
+            f"{r['baseline_solve_s']:.2f} s",
+            r["speedup"],
+            None,
+        )
         for r in result["schemes"]
     ]
 

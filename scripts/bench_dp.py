@@ -2,7 +2,7 @@
 
 For each transition scheme ("snap", "interp") it builds the push MDP on Table 1's grid (316,368
 states x 20 motions, the paper's absolute frame with the goal at (200, 200) mm), solves it from
-scratch with ``planners.value_iteration.solve`` and, on the same MDP exported to the (P, R)
+scratch with ``pushenv_planners.value_iteration.solve`` and, on the same MDP exported to the (P, R)
 convention, with the baseline Jacobi value iteration written on scipy.sparse matrix-vector
 products, at the same tolerance. It prints build time, solve time (untraced), sweeps, peak
 memory (tracemalloc, in separate traced runs) and the speed ratio, then the total build + solve
@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from planners.baseline import baseline_value_iteration, to_sparse
-from planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
-from planners.value_iteration import Solution, solve
+from pushenv_planners.baseline import baseline_value_iteration, to_sparse
+from pushenv_planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
+from pushenv_planners.value_iteration import Solution, solve
 
 from .cli import output_file, positive_float, positive_int
 
@@ -177,7 +177,7 @@ def _approach_rate(policy: Any, seeds: int, limit: int = 150) -> tuple[int, int,
     import gymnasium as gym
 
     import pushenv
-    from planners.policy import state_args
+    from pushenv_planners.policy import state_args
 
     env = gym.make("pushenv/Push-v0", scenario="random")
     reached = shoved = 0
@@ -205,15 +205,15 @@ def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
     (phi_0 = -10..10 deg) and on ``seeds`` seeds of the random scenario (mean steps over all
     episodes), and of the approach alone from the random starts (reaching the target box without
     moving the object) for both schemes and both ways to act."""
-    import planners
     import pushenv
+    import pushenv_planners
 
     rows = []
     paper = [(None, pushenv.paper_start(math.radians(d))) for d in range(-10, 11)]
     rand = [(seed, None) for seed in range(seeds)]
     for scheme, act in (("snap", "cell"), ("interp", "lookahead")):
         for scenario, starts in (("paper", paper), ("random", rand)):
-            policy = planners.make_policy("approach-push", scenario, scheme=scheme, act=act, progress=False)
+            policy = pushenv_planners.make_policy("approach-push", scenario, scheme=scheme, act=act, progress=False)
             k, mean_steps = _run_episodes(policy, scenario, starts)
             rows.append(
                 {
@@ -226,7 +226,7 @@ def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
             )
     for scheme in ("snap", "interp"):
         for act in ("cell", "lookahead"):
-            policy = planners.make_policy("approach", "random", scheme=scheme, act=act, progress=False)
+            policy = pushenv_planners.make_policy("approach", "random", scheme=scheme, act=act, progress=False)
             reached, shoved, mean_reached = _approach_rate(policy, seeds)
             rows.append(
                 {

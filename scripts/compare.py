@@ -31,16 +31,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import agents
-import planners
-from planners.repush import RepushPolicy, ValueThreshold, write_figures
+import pushenv_agents
+import pushenv_planners
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
-from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicySpec, parse_policy
+from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicyRequest, parse_policy
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
 from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluate, get_policy, run_episodes
 from pushenv.io import atomic_write_text
+from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
 from .backends import RayBackend, open_backend
 from .cli import add_run_options, check_run_options, input_dir, output_dir, run_main
@@ -90,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list[str]]:
+def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], list[str]]:
     """Protocols and policy specs, checked before any work starts (ValueError names the bad ones).
 
     With explicit ``--policies`` every policy must build on every protocol's scenario. With the
@@ -109,8 +109,8 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
         specs = [parse_policy(t) for t in args.policies]
         check_policy_names([s.name for s in specs], scenarios, models)
     else:
-        specs = [PolicySpec(name) for name in available_policies(models_dir=models)]
-        skipped = [name for name in agents.AGENT_NAMES if name not in [s.name for s in specs]]
+        specs = [PolicyRequest(name) for name in available_policies(models_dir=models)]
+        skipped = [name for name in pushenv_agents.AGENT_NAMES if name not in [s.name for s in specs]]
         if skipped:
             why = missing_agent_model(skipped[0], scenarios[0], models)
             notes.append(f"agents {', '.join(skipped)} skipped: {why}")
@@ -121,20 +121,22 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicySpec], list
         expanded, _ = expand_agents(specs, scenario, models)
         refuse_repeats([s.label for s in expanded], f" once the agents' seeds are listed ({scenario})")
         for spec in expanded:  # model files, and policies given keyword arguments, are built now: bad ones fail first
-            if spec.kwargs or not (planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
+            if spec.kwargs or not (pushenv_planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
                 if agent_seed(spec.name) is None or missing_agent_model(spec.name, scenario, models) is None:
                     get_policy(spec, scenario, build=build)
     return protocols, specs, notes
 
 
 def specs_for(
-    specs: Sequence[PolicySpec], scenario: str, explicit: bool, notes: list[str], models_dir: Path | None = None
-) -> tuple[list[PolicySpec], list[str]]:
+    specs: Sequence[PolicyRequest], scenario: str, explicit: bool, notes: list[str], models_dir: Path | None = None
+) -> tuple[list[PolicyRequest], list[str]]:
     """The policies that run on ``scenario`` (default agents need a model for it), every agent
     expanded into its seeds (``expand_agents``), and the agent names so expanded."""
     kept = []
     for spec in specs:
-        missing = missing_agent_model(spec.name, scenario, models_dir) if spec.name in agents.AGENT_NAMES else None
+        missing = (
+            missing_agent_model(spec.name, scenario, models_dir) if spec.name in pushenv_agents.AGENT_NAMES else None
+        )
         if missing and not explicit:
             notes.append(f"{spec.name}: {missing}; skipped on this protocol")
             continue
@@ -147,14 +149,14 @@ def _safe(label: str) -> str:
 
 
 def planner_figures(
-    specs: Sequence[PolicySpec], protocols: Sequence[Any], out: Path, build: ProjectPolicies
+    specs: Sequence[PolicyRequest], protocols: Sequence[Any], out: Path, build: ProjectPolicies
 ) -> list[Path]:
     """Particles (Fig. 8) and value map (Fig. 9) of the re-push policies in the comparison, on the
     first protocol (``<policy>_value_map.png``); and for every later protocol whose noise gives a
     value-based policy other tables (a noise sweep: the ``-best`` ones model the noise),
     ``<policy>_<protocol>_value_map.png`` and ``..._particles.png`` too."""
     paths: list[Path] = []
-    drawn: set[tuple[PolicySpec, Any]] = set()
+    drawn: set[tuple[PolicyRequest, Any]] = set()
     for k, protocol in enumerate(protocols):
         for spec in specs:
             policy = get_policy(spec, protocol.scenario, protocol.noise, build)
@@ -171,14 +173,14 @@ def planner_figures(
     return paths
 
 
-def agent_figures(specs: Sequence[PolicySpec], out: Path, models_dir: Path | None = None) -> list[Path]:
+def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | None = None) -> list[Path]:
     """The agents' learning curves across seeds, one figure per training scenario
     (``learning_curves_<scenario>.png``, from the model cards of the shipped folder or
     ``models_dir``), when agents are compared."""
     if not any(agent_seed(s.name) is not None for s in specs):
         return []
     try:
-        return agents.plot_learning_curves(out, models_dir)
+        return pushenv_agents.plot_learning_curves(out, models_dir)
     except (FileNotFoundError, ValueError) as exc:  # no training logs shipped
         print(f"note: no learning curves ({exc})")
         return []
@@ -216,7 +218,7 @@ def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
 
 def run_protocol(
     name: str,
-    specs: list[PolicySpec],
+    specs: list[PolicyRequest],
     args: argparse.Namespace,
     folder: ResultsFolder,
     backend: Backend,
@@ -253,7 +255,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _run_on(
-    backend: Backend, protocols: list[str], all_specs: list[PolicySpec], notes: list[str], args: argparse.Namespace
+    backend: Backend, protocols: list[str], all_specs: list[PolicyRequest], notes: list[str], args: argparse.Namespace
 ) -> dict[str, Any]:
     workers = backend.workers
     where = f"{workers} on Ray" if isinstance(backend, RayBackend) else str(workers)
@@ -282,7 +284,7 @@ def _run_on(
             folder.record(args.out / f"{stem}.md")
             folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
         build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
-        planner_specs = [s for s in all_specs if planners.is_policy_name(s.name)]
+        planner_specs = [s for s in all_specs if pushenv_planners.is_policy_name(s.name)]
         for path in planner_figures(planner_specs, [get_protocol(p) for p in protocols], args.out, build):
             folder.record(path)
         for path in agent_figures(all_specs, args.out, models):

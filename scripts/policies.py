@@ -3,9 +3,9 @@
 Three sources of names, each asked through its own package's API (no probing):
 
 - the evaluator's built-in baseline (``"straight"``: ``pushenv.evaluation.policies``);
-- the planners (``planners.make_policy(name, scenario, **kwargs)``: ``"approach-push"``,
+- the planners (``pushenv_planners.make_policy(name, scenario, **kwargs)``: ``"approach-push"``,
   ``"repush-best"``, ``"fixed-12.5"``, ...);
-- the agents (``agents.load_agent(name_or_path, scenario, seed=k)``: ``"ppo"``, ``"dqn"``,
+- the agents (``pushenv_agents.load_agent(name_or_path, scenario, seed=k)``: ``"ppo"``, ``"dqn"``,
   ``"ppo@3"`` (training seed 3), or the path of a model file).
 
 ``build_policy`` is the builder handed to ``pushenv.evaluation.evaluate``; ``check_policy_names``
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import agents
-import agents.paths
-import planners
-from planners.repush import is_repush_policy_name
-from pushenv.evaluation.policies import BUILTIN_POLICIES, Policy, PolicySpec, build_builtin
+import pushenv_agents
+import pushenv_agents.paths
+import pushenv_planners
+from pushenv.evaluation.policies import BUILTIN_POLICIES, Policy, PolicyRequest, build_builtin
 from pushenv.scenarios import NoiseConfig
+from pushenv_planners.repush import is_repush_policy_name
 
 __all__ = [
     "RL_EXTRA",
@@ -65,12 +65,12 @@ def agent_seed(name: str) -> tuple[str, int | None] | None:
     """``(algo, seed)`` for an agent's policy name: ``"ppo"`` -> ("ppo", None) (the lowest seed, or
     in the comparison every seed), ``"ppo@3"`` -> ("ppo", 3); None for a name of no agent.
     ValueError for ``<agent>@<not a seed>``."""
-    if name in agents.AGENT_NAMES:
+    if name in pushenv_agents.AGENT_NAMES:
         return name, None
     if name.endswith(".zip") or "/" in name:  # a model file
         return None
     algo, at, seed = name.partition("@")
-    if not at or algo not in agents.AGENT_NAMES:
+    if not at or algo not in pushenv_agents.AGENT_NAMES:
         return None
     if not (seed.isascii() and seed.isdigit()) or (len(seed) > 1 and seed[0] == "0"):
         raise ValueError(f"policy {name!r}: not a valid name of the form {algo}@<seed> (a seed is an integer >= 0)")
@@ -82,19 +82,19 @@ def missing_agent_model(name: str, scenario: str, models_dir: str | Path | None 
     model for it or for that seed), else None."""
     parsed = agent_seed(name)
     if parsed is None:
-        raise ValueError(f"{name!r} is no agent name: {list(agents.AGENT_NAMES)}, optionally with @<seed>")
+        raise ValueError(f"{name!r} is no agent name: {list(pushenv_agents.AGENT_NAMES)}, optionally with @<seed>")
     algo, seed = parsed
     if not agents_installed():
         return f"the agents need stable-baselines3 and torch ({RL_EXTRA})"
-    seeds = agents.available_seeds(algo, scenario, models_dir)
+    seeds = pushenv_agents.available_seeds(algo, scenario, models_dir)
     if seed is None and seeds:
         return None
     if seed is not None and seed in seeds:
         return None
-    folders = ", ".join(map(str, agents.paths.model_dirs(models_dir)))
-    stem = agents.paths.model_stem(algo, scenario, 0 if seed is None else seed)
+    folders = ", ".join(map(str, pushenv_agents.paths.model_dirs(models_dir)))
+    stem = pushenv_agents.paths.model_stem(algo, scenario, 0 if seed is None else seed)
     command = (
-        f"`python -m scripts.train --algo {algo} --scenario {agents.paths.MODEL_SCENARIO[scenario]} "
+        f"`python -m scripts.train --algo {algo} --scenario {pushenv_agents.paths.MODEL_SCENARIO[scenario]} "
         f"--seed {0 if seed is None else seed} --ship-as {stem}`"
     )
     if seed is None:
@@ -107,20 +107,20 @@ def missing_agent_model(name: str, scenario: str, models_dir: str | Path | None 
 
 def agent_seeds(name: str, scenario: str, models_dir: str | Path | None = None) -> list[int]:
     """The training seeds agent ``name`` (``ppo``, ``dqn``) has a model of for ``scenario``."""
-    return agents.available_seeds(name, scenario, models_dir) if agents_installed() else []
+    return pushenv_agents.available_seeds(name, scenario, models_dir) if agents_installed() else []
 
 
 def expand_agents(
-    specs: Sequence[PolicySpec], scenario: str, models_dir: Path | None = None
-) -> tuple[list[PolicySpec], list[str]]:
+    specs: Sequence[PolicyRequest], scenario: str, models_dir: Path | None = None
+) -> tuple[list[PolicyRequest], list[str]]:
     """``specs`` with each agent name (``ppo``, ``dqn``) replaced by one spec per training seed it
     has a model of for ``scenario`` (``ppo@0``, ``ppo@1``, ...), and the names so expanded."""
-    out: list[PolicySpec] = []
+    out: list[PolicyRequest] = []
     expanded: list[str] = []
     for spec in specs:
-        if spec.name in agents.AGENT_NAMES:
+        if spec.name in pushenv_agents.AGENT_NAMES:
             seeds = agent_seeds(spec.name, scenario, models_dir)
-            out += [PolicySpec(f"{spec.name}@{k}", spec.kwargs) for k in seeds]
+            out += [PolicyRequest(f"{spec.name}@{k}", spec.kwargs) for k in seeds]
             expanded.append(spec.name)
         else:
             out.append(spec)
@@ -136,8 +136,10 @@ def refuse_repeats(labels: list[str], when: str = "") -> None:
 
 def agent_names(scenario: str | None = None, models_dir: str | Path | None = None) -> list[str]:
     """Agents that can run now, on ``scenario`` (on any scenario if None): a model of some seed exists."""
-    scenarios = [scenario] if scenario is not None else list(agents.paths.MODEL_SCENARIO)
-    return [n for n in agents.AGENT_NAMES if any(missing_agent_model(n, s, models_dir) is None for s in scenarios)]
+    scenarios = [scenario] if scenario is not None else list(pushenv_agents.paths.MODEL_SCENARIO)
+    return [
+        n for n in pushenv_agents.AGENT_NAMES if any(missing_agent_model(n, s, models_dir) is None for s in scenarios)
+    ]
 
 
 def available_policies(
@@ -146,9 +148,9 @@ def available_policies(
     """Every policy name that would build now: built-ins, planners, agents (for ``scenario``).
 
     ``seeds``: also every agent's ``<agent>@<seed>`` names (on ``scenario``, or on any scenario)."""
-    names = list(BUILTIN_POLICIES) + planners.policy_names() + agent_names(scenario, models_dir)
+    names = list(BUILTIN_POLICIES) + pushenv_planners.policy_names() + agent_names(scenario, models_dir)
     if seeds:
-        scenarios = [scenario] if scenario is not None else list(agents.paths.MODEL_SCENARIO)
+        scenarios = [scenario] if scenario is not None else list(pushenv_agents.paths.MODEL_SCENARIO)
         for algo in agent_names(scenario, models_dir):
             found = sorted({k for s in scenarios for k in agent_seeds(algo, s, models_dir)})
             names += [f"{algo}@{k}" for k in found]
@@ -159,9 +161,9 @@ def check_policy_names(names: list[str], scenarios: tuple[str, ...] = (), models
     """ValueError naming every unknown policy or missing model (for any of ``scenarios``), before any work."""
     problems = []
     for name in names:
-        if name in BUILTIN_POLICIES or planners.is_policy_name(name):
+        if name in BUILTIN_POLICIES or pushenv_planners.is_policy_name(name):
             continue
-        family = planners.policy_family(name)
+        family = pushenv_planners.policy_family(name)
         try:
             agent = agent_seed(name)
         except ValueError as exc:
@@ -182,14 +184,14 @@ def check_policy_names(names: list[str], scenarios: tuple[str, ...] = (), models
         else:
             problems.append(f"{name!r}: unknown policy")
     if problems:
-        more = "".join(f", and any {f}" for f in planners.policy_families())
+        more = "".join(f", and any {f}" for f in pushenv_planners.policy_families())
         more += ", and <agent>@<seed> for an agent's training seed"
         available = available_policies(models_dir=models_dir, seeds=True)
         raise ValueError("bad policy name(s): " + "; ".join(problems) + f". Available: {available}{more}")
 
 
 def build_policy(
-    spec: PolicySpec,
+    spec: PolicyRequest,
     scenario: str,
     noise: NoiseConfig | None = None,
     progress: bool = True,
@@ -208,19 +210,19 @@ def build_policy(
     if spec.name in BUILTIN_POLICIES:
         return build_builtin(spec, scenario, noise)
     kwargs = dict(spec.kwargs)
-    if planners.is_policy_name(spec.name):
+    if pushenv_planners.is_policy_name(spec.name):
         if noise is not None and is_repush_policy_name(spec.name):
             kwargs.setdefault("noise", noise)
         if not progress:
             kwargs.setdefault("progress", False)
         try:
-            policy: Policy = planners.make_policy(spec.name, scenario, **kwargs)
+            policy: Policy = pushenv_planners.make_policy(spec.name, scenario, **kwargs)
         except TypeError as exc:
             if not spec.kwargs:
                 raise
             raise ValueError(f"policy {spec.label!r}: bad keyword arguments {sorted(kwargs)} ({exc})") from exc
         return policy
-    family = planners.policy_family(spec.name)
+    family = pushenv_planners.policy_family(spec.name)
     if family is not None:
         raise ValueError(f"policy {spec.name!r}: not a valid name of the form {family}")
     agent = agent_seed(spec.name)
@@ -232,10 +234,10 @@ def build_policy(
             missing = missing_agent_model(spec.name, scenario, models_dir)
             if missing:
                 raise ValueError(f"policy {spec.name!r}: {missing}")
-            agent_policy: Any = agents.load_agent(algo, scenario, seed=seed, models_dir=models_dir, **kwargs)
+            agent_policy: Any = pushenv_agents.load_agent(algo, scenario, seed=seed, models_dir=models_dir, **kwargs)
             return agent_policy
         try:
-            agent_policy = agents.load_agent(spec.name, scenario, **kwargs)
+            agent_policy = pushenv_agents.load_agent(spec.name, scenario, **kwargs)
         except FileNotFoundError as exc:
             raise ValueError(f"policy {spec.name!r}: model not found ({exc})") from exc
         return agent_policy
@@ -254,5 +256,5 @@ class ProjectPolicies:
     progress: bool = True
     models_dir: Path | None = None
 
-    def __call__(self, spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None) -> Policy:
+    def __call__(self, spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None) -> Policy:
         return build_policy(spec, scenario, noise, self.progress, self.models_dir)

@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
-from pushenv.evaluation.policies import PolicySpec, parse_policy
+from pushenv.evaluation.policies import PolicyRequest, parse_policy
 from pushenv.evaluation.protocols import Protocol, get_protocol, protocol_names
 from pushenv.io import atomic_path
 from pushenv.render import BACKGROUND, GOAL, HEADING, MODE_COLOURS, OBJECT, OUTSIDE
@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[PolicySpec, Protocol]:
+def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[PolicyRequest, Protocol]:
     """The policy spec and protocol; ``parser.error`` (exit 2) names the first bad flag."""
     try:
         protocol = get_protocol(args.protocol)

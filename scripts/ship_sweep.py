@@ -5,7 +5,7 @@
     python -m scripts.compare --policies ppo repush-best --agent-models DIR   # then compare them
 
 Every finished trial of ``SWEEP_DIR`` (``scripts.sweep``: its ``eval.json`` is there) becomes
-``<into>/<algo>-<scenario>-seed<k>.zip`` with its JSON card beside it (``agents.ship.ship``:
+``<into>/<algo>-<scenario>-seed<k>.zip`` with its JSON card beside it (``pushenv_agents.ship.ship``:
 the trial's best model and its training record, the sweep's command), the name ``load_agent(algo, scenario,
 seed=k)`` and the policy names ``ppo``/``ppo@k`` look for. Unfinished trials are listed and left
 out. Refused, before anything is written: a folder that holds no ``sweep.json``, and a sweep
@@ -22,9 +22,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.paths import user_models_dir
-from agents.ship import ship
 from pushenv.io import CorruptFileError, load_json
+from pushenv_agents.paths import user_models_dir
+from pushenv_agents.ship import ship
 
 from .cli import input_dir, output_dir
 

@@ -29,12 +29,12 @@ from typing import Any
 
 from tqdm import tqdm
 
-from agents.config import TrainConfig
 from pushenv.evaluation.manifest import versions
 from pushenv.evaluation.protocols import protocol_names
 from pushenv.evaluation.runner import Backend
 from pushenv.io import CorruptFileError, atomic_write_json, atomic_write_text, load_json
 from pushenv.scenarios import SCENARIOS
+from pushenv_agents.config import TrainConfig
 
 from .backends import open_backend
 from .cli import add_run_options, nonnegative_int, output_dir, positive_int

@@ -5,7 +5,7 @@ never continued with another grid; ``Grid.trials()`` lists its trials in a fixed
 with a folder name (``Trial.id``) that says what it is: ``ppo-paper-seed0-n_steps=64``.
 
 A hyperparameter axis is ``NAME=VALUE`` given once per value (``n_steps=64 n_steps=128``); it
-applies to every algorithm whose config (``agents.config.PPOConfig`` / ``DQNConfig``) has that
+applies to every algorithm whose config (``pushenv_agents.config.PPOConfig`` / ``DQNConfig``) has that
 field, the others run without it. The same keys can come from a JSON or TOML file
 (``--grid FILE``), where ``hp`` maps each name to a list of values.
 """

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from agents.config import TrainConfig
+from pushenv_agents.config import TrainConfig
 
 from .sweep_grid import Grid
 

@@ -27,14 +27,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
-from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, get_protocol, protocol_names
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import Backend, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
+from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name
 
 from .backends import RayBackend, open_backend
 from .cli import add_run_options, check_run_options, output_dir, run_main
@@ -74,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def sweep_policies(thresholds: Sequence[float], variant: str) -> tuple[list[PolicySpec], dict[str, float], str, str]:
+def sweep_policies(thresholds: Sequence[float], variant: str) -> tuple[list[PolicyRequest], dict[str, float], str, str]:
     """(specs, fixed label -> phi_a [rad] as its name gives it, the push-only label, the reference
     label) for ``thresholds`` [rad] and a variant ("best" or "paper")."""
     best = variant == "best"
@@ -89,7 +89,7 @@ def sweep_policies(thresholds: Sequence[float], variant: str) -> tuple[list[Poli
         fixed[name] = fixed_threshold(name)
     suffix = "-best" if best else ""
     never, reference = f"push-only{suffix}", f"repush{suffix}"
-    specs = [PolicySpec(label) for label in (*fixed, never, reference)]
+    specs = [PolicyRequest(label) for label in (*fixed, never, reference)]
     return specs, fixed, never, reference
 
 

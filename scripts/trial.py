@@ -1,7 +1,7 @@
 """One trial of a training sweep: train with the project's training code, then evaluate.
 
-The one module that calls the agents' training API (``agents.train.train``,
-``agents.config.TrainConfig``, ``PPOConfig``, ``DQNConfig``, ``config_from_dict``). A trial
+The one module that calls the agents' training API (``pushenv_agents.train.train``,
+``pushenv_agents.config.TrainConfig``, ``PPOConfig``, ``DQNConfig``, ``config_from_dict``). A trial
 folder ``<sweep>/<trial-id>/`` holds what ``train`` writes (``config.json``, ``best_model.zip``,
 ``final_model.zip``, ``learning_curve.json``, ``checkpoints/``), then ``trained.json`` (training
 finished) and ``eval.json`` (the trial finished: the best model's results on each protocol).
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict
-from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.report import summarize
 from pushenv.evaluation.runner import LocalPool, evaluate
 from pushenv.io import CorruptFileError, atomic_write_json, load_json
+from pushenv_agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict
 
 from .policies import ProjectPolicies
 
@@ -78,7 +78,7 @@ def eval_is_valid(path: Path, trial_id: str, protocols: tuple[str, ...]) -> bool
 
 def _train(task: TrialTask, out: Path) -> float:
     """Train (or resume) into ``out``; the wall time of this call [s]."""
-    from agents.train import train
+    from pushenv_agents.train import train
 
     start = time.perf_counter()
     config: TrainConfig = config_from_dict(dict(task.config))
@@ -89,7 +89,7 @@ def _train(task: TrialTask, out: Path) -> float:
 
 def _evaluate(task: TrialTask, out: Path) -> dict[str, Any]:
     """The best model on each protocol: summary and per-episode successes, in this process."""
-    spec = PolicySpec(str(out / MODEL))
+    spec = PolicyRequest(str(out / MODEL))
     build = ProjectPolicies(progress=False)
     results = {}
     for name in task.protocols:

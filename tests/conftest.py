@@ -11,8 +11,8 @@ import pytest  # noqa: E402
 
 
 def _coarse_planner_kwargs(cache_dir):
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid
+    from pushenv_planners.grid import table1_push_grid
+    from pushenv_planners.mdp import approach_grid
 
     return {
         "push_grid": table1_push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-import agents
-import agents.paths
-import planners.registry
-from pushenv.evaluation.policies import PolicySpec
+import pushenv_agents
+import pushenv_agents.paths
+import pushenv_planners.registry
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.io import atomic_write_json, load_json
 from scripts import compare, ship_sweep
 from scripts.policies import (
@@ -37,7 +37,7 @@ def models(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     folder = tmp_path / "models"
     folder.mkdir()
     for seed in (0, 2):
-        shutil.copyfile(agents.shipped_model_path("ppo", "paper"), folder / f"ppo-paper-seed{seed}.zip")
+        shutil.copyfile(pushenv_agents.shipped_model_path("ppo", "paper"), folder / f"ppo-paper-seed{seed}.zip")
     (folder / "ppo-paper-seed1.json").write_text("{}")  # a card without its model is no seed
     (folder / "ppo-paper-seedx.zip").write_bytes(b"")  # nor is a file of another name
     (folder / "ppo-paper-seed01.zip").write_bytes(b"")
@@ -45,45 +45,49 @@ def models(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def test_model_files_are_named_per_seed_and_listed(models: Path) -> None:
-    assert agents.available_seeds("ppo", "paper", models) == [0, 2]
-    assert agents.available_seeds("ppo", "random", models) == []
-    assert agents.available_seeds("ppo", "paper") == [0, 1, 2, 3, 4]  # the shipped folder (the user's is empty)
-    assert agents.paths.model_stem("dqn", "noisy", 4) == "dqn-noisy-seed4"
-    assert agents.paths.MODEL_SCENARIO["noisy"] == "noisy"
-    assert agents.model_path("ppo", "paper", models_dir=models) == models / "ppo-paper-seed0.zip"
-    assert agents.model_path("ppo", "paper", 2, models) == models / "ppo-paper-seed2.zip"
-    assert agents.model_path("ppo", "paper") == agents.SHIPPED_MODELS_DIR / "ppo-paper-seed0.zip"
-    assert agents.shipped_model_path("dqn", "random", 3).name == "dqn-random-seed3.zip"
+    assert pushenv_agents.available_seeds("ppo", "paper", models) == [0, 2]
+    assert pushenv_agents.available_seeds("ppo", "random", models) == []
+    assert pushenv_agents.available_seeds("ppo", "paper") == [0, 1, 2, 3, 4]  # the shipped folder (the user's is empty)
+    assert pushenv_agents.paths.model_stem("dqn", "noisy", 4) == "dqn-noisy-seed4"
+    assert pushenv_agents.paths.MODEL_SCENARIO["noisy"] == "noisy"
+    assert pushenv_agents.model_path("ppo", "paper", models_dir=models) == models / "ppo-paper-seed0.zip"
+    assert pushenv_agents.model_path("ppo", "paper", 2, models) == models / "ppo-paper-seed2.zip"
+    assert pushenv_agents.model_path("ppo", "paper") == pushenv_agents.SHIPPED_MODELS_DIR / "ppo-paper-seed0.zip"
+    assert pushenv_agents.shipped_model_path("dqn", "random", 3).name == "dqn-random-seed3.zip"
     for bad in (-1, True, 1.0, "1"):
         with pytest.raises(ValueError, match="seed must be an integer >= 0"):
-            agents.model_path("ppo", "paper", bad)  # type: ignore[arg-type]
+            pushenv_agents.model_path("ppo", "paper", bad)  # type: ignore[arg-type]
 
 
 def test_load_agent_by_seed(models: Path) -> None:
-    policy = agents.load_agent("ppo", "paper", seed=2, models_dir=models)
+    policy = pushenv_agents.load_agent("ppo", "paper", seed=2, models_dir=models)
     assert policy.path == models / "ppo-paper-seed2.zip" and policy.name == "ppo@2"
-    assert agents.load_agent("ppo", "paper", models_dir=models).path == models / "ppo-paper-seed0.zip"
-    assert agents.load_agent("ppo", "paper", seed=0).path == agents.shipped_model_path("ppo", "paper", 0)
-    assert agents.load_agent("ppo-paper-seed2", models_dir=models).path == models / "ppo-paper-seed2.zip"
+    assert pushenv_agents.load_agent("ppo", "paper", models_dir=models).path == models / "ppo-paper-seed0.zip"
+    assert pushenv_agents.load_agent("ppo", "paper", seed=0).path == pushenv_agents.shipped_model_path(
+        "ppo", "paper", 0
+    )
+    assert pushenv_agents.load_agent("ppo-paper-seed2", models_dir=models).path == models / "ppo-paper-seed2.zip"
     with pytest.raises(FileNotFoundError, match=r"ppo-paper-seed1\.zip .*available seeds: \[0, 2\]"):
-        agents.load_agent("ppo", "paper", seed=1, models_dir=models)
+        pushenv_agents.load_agent("ppo", "paper", seed=1, models_dir=models)
     with pytest.raises(FileNotFoundError, match=r"no seed of it is there.*--scenario noisy --seed 0"):
-        agents.load_agent("dqn", "noisy", models_dir=models)
+        pushenv_agents.load_agent("dqn", "noisy", models_dir=models)
     with pytest.raises(ValueError, match="seed must be an integer >= 0, got -1"):
-        agents.load_agent("ppo", "paper", seed=-1)
+        pushenv_agents.load_agent("ppo", "paper", seed=-1)
     with pytest.raises(ValueError, match="applies to the agent names"):
-        agents.load_agent(models / "ppo-paper-seed2.zip", seed=2)
+        pushenv_agents.load_agent(models / "ppo-paper-seed2.zip", seed=2)
 
 
 def test_the_user_folder_fills_in_a_missing_seed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
-    user = agents.user_models_dir()
+    user = pushenv_agents.user_models_dir()
     user.mkdir(parents=True)
-    shutil.copyfile(agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed7.zip")
-    shutil.copyfile(agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed0.zip")
-    assert agents.available_seeds("ppo", "paper") == [0, 1, 2, 3, 4, 7]  # shipped 0-4, the user's 7
-    assert agents.model_path("ppo", "paper", 7) == user / "ppo-paper-seed7.zip"
-    assert agents.model_path("ppo", "paper", 0) == agents.shipped_model_path("ppo", "paper", 0)  # shipped first
+    shutil.copyfile(pushenv_agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed7.zip")
+    shutil.copyfile(pushenv_agents.shipped_model_path("ppo", "paper"), user / "ppo-paper-seed0.zip")
+    assert pushenv_agents.available_seeds("ppo", "paper") == [0, 1, 2, 3, 4, 7]  # shipped 0-4, the user's 7
+    assert pushenv_agents.model_path("ppo", "paper", 7) == user / "ppo-paper-seed7.zip"
+    assert pushenv_agents.model_path("ppo", "paper", 0) == pushenv_agents.shipped_model_path(
+        "ppo", "paper", 0
+    )  # shipped first
 
 
 def test_agent_policy_names_with_a_seed(models: Path) -> None:
@@ -101,17 +105,17 @@ def test_agent_policy_names_with_a_seed(models: Path) -> None:
         check_policy_names(["ppo"], ("paper", "random"), models)
     assert available_policies("paper", models, seeds=True)[-3:] == ["ppo", "ppo@0", "ppo@2"]
     assert "dqn" not in available_policies("paper", models)
-    assert build_policy(PolicySpec("ppo@2"), "paper", models_dir=models).path == models / "ppo-paper-seed2.zip"  # type: ignore[attr-defined]
+    assert build_policy(PolicyRequest("ppo@2"), "paper", models_dir=models).path == models / "ppo-paper-seed2.zip"  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match=r"policy 'ppo@1': .*available seeds: \[0, 2\]"):
-        build_policy(PolicySpec("ppo@1"), "paper", models_dir=models)
+        build_policy(PolicyRequest("ppo@1"), "paper", models_dir=models)
     build = ProjectPolicies(progress=False, models_dir=models)
     assert pickle.loads(pickle.dumps(build)) == build
-    assert build(PolicySpec("ppo"), "paper").path == models / "ppo-paper-seed0.zip"  # type: ignore[attr-defined]
+    assert build(PolicyRequest("ppo"), "paper").path == models / "ppo-paper-seed0.zip"  # type: ignore[attr-defined]
 
 
 def test_the_comparison_expands_an_agent_into_its_seeds(models: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     specs, expanded = compare.expand_agents(
-        [PolicySpec("straight"), PolicySpec("ppo"), PolicySpec("dqn")], "paper", models
+        [PolicyRequest("straight"), PolicyRequest("ppo"), PolicyRequest("dqn")], "paper", models
     )
     assert [s.label for s in specs] == ["straight", "ppo@0", "ppo@2"] and expanded == ["ppo", "dqn"]
     argv = ["--protocols", "paper-small", "--agent-models", str(models), "--out", str(tmp_path / "out")]
@@ -158,7 +162,7 @@ def test_a_two_seed_sweep_shipped_and_compared_across_seeds(
 ) -> None:  # type: ignore[no-untyped-def]
     """``scripts.sweep`` (2 seeds, 2000 steps each), ``scripts.ship_sweep --into``, then
     ``scripts.compare --policies ppo repush-best --agent-models`` (repush-best on the coarse grids)."""
-    from planners.repush import make_repush_policy
+    from pushenv_planners.repush import make_repush_policy
 
     sweep = tmp_path / "sweep"
     command = [sys.executable, "-m", "scripts.sweep", "--out", str(sweep), "--algos", "ppo", "--scenarios", "paper"]
@@ -172,14 +176,14 @@ def test_a_two_seed_sweep_shipped_and_compared_across_seeds(
     assert "not finished, not shipped: ppo-paper-seed1" in capsys.readouterr().out
     (sweep / "eval.json.aside").rename(sweep / "ppo-paper-seed1" / "eval.json")
     assert ship_sweep.main([str(sweep), "--into", str(models)]) == 0
-    assert agents.available_seeds("ppo", "paper", models) == [0, 1]
+    assert pushenv_agents.available_seeds("ppo", "paper", models) == [0, 1]
     card = load_json(models / "ppo-paper-seed1.json")
     assert card["name"] == "ppo-paper-seed1" and card["config"]["seed"] == 1
     assert card["command"].startswith("python -m scripts.sweep --out ") and "--seeds 0 1" in card["command"]
 
     coarse = coarse_planners
     monkeypatch.setitem(
-        planners.registry._FACTORIES,
+        pushenv_planners.registry._FACTORIES,
         "repush-best",
         lambda scenario="paper", **kw: make_repush_policy("repush-best", scenario, **{**coarse, **kw}),
     )

@@ -13,14 +13,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import agents
-import agents.paths
 import pushenv
-from agents import features as features_module
-from agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict, config_to_dict
-from agents.features import FEATURE_NAMES, N_FEATURES, egocentric_features, feature_space
+import pushenv_agents
+import pushenv_agents.paths
 from pushenv.io import CorruptFileError
 from pushenv.observation import encode
+from pushenv_agents import features as features_module
+from pushenv_agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict, config_to_dict
+from pushenv_agents.features import FEATURE_NAMES, N_FEATURES, egocentric_features, feature_space
 
 pytest.importorskip("stable_baselines3")
 
@@ -85,7 +85,7 @@ def test_the_policies_extractor_computes_exactly_the_features() -> None:
     import torch as th
     from stable_baselines3 import DQN, PPO
 
-    from agents.extractor import EgocentricActorCriticPolicy, EgocentricDQNPolicy, EgocentricExtractor
+    from pushenv_agents.extractor import EgocentricActorCriticPolicy, EgocentricDQNPolicy, EgocentricExtractor
 
     env = gym.make(pushenv.ENV_ID, scenario="random")
     obs = np.stack([env.reset(seed=seed)[0] for seed in range(20)])
@@ -165,7 +165,7 @@ def test_ppo_activation_maps_onto_sb3s_activation_fn() -> None:
 
 
 def test_train_command_help_and_bad_hyperparameter(capsys) -> None:  # type: ignore[no-untyped-def]
-    from agents.train import parse_args
+    from pushenv_agents.train import parse_args
 
     with pytest.raises(SystemExit) as exit_info:
         parse_args(["--help"])
@@ -200,7 +200,7 @@ def tiny_config(algo: str, out: Path, total: int) -> TrainConfig:
 
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
 def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Path) -> None:
-    from agents.train import checkpoints, ship, train
+    from pushenv_agents.train import checkpoints, ship, train
 
     out = tmp_path / "run"
     train(tiny_config(algo, out, 256), progress_bar=False)
@@ -208,7 +208,7 @@ def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Pat
         assert (out / name).is_file(), name
     assert [steps for steps, _ in checkpoints(out / "checkpoints")] == [256, 128]
 
-    policy = agents.load_agent(out / "final_model.zip", scenario="random")
+    policy = pushenv_agents.load_agent(out / "final_model.zip", scenario="random")
     env = gym.make(pushenv.ENV_ID, scenario="random")
     obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
     actions, state = policy.predict(obs, deterministic=True)
@@ -219,12 +219,12 @@ def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Pat
         train(tiny_config(algo, out, 256), progress_bar=False)
     (out / "checkpoints" / "ckpt_256.zip").write_bytes(b"truncated")  # a damaged newest checkpoint is skipped
     train(tiny_config(algo, out, 384), resume=True, progress_bar=False)
-    assert agents.load_agent(out / "final_model.zip", "random").model.num_timesteps >= 384
+    assert pushenv_agents.load_agent(out / "final_model.zip", "random").model.num_timesteps >= 384
 
     shipped = ship(out, f"{algo}-tiny", models_dir=tmp_path / "models")
     card = pushenv.io.load_json(shipped.with_suffix(".json"))
     assert card["algo"] == algo and card["learning_curve"]
-    (figure,) = agents.plot_learning_curves(tmp_path / "figures", models_dir=tmp_path / "models")
+    (figure,) = pushenv_agents.plot_learning_curves(tmp_path / "figures", models_dir=tmp_path / "models")
     assert figure.stat().st_size > 1000
 
 
@@ -233,19 +233,19 @@ def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Pat
 
 def test_bad_names_and_paths_give_clear_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown agent 'sac'"):
-        agents.load_agent("sac")
+        pushenv_agents.load_agent("sac")
     with pytest.raises(ValueError, match="unknown scenario"):
-        agents.load_agent("ppo", scenario="moon")
+        pushenv_agents.load_agent("ppo", scenario="moon")
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        agents.load_agent(str(tmp_path / "missing.zip"))
+        pushenv_agents.load_agent(str(tmp_path / "missing.zip"))
     with pytest.raises(ValueError, match="directory"):
-        agents.load_agent(str(tmp_path))
+        pushenv_agents.load_agent(str(tmp_path))
     with pytest.raises(TypeError):
-        agents.load_agent(3)  # type: ignore[arg-type]
+        pushenv_agents.load_agent(3)  # type: ignore[arg-type]
 
 
 def test_corrupt_model_files_give_corrupt_file_error(tmp_path: Path) -> None:
-    source = agents.shipped_model_path("ppo", "paper")
+    source = pushenv_agents.shipped_model_path("ppo", "paper")
     data = source.read_bytes()
     truncated = tmp_path / "truncated.zip"
     truncated.write_bytes(data[: len(data) // 2])
@@ -257,7 +257,7 @@ def test_corrupt_model_files_give_corrupt_file_error(tmp_path: Path) -> None:
     flipped.write_bytes(bytes(damaged))
     for path in (truncated, not_zip, flipped):
         with pytest.raises(CorruptFileError, match=re.escape(path.name)):
-            agents.load_agent(str(path))
+            pushenv_agents.load_agent(str(path))
 
 
 # -- shipped models -------------------------------------------------------------------------------
@@ -269,8 +269,8 @@ def test_shipped_models_load_and_act_in_the_action_space(algo: str, scenario: st
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    policy = agents.load_agent(algo, scenario)
-    assert policy.path == agents.shipped_model_path(algo, scenario)
+    policy = pushenv_agents.load_agent(algo, scenario)
+    assert policy.path == pushenv_agents.shipped_model_path(algo, scenario)
     assert policy.path.stat().st_size < 1_000_000
     env = gym.make(pushenv.ENV_ID, scenario=scenario)
     obs, _ = env.reset(seed=1)
@@ -284,10 +284,12 @@ def test_shipped_models_load_and_act_in_the_action_space(algo: str, scenario: st
 def test_shipped_model_cards_name_their_command() -> None:
     for algo in ("ppo", "dqn"):
         for scenario in ("paper", "random", "noisy"):
-            seeds = agents.available_seeds(algo, scenario, models_dir=agents.SHIPPED_MODELS_DIR)
+            seeds = pushenv_agents.available_seeds(algo, scenario, models_dir=pushenv_agents.SHIPPED_MODELS_DIR)
             assert len(seeds) >= 5, f"{algo} on {scenario}: five training seeds shipped"
             for seed in seeds:
-                card = pushenv.io.load_json(agents.shipped_model_path(algo, scenario, seed).with_suffix(".json"))
+                card = pushenv.io.load_json(
+                    pushenv_agents.shipped_model_path(algo, scenario, seed).with_suffix(".json")
+                )
                 assert card["algo"] == algo and card["scenario"] == scenario and card["config"]["seed"] == seed
                 command = card["command"]
                 assert command.startswith("python -m scripts.sweep ") and scenario in command.split("--scenarios")[1]
@@ -295,21 +297,21 @@ def test_shipped_model_cards_name_their_command() -> None:
 
 
 def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "shipped")
+    monkeypatch.setattr(pushenv_agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "shipped")
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
     with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random --seed 0"):
-        agents.load_agent("dqn", "random")
+        pushenv_agents.load_agent("dqn", "random")
     with pytest.raises(FileNotFoundError, match="--scenario noisy --seed 2 --ship-as dqn-noisy-seed2"):
-        agents.load_agent("dqn", "noisy", seed=2)  # the noisy scenario's agents are trained under noise
+        pushenv_agents.load_agent("dqn", "noisy", seed=2)  # the noisy scenario's agents are trained under noise
 
 
 def test_agent_names_and_model_folder_have_one_source() -> None:
-    import agents.config
-    import agents.paths
+    import pushenv_agents.config
+    import pushenv_agents.paths
 
-    assert agents.AGENT_NAMES is agents.config.ALGOS
-    assert agents.SHIPPED_MODELS_DIR is agents.paths.SHIPPED_MODELS_DIR
-    sources = [p.read_text() for p in Path(agents.__file__).parent.glob("*.py")]
+    assert pushenv_agents.AGENT_NAMES is pushenv_agents.config.ALGOS
+    assert pushenv_agents.SHIPPED_MODELS_DIR is pushenv_agents.paths.SHIPPED_MODELS_DIR
+    sources = [p.read_text() for p in Path(pushenv_agents.__file__).parent.glob("*.py")]
     assert sum(s.count('("ppo", "dqn")') for s in sources) == 1
     assert sum(s.count('/ "models"') for s in sources) == 2  # the shipped folder and the user's
 
@@ -318,12 +320,12 @@ def test_training_is_reproducible_from_its_seed(tmp_path: Path) -> None:
     """The same configuration trains the same weights: the shipped commands reproduce their models."""
     import torch
 
-    from agents.train import train
+    from pushenv_agents.train import train
 
     params = []
     for run in ("a", "b"):
         out = train(tiny_config("ppo", tmp_path / run, 128), progress_bar=False)
-        model = agents.load_agent(out / "final_model.zip", "random").model
+        model = pushenv_agents.load_agent(out / "final_model.zip", "random").model
         params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
     assert torch.equal(params[0], params[1])
 
@@ -338,7 +340,7 @@ def _snapshot(directory: Path) -> dict[str, tuple[bytes, int]]:
 
 def test_resume_of_a_copied_run_writes_only_into_the_copy(tmp_path: Path) -> None:
     """``--resume --output-dir COPY`` continues in COPY, although COPY/config.json names the original."""
-    from agents.train import main, train
+    from pushenv_agents.train import main, train
 
     original, copy = tmp_path / "original", tmp_path / "copy"
     train(tiny_config("dqn", original, 128), progress_bar=False)
@@ -352,7 +354,7 @@ def test_resume_of_a_copied_run_writes_only_into_the_copy(tmp_path: Path) -> Non
     saved = pushenv.io.load_json(copy / "config.json")
     assert saved["output_dir"] == str(copy) and saved["total_timesteps"] == 256
     assert (copy / "checkpoints" / "ckpt_256.zip").is_file()
-    assert agents.load_agent(copy / "final_model.zip", "random").model.num_timesteps >= 256
+    assert pushenv_agents.load_agent(copy / "final_model.zip", "random").model.num_timesteps >= 256
 
 
 # -- user models and the rl extra -------------------------------------------------------------------
@@ -361,27 +363,29 @@ def test_resume_of_a_copied_run_writes_only_into_the_copy(tmp_path: Path) -> Non
 def test_ship_writes_to_the_user_folder_which_load_agent_searches_after_the_shipped_one(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from agents.ship import ship
-    from agents.train import train
+    from pushenv_agents.ship import ship
+    from pushenv_agents.train import train
 
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
     user = tmp_path / "data" / "pushenv" / "models"
-    assert agents.user_models_dir() == user
-    shipped_before = _snapshot(agents.SHIPPED_MODELS_DIR)
+    assert pushenv_agents.user_models_dir() == user
+    shipped_before = _snapshot(pushenv_agents.SHIPPED_MODELS_DIR)
     out = train(tiny_config("ppo", tmp_path / "run", 128), progress_bar=False)
 
     mine = ship(out, "ppo-mine")
     assert mine == user / "ppo-mine.zip" and (user / "ppo-mine.json").is_file()
-    assert agents.load_agent("ppo-mine").path == mine
+    assert pushenv_agents.load_agent("ppo-mine").path == mine
     ship(out, "ppo-paper-seed0")  # the shipped name: the shipped file still comes first
-    assert agents.load_agent("ppo", "paper").path == agents.shipped_model_path("ppo", "paper")
-    assert _snapshot(agents.SHIPPED_MODELS_DIR) == shipped_before  # the package is never written
+    assert pushenv_agents.load_agent("ppo", "paper").path == pushenv_agents.shipped_model_path("ppo", "paper")
+    assert _snapshot(pushenv_agents.SHIPPED_MODELS_DIR) == shipped_before  # the package is never written
 
-    monkeypatch.setattr(agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "no-shipped-models")
-    assert agents.load_agent("ppo", "paper").path == user / "ppo-paper-seed0.zip"  # fills in a missing shipped one
-    assert agents.model_path("ppo", "paper") == user / "ppo-paper-seed0.zip"
+    monkeypatch.setattr(pushenv_agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "no-shipped-models")
+    assert (
+        pushenv_agents.load_agent("ppo", "paper").path == user / "ppo-paper-seed0.zip"
+    )  # fills in a missing shipped one
+    assert pushenv_agents.model_path("ppo", "paper") == user / "ppo-paper-seed0.zip"
     with pytest.raises(ValueError, match=r"no model ppo-other\.zip in .*no-shipped-models.*data/pushenv/models"):
-        agents.load_agent("ppo-other")
+        pushenv_agents.load_agent("ppo-other")
 
 
 def test_training_without_the_rl_extra_names_it_in_one_line(tmp_path: Path) -> None:
@@ -426,7 +430,7 @@ def _bad_observations() -> dict[str, object]:
 def test_predict_refuses_bad_observations_with_the_decoders_error(algo: str, monkeypatch: pytest.MonkeyPatch) -> None:
     from pushenv.observation import decode
 
-    policy = agents.load_agent(algo, "random")
+    policy = pushenv_agents.load_agent(algo, "random")
 
     def network_must_not_run(*args: object, **kwargs: object) -> None:
         raise AssertionError("the network saw a bad observation")
@@ -443,7 +447,7 @@ def test_predict_refuses_bad_observations_with_the_decoders_error(algo: str, mon
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
 @pytest.mark.parametrize("scenario", ["paper", "random"])
 def test_predict_gives_one_int64_action_per_observation_for_any_batch(algo: str, scenario: str) -> None:
-    policy = agents.load_agent(algo, scenario)
+    policy = pushenv_agents.load_agent(algo, scenario)
     env = gym.make(pushenv.ENV_ID, scenario=scenario)
     batch = np.stack([env.reset(seed=s)[0] for s in range(5)])
     every = policy.predict(batch)[0]
@@ -463,7 +467,7 @@ def test_resume_from_a_checkpoint_of_the_features_format_stops_instead_of_restar
 ) -> None:
     from stable_baselines3 import PPO
 
-    from agents.train import main, train
+    from pushenv_agents.train import main, train
 
     out = tmp_path / "run"
     train(tiny_config("ppo", out, 128), progress_bar=False)
@@ -473,5 +477,5 @@ def test_resume_from_a_checkpoint_of_the_features_format_stops_instead_of_restar
         old.save(path)
     before = _snapshot(out)
     assert main(["--resume", "--output-dir", str(out), "--total-timesteps", "256", "--no-progress-bar"]) == 2
-    assert "python -m agents.convert" in capsys.readouterr().err
+    assert "python -m pushenv_agents.convert" in capsys.readouterr().err
     assert _snapshot(out) == before

@@ -1,6 +1,6 @@
 """The training command refuses bad input with an argparse error before any training work starts.
 
-Each case calls ``agents.train.main`` with ``agents.train.train`` replaced by a function that
+Each case calls ``pushenv_agents.train.main`` with ``pushenv_agents.train.train`` replaced by a function that
 fails the test, so a check that only ran after (or during) training would be caught; one case runs
 the real ``python -m scripts.train`` to check the exit code and stderr of the installed entry point.
 """
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-import agents.train
-from agents.cli import parse_hyperparameters
-from agents.train import main
+import pushenv_agents.train
+from pushenv_agents.cli import parse_hyperparameters
+from pushenv_agents.train import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,7 +27,7 @@ def no_training(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: object, **kwargs: object) -> None:
         raise AssertionError("training started although the command line was bad")
 
-    monkeypatch.setattr(agents.train, "train", refuse)
+    monkeypatch.setattr(pushenv_agents.train, "train", refuse)
 
 
 def run_main_expecting_usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -113,7 +113,7 @@ def test_resume_of_a_damaged_saved_run_names_the_file(
 def test_resume_checks_hyperparameters_against_the_saved_algorithm(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from agents.config import DQNConfig, TrainConfig, config_to_dict
+    from pushenv_agents.config import DQNConfig, TrainConfig, config_to_dict
 
     run = tmp_path / "run"
     run.mkdir()
@@ -125,8 +125,10 @@ def test_resume_checks_hyperparameters_against_the_saved_algorithm(
     assert "--ship-as" in message
 
     calls: list[tuple[TrainConfig, bool]] = []
-    monkeypatch.setattr(agents.train, "train", lambda config, resume, **kw: calls.append((config, resume)) or run)
-    monkeypatch.setattr(agents.train, "ship", lambda out, name: out / f"{name}.zip")
+    monkeypatch.setattr(
+        pushenv_agents.train, "train", lambda config, resume, **kw: calls.append((config, resume)) or run
+    )
+    monkeypatch.setattr(pushenv_agents.train, "ship", lambda out, name: out / f"{name}.zip")
     args = ["--resume", "--output-dir", str(run), "--hp", "learning_starts=64", "--total-timesteps", "500"]
     assert main(args) == 0
     [(config, resume)] = calls
@@ -166,7 +168,7 @@ def test_the_script_exits_2_with_the_message_on_stderr(tmp_path: Path) -> None:
 
 
 def test_failure_cost_flag_sets_the_training_envs_cost(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from agents.cli import parse_args
+    from pushenv_agents.cli import parse_args
 
     config, _ = parse_args(["--failure-cost", "1000", "--output-dir", str(tmp_path / "run")])
     assert config.failure_cost == 1000.0
@@ -175,7 +177,7 @@ def test_failure_cost_flag_sets_the_training_envs_cost(tmp_path: Path, capsys: p
 
 
 def test_bootstrap_time_limit_flag(tmp_path: Path) -> None:
-    from agents.cli import parse_args
+    from pushenv_agents.cli import parse_args
 
     config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
     assert config.bootstrap_time_limit is True

@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-import agents
 import pushenv
 import pushenv.observation
-from agents.features import feature_space
-from agents.loading import global_reference
+import pushenv_agents
 from pushenv.io import CorruptFileError
+from pushenv_agents.features import feature_space
+from pushenv_agents.loading import global_reference
 
 
 class CreatesMarker:
@@ -67,7 +67,7 @@ def no_unpickling(monkeypatch: pytest.MonkeyPatch) -> None:
     """Any unpickling by SB3's loader fails the test."""
     import stable_baselines3.common.save_util as save_util
 
-    from agents.features import egocentric_features
+    from pushenv_agents.features import egocentric_features
 
     egocentric_features(observations(1))  # numba reads its on-disk cache of the compiled features with pickle: first
 
@@ -81,7 +81,7 @@ def no_unpickling(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
 def test_shipped_models_load_without_unpickling_anything(algo: str, no_unpickling: None) -> None:
     for scenario in ("paper", "random"):
-        policy = agents.load_agent(algo, scenario)
+        policy = pushenv_agents.load_agent(algo, scenario)
         actions, _ = policy.predict(observations(5))
         assert actions.shape == (5,)
 
@@ -91,16 +91,16 @@ def test_shipped_models_load_without_unpickling_anything(algo: str, no_unpicklin
 def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(algo: str, key: str, tmp_path: Path) -> None:
     """The entry's pickle is replaced by a crafted one; the loader supplies the entry itself."""
     marker = tmp_path / "marker"
-    source = agents.shipped_model_path(algo, "random")
+    source = pushenv_agents.shipped_model_path(algo, "random")
 
     def edit(data: dict[str, Any]) -> None:
         data[key] = payload(marker, **{k: v for k, v in data[key].items() if k != ":serialized:"})
 
     evil = rewrite(source, tmp_path / "evil.zip", edit)
-    policy = agents.load_agent(evil)
+    policy = pushenv_agents.load_agent(evil)
     assert not marker.exists()
     obs = observations()
-    np.testing.assert_array_equal(policy.predict(obs)[0], agents.load_agent(source).predict(obs)[0])
+    np.testing.assert_array_equal(policy.predict(obs)[0], pushenv_agents.load_agent(source).predict(obs)[0])
 
 
 @pytest.mark.parametrize(
@@ -118,12 +118,12 @@ def test_a_pickle_in_any_other_entry_is_refused_or_replaced(key: str, message: s
     def edit(data: dict[str, Any]) -> None:
         data[key] = payload(marker, **{":type:": "<class 'builtins.object'>"})
 
-    evil = rewrite(agents.shipped_model_path("ppo", "paper"), tmp_path / "evil.zip", edit)
+    evil = rewrite(pushenv_agents.shipped_model_path("ppo", "paper"), tmp_path / "evil.zip", edit)
     if message is None:
-        agents.load_agent(evil)
+        pushenv_agents.load_agent(evil)
     else:
         with pytest.raises(CorruptFileError, match=message) as error:
-            agents.load_agent(evil)
+            pushenv_agents.load_agent(evil)
         assert "evil.zip" in str(error.value)
     assert not marker.exists()
 
@@ -139,14 +139,14 @@ def test_policy_kwargs_are_rebuilt_from_their_description_not_unpickled(tmp_path
     from stable_baselines3 import PPO
 
     marker = tmp_path / "marker"
-    source = agents.shipped_model_path("ppo", "random")
+    source = pushenv_agents.shipped_model_path("ppo", "random")
 
     def edit(data: dict[str, Any]) -> None:
         assert data["policy_kwargs"]["activation_fn"] == "<class 'torch.nn.modules.activation.ReLU'>"
         data["policy_kwargs"] = payload(marker, **described(data["policy_kwargs"]))
 
     evil = rewrite(source, tmp_path / "evil.zip", edit)
-    policy = agents.load_agent(evil)
+    policy = pushenv_agents.load_agent(evil)
     assert not marker.exists()
     assert isinstance(policy.model.policy.mlp_extractor.policy_net[1], torch.nn.ReLU)
     trusted = PPO.load(source, device="cpu")  # a shipped (trusted) file, unpickled by SB3 itself
@@ -188,11 +188,11 @@ def test_policy_kwargs_off_the_list_are_refused(change: dict[str, Any], why: str
         entry.update(payload(marker, **described(data["policy_kwargs"], **change)))
         data["policy_kwargs"] = entry
 
-    evil = rewrite(agents.shipped_model_path("ppo", "random"), tmp_path / "evil.zip", edit)
+    evil = rewrite(pushenv_agents.shipped_model_path("ppo", "random"), tmp_path / "evil.zip", edit)
     with pytest.raises(
         CorruptFileError, match=r"evil\.zip: policy_kwargs " + re.escape(why) + ".*" + ONLY_SERIALIZED
     ) as error:
-        agents.load_agent(evil)
+        pushenv_agents.load_agent(evil)
     assert entry[":serialized:"][:20] not in str(error.value)  # the pickle is not shown
     assert not marker.exists()
 
@@ -201,11 +201,11 @@ def test_a_plain_json_activation_fn_is_refused_naming_the_accepted_form(tmp_path
     def edit(data: dict[str, Any]) -> None:
         data["policy_kwargs"] = {"net_arch": {"pi": [128, 128], "vf": [128, 128]}, "activation_fn": "Tanh"}
 
-    plain = rewrite(agents.shipped_model_path("ppo", "random"), tmp_path / "plain.zip", edit)
+    plain = rewrite(pushenv_agents.shipped_model_path("ppo", "random"), tmp_path / "plain.zip", edit)
     with pytest.raises(
         CorruptFileError, match=r"plain\.zip: policy_kwargs has a plain-JSON activation_fn 'Tanh'; " + ONLY_SERIALIZED
     ):
-        agents.load_agent(plain)
+        pushenv_agents.load_agent(plain)
 
 
 def test_a_policy_class_naming_another_global_is_refused(tmp_path: Path) -> None:
@@ -214,9 +214,9 @@ def test_a_policy_class_naming_another_global_is_refused(tmp_path: Path) -> None
     def edit(data: dict[str, Any]) -> None:
         data["policy_class"][":serialized:"] = base64.b64encode(pickle.dumps(os.system)).decode()
 
-    evil = rewrite(agents.shipped_model_path("dqn", "paper"), tmp_path / "evil.zip", edit)
+    evil = rewrite(pushenv_agents.shipped_model_path("dqn", "paper"), tmp_path / "evil.zip", edit)
     with pytest.raises(CorruptFileError, match=r"evil\.zip.*policy class \('(posix|os)', 'system'\)"):
-        agents.load_agent(evil)
+        pushenv_agents.load_agent(evil)
 
 
 def test_global_reference_reads_class_pickles_without_running_them(tmp_path: Path) -> None:
@@ -271,11 +271,11 @@ def _save(algo: str, observation_space: spaces.Box, action_space: spaces.Discret
 def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
     algo: str, observation_space: spaces.Box, action_space: spaces.Discrete, message: str, tmp_path: Path
 ) -> None:
-    from agents.extractor import POLICIES
+    from pushenv_agents.extractor import POLICIES
 
     path = _save(algo, observation_space, action_space, tmp_path / f"other-{algo}.zip", POLICIES[algo])
     with pytest.raises(ValueError, match=message) as error:
-        agents.load_agent(path)
+        pushenv_agents.load_agent(path)
     assert str(path) in str(error.value) and "does not fit the env" in str(error.value)
 
 
@@ -286,14 +286,14 @@ def test_a_model_of_the_features_format_is_refused_then_converted_to_the_same_ac
     """SB3's own MLP policy on the 23 features: load_agent names the converter, which keeps every action."""
     from stable_baselines3 import DQN, PPO
 
-    from agents.convert import main as convert_main
-    from agents.features import egocentric_features
+    from pushenv_agents.convert import main as convert_main
+    from pushenv_agents.features import egocentric_features
 
     old = _save(algo, feature_space(), spaces.Discrete(20), tmp_path / "old.zip", "MlpPolicy")
-    with pytest.raises(ValueError, match=r"old\.zip.*python -m agents\.convert"):
-        agents.load_agent(old)
+    with pytest.raises(ValueError, match=r"old\.zip.*python -m pushenv_agents.convert"):
+        pushenv_agents.load_agent(old)
     assert convert_main([str(old), str(tmp_path / "new.zip")]) == 0
-    policy = agents.load_agent(tmp_path / "new.zip")
+    policy = pushenv_agents.load_agent(tmp_path / "new.zip")
     obs = observations(50)
     original = (PPO if algo == "ppo" else DQN).load(old, device="cpu")  # the test's own file: plain SB3
     np.testing.assert_array_equal(
@@ -308,7 +308,7 @@ def test_shipped_models_run_in_plain_sb3_on_the_plain_env(algo: str) -> None:
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    path = agents.shipped_model_path(algo, "random")
+    path = pushenv_agents.shipped_model_path(algo, "random")
     with warnings.catch_warnings():  # SB3's own notice on n-step DQN files: the stored kwargs set it up as trained
         warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
         model = (PPO if algo == "ppo" else DQN).load(path, device="cpu")  # a shipped (trusted) file
@@ -316,7 +316,9 @@ def test_shipped_models_run_in_plain_sb3_on_the_plain_env(algo: str) -> None:
     rewards, lengths = evaluate_policy(model, env, n_eval_episodes=3, return_episode_rewards=True, warn=False)
     assert isinstance(lengths, list) and len(lengths) == 3 and all(1 <= n <= 400 for n in lengths)
     obs = observations()
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], agents.load_agent(path).predict(obs)[0])
+    np.testing.assert_array_equal(
+        model.predict(obs, deterministic=True)[0], pushenv_agents.load_agent(path).predict(obs)[0]
+    )
     card = pushenv.io.load_json(path.with_suffix(".json"))
     assert card["policy"] == f"agents.extractor.{type(model.policy).__name__}"
 
@@ -330,7 +332,7 @@ def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: P
     def edit(data: dict[str, Any]) -> None:
         data["observation_space"] = payload(marker, **data["observation_space"])
 
-    evil = rewrite(agents.shipped_model_path("ppo", "paper"), tmp_path / "evil.zip", edit)
+    evil = rewrite(pushenv_agents.shipped_model_path("ppo", "paper"), tmp_path / "evil.zip", edit)
     argv = ["--protocols", "paper-small", "--policies", str(evil), "--out", str(tmp_path / "out"), "--workers", "1"]
     assert compare_main([*argv, "--no-progress"]) == 0
     assert not marker.exists()
@@ -352,12 +354,12 @@ def test_a_file_asking_for_an_outsized_or_unusual_network_is_refused(policy_kwar
     def edit(data: dict[str, Any]) -> None:
         data["policy_kwargs"] = policy_kwargs
 
-    big = rewrite(agents.shipped_model_path("ppo", "paper"), tmp_path / "big.zip", edit)
+    big = rewrite(pushenv_agents.shipped_model_path("ppo", "paper"), tmp_path / "big.zip", edit)
     with pytest.raises(CorruptFileError, match=r"big\.zip.*not loaded"):
-        agents.load_agent(big)
+        pushenv_agents.load_agent(big)
 
 
 def test_a_dqn_loaded_for_prediction_gets_no_replay_buffer_of_the_files_size() -> None:
-    policy = agents.load_agent("dqn", "random")
+    policy = pushenv_agents.load_agent("dqn", "random")
     assert policy.model.replay_buffer.buffer_size == 1
     assert pushenv.io.load_json(policy.path.with_suffix(".json"))["config"]["algo_config"]["buffer_size"] == 300_000

@@ -10,11 +10,11 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.config import PPOConfig, TrainConfig  # noqa: E402
-from agents.envs import make_native_env  # noqa: E402
-from agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, TerminalTimeLimit, native_vector_env  # noqa: E402
 from pushenv.vector import PushVectorEnv  # noqa: E402
 from pushenv.world import WorldParams  # noqa: E402
+from pushenv_agents.config import PPOConfig, TrainConfig  # noqa: E402
+from pushenv_agents.envs import make_native_env  # noqa: E402
+from pushenv_agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, TerminalTimeLimit, native_vector_env  # noqa: E402
 
 
 def _run(venv: PushVectorEnv, steps: int, seed: int = 3) -> np.ndarray:
@@ -101,7 +101,7 @@ def test_fixed_episodes_replays_the_same_episodes_at_every_reset() -> None:
 def test_wrappers_refuse_what_they_cannot_handle() -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.envs import make_env_fn
+    from pushenv_agents.envs import make_env_fn
 
     with pytest.raises(ValueError, match="native vector env"):
         RandomNoiseLevel(DummyVecEnv([make_env_fn("noisy")]), (1.0, 2.0), 0)
@@ -125,7 +125,7 @@ def test_bad_noise_scales_in_the_configuration(fields: dict, match: str) -> None
 
 
 def test_native_training_with_noise_levels_writes_a_run(tmp_path: Path) -> None:
-    from agents.train import train
+    from pushenv_agents.train import train
 
     config = TrainConfig(
         algo="ppo",
@@ -188,7 +188,7 @@ def test_train_hands_the_configured_failure_cost_to_the_training_envs(
     with the env's default (400), on either kind of vector env."""
     import inspect
 
-    import agents.train
+    import pushenv_agents.train
 
     received: list[float] = []
 
@@ -204,8 +204,10 @@ def test_train_hands_the_configured_failure_cost_to_the_training_envs(
         return wrapper
 
     name = "make_native_env" if vec_env == "native" else "make_env_fn"
-    monkeypatch.setattr(agents.train, name, recording(getattr(agents.train, name)))
-    agents.train.train(tiny_ppo_run(tmp_path, vec_env, failure_cost=1234.0, n_eval_episodes=2), progress_bar=False)
+    monkeypatch.setattr(pushenv_agents.train, name, recording(getattr(pushenv_agents.train, name)))
+    pushenv_agents.train.train(
+        tiny_ppo_run(tmp_path, vec_env, failure_cost=1234.0, n_eval_episodes=2), progress_bar=False
+    )
     training = [1234.0] if vec_env == "native" else [1234.0, 1234.0]  # one vector env, or one factory per env
     assert received == [*training, 400.0]
     assert (tmp_path / "run" / "final_model.zip").is_file()
@@ -237,8 +239,8 @@ def test_train_makes_the_training_limit_terminal_only_without_the_bootstrap(
 ) -> None:
     """``TrainConfig.bootstrap_time_limit=False`` wraps the training envs (not the evaluation env)
     in ``TerminalTimeLimit``; the default leaves them as they are."""
-    import agents.train
-    import agents.vec_wrappers
+    import pushenv_agents.train
+    import pushenv_agents.vec_wrappers
 
     wrapped: list[int] = []
 
@@ -247,8 +249,8 @@ def test_train_makes_the_training_limit_terminal_only_without_the_bootstrap(
             wrapped.append(venv.num_envs)
             super().__init__(venv)
 
-    monkeypatch.setattr(agents.vec_wrappers, "TerminalTimeLimit", Recording)
-    agents.train.train(
+    monkeypatch.setattr(pushenv_agents.vec_wrappers, "TerminalTimeLimit", Recording)
+    pushenv_agents.train.train(
         tiny_ppo_run(tmp_path, vec_env, bootstrap_time_limit=bootstrap, n_eval_episodes=3), progress_bar=False
     )
     assert wrapped == ([] if bootstrap else [2])  # the 2 training envs, never the 3-episode evaluation env

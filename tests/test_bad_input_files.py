@@ -8,9 +8,9 @@ that the parts built on it use it.
 import numpy as np
 import pytest
 
-from planners import cache as dp_cache
-from planners import repush
 from pushenv.io import load_arrays, save_arrays
+from pushenv_planners import cache as dp_cache
+from pushenv_planners import repush
 from scripts import compare
 
 
@@ -285,22 +285,22 @@ def test_a_failed_dp_build_leaves_no_file(tmp_path):
 
 
 def test_unknown_planner_names_are_listed():
-    import planners
+    import pushenv_planners
 
     with pytest.raises(ValueError, match=r"unknown planner 'pushh'; choose one of \[.*'approach-push'.*\]"):
-        planners.make_policy("pushh", "paper")
+        pushenv_planners.make_policy("pushh", "paper")
     with pytest.raises(ValueError, match="unknown scenario 'nope'"):
-        planners.make_policy("push", "nope")
+        pushenv_planners.make_policy("push", "nope")
     with pytest.raises(ValueError, match="act must be one of"):
-        planners.make_policy("push", "paper", act="greedy")
+        pushenv_planners.make_policy("push", "paper", act="greedy")
 
 
 def test_planner_policies_reject_observations_of_the_wrong_shape(tmp_path):
-    import planners
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid
+    import pushenv_planners
+    from pushenv_planners.grid import table1_push_grid
+    from pushenv_planners.mdp import approach_grid
 
-    policy = planners.make_policy(
+    policy = pushenv_planners.make_policy(
         "approach-push",
         "paper",
         push_grid=table1_push_grid(xy_divisions=14, theta_divisions=12, phi_divisions=7),
@@ -353,8 +353,8 @@ def test_a_killed_training_leaves_only_whole_files_and_resumes_from_its_last_che
     import time
     from pathlib import Path
 
-    from agents.loading import check_zip
-    from agents.train import checkpoints
+    from pushenv_agents.loading import check_zip
+    from pushenv_agents.train import checkpoints
 
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "run"
@@ -390,7 +390,7 @@ def test_a_killed_training_leaves_only_whole_files_and_resumes_from_its_last_che
     )
     assert resumed.returncode == 0, resumed.stderr
     assert f"from the checkpoint at {last} steps" in resumed.stdout + resumed.stderr
-    import agents
+    import pushenv_agents
 
-    assert agents.load_agent(out / "final_model.zip", "random").model.num_timesteps >= target
+    assert pushenv_agents.load_agent(out / "final_model.zip", "random").model.num_timesteps >= target
     assert json.loads((out / "config.json").read_text())["total_timesteps"] == target

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from planners.cache import cached_arrays
+from pushenv_planners.cache import cached_arrays
 from scripts.compare import main as compare_main
 
 

@@ -79,12 +79,12 @@ def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_plan
     """The re-push policies (value-based, fixed, push-only) on coarse grids, cached in a tmp dir."""
     import math
 
-    import planners
-    from planners.repush import make_repush_policy
+    import pushenv_planners
+    from pushenv_planners.repush import make_repush_policy
 
     coarse = coarse_planners
     for name in ("repush", "fixed-10", "push-only"):
-        planners.register_policy(
+        pushenv_planners.register_policy(
             f"test-{name}", lambda scenario="paper", _n=name, **kw: make_repush_policy(_n, scenario, **{**coarse, **kw})
         )
     out = tmp_path / "results"

@@ -95,8 +95,8 @@ PLANNER_NAMES = ("approach", "push", "approach-push")
 
 def small_planner_kwargs(scenario: str, cache_dir: str) -> dict:
     """Coarse grids (a few seconds to solve) in a private cache: determinism, not quality."""
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid, goal_push_grid
+    from pushenv_planners.grid import table1_push_grid
+    from pushenv_planners.mdp import approach_grid, goal_push_grid
 
     push_grid = (table1_push_grid if scenario == "paper" else goal_push_grid)(
         xy_divisions=14, theta_divisions=12, phi_divisions=7
@@ -127,12 +127,12 @@ def planner_observations(scenario: str, n: int = 24) -> np.ndarray:
 
 def planner_actions(scenario: str, cache_dir: str) -> dict[str, list[int]]:
     """Top-level (for a spawned worker): every planner's actions on ``planner_observations``."""
-    import planners
+    import pushenv_planners
 
     obs = planner_observations(scenario)
     actions = {}
     for name in PLANNER_NAMES:
-        policy = planners.make_policy(name, scenario, **small_planner_kwargs(scenario, cache_dir))
+        policy = pushenv_planners.make_policy(name, scenario, **small_planner_kwargs(scenario, cache_dir))
         a, _ = policy.predict(obs, state=None, episode_start=np.ones(len(obs), dtype=bool))
         actions[name] = np.asarray(a).tolist()
     return actions
@@ -147,12 +147,12 @@ def planner_cache(tmp_path_factory) -> str:
 def test_planners_are_deterministic_given_the_observation(scenario, planner_cache):
     """Twice on the same batch: the same actions; each row alone: its action in the batch (no
     dependence on the other rows); a permuted batch: the permuted actions."""
-    import planners
+    import pushenv_planners
 
     obs = planner_observations(scenario)
     start = np.ones(len(obs), dtype=bool)
     for name in PLANNER_NAMES:
-        policy = planners.make_policy(name, scenario, **small_planner_kwargs(scenario, planner_cache))
+        policy = pushenv_planners.make_policy(name, scenario, **small_planner_kwargs(scenario, planner_cache))
         first, _ = policy.predict(obs, state=None, episode_start=start)
         second, _ = policy.predict(obs.copy(), state=None, episode_start=start)
         assert np.array_equal(first, second), name
@@ -183,21 +183,21 @@ def agent_actions(name: str, scenario: str, threads: int) -> list[int]:
     torch threads, on ``planner_observations``."""
     import torch
 
-    import agents
+    import pushenv_agents
 
     torch.set_num_threads(threads)
     obs = planner_observations(scenario, n=200)
-    actions, _ = agents.load_agent(name, scenario).predict(obs, deterministic=True)
+    actions, _ = pushenv_agents.load_agent(name, scenario).predict(obs, deterministic=True)
     return np.asarray(actions).tolist()
 
 
 def test_shipped_ppo_acts_the_same_batched_alone_and_in_a_spawned_process():
-    import agents
+    import pushenv_agents
 
     scenarios = ("paper", "random")
     here = [agent_actions("ppo", scenario, threads=1) for scenario in scenarios]
     for scenario, actions in zip(scenarios, here):
-        policy = agents.load_agent("ppo", scenario)
+        policy = pushenv_agents.load_agent("ppo", scenario)
         obs = planner_observations(scenario, n=200)
         assert [int(policy.predict(o, deterministic=True)[0]) for o in obs[:40]] == actions[:40], scenario
     ctx = multiprocessing.get_context("spawn")
@@ -215,9 +215,9 @@ def repush_rollout(name: str, scenario: str, cache_dir: str, num_envs: int = 4, 
     vector env from reset(seed=31), its ``state`` carried and reset by ``episode_start``."""
     import gymnasium as gym
 
-    from planners.grid import table1_push_grid
-    from planners.mdp import approach_grid, goal_push_grid
-    from planners.repush import make_repush_policy
+    from pushenv_planners.grid import table1_push_grid
+    from pushenv_planners.mdp import approach_grid, goal_push_grid
+    from pushenv_planners.repush import make_repush_policy
 
     push_grid = table1_push_grid if scenario == "paper" else goal_push_grid
     coarse = {

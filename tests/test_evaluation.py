@@ -12,7 +12,7 @@ import pushenv
 from pushenv.evaluation import (
     EVAL_SEED_FLOOR,
     PROTOCOLS,
-    PolicySpec,
+    PolicyRequest,
     evaluate,
     get_protocol,
     parse_policy,
@@ -129,7 +129,7 @@ def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypa
 
     monkeypatch.setattr(runner, "_POLICIES", {})
     protocol = get_protocol("noisy-3x-small").subset("tiny", tuple(range(4)))
-    runs = evaluate(protocol, [PolicySpec("echo")], workers=1, progress=False, build=build)
+    runs = evaluate(protocol, [PolicyRequest("echo")], workers=1, progress=False, build=build)
     assert built == [("echo", "noisy", scaled_noise(3))]
     direct = run_episodes(_SeedEcho(), "echo", "noisy", list(enumerate(protocol.episodes)), noise=scaled_noise(3))
     assert [r.steps for r in runs["echo"].results] == [r.steps for r in direct]
@@ -138,15 +138,15 @@ def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypa
 def test_the_default_builder_knows_the_baseline_only():
     from pushenv.evaluation import build_builtin
 
-    assert isinstance(build_builtin(PolicySpec("straight"), "paper"), StraightPolicy)
+    assert isinstance(build_builtin(PolicyRequest("straight"), "paper"), StraightPolicy)
     with pytest.raises(ValueError, match="unknown policy 'repush'"):
-        build_builtin(PolicySpec("repush"), "paper")
+        build_builtin(PolicyRequest("repush"), "paper")
     with pytest.raises(ValueError, match="bad keyword arguments"):
-        build_builtin(PolicySpec("straight", (("speed", 2),)), "paper")
+        build_builtin(PolicyRequest("straight", (("speed", 2),)), "paper")
 
 
 def test_policy_specs_parse():
-    assert parse_policy("repush:scheme=interp,n=3,x=0.5,flag=true") == PolicySpec(
+    assert parse_policy("repush:scheme=interp,n=3,x=0.5,flag=true") == PolicyRequest(
         "repush", (("scheme", "interp"), ("n", 3), ("x", 0.5), ("flag", True))
     )
 
@@ -162,7 +162,7 @@ def test_straight_line_bound():
 
 
 def test_straight_policy_on_paper_succeeds_only_dead_ahead():
-    runs = evaluate(get_protocol("paper"), [PolicySpec("straight")], workers=1, record=[10], progress=False)
+    runs = evaluate(get_protocol("paper"), [PolicyRequest("straight")], workers=1, record=[10], progress=False)
     results = runs["straight"].results
     assert [r.success for r in results] == [i == 10 for i in range(21)]
     ahead = results[10]
@@ -181,9 +181,9 @@ class _SeedEcho:
 
 def test_results_do_not_depend_on_workers_or_batching(monkeypatch):
     protocol = get_protocol("noisy-small").subset("tiny", tuple(range(8)))
-    one = evaluate(protocol, [PolicySpec("straight")], workers=1, progress=False)
+    one = evaluate(protocol, [PolicyRequest("straight")], workers=1, progress=False)
     monkeypatch.setattr("pushenv.evaluation.runner.CHUNK", 3)
-    two = evaluate(protocol, [PolicySpec("straight")], workers=2, progress=False)
+    two = evaluate(protocol, [PolicyRequest("straight")], workers=2, progress=False)
     key = [(r.seed, r.success, r.steps, r.episode_return) for r in one["straight"].results]
     assert key == [(r.seed, r.success, r.steps, r.episode_return) for r in two["straight"].results]
 
@@ -215,7 +215,7 @@ def test_sb3_evaluate_policy_agrees_with_the_runner():
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     protocol = get_protocol("paper-small")
-    ours = evaluate(protocol, [PolicySpec("straight")], workers=1, progress=False)["straight"].results
+    ours = evaluate(protocol, [PolicyRequest("straight")], workers=1, progress=False)["straight"].results
     for episode, result in zip(protocol.episodes, ours):
         vec = DummyVecEnv([lambda: Monitor(gym.make(pushenv.ENV_ID, scenario=protocol.scenario))])
         vec.seed(episode.seed)
@@ -242,7 +242,7 @@ def _fake_run(label: str, outcomes: list[bool]) -> PolicyRun:
         EpisodeResult(label, i, 100 + i, "", ok, not ok, False, 10 + i, i % 2, -float(10 + i), 8)
         for i, ok in enumerate(outcomes)
     ]
-    return PolicyRun(PolicySpec(label), results, 0.0)
+    return PolicyRun(PolicyRequest(label), results, 0.0)
 
 
 def test_summary_and_paired_tests():

@@ -59,10 +59,10 @@ def test_holdout_refuses_a_repeated_policy_naming_it(tmp_path, capsys) -> None:
 
 def test_holdout_runs_an_agent_name_on_every_shipped_seed(tmp_path, monkeypatch, capsys) -> None:
     pytest.importorskip("stable_baselines3")
-    import agents
+    import pushenv_agents
 
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))  # the shipped models only
-    seeds = agents.available_seeds("ppo", "random")
+    seeds = pushenv_agents.available_seeds("ppo", "random")
     assert len(seeds) >= 2
     out = tmp_path / "holdout.json"
     code = main(["ppo", "--scenario", "random", "--episodes", "1", "--workers", "1", "--no-progress",

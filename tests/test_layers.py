@@ -1,10 +1,12 @@
 """The layers import one way, read from the source (ast), so that strings handed to
 ``importlib.import_module`` or ``__import__`` count as imports too.
 
-    pushenv   <-  planners, agents  <-  scripts (the policy registry, the comparison, the CLIs)
+    pushenv   <-  planners, agents  <-  scripts (the comparison, the sweeps, the CLIs)
 
-``pushenv`` imports nothing of the others; ``planners`` and ``agents`` import ``pushenv`` and
-neither each other nor ``scripts``. No package loads our own modules by name at run time.
+The folders install as ``pushenv``, ``pushenv_planners``, ``pushenv_agents`` and
+``pushenv_scripts`` (``IMPORT_NAME``). ``pushenv`` imports nothing of the others; the planners and
+the agents import ``pushenv`` and neither each other nor the scripts. No package loads our own
+modules by name at run time.
 """
 
 from __future__ import annotations
@@ -18,19 +20,29 @@ import pytest
 import tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
-OURS = ("pushenv", "planners", "agents", "scripts")
+OURS = ("pushenv", "planners", "agents", "scripts")  # the folders
+IMPORT_NAME = {
+    "pushenv": "pushenv",
+    "planners": "pushenv_planners",
+    "agents": "pushenv_agents",
+    "scripts": "pushenv_scripts",
+}
+FOLDER_NAMES = ("planners", "agents", "scripts")  # not importable once installed: never imported by these names
+OUR_NAMES = (*IMPORT_NAME.values(), *FOLDER_NAMES)
 FORBIDDEN = {
-    "pushenv": {"planners", "agents", "scripts"},
-    "planners": {"agents", "scripts"},
-    "agents": {"planners", "scripts"},
-    "scripts": set(),
+    "pushenv": {"pushenv_planners", "pushenv_agents", "pushenv_scripts", *FOLDER_NAMES},
+    "planners": {"pushenv_agents", "pushenv_scripts", *FOLDER_NAMES},
+    "agents": {"pushenv_planners", "pushenv_scripts", *FOLDER_NAMES},
+    "scripts": set(FOLDER_NAMES),
 }
 
 
 def _module_name(path: Path) -> str:
+    """The installed module name of a source file (``planners/grid.py`` -> ``pushenv_planners.grid``)."""
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
+    parts[0] = IMPORT_NAME[parts[0]]
     return ".".join(parts)
 
 
@@ -89,7 +101,7 @@ def test_no_import_by_name_of_our_modules(package: str) -> None:
     bad = []
     for path in _sources(package):
         for line, target, how in imports_of(path):
-            if "(" in how and (target == "<computed>" or target.split(".")[0] in OURS):
+            if "(" in how and (target == "<computed>" or target.split(".")[0] in OUR_NAMES):
                 bad.append(f"{path.relative_to(ROOT)}:{line} {how} {target}")
     assert not bad, "imports by name at run time:\n" + "\n".join(bad)
 
@@ -131,17 +143,14 @@ def test_env_alone_imports_no_plotting_or_learning_library() -> None:
 
 
 def test_no_generic_top_level_module_is_installed() -> None:
-    """``scripts`` is a checkout's folder: installed, it goes by a name of its own, and every
-    package of the tree is installed (a package list that forgot one would break the wheel)."""
+    """``planners/``, ``agents/`` and ``scripts/`` are a checkout's folders: installed, each goes by
+    a name of the project's (a user's own ``agents/`` cannot shadow it), and every package of the
+    tree is installed (a package list that forgot one would break the wheel)."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     installed = set(config["packages"])
-    assert "scripts" not in installed and not any(p.startswith("scripts.") for p in installed)
-    assert config["package-dir"] == {"pushenv_scripts": "scripts"}
-    in_tree = set()
-    for package in OURS:
-        for init in (ROOT / package).rglob("__init__.py"):
-            name = _module_name(init)
-            in_tree.add("pushenv_scripts" + name[len("scripts") :] if name.split(".")[0] == "scripts" else name)
+    assert all(p.split(".")[0].startswith("pushenv") for p in installed), installed
+    assert config["package-dir"] == {IMPORT_NAME[f]: f for f in FOLDER_NAMES}
+    in_tree = {_module_name(init) for package in OURS for init in (ROOT / package).rglob("__init__.py")}
     assert installed == in_tree
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert all(target.startswith("pushenv_scripts.") for target in scripts.values()), scripts

@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-import agents
-from agents.plots import plot_learning_curves, read_learning_curves, step_band, time_band, time_grid
+import pushenv_agents
 from pushenv.evaluation.aggregate import stratified_bootstrap_ci
 from pushenv.io import CorruptFileError
+from pushenv_agents.plots import plot_learning_curves, read_learning_curves, step_band, time_band, time_grid
 
 REPS = 200  # bootstrap resamples in these tests (the figures use BOOTSTRAP_REPS by default)
 STEPS = [10_000, 20_000, 30_000, 40_000]
@@ -29,7 +29,7 @@ def card(
     steps: list[int] | None = None,
     selected: int | None = None,
 ) -> dict[str, Any]:
-    """A model card as ``agents.ship.ship`` writes it (the fields the figures read, and a few more)."""
+    """A model card as ``pushenv_agents.ship.ship`` writes it (the fields the figures read, and a few more)."""
     steps = STEPS if steps is None else steps
     wall = [60.0 * (i + 1) * (1 + seed / 10) for i in range(len(steps))] if wall is None else wall
     points = []
@@ -242,7 +242,7 @@ def test_one_figure_per_training_scenario(models: Path, tmp_path: Path) -> None:
 def test_the_package_wrapper_plots_a_single_seed(tmp_path: Path) -> None:
     models = tmp_path / "models"
     write(models, "ppo-noisy-seed0.json", card("ppo", "noisy", 0, [0.1, 0.5, 0.9, 1.0], [-300.0, -90.0, -30.0, -20.0]))
-    written = agents.plot_learning_curves(tmp_path / "out", models_dir=models)
+    written = pushenv_agents.plot_learning_curves(tmp_path / "out", models_dir=models)
     assert written == [tmp_path / "out" / "learning_curves_noisy.png"]
     assert is_png(written[0]) and written[0].stat().st_size > 20_000
 

@@ -1,4 +1,4 @@
-"""The planners' one cache (``planners.cache``): the DP tables and the re-push tables in the same
+"""The planners' one cache (``pushenv_planners.cache``): the DP tables and the re-push tables in the same
 folder under the same key scheme, keys checked on read, damaged files rebuilt, bad folders
 reported by a warning naming the path, the folder from XDG_CACHE_HOME."""
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planners import cache
-from planners.mdp import ApproachProblem, approach_grid
-from planners.planner import ApproachPlanner
-from planners.repush import RepushTables, cached_tables
 from pushenv.io import load_arrays, save_arrays
+from pushenv_planners import cache
+from pushenv_planners.mdp import ApproachProblem, approach_grid
+from pushenv_planners.planner import ApproachPlanner
+from pushenv_planners.repush import RepushTables, cached_tables
 
 TINY_APPROACH = ApproachProblem(grid=approach_grid(xy_divisions=9, theta_divisions=6))
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from planners.grid import INTERPOLATIONS, Axis, Grid, table1_approach_grid, table1_push_grid
+from pushenv_planners.grid import INTERPOLATIONS, Axis, Grid, table1_approach_grid, table1_push_grid
 
 SMALL = Grid(
     (

@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from planners.grid import table1_push_grid
-from planners.mdp import (
+from pushenv.motions import MIRROR, make_motions
+from pushenv.physics import PhysicsParams, contact_state, step_bodies
+from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.mdp import (
     CONTACT_LOST,
     FAILURE,
     INTERIOR,
@@ -21,8 +23,6 @@ from planners.mdp import (
     goal_push_grid,
     push_coords,
 )
-from pushenv.motions import MIRROR, make_motions
-from pushenv.physics import PhysicsParams, contact_state, step_bodies
 
 P = PhysicsParams()
 MOTIONS = make_motions(P)

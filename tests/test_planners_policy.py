@@ -7,13 +7,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import planners
 import pushenv
-from planners.cache import cache_key, cached_arrays
-from planners.grid import table1_push_grid
-from planners.mdp import ApproachProblem, PushProblem, approach_grid
-from planners.planner import ApproachPlanner, PushPlanner
+import pushenv_planners
 from pushenv.io import save_arrays
+from pushenv_planners.cache import cache_key, cached_arrays
+from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.mdp import ApproachProblem, PushProblem, approach_grid
+from pushenv_planners.planner import ApproachPlanner, PushPlanner
 
 COARSE_PUSH = table1_push_grid(xy_divisions=14, theta_divisions=18, phi_divisions=7)  # 20 mm, 20 deg, 10 deg
 
@@ -42,7 +42,7 @@ def _run(env, policy, options=None, seed=None, limit=400):
     ids=["paper-snap-cell", "interp-lookahead-coarse"],
 )
 def test_push_planner_delivers_the_object_from_the_paper_start(kwargs, cache):
-    policy = planners.make_policy("push", "paper", cache_dir=cache, progress=False, **kwargs)
+    policy = pushenv_planners.make_policy("push", "paper", cache_dir=cache, progress=False, **kwargs)
     env = gym.make("pushenv/Push-v0", scenario="paper")
     info = _run(env, policy, options=pushenv.paper_start(0.0))
     assert info["is_success"] and info["n_repush"] == 0
@@ -56,14 +56,14 @@ def test_approach_planner_reaches_the_pre_push_pose_from_random_poses(cache):
     env = gym.make("pushenv/Push-v0", scenario="random")
     rates, shoves = {}, {}
     for act in ("cell", "lookahead"):
-        policy = planners.ApproachPolicy(approach, act)
+        policy = pushenv_planners.ApproachPolicy(approach, act)
         reached = shoved = 0
         for seed in range(20):
             obs, info = env.reset(seed=seed)
             start_object = info["object"]
             for _ in range(150):
                 d = pushenv.observation.decode(obs)
-                if approach.at_target(*planners.policy.state_args(d))[0]:
+                if approach.at_target(*pushenv_planners.policy.state_args(d))[0]:
                     reached += 1
                     break
                 action, _ = policy.predict(obs)
@@ -83,7 +83,7 @@ def test_predict_contract_and_evaluate_policy(cache):
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    policy = planners.make_policy(
+    policy = pushenv_planners.make_policy(
         "approach-push", "paper", scheme="snap", act="lookahead", cache_dir=cache, progress=False
     )
     env = gym.make("pushenv/Push-v0", scenario="paper")
@@ -98,16 +98,16 @@ def test_predict_contract_and_evaluate_policy(cache):
 
 def test_make_policy_refuses_unknown_names_and_options(cache):
     with pytest.raises(ValueError, match="unknown planner"):
-        planners.make_policy("teleport")
+        pushenv_planners.make_policy("teleport")
     with pytest.raises(ValueError, match="act"):
-        planners.make_policy("push", act="guess")
+        pushenv_planners.make_policy("push", act="guess")
     with pytest.raises(ValueError, match="scenario"):
-        planners.load_planners("moon")
-    assert {"approach", "push", "approach-push"} <= set(planners.policy_names())
+        pushenv_planners.load_planners("moon")
+    assert {"approach", "push", "approach-push"} <= set(pushenv_planners.policy_names())
 
 
 def test_absolute_push_planner_refuses_another_goal(cache):
-    push = planners.load_planners("paper", scheme="snap", cache_dir=cache, progress=False)[1]
+    push = pushenv_planners.load_planners("paper", scheme="snap", cache_dir=cache, progress=False)[1]
     with pytest.raises(ValueError, match="goal"):
         push.value(70.0, 70.0, 0.8, 98.0, 98.0, 150.0, 150.0)
 
@@ -135,7 +135,7 @@ def test_cache_hits_and_rebuilds_corrupt_or_stale_files(tmp_path, monkeypatch):
     assert not fourth.stats.cache_hit and fourth.values.shape == (TINY_PUSH.grid.size,)
     # Every parameter that shapes the table is in the key.
     assert first.key != PushPlanner(TINY_PUSH, "interp", progress=False).key
-    other = PushProblem(grid=TINY_PUSH.grid, costs=planners.Costs(contact_loss=50.0))
+    other = PushProblem(grid=TINY_PUSH.grid, costs=pushenv_planners.Costs(contact_loss=50.0))
     assert cache_key(other.describe()) != cache_key(TINY_PUSH.describe())
     approach = ApproachPlanner(TINY_APPROACH, "snap", progress=False)
     assert approach.values.shape == (TINY_APPROACH.grid.size,) and list(tmp_path.glob("approach-*.npz"))
@@ -155,7 +155,7 @@ def test_cached_arrays_builds_once(tmp_path):
 
 
 def test_values_are_vectorized_and_zero_at_the_target(cache):
-    approach, push = planners.load_planners("paper", scheme="snap", cache_dir=cache, progress=False)
+    approach, push = pushenv_planners.load_planners("paper", scheme="snap", cache_dir=cache, progress=False)
     rng = np.random.default_rng(0)
     n = 50
     rx, ry, th = rng.uniform(40, 120, n), rng.uniform(40, 120, n), rng.uniform(-math.pi, math.pi, n)

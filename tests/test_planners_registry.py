@@ -9,17 +9,17 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import planners
 import pushenv  # noqa: F401  (registers the env)
-from planners.grid import table1_push_grid
-from planners.mdp import approach_grid
-from planners.repush import RepushPolicy
+import pushenv_planners
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
 from pushenv.observation import OBS_SIZE, decode
+from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.mdp import approach_grid
+from pushenv_planners.repush import RepushPolicy
 
 FAMILY_EXAMPLES = ["fixed-7.5", "fixed-12.5-best"]  # names of the fixed-<deg>[-best] family
-NAMES = planners.policy_names() + FAMILY_EXAMPLES
+NAMES = pushenv_planners.policy_names() + FAMILY_EXAMPLES
 
 
 def _observations(n: int, seed: int = 0) -> np.ndarray:
@@ -33,16 +33,16 @@ def _observations(n: int, seed: int = 0) -> np.ndarray:
 
 def test_the_registry_lists_every_planner_and_the_family():
     assert {"approach", "push", "approach-push", "repush", "repush-best", "push-only", "fixed-10"} <= set(NAMES)
-    assert all(planners.is_policy_name(name) for name in NAMES)
-    assert not planners.is_policy_name("fixed-07.5") and not planners.is_policy_name("repush-worst")
-    assert planners.policy_family("fixed-07.5") == planners.policy_families()[0]
-    assert planners.policy_family("approach") is None
+    assert all(pushenv_planners.is_policy_name(name) for name in NAMES)
+    assert not pushenv_planners.is_policy_name("fixed-07.5") and not pushenv_planners.is_policy_name("repush-worst")
+    assert pushenv_planners.policy_family("fixed-07.5") == pushenv_planners.policy_families()[0]
+    assert pushenv_planners.policy_family("approach") is None
     with pytest.raises(ValueError, match=r"unknown planner 'nope'; choose one of \[.*'repush'.*\] or fixed-<deg>"):
-        planners.make_policy("nope")
+        pushenv_planners.make_policy("nope")
     # what scripts import from planners and planners.repush
-    from planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
+    from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
 
-    assert planners.MAX_FIXED_DEG == MAX_FIXED_DEG and planners.fixed_threshold is fixed_threshold
+    assert pushenv_planners.MAX_FIXED_DEG == MAX_FIXED_DEG and pushenv_planners.fixed_threshold is fixed_threshold
     assert fixed_threshold_name(math.radians(7.5)) == "fixed-7.5-best" and is_repush_policy_name("fixed-7.5")
 
 
@@ -60,7 +60,7 @@ BAD_OBSERVATIONS = {
 
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_refuses_bad_observations_as_decode_does(name, coarse):
-    policy = planners.make_policy(name, "paper", **coarse)
+    policy = pushenv_planners.make_policy(name, "paper", **coarse)
     good = _observations(1)[0]
     for what, damage in BAD_OBSERVATIONS.items():
         bad = damage(good)
@@ -73,7 +73,7 @@ def test_predict_refuses_bad_observations_as_decode_does(name, coarse):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_shapes_for_any_batch_size_and_state(name, coarse):
-    policy = planners.make_policy(name, "paper", **coarse)
+    policy = pushenv_planners.make_policy(name, "paper", **coarse)
     obs = _observations(5)
     stateful = isinstance(policy, RepushPolicy)
     singles = []
@@ -111,8 +111,8 @@ def test_single_observation_shapes_match_stable_baselines3():
     action, state = model.predict(obs[0], deterministic=True)
     batch, _ = model.predict(obs, deterministic=True)
     assert np.shape(action) == () and state is None and batch.shape == (3,)
-    ours = planners.PlannerPolicy.predict  # the base class every stateless planner policy uses
-    assert ours is planners.ApproachPolicy.predict and ours is planners.ApproachPushPolicy.predict
+    ours = pushenv_planners.PlannerPolicy.predict  # the base class every stateless planner policy uses
+    assert ours is pushenv_planners.ApproachPolicy.predict and ours is pushenv_planners.ApproachPushPolicy.predict
 
 
 # -- MiniGrid-style: each name solves what it claims, on a small grid -----------------------------------
@@ -140,7 +140,7 @@ def claimed_starts(name: str) -> list[int]:
     if not best:
         return [PAPER_SMALL_PHI0.index(0.0)]
     if name.startswith("fixed-"):
-        phi_a = math.degrees(planners.fixed_threshold(name))
+        phi_a = math.degrees(pushenv_planners.fixed_threshold(name))
         if phi_a <= 10.0:
             return [k for k, phi0 in enumerate(PAPER_SMALL_PHI0) if abs(phi0) < phi_a]
     return list(range(len(PAPER_SMALL_PHI0)))
@@ -155,7 +155,7 @@ def solve_kwargs(tmp_path_factory):
 def test_every_planner_solves_the_paper_starts_it_claims(name, solve_kwargs):
     protocol = get_protocol("paper-small")
     assert [e.label for e in protocol.episodes] == [f"phi0={phi0:+.0f}deg" for phi0 in PAPER_SMALL_PHI0]
-    policy = planners.make_policy(name, protocol.scenario, **solve_kwargs)
+    policy = pushenv_planners.make_policy(name, protocol.scenario, **solve_kwargs)
     results = run_episodes(policy, name, protocol.scenario, list(enumerate(protocol.episodes)), noise=protocol.noise)
     solved = [k for k, r in enumerate(results) if r.success]
     claimed = claimed_starts(name)
@@ -168,7 +168,7 @@ def test_the_approach_planner_reaches_the_pre_push_pose_on_random_small(solve_kw
     on a 20 mm / 20 deg approach grid, the first 10 episodes of ``random-small``."""
     protocol = get_protocol("random-small")
     grid = approach_grid(xy_divisions=37, theta_divisions=18)
-    policy = planners.make_policy("approach", protocol.scenario, **{**solve_kwargs, "approach_grid": grid})
+    policy = pushenv_planners.make_policy("approach", protocol.scenario, **{**solve_kwargs, "approach_grid": grid})
     env = gym.make("pushenv/Push-v0", scenario=protocol.scenario)
     reached = []
     for episode in protocol.episodes[:10]:
@@ -194,11 +194,11 @@ def test_the_physics_parameters_reach_every_planner(name, coarse):
     from pushenv.physics import PhysicsParams
 
     params = PhysicsParams(object_radius=18.0)
-    policy = planners.make_policy(name, "paper", params=params, **coarse)
+    policy = pushenv_planners.make_policy(name, "paper", params=params, **coarse)
     if isinstance(policy, RepushPolicy):
         assert policy.params == params  # equal: the planners are memoized by their problem
         assert policy.push.push.problem.params == params and policy.approach.approach.problem.params == params
-        default = planners.make_policy(name, "paper", **coarse)
+        default = pushenv_planners.make_policy(name, "paper", **coarse)
         assert default.params == PhysicsParams() and default.push is not policy.push
     else:
         assert policy.push.problem.params == params and policy.approach.problem.params == params

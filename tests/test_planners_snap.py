@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from planners.grid import PAPER_THETA_OFFSET, table1_push_grid
-from planners.mdp import PushProblem, build_push_mdp, goal_push_grid
-from planners.planner import ACTION_PREFERENCE, SNAP_ACTION_PREFERENCE, action_preference
-from planners.value_iteration import solve
 from pushenv.motions import ARC_TURNS, BACKWARD, FORWARD, MIRROR, N_MOTIONS, STRAIGHT, TURN_LEFT, TURN_RIGHT
 from pushenv.scenarios import PAPER_ROBOT
+from pushenv_planners.grid import PAPER_THETA_OFFSET, table1_push_grid
+from pushenv_planners.mdp import PushProblem, build_push_mdp, goal_push_grid
+from pushenv_planners.planner import ACTION_PREFERENCE, SNAP_ACTION_PREFERENCE, action_preference
+from pushenv_planners.value_iteration import solve
 
 # A Table-1 resolution grid (10 mm, 10 deg, 5 deg) over a small box, so that the build is fast.
 SMALL_TABLE1 = table1_push_grid((0.0, 100.0), (0.0, 100.0), xy_divisions=11)

@@ -7,9 +7,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import planners
 import pushenv
-from pushenv.evaluation.policies import PolicySpec
+import pushenv_planners
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.evaluation.protocols import scaled_noise
 from scripts import policies
 from scripts.policies import ProjectPolicies, build_policy, check_policy_names
@@ -18,13 +18,13 @@ from scripts.policies import ProjectPolicies, build_policy, check_policy_names
 def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
     """build_policy hands a sweep's noise to the re-push planners only (they push particles under it)."""
     seen = []
-    monkeypatch.setattr(planners, "make_policy", lambda name, scenario, **kw: seen.append((name, kw)) or name)
+    monkeypatch.setattr(pushenv_planners, "make_policy", lambda name, scenario, **kw: seen.append((name, kw)) or name)
     loud = scaled_noise(3)
-    build_policy(PolicySpec("repush-best"), "noisy", loud)
-    build_policy(PolicySpec("approach-push"), "noisy", loud)
-    build_policy(PolicySpec("fixed-10-best"), "noisy")
-    build_policy(PolicySpec("fixed-7.5-best"), "noisy", loud)  # a name of the fixed-<deg> family
-    ProjectPolicies(progress=False)(PolicySpec("approach-push"), "random")
+    build_policy(PolicyRequest("repush-best"), "noisy", loud)
+    build_policy(PolicyRequest("approach-push"), "noisy", loud)
+    build_policy(PolicyRequest("fixed-10-best"), "noisy")
+    build_policy(PolicyRequest("fixed-7.5-best"), "noisy", loud)  # a name of the fixed-<deg> family
+    ProjectPolicies(progress=False)(PolicyRequest("approach-push"), "random")
     assert seen == [
         ("repush-best", {"noise": loud}),
         ("approach-push", {}),
@@ -49,7 +49,7 @@ def test_agents_without_their_libraries_are_named_with_the_extra(monkeypatch):
     with pytest.raises(ValueError, match=r"'ppo': the agents need stable-baselines3 and torch \(pip install"):
         check_policy_names(["ppo"])
     with pytest.raises(ValueError, match=r"pushenv\[rl\]"):
-        build_policy(PolicySpec("dqn"), "random")
+        build_policy(PolicyRequest("dqn"), "random")
 
 
 def test_project_policies_pickle_by_reference():
@@ -68,11 +68,11 @@ def _observations(n: int) -> np.ndarray:
 @pytest.fixture(scope="module")
 def every_kind_of_policy(coarse):
     """A built-in, planners of each family (coarse grids) and a shipped agent."""
-    built = {"straight": build_policy(PolicySpec("straight"), "paper")}
+    built = {"straight": build_policy(PolicyRequest("straight"), "paper")}
     for name in ("approach-push", "repush-best", "fixed-10", "push-only-best"):
-        built[name] = build_policy(PolicySpec(name, tuple(coarse.items())), "paper")
+        built[name] = build_policy(PolicyRequest(name, tuple(coarse.items())), "paper")
     for name in ("ppo", "dqn"):
-        built[name] = build_policy(PolicySpec(name), "paper")
+        built[name] = build_policy(PolicyRequest(name), "paper")
     return built
 
 

@@ -3,7 +3,7 @@
 import pytest
 from PIL import Image, ImageSequence
 
-from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
 from scripts import record as rec
@@ -53,7 +53,7 @@ def same_as_the_comparison(spec, protocol, index):
 
 
 def test_a_planner_episode_is_the_comparisons(coarse_planners, tmp_path):
-    spec = PolicySpec("approach-push", tuple(coarse_planners.items()))
+    spec = PolicyRequest("approach-push", tuple(coarse_planners.items()))
     recording = same_as_the_comparison(spec, get_protocol("paper-small"), 1)
     out = tmp_path / "planner.gif"
     assert rec.write_gif(recording.frames, out, fps=20) == (540, 540)
@@ -62,7 +62,7 @@ def test_a_planner_episode_is_the_comparisons(coarse_planners, tmp_path):
 
 
 def test_the_episode_runs_under_the_protocols_noise():
-    spec = PolicySpec("straight")
+    spec = PolicyRequest("straight")
     harsh = same_as_the_comparison(spec, get_protocol("noisy-4x-small"), 0)
     mild = same_as_the_comparison(spec, get_protocol("noisy-small"), 0)  # the same start at a quarter of the noise
     assert (harsh.frames[0] == mild.frames[0]).all()

@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from planners.particles import (
+from pushenv.observation import APPROACH, PUSH, REPUSH, encode
+from pushenv.physics import PhysicsParams
+from pushenv_planners.particles import (
     ApproachError,
     deviation,
     in_push_reach,
@@ -15,7 +17,7 @@ from planners.particles import (
     particles_at_deviation,
     push_particles,
 )
-from planners.repush import (
+from pushenv_planners.repush import (
     BACKWARD_STRAIGHT,
     FixedThreshold,
     RepushConfig,
@@ -28,8 +30,6 @@ from planners.repush import (
     reapproach_values,
     solve_eq9,
 )
-from pushenv.observation import APPROACH, PUSH, REPUSH, encode
-from pushenv.physics import PhysicsParams
 
 TURN_LEFT, STRAIGHT = 0, 6
 
@@ -302,7 +302,7 @@ def test_touching_the_object_off_line_is_no_arrival():
 def test_wall_aware_approach_rules_out_leaving_the_workspace():
     from types import SimpleNamespace
 
-    from planners.repush import WallAwareApproach
+    from pushenv_planners.repush import WallAwareApproach
 
     class _Planner:
         problem = SimpleNamespace(params=PhysicsParams())

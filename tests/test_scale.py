@@ -23,11 +23,11 @@ TIME_FIELDS = ("created_utc", "wall_seconds", "workers", "compute_seconds")  # w
 @pytest.fixture(scope="module")
 def local_ray(coarse):
     def register(kwargs=coarse):
-        import planners
+        import pushenv_planners
 
-        planners.register_policy(
+        pushenv_planners.register_policy(
             "test-approach-push",
-            lambda scenario="paper", **kw: planners.make_policy("approach-push", scenario, **kwargs),
+            lambda scenario="paper", **kw: pushenv_planners.make_policy("approach-push", scenario, **kwargs),
         )
 
     register()

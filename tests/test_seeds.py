@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from pushenv.evaluation import report, seeds
-from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun
 
@@ -35,7 +35,7 @@ def fake_run(label: str, outcomes: list[int | None]) -> PolicyRun:
                 bound=n if success else 10,
             )
         )
-    return PolicyRun(PolicySpec(label), results, 1.0)
+    return PolicyRun(PolicyRequest(label), results, 1.0)
 
 
 def aggregate(rates_steps: dict[int, list[int | None]], reference: list[int | None] | None = None) -> dict:

@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-import planners
-from planners.repush import FixedThreshold, fixed_threshold, fixed_threshold_name, is_repush_policy_name
+import pushenv_planners
 from pushenv.evaluation import figures
-from pushenv.evaluation.policies import PolicySpec
+from pushenv.evaluation.policies import PolicyRequest
 from pushenv.evaluation.stats import paired_permutation_test
 from pushenv.io import load_json
+from pushenv_planners.repush import FixedThreshold, fixed_threshold, fixed_threshold_name, is_repush_policy_name
 from scripts import threshold_sweep
 from scripts.policies import build_policy, check_policy_names
 
@@ -39,10 +39,10 @@ def test_any_fixed_threshold_is_a_policy_name():
         with pytest.raises(ValueError, match=rf"'{bad}': not a valid name of the form fixed-<deg>\[-best\]"):
             check_policy_names([bad])
     with pytest.raises(ValueError, match=r"policy 'fixed-95.5': not a valid name of the form fixed-<deg>"):
-        build_policy(PolicySpec("fixed-95.5"), "paper")
+        build_policy(PolicyRequest("fixed-95.5"), "paper")
     with pytest.raises(ValueError, match=r"unknown planner 'fixed-95'.*or fixed-<deg>\[-best\]"):
-        planners.make_policy("fixed-95")
-    assert planners.is_policy_name("fixed-2.5") and not planners.is_policy_name("fixed-2.5-worst")
+        pushenv_planners.make_policy("fixed-95")
+    assert pushenv_planners.is_policy_name("fixed-2.5") and not pushenv_planners.is_policy_name("fixed-2.5-worst")
 
 
 def test_a_fixed_threshold_by_name_builds_that_threshold():
@@ -52,10 +52,10 @@ def test_a_fixed_threshold_by_name_builds_that_threshold():
         made.append((kind, kwargs["scheme"]))
         return object()
 
-    policy = planners.repush.make_repush_policy("fixed-7.5-best", "noisy", make_planner)
+    policy = pushenv_planners.repush.make_repush_policy("fixed-7.5-best", "noisy", make_planner)
     assert isinstance(policy.rule, FixedThreshold) and policy.rule.phi_a == pytest.approx(math.radians(7.5))
     assert made == [("approach", "interp"), ("push", "interp")]  # the -best planners
-    policy = planners.repush.make_repush_policy("fixed-12.5", "paper", make_planner)
+    policy = pushenv_planners.repush.make_repush_policy("fixed-12.5", "paper", make_planner)
     assert policy.rule.phi_a == pytest.approx(math.radians(12.5)) and made[-1] == ("push", "snap")
 
 
@@ -90,13 +90,13 @@ def test_paired_permutation_test_by_hand():
 @pytest.fixture
 def coarse_repush(monkeypatch, coarse_planners):
     """Every re-push name builds on coarse grids (the sweep's names stay as they are)."""
-    make = planners.make_policy
+    make = pushenv_planners.make_policy
 
     def coarse(name, scenario="paper", **kwargs):
-        extra = coarse_planners if planners.is_repush_policy_name(name) else {}
+        extra = coarse_planners if pushenv_planners.is_repush_policy_name(name) else {}
         return make(name, scenario, **{**extra, **kwargs})
 
-    monkeypatch.setattr(planners, "make_policy", coarse)
+    monkeypatch.setattr(pushenv_planners, "make_policy", coarse)
 
 
 def test_threshold_sweep_writes_json_table_and_figure(coarse_repush, tmp_path, capsys):

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from planners.baseline import baseline_value_iteration, to_sparse
-from planners.grid import table1_push_grid
-from planners.mdp import PushProblem, build_push_mdp
-from planners.value_iteration import TabularMDP, bellman_backup, greedy_policy, solve
+from pushenv_planners.baseline import baseline_value_iteration, to_sparse
+from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.mdp import PushProblem, build_push_mdp
+from pushenv_planners.value_iteration import TabularMDP, bellman_backup, greedy_policy, solve
 
 METHODS = ("auto", "dial", "compiled", "ordered", "jacobi")
 
@@ -121,7 +121,7 @@ def test_float32_sweeps_at_the_default_tolerance_still_agree_with_the_baseline(s
 
 @pytest.mark.parametrize("tol", (1e-3, 1e-6))
 def test_compiled_solver_agrees_with_the_numpy_solver_and_the_baseline(small_push, tol):
-    from planners.planner import ACTION_PREFERENCE
+    from pushenv_planners.planner import ACTION_PREFERENCE
 
     _, mdp = small_push
     fast = solve(mdp, tol=tol, method="compiled", action_order=ACTION_PREFERENCE)

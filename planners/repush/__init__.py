@@ -1,6 +1,6 @@
 """The re-push planner of the paper's §4.2 (eq. 9), its fixed-threshold baselines, as policies.
 
-While pushing, the object's deviation psi (``planners.particles.deviation``: its bearing from
+While pushing, the object's deviation psi (``pushenv_planners.particles.deviation``: its bearing from
 the robot relative to the goal's) tends to grow. Past a threshold phi_a it pays to stop, back
 off and re-approach (Fig. 5, Fig. 7). The paper chooses phi_a by value iteration over states
 (r_i, phi_j): distance to the goal r and *spread* phi of the object's deviation, the particles
@@ -11,7 +11,7 @@ Modules, one job each:
 - ``eq9``: ``solve_eq9``, eq. 9 on arrays;
 - ``config``: ``RepushConfig`` (everything that shapes the tables), the variants' defaults;
 - ``tables``: ``build_tables`` (particles pushed on the env's physics, re-approach costs d(psi),
-  then eq. 9) and ``cached_tables`` (through the planners' one cache, ``planners.cache``);
+  then eq. 9) and ``cached_tables`` (through the planners' one cache, ``pushenv_planners.cache``);
 - ``rules``: the threshold rules, eq. 9's (``ValueThreshold``) and fixed ones (``FixedThreshold``);
 - ``policy``: ``RepushPolicy``, the mode machine of Fig. 5 with SB3's ``predict``;
 - ``walls``: ``WallAwareApproach``, the ``-best`` variants' approach that avoids the walls;
@@ -19,16 +19,16 @@ Modules, one job each:
 - ``factory``: ``make_repush_policy(name, scenario, ...)``;
 - ``figures``: Fig. 8 and Fig. 9.
 
-The names reach ``planners.make_policy`` through ``planners.registry``. Units: mm, rad; costs in steps.
+The names reach ``pushenv_planners.make_policy`` through ``pushenv_planners.registry``. Units: mm, rad; costs in steps.
 """
 
 from __future__ import annotations
 
-from planners.repush.config import BEST_HORIZON, REAPPROACH_MODELS, RepushConfig, default_config
-from planners.repush.eq9 import solve_eq9
-from planners.repush.factory import make_repush_policy
-from planners.repush.figures import particles_data, value_map_data, write_figures
-from planners.repush.names import (
+from pushenv_planners.repush.config import BEST_HORIZON, REAPPROACH_MODELS, RepushConfig, default_config
+from pushenv_planners.repush.eq9 import solve_eq9
+from pushenv_planners.repush.factory import make_repush_policy
+from pushenv_planners.repush.figures import particles_data, value_map_data, write_figures
+from pushenv_planners.repush.names import (
     BEST_SETTINGS,
     FIXED_FAMILY,
     MAX_FIXED_DEG,
@@ -38,9 +38,9 @@ from planners.repush.names import (
     fixed_threshold_name,
     is_repush_policy_name,
 )
-from planners.repush.policy import PLAN_MODE_NAMES, STATE_SIZE, RepushPolicy
-from planners.repush.rules import FixedThreshold, ValueThreshold
-from planners.repush.tables import (
+from pushenv_planners.repush.policy import PLAN_MODE_NAMES, STATE_SIZE, RepushPolicy
+from pushenv_planners.repush.rules import FixedThreshold, ValueThreshold
+from pushenv_planners.repush.tables import (
     BACKWARD_STRAIGHT,
     CACHE_VERSION,
     RepushTables,
@@ -51,7 +51,7 @@ from planners.repush.tables import (
     reapproach_values,
     transition_arrays,
 )
-from planners.repush.walls import WallAwareApproach
+from pushenv_planners.repush.walls import WallAwareApproach
 
 __all__ = [
     "BACKWARD_STRAIGHT",

@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from planners.mdp import PushProblem
-from planners.particles import ApproachError
 from pushenv.motions import STEP_LENGTH
 from pushenv.physics import PhysicsParams
 from pushenv.scenarios import SCENARIOS, NoiseConfig
+from pushenv_planners.mdp import PushProblem
+from pushenv_planners.particles import ApproachError
 
 __all__ = [
     "BEST_HORIZON",

@@ -9,18 +9,18 @@ from typing import Any
 
 import numpy as np
 
-from planners.cache import CODE_VERSION as PLANNERS_CODE_VERSION
-from planners.loading import make_planner_policy
-from planners.policy import ApproachPolicy, PushPolicy
-from planners.repush.config import RepushConfig, default_config
-from planners.repush.names import fixed_threshold, planner_kwargs, rule_name
-from planners.repush.policy import RepushPolicy
-from planners.repush.rules import FixedThreshold, ValueThreshold
-from planners.repush.tables import CACHE_VERSION, build_tables, cached_tables
-from planners.repush.walls import WallAwareApproach
 from pushenv.observation import decode
 from pushenv.physics import PhysicsParams
 from pushenv.scenarios import NoiseConfig
+from pushenv_planners.cache import CODE_VERSION as PLANNERS_CODE_VERSION
+from pushenv_planners.loading import make_planner_policy
+from pushenv_planners.policy import ApproachPolicy, PushPolicy
+from pushenv_planners.repush.config import RepushConfig, default_config
+from pushenv_planners.repush.names import fixed_threshold, planner_kwargs, rule_name
+from pushenv_planners.repush.policy import RepushPolicy
+from pushenv_planners.repush.rules import FixedThreshold, ValueThreshold
+from pushenv_planners.repush.tables import CACHE_VERSION, build_tables, cached_tables
+from pushenv_planners.repush.walls import WallAwareApproach
 
 __all__ = ["make_repush_policy"]
 
@@ -105,7 +105,7 @@ def make_repush_policy(
     fixed threshold, e.g. ``fixed-7.5-best``) on ``scenario``.
 
     ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planner policies
-    (default: ``planners.loading.make_planner_policy``); ``planner_overrides`` override the
+    (default: ``pushenv_planners.loading.make_planner_policy``); ``planner_overrides`` override the
     variant's planner settings (``scheme``, ``act``, grids, ``params``: see ``planners``).
     ``noise``: the world's noise when it is not the scenario's (a noise sweep); the ``-best``
     variants push their particles under it. The eq. 9 tables are cached on disk, keyed by the

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from planners.particles import particles_after_approach, push_particles
-from planners.repush.config import RepushConfig
-from planners.repush.policy import RepushPolicy
-from planners.repush.rules import ValueThreshold
+from pushenv_planners.particles import particles_after_approach, push_particles
+from pushenv_planners.repush.config import RepushConfig
+from pushenv_planners.repush.policy import RepushPolicy
+from pushenv_planners.repush.rules import ValueThreshold
 
 __all__ = ["particles_data", "value_map_data", "write_figures"]
 

@@ -1,7 +1,7 @@
 """The re-push policy: Fig. 5's mode machine over an approach and a push planner, SB3's ``predict``.
 
 Approach (the approach planner) until push contact; push (the push planner) while |psi| is within
-the rule's threshold phi_a (``planners.repush.rules``); else back off straight back and approach
+the rule's threshold phi_a (``pushenv_planners.repush.rules``); else back off straight back and approach
 again. The memory per environment lives in ``state`` (an (N, 6) array, see ``RepushPolicy``),
 reset where ``episode_start``.
 
@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from planners.particles import deviation, in_push_reach
-from planners.repush.tables import BACKWARD_STRAIGHT
 from pushenv.motions import STEP_LENGTH, STRAIGHT
 from pushenv.observation import OBS_SIZE, DecodedState, decode
 from pushenv.observation import PUSH as ENV_PUSH
 from pushenv.physics import PhysicsParams
+from pushenv_planners.particles import deviation, in_push_reach
+from pushenv_planners.repush.tables import BACKWARD_STRAIGHT
 
 __all__ = ["PLAN_MODE_NAMES", "RepushPolicy", "STATE_SIZE"]
 

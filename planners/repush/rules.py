@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from planners.repush.config import RepushConfig, goal_distance
-from planners.repush.tables import ANGLE_EPS, RepushTables
+from pushenv_planners.repush.config import RepushConfig, goal_distance
+from pushenv_planners.repush.tables import ANGLE_EPS, RepushTables
 
 __all__ = ["FixedThreshold", "ValueThreshold"]
 

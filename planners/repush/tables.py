@@ -1,10 +1,10 @@
 """The re-push tables: eq. 9's arrays filled by pushing particles, solved, and cached.
 
 ``build_tables`` simulates, for every state (r_i, phi_j) of the grid, particles spread over
-[-phi_j, phi_j] pushed by the push planner on the env's physics (``planners.particles``), takes
+[-phi_j, phi_j] pushed by the push planner on the env's physics (``pushenv_planners.particles``), takes
 the re-approach cost d(psi) from the approach planner (its values after backing off, or its
-simulated steps: ``RepushConfig.reapproach``), and solves eq. 9 (``planners.repush.eq9``).
-``cached_tables`` stores the result in the planners' one cache (``planners.cache``).
+simulated steps: ``RepushConfig.reapproach``), and solves eq. 9 (``pushenv_planners.repush.eq9``).
+``cached_tables`` stores the result in the planners' one cache (``pushenv_planners.cache``).
 
 Units: mm, rad; costs in steps.
 """
@@ -18,8 +18,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from planners.cache import cached_arrays
-from planners.particles import (
+from pushenv.motions import BACKWARD, make_motions
+from pushenv.observation import PUSH as ENV_PUSH
+from pushenv.observation import encode
+from pushenv.physics import PhysicsParams, step_bodies
+from pushenv.world import world_step
+from pushenv_planners.cache import cached_arrays
+from pushenv_planners.particles import (
     Particles,
     PushPaths,
     deviation,
@@ -27,13 +32,8 @@ from planners.particles import (
     particles_at_deviation,
     push_particles,
 )
-from planners.repush.config import RepushConfig, goal_distance, robot_for_distance
-from planners.repush.eq9 import solve_eq9
-from pushenv.motions import BACKWARD, make_motions
-from pushenv.observation import PUSH as ENV_PUSH
-from pushenv.observation import encode
-from pushenv.physics import PhysicsParams, step_bodies
-from pushenv.world import world_step
+from pushenv_planners.repush.config import RepushConfig, goal_distance, robot_for_distance
+from pushenv_planners.repush.eq9 import solve_eq9
 
 __all__ = [
     "BACKWARD_STRAIGHT",
@@ -317,7 +317,7 @@ def build_tables(
 def cached_tables(
     key: dict[str, Any], build: Callable[[], RepushTables], root: str | Path | None = None
 ) -> RepushTables:
-    """The tables for ``key`` from the planners' cache (``planners.cache``), or built and stored.
+    """The tables for ``key`` from the planners' cache (``pushenv_planners.cache``), or built and stored.
 
     A file holding another key, none, a table too few, or failing its checksum is rebuilt.
     """

@@ -1,12 +1,19 @@
 """Evaluation of policies on fixed protocols: runner, statistics, reports and figures.
 
-``evaluate(get_protocol("paper"), [PolicySpec("straight")])`` runs a protocol for the built-in
+``evaluate(get_protocol("paper"), [PolicyRequest("straight")])`` runs a protocol for the built-in
 baseline; ``evaluate(..., build=scripts.policies.build_policy)`` for every name of the project
 (planners, agents). ``report`` turns the runs into the JSON record and Markdown table;
 ``scripts.compare`` is the command. Nothing here imports the planners or the agents.
 """
 
-from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicySpec, StraightPolicy, build_builtin, parse_policy
+from pushenv.evaluation.policies import (
+    Policy,
+    PolicyBuilder,
+    PolicyRequest,
+    StraightPolicy,
+    build_builtin,
+    parse_policy,
+)
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR, PROTOCOLS, Episode, Protocol, get_protocol
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, evaluate, run_episodes, straight_line_bound
 from pushenv.evaluation.stats import fisher_exact, mcnemar_exact, wilson_interval
@@ -17,7 +24,7 @@ __all__ = [
     "Episode",
     "EpisodeResult",
     "PolicyRun",
-    "PolicySpec",
+    "PolicyRequest",
     "Protocol",
     "Policy",
     "PolicyBuilder",

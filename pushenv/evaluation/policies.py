@@ -7,7 +7,7 @@ baseline. The evaluator never looks inside one, and knows no names but its own b
 (``"straight"``): the registry of every policy name (planners, agents) sits in the layer above,
 ``scripts.policies``, and is handed to the runner as a *builder*.
 
-``PolicySpec`` (name + keyword arguments) is what travels to worker processes; each worker
+``PolicyRequest`` (name + keyword arguments) is what travels to worker processes; each worker
 calls the builder once per (spec, scenario, noise) and reuses the policy for its episodes.
 """
 
@@ -27,7 +27,7 @@ __all__ = [
     "BUILTIN_POLICIES",
     "Policy",
     "PolicyBuilder",
-    "PolicySpec",
+    "PolicyRequest",
     "StraightPolicy",
     "build_builtin",
     "parse_policy",
@@ -43,7 +43,7 @@ class Policy(Protocol):
 
 
 @dataclass(frozen=True)
-class PolicySpec:
+class PolicyRequest:
     """A policy by name and keyword arguments (a hashable, picklable factory)."""
 
     name: str
@@ -51,7 +51,7 @@ class PolicySpec:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"PolicySpec.name must be a non-empty string, got {self.name!r}")
+            raise ValueError(f"PolicyRequest.name must be a non-empty string, got {self.name!r}")
 
     @property
     def label(self) -> str:
@@ -65,7 +65,7 @@ class PolicySpec:
         return self.name + "(" + ", ".join(shown) + ")"
 
 
-PolicyBuilder = Callable[[PolicySpec, str, "NoiseConfig | None"], Policy]
+PolicyBuilder = Callable[[PolicyRequest, str, "NoiseConfig | None"], Policy]
 """``build(spec, scenario, noise)`` -> a policy; a module-level function, so that it pickles.
 
 ``noise`` (None: the scenario's) is the world's noise where a protocol changes it, for the
@@ -95,7 +95,7 @@ class StraightPolicy:
 BUILTIN_POLICIES: dict[str, Callable[..., Policy]] = {"straight": StraightPolicy}
 
 
-def build_builtin(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None) -> Policy:
+def build_builtin(spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None) -> Policy:
     """The builder that knows the built-in baselines only (the evaluator's default)."""
     if spec.name not in BUILTIN_POLICIES:
         raise ValueError(f"unknown policy {spec.name!r}: this builder knows {sorted(BUILTIN_POLICIES)}")
@@ -105,7 +105,7 @@ def build_builtin(spec: PolicySpec, scenario: str, noise: NoiseConfig | None = N
         raise ValueError(f"policy {spec.label!r}: bad keyword arguments ({exc})") from exc
 
 
-def parse_policy(text: str) -> PolicySpec:
+def parse_policy(text: str) -> PolicyRequest:
     """``"name"`` or ``"name:key=value,key=value"`` (values parsed as int, float, bool or str)."""
     name, _, rest = text.partition(":")
     kwargs = []
@@ -114,7 +114,7 @@ def parse_policy(text: str) -> PolicySpec:
         if not sep or not key:
             raise ValueError(f"policy {text!r}: keyword arguments must look like key=value, got {item!r}")
         kwargs.append((key.strip(), _parse_value(raw.strip())))
-    return PolicySpec(name.strip(), tuple(kwargs))
+    return PolicyRequest(name.strip(), tuple(kwargs))
 
 
 def _parse_value(raw: str) -> Any:

@@ -9,7 +9,7 @@ step for many episodes. Chunks are fixed by episode index and each episode is re
 own seed, so results do not depend on the number of workers or on scheduling.
 
 Chunks run in worker processes (``multiprocessing`` with the forkserver context where it
-exists, spawn otherwise); each worker builds a policy once from its picklable ``PolicySpec``
+exists, spawn otherwise); each worker builds a policy once from its picklable ``PolicyRequest``
 with the caller's builder (``pushenv.evaluation.policies.PolicyBuilder``: the built-in
 baselines by default, every name of the project with ``scripts.policies.build_policy``).
 """
@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 import pushenv
-from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicySpec, build_builtin
+from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicyRequest, build_builtin
 from pushenv.evaluation.protocols import Episode, Protocol
 from pushenv.motions import STEP_LENGTH
 from pushenv.physics import PhysicsParams
@@ -197,11 +197,11 @@ def _append(traj: dict[str, list[Any]], info: dict[str, Any], action: int, plan_
 
 # -- parallel evaluation ------------------------------------------------------------------------
 
-_POLICIES: dict[tuple[Any, PolicySpec, str, NoiseConfig | None], Policy] = {}  # per process: built once
+_POLICIES: dict[tuple[Any, PolicyRequest, str, NoiseConfig | None], Policy] = {}  # per process: built once
 
 
 def get_policy(
-    spec: PolicySpec, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = build_builtin
+    spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = build_builtin
 ) -> Policy:
     """The policy for (spec, scenario, noise) from ``build``, built on first use in this process."""
     key = (build, spec, scenario, noise)
@@ -210,10 +210,10 @@ def get_policy(
     return _POLICIES[key]
 
 
-Task = tuple[PolicyBuilder, PolicySpec, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
+Task = tuple[PolicyBuilder, PolicyRequest, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
 
 
-def _execute(task: Task) -> tuple[PolicySpec, list[EpisodeResult], float]:
+def _execute(task: Task) -> tuple[PolicyRequest, list[EpisodeResult], float]:
     build, spec, scenario, noise, chunk, record = task
     start = time.perf_counter()
     results = run_episodes(get_policy(spec, scenario, noise, build), spec.label, scenario, chunk, record, noise)
@@ -281,14 +281,14 @@ class LocalPool:
 class PolicyRun:
     """All episodes of one policy on one protocol, in protocol order."""
 
-    spec: PolicySpec
+    spec: PolicyRequest
     results: list[EpisodeResult]
     compute_seconds: float  # summed over the chunks (CPU time spent in workers, roughly)
 
 
 def evaluate(
     protocol: Protocol,
-    specs: Sequence[PolicySpec],
+    specs: Sequence[PolicyRequest],
     workers: int | None = None,
     record: Iterable[int] = (),
     progress: bool = True,
@@ -309,8 +309,8 @@ def evaluate(
     for spec in specs:
         get_policy(spec, protocol.scenario, protocol.noise, build)
     tasks = episode_tasks(protocol, specs, record, build)
-    collected: dict[PolicySpec, list[EpisodeResult]] = {spec: [] for spec in specs}
-    seconds: dict[PolicySpec, float] = {spec: 0.0 for spec in specs}
+    collected: dict[PolicyRequest, list[EpisodeResult]] = {spec: [] for spec in specs}
+    seconds: dict[PolicyRequest, float] = {spec: 0.0 for spec in specs}
     bar = tqdm(
         total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
     )
@@ -327,7 +327,7 @@ def evaluate(
 
 
 def episode_tasks(
-    protocol: Protocol, specs: Sequence[PolicySpec], record: Sequence[int], build: PolicyBuilder
+    protocol: Protocol, specs: Sequence[PolicyRequest], record: Sequence[int], build: PolicyBuilder
 ) -> list[Task]:
     """The protocol's work as tasks of ``CHUNK`` episodes per policy, fixed by episode index."""
     indexed = list(enumerate(protocol.episodes))
