@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from pushenv.observation import decode
+from pushenv.observation import DecodedState
+from pushenv.policies import BasePolicy
 from pushenv_agents.config import ALGOS
 from pushenv_agents.paths import (
     MODEL_NAME,
@@ -24,15 +25,13 @@ from pushenv_agents.paths import (
 )
 
 
-class AgentPolicy:
-    """An SB3 model (its policy computes the features, ``pushenv_agents.extractor``) behind the
-    ``predict`` of every pushenv policy.
+class AgentPolicy(BasePolicy):
+    """An SB3 model behind the ``predict`` of every pushenv policy (``pushenv.policies.BasePolicy``).
 
-    ``predict(observation (N, 10) or (10,), state, episode_start, deterministic)`` ->
-    ``(actions (N,) int64, or a 0-d int64 array for one (10,) observation as SB3 returns, state)``.
-    The observation is decoded (``pushenv.observation.decode``: ValueError for a wrong shape,
-    non-finite values or mode columns that are not one-hot) before the network sees it. The
-    policies are memoryless: ``state`` is passed through.
+    The observation is decoded (the same ValueError as every policy's for a malformed one)
+    before the network sees the rows as they were given, in one forward pass for the batch.
+    ``deterministic`` is handed to the model; ``state`` and ``episode_start`` too (SB3's
+    recurrent policies use them; the shipped agents are memoryless and pass ``state`` through).
     """
 
     def __init__(self, model: Any, name: str, path: Path) -> None:
@@ -43,19 +42,15 @@ class AgentPolicy:
     def __repr__(self) -> str:
         return f"AgentPolicy({self.name!r}, path={str(self.path)!r})"
 
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
+    def _predict(
+        self, decoded: DecodedState, observation: np.ndarray, state: Any, episode_start: Any, deterministic: bool
     ) -> tuple[np.ndarray, Any]:
-        decode(observation)  # refuses a malformed observation before the network sees it
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.ndim == 2 and obs.shape[0] == 0:  # SB3 cannot predict an empty batch
+        if observation.shape[0] == 0:  # SB3 cannot predict an empty batch
             return np.empty(0, dtype=np.int64), state
-        actions, _ = self.model.predict(obs, deterministic=deterministic)
-        return np.asarray(actions, dtype=np.int64), state
+        actions, new_state = self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        return np.asarray(actions, dtype=np.int64), state if new_state is None else new_state
 
 
 def _resolve(

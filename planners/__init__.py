@@ -1,12 +1,12 @@
-"""planners: value iteration and the approach and push planners of the paper's §3, as policies.
+"""pushenv_planners (the planners/ folder): value iteration, the approach and push planners of §3, as policies.
 
 API summary (everything vectorized over batches of states given as arrays; mm, rad, steps):
 
-- ``make_policy(name, scenario="paper", **kwargs)`` -> an SB3-style policy with
-  ``predict(obs, state=None, episode_start=None, deterministic=True)``. Names: ``"approach"``,
-  ``"push"``, ``"approach-push"``, the re-push policies of ``pushenv_planners.repush`` (``"repush"``,
-  ``"repush-best"``, ``"push-only"``, ``"fixed-10"``, ... and the ``fixed-<deg>[-best]`` family),
-  listed in ``pushenv_planners.registry``.
+- Policies by id through ``pushenv.policies`` (``pushenv.policies.make("repush-best", "paper")``):
+  ``"approach"``, ``"push"``, ``"approach-push"``, the re-push policies of ``pushenv_planners.repush``
+  (``"repush"``, ``"repush-best"``, ``"push-only"``, ``"fixed-10"``, ... and the ``fixed-<deg>[-best]``
+  families), registered by ``pushenv_planners.registration``; each an SB3-style policy
+  (``pushenv.policies.BasePolicy``) with ``predict(obs, state=None, episode_start=None, deterministic=True)``.
   kwargs: ``scheme`` ("interp" | "snap"), ``act`` ("lookahead" | "cell"), ``push_grid``,
   ``approach_grid``, ``frame`` ("absolute" for the paper's fixed goal, "goal" for any goal;
   default by scenario), ``costs``, ``params``, ``cache_dir``, ``progress``. The paper's
@@ -20,9 +20,6 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
   ``step_bodies``; ``cell_action(...)``, ``lookahead_action(...)``, ``action(act, ...)``.
 - ``ApproachPlanner``: the same methods for V_approach (object's frame, goal along +x; 0 in the
   target box around the pre-push pose), plus ``at_target(...)``.
-- ``policy_names()``, ``is_policy_name(name)``, ``policy_family(name)``, ``policy_families()``:
-  the names; ``register_policy(name, factory)`` adds one (called as
-  ``factory(scenario=..., **kwargs)``), ``register_policy_family`` a family.
 - From ``pushenv_planners.repush``: ``MAX_FIXED_DEG``, ``fixed_threshold``, ``fixed_threshold_name``,
   ``is_repush_policy_name``.
 - Lower levels: ``pushenv_planners.grid`` (Grid, snapping, multilinear/Kuhn weights), ``pushenv_planners.mdp``
@@ -38,15 +35,6 @@ from pushenv_planners.loading import load_approach_planner, load_planners, load_
 from pushenv_planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
 from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 from pushenv_planners.policy import ApproachPolicy, ApproachPushPolicy, PlannerPolicy, PushPolicy
-from pushenv_planners.registry import (
-    is_policy_name,
-    make_policy,
-    policy_families,
-    policy_family,
-    policy_names,
-    register_policy,
-    register_policy_family,
-)
 from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
 
 __all__ = [
@@ -67,17 +55,10 @@ __all__ = [
     "fixed_threshold",
     "fixed_threshold_name",
     "goal_push_grid",
-    "is_policy_name",
     "is_repush_policy_name",
     "load_approach_planner",
     "load_planners",
     "load_push_planner",
-    "make_policy",
-    "policy_families",
-    "policy_family",
-    "policy_names",
-    "register_policy",
-    "register_policy_family",
     "table1_approach_grid",
     "table1_push_grid",
 ]

@@ -1,11 +1,9 @@
 """Planners as SB3-style policies: ``predict(observation, state, episode_start, deterministic)``.
 
-A policy decodes the world from the observation alone (``pushenv.observation.decode``), so that
-``stable_baselines3.common.evaluation.evaluate_policy`` runs it exactly as it runs PPO. Batched:
-observations (N, 10), N >= 0, give actions (N,) int64; a single (10,) observation gives a 0-d
-action, as SB3's ``BasePolicy.predict`` does. These policies are stateless: ``state`` is returned
-as given (None stays None). A malformed observation (wrong shape, NaN or inf, mode columns not
-one-hot) raises ``decode``'s ValueError before any work.
+Each is a ``pushenv.policies.BasePolicy``: it decodes the world from the observation alone, so
+that ``stable_baselines3.common.evaluation.evaluate_policy`` runs it exactly as it runs PPO, on a
+batch (N, 10) or one observation (10,), with ``decode``'s ValueError for a malformed one. These
+policies are stateless: ``state`` is returned as given (None stays None).
 
 - ``ApproachPolicy``: the approach planner alone.
 - ``PushPolicy``: the push planner alone (acts as if in push contact).
@@ -21,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from pushenv.motions import STRAIGHT
-from pushenv.observation import DecodedState, decode
+from pushenv.observation import DecodedState
 from pushenv.physics import contact_state
+from pushenv.policies import BasePolicy
 from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 
 __all__ = ["PlannerPolicy", "ApproachPolicy", "PushPolicy", "ApproachPushPolicy", "state_args"]
@@ -33,8 +32,8 @@ def state_args(d: DecodedState) -> tuple[np.ndarray, ...]:
     return (d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y)
 
 
-class PlannerPolicy:
-    """Base class: subclasses implement ``choose(decoded) -> actions (N,)``."""
+class PlannerPolicy(BasePolicy):
+    """A stateless planner policy: subclasses implement ``choose(decoded) -> actions (N,)``."""
 
     def __init__(self, act: str = "lookahead") -> None:
         if act not in ACT_MODES:
@@ -44,16 +43,10 @@ class PlannerPolicy:
     def choose(self, d: DecodedState) -> np.ndarray:
         raise NotImplementedError
 
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
+    def _predict(
+        self, decoded: DecodedState, observation: np.ndarray, state: Any, episode_start: Any, deterministic: bool
     ) -> tuple[np.ndarray, Any]:
-        d = decode(observation)  # ValueError on a malformed observation, before anything else
-        actions = np.asarray(self.choose(d), dtype=np.int64).reshape(d.robot_x.shape[0])
-        return (actions.reshape(()) if np.ndim(observation) == 1 else actions), state  # state: as given, as SB3
+        return self.choose(decoded), state  # state: as given, as SB3
 
 
 class ApproachPolicy(PlannerPolicy):

@@ -5,12 +5,16 @@
 - ``pushenv/Push-v0``: the scenario by keyword (``scenario="paper"``, ``"random"`` or ``"noisy"``);
 - ``pushenv/PushPaper-v0``, ``pushenv/PushRandom-v0``, ``pushenv/PushNoisy-v0``: one scenario
   each (a registration with ``scenario`` among its kwargs; other keywords still apply).
+
+``pushenv.policies`` names every policy (planners, agents, model files, one's own factories):
+``pushenv.policies.make("repush-best", "paper")``.
 """
 
 from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+from pushenv import policies
 from pushenv.env import DEFAULT_MAX_EPISODE_STEPS, PushEnv
 from pushenv.motions import N_MOTIONS, make_motions
 from pushenv.observation import APPROACH, MODE_NAMES, PUSH, REPUSH
@@ -38,6 +42,7 @@ __all__ = [
     "PushEnv",
     "make_motions",
     "paper_start",
+    "policies",
 ]
 
 for _id, _kwargs in ((ENV_ID, {}), *((i, {"scenario": name}) for name, i in SCENARIO_IDS.items())):

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from pushenv import policies
 from pushenv_planners.baseline import baseline_value_iteration, to_sparse
 from pushenv_planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
 from pushenv_planners.value_iteration import Solution, solve
@@ -206,14 +207,13 @@ def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
     episodes), and of the approach alone from the random starts (reaching the target box without
     moving the object) for both schemes and both ways to act."""
     import pushenv
-    import pushenv_planners
 
     rows = []
     paper = [(None, pushenv.paper_start(math.radians(d))) for d in range(-10, 11)]
     rand = [(seed, None) for seed in range(seeds)]
     for scheme, act in (("snap", "cell"), ("interp", "lookahead")):
         for scenario, starts in (("paper", paper), ("random", rand)):
-            policy = pushenv_planners.make_policy("approach-push", scenario, scheme=scheme, act=act, progress=False)
+            policy = policies.make("approach-push", scenario, scheme=scheme, act=act, progress=False)
             k, mean_steps = _run_episodes(policy, scenario, starts)
             rows.append(
                 {
@@ -226,7 +226,7 @@ def measure_rates(seeds: int = 100) -> list[dict[str, Any]]:
             )
     for scheme in ("snap", "interp"):
         for act in ("cell", "lookahead"):
-            policy = pushenv_planners.make_policy("approach", "random", scheme=scheme, act=act, progress=False)
+            policy = policies.make("approach", "random", scheme=scheme, act=act, progress=False)
             reached, shoved, mean_reached = _approach_rate(policy, seeds)
             rows.append(
                 {

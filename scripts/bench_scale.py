@@ -27,14 +27,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pushenv.evaluation.policies import parse_policy
+from pushenv.evaluation.policies import RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import get_protocol, protocol_names
 from pushenv.evaluation.runner import CHUNK, LocalPool, evaluate, get_policy
 from pushenv.io import atomic_write_json, load_json
 
 from .backends import RayBackend
 from .cli import output_file, positive_int
-from .policies import ProjectPolicies
 from .sweep_grid import Grid
 from .trial import run_trial
 
@@ -77,7 +76,7 @@ def _outcomes(runs: dict[str, Any]) -> dict[str, list[tuple[Any, ...]]]:
 
 def bench_compare(args: argparse.Namespace, ray_backend: RayBackend) -> dict[str, Any]:
     """Wall time of the comparison on each backend [s], their ratio, and the mean chunk time [s]."""
-    build = ProjectPolicies(progress=False)
+    build = RegistryBuilder(progress=False)
     specs = [parse_policy(p) for p in args.policies]
     for name in args.protocols:  # the planners' tables built (or loaded) once, outside the timings
         for spec in specs:

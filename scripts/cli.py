@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -120,8 +121,14 @@ def check_run_options(args: argparse.Namespace) -> None:
 def run_main(
     parser: argparse.ArgumentParser, run: Callable[[argparse.Namespace], Any], argv: Sequence[str] | None
 ) -> int:
-    """Parse ``argv`` and run; bad input (ValueError) is one line on stderr and exit code 2."""
+    """Parse ``argv`` and run; bad input (ValueError) is one line on stderr and exit code 2.
+
+    The working folder goes first on ``sys.path``, as ``python -m`` puts it, so that a policy
+    given as ``module:attr`` may live there (a console command's own path does not hold it); worker
+    processes inherit the path."""
     args = parser.parse_args(argv)
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
     try:
         run(args)
     except ValueError as exc:

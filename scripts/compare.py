@@ -32,10 +32,10 @@ from pathlib import Path
 from typing import Any
 
 import pushenv_agents
-import pushenv_planners
+from pushenv import policies
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
-from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicyRequest, parse_policy
+from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
 from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluate, get_policy, run_episodes
@@ -44,15 +44,7 @@ from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
 from .backends import RayBackend, open_backend
 from .cli import add_run_options, check_run_options, input_dir, output_dir, run_main
-from .policies import (
-    ProjectPolicies,
-    agent_seed,
-    available_policies,
-    check_policy_names,
-    expand_agents,
-    missing_agent_model,
-    refuse_repeats,
-)
+from .policies import check_policy_names, default_policies, expand_agents, refuse_repeats, runs_per_seed
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
@@ -62,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m scripts.compare",
         description="Compare policies (planners, agents, baselines) on fixed evaluation protocols.",
         epilog=f"Protocols: {', '.join(protocol_names())}. "
-        "A policy is a name, optionally with keyword arguments: name:key=value,key=value.",
+        "A policy is an id of pushenv.policies (see --list-policies), an SB3 model file (.zip) or "
+        "module:attr (a factory attr(scenario, **kwargs) of one's own), optionally with keyword arguments: "
+        "ID:key=value,key=value.",
     )
     parser.add_argument(
         "--protocols", nargs="+", default=list(COMPARISON_PROTOCOLS), metavar="NAME", help="default: %(default)s"
@@ -72,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         default=None,
         metavar="NAME",
-        help="policy names or agent model paths (default: every available policy)",
+        help="policy ids, model files (.zip) or module:attr factories (default: every listed id that can run)",
     )
     parser.add_argument(
         "--agent-models",
@@ -86,17 +80,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--quick", action="store_true", help="smoke run: " + ", ".join(f"{a} -> {b}" for a, b in QUICK_VARIANT.items())
     )
+    parser.add_argument(
+        "--list-policies", action="store_true", help="print every registered policy id and family, and exit"
+    )
     add_run_options(parser)
     return parser
 
 
 def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], list[str]]:
-    """Protocols and policy specs, checked before any work starts (ValueError names the bad ones).
+    """Protocols and policy requests, checked before any work starts (ValueError names the bad ones).
 
-    With explicit ``--policies`` every policy must build on every protocol's scenario. With the
-    default (every available policy) an agent that cannot run (no learning libraries, or no
-    model for some scenario) is skipped, and the returned notes say so in one line each. An
-    agent's ``ppo`` spec stays one spec here; ``specs_for`` expands it per protocol into its seeds.
+    With explicit ``--policies`` every policy must run on every protocol's scenario. With the
+    default (every listed id of ``pushenv.policies`` that runs now) an id that cannot run on any
+    of them (an agent without learning libraries or models) is left out, with a note. An agent's
+    ``ppo`` stays one request here; ``specs_for`` expands it per protocol into its seeds.
     """
     protocols = [QUICK_VARIANT.get(p, p) if args.quick else p for p in args.protocols]
     unknown = [p for p in protocols if p not in protocol_names()]
@@ -109,20 +106,16 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
         specs = [parse_policy(t) for t in args.policies]
         check_policy_names([s.name for s in specs], scenarios, models)
     else:
-        specs = [PolicyRequest(name) for name in available_policies(models_dir=models)]
-        skipped = [name for name in pushenv_agents.AGENT_NAMES if name not in [s.name for s in specs]]
-        if skipped:
-            why = missing_agent_model(skipped[0], scenarios[0], models)
-            notes.append(f"agents {', '.join(skipped)} skipped: {why}")
+        specs, notes = default_policies(scenarios, models)
     refuse_repeats([s.label for s in specs])
     check_run_options(args)
-    build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
+    build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
     for scenario in scenarios:
         expanded, _ = expand_agents(specs, scenario, models)
         refuse_repeats([s.label for s in expanded], f" once the agents' seeds are listed ({scenario})")
-        for spec in expanded:  # model files, and policies given keyword arguments, are built now: bad ones fail first
-            if spec.kwargs or not (pushenv_planners.is_policy_name(spec.name) or spec.name in BUILTIN_POLICIES):
-                if agent_seed(spec.name) is None or missing_agent_model(spec.name, scenario, models) is None:
+        for spec in expanded:  # what is not a listed id as given (a file, a factory, keywords) is built now
+            if spec.kwargs or spec.name not in policies.ids():
+                if policies.check(spec.name, scenario, models) is None:
                     get_policy(spec, scenario, build=build)
     return protocols, specs, notes
 
@@ -130,15 +123,13 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
 def specs_for(
     specs: Sequence[PolicyRequest], scenario: str, explicit: bool, notes: list[str], models_dir: Path | None = None
 ) -> tuple[list[PolicyRequest], list[str]]:
-    """The policies that run on ``scenario`` (default agents need a model for it), every agent
-    expanded into its seeds (``expand_agents``), and the agent names so expanded."""
+    """The policies that run on ``scenario`` (by default, those that can: an agent needs a model
+    for it), every agent expanded into its seeds (``expand_agents``), and the ids so expanded."""
     kept = []
     for spec in specs:
-        missing = (
-            missing_agent_model(spec.name, scenario, models_dir) if spec.name in pushenv_agents.AGENT_NAMES else None
-        )
-        if missing and not explicit:
-            notes.append(f"{spec.name}: {missing}; skipped on this protocol")
+        missing = None if explicit else policies.check(spec.name, scenario, models_dir)
+        if missing:
+            notes.append(f"{missing}; skipped on this protocol")
             continue
         kept.append(spec)
     return expand_agents(kept, scenario, models_dir)
@@ -149,7 +140,7 @@ def _safe(label: str) -> str:
 
 
 def planner_figures(
-    specs: Sequence[PolicyRequest], protocols: Sequence[Any], out: Path, build: ProjectPolicies
+    specs: Sequence[PolicyRequest], protocols: Sequence[Any], out: Path, build: RegistryBuilder
 ) -> list[Path]:
     """Particles (Fig. 8) and value map (Fig. 9) of the re-push policies in the comparison, on the
     first protocol (``<policy>_value_map.png``); and for every later protocol whose noise gives a
@@ -177,7 +168,7 @@ def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | 
     """The agents' learning curves across seeds, one figure per training scenario
     (``learning_curves_<scenario>.png``, from the model cards of the shipped folder or
     ``models_dir``), when agents are compared."""
-    if not any(agent_seed(s.name) is not None for s in specs):
+    if not any(runs_per_seed(s.name) for s in specs):
         return []
     try:
         return pushenv_agents.plot_learning_curves(out, models_dir)
@@ -186,7 +177,7 @@ def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | 
         return []
 
 
-def trajectory_episode(protocol: Any, policy_run: PolicyRun, build: ProjectPolicies) -> EpisodeResult:
+def trajectory_episode(protocol: Any, policy_run: PolicyRun, build: RegistryBuilder) -> EpisodeResult:
     """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
     index among equals), else ``TRAJECTORY_EPISODE``; re-run here with its trajectory recorded
     (episodes are deterministic given their seed, so it is the same episode)."""
@@ -227,7 +218,7 @@ def run_protocol(
     """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary
     table; ``aggregate``: the agents whose seed runs (``ppo@k``) are reported across seeds."""
     protocol = get_protocol(name)
-    build = ProjectPolicies(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
+    build = RegistryBuilder(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
     start = time.perf_counter()
     runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
     wall = time.perf_counter() - start
@@ -249,6 +240,9 @@ def run_protocol(
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    if args.list_policies:
+        policies.pprint_registry()
+        return {}
     protocols, all_specs, notes = resolve(args)
     with open_backend(args) as backend:
         return _run_on(backend, protocols, all_specs, notes, args)
@@ -283,8 +277,8 @@ def _run_on(
             atomic_write_text(args.out / f"{stem}.md", table)
             folder.record(args.out / f"{stem}.md")
             folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
-        build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
-        planner_specs = [s for s in all_specs if pushenv_planners.is_policy_name(s.name)]
+        build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
+        planner_specs = [s for s in all_specs if not runs_per_seed(s.name)]  # the figures take the re-push planners
         for path in planner_figures(planner_specs, [get_protocol(p) for p in protocols], args.out, build):
             folder.record(path)
         for path in agent_figures(all_specs, args.out, models):

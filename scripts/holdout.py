@@ -23,7 +23,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from pushenv.evaluation.policies import parse_policy
+from pushenv.evaluation.policies import RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR, Episode, Protocol, scaled_noise
 from pushenv.evaluation.report import markdown_table, results_document
 from pushenv.evaluation.runner import evaluate
@@ -32,7 +32,7 @@ from pushenv.scenarios import SCENARIOS
 
 from .backends import open_backend
 from .cli import add_run_options, nonnegative_int, output_file, positive_float, positive_int, run_main
-from .policies import ProjectPolicies, check_policy_names, expand_agents, refuse_repeats
+from .policies import check_policy_names, expand_agents, refuse_repeats
 
 DEFAULT_FIRST_SEED = 8_000
 DEFAULT_EPISODES = 1_000
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     refuse_repeats([s.label for s in specs])
     specs, aggregate = expand_agents(specs, protocol.scenario)
     refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
-    builder = ProjectPolicies(progress=not args.no_progress)
+    builder = RegistryBuilder(progress=not args.no_progress)
     started = time.monotonic()
     with open_backend(args) as backend:
         runs = evaluate(protocol, specs, progress=not args.no_progress, build=builder, backend=backend)

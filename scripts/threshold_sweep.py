@@ -29,7 +29,7 @@ from typing import Any
 
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
-from pushenv.evaluation.policies import PolicyRequest
+from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, get_protocol, protocol_names
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import Backend, evaluate
@@ -38,7 +38,6 @@ from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_thresh
 
 from .backends import RayBackend, open_backend
 from .cli import add_run_options, check_run_options, output_dir, run_main
-from .policies import ProjectPolicies
 
 DEFAULT_THRESHOLDS = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)  # [deg]
 SWEEP_PROTOCOLS = tuple(p for p in COMPARISON_PROTOCOLS if p != "paper")  # random and the noise sweep
@@ -124,7 +123,7 @@ def _run_on(backend: Backend, names: list[str], args: argparse.Namespace) -> lis
         f"thresholds [deg]: {', '.join(f'{math.degrees(p):g}' for p in fixed.values())}; reference: {reference}; "
         f"protocols: {', '.join(names)}; workers: {where}"
     )
-    build = ProjectPolicies(progress=not args.no_progress)
+    build = RegistryBuilder(progress=not args.no_progress)
     settings = {"protocols": names, "variant": args.variant, "phi_a": fixed, "workers": workers}
     documents = []
     with ResultsFolder(out, settings) as folder:

@@ -21,14 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pushenv.evaluation.policies import PolicyRequest
+from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.report import summarize
 from pushenv.evaluation.runner import LocalPool, evaluate
 from pushenv.io import CorruptFileError, atomic_write_json, load_json
 from pushenv_agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict
-
-from .policies import ProjectPolicies
 
 __all__ = ["ALGORITHMS", "TrialTask", "eval_is_valid", "hyperparameter_defaults", "run_trial", "train_config"]
 
@@ -90,7 +88,7 @@ def _train(task: TrialTask, out: Path) -> float:
 def _evaluate(task: TrialTask, out: Path) -> dict[str, Any]:
     """The best model on each protocol: summary and per-episode successes, in this process."""
     spec = PolicyRequest(str(out / MODEL))
-    build = ProjectPolicies(progress=False)
+    build = RegistryBuilder(progress=False)
     results = {}
     for name in task.protocols:
         (run,) = evaluate(get_protocol(name), [spec], progress=False, build=build, backend=LocalPool(1)).values()

@@ -32,3 +32,23 @@ def coarse_planners(tmp_path):
 def coarse(tmp_path_factory):
     """The same coarse grids with one cache for the whole module (its planners built once)."""
     return _coarse_planner_kwargs(tmp_path_factory.mktemp("cache"))
+
+
+def coarse_planner_ids(monkeypatch, kwargs):
+    """Every planner id of ``pushenv.policies`` (families too) builds on ``kwargs``' grids: the
+    registry is data, so the specs are replaced for the test (monkeypatch undoes it)."""
+    from dataclasses import replace
+
+    from pushenv import policies
+
+    policies.ids()  # the plugins are loaded
+    for key, spec in list(policies.registry.items()):
+        if isinstance(spec.entry_point, str) and spec.entry_point.startswith("pushenv_planners."):
+            monkeypatch.setitem(policies.registry, key, replace(spec, kwargs={**spec.kwargs, **kwargs}))
+
+
+@pytest.fixture
+def coarse_registry(monkeypatch, coarse_planners):
+    """The planners' ids on coarse grids (``coarse_planners``), for this test."""
+    coarse_planner_ids(monkeypatch, coarse_planners)
+    return coarse_planners

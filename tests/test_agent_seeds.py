@@ -14,17 +14,11 @@ import pytest
 
 import pushenv_agents
 import pushenv_agents.paths
-import pushenv_planners.registry
-from pushenv.evaluation.policies import PolicyRequest
+from pushenv import policies
+from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
 from pushenv.io import atomic_write_json, load_json
 from scripts import compare, ship_sweep
-from scripts.policies import (
-    ProjectPolicies,
-    agent_seed,
-    available_policies,
-    build_policy,
-    check_policy_names,
-)
+from scripts.policies import build_policy, check_policy_names, default_policies
 
 pytest.importorskip("stable_baselines3")
 
@@ -91,24 +85,29 @@ def test_the_user_folder_fills_in_a_missing_seed(tmp_path: Path, monkeypatch: py
 
 
 def test_agent_policy_names_with_a_seed(models: Path) -> None:
-    assert agent_seed("ppo") == ("ppo", None) and agent_seed("dqn@3") == ("dqn", 3)
-    assert agent_seed("repush-best") is None and agent_seed("runs/ppo@3/best_model.zip") is None
+    """``ppo``, ``ppo@k`` and model files: one lookup checks the name and finds what builds it."""
+    assert policies.spec("ppo").kwargs == {"agent": "ppo"}
+    assert policies.spec("dqn@3").kwargs == {"agent": "dqn", "seed": 3}
+    assert policies.spec("dqn@3").family == "<agent>@<seed>"
+    assert policies.spec("runs/ppo@3/best_model.zip").kwargs == {"file": "runs/ppo@3/best_model"}
     for bad in ("ppo@x", "ppo@01", "ppo@", "ppo@-1"):
-        with pytest.raises(ValueError, match=r"not a valid name of the form ppo@<seed>"):
-            agent_seed(bad)
+        with pytest.raises(ValueError, match=r"not a valid name of the form <agent>@<seed> .*no training seed"):
+            policies.spec(bad)
     check_policy_names(["ppo@2", "ppo", "straight"], ("paper",), models)
     with pytest.raises(ValueError, match=r"'ppo@1': no ppo model of seed 1 for scenario 'paper' .*seeds: \[0, 2\]"):
         check_policy_names(["ppo@1"], ("paper",), models)
-    with pytest.raises(ValueError, match=r"'ppo@x': not a valid name of the form ppo@<seed>"):
+    with pytest.raises(ValueError, match=r"policy 'ppo@x': not a valid name of the form <agent>@<seed>"):
         check_policy_names(["ppo@x"], ("paper",), models)
     with pytest.raises(ValueError, match=r"'ppo': no ppo model for scenario 'random'"):
         check_policy_names(["ppo"], ("paper", "random"), models)
-    assert available_policies("paper", models, seeds=True)[-3:] == ["ppo", "ppo@0", "ppo@2"]
-    assert "dqn" not in available_policies("paper", models)
+    assert policies.variants("ppo", "paper", models) == ["ppo@0", "ppo@2"]
+    chosen, notes = default_policies(("paper",), models)
+    assert [r.name for r in chosen][-1] == "ppo" and "dqn" not in [r.name for r in chosen]
+    assert len(notes) == 1 and notes[0].startswith("dqn skipped: no dqn model for scenario 'paper'")
     assert build_policy(PolicyRequest("ppo@2"), "paper", models_dir=models).path == models / "ppo-paper-seed2.zip"  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match=r"policy 'ppo@1': .*available seeds: \[0, 2\]"):
         build_policy(PolicyRequest("ppo@1"), "paper", models_dir=models)
-    build = ProjectPolicies(progress=False, models_dir=models)
+    build = RegistryBuilder(progress=False, models_dir=models)
     assert pickle.loads(pickle.dumps(build)) == build
     assert build(PolicyRequest("ppo"), "paper").path == models / "ppo-paper-seed0.zip"  # type: ignore[attr-defined]
 
@@ -121,7 +120,7 @@ def test_the_comparison_expands_an_agent_into_its_seeds(models: Path, tmp_path: 
     argv = ["--protocols", "paper-small", "--agent-models", str(models), "--out", str(tmp_path / "out")]
     protocols, specs, notes = compare.resolve(compare.build_parser().parse_args(argv))
     assert "ppo" in [s.name for s in specs] and "dqn" not in [s.name for s in specs]
-    assert notes[0].startswith("agents dqn skipped: no dqn model for scenario 'paper'")
+    assert notes[0].startswith("dqn skipped: no dqn model for scenario 'paper'")
     kept, aggregate = compare.specs_for(specs, "paper", False, [], models)
     assert [s.label for s in kept][-2:] == ["ppo@0", "ppo@2"] and "ppo" in aggregate
     assert compare.main([*argv, "--policies", "ppo", "ppo@0"]) == 2
@@ -158,11 +157,10 @@ def test_ship_sweep_refuses_a_folder_that_is_no_sweep_and_names_that_clash(tmp_p
 
 @pytest.mark.slow
 def test_a_two_seed_sweep_shipped_and_compared_across_seeds(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, coarse_planners: dict, capsys
+    tmp_path: Path, coarse_registry: dict, capsys
 ) -> None:  # type: ignore[no-untyped-def]
     """``scripts.sweep`` (2 seeds, 2000 steps each), ``scripts.ship_sweep --into``, then
     ``scripts.compare --policies ppo repush-best --agent-models`` (repush-best on the coarse grids)."""
-    from pushenv_planners.repush import make_repush_policy
 
     sweep = tmp_path / "sweep"
     command = [sys.executable, "-m", "scripts.sweep", "--out", str(sweep), "--algos", "ppo", "--scenarios", "paper"]
@@ -181,12 +179,6 @@ def test_a_two_seed_sweep_shipped_and_compared_across_seeds(
     assert card["name"] == "ppo-paper-seed1" and card["config"]["seed"] == 1
     assert card["command"].startswith("python -m scripts.sweep --out ") and "--seeds 0 1" in card["command"]
 
-    coarse = coarse_planners
-    monkeypatch.setitem(
-        pushenv_planners.registry._FACTORIES,
-        "repush-best",
-        lambda scenario="paper", **kw: make_repush_policy("repush-best", scenario, **{**coarse, **kw}),
-    )
     out = tmp_path / "results"
     argv = ["--protocols", "paper-small", "--policies", "ppo", "repush-best", "--agent-models", str(models)]
     assert compare.main([*argv, "--out", str(out), "--workers", "1", "--no-progress"]) == 0

@@ -285,22 +285,22 @@ def test_a_failed_dp_build_leaves_no_file(tmp_path):
 
 
 def test_unknown_planner_names_are_listed():
-    import pushenv_planners
+    import pushenv
 
-    with pytest.raises(ValueError, match=r"unknown planner 'pushh'; choose one of \[.*'approach-push'.*\]"):
-        pushenv_planners.make_policy("pushh", "paper")
+    with pytest.raises(ValueError, match=r"unknown policy 'pushh'. Did you mean 'push'.*\[.*'approach-push'.*\]"):
+        pushenv.policies.make("pushh", "paper")
     with pytest.raises(ValueError, match="unknown scenario 'nope'"):
-        pushenv_planners.make_policy("push", "nope")
+        pushenv.policies.make("push", "nope")
     with pytest.raises(ValueError, match="act must be one of"):
-        pushenv_planners.make_policy("push", "paper", act="greedy")
+        pushenv.policies.make("push", "paper", act="greedy")
 
 
 def test_planner_policies_reject_observations_of_the_wrong_shape(tmp_path):
-    import pushenv_planners
+    import pushenv
     from pushenv_planners.grid import table1_push_grid
     from pushenv_planners.mdp import approach_grid
 
-    policy = pushenv_planners.make_policy(
+    policy = pushenv.policies.make(
         "approach-push",
         "paper",
         push_grid=table1_push_grid(xy_divisions=14, theta_divisions=12, phi_divisions=7),

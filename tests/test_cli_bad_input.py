@@ -11,7 +11,7 @@ def test_compare_names_a_bad_policy_keyword(tmp_path, capsys):
     rc = compare_main(
         ["--policies", "straight:foo=1", "--protocols", "paper-small", "--out", str(tmp_path), "--no-progress"]
     )
-    assert rc == 2 and "straight(foo=1)" in capsys.readouterr().err
+    assert rc == 2 and "policy 'straight': bad keyword arguments ['foo']" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == [], "nothing written"
 
 

@@ -64,9 +64,9 @@ def test_compare_rejects_bad_names_before_any_work(tmp_path, capsys):
     assert compare.main(["--protocols", "paper", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown protocol(s) ['nope']" in capsys.readouterr().err
     assert compare.main(["--protocols", "paper", "--policies", "straight", "bogus", "--out", str(tmp_path)]) == 2
-    assert "'bogus': unknown policy" in capsys.readouterr().err
+    assert "unknown policy 'bogus'" in capsys.readouterr().err
     assert compare.main(["--policies", "missing/model.zip", "--out", str(tmp_path)]) == 2
-    assert "model file not found" in capsys.readouterr().err
+    assert "model file 'missing/model.zip' not found" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
 
 
@@ -75,18 +75,19 @@ def test_compare_help_runs_as_a_module():
     assert result.returncode == 0 and "--protocols" in result.stdout and "--quick" in result.stdout
 
 
-def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_planners):
-    """The re-push policies (value-based, fixed, push-only) on coarse grids, cached in a tmp dir."""
+def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_planners, monkeypatch):
+    """The re-push policies (value-based, fixed, push-only) on coarse grids, cached in a tmp dir,
+    registered for this test as a user registers a policy."""
     import math
 
-    import pushenv_planners
-    from pushenv_planners.repush import make_repush_policy
+    from pushenv import policies
 
-    coarse = coarse_planners
-    for name in ("repush", "fixed-10", "push-only"):
-        pushenv_planners.register_policy(
-            f"test-{name}", lambda scenario="paper", _n=name, **kw: make_repush_policy(_n, scenario, **{**coarse, **kw})
-        )
+    policies.ids()
+    monkeypatch.setattr(policies, "registry", dict(policies.registry))
+    factory = "pushenv_planners.repush.factory:repush_policy"
+    policies.register("test-repush", factory, rule="repush", **coarse_planners)
+    policies.register("test-fixed-10", factory, rule="fixed", deg=10.0, **coarse_planners)
+    policies.register("test-push-only", factory, rule="push-only", **coarse_planners)
     out = tmp_path / "results"
     names = ["test-repush", "test-fixed-10", "test-push-only"]
     args = ["--protocols", "paper-small", "--policies", *names, "--out", str(out), "--workers", "1", "--no-progress"]

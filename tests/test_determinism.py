@@ -127,12 +127,11 @@ def planner_observations(scenario: str, n: int = 24) -> np.ndarray:
 
 def planner_actions(scenario: str, cache_dir: str) -> dict[str, list[int]]:
     """Top-level (for a spawned worker): every planner's actions on ``planner_observations``."""
-    import pushenv_planners
 
     obs = planner_observations(scenario)
     actions = {}
     for name in PLANNER_NAMES:
-        policy = pushenv_planners.make_policy(name, scenario, **small_planner_kwargs(scenario, cache_dir))
+        policy = pushenv.policies.make(name, scenario, **small_planner_kwargs(scenario, cache_dir))
         a, _ = policy.predict(obs, state=None, episode_start=np.ones(len(obs), dtype=bool))
         actions[name] = np.asarray(a).tolist()
     return actions
@@ -147,12 +146,11 @@ def planner_cache(tmp_path_factory) -> str:
 def test_planners_are_deterministic_given_the_observation(scenario, planner_cache):
     """Twice on the same batch: the same actions; each row alone: its action in the batch (no
     dependence on the other rows); a permuted batch: the permuted actions."""
-    import pushenv_planners
 
     obs = planner_observations(scenario)
     start = np.ones(len(obs), dtype=bool)
     for name in PLANNER_NAMES:
-        policy = pushenv_planners.make_policy(name, scenario, **small_planner_kwargs(scenario, planner_cache))
+        policy = pushenv.policies.make(name, scenario, **small_planner_kwargs(scenario, planner_cache))
         first, _ = policy.predict(obs, state=None, episode_start=start)
         second, _ = policy.predict(obs.copy(), state=None, episode_start=start)
         assert np.array_equal(first, second), name

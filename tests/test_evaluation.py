@@ -135,14 +135,15 @@ def test_evaluate_builds_and_runs_each_policy_under_the_protocols_noise(monkeypa
     assert [r.steps for r in runs["echo"].results] == [r.steps for r in direct]
 
 
-def test_the_default_builder_knows_the_baseline_only():
-    from pushenv.evaluation import build_builtin
+def test_the_default_builder_builds_registered_ids_and_names_bad_ones():
+    from pushenv.evaluation import RegistryBuilder
 
-    assert isinstance(build_builtin(PolicyRequest("straight"), "paper"), StraightPolicy)
-    with pytest.raises(ValueError, match="unknown policy 'repush'"):
-        build_builtin(PolicyRequest("repush"), "paper")
-    with pytest.raises(ValueError, match="bad keyword arguments"):
-        build_builtin(PolicyRequest("straight", (("speed", 2),)), "paper")
+    build = RegistryBuilder(progress=False)
+    assert isinstance(build(PolicyRequest("straight"), "paper"), StraightPolicy)
+    with pytest.raises(ValueError, match="unknown policy 'repush-bst'. Did you mean 'repush-best'"):
+        build(PolicyRequest("repush-bst"), "paper")
+    with pytest.raises(ValueError, match=r"policy 'straight': bad keyword arguments \['speed'\]"):
+        build(PolicyRequest("straight", (("speed", 2),)), "paper")
 
 
 def test_policy_specs_parse():

@@ -95,15 +95,52 @@ def test_imports_flow_one_way(package: str) -> None:
     assert not bad, f"{package} must not import {sorted(FORBIDDEN[package])}:\n" + "\n".join(bad)
 
 
+REGISTRY = ROOT / "pushenv" / "policies.py"  # the one module that imports by name: entry points
+
+
 @pytest.mark.parametrize("package", OURS)
 def test_no_import_by_name_of_our_modules(package: str) -> None:
-    """Plugin loading hides the dependency graph: every import of our code is a static one."""
+    """Loading by name hides the dependency graph: every import of our code is a static one, but
+    the policy registry's entry points, whose strings are checked below."""
     bad = []
     for path in _sources(package):
         for line, target, how in imports_of(path):
             if "(" in how and (target == "<computed>" or target.split(".")[0] in OUR_NAMES):
+                if path == REGISTRY and target == "<computed>" and how.startswith("import_module"):
+                    continue
                 bad.append(f"{path.relative_to(ROOT)}:{line} {how} {target}")
     assert not bad, "imports by name at run time:\n" + "\n".join(bad)
+
+
+def _entry_point_strings(path: Path) -> list[tuple[int, str]]:
+    """Every string constant of ``path`` that looks like ``module:attr`` with a module of ours."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            module, sep, attr = node.value.partition(":")
+            if sep and attr and module.split(".")[0] in OUR_NAMES and " " not in node.value:
+                found.append((node.lineno, module))
+    return found
+
+
+@pytest.mark.parametrize("package", OURS)
+def test_registered_entry_points_keep_the_layers(package: str) -> None:
+    """A registration's ``"module:attr"`` is an import done later by the registry: it must point
+    where the registering layer may import (the planners register planners' code, the agents the
+    agents', the bottom layer its own)."""
+    bad = []
+    for path in _sources(package):
+        for line, module in _entry_point_strings(path):
+            top = module.split(".")[0]
+            if top in FORBIDDEN[package] or top in FOLDER_NAMES:
+                bad.append(f"{path.relative_to(ROOT)}:{line} entry point into {module}")
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]["pushenv.policies"]
+    for name, value in config.items():
+        module = value.partition(":")[0]
+        folder = {v: k for k, v in IMPORT_NAME.items()}.get(module.split(".")[0])
+        if folder not in ("planners", "agents") or not (ROOT / folder / (module.split(".", 1)[1] + ".py")).is_file():
+            bad.append(f"pyproject entry point {name} = {value}: not a module of the planners or the agents")
+    assert not bad, "\n".join(bad)
 
 
 def test_the_checker_sees_every_kind_of_import(tmp_path: Path) -> None:

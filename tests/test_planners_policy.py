@@ -42,7 +42,7 @@ def _run(env, policy, options=None, seed=None, limit=400):
     ids=["paper-snap-cell", "interp-lookahead-coarse"],
 )
 def test_push_planner_delivers_the_object_from_the_paper_start(kwargs, cache):
-    policy = pushenv_planners.make_policy("push", "paper", cache_dir=cache, progress=False, **kwargs)
+    policy = pushenv.policies.make("push", "paper", cache_dir=cache, progress=False, **kwargs)
     env = gym.make("pushenv/Push-v0", scenario="paper")
     info = _run(env, policy, options=pushenv.paper_start(0.0))
     assert info["is_success"] and info["n_repush"] == 0
@@ -83,7 +83,7 @@ def test_predict_contract_and_evaluate_policy(cache):
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    policy = pushenv_planners.make_policy(
+    policy = pushenv.policies.make(
         "approach-push", "paper", scheme="snap", act="lookahead", cache_dir=cache, progress=False
     )
     env = gym.make("pushenv/Push-v0", scenario="paper")
@@ -97,13 +97,13 @@ def test_predict_contract_and_evaluate_policy(cache):
 
 
 def test_make_policy_refuses_unknown_names_and_options(cache):
-    with pytest.raises(ValueError, match="unknown planner"):
-        pushenv_planners.make_policy("teleport")
+    with pytest.raises(ValueError, match="unknown policy 'teleport'"):
+        pushenv.policies.make("teleport")
     with pytest.raises(ValueError, match="act"):
-        pushenv_planners.make_policy("push", act="guess")
+        pushenv.policies.make("push", act="guess")
     with pytest.raises(ValueError, match="scenario"):
         pushenv_planners.load_planners("moon")
-    assert {"approach", "push", "approach-push"} <= set(pushenv_planners.policy_names())
+    assert {"approach", "push", "approach-push"} <= set(pushenv.policies.ids())
 
 
 def test_absolute_push_planner_refuses_another_goal(cache):

@@ -11,6 +11,7 @@ import pytest
 
 import pushenv  # noqa: F401  (registers the env)
 import pushenv_planners
+from pushenv import policies
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
 from pushenv.observation import OBS_SIZE, decode
@@ -18,8 +19,9 @@ from pushenv_planners.grid import table1_push_grid
 from pushenv_planners.mdp import approach_grid
 from pushenv_planners.repush import RepushPolicy
 
-FAMILY_EXAMPLES = ["fixed-7.5", "fixed-12.5-best"]  # names of the fixed-<deg>[-best] family
-NAMES = pushenv_planners.policy_names() + FAMILY_EXAMPLES
+FAMILY_EXAMPLES = ["fixed-7.5", "fixed-12.5-best"]  # names of the fixed-<deg>[-best] families
+PLANNER_IDS = [i for i in policies.ids() if str(policies.spec(i).entry_point).startswith("pushenv_planners.")]
+NAMES = PLANNER_IDS + FAMILY_EXAMPLES
 
 
 def _observations(n: int, seed: int = 0) -> np.ndarray:
@@ -33,12 +35,14 @@ def _observations(n: int, seed: int = 0) -> np.ndarray:
 
 def test_the_registry_lists_every_planner_and_the_family():
     assert {"approach", "push", "approach-push", "repush", "repush-best", "push-only", "fixed-10"} <= set(NAMES)
-    assert all(pushenv_planners.is_policy_name(name) for name in NAMES)
-    assert not pushenv_planners.is_policy_name("fixed-07.5") and not pushenv_planners.is_policy_name("repush-worst")
-    assert pushenv_planners.policy_family("fixed-07.5") == pushenv_planners.policy_families()[0]
-    assert pushenv_planners.policy_family("approach") is None
-    with pytest.raises(ValueError, match=r"unknown planner 'nope'; choose one of \[.*'repush'.*\] or fixed-<deg>"):
-        pushenv_planners.make_policy("nope")
+    assert all(policies.spec(name).entry_point == policies.spec("repush").entry_point for name in FAMILY_EXAMPLES)
+    assert policies.spec("fixed-12.5-best").kwargs == {"rule": "fixed", "best": True, "deg": 12.5}
+    assert policies.spec("fixed-10").kwargs == {"rule": "fixed", "deg": 10.0, "best": False}  # listed: as the family's
+    for bad in ("fixed-07.5", "fixed-10.0", "fixed-95", "fixed-"):
+        with pytest.raises(ValueError, match=rf"policy '{bad}': not a valid name of the form fixed-<deg>"):
+            policies.spec(bad)
+    with pytest.raises(ValueError, match=r"unknown policy 'repush-worst'. Did you mean 'repush-best'"):
+        policies.make("repush-worst")
     # what scripts import from planners and planners.repush
     from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
 
@@ -60,7 +64,7 @@ BAD_OBSERVATIONS = {
 
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_refuses_bad_observations_as_decode_does(name, coarse):
-    policy = pushenv_planners.make_policy(name, "paper", **coarse)
+    policy = policies.make(name, "paper", **coarse)
     good = _observations(1)[0]
     for what, damage in BAD_OBSERVATIONS.items():
         bad = damage(good)
@@ -73,7 +77,7 @@ def test_predict_refuses_bad_observations_as_decode_does(name, coarse):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_shapes_for_any_batch_size_and_state(name, coarse):
-    policy = pushenv_planners.make_policy(name, "paper", **coarse)
+    policy = policies.make(name, "paper", **coarse)
     obs = _observations(5)
     stateful = isinstance(policy, RepushPolicy)
     singles = []
@@ -155,7 +159,7 @@ def solve_kwargs(tmp_path_factory):
 def test_every_planner_solves_the_paper_starts_it_claims(name, solve_kwargs):
     protocol = get_protocol("paper-small")
     assert [e.label for e in protocol.episodes] == [f"phi0={phi0:+.0f}deg" for phi0 in PAPER_SMALL_PHI0]
-    policy = pushenv_planners.make_policy(name, protocol.scenario, **solve_kwargs)
+    policy = policies.make(name, protocol.scenario, **solve_kwargs)
     results = run_episodes(policy, name, protocol.scenario, list(enumerate(protocol.episodes)), noise=protocol.noise)
     solved = [k for k, r in enumerate(results) if r.success]
     claimed = claimed_starts(name)
@@ -168,7 +172,7 @@ def test_the_approach_planner_reaches_the_pre_push_pose_on_random_small(solve_kw
     on a 20 mm / 20 deg approach grid, the first 10 episodes of ``random-small``."""
     protocol = get_protocol("random-small")
     grid = approach_grid(xy_divisions=37, theta_divisions=18)
-    policy = pushenv_planners.make_policy("approach", protocol.scenario, **{**solve_kwargs, "approach_grid": grid})
+    policy = policies.make("approach", protocol.scenario, **{**solve_kwargs, "approach_grid": grid})
     env = gym.make("pushenv/Push-v0", scenario=protocol.scenario)
     reached = []
     for episode in protocol.episodes[:10]:
@@ -194,11 +198,11 @@ def test_the_physics_parameters_reach_every_planner(name, coarse):
     from pushenv.physics import PhysicsParams
 
     params = PhysicsParams(object_radius=18.0)
-    policy = pushenv_planners.make_policy(name, "paper", params=params, **coarse)
+    policy = policies.make(name, "paper", params=params, **coarse)
     if isinstance(policy, RepushPolicy):
         assert policy.params == params  # equal: the planners are memoized by their problem
         assert policy.push.push.problem.params == params and policy.approach.approach.problem.params == params
-        default = pushenv_planners.make_policy(name, "paper", **coarse)
+        default = policies.make(name, "paper", **coarse)
         assert default.params == PhysicsParams() and default.push is not policy.push
     else:
         assert policy.push.problem.params == params and policy.approach.problem.params == params

@@ -3,49 +3,57 @@ before work, built with the protocol's noise; every policy reads observations th
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import pushenv
-import pushenv_planners
-from pushenv.evaluation.policies import PolicyRequest
+import pushenv.policies
+from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
 from pushenv.evaluation.protocols import scaled_noise
 from scripts import policies
-from scripts.policies import ProjectPolicies, build_policy, check_policy_names
+from scripts.policies import build_policy, check_policy_names
 
 
 def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
     """build_policy hands a sweep's noise to the re-push planners only (they push particles under it)."""
     seen = []
-    monkeypatch.setattr(pushenv_planners, "make_policy", lambda name, scenario, **kw: seen.append((name, kw)) or name)
+    pushenv.policies.ids()  # the plugins are loaded
+    for key, spec in list(pushenv.policies.registry.items()):
+        if isinstance(spec.entry_point, str) and spec.entry_point.startswith("pushenv_planners."):
+            spy = lambda scenario, _id=key, **kw: seen.append((_id, kw)) or _id  # noqa: E731
+            monkeypatch.setitem(pushenv.policies.registry, key, replace(spec, entry_point=spy, kwargs={}))
     loud = scaled_noise(3)
     build_policy(PolicyRequest("repush-best"), "noisy", loud)
     build_policy(PolicyRequest("approach-push"), "noisy", loud)
     build_policy(PolicyRequest("fixed-10-best"), "noisy")
     build_policy(PolicyRequest("fixed-7.5-best"), "noisy", loud)  # a name of the fixed-<deg> family
-    ProjectPolicies(progress=False)(PolicyRequest("approach-push"), "random")
+    RegistryBuilder(progress=False)(PolicyRequest("approach-push"), "random")
     assert seen == [
         ("repush-best", {"noise": loud}),
         ("approach-push", {}),
         ("fixed-10-best", {}),
-        ("fixed-7.5-best", {"noise": loud}),
+        ("fixed-<deg>-best", {"deg": 7.5, "noise": loud}),
         ("approach-push", {"progress": False}),
     ]
 
 
 def test_policy_names_are_checked_before_work():
     check_policy_names(["straight", "repush-best", "fixed-12.5", "ppo"], ("paper", "random"))
-    with pytest.raises(ValueError, match="'bogus': unknown policy"):
+    with pytest.raises(ValueError, match="unknown policy 'bogus'"):
         check_policy_names(["straight", "bogus"])
-    with pytest.raises(ValueError, match="model file not found"):
+    with pytest.raises(ValueError, match="model file '/nonexistent/model.zip' not found"):
         check_policy_names(["/nonexistent/model.zip"])
 
 
 def test_agents_without_their_libraries_are_named_with_the_extra(monkeypatch):
-    monkeypatch.setattr(policies, "agents_installed", lambda: False)
-    assert policies.agent_names() == []
-    assert "straight" in policies.available_policies() and "repush-best" in policies.available_policies()
+    import pushenv_agents.registration
+
+    monkeypatch.setattr(pushenv_agents.registration, "installed", lambda: False)
+    chosen = [r.name for r in policies.default_policies(("paper",))[0]]
+    assert "straight" in chosen and "repush-best" in chosen and "ppo" not in chosen
     with pytest.raises(ValueError, match=r"'ppo': the agents need stable-baselines3 and torch \(pip install"):
         check_policy_names(["ppo"])
     with pytest.raises(ValueError, match=r"pushenv\[rl\]"):
@@ -55,7 +63,7 @@ def test_agents_without_their_libraries_are_named_with_the_extra(monkeypatch):
 def test_project_policies_pickle_by_reference():
     import pickle
 
-    build = ProjectPolicies(progress=False)
+    build = RegistryBuilder(progress=False)
     assert pickle.loads(pickle.dumps(build)) == build
 
 
@@ -129,5 +137,5 @@ def test_a_core_install_compares_the_planners_and_names_the_skipped_agents_in_on
     names, notes = out.splitlines()
     assert "'ppo'" not in names and "'dqn'" not in names and "'repush-best'" in names and "'straight'" in names
     assert notes == (
-        "['agents ppo, dqn skipped: the agents need stable-baselines3 and torch (pip install \"pushenv[rl]\")']"
+        "['ppo, dqn skipped: the agents need stable-baselines3 and torch (pip install \"pushenv[rl]\")']"
     )

@@ -23,12 +23,13 @@ TIME_FIELDS = ("created_utc", "wall_seconds", "workers", "compute_seconds")  # w
 @pytest.fixture(scope="module")
 def local_ray(coarse):
     def register(kwargs=coarse):
-        import pushenv_planners
+        import warnings
 
-        pushenv_planners.register_policy(
-            "test-approach-push",
-            lambda scenario="paper", **kw: pushenv_planners.make_policy("approach-push", scenario, **kwargs),
-        )
+        from pushenv import policies
+
+        with warnings.catch_warnings():  # Ray may run the hook in a process that has it already
+            warnings.simplefilter("ignore")
+            policies.register("test-approach-push", "pushenv_planners.loading:approach_push_policy", **kwargs)
 
     register()
     ray.init(

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+import pushenv.policies
 import pushenv_planners
 from pushenv.evaluation import figures
 from pushenv.evaluation.policies import PolicyRequest
@@ -36,13 +37,15 @@ def test_any_fixed_threshold_is_a_policy_name():
     check_policy_names(["fixed-7.5-best", "fixed-3"])
     # Bad names of the family are named as such (not taken for model files by their dot).
     for bad in ("fixed-0-best", "fixed-95.5", "fixed-7.5-worst", "fixed-07"):
-        with pytest.raises(ValueError, match=rf"'{bad}': not a valid name of the form fixed-<deg>\[-best\]"):
+        with pytest.raises(ValueError, match=rf"'{bad}': not a valid name of the form fixed-<deg>"):
             check_policy_names([bad])
     with pytest.raises(ValueError, match=r"policy 'fixed-95.5': not a valid name of the form fixed-<deg>"):
         build_policy(PolicyRequest("fixed-95.5"), "paper")
-    with pytest.raises(ValueError, match=r"unknown planner 'fixed-95'.*or fixed-<deg>\[-best\]"):
-        pushenv_planners.make_policy("fixed-95")
-    assert pushenv_planners.is_policy_name("fixed-2.5") and not pushenv_planners.is_policy_name("fixed-2.5-worst")
+    with pytest.raises(ValueError, match=r"'fixed-95': not a valid name of the form fixed-<deg> .*0 < deg <= 90"):
+        pushenv.policies.make("fixed-95")
+    assert pushenv.policies.spec("fixed-2.5").kwargs["deg"] == 2.5
+    with pytest.raises(ValueError, match="'fixed-2.5-worst': not a valid name of the form fixed-<deg>"):
+        pushenv.policies.spec("fixed-2.5-worst")
 
 
 def test_a_fixed_threshold_by_name_builds_that_threshold():
@@ -88,15 +91,9 @@ def test_paired_permutation_test_by_hand():
 
 
 @pytest.fixture
-def coarse_repush(monkeypatch, coarse_planners):
-    """Every re-push name builds on coarse grids (the sweep's names stay as they are)."""
-    make = pushenv_planners.make_policy
-
-    def coarse(name, scenario="paper", **kwargs):
-        extra = coarse_planners if pushenv_planners.is_repush_policy_name(name) else {}
-        return make(name, scenario, **{**extra, **kwargs})
-
-    monkeypatch.setattr(pushenv_planners, "make_policy", coarse)
+def coarse_repush(coarse_registry):
+    """Every planner id builds on coarse grids (the sweep's names stay as they are)."""
+    return coarse_registry
 
 
 def test_threshold_sweep_writes_json_table_and_figure(coarse_repush, tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""Building a re-push policy by name: its planners, its config, its (cached) tables, its rule."""
+"""Building a re-push policy: its planners, its config, its (cached) tables, its threshold rule."""
 
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ from pushenv_planners.cache import CODE_VERSION as PLANNERS_CODE_VERSION
 from pushenv_planners.loading import make_planner_policy
 from pushenv_planners.policy import ApproachPolicy, PushPolicy
 from pushenv_planners.repush.config import RepushConfig, default_config
-from pushenv_planners.repush.names import fixed_threshold, planner_kwargs, rule_name
+from pushenv_planners.repush.names import MAX_FIXED_DEG, fixed_degrees, planner_kwargs, rule_name
 from pushenv_planners.repush.policy import RepushPolicy
 from pushenv_planners.repush.rules import FixedThreshold, ValueThreshold
 from pushenv_planners.repush.tables import CACHE_VERSION, build_tables, cached_tables
 from pushenv_planners.repush.walls import WallAwareApproach
 
-__all__ = ["make_repush_policy"]
+__all__ = ["RULES", "make_repush_policy", "repush_policy"]
 
 # Keywords of the planners that do not shape their tables (left out of the re-push cache key).
 NOT_IN_KEY = ("cache_dir", "progress")
@@ -93,29 +93,44 @@ def _value_rule(
     return ValueThreshold(cached_tables(key, build, kwargs.get("cache_dir")), config)
 
 
-def make_repush_policy(
-    name: str,
+RULES = ("repush", "fixed", "push-only")  # eq. 9's threshold, a fixed phi_a, never
+
+
+def repush_policy(
     scenario: str = "paper",
+    *,
+    rule: str = "repush",
+    best: bool = False,
+    deg: float | None = None,
     make_planner: Callable[..., Any] | None = None,
     config: RepushConfig | None = None,
     noise: NoiseConfig | None = None,
     **planner_overrides: Any,
 ) -> RepushPolicy:
-    """The policy called ``name`` (``REPUSH_POLICY_NAMES``, or ``fixed-<deg>[-best]`` for any
-    fixed threshold, e.g. ``fixed-7.5-best``) on ``scenario``.
+    """The re-push policy of threshold ``rule`` on ``scenario`` (what every re-push id registers).
 
+    ``rule``: ``"repush"`` (eq. 9's threshold), ``"fixed"`` (the fixed threshold ``deg`` [deg],
+    0 < deg <= ``MAX_FIXED_DEG``) or ``"push-only"`` (never re-push); ``best``: our planners'
+    settings (``BEST_SETTINGS``: interpolated values, one-step lookahead, a wall-aware approach)
+    instead of the paper's discretization (``PAPER_SETTINGS``).
     ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planner policies
     (default: ``pushenv_planners.loading.make_planner_policy``); ``planner_overrides`` override the
-    variant's planner settings (``scheme``, ``act``, grids, ``params``: see ``planners``).
+    variant's planner settings (``scheme``, ``act``, grids, ``params``: see ``pushenv_planners``).
     ``noise``: the world's noise when it is not the scenario's (a noise sweep); the ``-best``
     variants push their particles under it. The eq. 9 tables are cached on disk, keyed by the
     re-push settings and by the planners' problems and solved values.
     """
-    rule, best = rule_name(name)
+    if rule not in RULES:
+        raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
+    if (rule == "fixed") != (deg is not None):
+        raise ValueError(f"a fixed threshold needs deg (and only it does): rule={rule!r}, deg={deg!r}")
+    if deg is not None and not (isinstance(deg, (int, float)) and 0.0 < deg <= MAX_FIXED_DEG):
+        raise ValueError(f"deg must be a threshold in (0, {MAX_FIXED_DEG:g}] degrees, got {deg!r}")
     if config is not None and noise is not None:
-        raise ValueError("make_repush_policy: give the noise in config, or noise without config, not both")
+        raise ValueError("repush_policy: give the noise in config, or noise without config, not both")
     if noise is not None and not isinstance(noise, NoiseConfig):
-        raise TypeError(f"make_repush_policy: noise must be a NoiseConfig or None, got {noise!r}")
+        raise TypeError(f"repush_policy: noise must be a NoiseConfig or None, got {noise!r}")
+    name = (f"fixed-{deg:g}" if rule == "fixed" else rule) + ("-best" if best else "")
     make = make_planner_policy if make_planner is None else make_planner
     kwargs = planner_kwargs(best, planner_overrides)
     params = kwargs.get("params") or PhysicsParams()
@@ -132,5 +147,24 @@ def make_repush_policy(
     elif rule == "push-only":
         threshold_rule = FixedThreshold(math.inf)
     else:
-        threshold_rule = FixedThreshold(fixed_threshold(name))
+        assert deg is not None
+        threshold_rule = FixedThreshold(math.radians(deg))
     return RepushPolicy(approach, push, threshold_rule, config.backoff_steps, name, arrived=arrived, params=params)
+
+
+def make_repush_policy(
+    name: str, scenario: str = "paper", make_planner: Callable[..., Any] | None = None, **kwargs: Any
+) -> RepushPolicy:
+    """The re-push policy called ``name`` (``REPUSH_POLICY_NAMES``, or ``fixed-<deg>[-best]``):
+    ``repush_policy`` with the settings the name stands for (``repush_policy``'s keywords)."""
+    rule, best = rule_name(name)
+    if rule in ("repush", "push-only"):
+        return repush_policy(scenario, rule=rule, best=best, make_planner=make_planner, **kwargs)
+    return repush_policy(
+        scenario,
+        rule="fixed",
+        best=best,
+        deg=fixed_degrees(rule.removeprefix("fixed-")),
+        make_planner=make_planner,
+        **kwargs,
+    )

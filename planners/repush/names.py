@@ -16,6 +16,7 @@ __all__ = [
     "MAX_FIXED_DEG",
     "PAPER_SETTINGS",
     "REPUSH_POLICY_NAMES",
+    "fixed_degrees",
     "fixed_threshold",
     "fixed_threshold_name",
     "is_repush_policy_name",
@@ -45,13 +46,25 @@ FIXED_FAMILY = f"fixed-<deg>[-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimal
 _FIXED_NAME = re.compile(r"fixed-([0-9]+(?:\.[0-9]+)?)(-best)?")
 
 
+def fixed_degrees(text: str) -> float:
+    """The threshold [deg] that ``text`` spells (``"7.5"``: the ``<deg>`` of ``fixed-<deg>[-best]``,
+    one spelling per threshold); ValueError naming the rule otherwise."""
+    if re.fullmatch(r"[0-9]+(?:\.[0-9]+)?", text):
+        deg = float(text)
+        if 0.0 < deg <= MAX_FIXED_DEG and text == f"{deg:g}":
+            return deg
+    raise ValueError(f"{text!r} is no threshold in degrees: {FIXED_FAMILY}")
+
+
 def _fixed_degrees(name: str) -> float | None:
     """phi_a [deg] of a valid ``fixed-<deg>[-best]`` name (one spelling per threshold), else None."""
     match = _FIXED_NAME.fullmatch(name)
     if match is None:
         return None
-    deg = float(match.group(1))
-    return deg if 0.0 < deg <= MAX_FIXED_DEG and match.group(1) == f"{deg:g}" else None
+    try:
+        return fixed_degrees(match.group(1))
+    except ValueError:
+        return None
 
 
 def is_repush_policy_name(name: str) -> bool:

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from pushenv.motions import STEP_LENGTH, STRAIGHT
-from pushenv.observation import OBS_SIZE, DecodedState, decode
 from pushenv.observation import PUSH as ENV_PUSH
+from pushenv.observation import DecodedState
 from pushenv.physics import PhysicsParams
+from pushenv.policies import BasePolicy
 from pushenv_planners.particles import deviation, in_push_reach
 from pushenv_planners.repush.tables import BACKWARD_STRAIGHT
 
@@ -34,7 +35,7 @@ ANGLE_TOLERANCE = 1e-6  # |psi| must exceed phi_a by this much [rad]: phi_0 = 10
 MAX_CLOSING_GAP = STEP_LENGTH  # a push phase that starts short of contact may close at most one step [mm]
 
 
-class RepushPolicy:
+class RepushPolicy(BasePolicy):
     """Fig. 5's mode machine over an approach and a push planner, with SB3's ``predict``.
 
     state: (N, 6) float array per environment: plan mode (0 approach, 1 push, 2 back-off),
@@ -77,13 +78,11 @@ class RepushPolicy:
         """The plan mode of each environment, by name (the evaluator records it with trajectories)."""
         return [PLAN_MODE_NAMES[int(m)] for m in np.asarray(state)[:, MODE]]
 
-    def predict(
-        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    def _predict(
+        self, d: DecodedState, batch: np.ndarray, state: Any, episode_start: Any, deterministic: bool
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Actions (N,) int64 for observations (N, 10), or () for one (10,); the new state (N, 6)."""
-        d = decode(observation)  # ValueError on a malformed observation, before anything else
+        """Actions (N,) for the decoded observations; the new state (N, 6)."""
         n = d.robot_x.shape[0]
-        batch = np.asarray(observation, dtype=np.float64).reshape(n, OBS_SIZE)
         pushing = d.mode == ENV_PUSH
         state = self._begin(n, pushing, state, episode_start)
         r_idx = self.rule.r_index(d.robot_x, d.robot_y, d.object_x, d.object_y, d.goal_x, d.goal_y)
@@ -93,7 +92,7 @@ class RepushPolicy:
         actions = self._act(state, batch, pushing)
         rows = state[:, MODE] == PLAN_PUSH
         state[rows, SPREAD] = self.rule.spread_after(r_idx[rows], spread[rows])
-        return (actions.reshape(()) if np.ndim(observation) == 1 else actions), state  # as SB3
+        return actions, state
 
     def _begin(self, n: int, pushing: np.ndarray, state: Any, episode_start: Any) -> np.ndarray:
         """A copy of ``state`` (checked), with the environments that start an episode reset:

@@ -12,8 +12,9 @@ from typing import Any
 import numpy as np
 
 from pushenv.motions import make_motions
-from pushenv.observation import decode
+from pushenv.observation import DecodedState
 from pushenv.physics import outside_workspace, step_bodies
+from pushenv.policies import BasePolicy
 
 __all__ = ["WallAwareApproach", "WALL_PENALTY"]
 
@@ -21,7 +22,7 @@ WALL_PENALTY = 1e6  # [steps]: a move out of the workspace ends the episode
 PREFERENCE_TIEBREAK = 1e-9  # equal values: the lower motion index
 
 
-class WallAwareApproach:
+class WallAwareApproach(BasePolicy):
     """An approach policy's lookahead with moves that take the robot centre out of the workspace
     ruled out; the same ``predict`` API (stateless: ``state`` passes through).
 
@@ -38,10 +39,9 @@ class WallAwareApproach:
     def __repr__(self) -> str:
         return f"WallAwareApproach({self.policy!r})"
 
-    def predict(
-        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    def _predict(
+        self, d: DecodedState, observation: np.ndarray, state: Any, episode_start: Any, deterministic: bool
     ) -> tuple[np.ndarray, Any]:
-        d = decode(observation)  # ValueError on a malformed observation, before anything else
         args = (d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y)
         params, motions = self.params, self.motions
         n, na = d.robot_x.shape[0], motions.shape[0]
@@ -53,5 +53,4 @@ class WallAwareApproach:
         )
         leaves = np.asarray(outside_workspace(rx1, ry1, params)).reshape(n, na)
         q[leaves] += WALL_PENALTY
-        actions = np.argmin(q + PREFERENCE_TIEBREAK * np.arange(na)[None, :], axis=1).astype(np.int64)
-        return (actions.reshape(()) if np.ndim(observation) == 1 else actions), state
+        return np.argmin(q + PREFERENCE_TIEBREAK * np.arange(na)[None, :], axis=1).astype(np.int64), state

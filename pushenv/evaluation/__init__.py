@@ -1,8 +1,8 @@
 """Evaluation of policies on fixed protocols: runner, statistics, reports and figures.
 
-``evaluate(get_protocol("paper"), [PolicyRequest("straight")])`` runs a protocol for the built-in
-baseline; ``evaluate(..., build=scripts.policies.build_policy)`` for every name of the project
-(planners, agents). ``report`` turns the runs into the JSON record and Markdown table;
+``evaluate(get_protocol("paper"), [PolicyRequest("straight"), PolicyRequest("repush-best")])`` runs a
+protocol for any ids of ``pushenv.policies`` (the baseline, the planners, the agents, model files,
+``module:attr`` factories). ``report`` turns the runs into the JSON record and Markdown table;
 ``scripts.compare`` is the command. Nothing here imports the planners or the agents.
 """
 
@@ -10,8 +10,8 @@ from pushenv.evaluation.policies import (
     Policy,
     PolicyBuilder,
     PolicyRequest,
+    RegistryBuilder,
     StraightPolicy,
-    build_builtin,
     parse_policy,
 )
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR, PROTOCOLS, Episode, Protocol, get_protocol
@@ -29,7 +29,7 @@ __all__ = [
     "Policy",
     "PolicyBuilder",
     "StraightPolicy",
-    "build_builtin",
+    "RegistryBuilder",
     "evaluate",
     "fisher_exact",
     "get_protocol",

@@ -1,35 +1,35 @@
-"""What the evaluator knows of a policy: the ``predict`` seam, a picklable spec, a builder.
+"""What the evaluator knows of a policy: the ``predict`` seam, a picklable request, a builder.
 
 A *policy* is anything with stable-baselines3's ``predict(observation, state, episode_start,
 deterministic) -> (actions, state)`` on batched raw observations (N, 10), exactly as
 ``stable_baselines3.common.evaluation.evaluate_policy`` drives it: a planner, an SB3 model, a
-baseline. The evaluator never looks inside one, and knows no names but its own baseline
-(``"straight"``): the registry of every policy name (planners, agents) sits in the layer above,
-``scripts.policies``, and is handed to the runner as a *builder*.
-
-``PolicyRequest`` (name + keyword arguments) is what travels to worker processes; each worker
-calls the builder once per (spec, scenario, noise) and reuses the policy for its episodes.
+baseline, a user's factory. The evaluator never looks inside one; it names policies by
+``PolicyRequest`` (an id of ``pushenv.policies`` and keyword arguments), which is what travels to
+worker processes. Each worker builds a policy once per (request, scenario, noise) with a
+*builder*: ``RegistryBuilder`` (the default) builds every id of the registry, handing a factory
+the evaluation's context that its spec declares (the world's noise, progress bars, the agents'
+model folder).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from pushenv.motions import STRAIGHT
-from pushenv.observation import decode
+from pushenv import policies
+from pushenv.policies import StraightPolicy
 from pushenv.scenarios import NoiseConfig
 
 __all__ = [
-    "BUILTIN_POLICIES",
     "Policy",
     "PolicyBuilder",
     "PolicyRequest",
+    "RegistryBuilder",
     "StraightPolicy",
-    "build_builtin",
     "parse_policy",
 ]
 
@@ -72,51 +72,53 @@ PolicyBuilder = Callable[[PolicyRequest, str, "NoiseConfig | None"], Policy]
 policies that model it."""
 
 
-class StraightPolicy:
-    """Baseline: always motion 6 (straight ahead, 10 mm per step), whatever it observes.
+@dataclass(frozen=True)
+class RegistryBuilder:
+    """The evaluator's builder of every id in ``pushenv.policies`` (picklable, so workers get it).
 
-    A sanity floor: on ``paper`` it succeeds only where the object sits dead ahead (phi_0 = 0,
-    the goal lies on the robot's heading), since pushing is unstable; elsewhere it fails.
+    ``progress``: the planners' build bars; ``models_dir``: the one folder the agents' models
+    are taken from (None: the shipped folder, then the user's). The world's ``noise`` (when a
+    protocol changes it), ``progress`` and ``models_dir`` reach the factories whose spec declares
+    them (``PolicySpec.context``).
     """
 
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        n = decode(observation).robot_x.shape[0]
-        if np.ndim(observation) == 1:
-            return np.asarray(STRAIGHT, dtype=np.int64), state
-        return np.full(n, STRAIGHT, dtype=np.int64), state
+    progress: bool = True
+    models_dir: Path | None = None
+    specs: tuple[policies.PolicySpec, ...] = ()  # resolved here, so that workers need not know them
 
+    def resolving(self, requests: Iterable[PolicyRequest]) -> RegistryBuilder:
+        """This builder with the specs of ``requests`` resolved now, in this process: a worker
+        process then builds them even if they were registered at run time here (not by a plugin)."""
+        resolved = {request.name: policies.spec(request.name) for request in requests}
+        return replace(self, specs=tuple(resolved.values()))
 
-BUILTIN_POLICIES: dict[str, Callable[..., Policy]] = {"straight": StraightPolicy}
-
-
-def build_builtin(spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None) -> Policy:
-    """The builder that knows the built-in baselines only (the evaluator's default)."""
-    if spec.name not in BUILTIN_POLICIES:
-        raise ValueError(f"unknown policy {spec.name!r}: this builder knows {sorted(BUILTIN_POLICIES)}")
-    try:
-        return BUILTIN_POLICIES[spec.name](**dict(spec.kwargs))
-    except TypeError as exc:
-        raise ValueError(f"policy {spec.label!r}: bad keyword arguments ({exc})") from exc
+    def __call__(self, request: PolicyRequest, scenario: str, noise: NoiseConfig | None = None) -> Policy:
+        spec = next((s for s in self.specs if s.id == request.name), None) or policies.spec(request.name)
+        kwargs = dict(request.kwargs)
+        offered = {"noise": noise, "models_dir": self.models_dir, "progress": None if self.progress else False}
+        for key, value in offered.items():  # None: the factory's default
+            if key in spec.context and value is not None:
+                kwargs.setdefault(key, value)
+        policy: Policy = spec.make(scenario, **kwargs)
+        return policy
 
 
 def parse_policy(text: str) -> PolicyRequest:
-    """``"name"`` or ``"name:key=value,key=value"`` (values parsed as int, float, bool or str)."""
-    name, _, rest = text.partition(":")
+    """``"id"`` or ``"id:key=value,key=value"`` (values parsed as int, float, bool or str).
+
+    ``id`` is a registered id, a model file (``.zip``) or ``module:attr`` (a factory of one's own,
+    ``mymod:make``; ``mymod:make:hidden=64`` gives it keyword arguments): what follows the last
+    ``:`` is keyword arguments only if it holds ``=``."""
+    name, sep, rest = text.rpartition(":")
+    if not sep or "=" not in rest:
+        name, rest = text, ""
     kwargs = []
     for item in filter(None, rest.split(",")):
         key, sep, raw = item.partition("=")
-        if not sep or not key:
+        if not sep or not key.strip():
             raise ValueError(f"policy {text!r}: keyword arguments must look like key=value, got {item!r}")
         kwargs.append((key.strip(), _parse_value(raw.strip())))
     return PolicyRequest(name.strip(), tuple(kwargs))
-
-
 def _parse_value(raw: str) -> Any:
     lowered = raw.lower()
     if lowered in ("true", "false"):

@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 import pushenv
-from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicyRequest, build_builtin
+from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicyRequest, RegistryBuilder
 from pushenv.evaluation.protocols import Episode, Protocol
 from pushenv.motions import STEP_LENGTH
 from pushenv.physics import PhysicsParams
@@ -52,6 +52,7 @@ __all__ = [
 T = TypeVar("T")
 R = TypeVar("R")
 
+DEFAULT_BUILDER = RegistryBuilder()  # every id of pushenv.policies
 CHUNK = 25  # episodes per task, fixed so that results never depend on the worker count
 
 
@@ -201,7 +202,7 @@ _POLICIES: dict[tuple[Any, PolicyRequest, str, NoiseConfig | None], Policy] = {}
 
 
 def get_policy(
-    spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = build_builtin
+    spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = DEFAULT_BUILDER
 ) -> Policy:
     """The policy for (spec, scenario, noise) from ``build``, built on first use in this process."""
     key = (build, spec, scenario, noise)
@@ -292,7 +293,7 @@ def evaluate(
     workers: int | None = None,
     record: Iterable[int] = (),
     progress: bool = True,
-    build: PolicyBuilder = build_builtin,
+    build: PolicyBuilder = DEFAULT_BUILDER,
     backend: Backend | None = None,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
@@ -306,6 +307,8 @@ def evaluate(
     if backend is None:
         backend = LocalPool(default_workers() if workers is None else workers)
     record = tuple(sorted(set(record)))
+    if isinstance(build, RegistryBuilder):  # workers get the specs resolved here (run-time registrations too)
+        build = build.resolving(specs)
     for spec in specs:
         get_policy(spec, protocol.scenario, protocol.noise, build)
     tasks = episode_tasks(protocol, specs, record, build)
