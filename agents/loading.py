@@ -3,16 +3,18 @@
 An SB3 model zip holds ``data`` (JSON; the entries SB3 could not write as JSON are cloudpickle
 pickles, base64 under a ``":serialized:"`` key), the network weights and optimizer state
 (``*.pth``) and two text files. Unpickling runs whatever code the pickle names, so a crafted
-``data`` entry would run inside ``SB3.load`` before any check. Nothing here unpickles:
+``data`` entry would run inside ``SB3.load`` before any check. Nothing here unpickles, and
+nothing imports a module a file names:
 
 - ``data`` is read as JSON; every serialized entry is replaced through SB3's ``custom_objects``
   (which SB3 then uses instead of unpickling) by a stand-in built here: the spaces are the env's
   (after checking the JSON description SB3 writes beside each pickle against them), the policy
-  class is one of ``pushenv_agents.extractor``'s and the buffer classes SB3's (each identified by
-  reading, not running, the pickle: it must be a bare reference to a class of that fixed list),
-  the schedules are rebuilt from the plain JSON values (or the run's configuration), the policy
-  keyword arguments from the JSON description SB3 writes beside their pickle (an activation
-  class only from a fixed list, by name), and the
+  class one of a fixed list (SB3's own policies of PPO, A2C and DQN, and
+  ``pushenv_agents.extractor``'s) and the buffer classes SB3's (each identified by reading, not
+  running, the pickle: it must be a bare reference to a class of that list), the schedules are
+  rebuilt from the plain JSON values or the descriptions SB3 writes beside their pickles (or the
+  run's configuration), the policy keyword arguments from the JSON description SB3 writes beside
+  their pickle (activation and optimizer classes only from fixed lists, by name), and the
   transient training state (last observations, episode-info buffers) is left empty, as SB3
   itself resets it before training;
 - a serialized entry that has no stand-in is refused (``CorruptFileError`` naming the file and
@@ -20,7 +22,9 @@ pickles, base64 under a ``":serialized:"`` key), the network weights and optimiz
 - the ``*.pth`` members are read by SB3 with ``torch.load(weights_only=True)`` (tensors only).
 
 A model that does not fit the env (another observation or action space) is a ``ValueError``
-naming the file, before any network is built.
+naming the file, its spaces and the env's, before any network is built; a model of SB3's own
+policy on the 23 features of ``pushenv_agents.features`` is a ``FeatureFormatError`` naming
+the converter (``python -m pushenv_agents.convert``).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import math
 import pickletools
 import re
 import zipfile
@@ -41,21 +46,34 @@ from gymnasium import spaces
 from pushenv.io import CorruptFileError
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
-from pushenv_agents.config import ALGOS, DQNConfig, TrainConfig
+from pushenv_agents.config import DQNConfig, TrainConfig
 
 SERIALIZED = ":serialized:"
-# The policy classes a model file may name, by (module, qualified name), and the algorithm of each.
-POLICY_CLASSES = {
-    ("pushenv_agents.extractor", "EgocentricActorCriticPolicy"): "ppo",
-    ("pushenv_agents.extractor", "EgocentricDQNPolicy"): "dqn",
+LOADABLE_ALGOS = ("ppo", "a2c", "dqn")  # SB3's algorithms of a discrete action space
+ACTOR_CRITIC, Q_NETWORK = "actor-critic", "q-network"  # the two families of policy class
+_AC, _DQN = "stable_baselines3.common.policies", "stable_baselines3.dqn.policies"
+# The policy classes a model file may name, by (module, qualified name), and the family of each.
+SB3_POLICY_CLASSES = {
+    (_AC, "ActorCriticPolicy"): ACTOR_CRITIC,  # PPO's and A2C's "MlpPolicy"
+    (_AC, "ActorCriticCnnPolicy"): ACTOR_CRITIC,
+    (_AC, "MultiInputActorCriticPolicy"): ACTOR_CRITIC,
+    (_DQN, "DQNPolicy"): Q_NETWORK,  # DQN's "MlpPolicy"
+    (_DQN, "CnnPolicy"): Q_NETWORK,
+    (_DQN, "MultiInputPolicy"): Q_NETWORK,
+}
+PROJECT_POLICY_CLASSES = {
+    ("pushenv_agents.extractor", "EgocentricActorCriticPolicy"): ACTOR_CRITIC,
+    ("pushenv_agents.extractor", "EgocentricDQNPolicy"): Q_NETWORK,
     # the same classes under the import name they had before the package was installed as pushenv_agents
-    ("agents.extractor", "EgocentricActorCriticPolicy"): "ppo",
-    ("agents.extractor", "EgocentricDQNPolicy"): "dqn",
+    ("agents.extractor", "EgocentricActorCriticPolicy"): ACTOR_CRITIC,
+    ("agents.extractor", "EgocentricDQNPolicy"): Q_NETWORK,
 }
-FEATURE_POLICIES = {  # models of SB3's own MLP policies on the features, converted by agents.convert
-    ("stable_baselines3.common.policies", "ActorCriticPolicy"): "ppo",
-    ("stable_baselines3.dqn.policies", "DQNPolicy"): "dqn",
+POLICY_CLASSES = {**SB3_POLICY_CLASSES, **PROJECT_POLICY_CLASSES}
+FEATURE_POLICIES = {  # SB3's MLP policies: on the 23 features, agents.convert converts their models
+    (_AC, "ActorCriticPolicy"): ACTOR_CRITIC,
+    (_DQN, "DQNPolicy"): Q_NETWORK,
 }
+PPO_ENTRIES = ("n_epochs", "clip_range", "batch_size")  # what a PPO saves and an A2C does not
 BUFFER_CLASSES = {
     "rollout_buffer_class": {("stable_baselines3.common.buffers", "RolloutBuffer")},
     "replay_buffer_class": {
@@ -63,6 +81,7 @@ BUFFER_CLASSES = {
         ("stable_baselines3.common.buffers", "NStepReplayBuffer"),
     },
 }
+OBSERVATION_DTYPES = ("float32", "float64")  # a file's Box of the env's observation: the new default, or older
 _SB3_DEFAULT = object()  # a stand-in of None: SB3 sets the entry up itself (or before training)
 EMPTY_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
 
@@ -143,23 +162,7 @@ def global_reference(entry: Any) -> tuple[str, str] | None:
     return found
 
 
-def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
-    """``"ppo"`` or ``"dqn"`` from the policy class an SB3 zip names; CorruptFileError otherwise."""
-    data = read_data(path) if data is None else data
-    reference = global_reference(data.get("policy_class"))
-    if reference in FEATURE_POLICIES:
-        raise FeatureFormatError(
-            f"{path}: a model of SB3's plain MLP policy on the 23 features of agents.features, which the "
-            f"agents now compute inside the policy; convert it (same weights, same actions) with "
-            f"python -m pushenv_agents.convert {path} NEW.zip"
-        )
-    if reference not in POLICY_CLASSES:
-        shown = reference or json.dumps(data.get("policy_class", ""))[:120]
-        raise CorruptFileError(
-            f"{path}: its policy class {shown} is not one of the SB3 policies the agents load "
-            f"({', '.join(f'{m}.{n}' for m, n in POLICY_CLASSES)}); not loaded"
-        )
-    return POLICY_CLASSES[reference]
+# -- spaces --------------------------------------------------------------------------------------
 
 
 def _described_array(text: Any) -> np.ndarray | None:
@@ -172,54 +175,195 @@ def _described_array(text: Any) -> np.ndarray | None:
         return None
 
 
-def _space_mismatch(entry: Any, expected: spaces.Space[Any]) -> str | None:
-    """Why the JSON description of a saved space differs from ``expected`` (None: it matches)."""
+def _numbers(values: Any) -> str:
+    """A bound as one short line: its numbers with 8 significant digits."""
+    flat = np.asarray(values, dtype=np.float64).ravel()
+    text = "[" + " ".join(f"{v:.8g}" for v in flat[:12]) + (" ..." if flat.size > 12 else "") + "]"
+    return text
+
+
+_CLASS_TEXT = re.compile(r"<class '([\w.]+)'>")
+
+
+def describe_saved_space(entry: Any) -> str:
+    """A saved space as one line, from the JSON description SB3 writes beside its pickle (not unpickled)."""
+    if not isinstance(entry, dict):
+        return "no space SB3 describes"
+    kind = entry.get(":type:", "")
+    match = _CLASS_TEXT.fullmatch(kind) if isinstance(kind, str) else None
+    name = match.group(1).rsplit(".", 1)[-1] if match else "an undescribed"
+    if name == "Box":
+        shape = entry.get("_shape")
+        shape_text = str(tuple(shape)) if isinstance(shape, list) else repr(shape)[:40]
+        bounds = []
+        for key in ("low", "high"):
+            saved = _described_array(entry.get(key))
+            bounds.append(_numbers(saved) if saved is not None else repr(entry.get(key))[:60])
+        return f"Box(shape {shape_text}, {str(entry.get('dtype'))[:20]}, low {bounds[0]}, high {bounds[1]})"
+    if name == "Discrete":
+        n, start = str(entry.get("n"))[:20], str(entry.get("start", "0"))[:20]
+        return f"Discrete({n})" if start == "0" else f"Discrete({n}, start={start})"
+    return f"{name} space"
+
+
+def describe_space(space: spaces.Space[Any]) -> str:
+    """``space`` as one line, in the form of ``describe_saved_space``."""
+    if isinstance(space, spaces.Box):
+        return f"Box(shape {space.shape}, {space.dtype}, low {_numbers(space.low)}, high {_numbers(space.high)})"
+    if isinstance(space, spaces.Discrete):
+        n, start = int(space.n), int(space.start)
+        return f"Discrete({n})" if start == 0 else f"Discrete({n}, start={start})"
+    return str(space)
+
+
+def _space_mismatch(entry: Any, expected: spaces.Space[Any], dtypes: tuple[str, ...] | None = None) -> str | None:
+    """Why the JSON description of a saved space differs from ``expected`` (None: it matches).
+    ``dtypes``: the dtypes a Box may have (default: ``expected``'s)."""
     if not isinstance(entry, dict):
         return "no description"
     kind = entry.get(":type:", "")
     if isinstance(expected, spaces.Box):
         if kind != "<class 'gymnasium.spaces.box.Box'>":
-            return f"a {kind or 'space of unknown type'}, not a Box"
+            return "not a Box"
         shape = tuple(entry.get("_shape") or ())
         if shape != expected.shape:
-            return f"a Box of shape {shape}, not {expected.shape}"
-        if entry.get("dtype") != str(expected.dtype):
-            return f"a Box of dtype {entry.get('dtype')}, not {expected.dtype}"
+            return "another shape"
+        allowed = (str(expected.dtype),) if dtypes is None else dtypes
+        if entry.get("dtype") not in allowed:
+            return f"dtype {str(entry.get('dtype'))[:20]}, not {' or '.join(allowed)}"
         low, high = _described_array(entry.get("low")), _described_array(entry.get("high"))
         for name, saved, want in (("low", low, expected.low), ("high", high, expected.high)):
-            # SB3 describes the bounds with numpy's str (8 significant digits)
+            # SB3 describes the bounds with numpy's str (8 significant digits); float32 rounds pi
             if saved is None or saved.shape != (want.size,) or not np.allclose(saved, want.ravel(), rtol=1e-7, atol=0):
-                return f"a Box with other bounds ({name} {entry.get(name)!r})"
+                return f"other bounds ({name})"
         return None
     if isinstance(expected, spaces.Discrete):
         if kind != "<class 'gymnasium.spaces.discrete.Discrete'>":
-            return f"a {kind or 'space of unknown type'}, not Discrete"
+            return "not Discrete"
         n, start = entry.get("n"), entry.get("start", "0")
         if str(n) != str(int(expected.n)) or str(start) != str(int(expected.start)):
-            return f"Discrete({n}, start={start}), not Discrete({int(expected.n)})"
+            return "another number of actions" if str(start) == str(int(expected.start)) else "another start"
         return None
     return f"an unsupported space ({expected})"
 
 
 def check_spaces(
-    path: str | Path, data: dict[str, Any], observation: spaces.Space[Any], action: spaces.Space[Any]
-) -> None:
-    """ValueError naming ``path`` unless the saved observation and action spaces are the expected ones."""
+    path: str | Path,
+    data: dict[str, Any],
+    observation: spaces.Space[Any],
+    action: spaces.Space[Any],
+    dtypes: tuple[str, ...] | None = None,
+) -> str | None:
+    """ValueError naming ``path``, the file's spaces and the expected ones unless the saved
+    observation and action spaces are ``observation`` and ``action`` (a Box observation of one of
+    ``dtypes``, default its own dtype). Returns the saved observation's dtype (None if not a Box)."""
     for key, expected, what in (("observation_space", observation, "observes"), ("action_space", action, "acts in")):
-        why = _space_mismatch(data.get(key), expected)
+        why = _space_mismatch(data.get(key), expected, dtypes if key == "observation_space" else None)
         if why is not None:
             raise ValueError(
-                f"{path}: the model does not fit the env: it {what} {why} (expected {expected}); "
-                "it was not trained by agents.train on pushenv"
+                f"{path}: the model does not fit the env: it {what} {describe_saved_space(data.get(key))} ({why}), "
+                f"but the env gives {describe_space(expected)}; a model file must be trained on the env's own "
+                "observation and motions (docs/agents.md, model files)"
             )
+    dtype = data["observation_space"].get("dtype") if isinstance(observation, spaces.Box) else None
+    return str(dtype) if dtype is not None else None
 
+
+def check_env_spaces(path: str | Path, data: dict[str, Any]) -> str:
+    """``check_spaces`` against the env's observation (float32 or float64) and ``Discrete(20)``;
+    returns the file's observation dtype."""
+    dtype = check_spaces(path, data, observation_space(), spaces.Discrete(N_MOTIONS), OBSERVATION_DTYPES)
+    assert dtype is not None
+    return dtype
+
+
+def observes_features(data: dict[str, Any]) -> bool:
+    """Whether the file's observation space is the 23 features' Box (``pushenv_agents.features``)."""
+    from pushenv_agents.features import feature_space
+
+    return _space_mismatch(data.get("observation_space"), feature_space()) is None
+
+
+def observes_env(data: dict[str, Any]) -> bool:
+    """Whether the file's observation space is the env's Box (float32 or float64)."""
+    return _space_mismatch(data.get("observation_space"), observation_space(), OBSERVATION_DTYPES) is None
+
+
+# -- the algorithm -------------------------------------------------------------------------------
+
+
+def _policy_class_list() -> str:
+    sb3 = ", ".join(name for _, name in SB3_POLICY_CLASSES)
+    return f"SB3's {sb3}, and pushenv_agents.extractor's EgocentricActorCriticPolicy, EgocentricDQNPolicy"
+
+
+def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
+    """``"ppo"``, ``"a2c"`` or ``"dqn"`` from the policy class an SB3 zip names (on the fixed
+    list) and, for an actor-critic policy, the entries only PPO saves. ``FeatureFormatError`` for
+    a model on the 23 features (by its observation space), CorruptFileError otherwise."""
+    data = read_data(path) if data is None else data
+    if observes_features(data):
+        raise FeatureFormatError(
+            f"{path}: a model on the 23 features of pushenv_agents.features (its observation space), which the "
+            f"agents now compute inside the policy; convert it (same weights, same actions) with "
+            f"python -m pushenv_agents.convert {path} NEW.zip"
+        )
+    reference = global_reference(data.get("policy_class"))
+    family = POLICY_CLASSES.get(reference) if reference is not None else None
+    if family is None:
+        shown = reference or json.dumps(data.get("policy_class", ""))[:120]
+        raise CorruptFileError(
+            f"{path}: its policy class {shown} is not one of the policies the agents load ({_policy_class_list()}); "
+            "not loaded"
+        )
+    if family == Q_NETWORK:
+        return "dqn"
+    present = [key for key in PPO_ENTRIES if key in data]
+    if len(present) not in (0, len(PPO_ENTRIES)):
+        missing = [key for key in PPO_ENTRIES if key not in data]
+        raise CorruptFileError(
+            f"{path}: an actor-critic model with PPO's entries {present} but not {missing}: neither PPO nor A2C; "
+            "not loaded"
+        )
+    return "ppo" if present else "a2c"
+
+
+# -- policy_kwargs ---------------------------------------------------------------------------------
 
 MAX_LAYERS, MAX_WIDTH = 8, 4096  # bounds on a file's network: building it allocates before any weight is read
-POLICY_KWARGS = {"net_arch", "optimizer_kwargs", "activation_fn"}  # what agents.config ever sets
-ACTIVATIONS = {  # the activation classes a file may name (as SB3 describes a class: its str), by torch.nn name
-    "<class 'torch.nn.modules.activation.ReLU'>": "ReLU",
-    "<class 'torch.nn.modules.activation.Tanh'>": "Tanh",
+# The activation classes a file may name (as SB3 describes a class: its str), by torch.nn name.
+ACTIVATION_NAMES = (
+    "ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Mish", "SELU", "CELU", "Sigmoid", "Softplus", "Hardswish",
+)  # fmt: skip
+ACTIVATIONS = {f"<class 'torch.nn.modules.activation.{name}'>": name for name in ACTIVATION_NAMES}
+# The optimizer classes a file may name, by torch.optim name, with the keyword arguments each takes
+# (SB3 passes the learning rate itself; every value a plain bool, number or None, betas two numbers).
+_COMMON_OPTIMIZER_ARGS = ("weight_decay", "foreach", "maximize", "capturable", "differentiable")
+OPTIMIZER_ARGS = {
+    "Adam": ("betas", "eps", "amsgrad", "fused", "decoupled_weight_decay", *_COMMON_OPTIMIZER_ARGS),
+    "AdamW": ("betas", "eps", "amsgrad", "fused", *_COMMON_OPTIMIZER_ARGS),
+    "RMSprop": ("alpha", "eps", "momentum", "centered", *_COMMON_OPTIMIZER_ARGS),
+    "SGD": ("momentum", "dampening", "nesterov", "fused", *_COMMON_OPTIMIZER_ARGS),
 }
+OPTIMIZERS = {
+    "<class 'torch.optim.adam.Adam'>": "Adam",
+    "<class 'torch.optim.adamw.AdamW'>": "AdamW",
+    "<class 'torch.optim.rmsprop.RMSprop'>": "RMSprop",
+    "<class 'torch.optim.sgd.SGD'>": "SGD",
+}
+CLASS_KWARGS = {"activation_fn": ACTIVATIONS, "optimizer_class": OPTIMIZERS}  # classes, by name from a fixed list
+# The keyword arguments of SB3's policies a file's policy_kwargs may hold, per family of policy
+# class: the plain-valued ones (features extractors and their arguments are classes and objects).
+_BOOL_KWARGS = {
+    ACTOR_CRITIC: ("ortho_init", "full_std", "use_expln", "squash_output", "share_features_extractor"),
+    Q_NETWORK: (),
+}
+_NUMBER_KWARGS = {ACTOR_CRITIC: ("log_std_init",), Q_NETWORK: ()}
+POLICY_KWARGS = {
+    family: ("net_arch", "activation_fn", "normalize_images", "optimizer_class", "optimizer_kwargs",
+             *_BOOL_KWARGS[family], *_NUMBER_KWARGS[family])
+    for family in (ACTOR_CRITIC, Q_NETWORK)
+}  # fmt: skip
 
 
 def _short(value: Any, limit: int = 60) -> str:
@@ -228,72 +372,169 @@ def _short(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _read_policy_kwargs(data: dict[str, Any]) -> tuple[dict[str, Any] | None, str]:
+def _keys(keys: list[str]) -> str:
+    return ", ".join(_short(k, 40) for k in keys[:5]) + (f" and {len(keys) - 5} more" if len(keys) > 5 else "")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _net_arch_problem(arch: Any, family: str) -> str | None:
+    if arch is None:
+        return None
+    if isinstance(arch, dict) and family == ACTOR_CRITIC:
+        if not set(arch) <= {"pi", "vf"}:
+            return f"net_arch {_short(arch, 120)} has keys other than pi and vf"
+        layers = list(arch.values())
+    else:
+        layers = [arch]
+    for layer in layers:
+        ok = isinstance(layer, list) and len(layer) <= MAX_LAYERS
+        if not (ok and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_WIDTH for n in layer)):
+            return f"net_arch {_short(arch, 120)} is not at most {MAX_LAYERS} layers of 1..{MAX_WIDTH} units"
+    return None
+
+
+def _optimizer_kwargs_problem(value: Any, optimizer: str) -> str | None:
+    if not isinstance(value, dict):
+        return f"optimizer_kwargs {_short(value)} is not an object"
+    unknown = sorted(map(str, set(value) - set(OPTIMIZER_ARGS[optimizer])))
+    if unknown:
+        return f"optimizer_kwargs has key(s) {_keys(unknown)} that torch.optim.{optimizer} does not take from SB3"
+    for key, item in value.items():
+        if key == "betas":
+            ok = isinstance(item, list) and len(item) == 2 and all(_is_number(b) for b in item)
+        else:
+            ok = item is None or isinstance(item, bool) or _is_number(item)
+        if not ok:
+            return f"optimizer_kwargs {key} = {_short(item)} is not a plain bool or number"
+    return None
+
+
+def _read_policy_kwargs(data: dict[str, Any], family: str) -> tuple[dict[str, Any] | None, str]:
     """``(plain, "")`` with ``plain`` as ``plain_policy_kwargs`` returns it, or ``(None, why)``
     with ``why`` naming what in the entry is not accepted (never the pickle itself)."""
     kwargs = data.get("policy_kwargs", {})
     if not isinstance(kwargs, dict):
         return None, f"is a JSON {type(kwargs).__name__}, not an object"
-    if SERIALIZED not in kwargs:  # a class cannot be plain JSON: an activation_fn here is not SB3's
-        if "activation_fn" in kwargs:
-            return None, f"has a plain-JSON activation_fn {_short(kwargs['activation_fn'])}"
-        plain = kwargs
+    if SERIALIZED not in kwargs:  # a class cannot be plain JSON: a class entry here is not SB3's
+        classes = sorted(key for key in CLASS_KWARGS if key in kwargs)
+        if classes:
+            return None, f"has a plain-JSON {classes[0]} {_short(kwargs[classes[0]])} (SB3 pickles a class)"
+        plain = dict(kwargs)
     else:
         described = kwargs.get(":type:")
         if described != "<class 'dict'>":
             shown = described[:60] if isinstance(described, str) else "object of no described type"
             return None, f"is a pickled {shown}, not a dict"
         plain = {k: v for k, v in kwargs.items() if k not in (":type:", SERIALIZED)}
-        if "activation_fn" in plain:
-            value = plain["activation_fn"]
-            name = ACTIVATIONS.get(value) if isinstance(value, str) else None
-            if name is None:
-                return None, f"has activation_fn {_short(value)}, which is neither ReLU nor Tanh"
-            plain["activation_fn"] = name
-    extra = sorted(map(str, set(plain) - POLICY_KWARGS))
+        for key, names in CLASS_KWARGS.items():
+            if key in plain:
+                value = plain[key]
+                name = names.get(value) if isinstance(value, str) else None
+                if name is None:
+                    return None, f"has {key} {_short(value)}, which is not one of torch's {', '.join(names.values())}"
+                plain[key] = name
+    extra = sorted(map(str, set(plain) - set(POLICY_KWARGS[family])))
     if extra:
-        shown = ", ".join(_short(k, 40) for k in extra[:5]) + (f" and {len(extra) - 5} more" if len(extra) > 5 else "")
-        return None, f"has unexpected key(s) {shown}"
+        return None, f"has unexpected key(s) {_keys(extra)}"
+    for key in _BOOL_KWARGS[family] + ("normalize_images",):
+        if key in plain and not isinstance(plain[key], bool):
+            return None, f"has {key} {_short(plain[key])}, not a bool"
+    for key in _NUMBER_KWARGS[family]:
+        if key in plain and not _is_number(plain[key]):
+            return None, f"has {key} {_short(plain[key])}, not a finite number"
+    problem = _net_arch_problem(plain.get("net_arch"), family)
+    if problem is None and "optimizer_kwargs" in plain:
+        problem = _optimizer_kwargs_problem(plain["optimizer_kwargs"], plain.get("optimizer_class", "Adam"))
+    if problem is not None:
+        return None, f"has {problem}"
     return plain, ""
 
 
-def plain_policy_kwargs(data: dict[str, Any]) -> dict[str, Any] | None:
+def plain_policy_kwargs(data: dict[str, Any], family: str = ACTOR_CRITIC) -> dict[str, Any] | None:
     """``policy_kwargs`` as plain values, never unpickled: the JSON entry itself or, when SB3 had to
-    pickle it (an ``activation_fn`` class inside), the JSON description SB3 writes beside the
-    pickle, with ``activation_fn`` as its ``torch.nn`` name. None if it is neither, or if it holds
-    a key other than ``POLICY_KWARGS``."""
-    return _read_policy_kwargs(data)[0]
+    pickle it (a class inside), the JSON description SB3 writes beside the pickle, with
+    ``activation_fn``/``optimizer_class`` as their ``torch.nn``/``torch.optim`` names. None if it
+    is neither, or if it holds anything ``check_policy_kwargs`` refuses."""
+    return _read_policy_kwargs(data, family)[0]
 
 
-def check_sizes(path: str | Path, data: dict[str, Any]) -> None:
-    """CorruptFileError naming ``path`` unless ``policy_kwargs`` holds only a modest ``net_arch``,
-    the optimizer switch the training code sets (``optimizer_kwargs={"fused": bool}``) and a ReLU
-    or Tanh ``activation_fn`` (in SB3's serialized description form)."""
-    kwargs, why = _read_policy_kwargs(data)
+def check_policy_kwargs(path: str | Path, data: dict[str, Any], algo: str) -> dict[str, Any]:
+    """``plain_policy_kwargs`` of ``data``, or CorruptFileError naming ``path`` and what in
+    ``policy_kwargs`` is not accepted: a key other than ``POLICY_KWARGS`` of the algorithm's
+    policies, a value that is not plain (a bool, a finite number; ``optimizer_kwargs`` of plain
+    values the optimizer takes), a ``net_arch`` beyond ``MAX_LAYERS`` x ``MAX_WIDTH``, a class not
+    on ``ACTIVATIONS``/``OPTIMIZERS``."""
+    family = Q_NETWORK if algo == "dqn" else ACTOR_CRITIC
+    kwargs, why = _read_policy_kwargs(data, family)
     if kwargs is None:
         raise CorruptFileError(
-            f"{path}: policy_kwargs {why}; only net_arch, optimizer_kwargs and activation_fn are accepted, "
-            "and an activation_fn only in SB3's serialized description form (ReLU or Tanh); not loaded"
+            f"{path}: policy_kwargs {why}; a {algo.upper()} file's policy_kwargs may hold only "
+            f"{', '.join(POLICY_KWARGS[family])} with plain values (activation_fn and optimizer_class only in "
+            "SB3's serialized description form, by name from fixed lists); not loaded"
         )
-    arch = kwargs.get("net_arch")
-    optimizer = kwargs.get("optimizer_kwargs", {"fused": False})
-    if not (isinstance(optimizer, dict) and set(optimizer) == {"fused"} and isinstance(optimizer["fused"], bool)):
-        raise CorruptFileError(f"{path}: optimizer_kwargs other than fused ({optimizer!r:.120}); not loaded")
-    layers: list[Any] = list(arch.values()) if isinstance(arch, dict) else [] if arch is None else [arch]
-    for layer in layers:
-        ok = isinstance(layer, list) and len(layer) <= MAX_LAYERS
-        if not (ok and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_WIDTH for n in layer)):
-            raise CorruptFileError(
-                f"{path}: net_arch {arch!r:.120} is not at most {MAX_LAYERS} layers of 1..{MAX_WIDTH} units; not loaded"
-            )
+    return kwargs
 
 
-def _constant(entry: Any) -> float | None:
-    """The value of a saved ``FloatSchedule(ConstantSchedule(val=x))``, from its JSON description."""
+# -- stand-ins -------------------------------------------------------------------------------------
+
+_NUMBER = r"([-+]?(?:[0-9.]+(?:[eE][-+]?[0-9]+)?|inf))"
+
+
+def _schedule(entry: Any) -> Any:
+    """A schedule rebuilt from plain values: a number, or the JSON description SB3 writes beside
+    the pickle of a ``FloatSchedule`` of a ``ConstantSchedule`` or ``LinearSchedule`` (or of those
+    two themselves). None if ``entry`` is none of these (a function: not rebuilt)."""
+    from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
+
+    if _is_number(entry):
+        return FloatSchedule(float(entry))
     if not isinstance(entry, dict):
         return None
-    match = re.fullmatch(r"ConstantSchedule\(val=([-+0-9.eE]+|inf)\)", str(entry.get("value_schedule", "")))
-    return float(match.group(1)) if match else None
+    kind = entry.get(":type:")
+    values: dict[str, Any] = entry
+    if kind == "<class 'stable_baselines3.common.utils.FloatSchedule'>":
+        text = str(entry.get("value_schedule", ""))
+        constant = re.fullmatch(rf"ConstantSchedule\(val={_NUMBER}\)", text)
+        if constant:
+            return FloatSchedule(ConstantSchedule(float(constant.group(1))))
+        linear = re.fullmatch(rf"LinearSchedule\(start={_NUMBER}, end={_NUMBER}, end_fraction={_NUMBER}\)", text)
+        if linear is None:
+            return None
+        values = {"start": float(linear.group(1)), "end": float(linear.group(2)), "end_fraction": float(linear.group(3))}
+        kind = "<class 'stable_baselines3.common.utils.LinearSchedule'>"
+    if kind == "<class 'stable_baselines3.common.utils.ConstantSchedule'>" and _is_number(values.get("val")):
+        return FloatSchedule(ConstantSchedule(float(values["val"])))
+    parts = [values.get(k) for k in ("start", "end", "end_fraction")]
+    if kind == "<class 'stable_baselines3.common.utils.LinearSchedule'>" and all(_is_number(v) for v in parts):
+        return FloatSchedule(LinearSchedule(float(parts[0]), float(parts[1]), float(parts[2])))  # type: ignore[arg-type]
+    return None
+
+
+def _policy_class(reference: tuple[str, str]) -> type:
+    """The class of an allowed reference, from a fixed table (nothing imported by the file's name)."""
+    if reference in PROJECT_POLICY_CLASSES:
+        from pushenv_agents.extractor import EgocentricActorCriticPolicy, EgocentricDQNPolicy
+
+        return EgocentricActorCriticPolicy if PROJECT_POLICY_CLASSES[reference] == ACTOR_CRITIC else EgocentricDQNPolicy
+    from stable_baselines3.common.policies import (
+        ActorCriticCnnPolicy,
+        ActorCriticPolicy,
+        MultiInputActorCriticPolicy,
+    )
+    from stable_baselines3.dqn.policies import CnnPolicy, DQNPolicy, MultiInputPolicy
+
+    table: dict[tuple[str, str], type] = {
+        (_AC, "ActorCriticPolicy"): ActorCriticPolicy,
+        (_AC, "ActorCriticCnnPolicy"): ActorCriticCnnPolicy,
+        (_AC, "MultiInputActorCriticPolicy"): MultiInputActorCriticPolicy,
+        (_DQN, "DQNPolicy"): DQNPolicy,
+        (_DQN, "CnnPolicy"): CnnPolicy,
+        (_DQN, "MultiInputPolicy"): MultiInputPolicy,
+    }
+    return table[reference]
 
 
 def stand_ins(
@@ -302,41 +543,52 @@ def stand_ins(
     observation: spaces.Space[Any],
     action: spaces.Space[Any],
     config: TrainConfig | None,
+    for_prediction: bool = False,
 ) -> dict[str, Callable[[], Any]]:
-    """{entry: a function making its stand-in, or None if ``data`` gives no safe way to make it}."""
-    from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
-
-    from pushenv_agents.extractor import POLICIES
-
+    """{entry: a function making its stand-in, or None if ``data`` gives no safe way to make it},
+    for the entries an ``algo`` model saves. ``for_prediction``: a learning-rate or clip-range
+    schedule that cannot be rebuilt (a function) gets a constant 0 (only training reads them; the
+    optimizer's state, its learning rate included, is the file's)."""
     hyper = config.hyper if config is not None else None
 
-    def learning_rate() -> Any:
-        value = data.get("learning_rate")
-        return FloatSchedule(float(value)) if isinstance(value, (int, float)) else None
-
-    def clip(key: str) -> Callable[[], Any]:
+    def schedule(key: str, fallback: str | None = None) -> Callable[[], Any]:
         def make() -> Any:
             if key == "clip_range" and hyper is not None and hasattr(hyper, "clip_range"):
                 return hyper.clip_range
-            return _constant(data.get(key))
+            rebuilt = _schedule(data.get(key))
+            if rebuilt is None and fallback is not None:
+                rebuilt = _schedule(data.get(fallback))
+            if rebuilt is None and for_prediction:
+                from stable_baselines3.common.utils import FloatSchedule
+
+                return FloatSchedule(0.0)
+            return rebuilt
 
         return make
 
     def exploration() -> Any:
+        from stable_baselines3.common.utils import LinearSchedule
+
         values = [data.get(k) for k in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction")]
-        if not all(isinstance(v, (int, float)) for v in values):
+        if not all(_is_number(v) for v in values):
             return None
         return LinearSchedule(float(values[0]), float(values[1]), float(values[2]))  # type: ignore[arg-type]
 
+    def policy_class() -> Any:
+        reference = global_reference(data.get("policy_class"))
+        return _policy_class(reference) if reference in POLICY_CLASSES else None
+
     def policy_kwargs() -> Any:
-        plain = plain_policy_kwargs(data)  # checked by check_sizes first
+        plain = plain_policy_kwargs(data, Q_NETWORK if algo == "dqn" else ACTOR_CRITIC)  # checked first
         if plain is None:
             return None
-        import torch.nn
+        import torch
 
         kwargs = dict(plain)
         if "activation_fn" in kwargs:
-            kwargs["activation_fn"] = getattr(torch.nn, kwargs["activation_fn"])
+            kwargs["activation_fn"] = getattr(torch.nn, kwargs["activation_fn"])  # a name of ACTIVATION_NAMES
+        if "optimizer_class" in kwargs:
+            kwargs["optimizer_class"] = getattr(torch.optim, kwargs["optimizer_class"])  # a name of OPTIMIZERS
         return kwargs
 
     def train_freq() -> Any:
@@ -350,24 +602,30 @@ def stand_ins(
             n_steps = data.get("n_steps", 1)
             if key == "replay_buffer_class" and (not isinstance(n_steps, int) or n_step != (n_steps > 1)):
                 return None
-            return _SB3_DEFAULT  # SB3 picks the same class again from n_steps
+            return _SB3_DEFAULT  # SB3 picks the same class again (from n_steps for DQN)
 
         return make
 
-    return {
+    makers: dict[str, Callable[[], Any]] = {
         "observation_space": lambda: observation,
         "action_space": lambda: action,
-        "policy_class": lambda: POLICIES[algo],
-        "lr_schedule": learning_rate,
-        "clip_range": clip("clip_range"),
-        "clip_range_vf": clip("clip_range_vf"),
-        "exploration_schedule": exploration,
+        "policy_class": policy_class,
+        "learning_rate": schedule("learning_rate"),
+        "lr_schedule": schedule("lr_schedule", "learning_rate"),
         "policy_kwargs": policy_kwargs,
-        "train_freq": train_freq,
-        "rollout_buffer_class": buffer_class("rollout_buffer_class"),
-        "replay_buffer_class": buffer_class("replay_buffer_class"),
         **{key: lambda: _SB3_DEFAULT for key in EMPTY_STATE},
     }
+    if algo == "ppo":
+        makers.update(clip_range=schedule("clip_range"), clip_range_vf=schedule("clip_range_vf"))
+    if algo in ("ppo", "a2c"):
+        makers["rollout_buffer_class"] = buffer_class("rollout_buffer_class")
+    if algo == "dqn":
+        makers.update(
+            exploration_schedule=exploration,
+            train_freq=train_freq,
+            replay_buffer_class=buffer_class("replay_buffer_class"),
+        )
+    return makers
 
 
 def custom_objects(
@@ -377,10 +635,11 @@ def custom_objects(
     observation: spaces.Space[Any],
     action: spaces.Space[Any],
     config: TrainConfig | None = None,
+    for_prediction: bool = False,
 ) -> dict[str, Any]:
     """A stand-in for every serialized entry of ``data`` (see the module docstring); CorruptFileError
     naming the entry for one that has none."""
-    makers = stand_ins(data, algo, observation, action, config)
+    makers = stand_ins(data, algo, observation, action, config, for_prediction)
     objects: dict[str, Any] = {}
     for key, entry in data.items():
         if not is_serialized(entry):
@@ -389,8 +648,8 @@ def custom_objects(
         if value is None:
             kind = entry.get(":type:", "an object")
             raise CorruptFileError(
-                f"{path}: its data entry {key!r} is a pickled {kind} that the agents cannot rebuild "
-                "without unpickling it (which would run code from the file); not loaded"
+                f"{path}: its data entry {key!r} is a pickled {str(kind)[:80]} that the agents cannot rebuild "
+                f"without unpickling it (which would run code from the file) for a {algo.upper()} model; not loaded"
             )
         objects[key] = None if value is _SB3_DEFAULT else value
     return objects
@@ -403,43 +662,54 @@ def load_sb3_model(
     config: TrainConfig | None = None,
     observation: spaces.Space[Any] | None = None,
     action: spaces.Space[Any] | None = None,
+    for_prediction: bool = False,
     **kwargs: Any,
 ) -> Any:
-    """Load a PPO or DQN model without unpickling anything from ``path`` (module docstring).
+    """Load a PPO, A2C or DQN model without unpickling anything from ``path`` (module docstring).
 
     ``algo``: the expected algorithm (None: the one the file names). ``observation``/``action``:
     the spaces the model must have (default: the env's, ``pushenv.observation.observation_space()``
-    and ``Discrete(N_MOTIONS)``). ``config``: the run's configuration, for the training-only
-    entries of a model that will be trained further. ``kwargs`` go to ``SB3.load`` (``env``, ...).
+    in float32 or float64 and ``Discrete(N_MOTIONS)``); the model keeps its file's dtype unless it
+    is loaded onto an ``env`` (then it gets the env's space). ``config``: the run's configuration,
+    for the training-only entries of a model that will be trained further. ``for_prediction``:
+    see ``stand_ins``. ``kwargs`` go to ``SB3.load`` (``env``, ...).
     """
     require_rl()
-    from stable_baselines3 import DQN, PPO
+    from stable_baselines3 import A2C, DQN, PPO
 
+    if algo is not None and algo not in LOADABLE_ALGOS:
+        raise ValueError(f"algo must be one of {list(LOADABLE_ALGOS)}, got {algo!r}")
     data = read_data(path)
     found = detect_algo(path, data)
-    if algo is not None and algo not in ALGOS:
-        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
     if algo is not None and found != algo:
         raise ValueError(f"{path}: a {found.upper()} model, not {algo.upper()}")
-    observation = observation_space() if observation is None else observation
+    if observation is None:
+        observation = observation_space()
+        dtypes: tuple[str, ...] | None = OBSERVATION_DTYPES
+    else:
+        dtypes = None
     action = spaces.Discrete(N_MOTIONS) if action is None else action
-    check_spaces(path, data, observation, action)
-    check_sizes(path, data)
-    objects = custom_objects(path, data, found, observation, action, config)
-    cls = PPO if found == "ppo" else DQN
+    dtype = check_spaces(path, data, observation, action, dtypes)
+    if isinstance(observation, spaces.Box) and dtype != str(observation.dtype) and kwargs.get("env") is None:
+        observation = spaces.Box(observation.low.astype(dtype), observation.high.astype(dtype), dtype=np.dtype(dtype))
+    check_policy_kwargs(path, data, found)
+    objects = custom_objects(path, data, found, observation, action, config, for_prediction)
+    cls = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[found]
     try:
         return cls.load(str(path), device="cpu", custom_objects=objects, **kwargs)
     except Exception as exc:  # torch and key errors from a damaged or foreign file
         raise CorruptFileError(
-            f"{path}: cannot load as an SB3 {found.upper()} model ({type(exc).__name__}: {exc})"
+            f"{path}: cannot load as an SB3 {found.upper()} model ({type(exc).__name__}: {str(exc)[:300]})"
         ) from exc
 
 
-def load_model(path: Path) -> Any:
-    """A model of ``pushenv_agents.train`` for prediction (the errors of ``load_sb3_model``).
+def load_model(path: str | Path) -> Any:
+    """A PPO, A2C or DQN model file for prediction (the errors of ``load_sb3_model``).
 
-    A DQN gets a one-transition replay buffer: prediction never uses it, and the file's
-    ``buffer_size`` (300 000 for the shipped models, 48 MB) then costs nothing.
+    The model holds no training buffer of the file's size: a DQN gets a one-transition replay
+    buffer (the shipped ones name 300 000 transitions, 48 MB), a PPO or A2C a one-step rollout
+    buffer; prediction uses neither. Schedules that cannot be rebuilt get constants
+    (``stand_ins``).
     """
-    kwargs: dict[str, Any] = {"buffer_size": 1} if detect_algo(path) == "dqn" else {}
-    return load_sb3_model(path, **kwargs)
+    kwargs: dict[str, Any] = {"buffer_size": 1} if detect_algo(path) == "dqn" else {"n_steps": 1}
+    return load_sb3_model(path, for_prediction=True, **kwargs)
