@@ -269,14 +269,6 @@ def check_spaces(
     return str(dtype) if dtype is not None else None
 
 
-def check_env_spaces(path: str | Path, data: dict[str, Any]) -> str:
-    """``check_spaces`` against the env's observation (float32 or float64) and ``Discrete(20)``;
-    returns the file's observation dtype."""
-    dtype = check_spaces(path, data, observation_space(), spaces.Discrete(N_MOTIONS), OBSERVATION_DTYPES)
-    assert dtype is not None
-    return dtype
-
-
 def observes_features(data: dict[str, Any]) -> bool:
     """Whether the file's observation space is the 23 features' Box (``pushenv_agents.features``)."""
     from pushenv_agents.features import feature_space
@@ -385,30 +377,30 @@ def _net_arch_problem(arch: Any, family: str) -> str | None:
         return None
     if isinstance(arch, dict) and family == ACTOR_CRITIC:
         if not set(arch) <= {"pi", "vf"}:
-            return f"net_arch {_short(arch, 120)} has keys other than pi and vf"
+            return f"has net_arch {_short(arch, 120)}, whose keys are not pi and vf"
         layers = list(arch.values())
     else:
         layers = [arch]
     for layer in layers:
         ok = isinstance(layer, list) and len(layer) <= MAX_LAYERS
         if not (ok and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_WIDTH for n in layer)):
-            return f"net_arch {_short(arch, 120)} is not at most {MAX_LAYERS} layers of 1..{MAX_WIDTH} units"
+            return f"has net_arch {_short(arch, 120)}, which is not at most {MAX_LAYERS} layers of 1..{MAX_WIDTH} units"
     return None
 
 
 def _optimizer_kwargs_problem(value: Any, optimizer: str) -> str | None:
     if not isinstance(value, dict):
-        return f"optimizer_kwargs {_short(value)} is not an object"
+        return f"has optimizer_kwargs {_short(value)}, which is not an object"
     unknown = sorted(map(str, set(value) - set(OPTIMIZER_ARGS[optimizer])))
     if unknown:
-        return f"optimizer_kwargs has key(s) {_keys(unknown)} that torch.optim.{optimizer} does not take from SB3"
+        return f"has optimizer_kwargs key(s) {_keys(unknown)}, which torch.optim.{optimizer} does not take from SB3"
     for key, item in value.items():
         if key == "betas":
             ok = isinstance(item, list) and len(item) == 2 and all(_is_number(b) for b in item)
         else:
             ok = item is None or isinstance(item, bool) or _is_number(item)
         if not ok:
-            return f"optimizer_kwargs {key} = {_short(item)} is not a plain bool or number"
+            return f"has optimizer_kwargs {key} = {_short(item)}, which is not a plain bool or number"
     return None
 
 
@@ -449,7 +441,7 @@ def _read_policy_kwargs(data: dict[str, Any], family: str) -> tuple[dict[str, An
     if problem is None and "optimizer_kwargs" in plain:
         problem = _optimizer_kwargs_problem(plain["optimizer_kwargs"], plain.get("optimizer_class", "Adam"))
     if problem is not None:
-        return None, f"has {problem}"
+        return None, problem
     return plain, ""
 
 
@@ -503,7 +495,11 @@ def _schedule(entry: Any) -> Any:
         linear = re.fullmatch(rf"LinearSchedule\(start={_NUMBER}, end={_NUMBER}, end_fraction={_NUMBER}\)", text)
         if linear is None:
             return None
-        values = {"start": float(linear.group(1)), "end": float(linear.group(2)), "end_fraction": float(linear.group(3))}
+        values = {
+            "start": float(linear.group(1)),
+            "end": float(linear.group(2)),
+            "end_fraction": float(linear.group(3)),
+        }
         kind = "<class 'stable_baselines3.common.utils.LinearSchedule'>"
     if kind == "<class 'stable_baselines3.common.utils.ConstantSchedule'>" and _is_number(values.get("val")):
         return FloatSchedule(ConstantSchedule(float(values["val"])))
@@ -649,7 +645,7 @@ def custom_objects(
             kind = entry.get(":type:", "an object")
             raise CorruptFileError(
                 f"{path}: its data entry {key!r} is a pickled {str(kind)[:80]} that the agents cannot rebuild "
-                f"without unpickling it (which would run code from the file) for a {algo.upper()} model; not loaded"
+                f"for a model of {algo.upper()} without unpickling it (which would run code from the file); not loaded"
             )
         objects[key] = None if value is _SB3_DEFAULT else value
     return objects
@@ -694,7 +690,7 @@ def load_sb3_model(
         observation = spaces.Box(observation.low.astype(dtype), observation.high.astype(dtype), dtype=np.dtype(dtype))
     check_policy_kwargs(path, data, found)
     objects = custom_objects(path, data, found, observation, action, config, for_prediction)
-    cls = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[found]
+    cls: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[found]
     try:
         return cls.load(str(path), device="cpu", custom_objects=objects, **kwargs)
     except Exception as exc:  # torch and key errors from a damaged or foreign file

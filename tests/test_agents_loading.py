@@ -161,23 +161,31 @@ def test_policy_kwargs_are_rebuilt_from_their_description_not_unpickled(tmp_path
     torch.testing.assert_close(probs[0], probs[1], rtol=0, atol=0)
 
 
-ONLY_SERIALIZED = re.escape(
-    "only net_arch, optimizer_kwargs and activation_fn are accepted, "
-    "and an activation_fn only in SB3's serialized description form (ReLU or Tanh); not loaded"
+ONLY_SERIALIZED = (
+    re.escape("a PPO file's policy_kwargs may hold only net_arch, activation_fn, ")
+    + ".*"
+    + re.escape(
+        "(activation_fn and optimizer_class only in SB3's serialized description form, by name from fixed lists)"
+    )
+    + "; not loaded"
 )
 
 
 @pytest.mark.parametrize(
     ("change", "why"),
     [
-        (  # a class off the list
-            {"activation_fn": "<class 'torch.nn.modules.activation.GELU'>"},
-            "has activation_fn \"<class 'torch.nn.modules.activation.GELU'>\", which is neither ReLU nor Tanh",
+        (  # a class off the list (it needs arguments SB3 never passes)
+            {"activation_fn": "<class 'torch.nn.modules.activation.Threshold'>"},
+            "has activation_fn \"<class 'torch.nn.modules.activation.Threshold'>\", which is not one of torch's ReLU,",
         ),
         ({"activation_fn": "<built-in function system>"}, "has activation_fn '<built-in function system>', which is"),
-        ({"activation_fn": 3}, "has activation_fn 3, which is neither ReLU nor Tanh"),
+        ({"activation_fn": 3}, "has activation_fn 3, which is not one of torch's ReLU"),
+        ({"optimizer_class": "<class 'subprocess.Popen'>"}, "has optimizer_class \"<class 'subprocess.Popen'>\""),
         ({":type:": "<class 'builtins.object'>"}, "is a pickled <class 'builtins.object'>, not a dict"),
-        ({"lr": 1.0}, "has unexpected key(s) 'lr'"),  # a key the training code never sets
+        ({"lr": 1.0}, "has unexpected key(s) 'lr'"),  # not a keyword argument of SB3's policies
+        ({"features_extractor_class": "<class 'os.system'>"}, "has unexpected key(s) 'features_extractor_class'"),
+        ({"ortho_init": "False"}, "has ortho_init 'False', not a bool"),
+        ({"log_std_init": "nan"}, "has log_std_init 'nan', not a finite number"),
     ],
 )
 def test_policy_kwargs_off_the_list_are_refused(change: dict[str, Any], why: str, tmp_path: Path) -> None:
@@ -203,7 +211,9 @@ def test_a_plain_json_activation_fn_is_refused_naming_the_accepted_form(tmp_path
 
     plain = rewrite(pushenv_agents.shipped_model_path("ppo", "random"), tmp_path / "plain.zip", edit)
     with pytest.raises(
-        CorruptFileError, match=r"plain\.zip: policy_kwargs has a plain-JSON activation_fn 'Tanh'; " + ONLY_SERIALIZED
+        CorruptFileError,
+        match=r"plain\.zip: policy_kwargs has a plain-JSON activation_fn 'Tanh' \(SB3 pickles a class\); "
+        + ONLY_SERIALIZED,
     ):
         pushenv_agents.load_agent(plain)
 
@@ -250,22 +260,48 @@ ENV_SPACE = pushenv.observation.observation_space()
 
 
 def _save(algo: str, observation_space: spaces.Box, action_space: spaces.Discrete, path: Path, policy: Any) -> Path:
-    from stable_baselines3 import DQN, PPO
+    from stable_baselines3 import A2C, DQN, PPO
 
-    cls = PPO if algo == "ppo" else DQN
-    extra: dict[str, Any] = {"n_steps": 16, "batch_size": 16} if algo == "ppo" else {"buffer_size": 100}
-    cls(policy, FakeEnv(observation_space, action_space), device="cpu", **extra).save(path)
+    cls = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[algo]
+    extra: dict[str, Any] = {
+        "ppo": {"n_steps": 16, "batch_size": 16},
+        "a2c": {"n_steps": 4},
+        "dqn": {"buffer_size": 100},
+    }
+    cls(policy, FakeEnv(observation_space, action_space), device="cpu", **extra[algo]).save(path)
     return path
+
+
+ENV_TEXT = re.escape(f"but the env gives Box(shape (10,), {ENV_SPACE.dtype}, low [-100 -100 -3.1415927 -100 -100 0 0 0")
 
 
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
 @pytest.mark.parametrize(
     ("observation_space", "action_space", "message"),
     [
-        (ENV_SPACE, spaces.Discrete(5), r"acts in Discrete\(5, start=0\), not Discrete\(20\)"),
-        (feature_space(), spaces.Discrete(20), r"observes a Box of shape \(23,\), not \(10,\)"),
-        (spaces.Box(-1e3, 1e3, (10,), np.float64), spaces.Discrete(20), "observes a Box with other bounds"),
-        (spaces.Box(-100.0, 350.0, (10,), np.float32), spaces.Discrete(20), "of dtype float32"),
+        (
+            ENV_SPACE,
+            spaces.Discrete(5),
+            re.escape("acts in Discrete(5) (another number of actions), but the env gives Discrete(20)"),
+        ),
+        (
+            spaces.Box(-2.0, 2.0, (23,), np.float64),  # the features' shape, not their Box
+            spaces.Discrete(20),
+            re.escape("observes Box(shape (23,), float64, low [-2 -2 -2 -2 -2 -2 -2 -2 -2 -2 -2 -2 ...]") + ".*"
+            r"\(another shape\), " + ENV_TEXT,
+        ),
+        (
+            spaces.Box(-1e3, 1e3, (10,), np.float64),
+            spaces.Discrete(20),
+            re.escape("observes Box(shape (10,), float64, low [-1000 -1000")
+            + r".*\(other bounds \(low\)\), "
+            + ENV_TEXT,
+        ),
+        (
+            spaces.Box(-100.0, 350.0, (10,), np.float32),
+            spaces.Discrete(20),
+            re.escape("observes Box(shape (10,), float32, low [-100 -100 -100") + r".*\(other bounds \(low\)\)",
+        ),
     ],
 )
 def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
@@ -279,12 +315,12 @@ def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
     assert str(path) in str(error.value) and "does not fit the env" in str(error.value)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
 def test_a_model_of_the_features_format_is_refused_then_converted_to_the_same_actions(
-    algo: str, tmp_path: Path
+    algo: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """SB3's own MLP policy on the 23 features: load_agent names the converter, which keeps every action."""
-    from stable_baselines3 import DQN, PPO
+    from stable_baselines3 import A2C, DQN, PPO
 
     from pushenv_agents.convert import main as convert_main
     from pushenv_agents.features import egocentric_features
@@ -294,13 +330,17 @@ def test_a_model_of_the_features_format_is_refused_then_converted_to_the_same_ac
         pushenv_agents.load_agent(old)
     assert convert_main([str(old), str(tmp_path / "new.zip")]) == 0
     policy = pushenv_agents.load_agent(tmp_path / "new.zip")
+    assert type(policy.model).__name__ == algo.upper()
     obs = observations(50)
-    original = (PPO if algo == "ppo" else DQN).load(old, device="cpu")  # the test's own file: plain SB3
+    original = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[algo].load(old, device="cpu")  # the test's own file: plain SB3
     np.testing.assert_array_equal(
         policy.predict(obs)[0], original.predict(egocentric_features(obs), deterministic=True)[0]
     )
-    with pytest.raises(CorruptFileError, match="nothing to convert"):
-        convert_main([str(tmp_path / "new.zip"), str(tmp_path / "again.zip")])
+    capsys.readouterr()
+    assert convert_main([str(tmp_path / "new.zip"), str(tmp_path / "again.zip")]) == 2
+    err = capsys.readouterr().err
+    assert "new.zip: the model already observes the env's observation" in err and "nothing to convert" in err
+    assert not (tmp_path / "again.zip").exists()
 
 
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
