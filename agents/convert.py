@@ -35,8 +35,10 @@ from pushenv_agents.loading import (
     FEATURE_POLICIES,
     check_spaces,
     describe_saved_space,
+    describe_space,
     global_reference,
     observes_env,
+    observes_features,
     read_data,
 )
 
@@ -61,6 +63,12 @@ def convert(source: str | Path, target: str | Path) -> Path:
         raise NothingToConvert(
             f"{source}: the model already observes the env's observation "
             f"({describe_saved_space(data.get('observation_space'))}); nothing to convert: load it as it is"
+        )
+    if not observes_features(data):
+        raise ValueError(
+            f"{source}: not a model on the 23 features of pushenv_agents.features: it observes "
+            f"{describe_saved_space(data.get('observation_space'))}, not {describe_space(feature_space())} "
+            "(nor the env's observation); nothing to convert"
         )
     check_spaces(source, data, feature_space(), spaces.Discrete(N_MOTIONS))
     family = FEATURE_POLICIES.get(global_reference(data.get("policy_class")) or ("", ""))

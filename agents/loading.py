@@ -225,8 +225,8 @@ def _space_mismatch(entry: Any, expected: spaces.Space[Any], dtypes: tuple[str, 
     if isinstance(expected, spaces.Box):
         if kind != "<class 'gymnasium.spaces.box.Box'>":
             return "not a Box"
-        shape = tuple(entry.get("_shape") or ())
-        if shape != expected.shape:
+        shape = entry.get("_shape")
+        if not isinstance(shape, list) or tuple(shape) != expected.shape:
             return "another shape"
         allowed = (str(expected.dtype),) if dtypes is None else dtypes
         if entry.get("dtype") not in allowed:

@@ -283,6 +283,13 @@ def test_the_converter_on_a_model_of_the_env_says_so_in_one_line(
     assert not (tmp_path / "new.zip").exists()
     assert convert_main([str(tmp_path / "missing.zip"), str(tmp_path / "new.zip")]) == 2
     assert "missing.zip' does not exist" in capsys.readouterr().err
+    cartpole = tmp_path / "cartpole.zip"
+    tiny("ppo", gym.make("CartPole-v1")).save(cartpole)
+    assert convert_main([str(cartpole), str(tmp_path / "new.zip")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {cartpole}: not a model on the 23 features of pushenv_agents.features: it observes")
+    assert "Box(shape (4,), float32" in err and "not Box(shape (23,), float32, low [-2 -2" in err
+    assert err.count("\n") == 1 and not (tmp_path / "new.zip").exists()
 
 
 # -- policy_kwargs ---------------------------------------------------------------------------------
@@ -494,3 +501,14 @@ def test_schedules_are_rebuilt_from_their_description_or_stand_in_for_prediction
     assert model.policy.optimizer.param_groups[0]["lr"] == trusted.policy.optimizer.param_groups[0]["lr"]
     with pytest.raises(CorruptFileError, match=r"function\.zip: its data entry 'learning_rate' is a pickled"):
         load_sb3_model(function)  # loaded to be trained further: no made-up schedule
+
+
+@pytest.mark.parametrize("shape", [10, "10", None, [10, 1], {"a": 1}])
+def test_a_space_description_of_an_odd_shape_is_refused_not_crashed_on(
+    shape: Any, models: dict[str, Path], tmp_path: Path
+) -> None:
+    def edit(data: dict[str, Any]) -> None:
+        data["observation_space"]["_shape"] = shape
+
+    with pytest.raises(ValueError, match=r"odd\.zip: the model does not fit the env: it observes Box\(shape .*another"):
+        load_model(rewrite(models["ppo"], tmp_path / "odd.zip", edit))
