@@ -258,11 +258,13 @@ def check_spaces(
     observation and action spaces are ``observation`` and ``action`` (a Box observation of one of
     ``dtypes``, default its own dtype). Returns the saved observation's dtype (None if not a Box)."""
     for key, expected, what in (("observation_space", observation, "observes"), ("action_space", action, "acts in")):
-        why = _space_mismatch(data.get(key), expected, dtypes if key == "observation_space" else None)
+        allowed = dtypes if key == "observation_space" else None
+        why = _space_mismatch(data.get(key), expected, allowed)
         if why is not None:
+            also = f" (a file may hold it as {' or '.join(allowed)})" if allowed and len(allowed) > 1 else ""
             raise ValueError(
                 f"{path}: the model does not fit the env: it {what} {describe_saved_space(data.get(key))} ({why}), "
-                f"but the env gives {describe_space(expected)}; a model file must be trained on the env's own "
+                f"but the env gives {describe_space(expected)}{also}; a model file must be trained on the env's own "
                 "observation and motions (docs/agents.md, model files)"
             )
     dtype = data["observation_space"].get("dtype") if isinstance(observation, spaces.Box) else None

@@ -230,6 +230,7 @@ def test_a_model_of_another_env_is_refused_naming_both_spaces(algo: str, tmp_pat
     message = str(error.value)
     assert message.startswith(f"{path}: the model does not fit the env: it observes Box(shape (4,), float32, low [-4.8")
     assert "(another shape), but the env gives Box(shape (10,), " + f"{env.dtype}, low [-100 -100 -3.1415927" in message
+    assert "(a file may hold it as float32 or float64); a model file must be trained on the env's own" in message
     assert "\n" not in message
 
 
