@@ -35,6 +35,8 @@ class AgentPolicy:
     policies are memoryless: ``state`` is passed through.
     """
 
+    batched = True  # predict takes a batch: the evaluator calls it once per step for all episodes
+
     def __init__(self, model: Any, name: str, path: Path) -> None:
         self.model = model
         self.name = name

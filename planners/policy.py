@@ -36,6 +36,8 @@ def state_args(d: DecodedState) -> tuple[np.ndarray, ...]:
 class PlannerPolicy:
     """Base class: subclasses implement ``choose(decoded) -> actions (N,)``."""
 
+    batched = True  # predict takes a batch: the evaluator calls it once per step for all episodes
+
     def __init__(self, act: str = "lookahead") -> None:
         if act not in ACT_MODES:
             raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")

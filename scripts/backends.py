@@ -181,7 +181,8 @@ class RayBackend:
 def open_backend(args: argparse.Namespace) -> Iterator[Backend]:
     """The backend the flags ask for (see the module docstring), closed at the end."""
     if not (args.ray or args.ray_address):
-        yield LocalPool(args.workers or default_workers())
+        with LocalPool(args.workers or default_workers()) as pool:
+            yield pool
         return
     backend = RayBackend(args.ray_address, num_cpus=args.workers, workers=args.workers)
     try:

@@ -79,6 +79,8 @@ class StraightPolicy:
     the goal lies on the robot's heading), since pushing is unstable; elsewhere it fails.
     """
 
+    batched = True  # predict takes a batch: the evaluator calls it once per step for all episodes
+
     def predict(
         self,
         observation: Any,

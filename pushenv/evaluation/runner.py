@@ -1,17 +1,22 @@
-"""Run protocols for policies: one code path for every policy, episodes in parallel.
+"""Run protocols for policies: one code path for every policy, the episodes of a chunk in lockstep.
 
-Every policy, planner or SB3 model, is driven the same way: batched
-``predict(observation, state, episode_start, deterministic=True)`` on the env's raw
-observations, exactly as ``stable_baselines3.common.evaluation.evaluate_policy`` drives it.
-Episodes run in lockstep in fixed chunks of ``CHUNK`` (one env per episode, one batched
-``predict`` per step for the chunk), so a planner's vectorized ``predict`` is called once per
-step for many episodes. Chunks are fixed by episode index and each episode is reset with its
-own seed, so results do not depend on the number of workers or on scheduling.
+Every policy, planner or SB3 model, is driven the same way: ``predict(observation, state,
+episode_start, deterministic=True)`` on the env's raw observations, as
+``stable_baselines3.common.evaluation.evaluate_policy`` drives it. The episodes of a chunk run
+in lockstep on one native vector env (``pushenv.vector.PushVectorEnv``, one world per episode,
+each reset with its own seed and options): each step calls a batched policy (``is_batched``)
+once on the observations of the episodes still running, with the rows of its ``state`` that
+belong to them; any other policy once per running episode, on its (10,) observation. An episode
+that ends stops; its world idles until the chunk is done. Each episode's outcome is what the
+same episode gives alone on ``gym.make``'s env (``run_episodes(..., lockstep=False)``), so results
+depend neither on the chunks nor on the number of workers or on scheduling.
 
-Chunks run in worker processes (``multiprocessing`` with the forkserver context where it
-exists, spawn otherwise); each worker builds a policy once from its picklable ``PolicyRequest``
-with the caller's builder (``pushenv.evaluation.policies.PolicyBuilder``: the built-in
-baselines by default, every name of the project with ``scripts.policies.build_policy``).
+Chunks (``chunk_size`` consecutive episodes of one policy) run in worker processes
+(``LocalPool``: ``multiprocessing`` with the forkserver context where it exists, spawn
+otherwise, kept for the backend's life) or on any ``Backend``; each worker builds a policy once
+from its picklable ``PolicyRequest`` with the caller's builder
+(``pushenv.evaluation.policies.PolicyBuilder``: the built-in baselines by default, every name of
+the project with ``scripts.policies.build_policy``).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import sys
 import time
 import typing
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -32,13 +38,17 @@ from tqdm import tqdm
 import pushenv
 from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicyRequest, build_builtin
 from pushenv.evaluation.protocols import Episode, Protocol
-from pushenv.motions import STEP_LENGTH
+from pushenv.motions import STEP_LENGTH, TURN_LEFT
+from pushenv.observation import OBS_SIZE
 from pushenv.physics import PhysicsParams
 from pushenv.scenarios import NoiseConfig
+from pushenv.vector import PushVectorEnv
 
 __all__ = [
     "CHUNK",
     "Backend",
+    "chunk_size",
+    "is_batched",
     "EpisodeResult",
     "LocalPool",
     "default_workers",
@@ -52,7 +62,9 @@ __all__ = [
 T = TypeVar("T")
 R = TypeVar("R")
 
-CHUNK = 25  # episodes per task, fixed so that results never depend on the worker count
+CHUNK = 250  # at most this many episodes per task: one lockstep batch
+MIN_CHUNK = 25  # fewer only for a smaller protocol
+TASKS_PER_WORKER = 4  # chunks are made smaller until each worker has this many tasks (load balance)
 
 
 @dataclass
@@ -91,11 +103,122 @@ def straight_line_bound(obj: tuple[float, float], goal: tuple[float, float], par
     return math.ceil(math.sqrt(dx * dx + dy * dy) / STEP_LENGTH - 1e-9)
 
 
+def is_batched(policy: Any) -> bool:
+    """Whether the evaluator calls ``policy`` once per step on the whole batch of observations.
+
+    A policy is batched if its class says so (``batched = True``, as ``pushenv.policies.BasePolicy``
+    does) or if it is a stable-baselines3 model or policy (``BaseAlgorithm``, ``BasePolicy``:
+    SB3's ``predict`` takes a batch), checked only when SB3 is already imported, so that the
+    evaluator never imports it. Any other object is called once per episode and step with that
+    episode's single (10,) observation, ``episode_start`` of shape (1,) and its own ``state``.
+    """
+    if getattr(policy, "batched", False) is True:
+        return True
+    classes = tuple(
+        getattr(sys.modules[module], name)
+        for module, name in _SB3_BATCHED
+        if module in sys.modules and hasattr(sys.modules[module], name)
+    )
+    return bool(classes) and isinstance(policy, classes)
+
+
+_SB3_BATCHED = (
+    ("stable_baselines3.common.base_class", "BaseAlgorithm"),
+    ("stable_baselines3.common.policies", "BasePolicy"),
+)
+
+
+def _has_rows(state: Any, n: int) -> bool:
+    """Whether ``state`` is None, an array with ``n`` rows, or a tuple or list of such."""
+    if state is None:
+        return True
+    if isinstance(state, np.ndarray):
+        return state.ndim >= 1 and state.shape[0] == n
+    return isinstance(state, (tuple, list)) and all(_has_rows(s, n) for s in state)
+
+
+def _check_state(state: Any, n: int, label: str) -> None:
+    if not _has_rows(state, n):
+        shape = getattr(state, "shape", None)
+        raise ValueError(
+            f"policy {label!r} returned a state of type {type(state).__name__} (shape {shape}) for {n} "
+            "observations; the lockstep evaluator needs None, an array with one row per observation, "
+            "or a tuple of such arrays"
+        )
+
+
+def _take_rows(state: Any, keep: np.ndarray) -> Any:
+    """The rows ``keep`` of a batched policy's state (checked by ``_check_state``)."""
+    if state is None:
+        return None
+    if isinstance(state, np.ndarray):
+        return state[keep]
+    return type(state)(_take_rows(s, keep) for s in state)
+
+
 def _plan_modes(policy: Any, state: Any, n: int) -> list[str] | None:
     describe = getattr(policy, "describe_state", None)
     if describe is None or state is None:
         return None
     return [str(m) for m in describe(state)][:n]
+
+
+def _one_action(action: Any, label: str) -> int:
+    a = np.asarray(action)
+    if a.size != 1 or a.dtype.kind not in "iu":
+        raise ValueError(f"policy {label!r} returned {a!r} for one observation; expected one integer action")
+    return int(a.reshape(()))
+
+
+class _Driver:
+    """Calls a policy on the running episodes of a batch and keeps each episode's ``state``.
+
+    Batched: one ``predict`` on the observations of the running episodes, with the rows of the
+    state that belong to them. Per row: one ``predict`` per running episode with its (10,)
+    observation and its own state.
+    """
+
+    def __init__(self, policy: Any, label: str, n: int) -> None:
+        self.policy, self.label = policy, label
+        self.batched = is_batched(policy)
+        self.rows = np.arange(n)  # the episodes the batched state's rows belong to
+        self.state: Any = None
+        self.states: list[Any] = [None] * n  # per row: each episode's own state
+
+    def act(self, obs: np.ndarray, rows: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, list[str] | None]:
+        """Actions (len(rows),) for the episodes ``rows`` (ascending); their plan modes if described."""
+        if not self.batched:
+            actions = np.empty(len(rows), dtype=np.int64)
+            for k, i in enumerate(rows.tolist()):
+                a, self.states[i] = self.policy.predict(
+                    obs[i], state=self.states[i], episode_start=episode_start[i : i + 1], deterministic=True
+                )
+                actions[k] = _one_action(a, self.label)
+            return actions, None
+        if len(rows) != len(self.rows):  # some episodes ended: their rows leave the state
+            self.state = _take_rows(self.state, np.isin(self.rows, rows))
+            self.rows = rows
+        actions, self.state = self.policy.predict(
+            obs[rows], state=self.state, episode_start=episode_start[rows], deterministic=True
+        )
+        _check_state(self.state, len(rows), self.label)
+        actions = np.asarray(actions).reshape(-1)
+        if actions.shape != rows.shape:
+            raise ValueError(f"policy {self.label!r} returned {actions.shape} actions for {len(rows)} observations")
+        if actions.dtype.kind not in "iu":
+            raise ValueError(f"policy {self.label!r} returned actions of dtype {actions.dtype}; expected integers")
+        return actions, None
+
+    def modes(self, rows: np.ndarray) -> list[str | None]:
+        """The plan mode of each episode of ``rows`` (``describe_state``), None where not described."""
+        if self.batched:
+            modes = _plan_modes(self.policy, self.state, len(rows))
+            return list(modes) if modes is not None else [None] * len(rows)
+        out: list[str | None] = []
+        for i in rows.tolist():
+            one = _plan_modes(self.policy, self.states[i], 1)
+            out.append(one[0] if one else None)
+        return out
 
 
 def run_episodes(
@@ -105,91 +228,195 @@ def run_episodes(
     episodes: Sequence[tuple[int, Episode]],
     record: Iterable[int] = (),
     noise: NoiseConfig | None = None,
+    lockstep: bool = True,
 ) -> list[EpisodeResult]:
-    """Run ``episodes`` (protocol index, episode) of ``scenario`` in lockstep with one policy.
+    """Run ``episodes`` (protocol index, episode) of ``scenario`` with one policy.
+
+    ``lockstep`` (default): all episodes at once on one ``PushVectorEnv``, each reset with its
+    own seed and options; each step calls the policy once on the running episodes (``is_batched``;
+    else once per running episode); an episode that ends stops (its world idles until the
+    batch is done). False: one episode after another, each alone on ``gym.make``'s env, the
+    policy called on its one observation per step (as a batch of one if batched): the plain loop
+    the lockstep one must equal, episode for episode.
 
     ``record``: protocol indices whose trajectories (robot, object, env mode, action and, if the
     policy has ``describe_state(state)``, its own mode per step) are kept. ``noise``: the world's
     noise (None: the scenario's).
     """
+    if not lockstep:
+        return [
+            _run_alone(policy, policy_label, scenario, index, episode, index in set(record), noise)
+            for index, episode in episodes
+        ]
     record = set(record)
     n = len(episodes)
+    if n == 0:
+        return []
     noise_kwargs = {} if noise is None else asdict(noise)  # the env's wheel_slip_std, push_deflection_std
-    envs = [gym.make(pushenv.ENV_ID, scenario=scenario, **noise_kwargs) for _ in range(n)]
-    params: PhysicsParams = envs[0].unwrapped.params  # type: ignore[attr-defined]
-    obs = np.empty((n, pushenv.observation.OBS_SIZE), dtype=np.float64)
-    bounds, trajectories = [], []
-    for i, (index, episode) in enumerate(episodes):
-        o, info = envs[i].reset(seed=episode.seed, options=dict(episode.options) if episode.options else None)
-        obs[i] = o
-        bounds.append(straight_line_bound(info["object"], info["goal"], params))
-        trajectories.append(_new_trajectory(info) if index in record else None)
-    done = np.zeros(n, dtype=bool)
+    env = PushVectorEnv(num_envs=n, scenario=scenario, **noise_kwargs)
+    obs, starts = _reset_each(env, [episode for _, episode in episodes])
+    bounds = [straight_line_bound(tuple(o), tuple(g), env.params) for o, g in zip(starts["object"], starts["goal"])]
+    trajectories = [
+        _new_trajectory({k: starts[k][i] for k in starts}) if index in record else None
+        for i, (index, _) in enumerate(episodes)
+    ]
+    recorded = np.array([t is not None for t in trajectories])
+    driver = _Driver(policy, policy_label, n)
+    running = np.ones(n, dtype=bool)
     episode_start = np.ones(n, dtype=bool)
     steps = np.zeros(n, dtype=np.int64)
     returns = np.zeros(n)
-    final: list[dict[str, Any]] = [{} for _ in range(n)]
-    ends = [(False, False) for _ in range(n)]
-    state: Any = None
-    while not done.all():
-        actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
-        actions = np.asarray(actions).reshape(-1)
-        if actions.shape != (n,):
-            raise ValueError(f"policy {policy_label!r} returned {actions.shape} actions for {n} observations")
-        modes = _plan_modes(policy, state, n) if record else None
-        episode_start[:] = False
-        for i in map(int, np.flatnonzero(~done)):
-            o, reward, terminated, truncated, info = envs[i].step(int(actions[i]))
-            obs[i] = o
-            steps[i] += 1
-            returns[i] += reward
-            traj = trajectories[i]
-            if traj is not None:
-                _append(traj, info, int(actions[i]), modes[i] if modes else None)
-            if terminated or truncated:
-                done[i] = True
-                final[i] = info
-                ends[i] = (bool(terminated), bool(truncated))
-    for env in envs:
-        env.close()
-    results = []
-    for i, (index, episode) in enumerate(episodes):
-        success = bool(final[i]["is_success"])
-        terminated, truncated = ends[i]
-        results.append(
-            EpisodeResult(
-                policy=policy_label,
-                index=index,
-                seed=episode.seed,
-                label=episode.label,
-                success=success,
-                failure=terminated and not success,
-                truncated=truncated and not terminated,
-                steps=int(steps[i]),
-                n_repush=int(final[i].get("n_repush", 0)),
-                episode_return=float(returns[i]),
-                bound=bounds[i],
-                trajectory=trajectories[i],
-            )
+    success = np.zeros(n, dtype=bool)
+    n_repush = np.zeros(n, dtype=np.int64)
+    ends = np.zeros((n, 2), dtype=bool)  # terminated, truncated
+    actions = np.full(n, IDLE, dtype=np.int64)
+    rows = np.arange(n)
+    while rows.size:
+        acts, _ = driver.act(obs, rows, episode_start)
+        modes = driver.modes(rows) if recorded[rows].any() else None
+        actions[:] = IDLE
+        actions[rows] = acts
+        episode_start[rows] = False
+        try:
+            obs, reward, terminated, truncated, info = env.step(actions)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"policy {policy_label!r}: {exc}") from exc
+        steps[rows] += 1
+        returns[rows] += reward[rows]
+        if modes is not None:
+            for k, i in enumerate(rows.tolist()):
+                traj = trajectories[i]
+                if traj is not None:
+                    _append(traj, _row(info, i), int(acts[k]), modes[k])
+        done = (terminated | truncated)[rows]
+        if done.any():
+            ended = rows[done]
+            success[ended] = info["is_success"][ended]
+            n_repush[ended] = info["n_repush"][ended]
+            ends[ended, 0], ends[ended, 1] = terminated[ended], truncated[ended]
+            running[ended] = False
+            rows = rows[~done]
+    env.close()
+    return [
+        EpisodeResult(
+            policy=policy_label,
+            index=index,
+            seed=episode.seed,
+            label=episode.label,
+            success=bool(success[i]),
+            failure=bool(ends[i, 0] and not success[i]),
+            truncated=bool(ends[i, 1] and not ends[i, 0]),
+            steps=int(steps[i]),
+            n_repush=int(n_repush[i]),
+            episode_return=float(returns[i]),
+            bound=bounds[i],
+            trajectory=trajectories[i],
         )
-    return results
+        for i, (index, episode) in enumerate(episodes)
+    ]
+
+
+IDLE = TURN_LEFT  # the action of a world whose episode has ended: turning in place ends nothing
+
+
+def _reset_each(env: PushVectorEnv, episodes: Sequence[Episode]) -> tuple[np.ndarray, dict[str, list[Any]]]:
+    """Reset sub-env i with episode i's seed and options (one reset for each distinct options);
+    the observations and each episode's start (robot, object, goal, mode) from the reset infos."""
+    n = len(episodes)
+    seeds = [e.seed for e in episodes]
+    groups: list[tuple[dict[str, Any] | None, list[int]]] = []
+    for i, episode in enumerate(episodes):
+        options = dict(episode.options) if episode.options else None
+        for opts, members in groups:
+            if opts == options:
+                members.append(i)
+                break
+        else:
+            groups.append((options, [i]))
+    obs = np.empty((n, OBS_SIZE))
+    starts: dict[str, list[Any]] = {key: [None] * n for key in ("robot", "object", "goal", "mode")}
+    for options, members in groups:
+        mask = np.zeros(n, dtype=bool)
+        mask[members] = True
+        o, info = env.reset(seed=seeds, options={**(options or {}), "reset_mask": mask})
+        obs[mask] = o[mask]
+        for key, values in starts.items():
+            for i in members:
+                values[i] = info[key][i]
+    return obs, starts
+
+
+def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
+    return {key: info[key][i] for key in ("robot", "object", "mode")}
+
+
+def _run_alone(
+    policy: Any,
+    label: str,
+    scenario: str,
+    index: int,
+    episode: Episode,
+    record: bool,
+    noise: NoiseConfig | None,
+) -> EpisodeResult:
+    """One episode alone on ``gym.make``'s env, the policy called on its one observation per step."""
+    noise_kwargs = {} if noise is None else asdict(noise)
+    env = gym.make(pushenv.ENV_ID, scenario=scenario, **noise_kwargs)
+    o, info = env.reset(seed=episode.seed, options=dict(episode.options) if episode.options else None)
+    params: PhysicsParams = env.unwrapped.params  # type: ignore[attr-defined]
+    bound = straight_line_bound(info["object"], info["goal"], params)
+    trajectory = _new_trajectory(info) if record else None
+    batched = is_batched(policy)
+    state: Any = None
+    start = np.ones(1, dtype=bool)
+    steps, total, terminated, truncated = 0, 0.0, False, False
+    while not (terminated or truncated):
+        a, state = policy.predict(o[None] if batched else o, state=state, episode_start=start, deterministic=True)
+        action = _one_action(a, label)
+        mode = _plan_modes(policy, state, 1) if record else None
+        start = np.zeros(1, dtype=bool)
+        o, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        total += float(reward)
+        if trajectory is not None:
+            _append(trajectory, info, action, mode[0] if mode else None)
+    env.close()
+    success = bool(info["is_success"])
+    return EpisodeResult(
+        policy=label,
+        index=index,
+        seed=episode.seed,
+        label=episode.label,
+        success=success,
+        failure=bool(terminated) and not success,
+        truncated=bool(truncated) and not terminated,
+        steps=steps,
+        n_repush=int(info.get("n_repush", 0)),
+        episode_return=total,
+        bound=bound,
+        trajectory=trajectory,
+    )
 
 
 def _new_trajectory(info: dict[str, Any]) -> dict[str, list[Any]]:
     return {
-        "robot": [list(info["robot"])],
-        "object": [list(info["object"])],
-        "goal": list(info["goal"]),
-        "mode": [info["mode"]],
+        "robot": [_floats(info["robot"])],
+        "object": [_floats(info["object"])],
+        "goal": _floats(info["goal"]),
+        "mode": [str(info["mode"])],
         "action": [],
         "plan_mode": [],
     }
 
 
+def _floats(values: Any) -> list[float]:
+    return [float(v) for v in values]
+
+
 def _append(traj: dict[str, list[Any]], info: dict[str, Any], action: int, plan_mode: str | None) -> None:
-    traj["robot"].append(list(info["robot"]))
-    traj["object"].append(list(info["object"]))
-    traj["mode"].append(info["mode"])
+    traj["robot"].append(_floats(info["robot"]))
+    traj["object"].append(_floats(info["object"]))
+    traj["mode"].append(str(info["mode"]))
     traj["action"].append(action)
     if plan_mode is not None:
         traj["plan_mode"].append(plan_mode)
@@ -221,14 +448,15 @@ def _execute(task: Task) -> tuple[PolicyRequest, list[EpisodeResult], float]:
 
 
 def one_thread_per_worker() -> None:
-    """One thread per worker for numpy/torch: the workers already fill the cores (any backend's)."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
+    """One thread per worker for numpy/torch: the workers already fill the cores (any backend's).
 
+    ``OMP_NUM_THREADS`` (unless set) limits torch when it is imported later; torch already
+    imported is limited at once. Torch is not imported here: a worker that runs planners only
+    never loads it."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    torch = sys.modules.get("torch")
+    if torch is not None:
         torch.set_num_threads(1)
-    except ImportError:
-        pass
 
 
 def default_workers() -> int:
@@ -259,22 +487,48 @@ class Backend(typing.Protocol):
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]: ...
 
 
-@dataclass(frozen=True)
 class LocalPool:
-    """The default backend: ``workers`` processes of this machine (1: in this process)."""
+    """The default backend: ``workers`` processes of this machine (1: in this process).
 
-    workers: int
+    The processes start at the first ``map_unordered`` with more than one task and stay until
+    ``close()`` (or the end of a ``with`` block), so that a command that evaluates several
+    protocols starts its workers, and builds its policies in them, once.
+    """
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.workers, int) or self.workers < 1:
-            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
+    def __init__(self, workers: int) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self._workers = workers
+        self._pool: Any = None
+
+    def __repr__(self) -> str:
+        return f"LocalPool(workers={self._workers})"
+
+    @property
+    def workers(self) -> int:
+        """How many tasks run at once."""
+        return self._workers
 
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]:
-        if self.workers == 1 or len(tasks) <= 1:
+        if self._workers == 1 or (len(tasks) <= 1 and self._pool is None):
             yield from map(fn, tasks)
             return
-        with _context().Pool(min(self.workers, len(tasks)), initializer=one_thread_per_worker) as pool:
-            yield from pool.imap_unordered(fn, tasks)
+        if self._pool is None:
+            self._pool = _context().Pool(self._workers, initializer=one_thread_per_worker)
+        yield from self._pool.imap_unordered(fn, tasks)
+
+    def close(self) -> None:
+        """Stop the worker processes (a later ``map_unordered`` starts new ones)."""
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+    def __enter__(self) -> LocalPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 @dataclass
@@ -299,42 +553,58 @@ def evaluate(
 
     ``build(spec, scenario, noise)`` makes each policy (module-level, so that it pickles).
     ``backend`` runs the chunks (default: ``LocalPool(workers)``, ``workers`` defaulting to the
-    machine's cores). ``record``: protocol indices whose trajectories are kept. Each policy is
-    built once here first, so that bad arguments fail before any episode runs and the planners'
-    caches are warm.
+    machine's cores, closed at the end). ``record``: protocol indices whose trajectories are
+    kept. Each policy is built once here first, so that bad arguments fail before any episode
+    runs and the planners' caches are warm. ``progress``: one bar for the protocol, counting
+    episodes (the policies' building first, then every chunk as it ends).
     """
-    if backend is None:
-        backend = LocalPool(default_workers() if workers is None else workers)
+    own = backend is None
+    pool = LocalPool(default_workers() if workers is None else workers) if backend is None else backend
     record = tuple(sorted(set(record)))
-    for spec in specs:
-        get_policy(spec, protocol.scenario, protocol.noise, build)
-    tasks = episode_tasks(protocol, specs, record, build)
-    collected: dict[PolicyRequest, list[EpisodeResult]] = {spec: [] for spec in specs}
-    seconds: dict[PolicyRequest, float] = {spec: 0.0 for spec in specs}
     bar = tqdm(
         total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
     )
     try:
-        for spec, results, sec in backend.map_unordered(_execute, tasks):
+        for k, spec in enumerate(specs):
+            bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(specs)})", refresh=True)
+            get_policy(spec, protocol.scenario, protocol.noise, build)
+        bar.set_postfix_str("")
+        tasks = episode_tasks(protocol, specs, record, build, pool.workers)
+        collected: dict[PolicyRequest, list[EpisodeResult]] = {spec: [] for spec in specs}
+        seconds: dict[PolicyRequest, float] = {spec: 0.0 for spec in specs}
+        for spec, results, sec in pool.map_unordered(_execute, tasks):
             collected[spec].extend(results)
             seconds[spec] += sec
             bar.update(len(results))
     finally:
         bar.close()
+        if own:
+            typing.cast(LocalPool, pool).close()
     return {
         spec.label: PolicyRun(spec, sorted(collected[spec], key=lambda r: r.index), seconds[spec]) for spec in specs
     }
 
 
+def chunk_size(episodes: int, policies: int, workers: int) -> int:
+    """Episodes per task (one lockstep batch): ``CHUNK`` at most, fewer when a protocol's work
+    would otherwise make fewer than ``TASKS_PER_WORKER`` tasks per worker, never below
+    ``MIN_CHUNK`` (or the protocol's size). Results do not depend on it: every episode is reset
+    with its own seed and runs in its own world."""
+    per_policy = -(-TASKS_PER_WORKER * workers // max(policies, 1))  # chunks each policy should make
+    size = -(-episodes // per_policy)
+    return max(1, min(CHUNK, max(size, min(MIN_CHUNK, episodes))))
+
+
 def episode_tasks(
-    protocol: Protocol, specs: Sequence[PolicyRequest], record: Sequence[int], build: PolicyBuilder
+    protocol: Protocol, specs: Sequence[PolicyRequest], record: Sequence[int], build: PolicyBuilder, workers: int = 1
 ) -> list[Task]:
-    """The protocol's work as tasks of ``CHUNK`` episodes per policy, fixed by episode index."""
+    """The protocol's work as tasks of ``chunk_size`` consecutive episodes per policy."""
     indexed = list(enumerate(protocol.episodes))
+    size = chunk_size(len(indexed), len(specs), workers)
     tasks: list[Task] = []
     for spec in specs:
-        for k in range(0, len(indexed), CHUNK):
-            chunk = tuple(indexed[k : k + CHUNK])
-            recorded = tuple(i for i in record if k <= i < k + CHUNK)
+        for k in range(0, len(indexed), size):
+            chunk = tuple(indexed[k : k + size])
+            recorded = tuple(i for i in record if k <= i < k + size)
             tasks.append((build, spec, protocol.scenario, protocol.noise, chunk, recorded))
     return tasks
