@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from pushenv.evaluation.protocols import DEFAULT_EPISODES, MAX_EPISODES, SEEDED, Protocol, get_protocol
 from pushenv.evaluation.runner import default_workers
 
 from .backends import add_backend_options
@@ -32,6 +33,31 @@ def _int_at_least(text: str, low: int) -> int:
 def positive_int(text: str) -> int:
     """An integer >= 1."""
     return _int_at_least(text, 1)
+
+
+def episode_count(text: str) -> int:
+    """A number of episodes for a seeded protocol: an integer from 1 to ``MAX_EPISODES``."""
+    value = _int_at_least(text, 1)
+    if value > MAX_EPISODES:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_EPISODES} (the seeds of random would reach noisy's)")
+    return value
+
+
+def add_episodes_option(parser: argparse.ArgumentParser) -> None:
+    """``--episodes N``: the size of the seeded protocols (``sized_protocol``)."""
+    parser.add_argument(
+        "--episodes",
+        type=episode_count,
+        default=None,
+        metavar="N",
+        help=f"episodes of each seeded protocol ({', '.join(SEEDED)}; seeds following on, so the first "
+        f"{DEFAULT_EPISODES} are the default ones; at most {MAX_EPISODES}); the other protocols keep theirs",
+    )
+
+
+def sized_protocol(name: str, episodes: int | None) -> Protocol:
+    """The protocol ``name``, with ``episodes`` episodes if it is a seeded one (``--episodes``)."""
+    return get_protocol(name, episodes if name in SEEDED else None)
 
 
 def nonnegative_int(text: str) -> int:

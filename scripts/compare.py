@@ -4,6 +4,7 @@
     python -m scripts.compare --quick                          # random, noisy .. noisy-4x on 50 episodes each
     python -m scripts.compare --protocols paper --policies repush fixed-10 fixed-20 push-only
     python -m scripts.compare --protocols paper --policies ppo repush-best --agent-models runs/models
+    python -m scripts.compare --protocols noisy-4x --episodes 2000 --policies repush-best fixed-10-best
 
 For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, every episode),
 ``<out>/<protocol>.md`` (the table it prints) and PNG figures beside them: success rates with
@@ -36,14 +37,22 @@ import pushenv_planners
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicyRequest, parse_policy
-from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
+from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, SEEDED, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
 from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluate, get_policy, run_episodes
 from pushenv.io import atomic_write_text
 from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
 from .backends import RayBackend, open_backend
-from .cli import add_run_options, check_run_options, input_dir, output_dir, run_main
+from .cli import (
+    add_episodes_option,
+    add_run_options,
+    check_run_options,
+    input_dir,
+    output_dir,
+    run_main,
+    sized_protocol,
+)
 from .policies import (
     ProjectPolicies,
     agent_seed,
@@ -86,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--quick", action="store_true", help="smoke run: " + ", ".join(f"{a} -> {b}" for a, b in QUICK_VARIANT.items())
     )
+    add_episodes_option(parser)
     add_run_options(parser)
     return parser
 
@@ -103,8 +113,17 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
     scenarios = tuple(dict.fromkeys(get_protocol(p).scenario for p in protocols))
+    episodes = getattr(args, "episodes", None)
+    if episodes is not None:
+        if args.quick:
+            raise ValueError("--episodes and --quick ask for different protocol sizes; give one")
+        if not any(p in SEEDED for p in protocols):
+            raise ValueError(f"--episodes applies to the seeded protocols {list(SEEDED)}; none of {protocols} is one")
     models = getattr(args, "agent_models", None)
     notes: list[str] = []
+    fixed = [p for p in protocols if p not in SEEDED]
+    if episodes is not None and fixed:
+        notes.append(f"--episodes {episodes}: {', '.join(fixed)} keep their own episodes")
     if args.policies is not None:
         specs = [parse_policy(t) for t in args.policies]
         check_policy_names([s.name for s in specs], scenarios, models)
@@ -226,7 +245,7 @@ def run_protocol(
 ) -> dict[str, Any]:
     """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary
     table; ``aggregate``: the agents whose seed runs (``ppo@k``) are reported across seeds."""
-    protocol = get_protocol(name)
+    protocol = sized_protocol(name, getattr(args, "episodes", None))
     build = ProjectPolicies(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
     start = time.perf_counter()
     runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
@@ -264,6 +283,8 @@ def _run_on(
         print(f"note: {note}")
     models = getattr(args, "agent_models", None)
     settings: dict[str, Any] = {"protocols": protocols, "policies": [s.label for s in all_specs], "workers": workers}
+    if getattr(args, "episodes", None) is not None:
+        settings["episodes"] = args.episodes
     if models is not None:
         settings["agent_models"] = str(models)
     documents = {}
@@ -275,7 +296,8 @@ def _run_on(
             for note in protocol_notes:
                 print(f"note ({name}): {note}")
             documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
-        sweeps = noise_sweeps([get_protocol(p) for p in protocols])
+        episodes = getattr(args, "episodes", None)
+        sweeps = noise_sweeps([sized_protocol(p, episodes) for p in protocols])
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
             table = noise_sweep_table([documents[p] for p in group])
@@ -285,7 +307,8 @@ def _run_on(
             folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
         build = ProjectPolicies(progress=not args.no_progress, models_dir=models)
         planner_specs = [s for s in all_specs if pushenv_planners.is_policy_name(s.name)]
-        for path in planner_figures(planner_specs, [get_protocol(p) for p in protocols], args.out, build):
+        sized = [sized_protocol(p, episodes) for p in protocols]
+        for path in planner_figures(planner_specs, sized, args.out, build):
             folder.record(path)
         for path in agent_figures(all_specs, args.out, models):
             folder.record(path)

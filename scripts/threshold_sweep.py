@@ -3,6 +3,7 @@
     python -m scripts.threshold_sweep                      # best planners: random, noisy .. noisy-4x
     python -m scripts.threshold_sweep --variant paper --protocols paper random
     python -m scripts.threshold_sweep --quick              # the protocols' small variants (50 episodes)
+    python -m scripts.threshold_sweep --protocols noisy noisy-4x --episodes 2000   # larger seeded protocols
 
 The paper compares its value-based threshold with two fixed ones, 10 and 20 deg. This runs
 every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
@@ -30,14 +31,14 @@ from typing import Any
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import PolicyRequest
-from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, get_protocol, protocol_names
+from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, SEEDED, protocol_names
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import Backend, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
 from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name
 
 from .backends import RayBackend, open_backend
-from .cli import add_run_options, check_run_options, output_dir, run_main
+from .cli import add_episodes_option, add_run_options, check_run_options, output_dir, run_main, sized_protocol
 from .policies import ProjectPolicies
 
 DEFAULT_THRESHOLDS = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)  # [deg]
@@ -70,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--quick", action="store_true", help="each protocol's small variant (<name>-small: 50 episodes, paper-small 5)"
     )
+    add_episodes_option(parser)
     add_run_options(parser)
     return parser
 
@@ -102,6 +104,10 @@ def resolve(args: argparse.Namespace) -> list[str]:
     unknown = [n for n in names if n not in protocol_names()]
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
+    if args.episodes is not None and args.quick:
+        raise ValueError("--episodes and --quick ask for different protocol sizes; give one")
+    if args.episodes is not None and not any(n in SEEDED for n in names):
+        raise ValueError(f"--episodes applies to the seeded protocols {list(SEEDED)}; none of {names} is one")
     if len(set(names)) != len(names):
         raise ValueError(f"--protocols repeats a protocol: {names}")
     check_run_options(args)
@@ -126,10 +132,12 @@ def _run_on(backend: Backend, names: list[str], args: argparse.Namespace) -> lis
     )
     build = ProjectPolicies(progress=not args.no_progress)
     settings = {"protocols": names, "variant": args.variant, "phi_a": fixed, "workers": workers}
+    if args.episodes is not None:
+        settings["episodes"] = args.episodes
     documents = []
     with ResultsFolder(out, settings) as folder:
         for name in names:
-            protocol = get_protocol(name)
+            protocol = sized_protocol(name, args.episodes)
             start = time.perf_counter()
             runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
             document = results_document(protocol, runs, time.perf_counter() - start, workers)

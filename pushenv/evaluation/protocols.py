@@ -27,6 +27,9 @@ harsher levels show whether the policies still differ.
 
 500 episodes tell a 71 % success rate from 57 % with room to spare (a two-sided test at 5 % with 80 %
 power needs about 175 per policy); the ``-small`` ones are for smoke runs (``--quick``) and tests.
+The seeded protocols (``SEEDED``) take any number of episodes up to ``MAX_EPISODES``
+(``get_protocol(name, episodes)``, the commands' ``--episodes``), the seeds following on
+(``random`` with 2000: seeds 10_000 .. 11_999), for questions that 500 cannot decide.
 """
 
 from __future__ import annotations
@@ -44,15 +47,20 @@ __all__ = [
     "Episode",
     "Protocol",
     "PROTOCOLS",
+    "DEFAULT_EPISODES",
+    "MAX_EPISODES",
     "QUICK_VARIANT",
+    "SEEDED",
     "get_protocol",
     "scaled_noise",
     "protocol_names",
 ]
 
 EVAL_SEED_FLOOR = 10_000  # every evaluation seed of a random/noisy protocol is >= this; training uses < 10_000
-RANDOM_SEEDS = range(10_000, 10_500)
-NOISY_SEEDS = range(20_000, 20_500)
+DEFAULT_EPISODES = 500  # episodes of each seeded protocol unless resized (``get_protocol(name, episodes)``)
+MAX_EPISODES = 10_000  # random's seeds then end at 19_999, below noisy's first
+RANDOM_SEEDS = range(10_000, 10_000 + DEFAULT_EPISODES)
+NOISY_SEEDS = range(20_000, 20_000 + DEFAULT_EPISODES)
 
 
 @dataclass(frozen=True)
@@ -161,13 +169,39 @@ COMPARISON_PROTOCOLS = ("paper", "random", "noisy", "noisy-2x", "noisy-3x", "noi
 QUICK_VARIANT = {name: f"{name}-small" for name in COMPARISON_PROTOCOLS if name != "paper"}  # what --quick runs
 
 
+# The seeded protocols, which take any number of episodes: (scenario, first seed, noise multiple or None).
+SEEDED: dict[str, tuple[str, int, int | None]] = {
+    "random": ("random", RANDOM_SEEDS.start, None),
+    "noisy": ("noisy", NOISY_SEEDS.start, None),
+    **{f"noisy-{scale}x": ("noisy", NOISY_SEEDS.start, scale) for scale in NOISE_SWEEP},
+}
+
+
 def protocol_names() -> list[str]:
     return list(PROTOCOLS)
 
 
-def get_protocol(name: str) -> Protocol:
-    """The protocol called ``name``; ValueError listing the known ones otherwise."""
+def get_protocol(name: str, episodes: int | None = None) -> Protocol:
+    """The protocol called ``name``; ValueError listing the known ones otherwise.
+
+    ``episodes``: for a seeded protocol (``SEEDED``: ``random``, ``noisy``, ``noisy-2x`` ..
+    ``noisy-4x``), that many episodes, 1 to ``MAX_EPISODES``, with the seeds following on from
+    its first (so its first 500 are the default protocol's); None: the protocol as listed.
+    ValueError for any other protocol or count.
+    """
     try:
-        return PROTOCOLS[name]
+        protocol = PROTOCOLS[name]
     except (KeyError, TypeError):
         raise ValueError(f"unknown protocol {name!r}; choose from {protocol_names()}") from None
+    if episodes is None or (type(episodes) is int and episodes == len(protocol)):
+        return protocol
+    if name not in SEEDED:
+        raise ValueError(
+            f"protocol {name!r} has a fixed set of {len(protocol)} episodes; a number of episodes applies to "
+            f"the seeded protocols {list(SEEDED)} only"
+        )
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
+        raise ValueError(f"episodes must be an integer from 1 to {MAX_EPISODES}, got {episodes!r}")
+    scenario, first, scale = SEEDED[name]
+    sized = _seeded(name, scenario, range(first, first + episodes))
+    return sized if scale is None else _noisier(sized, scale)
