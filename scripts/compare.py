@@ -32,6 +32,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 import pushenv_agents
 import pushenv_planners
 from pushenv.evaluation import figures
@@ -39,8 +41,8 @@ from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicyRequest, parse_policy
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, SEEDED, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
-from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluate, get_policy, run_episodes
-from pushenv.io import atomic_write_text
+from pushenv.evaluation.runner import Backend, PolicyRun, evaluate, get_policy
+from pushenv.io import atomic_write_bytes, atomic_write_text
 from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
 from .backends import RayBackend, open_backend
@@ -205,22 +207,32 @@ def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | 
         return []
 
 
-def trajectory_episode(protocol: Any, policy_run: PolicyRun, build: ProjectPolicies) -> EpisodeResult:
+def trajectory_index(policy_run: PolicyRun) -> int:
     """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
-    index among equals), else ``TRAJECTORY_EPISODE``; re-run here with its trajectory recorded
-    (episodes are deterministic given their seed, so it is the same episode)."""
+    index among equals), else ``TRAJECTORY_EPISODE``."""
     wins = [r for r in policy_run.results if r.success]
-    index = max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
-    policy = get_policy(policy_run.spec, protocol.scenario, protocol.noise, build)
-    (episode,) = run_episodes(
-        policy,
-        policy_run.spec.label,
-        protocol.scenario,
-        [(index, protocol.episodes[index])],
-        record=[index],
-        noise=protocol.noise,
-    )
-    return episode
+    return max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
+
+
+def trajectory_figures(
+    protocol: Any, runs: dict[str, PolicyRun], build: ProjectPolicies, backend: Backend, folder: ResultsFolder, bar: Any
+) -> None:
+    """Each policy's ``trajectory_index`` episode, re-run with its trajectory recorded (episodes
+    are deterministic given their seed, so it is the same episode) and drawn, on the backend's
+    workers; written here as ``<protocol>_trajectory_<policy>.png``."""
+    tasks = []
+    for policy_run in runs.values():
+        index = trajectory_index(policy_run)
+        spec = policy_run.spec
+        tasks.append((build, spec, protocol.scenario, protocol.noise, index, protocol.episodes[index], protocol.name))
+    drawn: dict[str, bytes] = {}
+    for result, png in backend.map_unordered(figures.record_trajectory, tasks):
+        drawn[result.policy] = png
+        bar.update(1)
+    for label in runs:  # in the policies' order
+        path = folder.out / f"{protocol.name}_trajectory_{_safe(label)}.png"
+        atomic_write_bytes(path, drawn[label])
+        folder.record(path)
 
 
 def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
@@ -253,14 +265,9 @@ def run_protocol(
     document = results_document(protocol, runs, wall, backend.workers, aggregate)
     for path in write_results(folder.out, document):
         folder.record(path)
-    folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
-    for label, policy_run in runs.items():
-        episode = trajectory_episode(protocol, policy_run, build)
-        title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
-        title += f", {episode.n_repush} re-push(es)"
-        assert episode.trajectory is not None
-        path = folder.out / f"{name}_trajectory_{_safe(label)}.png"
-        folder.record(figures.trajectory_figure(episode.trajectory, path, title))
+    with tqdm(total=len(runs), unit="figure", desc=f"{name}: figures", disable=args.no_progress, leave=False) as bar:
+        folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
+        trajectory_figures(protocol, runs, build, backend, folder, bar)
     print()
     print(markdown_table(document, pairwise=False))
     print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; pairwise tests in {name}.md")

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,16 +26,23 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
+from pushenv.evaluation.policies import PolicyBuilder, PolicyRequest  # noqa: E402
+from pushenv.evaluation.protocols import Episode  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
-from pushenv.io import atomic_path  # noqa: E402
+from pushenv.evaluation.runner import EpisodeResult, get_policy, run_episodes  # noqa: E402
+from pushenv.io import atomic_path, atomic_write_bytes  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
+from pushenv.scenarios import NoiseConfig  # noqa: E402
 
 __all__ = [
     "success_figure",
     "trajectory_figure",
+    "trajectory_png",
+    "record_trajectory",
     "phases",
     "particles_figure",
     "value_map_figure",
@@ -42,6 +50,7 @@ __all__ = [
     "threshold_sweep_figure",
 ]
 
+DPI = 110
 MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "darkcyan"}
 OBJECT_COLOUR = "tab:red"
 
@@ -49,7 +58,7 @@ OBJECT_COLOUR = "tab:red"
 def _save(fig: Any, path: Path) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -167,6 +176,31 @@ def trajectory_figure(
     trajectory: Mapping[str, Any], path: Path, title: str, params: PhysicsParams | None = None, max_panels: int = 6
 ) -> Path:
     """Fig. 10: the episode's phases side by side, robot and object drawn at every step."""
+    atomic_write_bytes(path, trajectory_png(trajectory, title, params, max_panels))
+    return Path(path)
+
+
+TrajectoryTask = tuple[PolicyBuilder, PolicyRequest, str, "NoiseConfig | None", int, Episode, str]
+
+
+def record_trajectory(task: TrajectoryTask) -> tuple[EpisodeResult, bytes]:
+    """One episode re-run with its trajectory recorded, and its ``trajectory_png``: a task for any
+    ``Backend`` (``build, spec, scenario, noise, index, episode, protocol name``), so that the
+    comparison draws its figures on the workers. The title names the policy, the protocol, the
+    episode and its outcome."""
+    build, spec, scenario, noise, index, episode, protocol = task
+    policy = get_policy(spec, scenario, noise, build)
+    (result,) = run_episodes(policy, spec.label, scenario, [(index, episode)], record=[index], noise=noise)
+    assert result.trajectory is not None
+    title = f"{spec.label} on {protocol}, {result.label}: " + ("success" if result.success else "failure")
+    title += f", {result.n_repush} re-push(es)"
+    return result, trajectory_png(result.trajectory, title)
+
+
+def trajectory_png(
+    trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None = None, max_panels: int = 6
+) -> bytes:
+    """``trajectory_figure``'s PNG file, as bytes."""
     params = params or PhysicsParams()
     robot = np.asarray(trajectory["robot"], dtype=float)
     obj = np.asarray(trajectory["object"], dtype=float)
@@ -181,18 +215,25 @@ def trajectory_figure(
         if a > 0:  # where the previous phases went, faint
             ax.plot(obj[: a + 1, 0], obj[: a + 1, 1], color=OBJECT_COLOUR, alpha=0.25, lw=1)
             ax.plot(robot[: a + 1, 0], robot[: a + 1, 1], color="grey", alpha=0.4, lw=1)
-        for i in range(a, b):
-            colour = MODE_COLOURS.get(modes[i], "grey")
-            ax.add_patch(Circle((robot[i, 0], robot[i, 1]), params.robot_radius, fill=False, lw=0.6, color=colour))
-            tip = robot[i, :2] + params.robot_radius * np.array([np.cos(robot[i, 2]), np.sin(robot[i, 2])])
-            ax.plot([robot[i, 0], tip[0]], [robot[i, 1], tip[1]], color=colour, lw=0.6)
-            ax.add_patch(Circle((obj[i, 0], obj[i, 1]), params.object_radius, fill=False, lw=0.6, color=OBJECT_COLOUR))
+        # Every step's robot (with its heading) and object, as three collections (one artist each).
+        colours = [MODE_COLOURS.get(m, "grey") for m in modes[a:b]]
+        pose = robot[a:b]
+        tips = pose[:, :2] + params.robot_radius * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)
+        robots = [Circle((x, y), params.robot_radius) for x, y in pose[:, :2]]
+        objects = [Circle((x, y), params.object_radius) for x, y in obj[a:b]]
+        ax.add_collection(PatchCollection(robots, facecolors="none", edgecolors=colours, linewidths=0.6))
+        ticks = list(np.stack([pose[:, :2], tips], axis=1))  # a segment per step: centre to heading tip
+        ax.add_collection(LineCollection(ticks, colors=colours, linewidths=0.6))
+        ax.add_collection(PatchCollection(objects, facecolors="none", edgecolors=OBJECT_COLOUR, linewidths=0.6))
         phase_modes = sorted(set(modes[a:b]))
         ax.set_title(f"({chr(ord('a') + k)}) steps {a}-{b - 1}: {'/'.join(phase_modes)}", fontsize=8)
     fig.suptitle(
         f"{title}  (robot: blue pushing, green approaching, teal re-approaching; object red)", fontsize=9, y=1.02
     )
-    return _save(fig, path)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return buffer.getvalue()
 
 
 def particles_figure(
