@@ -4,6 +4,7 @@
     python -m scripts.compare --quick                          # random, noisy .. noisy-4x on 50 episodes each
     python -m scripts.compare --protocols paper --policies repush fixed-10 fixed-20 push-only
     python -m scripts.compare --protocols paper --policies ppo repush-best --agent-models runs/models
+    python -m scripts.compare --protocols noisy-4x --episodes 2000 --policies repush-best fixed-10-best
 
 For each protocol it writes ``<out>/<protocol>.json`` (summaries, paired tests, every episode),
 ``<out>/<protocol>.md`` (the table it prints) and PNG figures beside them: success rates with
@@ -31,19 +32,29 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 import pushenv_agents
 from pushenv import policies
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder, parse_policy
-from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, get_protocol, protocol_names
+from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, SEEDED, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
-from pushenv.evaluation.runner import Backend, EpisodeResult, PolicyRun, evaluate, get_policy, run_episodes
-from pushenv.io import atomic_write_text
+from pushenv.evaluation.runner import Backend, PolicyRun, evaluate, get_policy
+from pushenv.io import atomic_write_bytes, atomic_write_text
 from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
 from .backends import RayBackend, open_backend
-from .cli import add_run_options, check_run_options, input_dir, output_dir, run_main
+from .cli import (
+    add_episodes_option,
+    add_run_options,
+    check_run_options,
+    input_dir,
+    output_dir,
+    run_main,
+    sized_protocol,
+)
 from .policies import check_policy_names, default_policies, expand_agents, refuse_repeats, runs_per_seed
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
@@ -83,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--list-policies", action="store_true", help="print every registered policy id and family, and exit"
     )
+    add_episodes_option(parser)
     add_run_options(parser)
     return parser
 
@@ -100,8 +112,17 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
     scenarios = tuple(dict.fromkeys(get_protocol(p).scenario for p in protocols))
+    episodes = getattr(args, "episodes", None)
+    if episodes is not None:
+        if args.quick:
+            raise ValueError("--episodes and --quick ask for different protocol sizes; give one")
+        if not any(p in SEEDED for p in protocols):
+            raise ValueError(f"--episodes applies to the seeded protocols {list(SEEDED)}; none of {protocols} is one")
     models = getattr(args, "agent_models", None)
     notes: list[str] = []
+    fixed = [p for p in protocols if p not in SEEDED]
+    if episodes is not None and fixed:
+        notes.append(f"--episodes {episodes}: {', '.join(fixed)} keep their own episodes")
     if args.policies is not None:
         specs = [parse_policy(t) for t in args.policies]
         check_policy_names([s.name for s in specs], scenarios, models)
@@ -177,22 +198,32 @@ def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | 
         return []
 
 
-def trajectory_episode(protocol: Any, policy_run: PolicyRun, build: RegistryBuilder) -> EpisodeResult:
+def trajectory_index(policy_run: PolicyRun) -> int:
     """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
-    index among equals), else ``TRAJECTORY_EPISODE``; re-run here with its trajectory recorded
-    (episodes are deterministic given their seed, so it is the same episode)."""
+    index among equals), else ``TRAJECTORY_EPISODE``."""
     wins = [r for r in policy_run.results if r.success]
-    index = max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
-    policy = get_policy(policy_run.spec, protocol.scenario, protocol.noise, build)
-    (episode,) = run_episodes(
-        policy,
-        policy_run.spec.label,
-        protocol.scenario,
-        [(index, protocol.episodes[index])],
-        record=[index],
-        noise=protocol.noise,
-    )
-    return episode
+    return max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
+
+
+def trajectory_figures(
+    protocol: Any, runs: dict[str, PolicyRun], build: RegistryBuilder, backend: Backend, folder: ResultsFolder, bar: Any
+) -> None:
+    """Each policy's ``trajectory_index`` episode, re-run with its trajectory recorded (episodes
+    are deterministic given their seed, so it is the same episode) and drawn, on the backend's
+    workers; written here as ``<protocol>_trajectory_<policy>.png``."""
+    tasks = []
+    for policy_run in runs.values():
+        index = trajectory_index(policy_run)
+        spec = policy_run.spec
+        tasks.append((build, spec, protocol.scenario, protocol.noise, index, protocol.episodes[index], protocol.name))
+    drawn: dict[str, bytes] = {}
+    for result, png in backend.map_unordered(figures.record_trajectory, tasks):
+        drawn[result.policy] = png
+        bar.update(1)
+    for label in runs:  # in the policies' order
+        path = folder.out / f"{protocol.name}_trajectory_{_safe(label)}.png"
+        atomic_write_bytes(path, drawn[label])
+        folder.record(path)
 
 
 def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
@@ -217,7 +248,7 @@ def run_protocol(
 ) -> dict[str, Any]:
     """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary
     table; ``aggregate``: the agents whose seed runs (``ppo@k``) are reported across seeds."""
-    protocol = get_protocol(name)
+    protocol = sized_protocol(name, getattr(args, "episodes", None))
     build = RegistryBuilder(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
     start = time.perf_counter()
     runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
@@ -225,14 +256,9 @@ def run_protocol(
     document = results_document(protocol, runs, wall, backend.workers, aggregate)
     for path in write_results(folder.out, document):
         folder.record(path)
-    folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
-    for label, policy_run in runs.items():
-        episode = trajectory_episode(protocol, policy_run, build)
-        title = f"{label} on {name}, {episode.label}: " + ("success" if episode.success else "failure")
-        title += f", {episode.n_repush} re-push(es)"
-        assert episode.trajectory is not None
-        path = folder.out / f"{name}_trajectory_{_safe(label)}.png"
-        folder.record(figures.trajectory_figure(episode.trajectory, path, title))
+    with tqdm(total=len(runs), unit="figure", desc=f"{name}: figures", disable=args.no_progress, leave=False) as bar:
+        folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
+        trajectory_figures(protocol, runs, build, backend, folder, bar)
     print()
     print(markdown_table(document, pairwise=False))
     print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; pairwise tests in {name}.md")
@@ -258,6 +284,8 @@ def _run_on(
         print(f"note: {note}")
     models = getattr(args, "agent_models", None)
     settings: dict[str, Any] = {"protocols": protocols, "policies": [s.label for s in all_specs], "workers": workers}
+    if getattr(args, "episodes", None) is not None:
+        settings["episodes"] = args.episodes
     if models is not None:
         settings["agent_models"] = str(models)
     documents = {}
@@ -269,7 +297,8 @@ def _run_on(
             for note in protocol_notes:
                 print(f"note ({name}): {note}")
             documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
-        sweeps = noise_sweeps([get_protocol(p) for p in protocols])
+        episodes = getattr(args, "episodes", None)
+        sweeps = noise_sweeps([sized_protocol(p, episodes) for p in protocols])
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
             table = noise_sweep_table([documents[p] for p in group])
@@ -279,7 +308,8 @@ def _run_on(
             folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
         build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
         planner_specs = [s for s in all_specs if not runs_per_seed(s.name)]  # the figures take the re-push planners
-        for path in planner_figures(planner_specs, [get_protocol(p) for p in protocols], args.out, build):
+        sized = [sized_protocol(p, episodes) for p in protocols]
+        for path in planner_figures(planner_specs, sized, args.out, build):
             folder.record(path)
         for path in agent_figures(all_specs, args.out, models):
             folder.record(path)

@@ -18,7 +18,7 @@ from scripts import compare
 
 sb3 = pytest.importorskip("stable_baselines3")
 
-FACTORY = '''
+FACTORY = """
 import numpy as np
 import torch
 
@@ -39,7 +39,7 @@ def make(scenario, hidden=8):
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(10, hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, 20))
     return TorchPolicy(net)
-'''
+"""
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,9 @@ def test_an_sb3_model_file_and_a_factory_are_rows_of_the_comparison(
     assert all(s["episodes"] == 5 for s in doc["summary"])
     # the model file is evaluated as it is: the same episodes as plain SB3's own load
     protocol = get_protocol("paper-small")
-    plain = run_episodes(sb3.PPO.load(own_models / "my_ppo.zip", device="cpu"), "plain", "paper", list(enumerate(protocol.episodes)))
+    plain = run_episodes(
+        sb3.PPO.load(own_models / "my_ppo.zip", device="cpu"), "plain", "paper", list(enumerate(protocol.episodes))
+    )
     assert [r["steps"] for r in doc["runs"]["my_ppo.zip"]] == [r.steps for r in plain]
     assert [r["success"] for r in doc["runs"]["my_ppo.zip"]] == [r.success for r in plain]
 
