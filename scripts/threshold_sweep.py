@@ -7,8 +7,9 @@
 
 The paper compares its value-based threshold with two fixed ones, 10 and 20 deg. This runs
 every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
-(``push-only[-best]``) and the value-based rule (``repush[-best]``, the reference) on the same
-seeds, and tests each against the reference: McNemar on success, the paired permutation test
+(``push-only[-best]``), the value-based rule (``repush[-best]``, the reference) and any
+``--policies`` (one's own agent, say) on the same seeds, and tests each against the reference:
+McNemar on success, the paired permutation test
 on the return (time, a failure also paying its cost: the paper's objective). ``--variant best``
 uses our best planners (the ``-best`` names), ``paper`` the paper's discretization.
 
@@ -30,8 +31,8 @@ from typing import Any
 
 from pushenv.evaluation import figures
 from pushenv.evaluation.manifest import ResultsFolder
-from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
-from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, SEEDED, protocol_names
+from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder, parse_policy
+from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, SEEDED, get_protocol, protocol_names
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import Backend, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
@@ -39,6 +40,7 @@ from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_thresh
 
 from .backends import RayBackend, open_backend
 from .cli import add_episodes_option, add_run_options, check_run_options, output_dir, run_main, sized_protocol
+from .policies import check_policy_names, refuse_repeats
 
 DEFAULT_THRESHOLDS = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)  # [deg]
 SWEEP_PROTOCOLS = tuple(p for p in COMPARISON_PROTOCOLS if p != "paper")  # random and the noise sweep
@@ -69,6 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--quick", action="store_true", help="each protocol's small variant (<name>-small: 50 episodes, paper-small 5)"
+    )
+    parser.add_argument(
+        "--policies",
+        nargs="+",
+        default=[],
+        metavar="ID",
+        help="more policies to test against the reference on the same seeds: ids, model files (.zip) or "
+        "module:attr factories, as in pushenv-compare (default: none)",
     )
     add_episodes_option(parser)
     add_run_options(parser)
@@ -109,6 +119,8 @@ def resolve(args: argparse.Namespace) -> list[str]:
         raise ValueError(f"--episodes applies to the seeded protocols {list(SEEDED)}; none of {names} is one")
     if len(set(names)) != len(names):
         raise ValueError(f"--protocols repeats a protocol: {names}")
+    extra = [parse_policy(text) for text in getattr(args, "policies", [])]
+    check_policy_names([r.name for r in extra], tuple(dict.fromkeys(get_protocol(n).scenario for n in names)))
     check_run_options(args)
     return names
 
@@ -122,6 +134,8 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 def _run_on(backend: Backend, names: list[str], args: argparse.Namespace) -> list[dict[str, Any]]:
     specs, fixed, never, reference = sweep_policies([math.radians(d) for d in args.thresholds], args.variant)
+    specs += [parse_policy(text) for text in getattr(args, "policies", [])]
+    refuse_repeats([s.label for s in specs], " (--policies and the sweep's own)")
     workers = backend.workers
     out: Path = args.out
     where = f"{workers} on Ray" if isinstance(backend, RayBackend) else str(workers)

@@ -141,6 +141,23 @@ def test_threshold_sweep_writes_json_table_and_figure(coarse_repush, tmp_path, c
     assert "thresholds.png" in capsys.readouterr().out
 
 
+def test_threshold_sweep_tests_other_policies_against_the_reference(coarse_repush, tmp_path, capsys):
+    """``--policies``: any id (here the baseline) runs on the same seeds and is tested against eq. 9."""
+    out = tmp_path / "sweep"
+    common = ["--protocols", "paper-small", "--thresholds", "20", "--workers", "1", "--no-progress"]
+    assert threshold_sweep.main([*common, "--policies", "straight", "--out", str(out)]) == 0
+    doc = load_json(out / "paper-small.json")
+    assert [s["policy"] for s in doc["summary"]] == ["fixed-20-best", "push-only-best", "repush-best", "straight"]
+    assert doc["versus"]["straight"]["only"] == sum(
+        r["success"] and not q["success"] for r, q in zip(doc["runs"]["straight"], doc["runs"]["repush-best"])
+    )
+    assert "| straight | - |" in (out / "thresholds.md").read_text()
+    assert threshold_sweep.main([*common, "--policies", "bogus", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown policy 'bogus'" in capsys.readouterr().err
+    assert threshold_sweep.main([*common, "--policies", "repush-best", "--out", str(tmp_path / "o")]) == 2
+    assert "repeats a policy" in capsys.readouterr().err
+
+
 def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):
     assert threshold_sweep.main(["--protocols", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown protocol(s) ['nope']" in capsys.readouterr().err

@@ -16,17 +16,18 @@ Modules, one job each:
 - ``policy``: ``RepushPolicy``, the mode machine of Fig. 5 with SB3's ``predict``;
 - ``walls``: ``WallAwareApproach``, the ``-best`` variants' approach that avoids the walls;
 - ``names``: the policy names (``REPUSH_POLICY_NAMES``, the ``fixed-<deg>[-best]`` family);
-- ``factory``: ``make_repush_policy(name, scenario, ...)``;
+- ``factory``: ``repush_policy(scenario, rule=..., best=..., deg=...)`` (what the ids build) and
+  ``make_repush_policy(name, ...)`` (the same by name);
 - ``figures``: Fig. 8 and Fig. 9.
 
-The names reach ``pushenv_planners.make_policy`` through ``pushenv_planners.registry``. Units: mm, rad; costs in steps.
+The ids reach ``pushenv.policies`` through ``pushenv_planners.registration``. Units: mm, rad; costs in steps.
 """
 
 from __future__ import annotations
 
 from pushenv_planners.repush.config import BEST_HORIZON, REAPPROACH_MODELS, RepushConfig, default_config
 from pushenv_planners.repush.eq9 import solve_eq9
-from pushenv_planners.repush.factory import make_repush_policy
+from pushenv_planners.repush.factory import make_repush_policy, repush_policy
 from pushenv_planners.repush.figures import particles_data, value_map_data, write_figures
 from pushenv_planners.repush.names import (
     BEST_SETTINGS,
@@ -79,6 +80,7 @@ __all__ = [
     "fixed_threshold_name",
     "is_repush_policy_name",
     "make_repush_policy",
+    "repush_policy",
     "particles_data",
     "reapproach_costs",
     "reapproach_values",

@@ -437,8 +437,9 @@ def threshold_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
         for s in d["summary"]:
             v = d["versus"][s["policy"]]
             phi = d["phi_a"].get(s["policy"])
-            phi_text = "value (eq. 9)" if phi is None else f"{math.degrees(phi):g}"
+            phi_text = "-" if phi is None else f"{math.degrees(phi):g}"  # "-": a policy of no threshold rule
             phi_text = "never" if s["policy"] == d.get("never") else phi_text
+            phi_text = "value (eq. 9)" if s["policy"] == ref else phi_text
             paired = "-" if s["policy"] == ref else f"{v['only']} / {v['reference_only']}, {_fmt_p(v['p_success'])}"
             p_return = v["p_return"]
             p_text = f"<= {_fmt_p(p_return)}" if p_return <= permutation_floor() * (1 + 1e-9) else _fmt_p(p_return)
