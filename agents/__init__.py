@@ -1,9 +1,11 @@
-"""RL agents (PPO, DQN from stable-baselines3) for pushenv, with shipped models.
+"""pushenv_agents (the agents/ folder): RL agents (PPO, DQN of stable-baselines3) with shipped models.
 
-``load_agent(name_or_path, scenario)`` returns a policy with SB3's ``predict`` signature that
-takes the env's *raw* observation, exactly like a planner: the egocentric feature transform
-(``pushenv_agents.features``) runs inside ``predict``. ``"ppo"`` and ``"dqn"`` (``AGENT_NAMES``, the one
-list of agent names) name the models ``<algo>-<scenario>-seed<k>.zip``, one per training seed
+``load_agent(name_or_path, scenario)`` returns a policy (``pushenv.policies.BasePolicy``) that
+takes the env's *raw* observation, exactly like a planner: for the shipped models the egocentric
+feature transform (``pushenv_agents.features``) runs inside the SB3 policy; any SB3 PPO, A2C or
+DQN file trained on the env's observation loads too. The ids ``ppo``, ``dqn``, ``<agent>@<seed>``
+and ``<file>.zip`` are registered in ``pushenv.policies`` (``pushenv_agents.registration``).
+``"ppo"`` and ``"dqn"`` (``AGENT_NAMES``, the one list of agent names) name the models ``<algo>-<scenario>-seed<k>.zip``, one per training seed
 (``pushenv_agents.paths``: the package's ``agents/models/``, then the user's model folder, or one
 ``models_dir`` given instead): ``load_agent("ppo", "random", seed=3)``; without ``seed`` the
 lowest seed there is. ``available_seeds(algo, scenario)`` lists them. The ``noisy`` scenario

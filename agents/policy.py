@@ -104,7 +104,9 @@ def load_agent(
     seed: int | None = None,
     models_dir: ModelsDir = None,
 ) -> AgentPolicy:
-    """A policy from a shipped agent name (``"ppo"``, ``"dqn"``), a model name, or a model file.
+    """A policy from a shipped agent name (``"ppo"``, ``"dqn"``), a model name, or a model file:
+    the project's own models, or any SB3 PPO, A2C or DQN trained on the env's observation
+    (``pushenv_agents.loading``; docs/agents.md, model files).
 
     ``"ppo"``/``"dqn"`` mean ``<algo>-<scenario>-seed<seed>.zip`` (``pushenv_agents.paths``; ``seed``
     None: the lowest training seed there is); any other simple name (``"ppo-mine"``) is a file
