@@ -123,10 +123,20 @@ RECEIVER_WRITERS = {"write_text", "write_bytes", "touch"}
 
 
 def _direct_writes(tree) -> list[tuple[int, str]]:
-    """Write calls whose target is not a name bound by ``with atomic_path(...) as name``."""
+    """Write calls whose target is not a name bound by ``with atomic_path(...) as name`` or to an
+    in-memory buffer (a name assigned ``io.BytesIO()`` or ``io.StringIO()``: no file)."""
     import ast
 
     problems: list[tuple[int, str]] = []
+    in_memory = frozenset(
+        target.id
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Assign)
+        and isinstance(node.value, ast.Call)
+        and (getattr(node.value.func, "attr", None) or getattr(node.value.func, "id", None)) in ("BytesIO", "StringIO")
+        for target in node.targets
+        if isinstance(target, ast.Name)
+    )
 
     def visit(node, safe: frozenset) -> None:
         if isinstance(node, (ast.With, ast.AsyncWith)):
@@ -162,7 +172,7 @@ def _direct_writes(tree) -> list[tuple[int, str]]:
         for child in ast.iter_child_nodes(node):
             visit(child, safe)
 
-    visit(tree, frozenset())
+    visit(tree, in_memory)
     return problems
 
 
@@ -189,6 +199,8 @@ def test_the_static_write_check_catches_direct_writes():
     code = """
 def f(fig, model, path, out):
     fig.savefig(path)
+    buffer = io.BytesIO()
+    fig.savefig(buffer)
     with atomic_path(out) as tmp:
         model.save(tmp)
         model.save(out)
