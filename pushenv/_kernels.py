@@ -168,9 +168,10 @@ def contact_one(rx: float, ry: float, th: float, ox: float, oy: float, k: Any) -
     dx = ox - rx
     dy = oy - ry
     dist = math.sqrt(dx * dx + dy * dy)
-    contact = dist <= k[TOUCH_DISTANCE]
+    if not dist <= k[TOUCH_DISTANCE]:  # apart: the heading need not be looked at
+        return False, False
     ahead = dx * math.cos(th) + dy * math.sin(th)
-    return contact, contact and ahead >= k[COS_PUSH_HALF_ANGLE] * dist
+    return True, ahead >= k[COS_PUSH_HALF_ANGLE] * dist
 
 
 @jit(B(F, F, F, F, F))
@@ -320,6 +321,34 @@ def vector_step(obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any, 
         if ends[0, i] or ends[1, i]:
             n_ended += 1
     return n_ended
+
+
+@jit(B(N[::1], N))
+def actions_in_range(actions: Any, n_motions: int) -> bool:
+    """Whether every action is a motion index, 0 <= a < ``n_motions``."""
+    for i in range(actions.shape[0]):
+        if actions[i] < 0 or actions[i] >= n_motions:
+            return False
+    return True
+
+
+@jit(N(F[:, ::1], KT))
+def first_bad_start(starts: Any, k: Any) -> int:
+    """``scenarios.check_start``'s test of each row of ``starts`` (robot x, y, theta, object x, y,
+    goal x, y [mm, rad]): a centre outside the workspace, the bodies overlapping by more than the
+    contact tolerance, or the object in the goal. The first failing row, -1 if none."""
+    size = k[WORKSPACE_SIZE]
+    for j in range(starts.shape[0]):
+        rx, ry, ox, oy, gx, gy = starts[j, 0], starts[j, 1], starts[j, 3], starts[j, 4], starts[j, 5], starts[j, 6]
+        if outside_one(rx, ry, size) or outside_one(ox, oy, size) or outside_one(gx, gy, size):
+            return j
+        dx = ox - rx
+        dy = oy - ry
+        if math.sqrt(dx * dx + dy * dy) < k[CONTACT_DISTANCE] - k[CONTACT_TOLERANCE]:
+            return j
+        if in_goal_one(ox, oy, gx, gy, k[GOAL_HALF_SIZE]):
+            return j
+    return -1
 
 
 @jit(_nt.void(F[:, ::1], N[::1], KT, F[:, ::1], N[::1], B[::1], B[::1], N[::1], N[::1]))

@@ -41,8 +41,8 @@ from pushenv.motions import N_MOTIONS
 from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
 from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, NoiseConfig, PhysicsParams
 from pushenv.render import draw_state
-from pushenv.scenarios import validate_options
-from pushenv.world import NO_NOISE, WorldParams, noise_factors, sample_start
+from pushenv.scenarios import check_start, validate_options
+from pushenv.world import NO_NOISE, WorldParams, noise_factors
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
 # The observation columns of the info's robot (x, y, theta), object (x, y) and goal (x, y).
@@ -50,6 +50,9 @@ _ROBOT = slice(INDEX["robot_x"], INDEX["robot_theta"] + 1)
 _OBJECT = slice(INDEX["object_x"], INDEX["object_y"] + 1)
 _GOAL = slice(INDEX["goal_x"], INDEX["goal_y"] + 1)
 NOISE_READ_AHEAD = 32  # steps of noise each sub-env draws from its generator at once
+_INT64_MAX = np.iinfo(np.int64).max
+_INFO_KEYS = ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush")  # PushEnv's, in its order
+_MASK_KEYS = tuple("_" + key for key in _INFO_KEYS)
 
 
 class PushVectorEnv(VectorEnv):
@@ -261,14 +264,16 @@ class PushVectorEnv(VectorEnv):
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         """The actions as int64 (N,); TypeError/ValueError before any state changes."""
-        a = np.asarray(actions)
+        a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype.kind not in "iu":
             raise TypeError(f"actions must be integers in [0, {N_MOTIONS}), got dtype {a.dtype}")
         if a.shape != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {a.shape}")
-        if a.size and (a.min() < 0 or a.max() >= N_MOTIONS):
+        if a.dtype != np.int64 or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a, dtype=np.int64) if a.dtype.kind == "i" or a.max() <= _INT64_MAX else a
+        if a.dtype != np.int64 or not K.actions_in_range(a, N_MOTIONS):  # one compiled pass, no reductions
             raise ValueError(f"actions must be integers in [0, {N_MOTIONS}), got {a!r}")
-        return np.ascontiguousarray(a, dtype=np.int64)
+        return a
 
     def _noise_factors(self) -> np.ndarray:
         """(3, N): wheel factors and slide ratio of this step (``draw_noise``'s) for the stepping
@@ -320,9 +325,14 @@ class PushVectorEnv(VectorEnv):
         """
         if index.size == 0:
             return
-        starts = [sample_start(self.world, self._rng(i), fixed) for i in index.tolist()]
+        sample, physics = self.world.scenario.sample, self.params
+        starts = [sample(self._rng(i), fixed, physics) for i in index.tolist()]
         rows = np.array([(*s.robot, *s.object, *s.goal) for s in starts], dtype=np.float64)
-        k = self.params.kernel_constants
+        k = physics.kernel_constants
+        bad = K.first_bad_start(rows, k)  # check_start's test of all of them in one compiled call
+        if bad >= 0:
+            check_start(starts[bad], physics, fixed)  # its message, naming the reset options
+            raise AssertionError(f"start {starts[bad]} failed the compiled start check but not check_start")
         K.reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
     def _observations(self) -> np.ndarray:
@@ -335,21 +345,21 @@ class PushVectorEnv(VectorEnv):
             "robot": poses[:, _ROBOT],
             "object": poses[:, _OBJECT],
             "goal": poses[:, _GOAL],
-            "mode": _MODE_NAMES[self._mode],
+            "mode": _MODE_NAMES.take(self._mode),
             "contact": self._contact.copy(),
             "is_success": self._success.copy(),
             "n_repush": self._n_repush.copy(),
         }
-        masks = np.empty((len(info), self.num_envs), dtype=bool)  # one row per key
         if mask is None:
-            masks[:] = True
+            masks = np.ones((len(_INFO_KEYS), self.num_envs), dtype=bool)  # one row per key
         else:
+            masks = np.empty((len(_INFO_KEYS), self.num_envs), dtype=bool)
             masks[:] = mask
             if not mask.all():
                 for key, value in info.items():
                     info[key] = _masked(value, mask)
-        for key, row in zip(list(info), masks):
-            info["_" + key] = row
+        for key, row in zip(_MASK_KEYS, masks):
+            info[key] = row
         return info
 
 
