@@ -1,6 +1,7 @@
 """pushenv's speed against its peers, every ratio measured in this one run.
 
     python -m scripts.bench [--quick] [--scenario random] [--num-envs 256] [--scaling] [--skip-ppo] [--skip-dp]
+                            [--skip-eval]
 
 (a) single env steps/s against CartPole-v1, both through ``gym.make`` (``scripts.bench_env``),
     and ``render()`` frames/s in ``rgb_array`` mode against CartPole-v1's;
@@ -10,7 +11,9 @@
 (c) SB3 PPO training steps/s (``learn()`` wall time, rollouts and updates) on the native vector env
     through ``pushenv.sb3_vec`` against ``DummyVecEnv`` of single envs: same n_envs, same PPO
     config, ``torch.set_num_threads(1)``;
-(d) the DP solve against the scipy.sparse baseline (``scripts.bench_dp.run_benchmark``).
+(d) the DP solve against the scipy.sparse baseline (``scripts.bench_dp.run_benchmark``);
+(e) evaluation episodes/s of ``repush-best`` and ``ppo@0`` on ``random`` (250 episodes): the lockstep
+    runner against one episode at a time (``scripts.bench_eval``).
 
 Every env measurement steps pre-drawn uniform random actions (the same for the compared envs)
 and keeps the best of ``--repeats`` interleaved runs. A table prints each ratio beside its target.
@@ -213,6 +216,24 @@ def bench_ppo(args: argparse.Namespace) -> list[Row]:
     return rows
 
 
+EVAL_POLICIES = ("repush-best", "ppo@0")  # the best planner and an agent (its first training seed)
+
+
+def bench_evaluation(args: argparse.Namespace) -> list[Row]:
+    """(e) Evaluation episodes/s on ``random``: the lockstep runner against one episode at a time
+    (``scripts.bench_eval``), the same policy, in this process."""
+    from .bench_eval import bench_rows
+    from .policies import agents_installed
+
+    policies = [p for p in EVAL_POLICIES if "@" not in p or agents_installed()]
+    episodes = 50 if args.quick else 250
+    rows = []
+    for label, together, alone in bench_rows(policies, "random", episodes, args.ppo_repeats):
+        rows.append(Row(f"(e) evaluation episodes/s, {label}, lockstep vs one at a time", f"{together:,.1f}",
+                        f"{alone:,.1f}", together / alone, None))  # fmt: skip
+    return rows
+
+
 def bench_dp(args: argparse.Namespace) -> list[Row]:
     """(d) Value iteration on Table 1's push MDP against the scipy.sparse baseline, per scheme."""
     from .bench_dp import run_benchmark  # scipy (the dev extra) and the planners' full MDP builds
@@ -260,6 +281,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scaling", action="store_true", help="also print native vs Sync over N = 1 ... 256")
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument("--skip-dp", action="store_true")
+    parser.add_argument("--skip-eval", action="store_true", help="no evaluation rows (e)")
     args = parser.parse_args(argv)
     args.steps = 20_000 if args.quick else 100_000
     args.vector_steps = 200 if args.quick else 1_000
@@ -267,6 +289,8 @@ def main(argv: list[str] | None = None) -> None:
     args.ppo_repeats = 1 if args.quick else 2
     print(f"machine: {machine()}; scenario {args.scenario!r}")
     rows = bench_single(args) + render_fps(args) + bench_vector(args)
+    if not args.skip_eval:
+        rows += bench_evaluation(args)
     if not args.skip_ppo:
         rows += bench_ppo(args)
     if not args.skip_dp:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR, MAX_EPISODES, SEEDED, get_protocol
@@ -53,3 +54,28 @@ def test_compare_runs_a_resized_protocol(tmp_path):
     )
     assert [len(r) for r in docs["random"]["runs"].values()] == [7]
     assert [len(r) for r in docs["paper"]["runs"].values()] == [21]
+
+
+def test_mcnemar_power_by_hand_and_against_scipy():
+    from pushenv.evaluation.stats import mcnemar_power
+
+    # A always succeeds, B never: every pair is discordant one way; 5 pairs give p = 2/32 > 0.05, 6 give 2/64.
+    assert mcnemar_power(5, 1.0, 0.0) == 0.0
+    assert mcnemar_power(6, 1.0, 0.0) == pytest.approx(1.0)
+    assert mcnemar_power(100, 0.9, 0.9) < 0.05  # no difference: at most the level
+    # 97 % against 95 %, outcomes independent: the sizes of the power study (scipy.stats.binom, summed the same way).
+    scipy_stats = pytest.importorskip("scipy.stats")
+
+    def by_scipy(n, p_a, p_b):
+        a_only, b_only = p_a * (1 - p_b), (1 - p_a) * p_b
+        d = np.arange(1, n + 1)
+        total = 0.0
+        for k, w in zip(d, scipy_stats.binom.pmf(d, n, a_only + b_only)):
+            b = np.arange(k + 1)
+            p = np.minimum(1.0, 2 * np.minimum(scipy_stats.binom.cdf(b, k, 0.5), scipy_stats.binom.sf(b - 1, k, 0.5)))
+            total += w * scipy_stats.binom.pmf(b, k, a_only / (a_only + b_only))[p <= 0.05].sum()
+        return total
+
+    for n in (300, 1600):
+        assert mcnemar_power(n, 0.97, 0.95) == pytest.approx(by_scipy(n, 0.97, 0.95), abs=1e-9)
+    assert 0.80 <= mcnemar_power(1600, 0.97, 0.95) < mcnemar_power(2000, 0.97, 0.95) < 0.9

@@ -151,3 +151,55 @@ def paired_permutation_test(
 def permutation_floor(resamples: int = PERMUTATIONS) -> float:
     """The smallest p ``paired_permutation_test`` reports when it samples: 1 / (1 + resamples)."""
     return 1.0 / (1 + resamples)
+
+
+def mcnemar_power(n: int, p_a: float, p_b: float, alpha: float = 0.05) -> float:
+    """Power of ``mcnemar_exact`` at level ``alpha`` on ``n`` paired episodes whose success rates
+    are ``p_a`` and ``p_b``, the two outcomes of an episode independent.
+
+    Independence gives the most discordant pairs for the two rates (positively correlated
+    outcomes give fewer, and more power), so this is the power to plan a protocol's size with.
+    Exact: the discordant count D ~ Binomial(n, p_a (1 - p_b) + (1 - p_a) p_b) and, given D = d,
+    A's share ~ Binomial(d, p_a (1 - p_b) / that); the power sums the probability of every
+    (d, share) whose exact p-value is <= ``alpha``.
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    for name, value in (("p_a", p_a), ("p_b", p_b), ("alpha", alpha)):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    a_only, b_only = p_a * (1.0 - p_b), (1.0 - p_a) * p_b
+    discordant = a_only + b_only
+    if discordant == 0.0:
+        return 0.0
+    share = a_only / discordant
+
+    def log_pmf(k: int, m: int, p: float) -> float:
+        if p in (0.0, 1.0):
+            return 0.0 if k == (m if p == 1.0 else 0) else -math.inf
+        return (
+            math.lgamma(m + 1)
+            - math.lgamma(k + 1)
+            - math.lgamma(m - k + 1)
+            + k * math.log(p)
+            + (m - k) * math.log(1 - p)
+        )
+
+    power = 0.0
+    for d in range(1, n + 1):
+        weight = math.exp(log_pmf(d, n, discordant))
+        if weight < 1e-15 and d > n * discordant:
+            break
+        # the exact test rejects the shares b with p <= alpha: both tails, found from the centre out
+        tail, limit = 0.0, 0
+        pmf0 = [math.comb(d, i) / 2.0**d for i in range(d + 1)] if d <= 1000 else None
+        for b in range(d // 2 + 1):
+            tail += pmf0[b] if pmf0 is not None else math.exp(log_pmf(b, d, 0.5))
+            if min(1.0, 2.0 * tail) > alpha:
+                break
+            limit = b + 1  # shares 0 .. limit - 1 (and d - limit + 1 .. d) are rejected
+        if limit:
+            power += weight * sum(
+                math.exp(log_pmf(b, d, share)) + math.exp(log_pmf(d - b, d, share)) for b in range(limit)
+            )
+    return min(power, 1.0)
