@@ -8,7 +8,7 @@ Measures, in one run on one local Ray of ``--workers`` CPUs:
 1. the comparison (``--protocols`` x ``--policies``) on Ray against the local pool, both with
    ``--workers`` workers: wall time of each and their ratio (the documents must be equal);
 2. the Ray backend's per-task overhead: the round trip of a no-op task, alone and in a stream of
-   ``--tiny-tasks``, against the evaluator's chunk (``CHUNK`` episodes) as measured in 1;
+   ``--tiny-tasks``, against the evaluator's chunk (``chunk_size`` episodes) as measured in 1;
 3. a sweep of ``--trials`` PPO trials of ``--sweep-steps`` steps on 1 worker and on ``--workers``:
    wall times and the speed-up (the trials' results must be equal);
 4. a control: as many pure-Python tasks of ~1 s on 1 worker and on ``--workers``, the speed-up
@@ -29,7 +29,7 @@ from typing import Any
 
 from pushenv.evaluation.policies import parse_policy
 from pushenv.evaluation.protocols import get_protocol, protocol_names
-from pushenv.evaluation.runner import CHUNK, LocalPool, evaluate, get_policy
+from pushenv.evaluation.runner import LocalPool, chunk_size, evaluate, get_policy
 from pushenv.io import atomic_write_json, load_json
 
 from .backends import RayBackend
@@ -93,7 +93,8 @@ def bench_compare(args: argparse.Namespace, ray_backend: RayBackend) -> dict[str
             runs = evaluate(protocol, specs, progress=False, build=build, backend=backend)
             outcomes[label][name] = _outcomes(runs)
             compute += sum(run.compute_seconds for run in runs.values())
-            chunks += len(specs) * -(-len(protocol) // CHUNK)
+            size = chunk_size(len(protocol), len(specs), backend.workers)
+            chunks += len(specs) * -(-len(protocol) // size)
             episodes += len(specs) * len(protocol)
         figures[f"{label}_wall_s"] = time.perf_counter() - start
         figures[f"{label}_chunk_s"] = compute / chunks

@@ -304,6 +304,8 @@ def _run_on(
                 print(f"note ({name}): {note}")
             documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
         episodes = getattr(args, "episodes", None)
+        if not args.no_progress:
+            print("figures: noise sweep, re-push planners' particles and value maps, learning curves ...", flush=True)
         sweeps = noise_sweeps([sized_protocol(p, episodes) for p in protocols])
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"

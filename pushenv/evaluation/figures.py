@@ -16,7 +16,7 @@
 
 from __future__ import annotations
 
-import io
+import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,7 +34,7 @@ from pushenv.evaluation.policies import PolicyBuilder, PolicyRequest  # noqa: E4
 from pushenv.evaluation.protocols import Episode  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
 from pushenv.evaluation.runner import EpisodeResult, get_policy, run_episodes  # noqa: E402
-from pushenv.io import atomic_path, atomic_write_bytes  # noqa: E402
+from pushenv.io import atomic_path  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
 from pushenv.scenarios import NoiseConfig  # noqa: E402
 
@@ -176,8 +176,7 @@ def trajectory_figure(
     trajectory: Mapping[str, Any], path: Path, title: str, params: PhysicsParams | None = None, max_panels: int = 6
 ) -> Path:
     """Fig. 10: the episode's phases side by side, robot and object drawn at every step."""
-    atomic_write_bytes(path, trajectory_png(trajectory, title, params, max_panels))
-    return Path(path)
+    return _save(_trajectory(trajectory, title, params, max_panels), path)
 
 
 TrajectoryTask = tuple[PolicyBuilder, PolicyRequest, str, "NoiseConfig | None", int, Episode, str]
@@ -200,7 +199,12 @@ def record_trajectory(task: TrajectoryTask) -> tuple[EpisodeResult, bytes]:
 def trajectory_png(
     trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None = None, max_panels: int = 6
 ) -> bytes:
-    """``trajectory_figure``'s PNG file, as bytes."""
+    """``trajectory_figure``'s PNG file, as bytes (drawn in a temporary folder)."""
+    with tempfile.TemporaryDirectory() as folder:
+        return _save(_trajectory(trajectory, title, params, max_panels), Path(folder) / "trajectory.png").read_bytes()
+
+
+def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None, max_panels: int) -> Any:
     params = params or PhysicsParams()
     robot = np.asarray(trajectory["robot"], dtype=float)
     obj = np.asarray(trajectory["object"], dtype=float)
@@ -230,10 +234,7 @@ def trajectory_png(
     fig.suptitle(
         f"{title}  (robot: blue pushing, green approaching, teal re-approaching; object red)", fontsize=9, y=1.02
     )
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
-    return buffer.getvalue()
+    return fig
 
 
 def particles_figure(

@@ -185,8 +185,8 @@ class _Driver:
         self.state: Any = None
         self.states: list[Any] = [None] * n  # per row: each episode's own state
 
-    def act(self, obs: np.ndarray, rows: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, list[str] | None]:
-        """Actions (len(rows),) for the episodes ``rows`` (ascending); their plan modes if described."""
+    def act(self, obs: np.ndarray, rows: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """Actions (len(rows),) for the episodes ``rows`` (ascending)."""
         if not self.batched:
             actions = np.empty(len(rows), dtype=np.int64)
             for k, i in enumerate(rows.tolist()):
@@ -194,7 +194,7 @@ class _Driver:
                     obs[i], state=self.states[i], episode_start=episode_start[i : i + 1], deterministic=True
                 )
                 actions[k] = _one_action(a, self.label)
-            return actions, None
+            return actions
         if len(rows) != len(self.rows):  # some episodes ended: their rows leave the state
             self.state = _take_rows(self.state, np.isin(self.rows, rows))
             self.rows = rows
@@ -207,7 +207,7 @@ class _Driver:
             raise ValueError(f"policy {self.label!r} returned {actions.shape} actions for {len(rows)} observations")
         if actions.dtype.kind not in "iu":
             raise ValueError(f"policy {self.label!r} returned actions of dtype {actions.dtype}; expected integers")
-        return actions, None
+        return actions
 
     def modes(self, rows: np.ndarray) -> list[str | None]:
         """The plan mode of each episode of ``rows`` (``describe_state``), None where not described."""
@@ -262,7 +262,6 @@ def run_episodes(
     ]
     recorded = np.array([t is not None for t in trajectories])
     driver = _Driver(policy, policy_label, n)
-    running = np.ones(n, dtype=bool)
     episode_start = np.ones(n, dtype=bool)
     steps = np.zeros(n, dtype=np.int64)
     returns = np.zeros(n)
@@ -272,7 +271,7 @@ def run_episodes(
     actions = np.full(n, IDLE, dtype=np.int64)
     rows = np.arange(n)
     while rows.size:
-        acts, _ = driver.act(obs, rows, episode_start)
+        acts = driver.act(obs, rows, episode_start)
         modes = driver.modes(rows) if recorded[rows].any() else None
         actions[:] = IDLE
         actions[rows] = acts
@@ -294,7 +293,6 @@ def run_episodes(
             success[ended] = info["is_success"][ended]
             n_repush[ended] = info["n_repush"][ended]
             ends[ended, 0], ends[ended, 1] = terminated[ended], truncated[ended]
-            running[ended] = False
             rows = rows[~done]
     env.close()
     return [
