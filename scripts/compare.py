@@ -41,7 +41,7 @@ from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import BUILTIN_POLICIES, PolicyRequest, parse_policy
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, SEEDED, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
-from pushenv.evaluation.runner import Backend, PolicyRun, evaluate, get_policy
+from pushenv.evaluation.runner import Backend, LocalPool, PolicyRun, evaluate, get_policy
 from pushenv.io import atomic_write_bytes, atomic_write_text
 from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
@@ -275,8 +275,14 @@ def run_protocol(
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    protocols, all_specs, notes = resolve(args)
+    if args.ray or args.ray_address:  # names and files checked before Ray starts
+        protocols, all_specs, notes = resolve(args)
+        with open_backend(args) as backend:
+            return _run_on(backend, protocols, all_specs, notes, args)
     with open_backend(args) as backend:
+        if isinstance(backend, LocalPool):  # the workers start, importing the policies' code, while names are checked
+            backend.start(ProjectPolicies(progress=False, models_dir=getattr(args, "agent_models", None)))
+        protocols, all_specs, notes = resolve(args)
         return _run_on(backend, protocols, all_specs, notes, args)
 
 

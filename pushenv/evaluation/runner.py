@@ -485,6 +485,11 @@ class Backend(typing.Protocol):
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]: ...
 
 
+def _start_worker(*warm: Any) -> None:
+    """A local worker's initializer: one thread (``warm``'s modules are imported by now)."""
+    one_thread_per_worker()
+
+
 class LocalPool:
     """The default backend: ``workers`` processes of this machine (1: in this process).
 
@@ -507,12 +512,18 @@ class LocalPool:
         """How many tasks run at once."""
         return self._workers
 
+    def start(self, *warm: Any) -> None:
+        """Start the worker processes now (if there are several and none yet); each receives the
+        picklable objects ``warm`` (e.g. the policy builder), whose unpickling imports their
+        modules, so that the workers load their code while this process goes on."""
+        if self._workers > 1 and self._pool is None:
+            self._pool = _context().Pool(self._workers, initializer=_start_worker, initargs=warm)
+
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]:
         if self._workers == 1 or (len(tasks) <= 1 and self._pool is None):
             yield from map(fn, tasks)
             return
-        if self._pool is None:
-            self._pool = _context().Pool(self._workers, initializer=one_thread_per_worker)
+        self.start()
         yield from self._pool.imap_unordered(fn, tasks)
 
     def close(self) -> None:
