@@ -41,7 +41,7 @@ from pushenv.evaluation.manifest import ResultsFolder
 from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, QUICK_VARIANT, SEEDED, get_protocol, protocol_names
 from pushenv.evaluation.report import markdown_table, noise_sweep_table, results_document, write_results
-from pushenv.evaluation.runner import Backend, PolicyRun, evaluate, get_policy
+from pushenv.evaluation.runner import Backend, LocalPool, PolicyRun, evaluate, get_policy
 from pushenv.io import atomic_write_bytes, atomic_write_text
 from pushenv_planners.repush import RepushPolicy, ValueThreshold, write_figures
 
@@ -269,8 +269,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.list_policies:
         policies.pprint_registry()
         return {}
-    protocols, all_specs, notes = resolve(args)
+    if args.ray or args.ray_address:  # names and files checked before Ray starts
+        protocols, all_specs, notes = resolve(args)
+        with open_backend(args) as backend:
+            return _run_on(backend, protocols, all_specs, notes, args)
     with open_backend(args) as backend:
+        if isinstance(backend, LocalPool):  # the workers start, importing the policies' code, while names are checked
+            backend.start(RegistryBuilder(progress=False, models_dir=getattr(args, "agent_models", None)))
+        protocols, all_specs, notes = resolve(args)
         return _run_on(backend, protocols, all_specs, notes, args)
 
 
@@ -298,6 +304,8 @@ def _run_on(
                 print(f"note ({name}): {note}")
             documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
         episodes = getattr(args, "episodes", None)
+        if not args.no_progress:
+            print("figures: noise sweep, re-push planners' particles and value maps, learning curves ...", flush=True)
         sweeps = noise_sweeps([sized_protocol(p, episodes) for p in protocols])
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"

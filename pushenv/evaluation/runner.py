@@ -186,8 +186,8 @@ class _Driver:
         self.state: Any = None
         self.states: list[Any] = [None] * n  # per row: each episode's own state
 
-    def act(self, obs: np.ndarray, rows: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, list[str] | None]:
-        """Actions (len(rows),) for the episodes ``rows`` (ascending); their plan modes if described."""
+    def act(self, obs: np.ndarray, rows: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """Actions (len(rows),) for the episodes ``rows`` (ascending)."""
         if not self.batched:
             actions = np.empty(len(rows), dtype=np.int64)
             for k, i in enumerate(rows.tolist()):
@@ -195,7 +195,7 @@ class _Driver:
                     obs[i], state=self.states[i], episode_start=episode_start[i : i + 1], deterministic=True
                 )
                 actions[k] = _one_action(a, self.label)
-            return actions, None
+            return actions
         if len(rows) != len(self.rows):  # some episodes ended: their rows leave the state
             self.state = _take_rows(self.state, np.isin(self.rows, rows))
             self.rows = rows
@@ -208,7 +208,7 @@ class _Driver:
             raise ValueError(f"policy {self.label!r} returned {actions.shape} actions for {len(rows)} observations")
         if actions.dtype.kind not in "iu":
             raise ValueError(f"policy {self.label!r} returned actions of dtype {actions.dtype}; expected integers")
-        return actions, None
+        return actions
 
     def modes(self, rows: np.ndarray) -> list[str | None]:
         """The plan mode of each episode of ``rows`` (``describe_state``), None where not described."""
@@ -263,7 +263,6 @@ def run_episodes(
     ]
     recorded = np.array([t is not None for t in trajectories])
     driver = _Driver(policy, policy_label, n)
-    running = np.ones(n, dtype=bool)
     episode_start = np.ones(n, dtype=bool)
     steps = np.zeros(n, dtype=np.int64)
     returns = np.zeros(n)
@@ -273,7 +272,7 @@ def run_episodes(
     actions = np.full(n, IDLE, dtype=np.int64)
     rows = np.arange(n)
     while rows.size:
-        acts, _ = driver.act(obs, rows, episode_start)
+        acts = driver.act(obs, rows, episode_start)
         modes = driver.modes(rows) if recorded[rows].any() else None
         actions[:] = IDLE
         actions[rows] = acts
@@ -295,7 +294,6 @@ def run_episodes(
             success[ended] = info["is_success"][ended]
             n_repush[ended] = info["n_repush"][ended]
             ends[ended, 0], ends[ended, 1] = terminated[ended], truncated[ended]
-            running[ended] = False
             rows = rows[~done]
     env.close()
     return [
@@ -488,6 +486,11 @@ class Backend(typing.Protocol):
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]: ...
 
 
+def _start_worker(*warm: Any) -> None:
+    """A local worker's initializer: one thread (``warm``'s modules are imported by now)."""
+    one_thread_per_worker()
+
+
 class LocalPool:
     """The default backend: ``workers`` processes of this machine (1: in this process).
 
@@ -510,12 +513,18 @@ class LocalPool:
         """How many tasks run at once."""
         return self._workers
 
+    def start(self, *warm: Any) -> None:
+        """Start the worker processes now (if there are several and none yet); each receives the
+        picklable objects ``warm`` (e.g. the policy builder), whose unpickling imports their
+        modules, so that the workers load their code while this process goes on."""
+        if self._workers > 1 and self._pool is None:
+            self._pool = _context().Pool(self._workers, initializer=_start_worker, initargs=warm)
+
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]:
         if self._workers == 1 or (len(tasks) <= 1 and self._pool is None):
             yield from map(fn, tasks)
             return
-        if self._pool is None:
-            self._pool = _context().Pool(self._workers, initializer=one_thread_per_worker)
+        self.start()
         yield from self._pool.imap_unordered(fn, tasks)
 
     def close(self) -> None:
