@@ -39,8 +39,9 @@ The pre-push point is where the robot centre sits touching the object from behin
 40 mm from the object centre on the goal-object line, on the far side from the goal.
 
 Ranges are those of states inside the workspace; the last observation of a failed episode may
-exceed them slightly (the box is declared with slack, [-2, 2] for positions). The features are
-float32, SB3's network dtype.
+exceed them slightly (the box is declared with slack, [-2, 2] for positions). They are
+computed in float64 from the observation as given (the env's float32 observation is cast to
+float64 first, exactly), then rounded to float32, SB3's network dtype.
 """
 
 from __future__ import annotations
@@ -90,7 +91,8 @@ FEATURE_BOUND = 2.0  # declared |feature| bound, with slack for a failed episode
 
 
 def egocentric_features(observation: Any, params: PhysicsParams | None = None) -> np.ndarray:
-    """Features (N, 23) float32 from raw observations (N, 10), or (23,) from one (10,).
+    """Features (N, 23) float32 from raw observations (N, 10), or (23,) from one (10,), of any
+    real dtype (cast to float64, exactly, before computing).
 
     One compiled pass over the rows (``_features``: the networks call this on every batch, and
     ~30 numpy calls cost ~1 ms a batch). A malformed observation gets ``decode``'s ValueError,

@@ -179,7 +179,7 @@ def push_particles(
     episode_start = np.ones(n, dtype=bool)
     state: Any = None
     for _ in range(steps):
-        obs = encode(rx, ry, th, ox, oy, gx, gy, mode)
+        obs = encode(rx, ry, th, ox, oy, gx, gy, mode, np.float64)  # the particles' exact state, not rounded
         actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
         episode_start = np.zeros(n, dtype=bool)
         actions = np.asarray(actions, dtype=np.int64).reshape(n)

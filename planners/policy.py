@@ -11,7 +11,16 @@ one-hot) raises ``decode``'s ValueError before any work.
 - ``PushPolicy``: the push planner alone (acts as if in push contact).
 - ``ApproachPushPolicy``: the simplest mode machine of Fig. 5 without the re-push decision:
   push while in push contact; at the pre-push pose but not yet touching, drive straight ahead
-  (the closing step: the push MDP's states are in contact); approach (again) otherwise.
+  (the closing step: the push MDP's states are in contact); approach (again) otherwise. "In push
+  contact" is the observation's push flag.
+
+Contact in a float32 observation: the env's push flag tests contact within 1e-6 mm on the exact
+state, but positions rounded to float32 (within 1.5e-5 mm) may put touching bodies a few
+micrometres apart, and a planner's lookahead would then count every turn in place as leaving
+the push. So ``predict`` first puts the object back at the contact distance, along the line of
+centres, where the observation's push flag is set but the decoded bodies are apart by at most
+``ROUNDED_GAP`` (``restore_contact``); a float64 observation, whose push flag always agrees with
+its positions, is unchanged.
 """
 
 from __future__ import annotations
@@ -21,11 +30,14 @@ from typing import Any
 import numpy as np
 
 from pushenv.motions import STRAIGHT
-from pushenv.observation import DecodedState, decode
+from pushenv.observation import PUSH, DecodedState, decode
+from pushenv.params import PhysicsParams
 from pushenv.physics import contact_state
 from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 
-__all__ = ["PlannerPolicy", "ApproachPolicy", "PushPolicy", "ApproachPushPolicy", "state_args"]
+__all__ = ["PlannerPolicy", "ApproachPolicy", "PushPolicy", "ApproachPushPolicy", "restore_contact", "state_args"]
+
+ROUNDED_GAP = 1e-4  # [mm]: the most float32 rounding of two positions can open between touching bodies (4.3e-5)
 
 
 def state_args(d: DecodedState) -> tuple[np.ndarray, ...]:
@@ -33,8 +45,26 @@ def state_args(d: DecodedState) -> tuple[np.ndarray, ...]:
     return (d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, d.goal_x, d.goal_y)
 
 
+def restore_contact(d: DecodedState, params: PhysicsParams) -> DecodedState:
+    """``d`` with the object moved along the line of centres to the contact distance in the rows
+    whose push flag is set but whose bodies are not touching by ``contact_state``, a gap of at
+    most ``ROUNDED_GAP`` [mm] apart (float32 rounding; see the module docstring). Other rows, and
+    every row of a float64 observation from the env, are unchanged."""
+    dx, dy = d.object_x - d.robot_x, d.object_y - d.robot_y
+    dist = np.hypot(dx, dy)
+    contact, _ = contact_state(d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, params)
+    rows = (d.mode == PUSH) & ~np.asarray(contact) & (dist - params.contact_distance <= ROUNDED_GAP)
+    if not rows.any():
+        return d
+    scale = np.where(rows, params.contact_distance / np.where(rows, dist, 1.0), 1.0)
+    return d._replace(
+        object_x=np.where(rows, d.robot_x + dx * scale, d.object_x),
+        object_y=np.where(rows, d.robot_y + dy * scale, d.object_y),
+    )
+
+
 class PlannerPolicy:
-    """Base class: subclasses implement ``choose(decoded) -> actions (N,)``."""
+    """Base class: subclasses implement ``choose(decoded) -> actions (N,)`` and ``params``."""
 
     def __init__(self, act: str = "lookahead") -> None:
         if act not in ACT_MODES:
@@ -42,6 +72,11 @@ class PlannerPolicy:
         self.act = act
 
     def choose(self, d: DecodedState) -> np.ndarray:
+        raise NotImplementedError
+
+    @property
+    def params(self) -> PhysicsParams:
+        """The bodies the planner was solved for."""
         raise NotImplementedError
 
     def predict(
@@ -52,6 +87,7 @@ class PlannerPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         d = decode(observation)  # ValueError on a malformed observation, before anything else
+        d = restore_contact(d, self.params)
         actions = np.asarray(self.choose(d), dtype=np.int64).reshape(d.robot_x.shape[0])
         return (actions.reshape(()) if np.ndim(observation) == 1 else actions), state  # state: as given, as SB3
 
@@ -61,6 +97,10 @@ class ApproachPolicy(PlannerPolicy):
         super().__init__(act)
         self.approach = approach
 
+    @property
+    def params(self) -> PhysicsParams:
+        return self.approach.problem.params
+
     def choose(self, d: DecodedState) -> np.ndarray:
         return self.approach.action(self.act, *state_args(d))
 
@@ -69,6 +109,10 @@ class PushPolicy(PlannerPolicy):
     def __init__(self, push: PushPlanner, act: str = "lookahead") -> None:
         super().__init__(act)
         self.push = push
+
+    @property
+    def params(self) -> PhysicsParams:
+        return self.push.problem.params
 
     def choose(self, d: DecodedState) -> np.ndarray:
         return self.push.action(self.act, *state_args(d))
@@ -81,10 +125,13 @@ class ApproachPushPolicy(PlannerPolicy):
         super().__init__(act)
         self.approach, self.push = approach, push
 
+    @property
+    def params(self) -> PhysicsParams:
+        return self.push.problem.params
+
     def choose(self, d: DecodedState) -> np.ndarray:
         args = state_args(d)
-        _, in_push = contact_state(args[0], args[1], args[2], args[3], args[4], self.push.problem.params)
-        in_push = np.asarray(in_push)
+        in_push = d.mode == PUSH  # the env's push flag (see the module docstring)
         closing = ~in_push & self.approach.at_target(*args)
         use_push = in_push
         actions = np.full(d.robot_x.shape[0], STRAIGHT, dtype=np.int64)  # closing the gap at the target

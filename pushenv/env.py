@@ -71,7 +71,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     ## Observation Space
 
-    ``Box(10,)`` float64, the full state, so that a planner acts from the observation alone:
+    ``Box(10,)`` float32, the full state, so that a planner acts from the observation alone:
 
     | index | name          | unit | bounds      |
     |-------|---------------|------|-------------|
@@ -89,6 +89,11 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     Modes (paper Fig. 5): ``push`` while the bodies touch with the object within +-30 deg of the
     heading; ``approach`` before the first push; ``repush`` out of push contact after a push.
     Positions have 100 mm of slack beyond the workspace for the last step of a failed episode.
+    The world state is float64; the observation is that state rounded to float32 (within 1.6e-5
+    mm and 1.2e-7 rad), the dtype most RL libraries expect, and the bounds are the table's
+    rounded to float32 (so every observation lies in the space); the info's ``robot``,
+    ``object`` and ``goal`` hold the exact float64 state. ``observation_dtype=np.float64`` gives
+    the exact state as the observation instead (``pushenv.observation``).
 
     ## Rewards
 
@@ -150,6 +155,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
       the registered step limit, 400 (pass it when you raise ``max_episode_steps``).
     - ``params``: a ``PhysicsParams`` to change the physical constants (each with its range,
       see ``pushenv.params``).
+    - ``observation_dtype``: ``np.float32`` (default) or ``np.float64`` (the exact state); any
+      other value raises a ValueError.
 
     ``env.unwrapped.world`` is the resulting ``pushenv.world.WorldParams`` (scenario, physics,
     noise, reward); the env is an adapter over that model's ``initial`` and ``transition``.
@@ -171,7 +178,9 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         shaping_gamma: float = 1.0,
         failure_cost: float | None = None,
         params: PhysicsParams | None = None,
+        observation_dtype: Any = obs_layout.OBSERVATION_DTYPE,
     ) -> None:
+        self.observation_dtype = obs_layout.check_dtype(observation_dtype)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.world = WorldParams.from_env_arguments(
@@ -179,7 +188,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         )
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(N_MOTIONS)
-        self.observation_space = obs_layout.observation_space(self.params.workspace_size)
+        self.observation_space = obs_layout.observation_space(self.params.workspace_size, self.observation_dtype)
         self._window: HumanWindow | None = None
         self._state: WorldState | None = None  # None until the first reset
         self._ended = False  # the episode has terminated (the state is absorbing until reset)
@@ -292,7 +301,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     def _observation(self) -> np.ndarray:
         s = self._current()
-        return obs_layout.encode(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7])
+        return obs_layout.encode(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], self.observation_dtype)
 
     def _info(self) -> dict[str, Any]:
         s = self._current()

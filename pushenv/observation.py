@@ -16,8 +16,18 @@ index  name              unit    bounds               meaning
 =====  ================  ======  ===================  ===========================================
 
 Positions may leave the workspace [0, 250] by up to one step in the last observation of a failed
-episode, hence the 100 mm of slack in their bounds. The vector is float64 so that planners decode
-the exact state.
+episode, hence the 100 mm of slack in their bounds.
+
+The observation is float32 (``OBSERVATION_DTYPE``), the dtype of the discrete-action envs of
+the ecosystem (CartPole, LunarLander), so that libraries which store observations in their
+space's dtype (CleanRL's DQN buffer) work unchanged; the world state behind it stays float64,
+and the info's ``robot``, ``object`` and ``goal`` hold it exactly. Every column is the state's
+value rounded to the nearest float32 (positions to within 1.6e-5 mm up to 350 mm, the heading to
+within 1.2e-7 rad). The bounds are the table's rounded to the nearest float32 too
+(``observation_space``): rounding is monotone, so a state within the table's bounds rounds to
+an observation within the space's (pi rounds up to 3.1415927). ``float64`` stays available by
+an explicit ``observation_dtype=np.float64`` on the envs (``check_dtype``). ``decode`` reads
+either dtype and returns float64 arrays of the values it was given.
 """
 
 from __future__ import annotations
@@ -31,6 +41,8 @@ from gymnasium import spaces
 APPROACH, PUSH, REPUSH = 0, 1, 2
 MODE_NAMES = ("approach", "push", "repush")
 POSITION_SLACK = 100.0  # [mm]
+OBSERVATION_DTYPE = np.dtype(np.float32)  # the envs' default observation dtype
+OBSERVATION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))  # the dtypes the envs accept
 
 
 class Field(NamedTuple):
@@ -73,11 +85,26 @@ INDEX = {name: i for i, name in enumerate(FIELD_NAMES)}
 OBS_SIZE = len(FIELD_NAMES)
 
 
-def observation_space(workspace_size: float | None = None) -> spaces.Box:
+def check_dtype(dtype: Any) -> np.dtype[Any]:
+    """``dtype`` as a numpy dtype if it is float32 or float64 (the dtypes an observation may
+    have); ValueError naming ``observation_dtype`` otherwise."""
+    try:
+        checked = np.dtype(dtype)
+    except TypeError:
+        checked = None
+    if dtype is None or checked not in OBSERVATION_DTYPES:
+        raise ValueError(f"observation_dtype must be numpy.float32 (the default) or numpy.float64, got {dtype!r}")
+    return checked
+
+
+def observation_space(workspace_size: float | None = None, dtype: Any = OBSERVATION_DTYPE) -> spaces.Box:
+    """The observation's Box: the table's bounds (``fields``) rounded to the nearest ``dtype``
+    (float32 by default; float64 is exact)."""
+    dt = check_dtype(dtype)
     table = fields(workspace_size)
-    low = np.array([f.low for f in table], dtype=np.float64)
-    high = np.array([f.high for f in table], dtype=np.float64)
-    return spaces.Box(low=low, high=high, dtype=np.float64)
+    low = np.array([f.low for f in table], dtype=np.float64).astype(dt)
+    high = np.array([f.high for f in table], dtype=np.float64).astype(dt)
+    return spaces.Box(low=low, high=high, dtype=dt)
 
 
 _ONE_HOT = np.eye(len(MODE_NAMES), dtype=np.float64)
@@ -85,18 +112,27 @@ _MODE_COLUMNS = slice(INDEX["mode_approach"], INDEX["mode_approach"] + len(MODE_
 
 
 def encode(
-    robot_x: Any, robot_y: Any, robot_theta: Any, object_x: Any, object_y: Any, goal_x: Any, goal_y: Any, mode: Any
+    robot_x: Any,
+    robot_y: Any,
+    robot_theta: Any,
+    object_x: Any,
+    object_y: Any,
+    goal_x: Any,
+    goal_y: Any,
+    mode: Any,
+    dtype: Any = OBSERVATION_DTYPE,
 ) -> np.ndarray:
-    """Observation(s) from state components (floats, or arrays of shape (N,) giving (N, 10))."""
+    """Observation(s) from state components (floats, or arrays of shape (N,) giving (N, 10)),
+    each rounded to the nearest ``dtype`` (float32 by default, as the envs give it; float64 keeps
+    the state exactly)."""
+    dt = check_dtype(dtype)
     if isinstance(robot_x, np.ndarray):
-        obs = np.empty((robot_x.shape[0], OBS_SIZE), dtype=np.float64)
+        obs = np.empty((robot_x.shape[0], OBS_SIZE), dtype=dt)
         obs[:, :7] = np.stack([robot_x, robot_y, robot_theta, object_x, object_y, goal_x, goal_y], axis=1)
         obs[:, 7:] = _ONE_HOT[mode]
         return obs
     m = _ONE_HOT[mode]
-    return np.array(
-        (robot_x, robot_y, robot_theta, object_x, object_y, goal_x, goal_y, m[0], m[1], m[2]), dtype=np.float64
-    )
+    return np.array((robot_x, robot_y, robot_theta, object_x, object_y, goal_x, goal_y, m[0], m[1], m[2]), dtype=dt)
 
 
 class DecodedState(NamedTuple):
@@ -115,6 +151,8 @@ class DecodedState(NamedTuple):
 def decode(observation: Any) -> DecodedState:
     """Decode one observation (10,) or a batch (N, 10), N >= 0, as every policy reads it.
 
+    Any real dtype (the envs' float32, or float64); the fields are float64 arrays holding the
+    observation's values exactly (a float32 observation gives the state rounded to float32).
     ValueError, the same for every policy, on a wrong shape, a non-numeric or non-finite value,
     or mode columns that are not one-hot.
     """

@@ -12,8 +12,9 @@ It follows SB3's conventions (those of ``DummyVecEnv`` of ``PushEnv``): a sub-en
 ended is reset in the same step and its last observation is in
 ``infos[i]["terminal_observation"]``; ``infos[i]["TimeLimit.truncated"]`` is True when the step
 limit, not the task, ended it; the ended episode's info (``is_success``, ``mode``, ...) is in
-``infos[i]``; rewards are float32. Seeds from ``seed(s)`` (sub-env i gets s + i) and options
-from ``set_options`` apply at the next ``reset()``, as SB3 documents.
+``infos[i]``; observations (the native vector env's, float32 by default) and rewards are
+float32. Seeds from ``seed(s)`` (sub-env i gets s + i) and options from ``set_options`` apply at
+the next ``reset()``, as SB3 documents.
 
 One difference, for speed: by default the infos of sub-envs whose episode goes on are empty
 (SB3 reads infos only at episode ends); ``full_infos=True`` fills every step's infos.
@@ -37,7 +38,7 @@ class PushSB3VecEnv(VecEnv):
     """SB3 ``VecEnv`` over a ``PushVectorEnv`` in SAME_STEP autoreset mode.
 
     ``num_envs`` and ``**env_kwargs`` are ``PushVectorEnv``'s (scenario, noise, shaping,
-    failure_cost, params, max_episode_steps, render_mode).
+    failure_cost, params, max_episode_steps, render_mode, observation_dtype).
     """
 
     def __init__(self, num_envs: int = 1, full_infos: bool = False, **env_kwargs: Any) -> None:

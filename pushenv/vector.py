@@ -7,7 +7,8 @@
 scenario's sampler, are checked by ``check_start`` and set by ``initial_state``'s kernel (all
 sub-envs that reset in a step in one call); noise is ``pushenv.world.noise_factors``
 (``draw_noise``'s). The state lives in the observation array (``pushenv.observation``'s
-layout), so an observation is one copy. Every
+layout, float64), so an observation is one copy, rounded to the observation dtype (float32 by
+default, as ``PushEnv``'s; ``observation_dtype=np.float64`` for the exact state). Every
 sub-env owns its generator, seeded as the i-th env of a ``SyncVectorEnv`` would be
 (``reset(seed=s)`` seeds sub-env i with ``s + i``), and draws its starts and its noise in the
 same order as a single ``PushEnv`` (noise is read ahead 32 steps at a time and the generator
@@ -57,7 +58,7 @@ class PushVectorEnv(VectorEnv):
 
     Arguments are ``PushEnv``'s (``scenario``, ``render_mode``, ``wheel_slip_std``,
     ``push_deflection_std``, ``shaping_weight``, ``shaping_gamma``, ``failure_cost``,
-    ``params``) plus ``num_envs``, ``max_episode_steps`` [steps] (truncation, as the single env's
+    ``params``, ``observation_dtype``) plus ``num_envs``, ``max_episode_steps`` [steps] (truncation, as the single env's
     TimeLimit; None: never) and ``autoreset_mode``
     (``NEXT_STEP``, Gymnasium's default, or ``SAME_STEP``, which puts ``final_obs`` and
     ``final_info`` in the info of the step that ended an episode).
@@ -78,8 +79,10 @@ class PushVectorEnv(VectorEnv):
         params: PhysicsParams | None = None,
         max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        observation_dtype: Any = obs_layout.OBSERVATION_DTYPE,
     ) -> None:
         mode = _check_arguments(num_envs, render_mode, max_episode_steps, autoreset_mode)
+        self.observation_dtype = obs_layout.check_dtype(observation_dtype)
         self.world = WorldParams.from_env_arguments(
             scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
         )
@@ -95,7 +98,7 @@ class PushVectorEnv(VectorEnv):
         self.failure_cost = self.world.reward.failure_cost
         self.motions = self.world.motions
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self.single_observation_space = obs_layout.observation_space(self.params.workspace_size)
+        self.single_observation_space = obs_layout.observation_space(self.params.workspace_size, self.observation_dtype)
         self.single_action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -108,7 +111,7 @@ class PushVectorEnv(VectorEnv):
         self._seeds: list[int | None] = [None] * self.num_envs
         n = self.num_envs
         # World state: each sub-env's observation row holds its pose, object, goal and one-hot mode
-        # [mm, rad] (pushenv.observation's layout); the compiled kernels update it in place.
+        # [mm, rad] (pushenv.observation's layout, float64); the compiled kernels update it in place.
         self._obs = np.zeros((n, OBS_SIZE))
         self._mode = np.zeros(n, dtype=np.int64)
         self._contact = np.zeros(n, dtype=bool)
@@ -231,12 +234,12 @@ class PushVectorEnv(VectorEnv):
             reward[restart] = 0.0
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
             self._needs_reset = terminated | truncated
-            return obs.copy(), reward, terminated, truncated, self._infos()
+            return self._observations(), reward, terminated, truncated, self._infos()
         # SAME_STEP: report the final observation and info, then reset at once.
         if not n_ended:
-            return obs.copy(), reward, terminated, truncated, self._infos()
+            return self._observations(), reward, terminated, truncated, self._infos()
         done = terminated | truncated
-        final_obs = obs.copy()
+        final_obs = self._observations()
         final_info = self._infos(done)
         ended = np.flatnonzero(done)
         self._reset_worlds(ended, {})
@@ -246,7 +249,7 @@ class PushVectorEnv(VectorEnv):
             boxed[i] = final_obs[i]
         infos["final_obs"], infos["_final_obs"] = boxed, done
         infos["final_info"], infos["_final_info"] = final_info, done.copy()
-        return obs.copy(), reward, terminated, truncated, infos
+        return self._observations(), reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One uint8 (H, W, 3) frame per sub-env, as ``SyncVectorEnv.render`` returns."""
@@ -326,7 +329,8 @@ class PushVectorEnv(VectorEnv):
         K.reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
     def _observations(self) -> np.ndarray:
-        return self._obs.copy()
+        """The observations: the state rows rounded to the observation dtype (a new array)."""
+        return self._obs.astype(self.observation_dtype)
 
     def _infos(self, mask: np.ndarray | None = None) -> dict[str, Any]:
         """Batched info of ``PushEnv``'s keys, each with its ``"_key"`` mask (default: all)."""

@@ -14,8 +14,9 @@ NEXT_STEP (Gymnasium's default) and SAME_STEP (the SB3 adapter's, with ``final_o
 
 Every step (and every reset) is checked for: exceptions, NaN/inf, observations outside
 ``observation_space``, interpenetration of the bodies, theta outside [-pi, pi), info keys
-missing or disagreeing with the observation, contact / push-mode / is_success / termination /
-truncation flags inconsistent with the state, reward values other than the documented -1 per step
+missing or disagreeing with the observation (which must be the info's exact float64 state
+rounded to float32), contact / push-mode / is_success / termination / truncation flags
+inconsistent with the state, reward values other than the documented -1 per step
 and -1 - failure_cost on failure, mode flags not one-hot, mode transitions Fig. 5 forbids, and a
 re-push count that moves other than by one on leaving push contact. The counts are printed with
 the steps/s and the coverage (steps in contact, pushes, successes, ...); the exit status is 1 if
@@ -56,6 +57,7 @@ from .soak_checks import (
     IS_RESET,
     N_COLUMNS,
     OBS,
+    OBSERVATION_DTYPE,
     PREV_OBS,
     PREV_REPUSH,
     REWARD,
@@ -247,7 +249,7 @@ def _vector_rows(prev: np.ndarray, obs: Any, fields: np.ndarray, prev_repush: np
     rows = np.zeros((n, N_COLUMNS))
     rows[:, PREV_OBS] = prev
     obs = np.asarray(obs)
-    rows[:, OBS] = obs if obs.shape == (n, 10) and obs.dtype == np.float64 else np.inf
+    rows[:, OBS] = obs if obs.shape == (n, 10) and obs.dtype == OBSERVATION_DTYPE else np.inf
     rows[:, 25:36], rows[:, INFO_OK] = fields[:, :11], fields[:, 11]
     rows[:, PREV_REPUSH] = prev_repush
     return rows

@@ -5,6 +5,10 @@ the reward, the flags and the info fields (``transition_row``, and ``scripts.soa
 ``check_rows`` counts every violation of the documented contract into a ``SoakReport``. The
 constants below are the documented ones, written out here on purpose: the checker is an
 independent oracle, so a parameter that drifted in the code is caught instead of copied.
+
+The physics is judged on the exact state: the info's robot, object and goal (float64); the
+observation must lie in its space, have the documented dtype (float32) and equal that state
+rounded to float32 (where an info is missing, the observation stands in for the state).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ CONTACT_DISTANCE = 40.0  # robot radius 25 mm + object radius 15 mm
 CONTACT_TOLERANCE = 1e-6  # [mm]
 PUSH_HALF_ANGLE = math.radians(30.0)
 WORKSPACE = 250.0  # [mm]
+OBSERVATION_DTYPE = np.float32  # the observation: the state rounded to float32
 GOAL_HALF = 10.0  # half the 20 mm goal square [mm]
 STEP_LIMIT = pushenv.DEFAULT_MAX_EPISODE_STEPS  # 400: the TimeLimit and the default failure cost
 STEP_REWARD = -1.0
@@ -115,11 +120,13 @@ def check_rows(rows: np.ndarray, report: SoakReport) -> None:
     """Count every invariant violation in ``rows`` (shape (K, N_COLUMNS)) into ``report``."""
     if rows.size == 0:
         return
-    space = observation_space(WORKSPACE)
+    space = observation_space(WORKSPACE, OBSERVATION_DTYPE)
     prev, obs = rows[:, PREV_OBS], rows[:, OBS]
     reward, term, trunc = rows[:, REWARD], rows[:, TERM] > 0, rows[:, TRUNC] > 0
     is_reset, stepped = rows[:, IS_RESET] > 0, rows[:, IS_RESET] == 0
-    rx, ry, th, ox, oy, gx, gy = (obs[:, i] for i in range(7))
+    info_ok = rows[:, INFO_OK] > 0
+    state = np.where(info_ok[:, None], rows[:, INFO_POSE], obs[:, :7])  # exact where the info gives it
+    rx, ry, th, ox, oy, gx, gy = (state[:, i] for i in range(7))
     flags = obs[:, 7:10]
     dist = np.sqrt((ox - rx) ** 2 + (oy - ry) ** 2)
 
@@ -138,9 +145,9 @@ def check_rows(rows: np.ndarray, report: SoakReport) -> None:
     one_hot = np.isin(flags, (0.0, 1.0)).all(axis=1) & (flags.sum(axis=1) == 1.0)
     count("mode_not_one_hot", ~one_hot)
     mode = np.where(one_hot, np.argmax(flags, axis=1), -1)
-    info_ok = rows[:, INFO_OK] > 0
     count("info_keys_missing", ~info_ok)
-    agrees = (rows[:, INFO_POSE] == obs[:, :7]).all(axis=1) & (rows[:, INFO_MODE] == mode)
+    rounded = rows[:, INFO_POSE].astype(OBSERVATION_DTYPE)
+    agrees = (rounded == obs[:, :7]).all(axis=1) & (rows[:, INFO_MODE] == mode)
     count("info_disagrees_with_observation", info_ok & ~agrees)
 
     contact_limit = CONTACT_DISTANCE + CONTACT_TOLERANCE
@@ -205,7 +212,7 @@ def transition_row(
 ) -> np.ndarray:
     pose, mode, contact, success, repush, ok = info_fields(info)
     obs_arr = np.asarray(obs)
-    shape_ok = obs_arr.shape == (10,) and obs_arr.dtype == np.float64
+    shape_ok = obs_arr.shape == (10,) and obs_arr.dtype == OBSERVATION_DTYPE
     if not shape_ok:
         obs_arr = np.full(10, np.inf)  # counted as outside the observation space (and non-finite)
     head = (reward, float(term), float(trunc), float(elapsed), float(is_reset))

@@ -81,7 +81,9 @@ def test_features_batched_equal_single_and_lie_in_the_space() -> None:
 
 
 def test_the_policies_extractor_computes_exactly_the_features() -> None:
-    """Float64 observations reach the extractor unrounded, in every SB3 path, for both policies."""
+    """The features of the env's float32 observation, in every SB3 path, for both policies; a
+    float64 input is first rounded to the model's float32 space (the features are a function of
+    the float32 observation), and a float64 model sees its observations unrounded."""
     import torch as th
     from stable_baselines3 import DQN, PPO
 
@@ -89,11 +91,19 @@ def test_the_policies_extractor_computes_exactly_the_features() -> None:
 
     env = gym.make(pushenv.ENV_ID, scenario="random")
     obs = np.stack([env.reset(seed=seed)[0] for seed in range(20)])
-    assert obs.dtype == np.float64
+    assert obs.dtype == np.float32
     expected = th.as_tensor(egocentric_features(obs))
+    assert th.equal(expected, th.as_tensor(egocentric_features(obs.astype(np.float64))))
     extractor = EgocentricExtractor(env.observation_space)
     assert extractor.features_dim == N_FEATURES and not list(extractor.parameters())
     assert th.equal(extractor(th.as_tensor(obs)), expected)
+    exact = obs.astype(np.float64)
+    exact[:, :7] += 1e-4 * np.random.default_rng(0).random((20, 7))  # between float32 values
+    rounded = th.as_tensor(egocentric_features(exact.astype(np.float32)))
+    assert not th.equal(rounded, th.as_tensor(egocentric_features(exact)))
+    assert th.equal(extractor(th.as_tensor(exact)), rounded)
+    wide = EgocentricExtractor(gym.make(pushenv.ENV_ID, observation_dtype=np.float64).observation_space)
+    assert th.equal(wide(th.as_tensor(exact)), th.as_tensor(egocentric_features(exact)))
     seen: list[th.Tensor] = []
     ppo = PPO(EgocentricActorCriticPolicy, env, n_steps=16, batch_size=16, device="cpu")
     dqn = DQN(EgocentricDQNPolicy, env, buffer_size=100, device="cpu")

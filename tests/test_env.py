@@ -35,6 +35,53 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings(scenario):
         sb3_check_env(env.unwrapped, warn=True)
 
 
+@pytest.mark.parametrize("env_id", sorted(i for i in gym.registry if i.startswith("pushenv/")))
+def test_every_registered_id_observes_float32_inside_its_space(env_id):
+    """Every pushenv id of the registry (and its native vector env): a float32 Box, float32
+    observations from reset and step, each inside the space and the state of the info rounded."""
+    assert env_id in pushenv.ENV_IDS
+    env = gym.make(env_id)
+    assert env.observation_space.dtype == np.float32
+    obs, info = env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+        exact = np.array([*info["robot"], *info["object"], *info["goal"]], dtype=np.float64)
+        assert np.array_equal(obs[:7], exact.astype(np.float32))
+        obs, _, terminated, truncated, info = env.step(int(rng.integers(0, 20)))
+        if terminated or truncated:
+            assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+            obs, info = env.reset()
+    vec = gym.make_vec(env_id, num_envs=3)
+    assert vec.single_observation_space == env.observation_space and vec.observation_space.dtype == np.float32
+    obs, _ = vec.reset(seed=2)
+    for _ in range(60):
+        assert obs.dtype == np.float32 and vec.observation_space.contains(obs)
+        obs, *_ = vec.step(rng.integers(0, 20, 3))
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_float64_observations_are_the_exact_state_on_request(scenario):
+    env = make(scenario, observation_dtype=np.float64)
+    assert env.observation_space.dtype == np.float64
+    obs, info = env.reset(seed=1)
+    for action in [6] * 30 + [15] * 5:
+        assert obs.dtype == np.float64 and env.observation_space.contains(obs)
+        assert tuple(obs[:7]) == (*info["robot"], *info["object"], *info["goal"])
+        obs, _, terminated, _, info = env.step(action)
+        if terminated:
+            break
+
+
+@pytest.mark.parametrize("dtype", [np.int32, np.float16, "int", None, "f8x", np.complex64])
+def test_an_observation_dtype_other_than_float32_or_float64_is_refused(dtype):
+    from pushenv.vector import PushVectorEnv
+
+    for build in (lambda: make(observation_dtype=dtype), lambda: PushVectorEnv(2, observation_dtype=dtype)):
+        with pytest.raises(ValueError, match="observation_dtype must be numpy.float32 .* or numpy.float64"):
+            build()
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_seeded_rollout_is_deterministic_whatever_ran_before(scenario):
     actions = np.random.default_rng(3).integers(0, 20, 300)
@@ -86,8 +133,10 @@ def test_observation_table_matches_observation_space():
     env = make().unwrapped
     space = env.observation_space
     table = fields()
-    assert space.shape == (len(table),) and space.dtype == np.float64
-    assert np.allclose(space.low, [f.low for f in table]) and np.allclose(space.high, [f.high for f in table])
+    assert space.shape == (len(table),) and space.dtype == np.float32
+    assert np.array_equal(space.low, np.array([f.low for f in table], np.float32))
+    assert np.array_equal(space.high, np.array([f.high for f in table], np.float32))
+    assert space.high[2] >= math.pi and space.low[2] <= -math.pi  # the rounded bounds still hold the table's
     doc_rows = re.findall(r"\|\s*(\d+)\s*\|\s*(\w+)\s*\|\s*(\S+)\s*\|", PushEnv.__doc__.split("## Observation")[1])
     assert [(int(i), name) for i, name, _ in doc_rows] == list(enumerate(FIELD_NAMES))
     obs, info = env.reset(seed=0, options=paper_start(0.0))

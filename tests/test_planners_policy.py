@@ -168,3 +168,37 @@ def test_values_are_vectorized_and_zero_at_the_target(cache):
     pre = pushenv.scenarios.pre_push_pose((120.0, 100.0), (200.0, 200.0), pushenv.PhysicsParams())
     assert approach.value(*pre, 120.0, 100.0, 200.0, 200.0)[0] == 0.0
     assert approach.at_target(*pre, 120.0, 100.0, 200.0, 200.0)[0]
+
+
+def test_restore_contact_puts_float32_rounded_pushes_back_in_contact_and_leaves_the_rest():
+    """Touching bodies whose float32 positions are micrometres apart (beyond the 1e-6 mm contact
+    tolerance) are put back at the contact distance where the push flag is set; nothing else moves."""
+    from pushenv.observation import APPROACH, PUSH, decode, encode
+    from pushenv.physics import PhysicsParams, contact_state
+    from pushenv_planners.policy import ROUNDED_GAP, restore_contact
+
+    params = PhysicsParams()
+    rng = np.random.default_rng(0)
+    n = 400
+    rx, ry = rng.uniform(50.0, 200.0, n), rng.uniform(50.0, 200.0, n)
+    th = rng.uniform(-math.pi, math.pi, n)
+    bearing = th + rng.uniform(-0.4, 0.4, n)  # within the +-30 deg push cone
+    ox, oy = rx + params.contact_distance * np.cos(bearing), ry + params.contact_distance * np.sin(bearing)
+    gx, gy = np.full(n, 200.0), np.full(n, 200.0)
+    assert contact_state(rx, ry, th, ox, oy, params)[1].all()
+    exact = decode(encode(rx, ry, th, ox, oy, gx, gy, np.full(n, PUSH), np.float64))
+    assert all(np.array_equal(a, b) for a, b in zip(restore_contact(exact, params), exact))  # float64: unchanged
+    rounded = decode(encode(rx, ry, th, ox, oy, gx, gy, np.full(n, PUSH)))
+    apart = ~np.asarray(contact_state(*rounded[:5], params)[0])
+    assert apart.sum() > n // 10  # rounding separates many touching pairs
+    fixed = restore_contact(rounded, params)
+    assert contact_state(*fixed[:5], params)[1].all()
+    assert np.array_equal(fixed.object_x[~apart], rounded.object_x[~apart])
+    assert np.abs(fixed.object_x - rounded.object_x).max() < ROUNDED_GAP
+    assert all(np.array_equal(a, b) for a, b in zip(fixed[:3] + fixed[5:], rounded[:3] + rounded[5:]))
+    approach = decode(encode(rx, ry, th, ox, oy, gx, gy, np.full(n, APPROACH)))
+    assert np.array_equal(restore_contact(approach, params).object_x, approach.object_x)  # no push flag
+    wide = decode(
+        encode(rx, ry, th, ox + 1e-3 * np.cos(bearing), oy + 1e-3 * np.sin(bearing), gx, gy, np.full(n, PUSH))
+    )
+    assert np.array_equal(restore_contact(wide, params).object_x, wide.object_x)  # a real gap stays

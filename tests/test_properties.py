@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 import pushenv
 from pushenv.motions import MIRROR, N_MOTIONS, TURN_LEFT, TURN_RIGHT, make_motions
-from pushenv.observation import APPROACH, OBS_SIZE, PUSH, REPUSH, decode, encode
+from pushenv.observation import APPROACH, OBS_SIZE, PUSH, REPUSH, decode, encode, observation_space
 from pushenv.physics import (
     PhysicsParams,
     contact_state,
@@ -307,14 +307,43 @@ def test_env_heading_stays_below_pi():
 @PROPERTY
 @given(states(), coordinate, coordinate, st.sampled_from([APPROACH, PUSH, REPUSH]))
 def test_observation_encode_decode_round_trip(state, gx, gy, mode):
-    """A planner decodes exactly the state the env encoded (float64, one-hot mode)."""
+    """A planner decodes the state the env encoded: exactly in float64, rounded to the nearest
+    float32 in the default float32 observation (one-hot mode either way)."""
+    exact = encode(*state, gx, gy, mode, np.float64)
     obs = encode(*state, gx, gy, mode)
-    assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float64
-    d = decode(obs)
-    assert (d.robot_x[0], d.robot_y[0], d.robot_theta[0], d.object_x[0], d.object_y[0]) == state
-    assert (d.goal_x[0], d.goal_y[0], d.mode[0]) == (gx, gy, mode)
-    batch = decode(np.stack([obs, obs]))
-    assert batch.mode.tolist() == [mode, mode]
+    assert obs.shape == exact.shape == (OBS_SIZE,) and obs.dtype == np.float32 and exact.dtype == np.float64
+    rounded = tuple(float(np.float32(v)) for v in (*state, gx, gy))
+    for observation, values in ((exact, (*state, gx, gy)), (obs, rounded)):
+        d = decode(observation)
+        assert d.robot_x.dtype == np.float64
+        assert tuple(float(column[0]) for column in d[:7]) == values
+        assert d.mode[0] == mode
+        batch = decode(np.stack([observation, observation]))
+        assert batch.mode.tolist() == [mode, mode]
+
+
+def _at_bounds(low: float, high: float) -> st.SearchStrategy[float]:
+    """Floats in [low, high], the bounds and their float64 neighbours inside often drawn."""
+    edges = [low, high, math.nextafter(low, high), math.nextafter(high, low)]
+    return st.one_of(st.sampled_from(edges), st.floats(low, high, allow_nan=False))
+
+
+@PROPERTY
+@given(
+    st.tuples(*(_at_bounds(-100.0, SIZE + 100.0) for _ in range(2))),
+    _at_bounds(-math.pi, math.pi),
+    st.tuples(*(_at_bounds(-100.0, SIZE + 100.0) for _ in range(2))),
+    st.tuples(*(_at_bounds(0.0, SIZE) for _ in range(2))),
+    st.sampled_from([APPROACH, PUSH, REPUSH]),
+    st.sampled_from([np.float32, np.float64]),
+)
+def test_any_state_within_the_documented_bounds_encodes_into_the_observation_space(robot, th, obj, goal, mode, dtype):
+    """float32 rounding of a value at or near a bound stays inside the space (its bounds are rounded too)."""
+    obs = encode(*robot, th, *obj, *goal, mode, dtype)
+    space = observation_space(SIZE, dtype)
+    assert obs.dtype == space.dtype == dtype and space.contains(obs)
+    batch = encode(*(np.array([v]) for v in (*robot, th, *obj, *goal)), np.array([mode]), dtype)
+    assert batch.dtype == dtype and np.array_equal(batch[0], obs)
 
 
 @settings(PROPERTY, max_examples=60)
@@ -334,7 +363,8 @@ def test_any_valid_reset_options_are_taken_exactly(state, gx, gy, scenario):
     assume(not (abs(ox - gx) <= half and abs(oy - gy) <= half))
     env = _ENVS[scenario]
     obs, info = env.reset(seed=0, options={"robot": (rx, ry, th), "object": (ox, oy), "goal": (gx, gy)})
-    assert tuple(obs[:7]) == (rx, ry, th, ox, oy, gx, gy)
+    assert (info["robot"], info["object"], info["goal"]) == ((rx, ry, th), (ox, oy), (gx, gy))
+    assert obs.dtype == np.float32 and np.array_equal(obs[:7], np.array((rx, ry, th, ox, oy, gx, gy), np.float32))
     assert env.observation_space.contains(obs)
     contact, pushing = contact_state(rx, ry, th, ox, oy, P)
     assert info["mode"] == ("push" if pushing else "approach") and info["contact"] == bool(contact)

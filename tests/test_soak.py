@@ -79,17 +79,25 @@ def _set(rows: np.ndarray, column: int, value: float, row: int = 3) -> np.ndarra
 @pytest.mark.parametrize(
     "mutate, kind",
     [
-        (lambda r: _set(r, soak_checks.OBS.start + 2, math.pi), "theta_not_wrapped"),
+        (lambda r: _set(r, soak_checks.INFO_POSE.start + 2, math.pi), "theta_not_wrapped"),
         (lambda r: _set(r, soak_checks.OBS.start + 0, math.nan), "non_finite"),
         (lambda r: _set(r, soak_checks.OBS.start + 0, 400.0), "outside_observation_space"),
         (
-            lambda r: _set(_set(r, soak_checks.OBS.start + 3, r[3, 10] + 10.0), soak_checks.OBS.start + 4, r[3, 11]),
+            lambda r: _set(
+                _set(r, soak_checks.INFO_POSE.start + 3, r[3, soak_checks.INFO_POSE.start] + 10.0),
+                soak_checks.INFO_POSE.start + 4,
+                r[3, soak_checks.INFO_POSE.start + 1],
+            ),
             "interpenetration",
+        ),
+        (
+            lambda r: _set(r, soak_checks.OBS.start + 0, r[3, soak_checks.OBS.start] + 1e-3),
+            "info_disagrees_with_observation",
         ),
         (lambda r: _set(r, soak_checks.OBS.start + 9, 1.0), "mode_not_one_hot"),
         (lambda r: _set(r, soak_checks.INFO_OK, 0.0), "info_keys_missing"),
         (
-            lambda r: _set(r, soak_checks.INFO_POSE.start, r[3, soak_checks.INFO_POSE.start] + 1e-12),
+            lambda r: _set(r, soak_checks.INFO_POSE.start, r[3, soak_checks.INFO_POSE.start] + 1e-3),
             "info_disagrees_with_observation",
         ),
         (lambda r: _set(r, soak_checks.INFO_CONTACT, 1.0 - r[3, soak_checks.INFO_CONTACT]), "contact_inconsistent"),

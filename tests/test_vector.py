@@ -31,7 +31,7 @@ def assert_bits(ours: Any, theirs: Any, what: str) -> None:
     a, b = np.asarray(ours), np.asarray(theirs)
     assert a.shape == b.shape, f"{what}: shape {a.shape} != {b.shape}"
     if a.dtype.kind == "f" or b.dtype.kind == "f":
-        assert a.dtype == b.dtype == np.float64, f"{what}: dtype {a.dtype} vs {b.dtype}"
+        assert a.dtype == b.dtype and a.dtype in (np.float32, np.float64), f"{what}: dtype {a.dtype} vs {b.dtype}"
         assert a.tobytes() == b.tobytes(), f"{what}: not bit-identical\n{a}\n{b}"
     else:
         assert np.array_equal(a, b), f"{what}: {a} != {b}"
@@ -88,6 +88,28 @@ def test_vector_env_matches_single_envs_bit_for_bit(scenario, mode):
     assert counts["terminated"] > 0 and counts["truncated"] > 0, counts  # autoresets were exercised
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_vector_env_of_either_observation_dtype_matches_single_envs_bit_for_bit(dtype):
+    vec, sync = make_pair(4, AutoresetMode.SAME_STEP, max_episode_steps=30, scenario="noisy", observation_dtype=dtype)
+    assert vec.single_observation_space.dtype == vec.observation_space.dtype == dtype
+    counts = run_both(vec, sync, biased_actions(np.random.default_rng(5), 100, 4), seed=3)
+    assert counts["terminated"] + counts["truncated"] > 0, counts
+
+
+def test_vector_observations_are_the_exact_state_rounded_to_float32():
+    """The float32 observation is the float64 state of the info (and of observation_dtype=float64) rounded."""
+    exact = gym.make_vec(ENV_ID, num_envs=5, scenario="noisy", observation_dtype=np.float64)
+    rounded = gym.make_vec(ENV_ID, num_envs=5, scenario="noisy")
+    (o64, _), (o32, i32) = exact.reset(seed=4), rounded.reset(seed=4)
+    for t, a in enumerate(biased_actions(np.random.default_rng(6), 60, 5)):
+        assert o32.dtype == np.float32 and o64.dtype == np.float64
+        assert rounded.observation_space.contains(o32) and exact.observation_space.contains(o64)
+        assert np.array_equal(o32, o64.astype(np.float32)), f"step {t}"
+        pose = np.concatenate([i32["robot"], i32["object"], i32["goal"]], axis=1)
+        assert pose.dtype == np.float64 and np.array_equal(pose, o64[:, :7]), f"step {t}"
+        (o64, *_), (o32, *_, i32) = exact.step(a), rounded.step(a)
+
+
 @pytest.mark.parametrize("scenario", sorted(pushenv.SCENARIOS))
 def test_registry_step_limit_truncates_at_400(scenario):
     vec, sync = make_pair(3, AutoresetMode.NEXT_STEP, scenario=scenario)
@@ -131,9 +153,10 @@ def test_make_vec_picks_the_native_vector_env_and_batches_the_spaces():
     assert env.observation_space == gym.vector.utils.batch_space(single.observation_space, 5)
     assert env.action_space == gym.vector.utils.batch_space(single.action_space, 5)
     obs, info = env.reset(seed=0)
-    assert obs.shape == (5, 10) and obs.dtype == np.float64 and env.observation_space.contains(obs)
+    assert obs.shape == (5, 10) and obs.dtype == np.float32 and env.observation_space.contains(obs)
+    assert env.observation_space.dtype == env.single_observation_space.dtype == np.float32
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-    assert env.observation_space.contains(obs)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
     assert reward.dtype == np.float64 and terminated.dtype == truncated.dtype == np.bool_
     assert all(info["_" + k].all() for k in ("robot", "object", "goal", "mode", "contact", "is_success", "n_repush"))
     same = gym.make_vec(ENV_ID, num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP)

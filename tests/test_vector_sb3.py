@@ -45,6 +45,25 @@ def test_adapter_matches_dummy_vec_env_of_single_envs(scenario, full_infos):
     assert ends["terminated"] > 0 and ends["truncated"] > 0, ends  # both kinds of reset were exercised
 
 
+@pytest.mark.parametrize("dtype", [None, np.float64])
+def test_adapter_observations_are_float32_and_in_the_space_unless_float64_is_asked(dtype):
+    kwargs = {} if dtype is None else {"observation_dtype": dtype}
+    want = np.float32 if dtype is None else np.float64
+    env = PushSB3VecEnv(4, scenario="noisy", max_episode_steps=25, **kwargs)
+    assert env.observation_space.dtype == want
+    env.seed(3)
+    obs = env.reset()
+    rng, ended = np.random.default_rng(1), 0
+    for _ in range(80):
+        assert obs.dtype == want and all(env.observation_space.contains(row) for row in obs)
+        obs, _, done, infos = env.step(np.where(rng.random(4) < 0.5, 6, rng.integers(0, N_MOTIONS, 4)))
+        for i in np.flatnonzero(done):
+            final = infos[i]["terminal_observation"]
+            assert final.dtype == want and env.observation_space.contains(final)
+            ended += 1
+    assert ended > 0
+
+
 def test_adapter_supports_what_sb3_asks_of_a_vec_env():
     env = PushSB3VecEnv(3, scenario="random", render_mode="rgb_array")
     assert env.get_attr("render_mode") == ["rgb_array"] * 3

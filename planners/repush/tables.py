@@ -139,14 +139,15 @@ def reapproach_costs(
         if t < config.backoff_steps:
             actions = np.full(n, BACKWARD_STRAIGHT, dtype=np.int64)
         else:
-            obs = encode(rx, ry, th, ox, oy, gx, gy, mode)
+            obs = encode(rx, ry, th, ox, oy, gx, gy, mode, np.float64)  # the model's exact state, not rounded
             acts, state = approach.predict(obs, state=state, episode_start=np.full(n, t == config.backoff_steps))
             actions = np.asarray(acts, dtype=np.int64).reshape(n)
         r = world_step(rx, ry, th, ox, oy, gx, gy, mode, motions[actions, 0], motions[actions, 1], params)
         rx, ry, th, ox, oy, mode = r.robot_x, r.robot_y, r.robot_theta, r.object_x, r.object_y, r.mode
         at_target = r.mode == ENV_PUSH
         if arrived is not None:
-            at_target = at_target | np.asarray(arrived(encode(rx, ry, th, ox, oy, gx, gy, mode)), dtype=bool)
+            exact = encode(rx, ry, th, ox, oy, gx, gy, mode, np.float64)
+            at_target = at_target | np.asarray(arrived(exact), dtype=bool)
         arrived_now = at_target & (t >= config.backoff_steps) & ~done
         steps[arrived_now] = t + 1
         done |= arrived_now | r.failure
