@@ -1,15 +1,25 @@
-"""Convert a model of SB3's plain MLP policy on the 23 features into one on the env's observation.
+"""Rewrite a model file's ``data`` for the current env and policy classes; nothing else changes.
 
-    python -m pushenv_agents.convert OLD.zip NEW.zip
+    python -m pushenv_agents.convert OLD.zip NEW.zip          # SB3's plain MLP policy on the 23 features
+    python -m pushenv_agents.convert --resave MODEL.zip ...    # a model of pushenv_agents.extractor, in place
 
-A model trained on ``pushenv_agents.features`` outside the network (observation space: the features'
-Box, policy: SB3's ``ActorCriticPolicy`` or ``DQNPolicy``) gets the policy of
-``pushenv_agents.extractor`` and the env's observation space; nothing else changes. Only the ``data``
-JSON is edited (its ``observation_space`` and ``policy_class`` entries, and the last
-observations, which no longer fit the space, are emptied); the weights, the optimizer state
-and every other member are copied byte for byte. As the extractor computes the same features
-as before, the converted model acts exactly like the original. The file is read as JSON
-(``pushenv_agents.loading``): nothing in it is unpickled.
+``convert``: a model trained on ``pushenv_agents.features`` outside the network (observation
+space: the features' Box, policy: SB3's ``ActorCriticPolicy`` or ``DQNPolicy``) gets the policy of
+``pushenv_agents.extractor`` and the env's observation space. As the extractor computes the same
+features as before, the converted model acts exactly like the original.
+
+``resave``: a model of ``pushenv_agents.extractor``'s policies, saved under the module's old
+import name (``agents.extractor``) or on the env's former float64 observation space, gets the
+policy class pickled by its installed name (``pushenv_agents.extractor``, so that plain
+``PPO.load`` / ``DQN.load`` works from any working folder) and the env's observation space
+(``pushenv.observation.observation_space()``, float32). The networks are unchanged; they now see
+the float32 observation (``pushenv_agents.extractor``).
+
+Either way only the ``data`` JSON is edited (its ``observation_space`` and ``policy_class``
+entries; ``convert`` also empties the last observations, which no longer fit the space); the
+weights, the optimizer state and every other member are copied byte for byte, and the target is
+written atomically. The file is read as JSON (``pushenv_agents.loading``): nothing in it is
+unpickled.
 """
 
 from __future__ import annotations
@@ -19,32 +29,71 @@ import json
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from gymnasium import spaces
 
 from pushenv.io import CorruptFileError, atomic_path
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
 from pushenv_agents.features import feature_space
-from pushenv_agents.loading import FEATURE_POLICIES, check_spaces, global_reference, read_data
+from pushenv_agents.loading import FEATURE_POLICIES, POLICY_CLASSES, check_spaces, global_reference, read_data
 
 
 def convert(source: str | Path, target: str | Path) -> Path:
     """Write the converted ``source`` to ``target`` (atomically); return ``target``."""
-    from stable_baselines3.common.save_util import data_to_json
-
-    from pushenv_agents.extractor import POLICIES
-
     source, target = Path(source), Path(target)
     data = read_data(source)
     algo = FEATURE_POLICIES.get(global_reference(data.get("policy_class")) or ("", ""))
     if algo is None:
         raise CorruptFileError(f"{source}: not a model of SB3's MLP policy on the 23 features; nothing to convert")
     check_spaces(source, data, feature_space(), spaces.Discrete(N_MOTIONS))
-    data.update(json.loads(data_to_json({"observation_space": observation_space(), "policy_class": POLICIES[algo]})))
+    data.update(_current_entries(algo))
     for key in ("_last_obs", "_last_original_obs"):
         if key in data:
             data[key] = None
+    return _rewrite(source, target, data)
+
+
+def resave(source: str | Path, target: str | Path | None = None) -> Path:
+    """Write ``source``, a model of ``pushenv_agents.extractor``'s policies, with the policy class
+    by its installed name and the env's float32 observation space to ``target`` (default: in
+    place, atomically); return ``target``. CorruptFileError for a model of another policy;
+    ValueError naming the file if it does not observe the env's observation (in float32 or in
+    float64) or act in its actions."""
+    source = Path(source)
+    target = source if target is None else Path(target)
+    data = read_data(source)
+    algo = POLICY_CLASSES.get(global_reference(data.get("policy_class")) or ("", ""))
+    if algo is None:
+        raise CorruptFileError(
+            f"{source}: not a model of pushenv_agents.extractor's policies; nothing to resave "
+            "(a model of SB3's MLP policy on the features: convert it, python -m pushenv_agents.convert OLD NEW)"
+        )
+    try:  # the env's observation as it was (float64) or is
+        check_spaces(source, data, observation_space(dtype=np.float64), spaces.Discrete(N_MOTIONS))
+    except ValueError:
+        check_spaces(source, data, observation_space(), spaces.Discrete(N_MOTIONS))
+    data.update(_current_entries(algo))
+    return _rewrite(source, target, data)
+
+
+def _current_entries(algo: str) -> dict[str, Any]:
+    """``data``'s ``observation_space`` and ``policy_class`` entries as SB3 writes them today."""
+    from stable_baselines3.common.save_util import data_to_json
+
+    from pushenv_agents.extractor import POLICIES
+
+    entries: dict[str, Any] = json.loads(
+        data_to_json({"observation_space": observation_space(), "policy_class": POLICIES[algo]})
+    )
+    return entries
+
+
+def _rewrite(source: Path, target: Path, data: dict[str, Any]) -> Path:
+    """``source`` with its ``data`` member replaced by ``data``, every other member copied, to
+    ``target`` (atomically; ``target`` may be ``source``)."""
     with zipfile.ZipFile(source) as zin, atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w") as zout:
         for item in zin.infolist():
             content = json.dumps(data, indent=4).encode() if item.filename == "data" else zin.read(item.filename)
@@ -54,10 +103,18 @@ def convert(source: str | Path, target: str | Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pushenv_agents.convert", description=__doc__.split("\n")[0])
-    parser.add_argument("source", type=Path)
-    parser.add_argument("target", type=Path)
+    parser.add_argument("--resave", action="store_true", help="resave each MODEL in place (see the module docstring)")
+    parser.add_argument(
+        "paths", type=Path, nargs="+", metavar="PATH", help="OLD.zip NEW.zip, or MODEL.zip ... with --resave"
+    )
     args = parser.parse_args(argv)
-    print(f"converted {args.source} -> {convert(args.source, args.target)}")
+    if args.resave:
+        for path in args.paths:
+            print(f"resaved {resave(path)}")
+        return 0
+    if len(args.paths) != 2:
+        parser.error(f"convert takes OLD.zip NEW.zip, got {len(args.paths)} paths (resave with --resave MODEL ...)")
+    print(f"converted {args.paths[0]} -> {convert(args.paths[0], args.paths[1])}")
     return 0
 
 

@@ -16,7 +16,7 @@ from pushenv_agents.callbacks import score
 from pushenv_agents.loading import global_reference, read_data
 from pushenv_agents.paths import MODEL_NAME, user_models_dir
 
-OBSERVATION = "the env's observation (10,); the policy computes the 23 features of agents.features"
+OBSERVATION = "the env's float32 observation (10,); the policy computes the 23 features of pushenv_agents.features"
 
 
 def check_ship_name(name: str) -> None:

@@ -264,8 +264,8 @@ def _save(algo: str, observation_space: spaces.Box, action_space: spaces.Discret
     [
         (ENV_SPACE, spaces.Discrete(5), r"acts in Discrete\(5, start=0\), not Discrete\(20\)"),
         (feature_space(), spaces.Discrete(20), r"observes a Box of shape \(23,\), not \(10,\)"),
-        (spaces.Box(-1e3, 1e3, (10,), np.float64), spaces.Discrete(20), "observes a Box with other bounds"),
-        (spaces.Box(-100.0, 350.0, (10,), np.float32), spaces.Discrete(20), "of dtype float32"),
+        (spaces.Box(-1e3, 1e3, (10,), np.float32), spaces.Discrete(20), "observes a Box with other bounds"),
+        (pushenv.observation.observation_space(dtype=np.float64), spaces.Discrete(20), "of dtype float64"),
     ],
 )
 def test_a_model_of_other_spaces_is_refused_at_load_naming_the_file(
@@ -320,7 +320,7 @@ def test_shipped_models_run_in_plain_sb3_on_the_plain_env(algo: str) -> None:
         model.predict(obs, deterministic=True)[0], pushenv_agents.load_agent(path).predict(obs)[0]
     )
     card = pushenv.io.load_json(path.with_suffix(".json"))
-    assert card["policy"] == f"agents.extractor.{type(model.policy).__name__}"
+    assert card["policy"] == f"pushenv_agents.extractor.{type(model.policy).__name__}"
 
 
 def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: Path) -> None:
