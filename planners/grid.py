@@ -184,12 +184,23 @@ class Grid:
 
     # -- snapping ------------------------------------------------------------------------------
 
-    def snap(self, points: Any) -> np.ndarray:
-        """Flat index (N,) int64 of each point's nearest node; points outside are clipped to the box."""
+    def snap(self, points: Any, tie_tolerance: float = 0.0) -> np.ndarray:
+        """Flat index (N,) int64 of each point's nearest node; points outside are clipped to the box.
+
+        A point midway between two nodes goes to the even one (``np.rint``); ``tie_tolerance``
+        [node units] >= 0 also reads positions that close to a midpoint as the midpoint, so that
+        a tie is decided by that rule and not by the last bits of the coordinates (a policy's cell
+        actions on float32 observations: ``pushenv_planners.planner.CELL_TIE_TOLERANCE``).
+        """
+        if not (math.isfinite(tie_tolerance) and 0.0 <= tie_tolerance < 0.5):
+            raise ValueError(f"tie_tolerance must be in [0, 0.5) node units, got {tie_tolerance!r}")
         pts = self._points(points)
         flat = np.zeros(pts.shape[0], dtype=np.int64)
         for i, axis in enumerate(self.axes):
             pos = axis.position(pts[:, i])
+            if tie_tolerance > 0.0:
+                half = np.floor(pos) + 0.5
+                pos = np.where(np.abs(pos - half) <= tie_tolerance, half, pos)
             idx = np.rint(pos).astype(np.int64)
             if axis.periodic:
                 idx %= axis.divisions

@@ -104,6 +104,11 @@ def action_preference(scheme: str) -> np.ndarray:
 
 
 DEFAULT_TOL = 1e-3  # [steps] max-norm change at which value iteration stops
+# [node units]: cell actions read a state this close to midway between two nodes as the tie (which
+# goes to the even node). The paper's motions (10 mm, 5 and 10 deg) put states exactly on such ties;
+# rounded to float32 by the observation (1.5e-5 mm, 1.2e-7 rad: a few 1e-6 node units) they would
+# otherwise fall to either side by their last bits.
+CELL_TIE_TOLERANCE = 1e-5
 
 
 @dataclass(frozen=True)
@@ -261,7 +266,7 @@ class PushPlanner(_Planner):
     def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """The action stored at each state's nearest node (mirrored where the frame reflects)."""
         coords, parity = self.coords(rx, ry, th, ox, oy, gx, gy)
-        a = self.policy[self.grid.snap(coords)]
+        a = self.policy[self.grid.snap(coords, CELL_TIE_TOLERANCE)]
         return np.where(parity, MIRROR[a], a).astype(np.int64)
 
     def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
@@ -315,7 +320,7 @@ class ApproachPlanner(_Planner):
         return v
 
     def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        return self.policy[self.grid.snap(self.coords(rx, ry, th, ox, oy, gx, gy))].astype(np.int64)
+        return self.policy[self.grid.snap(self.coords(rx, ry, th, ox, oy, gx, gy), CELL_TIE_TOLERANCE)].astype(np.int64)
 
     def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """(N, A): step cost + exit cost or interpolated V_approach after each motion."""

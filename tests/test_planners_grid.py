@@ -70,6 +70,23 @@ def test_snap_is_the_nearest_node_by_brute_force():
     np.testing.assert_array_equal(SMALL.snap(pts), brute)
 
 
+def test_snap_reads_near_ties_as_ties_within_its_tolerance():
+    """Midway between nodes goes to the even node; with a tie tolerance, so do points within it of
+    the midpoint (a float32-rounded tie), while points beyond it still go to their nearest node."""
+    grid = Grid((Axis("x", 0.0, 10.0, 11),))  # nodes every 1.0
+    exact, below, above = 3.5, 3.5 - 3e-6, 3.5 + 3e-6
+    assert grid.snap(np.array([[exact], [below], [above]])).tolist() == [4, 3, 4]
+    assert grid.snap(np.array([[exact], [below], [above]]), tie_tolerance=1e-5).tolist() == [4, 4, 4]
+    assert grid.snap(np.array([[2.5], [2.5 - 3e-6], [2.5 - 1e-4]]), tie_tolerance=1e-5).tolist() == [2, 2, 2]
+    assert grid.snap(np.array([[2.5 + 1e-4]]), tie_tolerance=1e-5).tolist() == [3]
+    rng = np.random.default_rng(3)
+    pts = _points(rng, 300)
+    np.testing.assert_array_equal(SMALL.snap(pts, tie_tolerance=1e-5), SMALL.snap(pts))  # no ties among them
+    for bad in (-1e-3, 0.5, math.nan):
+        with pytest.raises(ValueError, match="tie_tolerance"):
+            grid.snap(np.array([[1.0]]), tie_tolerance=bad)
+
+
 def test_contains_and_bad_input():
     assert SMALL.contains(np.array([[0.0, 0.0, 9.0, 0.0], [31.0, 0.0, 0.0, 0.0]])).tolist() == [True, False]
     with pytest.raises(ValueError, match="divisions"):
