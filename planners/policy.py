@@ -16,11 +16,13 @@ one-hot) raises ``decode``'s ValueError before any work.
 
 Contact in a float32 observation: the env's push flag tests contact within 1e-6 mm on the exact
 state, but positions rounded to float32 (within 1.5e-5 mm) may put touching bodies a few
-micrometres apart, and a planner's lookahead would then count every turn in place as leaving
-the push. So ``predict`` first puts the object back at the contact distance, along the line of
-centres, where the observation's push flag is set but the decoded bodies are apart by at most
-``ROUNDED_GAP`` (``restore_contact``); a float64 observation, whose push flag always agrees with
-its positions, is unchanged.
+micrometres apart (a planner's lookahead would then count every turn in place as leaving the
+push), or bodies a micrometre apart (as a noise-deflected push leaves them) in contact. So
+``predict`` first makes the decoded positions agree with the push flag (``restore_contact``),
+moving the object along the line of centres by at most ``ROUNDED_GAP``: to the contact distance
+where the flag is set, to just beyond the contact tolerance where it is not but the rounded
+bodies push; a float64 observation, whose push flag always agrees with its positions, is
+unchanged.
 """
 
 from __future__ import annotations
@@ -46,17 +48,23 @@ def state_args(d: DecodedState) -> tuple[np.ndarray, ...]:
 
 
 def restore_contact(d: DecodedState, params: PhysicsParams) -> DecodedState:
-    """``d`` with the object moved along the line of centres to the contact distance in the rows
-    whose push flag is set but whose bodies are not touching by ``contact_state``, a gap of at
-    most ``ROUNDED_GAP`` [mm] apart (float32 rounding; see the module docstring). Other rows, and
-    every row of a float64 observation from the env, are unchanged."""
+    """``d`` with the object moved along the line of centres, by at most ``ROUNDED_GAP`` [mm], so
+    that ``contact_state`` of the positions agrees with the observation's push flag (see the
+    module docstring): to the contact distance in rows whose push flag is set but whose bodies
+    are apart; to twice the contact tolerance beyond it in rows whose flag is not set but whose
+    bodies push. Other rows, and every row of a float64 observation from the env, are unchanged."""
     dx, dy = d.object_x - d.robot_x, d.object_y - d.robot_y
     dist = np.hypot(dx, dy)
-    contact, _ = contact_state(d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, params)
-    rows = (d.mode == PUSH) & ~np.asarray(contact) & (dist - params.contact_distance <= ROUNDED_GAP)
-    if not rows.any():
+    contact, pushing = contact_state(d.robot_x, d.robot_y, d.robot_theta, d.object_x, d.object_y, params)
+    flag = d.mode == PUSH
+    near = np.abs(dist - params.contact_distance) <= params.contact_tolerance + ROUNDED_GAP
+    closer = flag & ~np.asarray(contact) & near  # touching bodies the rounding set apart
+    apart = ~flag & np.asarray(pushing) & near  # bodies just apart the rounding set touching
+    if not (closer.any() or apart.any()):
         return d
-    scale = np.where(rows, params.contact_distance / np.where(rows, dist, 1.0), 1.0)
+    target = np.where(closer, params.contact_distance, params.contact_distance + 2.0 * params.contact_tolerance)
+    rows = closer | apart
+    scale = np.where(rows, target / np.where(rows, dist, 1.0), 1.0)
     return d._replace(
         object_x=np.where(rows, d.robot_x + dx * scale, d.object_x),
         object_y=np.where(rows, d.robot_y + dy * scale, d.object_y),

@@ -171,8 +171,10 @@ def test_values_are_vectorized_and_zero_at_the_target(cache):
 
 
 def test_restore_contact_puts_float32_rounded_pushes_back_in_contact_and_leaves_the_rest():
-    """Touching bodies whose float32 positions are micrometres apart (beyond the 1e-6 mm contact
-    tolerance) are put back at the contact distance where the push flag is set; nothing else moves."""
+    """Positions agree with the push flag again: touching bodies whose float32 positions are
+    micrometres apart (beyond the 1e-6 mm contact tolerance) are put back at the contact distance
+    where the flag is set, bodies just apart whose float32 positions touch are moved just apart
+    where it is not; float64 observations and real gaps are left alone."""
     from pushenv.observation import APPROACH, PUSH, decode, encode
     from pushenv.physics import PhysicsParams, contact_state
     from pushenv_planners.policy import ROUNDED_GAP, restore_contact
@@ -196,8 +198,22 @@ def test_restore_contact_puts_float32_rounded_pushes_back_in_contact_and_leaves_
     assert np.array_equal(fixed.object_x[~apart], rounded.object_x[~apart])
     assert np.abs(fixed.object_x - rounded.object_x).max() < ROUNDED_GAP
     assert all(np.array_equal(a, b) for a, b in zip(fixed[:3] + fixed[5:], rounded[:3] + rounded[5:]))
-    approach = decode(encode(rx, ry, th, ox, oy, gx, gy, np.full(n, APPROACH)))
-    assert np.array_equal(restore_contact(approach, params).object_x, approach.object_x)  # no push flag
+    # No push flag, bodies a micrometre beyond the contact tolerance (as a deflected push leaves
+    # them): float64 positions agree and stay; float32 ones that touch are moved just apart again.
+    gap = params.contact_tolerance + 1e-6
+    jx, jy = (
+        rx + (params.contact_distance + gap) * np.cos(bearing),
+        ry + (params.contact_distance + gap) * np.sin(bearing),
+    )
+    just = decode(encode(rx, ry, th, jx, jy, gx, gy, np.full(n, APPROACH), np.float64))
+    assert all(np.array_equal(a, b) for a, b in zip(restore_contact(just, params), just))
+    just32 = decode(encode(rx, ry, th, jx, jy, gx, gy, np.full(n, APPROACH)))
+    touching = np.asarray(contact_state(*just32[:5], params)[1])
+    assert touching.sum() > n // 10
+    moved = restore_contact(just32, params)
+    assert not np.asarray(contact_state(*moved[:5], params)[0]).any()
+    assert np.array_equal(moved.object_x[~touching], just32.object_x[~touching])
+    assert np.abs(moved.object_x - just32.object_x).max() < ROUNDED_GAP
     wide = decode(
         encode(rx, ry, th, ox + 1e-3 * np.cos(bearing), oy + 1e-3 * np.sin(bearing), gx, gy, np.full(n, PUSH))
     )
