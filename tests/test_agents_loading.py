@@ -360,7 +360,7 @@ def test_shipped_models_run_in_plain_sb3_on_the_plain_env(algo: str) -> None:
         model.predict(obs, deterministic=True)[0], pushenv_agents.load_agent(path).predict(obs)[0]
     )
     card = pushenv.io.load_json(path.with_suffix(".json"))
-    assert card["policy"] == f"agents.extractor.{type(model.policy).__name__}"
+    assert card["policy"] == f"pushenv_agents.extractor.{type(model.policy).__name__}"
 
 
 def test_the_comparison_on_a_crafted_model_file_runs_nothing_from_it(tmp_path: Path) -> None:
