@@ -79,3 +79,14 @@ def test_mcnemar_power_by_hand_and_against_scipy():
     for n in (300, 1600):
         assert mcnemar_power(n, 0.97, 0.95) == pytest.approx(by_scipy(n, 0.97, 0.95), abs=1e-9)
     assert 0.80 <= mcnemar_power(1600, 0.97, 0.95) < mcnemar_power(2000, 0.97, 0.95) < 0.9
+
+
+def test_mcnemar_exact_on_the_discordant_counts_of_large_protocols():
+    """10,000-episode protocols give thousands of discordant pairs: 2^n is beyond a float there."""
+    from pushenv.evaluation.stats import mcnemar_exact
+
+    scipy_stats = pytest.importorskip("scipy.stats")
+    for a_only, b_only in ((9_000, 850), (600, 540), (5_000, 5_000), (3, 2_500)):
+        expected = scipy_stats.binomtest(min(a_only, b_only), a_only + b_only, 0.5).pvalue
+        assert mcnemar_exact(a_only, b_only) == pytest.approx(expected, rel=1e-9, abs=1e-300)
+    assert mcnemar_exact(10, 3) == pytest.approx(2 * 378 / 8192)

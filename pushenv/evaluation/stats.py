@@ -80,8 +80,11 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
     if n == 0:
         return 1.0
     k = min(a_only, b_only)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
+    total, term = 0, 1  # exact integers: sum of C(n, i) for i <= k, against 2^n (any n, no overflow)
+    for i in range(k + 1):
+        total += term
+        term = term * (n - i) // (i + 1)
+    return min(1.0, 2.0 * (total / 2**n))
 
 
 def fisher_exact(successes_a: int, n_a: int, successes_b: int, n_b: int) -> float:
