@@ -115,7 +115,7 @@ def bench_vector(args: argparse.Namespace) -> list[Row]:
         lambda: vector_steps_per_second(sync, sync_actions),
     )
     return [
-        Row(f"(b) vector env-steps/s, N={n}, vs CartPole native", f"{a:,.0f}", f"{b:,.0f}", a / b, 0.5),
+        Row(f"(b) vector env-steps/s, N={n}, vs CartPole native", f"{a:,.0f}", f"{b:,.0f}", a / b, 1.0),
         Row(f"(b) vector env-steps/s, N={n}, vs SyncVectorEnv", f"{a:,.0f}", f"{c:,.0f}", a / c, 20.0),
     ]
 
