@@ -29,12 +29,12 @@ import gymnasium as gym
 import numpy as np
 
 import pushenv
-from pushenv.evaluation.policies import PolicyRequest, parse_policy
+from pushenv.evaluation.policies import RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import Episode, get_protocol, protocol_names
 from pushenv.evaluation.runner import CHUNK, get_policy, one_thread_per_worker, run_episodes
 
 from .cli import positive_int
-from .policies import ProjectPolicies, available_policies, expand_agents
+from .policies import default_policies, expand_agents
 
 CHECK_PROTOCOLS = ("random", "noisy")
 
@@ -54,7 +54,7 @@ def bench_rows(
     """(policy label, lockstep episodes/s, one-at-a-time episodes/s) per policy, best of ``repeats``."""
     one_thread_per_worker()
     protocol = get_protocol(protocol_name)
-    build = ProjectPolicies(progress=False)
+    build = RegistryBuilder(progress=False)
     rows = []
     for text in policies:
         spec = parse_policy(text)
@@ -103,11 +103,11 @@ def plain_loop(policy: Any, scenario: str, episode: Episode, noise: Any) -> dict
 def check(n: int) -> int:
     """The number of episodes on which the lockstep runner and the plain loop differ (printed)."""
     one_thread_per_worker()
-    build = ProjectPolicies(progress=False)
+    build = RegistryBuilder(progress=False)
     differing = 0
     for name in CHECK_PROTOCOLS:
         protocol = get_protocol(name, n)
-        specs, _ = expand_agents([PolicyRequest(p) for p in available_policies(protocol.scenario)], protocol.scenario)
+        specs, _ = expand_agents(default_policies((protocol.scenario,))[0], protocol.scenario)
         episodes = list(enumerate(protocol.episodes))
         for spec in specs:
             policy = get_policy(spec, protocol.scenario, protocol.noise, build)

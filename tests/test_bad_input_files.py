@@ -123,10 +123,20 @@ RECEIVER_WRITERS = {"write_text", "write_bytes", "touch"}
 
 
 def _direct_writes(tree) -> list[tuple[int, str]]:
-    """Write calls whose target is not a name bound by ``with atomic_path(...) as name``."""
+    """Write calls whose target is not a name bound by ``with atomic_path(...) as name`` or to an
+    in-memory buffer (a name assigned ``io.BytesIO()`` or ``io.StringIO()``: no file)."""
     import ast
 
     problems: list[tuple[int, str]] = []
+    in_memory = frozenset(
+        target.id
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Assign)
+        and isinstance(node.value, ast.Call)
+        and (getattr(node.value.func, "attr", None) or getattr(node.value.func, "id", None)) in ("BytesIO", "StringIO")
+        for target in node.targets
+        if isinstance(target, ast.Name)
+    )
 
     def visit(node, safe: frozenset) -> None:
         if isinstance(node, (ast.With, ast.AsyncWith)):
@@ -162,7 +172,7 @@ def _direct_writes(tree) -> list[tuple[int, str]]:
         for child in ast.iter_child_nodes(node):
             visit(child, safe)
 
-    visit(tree, frozenset())
+    visit(tree, in_memory)
     return problems
 
 
@@ -189,6 +199,8 @@ def test_the_static_write_check_catches_direct_writes():
     code = """
 def f(fig, model, path, out):
     fig.savefig(path)
+    buffer = io.BytesIO()
+    fig.savefig(buffer)
     with atomic_path(out) as tmp:
         model.save(tmp)
         model.save(out)
@@ -285,22 +297,22 @@ def test_a_failed_dp_build_leaves_no_file(tmp_path):
 
 
 def test_unknown_planner_names_are_listed():
-    import pushenv_planners
+    import pushenv
 
-    with pytest.raises(ValueError, match=r"unknown planner 'pushh'; choose one of \[.*'approach-push'.*\]"):
-        pushenv_planners.make_policy("pushh", "paper")
+    with pytest.raises(ValueError, match=r"unknown policy 'pushh'. Did you mean 'push'.*\[.*'approach-push'.*\]"):
+        pushenv.policies.make("pushh", "paper")
     with pytest.raises(ValueError, match="unknown scenario 'nope'"):
-        pushenv_planners.make_policy("push", "nope")
+        pushenv.policies.make("push", "nope")
     with pytest.raises(ValueError, match="act must be one of"):
-        pushenv_planners.make_policy("push", "paper", act="greedy")
+        pushenv.policies.make("push", "paper", act="greedy")
 
 
 def test_planner_policies_reject_observations_of_the_wrong_shape(tmp_path):
-    import pushenv_planners
+    import pushenv
     from pushenv_planners.grid import table1_push_grid
     from pushenv_planners.mdp import approach_grid
 
-    policy = pushenv_planners.make_policy(
+    policy = pushenv.policies.make(
         "approach-push",
         "paper",
         push_grid=table1_push_grid(xy_divisions=14, theta_divisions=12, phi_divisions=7),

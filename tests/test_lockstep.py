@@ -79,11 +79,10 @@ def coarse_planners(scenario, cache_dir):
 
 @pytest.mark.parametrize("name", SMALL)
 def test_a_planner_gives_the_same_episodes_in_lockstep(name, tmp_path_factory):
-    import pushenv_planners
 
     scenario = get_protocol(name).scenario
     cache = tmp_path_factory.getbasetemp() / "lockstep-planners"
-    policy = pushenv_planners.make_policy("repush-best", scenario, **coarse_planners(scenario, cache))
+    policy = pushenv.policies.make("repush-best", scenario, **coarse_planners(scenario, cache))
     assert is_batched(policy)
     together, alone = both(policy, name, record=[0, 3])
     assert together == alone
@@ -142,9 +141,13 @@ def test_a_chunk_split_across_two_workers_equals_one_chunk(monkeypatch):
     protocol = get_protocol("noisy-small").subset("tiny", tuple(range(12)))
     specs = [PolicyRequest("straight")]
     one = evaluate(protocol, specs, workers=1, progress=False)["straight"].results
-    assert len(runner.episode_tasks(protocol, specs, (), runner.build_builtin, workers=1)) == 1
+    assert len(runner.episode_tasks(protocol, specs, (), runner.DEFAULT_BUILDER, workers=1)) == 1
     monkeypatch.setattr(runner, "CHUNK", 5)
-    assert [len(t[4]) for t in runner.episode_tasks(protocol, specs, (), runner.build_builtin, workers=2)] == [5, 5, 2]
+    assert [len(t[4]) for t in runner.episode_tasks(protocol, specs, (), runner.DEFAULT_BUILDER, workers=2)] == [
+        5,
+        5,
+        2,
+    ]
     two = evaluate(protocol, specs, workers=2, progress=False)["straight"].results
     assert records(one) == records(two)
 

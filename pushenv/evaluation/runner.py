@@ -36,7 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 import pushenv
-from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicyRequest, build_builtin
+from pushenv.evaluation.policies import Policy, PolicyBuilder, PolicyRequest, RegistryBuilder
 from pushenv.evaluation.protocols import Episode, Protocol
 from pushenv.motions import STEP_LENGTH, TURN_LEFT
 from pushenv.observation import OBS_SIZE
@@ -62,6 +62,7 @@ __all__ = [
 T = TypeVar("T")
 R = TypeVar("R")
 
+DEFAULT_BUILDER = RegistryBuilder()  # every id of pushenv.policies
 CHUNK = 250  # at most this many episodes per task: one lockstep batch
 MIN_CHUNK = 25  # fewer only for a smaller protocol
 TASKS_PER_WORKER = 4  # chunks are made smaller until each worker has this many tasks (load balance)
@@ -426,7 +427,7 @@ _POLICIES: dict[tuple[Any, PolicyRequest, str, NoiseConfig | None], Policy] = {}
 
 
 def get_policy(
-    spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = build_builtin
+    spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = DEFAULT_BUILDER
 ) -> Policy:
     """The policy for (spec, scenario, noise) from ``build``, built on first use in this process."""
     key = (build, spec, scenario, noise)
@@ -555,7 +556,7 @@ def evaluate(
     workers: int | None = None,
     record: Iterable[int] = (),
     progress: bool = True,
-    build: PolicyBuilder = build_builtin,
+    build: PolicyBuilder = DEFAULT_BUILDER,
     backend: Backend | None = None,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
@@ -570,6 +571,8 @@ def evaluate(
     own = backend is None
     pool = LocalPool(default_workers() if workers is None else workers) if backend is None else backend
     record = tuple(sorted(set(record)))
+    if isinstance(build, RegistryBuilder):  # workers get the specs resolved here (run-time registrations too)
+        build = build.resolving(specs)
     bar = tqdm(
         total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
     )
