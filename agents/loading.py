@@ -31,19 +31,24 @@ from __future__ import annotations
 
 import base64
 import binascii
+import contextlib
+import io
 import json
 import math
 import pickletools
+import random
 import re
 import zipfile
-from collections.abc import Callable
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-from pushenv.io import CorruptFileError
+from pushenv.io import CorruptFileError, parse_json
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
 from pushenv_agents.config import DQNConfig, TrainConfig
@@ -102,33 +107,128 @@ class FeatureFormatError(ValueError):
     """A model of SB3's plain MLP policy on the 23 features: ``python -m pushenv_agents.convert`` converts it."""
 
 
-def check_zip(path: str | Path) -> None:
-    """FileNotFoundError if missing; CorruptFileError if not a complete zip (truncated, altered)."""
+# -- the zip: every member bounded before it is read, read once ----------------------------------
+
+MAX_DATA_BYTES = 8 * 2**20  # the JSON ``data`` (the shipped models': about 20 kB)
+MAX_TENSOR_BYTES = 4 * 2**30  # any ``*.pth``; below it, the bound the file's own network gives (tensor_limits)
+MAX_TEXT_BYTES = 64 * 2**10  # SB3's two text members
+MAX_MEMBERS = 8
+TENSOR_MEMBERS = ("policy.pth", "policy.optimizer.pth", "pytorch_variables.pth")
+TEXT_MEMBERS = ("_stable_baselines3_version", "system_info.txt")
+MEMBER_LIMITS = {"data": MAX_DATA_BYTES, **dict.fromkeys(TENSOR_MEMBERS, MAX_TENSOR_BYTES),
+                 **dict.fromkeys(TEXT_MEMBERS, MAX_TEXT_BYTES)}  # fmt: skip
+_METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate"}  # what SB3 writes (deflate)
+
+
+@dataclass(frozen=True)
+class ModelFile:
+    """An SB3 model zip read once, every member checked: ``data`` parsed as JSON, the rest as bytes."""
+
+    path: Path
+    data: dict[str, Any]
+    members: dict[str, bytes]
+
+
+def _network_parameters(data: dict[str, Any]) -> int:
+    """An upper bound on the parameters of the network ``data``'s ``policy_kwargs`` asks for (its
+    ``net_arch`` within MAX_LAYERS x MAX_WIDTH, else the largest allowed), twice over (actor and
+    critic, or a Q-network and its target), from at most 256 features to at most 32 outputs."""
+    kwargs = data.get("policy_kwargs")
+    arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
+    if arch is None:
+        arch = [64, 64]  # SB3's default
+    layers = list(arch.values()) if isinstance(arch, dict) else [arch]
+    if len(layers) == 1:
+        layers = layers * 2
+    total = 0
+    for layer in layers:
+        ok = isinstance(layer, list) and len(layer) <= MAX_LAYERS
+        widths = layer if ok and all(isinstance(n, int) and 0 < n <= MAX_WIDTH for n in layer) else None
+        widths = [MAX_WIDTH] * MAX_LAYERS if widths is None else widths
+        sizes = [256, *widths, 32]
+        total += sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
+    return total
+
+
+def tensor_limits(data: dict[str, Any]) -> dict[str, int]:
+    """The bound in bytes of each ``*.pth`` member of a model whose ``data`` this is: float32 (or
+    float64) weights of the network it asks for, its optimizer's state (at most three values per
+    weight), and 1 MiB of overhead each; never above MAX_TENSOR_BYTES."""
+    weights = 8 * _network_parameters(data)
+    slack = 2**20
+    return {
+        "policy.pth": min(MAX_TENSOR_BYTES, weights + slack),
+        "policy.optimizer.pth": min(MAX_TENSOR_BYTES, 3 * weights + slack),
+        "pytorch_variables.pth": slack,
+    }
+
+
+def _read_member(path: Path, zf: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int) -> bytes:
+    if info.flag_bits & 0x1:
+        raise CorruptFileError(f"{path}: member {info.filename!r} is encrypted, which SB3 never writes; not loaded")
+    if info.compress_type not in _METHODS:
+        raise CorruptFileError(
+            f"{path}: member {info.filename!r} uses zip compression method {info.compress_type}, not "
+            f"{' or '.join(_METHODS.values())} (what SB3 writes); not loaded"
+        )
+    if info.file_size > limit:
+        raise CorruptFileError(
+            f"{path}: member {info.filename!r} holds {info.file_size} bytes, more than the {limit} a model "
+            "file's member may (its network's size bounds its tensors); not loaded"
+        )
+    with zf.open(info) as fh:
+        content = fh.read(limit + 1)  # never more than the bound, whatever the header says
+        fh.read(1)  # at the end: the CRC is checked
+    if len(content) != info.file_size:
+        raise CorruptFileError(f"{path}: member {info.filename!r} is not the size its header says; the file is corrupt")
+    return content
+
+
+def read_model_file(path: str | Path) -> ModelFile:
+    """FileNotFoundError if missing; CorruptFileError naming the file if it is not a complete zip
+    of SB3's members (``MEMBER_LIMITS``), one of them is larger than its bound, encrypted,
+    compressed other than SB3 does, fails its CRC, or ``data`` is not a JSON object (nested at
+    most ``pushenv.io.JSON_MAX_DEPTH``). Each member is decompressed once, never past its bound."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"model file {str(p)!r} does not exist")
-    if not zipfile.is_zipfile(p):
-        raise CorruptFileError(f"{p}: not a zip archive (truncated or not an SB3 model file)")
+    members: dict[str, bytes] = {}
+    data: dict[str, Any] = {}
     try:
         with zipfile.ZipFile(p) as zf:
-            bad = zf.testzip()  # reads every member and checks its CRC
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        raise CorruptFileError(f"{p}: damaged zip archive ({exc})") from exc
-    if bad is not None:
-        raise CorruptFileError(f"{p}: member {bad!r} fails its CRC check; the file is corrupt")
+            infos = zf.infolist()
+            names = [info.filename for info in infos]
+            unknown = [name for name in names if name not in MEMBER_LIMITS]
+            if unknown or len(names) != len(set(names)) or len(names) > MAX_MEMBERS:
+                what = f"member(s) {_keys(unknown)} that SB3 does not write" if unknown else "repeated members"
+                raise CorruptFileError(f"{p}: not an SB3 model file (it holds {what}); not loaded")
+            infos.sort(key=lambda info: info.filename != "data")  # data first: it bounds the tensors
+            limits = dict(MEMBER_LIMITS)
+            for info in infos:
+                members[info.filename] = _read_member(p, zf, info, limits[info.filename])
+                if info.filename == "data":
+                    data = parse_json(members.pop("data"), f"{p} (its 'data' member)")
+                    if not isinstance(data, dict):
+                        raise CorruptFileError(f"{p}: not an SB3 model ('data' is not a JSON object)")
+                    limits.update(tensor_limits(data))
+    except CorruptFileError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError, zlib.error,
+            NotImplementedError, RuntimeError, OverflowError) as exc:  # fmt: skip
+        raise CorruptFileError(f"{p}: not a complete zip archive ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if "data" not in names:
+        raise CorruptFileError(f"{p}: not an SB3 model (no 'data' member)")
+    return ModelFile(p, data, members)
+
+
+def check_zip(path: str | Path) -> None:
+    """The checks of ``read_model_file`` (FileNotFoundError, CorruptFileError), the content dropped."""
+    read_model_file(path)
 
 
 def read_data(path: str | Path) -> dict[str, Any]:
     """The ``data`` member of a checked SB3 zip as JSON (nothing unpickled)."""
-    check_zip(path)
-    with zipfile.ZipFile(path) as zf:
-        try:
-            data = json.loads(zf.read("data").decode("utf-8"))
-        except (KeyError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CorruptFileError(f"{path}: not an SB3 model (no readable 'data' member: {exc})") from exc
-    if not isinstance(data, dict):
-        raise CorruptFileError(f"{path}: not an SB3 model ('data' is not a JSON object)")
-    return data
+    return read_model_file(path).data
 
 
 def is_serialized(entry: Any) -> bool:
@@ -472,6 +572,137 @@ def check_policy_kwargs(path: str | Path, data: dict[str, Any], algo: str) -> di
     return kwargs
 
 
+# -- the entries a file may hold -------------------------------------------------------------------
+# SB3 copies every ``data`` entry onto the model (``model.__dict__.update``) and makes an env of a
+# string ``env`` (gym.make imports the module it names): only these entries are loaded, each
+# checked against its kind; any other entry refuses the file, naming it.
+
+_MAX_INT = 2**62
+
+
+def _int(low: int = 0, high: int = _MAX_INT) -> Callable[[Any], bool]:
+    return lambda v: isinstance(v, int) and not isinstance(v, bool) and low <= v <= high
+
+
+def _number(v: Any) -> bool:
+    return _is_number(v) and abs(v) <= 1e300
+
+
+def _bool(v: Any) -> bool:
+    return isinstance(v, bool)
+
+
+def _none(v: Any) -> bool:
+    return v is None
+
+
+def _either(*checks: Callable[[Any], bool]) -> Callable[[Any], bool]:
+    return lambda v: any(check(v) for check in checks)
+
+
+def _empty_list(v: Any) -> bool:
+    return v == [] and isinstance(v, list)
+
+
+def _empty_dict(v: Any) -> bool:
+    return v == {} and isinstance(v, dict)
+
+
+def _replay_kwargs(v: Any) -> bool:
+    kinds = {"n_steps": _int(1, 10_000), "gamma": _number, "handle_timeout_termination": _bool}
+    return isinstance(v, dict) and all(k in kinds and kinds[k](item) for k, item in v.items())
+
+
+_SERIALIZED_ONLY: Callable[[Any], bool] = lambda v: False  # noqa: E731  (a stand-in or nothing)
+_COUNT = _int()
+# entry -> (its kind in words, the check of a plain JSON value); serialized entries go to stand_ins
+_COMMON_ENTRIES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "policy_class": ("a class reference", _SERIALIZED_ONLY),
+    "policy_kwargs": ("an object", lambda v: isinstance(v, dict)),  # then check_policy_kwargs
+    "observation_space": ("a space", _SERIALIZED_ONLY),
+    "action_space": ("a space", _SERIALIZED_ONLY),
+    "verbose": ("an integer 0..2", _int(0, 2)),
+    "num_timesteps": ("a count", _COUNT),
+    "_total_timesteps": ("a count", _COUNT),
+    "_num_timesteps_at_start": ("a count", _COUNT),
+    "seed": ("null or an integer 0..2**32-1", _either(_none, _int(0, 2**32 - 1))),
+    "action_noise": ("null", _none),
+    "start_time": ("a number", _number),
+    "learning_rate": ("a number", _number),
+    "tensorboard_log": ("null or a string", _either(_none, lambda v: isinstance(v, str))),
+    "_last_obs": ("null", _none),
+    "_last_episode_starts": ("null", _none),
+    "_last_original_obs": ("null", _none),
+    "_episode_num": ("a count", _COUNT),
+    "use_sde": ("a bool", _bool),
+    "sde_sample_freq": ("an integer >= -1", _int(-1)),
+    "_current_progress_remaining": ("a number", _number),
+    "_stats_window_size": ("an integer 1..10**6", _int(1, 10**6)),
+    "ep_info_buffer": ("null", _none),
+    "ep_success_buffer": ("null", _none),
+    "_n_updates": ("a count", _COUNT),
+    "n_envs": ("an integer >= 1", _int(1)),
+    "lr_schedule": ("a number", _number),
+}
+_ON_POLICY_ENTRIES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "n_steps": ("an integer >= 1", _int(1)),
+    **{key: ("a number", _number) for key in ("gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")},
+    "rollout_buffer_class": ("null", _none),
+    "rollout_buffer_kwargs": ("an empty object", _empty_dict),
+    "normalize_advantage": ("a bool", _bool),
+}
+_PPO_ENTRIES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "batch_size": ("an integer >= 1", _int(1)),
+    "n_epochs": ("an integer >= 1", _int(1)),
+    "clip_range": ("a number", _number),
+    "clip_range_vf": ("null or a number", _either(_none, _number)),
+    "target_kl": ("null or a number", _either(_none, _number)),
+}
+_DQN_ENTRIES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    **{key: ("an integer >= 1", _int(1)) for key in ("buffer_size", "batch_size", "gradient_steps")},
+    "learning_starts": ("a count", _COUNT),
+    "n_steps": ("an integer 1..10000", _int(1, 10_000)),
+    "target_update_interval": ("an integer >= 1", _int(1)),
+    "_n_calls": ("a count", _COUNT),
+    **{key: ("a number", _number) for key in ("tau", "gamma", "max_grad_norm", "exploration_rate",
+                                              "exploration_initial_eps", "exploration_final_eps",
+                                              "exploration_fraction")},  # fmt: skip
+    "optimize_memory_usage": ("a bool", _bool),
+    "use_sde_at_warmup": ("a bool", _bool),
+    "replay_buffer_class": ("null", _none),
+    "replay_buffer_kwargs": ("an object of n_steps, gamma, handle_timeout_termination", _replay_kwargs),
+    "train_freq": ("a training frequency", _SERIALIZED_ONLY),
+    "exploration_schedule": ("a schedule", _SERIALIZED_ONLY),
+    "batch_norm_stats": ("an empty list", _empty_list),
+    "batch_norm_stats_target": ("an empty list", _empty_list),
+}
+DATA_ENTRIES: dict[str, dict[str, tuple[str, Callable[[Any], bool]]]] = {
+    "ppo": {**_COMMON_ENTRIES, **_ON_POLICY_ENTRIES, **_PPO_ENTRIES},
+    "a2c": {**_COMMON_ENTRIES, **_ON_POLICY_ENTRIES},
+    "dqn": {**_COMMON_ENTRIES, **_DQN_ENTRIES},
+}
+# entries SB3 writes that the loaded model never takes from a file (the model's own is used)
+DROPPED_ENTRIES = ("tensorboard_log",)
+
+
+def check_entries(path: str | Path, data: dict[str, Any], algo: str) -> None:
+    """CorruptFileError naming ``path`` and the entry unless every entry of ``data`` is one an
+    ``algo`` model of SB3 saves (``DATA_ENTRIES``) and each plain (not serialized) one is of its
+    kind; serialized entries are then replaced by ``custom_objects`` or refused there."""
+    allowed = DATA_ENTRIES[algo]
+    unknown = [key for key in data if key not in allowed]
+    if unknown:
+        raise CorruptFileError(
+            f"{path}: its data entr{'ies' if len(unknown) > 1 else 'y'} {_keys(unknown)} "
+            f"{'are' if len(unknown) > 1 else 'is'} not one an SB3 {algo.upper()} model saves; only SB3's own "
+            "entries are loaded (a file naming an env, a module or a method is refused); not loaded"
+        )
+    for key, entry in data.items():
+        kind, check = allowed[key]
+        if not is_serialized(entry) and not check(entry):
+            raise CorruptFileError(f"{path}: its data entry {key!r} is {_short(entry)}, not {kind}; not loaded")
+
+
 # -- stand-ins -------------------------------------------------------------------------------------
 
 _NUMBER = r"([-+]?(?:[0-9.]+(?:[eE][-+]?[0-9]+)?|inf))"
@@ -653,6 +884,33 @@ def custom_objects(
     return objects
 
 
+def _rebuilt_zip(model: ModelFile, data: dict[str, Any]) -> io.BytesIO:
+    """An in-memory SB3 zip of ``data`` (plain JSON, each stand-in entry a null) and the file's tensors."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as zf:
+        zf.writestr("data", json.dumps(data))
+        for name in TENSOR_MEMBERS:
+            if name in model.members:
+                zf.writestr(name, model.members[name])
+    buffer.seek(0)
+    return buffer
+
+
+@contextlib.contextmanager
+def _generators_kept() -> Iterator[None]:
+    """Python's, numpy's and torch's global generators as they were, whatever runs inside (SB3 seeds
+    them with a file's ``seed`` on load)."""
+    import torch
+
+    state = (random.getstate(), np.random.get_state(), torch.get_rng_state())  # noqa: NPY002
+    try:
+        yield
+    finally:
+        random.setstate(state[0])
+        np.random.set_state(state[1])  # noqa: NPY002
+        torch.set_rng_state(state[2])
+
+
 def load_sb3_model(
     path: str | Path,
     algo: str | None = None,
@@ -665,22 +923,32 @@ def load_sb3_model(
 ) -> Any:
     """Load a PPO, A2C or DQN model without unpickling anything from ``path`` (module docstring).
 
+    The file is read once (``read_model_file``: every member bounded); only the entries of
+    ``DATA_ENTRIES`` are loaded, each checked (``check_entries``), the serialized ones replaced by
+    stand-ins; SB3 gets an in-memory copy of those entries and the file's tensors, so nothing a
+    file names is imported or made (no env, no module). The caller's global generators (random,
+    numpy, torch) are left as they were.
+
     ``algo``: the expected algorithm (None: the one the file names). ``observation``/``action``:
     the spaces the model must have (default: the env's, ``pushenv.observation.observation_space()``
     in float32 or float64 and ``Discrete(N_MOTIONS)``); the model keeps its file's dtype unless it
     is loaded onto an ``env`` (then it gets the env's space). ``config``: the run's configuration,
     for the training-only entries of a model that will be trained further. ``for_prediction``:
-    see ``stand_ins``. ``kwargs`` go to ``SB3.load`` (``env``, ...).
+    see ``stand_ins``; the model also gets no training buffer of the file's size (one
+    environment, a one-step rollout buffer or a one-transition replay buffer). ``kwargs`` go to
+    ``SB3.load`` (``env``, ...).
     """
     require_rl()
     from stable_baselines3 import A2C, DQN, PPO
 
     if algo is not None and algo not in LOADABLE_ALGOS:
         raise ValueError(f"algo must be one of {list(LOADABLE_ALGOS)}, got {algo!r}")
-    data = read_data(path)
+    model = read_model_file(path)
+    data = model.data
     found = detect_algo(path, data)
     if algo is not None and found != algo:
         raise ValueError(f"{path}: a {found.upper()} model, not {algo.upper()}")
+    check_entries(path, data, found)
     if observation is None:
         observation = observation_space()
         dtypes: tuple[str, ...] | None = OBSERVATION_DTYPES
@@ -692,9 +960,16 @@ def load_sb3_model(
         observation = spaces.Box(observation.low.astype(dtype), observation.high.astype(dtype), dtype=np.dtype(dtype))
     check_policy_kwargs(path, data, found)
     objects = custom_objects(path, data, found, observation, action, config, for_prediction)
+    if "policy_kwargs" in data and "policy_kwargs" not in objects:
+        objects["policy_kwargs"] = stand_ins(data, found, observation, action, config)["policy_kwargs"]()
+    plain = {key: (None if key in objects or key in DROPPED_ENTRIES else entry) for key, entry in data.items()}
+    if for_prediction:
+        sizes = {"buffer_size": 1} if found == "dqn" else {"n_steps": 1}
+        kwargs = {**sizes, **({} if kwargs.get("env") is not None else {"n_envs": 1}), **kwargs}
     cls: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[found]
     try:
-        return cls.load(str(path), device="cpu", custom_objects=objects, **kwargs)
+        with _generators_kept():
+            return cls.load(_rebuilt_zip(model, plain), device="cpu", custom_objects=objects, **kwargs)
     except Exception as exc:  # torch and key errors from a damaged or foreign file
         raise CorruptFileError(
             f"{path}: cannot load as an SB3 {found.upper()} model ({type(exc).__name__}: {str(exc)[:300]})"
@@ -706,8 +981,7 @@ def load_model(path: str | Path) -> Any:
 
     The model holds no training buffer of the file's size: a DQN gets a one-transition replay
     buffer (the shipped ones name 300 000 transitions, 48 MB), a PPO or A2C a one-step rollout
-    buffer; prediction uses neither. Schedules that cannot be rebuilt get constants
-    (``stand_ins``).
+    buffer, either one environment; prediction uses neither. Schedules that cannot be rebuilt
+    get constants (``stand_ins``). The file is read once.
     """
-    kwargs: dict[str, Any] = {"buffer_size": 1} if detect_algo(path) == "dqn" else {"n_steps": 1}
-    return load_sb3_model(path, for_prediction=True, **kwargs)
+    return load_sb3_model(path, for_prediction=True)

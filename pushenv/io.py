@@ -29,7 +29,15 @@ __all__ = [
     "save_arrays",
     "load_arrays",
     "load_json",
+    "parse_json",
+    "read_bounded",
+    "nested_deeper_than",
+    "JSON_MAX_DEPTH",
+    "JSON_MAX_BYTES",
 ]
+
+JSON_MAX_DEPTH = 64  # nesting of arrays and objects a JSON file the project reads may have
+JSON_MAX_BYTES = 64 * 2**20  # size of a JSON file the project reads (its own are kilobytes)
 
 _CHECKSUM_KEY = "__sha256__"
 
@@ -85,12 +93,54 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
-def load_json(path: str | os.PathLike[str]) -> Any:
-    """Read JSON; ``CorruptFileError`` naming the file if it does not parse."""
+def nested_deeper_than(value: Any, max_depth: int) -> bool:
+    """Whether ``value`` nests arrays/objects deeper than ``max_depth`` (an iterative walk)."""
+    stack: list[tuple[Any, int]] = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is None:
+            continue
+        if depth > max_depth:
+            return True
+        stack.extend((child, depth + 1) for child in children if isinstance(child, (dict, list)))
+    return False
+
+
+def parse_json(text: str | bytes, source: str | os.PathLike[str], max_depth: int = JSON_MAX_DEPTH) -> Any:
+    """``text`` as JSON; ``CorruptFileError`` naming ``source`` if it is not UTF-8, does not parse,
+    or nests arrays and objects deeper than ``max_depth`` (never a RecursionError)."""
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CorruptFileError(f"{path}: not valid JSON ({exc})") from exc
+        if isinstance(text, bytes):
+            text = text.decode("utf-8")
+        value = json.loads(text)
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError, and integers of too many digits
+        raise CorruptFileError(f"{source}: not valid JSON ({str(exc)[:200]})") from None
+    except RecursionError:
+        raise CorruptFileError(f"{source}: JSON nested deeper than {max_depth} levels; not read") from None
+    if nested_deeper_than(value, max_depth):
+        raise CorruptFileError(f"{source}: JSON nested deeper than {max_depth} levels; not read")
+    return value
+
+
+def read_bounded(path: str | os.PathLike[str], limit: int, what: str = "file") -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them: ``CorruptFileError``
+    naming it if it is larger (read once, never more than ``limit + 1`` bytes), ``IsADirectoryError``
+    if it is a folder."""
+    p = Path(path)
+    if p.is_dir():
+        raise IsADirectoryError(f"{p}: a directory, not a {what}")
+    with open(p, "rb") as fh:
+        content = fh.read(limit + 1)
+    if len(content) > limit:
+        raise CorruptFileError(f"{p}: larger than {limit} bytes, the bound of a {what}; not read")
+    return content
+
+
+def load_json(path: str | os.PathLike[str], max_bytes: int = JSON_MAX_BYTES) -> Any:
+    """Read JSON; ``CorruptFileError`` naming the file if it does not parse, is larger than
+    ``max_bytes`` or nests deeper than ``JSON_MAX_DEPTH``; ``IsADirectoryError`` for a folder."""
+    return parse_json(read_bounded(path, max_bytes, "JSON file"), path)
 
 
 def _digest(arrays: Mapping[str, np.ndarray]) -> str:

@@ -21,7 +21,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pushenv.io import JSON_MAX_DEPTH, nested_deeper_than, parse_json, read_bounded
+
 from .trial import hyperparameter_defaults
+
+GRID_MAX_BYTES = 2**20  # a grid file: a few keys and their values
 
 __all__ = ["Grid", "Trial", "grid_from_file", "parse_hp_items"]
 
@@ -142,15 +146,19 @@ def parse_hp_items(items: Sequence[str], algos: Sequence[str]) -> dict[str, tupl
 def grid_from_file(path: Path) -> dict[str, Any]:
     """The keys of a JSON or TOML grid file (those of ``Grid``); ValueError if unreadable or unknown."""
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = read_bounded(path, GRID_MAX_BYTES, "grid file")
         if path.suffix == ".toml":
             import tomllib  # Python >= 3.11; on 3.10 a JSON grid does the same
 
-            data = tomllib.loads(text)
+            data = tomllib.loads(raw.decode("utf-8"))
+            if nested_deeper_than(data, JSON_MAX_DEPTH):
+                raise ValueError(f"nested deeper than {JSON_MAX_DEPTH} levels")
         else:
-            data = json.loads(text)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"--grid {path}: cannot read it ({exc})") from None
+            data = parse_json(raw, path)
+    except RecursionError:
+        raise ValueError(f"--grid {path}: cannot read it (nested deeper than {JSON_MAX_DEPTH} levels)") from None
+    except (OSError, ValueError) as exc:  # CorruptFileError is a ValueError
+        raise ValueError(f"--grid {path}: cannot read it ({str(exc)[:300]})") from None
     if not isinstance(data, dict):
         raise ValueError(f"--grid {path}: expected a table of grid keys, got {type(data).__name__}")
     unknown = sorted(set(data) - {f.name for f in dataclasses.fields(Grid)})

@@ -108,7 +108,7 @@ def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(algo: str, key: str, 
     [
         ("policy_class", "policy class"),  # the one entry naming what to build: a bare class reference only
         ("policy_kwargs", "policy_kwargs is a pickled <class 'builtins.object'>, not a dict"),  # not a described dict
-        ("evil", "'evil' is a pickled"),  # an entry SB3 does not even know
+        ("evil", "'evil' is not one an SB3 PPO model saves"),  # an entry SB3 does not even know
         ("_last_obs", None),  # a known entry: replaced (empty), not run
     ],
 )

@@ -479,9 +479,7 @@ def test_an_entry_of_another_algorithm_is_refused(models: dict[str, Path], tmp_p
     def edit(data: dict[str, Any]) -> None:
         data["exploration_schedule"] = json.loads(data_to_json({"x": lambda _: 0.1}))["x"]
 
-    with pytest.raises(
-        CorruptFileError, match=r"entry 'exploration_schedule' is a pickled .* for a model of A2C without"
-    ):
+    with pytest.raises(CorruptFileError, match=r"entry 'exploration_schedule' is not one an SB3 A2C model saves"):
         load_model(rewrite(models["a2c"], tmp_path / "extra.zip", edit))
 
 
