@@ -13,6 +13,9 @@ import hashlib
 import io
 import json
 import os
+import re
+import stat
+import sys
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -29,6 +32,9 @@ __all__ = [
     "save_arrays",
     "load_arrays",
     "load_json",
+    "TEMPORARY_MARK",
+    "is_temporary",
+    "exclusive_lock",
     "parse_json",
     "read_bounded",
     "nested_deeper_than",
@@ -40,6 +46,13 @@ JSON_MAX_DEPTH = 64  # nesting of arrays and objects a JSON file the project rea
 JSON_MAX_BYTES = 64 * 2**20  # size of a JSON file the project reads (its own are kilobytes)
 
 _CHECKSUM_KEY = "__sha256__"
+TEMPORARY_MARK = ".pushenv-tmp-"  # in every temporary's name: what tells ours from a user's dot-files
+_TEMPORARY = re.compile(r"^\..+" + re.escape(TEMPORARY_MARK) + r"[A-Za-z0-9_]{8}(\.[^.]*)?$")
+
+if sys.platform == "win32":
+    import msvcrt
+else:
+    import fcntl
 
 
 class CorruptFileError(ValueError):
@@ -62,7 +75,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix if suffix is None else suffix
+        dir=target.parent, prefix=f".{target.name}{TEMPORARY_MARK}", suffix=target.suffix if suffix is None else suffix
     )
     os.close(fd)
     tmp = Path(tmp_name)
@@ -75,6 +88,46 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def is_temporary(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a temporary of ``atomic_path`` left by a killed write: a regular file (not
+    a link) named ``.<target>.pushenv-tmp-<8 characters><suffix>``. A user's dot-file
+    (``.env.template``, ``.my.settings.json``) is not."""
+    p = Path(path)
+    if not _TEMPORARY.match(p.name):
+        return False
+    try:
+        return stat.S_ISREG(os.lstat(p).st_mode)
+    except OSError:
+        return False
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the lock file ``path`` (created if missing) for the block; ``BlockingIOError`` if another
+    process holds it, ``ValueError`` naming it if it is a link, a folder or not a regular file (a
+    lock is never followed elsewhere). fcntl locks on POSIX, msvcrt on Windows; the lock goes with
+    the process, so a killed run leaves none."""
+    p = Path(path)
+    if p.is_symlink() or (p.exists() and not p.is_file()):
+        kind = "a symbolic link" if p.is_symlink() else "a folder" if p.is_dir() else "not a regular file"
+        raise ValueError(f"{p} is {kind}, not a lock file this project made; remove it or choose another folder")
+    try:
+        fd = os.open(p, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    except OSError as exc:
+        raise ValueError(f"{p}: cannot open the lock file ({exc.strerror})") from None
+    try:
+        if sys.platform == "win32":
+            try:
+                msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+            except OSError:
+                raise BlockingIOError(f"{p} is held by another process") from None
+        else:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        yield
+    finally:
+        os.close(fd)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:

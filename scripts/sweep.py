@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import fcntl
-import os
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -32,7 +30,7 @@ from tqdm import tqdm
 from pushenv.evaluation.manifest import versions
 from pushenv.evaluation.protocols import protocol_names
 from pushenv.evaluation.runner import Backend
-from pushenv.io import CorruptFileError, atomic_write_json, atomic_write_text, load_json
+from pushenv.io import CorruptFileError, atomic_write_json, atomic_write_text, exclusive_lock, load_json
 from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import TrainConfig
 
@@ -134,15 +132,12 @@ def tasks_of(grid: Grid, out: Path) -> list[TrialTask]:
 def locked(out: Path) -> Iterator[None]:
     """Hold ``<out>/.lock`` exclusively (``out`` made if missing); ValueError if another sweep holds it."""
     out.mkdir(parents=True, exist_ok=True)
-    fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
+    with contextlib.ExitStack() as stack:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            stack.enter_context(exclusive_lock(out / LOCK))
         except BlockingIOError:
             raise ValueError(f"another sweep is running in {out}; wait for it or choose another --out") from None
         yield
-    finally:
-        os.close(fd)
 
 
 def previous(out: Path, grid: Grid) -> dict[str, Any]:

@@ -12,13 +12,12 @@ are from another run. ``check_folder`` tells a complete set from a partial one.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
-import fcntl
 import hashlib
 import importlib.metadata
 import os
 import platform
-import re
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -26,13 +25,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from pushenv.io import CorruptFileError, atomic_write_json, load_json
+from pushenv.io import CorruptFileError, atomic_write_json, exclusive_lock, is_temporary, load_json
 
 __all__ = ["MANIFEST", "FolderState", "ResultsFolder", "check_folder", "versions"]
 
 MANIFEST = "manifest.json"
 LOCK = ".lock"
-_TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}(\.[A-Za-z0-9]+)?$")  # pushenv.io.atomic_path's names
+_SHA256 = frozenset("0123456789abcdef")
 _PACKAGES = ("pushenv", "gymnasium", "numpy", "numba", "stable-baselines3", "torch", "matplotlib")
 
 
@@ -68,21 +67,26 @@ class ResultsFolder:
             "settings": dict(settings),
             "files": {},
         }
-        self._lock: int | None = None
+        self._lock: contextlib.ExitStack | None = None
 
     def __enter__(self) -> ResultsFolder:
         if self.out.exists() and not self.out.is_dir():
             raise ValueError(f"{self.out} exists and is not a directory")
         self.out.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        manifest = self.out / MANIFEST
+        if manifest.is_symlink() or (manifest.exists() and not manifest.is_file()):
+            raise ValueError(
+                f"{manifest} is {'a symbolic link' if manifest.is_symlink() else 'not a regular file'}, not a results "
+                "manifest; remove it or choose another folder"
+            )
+        stack = contextlib.ExitStack()
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            stack.enter_context(exclusive_lock(self.out / LOCK))
         except BlockingIOError:
-            os.close(fd)
             raise ValueError(f"another run is writing into {self.out}; wait for it or choose another folder") from None
-        self._lock = fd
+        self._lock = stack
         for path in self.out.iterdir():
-            if path.is_file() and _TEMPORARY.match(path.name):
+            if is_temporary(path):  # a killed write's temporary: a name only pushenv.io makes
                 path.unlink()
         self._write()
         return self
@@ -111,7 +115,7 @@ class ResultsFolder:
             self._write()
         finally:
             if self._lock is not None:
-                os.close(self._lock)
+                self._lock.close()
                 self._lock = None
 
 
@@ -130,16 +134,42 @@ class FolderState:
         return self.status == "complete" and not self.changed
 
 
+def _listed_name(out: Path, name: Any) -> Path | None:
+    """The file a manifest entry names, if it is a plain relative path inside ``out`` (no ``..``,
+    not absolute, no link on the way out of the folder); else None."""
+    if not isinstance(name, str) or not name or "\\" in name or "\0" in name:
+        return None
+    relative = Path(name)
+    if relative.is_absolute() or any(part in ("", ".", "..") for part in name.split("/")):
+        return None
+    path = out / relative
+    try:
+        path.resolve().relative_to(out.resolve())
+    except (ValueError, OSError, RuntimeError):
+        return None
+    return path
+
+
+def _regular_file(path: Path) -> bool:
+    return path.is_file() and not path.is_symlink()
+
+
 def check_folder(out: str | os.PathLike[str]) -> FolderState:
-    """Read ``out``'s manifest and check every file against it."""
+    """Read ``out``'s manifest and check every file against it. CorruptFileError naming the
+    manifest if it is not one this project writes: not a JSON object of a status and files, a
+    file name outside the folder (``../x``, an absolute path, through a link), a hash that is no
+    SHA-256, or ``manifest.json`` a folder or a link. A listed file counts as intact only if it
+    is a regular file inside the folder with that hash."""
     out = Path(out)
     manifest = out / MANIFEST
     present = sorted(
         p.relative_to(out).as_posix()
         for p in out.rglob("*")
-        if p.is_file() and p.name not in (MANIFEST, LOCK) and not _TEMPORARY.match(p.name)
+        if _regular_file(p) and p.name not in (MANIFEST, LOCK) and not is_temporary(p)
     )
-    if not manifest.is_file():
+    if manifest.is_symlink() or (manifest.exists() and not manifest.is_file()):
+        raise CorruptFileError(f"{manifest}: not a results manifest (a folder or a link, not a file)")
+    if not manifest.exists():
         return FolderState("none", foreign=present)
     try:
         document = load_json(manifest)
@@ -147,9 +177,15 @@ def check_folder(out: str | os.PathLike[str]) -> FolderState:
         status = str(document["status"])
     except (CorruptFileError, KeyError, TypeError, ValueError) as exc:
         raise CorruptFileError(f"{manifest}: not a results manifest ({exc})") from exc
+    for name, digest in listed.items():
+        if _listed_name(out, name) is None:
+            shown = str(name)[:80]
+            raise CorruptFileError(f"{manifest}: not a results manifest (it lists {shown!r}, outside the folder)")
+        if not (isinstance(digest, str) and len(digest) == 64 and set(digest) <= _SHA256):
+            raise CorruptFileError(f"{manifest}: not a results manifest (the hash of {name!r} is no SHA-256)")
     state = FolderState(status)
     for name, digest in listed.items():
         path = out / name
-        (state.files if path.is_file() and _sha256(path) == digest else state.changed).append(name)
+        (state.files if _regular_file(path) and _sha256(path) == digest else state.changed).append(name)
     state.foreign = [name for name in present if name not in listed]
     return state
