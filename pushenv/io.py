@@ -15,7 +15,6 @@ import json
 import os
 import re
 import stat
-import sys
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -49,10 +48,10 @@ _CHECKSUM_KEY = "__sha256__"
 TEMPORARY_MARK = ".pushenv-tmp-"  # in every temporary's name: what tells ours from a user's dot-files
 _TEMPORARY = re.compile(r"^\..+" + re.escape(TEMPORARY_MARK) + r"[A-Za-z0-9_]{8}(\.[^.]*)?$")
 
-if sys.platform == "win32":
-    import msvcrt
-else:
-    import fcntl
+try:  # POSIX; elsewhere (Windows) msvcrt's lock: a missing fcntl never makes a module unimportable
+    import fcntl as _fcntl
+except ImportError:  # pragma: no cover - not POSIX
+    _fcntl = None  # type: ignore[assignment]
 
 
 class CorruptFileError(ValueError):
@@ -103,6 +102,26 @@ def is_temporary(path: str | os.PathLike[str]) -> bool:
         return False
 
 
+def _lock_fd(fd: int, path: Path) -> None:
+    """Lock ``fd`` exclusively without waiting: BlockingIOError if another process holds it."""
+    if _fcntl is not None:
+        _fcntl.flock(fd, _fcntl.LOCK_EX | _fcntl.LOCK_NB)
+        return
+    import importlib
+
+    try:
+        msvcrt: Any = importlib.import_module("msvcrt")
+    except ImportError:  # neither: the folder is used unlocked, as before locks existed
+        import warnings
+
+        warnings.warn(f"{path}: no file locking on this platform; one run at a time", RuntimeWarning, stacklevel=3)
+        return
+    try:
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    except OSError:
+        raise BlockingIOError(f"{path} is held by another process") from None
+
+
 @contextlib.contextmanager
 def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
     """Hold the lock file ``path`` (created if missing) for the block; ``BlockingIOError`` if another
@@ -118,13 +137,7 @@ def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
     except OSError as exc:
         raise ValueError(f"{p}: cannot open the lock file ({exc.strerror})") from None
     try:
-        if sys.platform == "win32":
-            try:
-                msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
-            except OSError:
-                raise BlockingIOError(f"{p} is held by another process") from None
-        else:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        _lock_fd(fd, p)
         yield
     finally:
         os.close(fd)

@@ -268,3 +268,17 @@ def test_wilson_interval_contains_the_rate_exactly():
         for k in range(n + 1):
             low, high = wilson_interval(k, n)
             assert 0.0 <= low <= k / n <= high <= 1.0
+
+
+@pytest.mark.parametrize(
+    ("a_only", "b_only"),
+    [(600, 500), (500, 600), (1030, 1000), (5000, 5400), (9000, 11000), (10_001, 10_001), (10_500, 10_000),
+     (30_000, 29_000), (60_000, 59_000), (100_000, 0), (3, 1_000_000), (0, 1075), (1100, 0)],
+)  # fmt: skip
+def test_mcnemar_exact_at_large_counts_agrees_with_scipys_binomial_test(a_only: int, b_only: int) -> None:
+    from scipy.stats import binomtest
+
+    expected = binomtest(min(a_only, b_only), a_only + b_only, 0.5).pvalue
+    p = mcnemar_exact(a_only, b_only)
+    assert 0.0 <= p <= 1.0
+    assert p == pytest.approx(expected, rel=1e-8, abs=1e-300)

@@ -152,7 +152,8 @@ def test_a_lock_that_is_a_link_or_a_folder_is_refused_and_nothing_made_elsewhere
         os.symlink(target, out / ".lock")
     else:
         (out / ".lock").mkdir()
-    with pytest.raises(ValueError, match=r"\.lock is a (symbolic link|folder), not a lock file"), ResultsFolder(out, {}):
+    refused = pytest.raises(ValueError, match=r"\.lock is a (symbolic link|folder), not a lock file")
+    with refused, ResultsFolder(out, {}):
         pass
     assert not target.exists() and not (out / MANIFEST).exists()
 
@@ -189,3 +190,22 @@ def test_the_comparison_into_a_folder_with_a_manifest_folder_exits_2(tmp_path, c
     (tmp_path / MANIFEST).mkdir()
     assert compare.main(["--protocols", "paper-small", "--policies", "straight", "--out", str(tmp_path)]) == 2
     assert "manifest.json" in capsys.readouterr().err
+
+
+def test_the_comparison_imports_and_holds_a_folder_where_fcntl_does_not_exist(tmp_path):
+    """Without fcntl (not POSIX) the commands import; the lock then is msvcrt's, or none with a warning."""
+    code = (
+        "import sys, warnings\n"
+        "sys.modules['fcntl'] = None\n"  # import fcntl now raises ImportError
+        "import scripts.compare, scripts.sweep, scripts.threshold_sweep\n"
+        "from pushenv.evaluation.manifest import ResultsFolder, check_folder\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        f"    with ResultsFolder({str(tmp_path)!r}, {{}}):\n"
+        "        pass\n"
+        "assert any('no file locking' in str(w.message) for w in caught), caught\n"
+        f"assert check_folder({str(tmp_path)!r}).complete\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -67,11 +67,16 @@ def discordant_pairs(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int]:
     return a_only, b_only
 
 
+MCNEMAR_EXACT_MAX = 20_000  # discordant pairs summed exactly (about 0.1 s at the bound)
+
+
 def mcnemar_exact(a_only: int, b_only: int) -> float:
     """Two-sided exact McNemar p-value from the discordant counts.
 
     Under the null hypothesis each discordant pair favours either side with probability 1/2,
     so the smaller count is Binomial(a_only + b_only, 1/2); p = 2 P(X <= min), capped at 1.
+    Exact integer arithmetic up to ``MCNEMAR_EXACT_MAX`` discordant pairs (one rounding, at the
+    end), log-space sums beyond (relative error about 1e-12): never an overflow, at any count.
     """
     for name, value in (("a_only", a_only), ("b_only", b_only)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -80,8 +85,23 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
     if n == 0:
         return 1.0
     k = min(a_only, b_only)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
+    if n <= MCNEMAR_EXACT_MAX:
+        term = total = 1  # C(n, 0)
+        for i in range(1, k + 1):
+            term = term * (n - i + 1) // i
+            total += term
+        return min(1.0, (2 * total) / (1 << n))  # int / int: correctly rounded, however large
+    # log C(n, i) - n log 2, summed from the largest term (i = k, as k <= n / 2) down
+    def log_term(i: int) -> float:
+        return math.lgamma(n + 1) - math.lgamma(i + 1) - math.lgamma(n - i + 1) - n * math.log(2.0)
+
+    top = log_term(k)
+    total_f, ratio, i = 0.0, 1.0, k
+    while i >= 0 and ratio > 1e-18 * total_f:
+        total_f += ratio
+        ratio *= i / (n - i + 1)  # C(n, i-1) / C(n, i)
+        i -= 1
+    return min(1.0, 2.0 * math.exp(top + math.log(total_f)))
 
 
 def fisher_exact(successes_a: int, n_a: int, successes_b: int, n_b: int) -> float:
