@@ -8,12 +8,16 @@ missing). ``python -m scripts.ship_sweep`` ships a sweep's trials so, one per se
 
 from __future__ import annotations
 
-import shutil
+import hashlib
+import json
+import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from pushenv.io import atomic_path, atomic_write_json, load_json
+from pushenv.io import CorruptFileError, atomic_group, load_json, read_bounded
 from pushenv_agents.callbacks import score
-from pushenv_agents.loading import global_reference, read_data
+from pushenv_agents.loading import global_reference, load_model, read_data
 from pushenv_agents.paths import MODEL_NAME, user_models_dir
 
 OBSERVATION = "the env's observation (10,); the policy computes the 23 features of agents.features"
@@ -28,24 +32,18 @@ def check_ship_name(name: str) -> None:
         )
 
 
-def ship(out: Path, name: str, models_dir: Path | None = None, command: str | None = None) -> Path:
-    """Copy ``out``'s best model to ``models_dir/name.zip`` (default: ``pushenv_agents.paths.user_models_dir()``,
-    never the installed package) with its JSON card ``name.json``; return the zip. ``command``:
-    the command the card names (default: the run's own, from its ``config.json``), e.g. the
-    sweep that trained it."""
-    check_ship_name(name)
-    models_dir = user_models_dir() if models_dir is None else models_dir
-    models_dir.mkdir(parents=True, exist_ok=True)
-    card = load_json(out / "config.json")
-    curve = load_json(out / "learning_curve.json")["points"] if (out / "learning_curve.json").exists() else []
-    target = models_dir / f"{name}.zip"
-    with atomic_path(target) as tmp:
-        shutil.copyfile(out / "best_model.zip", tmp)
-    best = max(curve, key=score) if curve else None
-    policy = global_reference(read_data(target).get("policy_class"))
-    atomic_write_json(
-        models_dir / f"{name}.json",
-        {
+MAX_MODEL_BYTES = 2**31  # a best_model.zip to ship (the shipped ones: about 0.5 MB)
+
+
+def _card(out: Path, name: str, command: str | None, policy: tuple[str, str] | None, digest: str) -> dict[str, Any]:
+    """The JSON card of ``out``'s model; ValueError naming ``out`` if its training record is unreadable."""
+    try:
+        card = load_json(out / "config.json")
+        curve = load_json(out / "learning_curve.json")["points"] if (out / "learning_curve.json").exists() else []
+        if not isinstance(card, dict) or not isinstance(curve, list):
+            raise TypeError("config.json is not an object or learning_curve.json has no list of points")
+        best = max(curve, key=score) if curve else None
+        document = {
             "name": name,
             "algo": card["algo"],
             "scenario": card["scenario"],
@@ -57,6 +55,53 @@ def ship(out: Path, name: str, models_dir: Path | None = None, command: str | No
             "resumed_by": card.get("resumed_by", []),
             "config": {k: v for k, v in card.items() if k not in ("command", "resumed_by", "wall_time_s")},
             "learning_curve": curve,
-        },
-    )
+            "model_sha256": digest,
+        }
+        text = json.dumps(document, indent=2, allow_nan=False) + "\n"
+    except (OSError, CorruptFileError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{out}: its training record cannot make a model card ({str(exc)[:200]}); not shipped"
+        ) from None
+    return {"document": document, "text": text}
+
+
+def stage_ship(
+    stage: Callable[[str | os.PathLike[str], bytes], Path],
+    out: Path,
+    name: str,
+    models_dir: Path,
+    command: str | None = None,
+) -> Path:
+    """Stage ``out``'s best model as ``models_dir/name.zip`` and its card ``name.json`` in the
+    ``pushenv.io.atomic_group`` of ``stage``, after checking both: the model must load as an
+    agent (read once; the staged copy is what is checked) and the training record must make a
+    card. ValueError naming ``out`` otherwise; nothing replaced until the group ends."""
+    check_ship_name(name)
+    source = out / "best_model.zip"
+    if not source.is_file() or source.is_symlink():
+        raise ValueError(f"{out}: no best_model.zip (a regular file) to ship; not shipped")
+    raw = read_bounded(source, MAX_MODEL_BYTES, "model file")
+    digest = hashlib.sha256(raw).hexdigest()
+    target = models_dir / f"{name}.zip"
+    staged = stage(target, raw)
+    try:
+        load_model(staged)  # every check of a model file a user gives, on the bytes that will ship
+        policy = global_reference(read_data(staged).get("policy_class"))
+    except (CorruptFileError, ValueError, FileNotFoundError) as exc:
+        raise ValueError(
+            f"{source}: not a model that loads ({str(exc).replace(str(staged), str(source))[:300]}); not shipped"
+        ) from None
+    card = _card(out, name, command, policy, digest)
+    stage(models_dir / f"{name}.json", card["text"].encode("utf-8"))
     return target
+
+
+def ship(out: Path, name: str, models_dir: Path | None = None, command: str | None = None) -> Path:
+    """Copy ``out``'s best model to ``models_dir/name.zip`` (default: ``pushenv_agents.paths.user_models_dir()``,
+    never the installed package) with its JSON card ``name.json``; return the zip. ``command``:
+    the command the card names (default: the run's own, from its ``config.json``), e.g. the
+    sweep that trained it. Both are checked before either replaces a file (``stage_ship``), then
+    replaced together: a damaged model or a bad card leaves the old pair as it was."""
+    models_dir = user_models_dir() if models_dir is None else models_dir
+    with atomic_group() as stage:
+        return stage_ship(stage, out, name, models_dir, command)

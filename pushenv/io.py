@@ -16,7 +16,7 @@ import os
 import re
 import stat
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ __all__ = [
     "TEMPORARY_MARK",
     "is_temporary",
     "exclusive_lock",
+    "atomic_group",
     "parse_json",
     "read_bounded",
     "nested_deeper_than",
@@ -141,6 +142,38 @@ def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
         yield
     finally:
         os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_group() -> Iterator[Callable[[str | os.PathLike[str], bytes], Path]]:
+    """Several files replaced together: ``stage(path, data)`` writes ``data`` to a temporary beside
+    ``path`` (flushed to disk) and returns it, for the caller to check; when the block ends
+    without an error every staged temporary replaces its target, in the order staged (renames
+    only, back to back); on an error none does and the temporaries are removed."""
+    staged: list[tuple[Path, Path]] = []
+
+    def stage(path: str | os.PathLike[str], data: bytes) -> Path:
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.name}{TEMPORARY_MARK}", suffix=target.suffix
+        )
+        staged.append((Path(tmp_name), target))
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp_name, 0o666 & ~_current_umask())
+        return Path(tmp_name)
+
+    try:
+        yield stage
+        for tmp, target in staged:
+            os.replace(tmp, target)
+    finally:
+        for tmp, _ in staged:
+            if tmp.exists():
+                tmp.unlink()
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:

@@ -8,9 +8,11 @@ Every finished trial of ``SWEEP_DIR`` (``scripts.sweep``: its ``eval.json`` is t
 ``<into>/<algo>-<scenario>-seed<k>.zip`` with its JSON card beside it (``pushenv_agents.ship.ship``:
 the trial's best model and its training record, the sweep's command), the name ``load_agent(algo, scenario,
 seed=k)`` and the policy names ``ppo``/``ppo@k`` look for. Unfinished trials are listed and left
-out. Refused, before anything is written: a folder that holds no ``sweep.json``, and a sweep
+out. Refused, before anything is written: a folder that holds no ``sweep.json``, a sweep
 in which two trials (the same algorithm, scenario and seed with other hyperparameters) would
-get the same name.
+get the same name, a trial id that is not one folder name, and a finished trial whose model
+does not load or whose training record makes no card. Models and cards are checked, then
+replace the old ones together.
 """
 
 from __future__ import annotations
@@ -22,16 +24,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from pushenv.io import CorruptFileError, load_json
+from pushenv.io import CorruptFileError, atomic_group, load_json
 from pushenv_agents.paths import user_models_dir
-from pushenv_agents.ship import ship
+from pushenv_agents.ship import stage_ship
 
 from .cli import input_dir, output_dir
 
 __all__ = ["build_parser", "main", "model_names", "ship_sweep"]
 
 SWEEP_FILE = "sweep.json"
-TRIAL_ID = re.compile(r"(?P<algo>[a-z0-9]+)-(?P<scenario>[a-z0-9]+)-seed(?P<seed>0|[1-9][0-9]*)(?:-.*)?")
+# a trial's folder name (scripts.sweep_grid.Trial.id): one path component, never a way out of the sweep
+TRIAL_ID = re.compile(r"(?P<algo>[a-z0-9]+)-(?P<scenario>[a-z0-9]+)-seed(?P<seed>0|[1-9][0-9]*)(?:-[A-Za-z0-9._=-]*)?")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,9 +67,15 @@ def model_names(sweep: Path) -> dict[str, str]:
         raise ValueError(f"{path}: not a sweep record ({exc})") from None
     names: dict[str, str] = {}
     for trial_id in ids:
-        match = TRIAL_ID.fullmatch(trial_id)
+        match = TRIAL_ID.fullmatch(trial_id) if isinstance(trial_id, str) else None
         if match is None:
-            raise ValueError(f"{path}: trial {trial_id!r} is not named <algo>-<scenario>-seed<k>[-hyperparameters]")
+            raise ValueError(
+                f"{path}: trial {str(trial_id)[:80]!r} is not named <algo>-<scenario>-seed<k>[-hyperparameters] "
+                "(one folder name of letters, digits, '.', '_', '=', '-')"
+            )
+        folder = sweep / trial_id
+        if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
+            raise ValueError(f"{path}: trial {trial_id!r}: {folder} is a link or not a folder; not shipped")
         names[trial_id] = f"{match['algo']}-{match['scenario']}-seed{match['seed']}"
     by_name: dict[str, list[str]] = {}
     for trial_id, name in names.items():
@@ -83,8 +92,11 @@ def model_names(sweep: Path) -> dict[str, str]:
 
 def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[str]]:
     """Ship every finished trial of ``sweep`` into ``into`` (default: ``user_models_dir()``);
-    (the model files written, the unfinished trials left out). ValueError as ``model_names``,
-    and for a finished trial whose training record names another algorithm, scenario or seed."""
+    (the model files written, the unfinished trials left out). Every finished trial is checked
+    first (its training record names its algorithm, scenario and seed; its ``best_model.zip``
+    loads; its card can be made), then all models and cards replace the old ones together
+    (``pushenv.io.atomic_group``): one bad trial ships nothing. ValueError as ``model_names``,
+    and for a finished trial that fails a check, naming it."""
     names = model_names(sweep)
     into = user_models_dir() if into is None else into
     argv = load_json(sweep / SWEEP_FILE).get("command") or []
@@ -98,7 +110,13 @@ def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[
             raise ValueError(f"trial {trial_id}: no readable training record config.json ({exc})") from None
         if recorded != name:
             raise ValueError(f"trial {trial_id}: its config.json is of {recorded}, not {name}")
-    shipped = [ship(sweep / trial_id, name, into, command) for trial_id, name in finished.items()]
+    with atomic_group() as stage:
+        shipped = []
+        for trial_id, name in finished.items():
+            try:
+                shipped.append(stage_ship(stage, sweep / trial_id, name, into, command))
+            except ValueError as exc:
+                raise ValueError(f"trial {trial_id}: {exc}; nothing shipped") from None
     return shipped, [t for t in names if t not in finished]
 
 
