@@ -160,6 +160,45 @@ def previous(out: Path, grid: Grid) -> dict[str, Any]:
     return dict(document.get("trials", {}))
 
 
+def state_on_disk(
+    out: Path, tasks: Sequence[TrialTask], records: dict[str, Any]
+) -> tuple[dict[str, Any], list[TrialTask]]:
+    """Every trial's record as its folder says, and the trials to run. A trial with a valid
+    ``eval.json`` is ``done`` with that file's results (whatever ``sweep.json`` said: a run killed
+    between the two writes); any other is ``pending`` and to run (a ``done`` of ``sweep.json``
+    without its file included). ``sweep.json`` only lends a finished trial's timings."""
+    trials: dict[str, Any] = {}
+    todo: list[TrialTask] = []
+    for task in tasks:
+        path = Path(task.folder) / "eval.json"
+        if not eval_is_valid(path, task.trial_id, task.protocols):
+            trials[task.trial_id] = {"status": "pending"}
+            todo.append(task)
+            continue
+        old = records.get(task.trial_id)
+        record = (
+            {k: v for k, v in old.items() if k in ("train_seconds", "eval_seconds")} if isinstance(old, dict) else {}
+        )
+        if "train_seconds" not in record:
+            try:
+                record["train_seconds"] = load_json(Path(task.folder) / "trained.json").get("train_seconds")
+            except (OSError, CorruptFileError, AttributeError):
+                pass
+        trials[task.trial_id] = {
+            "trial": task.trial_id,
+            "status": "done",
+            **record,
+            "eval": load_json(path)["protocols"],
+        }
+    return trials, todo
+
+
+def final_status(trials: dict[str, Any]) -> str:
+    """``complete`` if every trial is done, ``failed`` if any failed, else ``incomplete``."""
+    statuses = {record.get("status") for record in trials.values()}
+    return "complete" if statuses <= {"done"} else "failed" if "failed" in statuses else "incomplete"
+
+
 def write_record(out: Path, grid: Grid, trials: dict[str, Any], status: str, argv: Sequence[str]) -> None:
     """``sweep.json`` and ``sweep.md`` as they stand."""
     document = {"status": status, "command": list(argv), "versions": versions(), "grid": grid.as_dict()}
@@ -175,10 +214,7 @@ def run(args: argparse.Namespace) -> int:
     tasks = tasks_of(grid, out)
     argv = [sys.argv[0], *(sys.argv[1:] if args.argv is None else args.argv)]
     with locked(out):
-        trials = {t.trial_id: {"status": "pending"} for t in tasks} | previous(out, grid)
-        todo = [t for t in tasks if not eval_is_valid(Path(t.folder) / "eval.json", t.trial_id, t.protocols)]
-        for task in todo:
-            trials[task.trial_id] = {"status": "pending"}
+        trials, todo = state_on_disk(out, tasks, previous(out, grid))
         write_record(out, grid, trials, "running", argv)
         print(f"sweep {out}: {len(tasks)} trials, {len(tasks) - len(todo)} finished already")
         failed: list[str] = []
@@ -191,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
                 write_record(out, grid, trials, "interrupted", argv)
                 print(f"\ninterrupted: run the same command again to finish {out}", file=sys.stderr)
                 raise
-        write_record(out, grid, trials, "failed" if failed else "complete", argv)
+        write_record(out, grid, trials, final_status(trials), argv)
     print("\n" + summary_tables(grid, trials))
     if failed:
         print(f"{len(failed)} trial(s) failed: {', '.join(failed)} (errors in {out / SWEEP_FILE})", file=sys.stderr)
