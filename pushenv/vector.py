@@ -181,7 +181,10 @@ class PushVectorEnv(VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)  # type: ignore[arg-type]  # a sequence of int | None
+            try:
+                seeds = list(seed)  # type: ignore[arg-type]  # a sequence of int | None
+            except TypeError:
+                raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {seed!r}") from None
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
         options = dict(options) if options is not None else {}
@@ -194,11 +197,13 @@ class PushVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with a True value")
         fixed = validate_options(options or None, self.params)  # before reseeding, as PushEnv
         index = np.flatnonzero(mask)
+        for value in seeds:  # every seed checked, then every generator made, before any state changes
+            _check_seed(value, seed)
+        fresh = {i: seeding.np_random(int(value)) for i in index.tolist() if (value := seeds[i]) is not None}
         saved = (list(self._rngs), list(self._seeds), list(self._snapshots), self._used.copy())
-        for i in index.tolist():
-            if seeds[i] is not None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
-                self._snapshots[i], self._used[i] = None, NOISE_READ_AHEAD
+        for i, (rng, used_seed) in fresh.items():
+            self._rngs[i], self._seeds[i] = rng, used_seed
+            self._snapshots[i], self._used[i] = None, NOISE_READ_AHEAD
         try:
             self._reset_worlds(index, fixed)
         except ValueError:  # a rejected start: the generators as they were, as PushEnv does
@@ -296,7 +301,15 @@ class PushVectorEnv(VectorEnv):
         draws of the generators do not change, only their scale. ValueError if a scale is not
         finite and >= 0, or takes a std out of ``NoiseConfig``'s range.
         """
-        rows = np.arange(self.num_envs) if index is None else np.asarray(index, dtype=np.int64).reshape(-1)
+        if index is None:
+            rows = np.arange(self.num_envs)
+        else:
+            given = np.asarray(index)
+            if given.size and (given.dtype == np.bool_ or not np.issubdtype(given.dtype, np.integer)):
+                raise ValueError(f"noise scale index must be integers (not bools or fractions), got {given.tolist()}")
+            rows = given.astype(np.int64).reshape(-1)
+        if np.asarray(scale).dtype == np.bool_:
+            raise ValueError(f"noise scale must be a number, not a bool: got {np.asarray(scale).tolist()}")
         if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
             raise ValueError(f"noise scale index must be in [0, {self.num_envs}), got {rows.tolist()}")
         values = np.broadcast_to(np.asarray(scale, dtype=np.float64), rows.shape)
@@ -381,3 +394,12 @@ def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:
     out = np.full(value.shape, None, dtype=object) if value.dtype == object else np.zeros_like(value)
     out[mask] = value[mask]
     return out
+
+
+def _check_seed(value: Any, given: Any) -> None:
+    """ValueError naming ``given`` (the whole ``seed`` argument) unless ``value`` is None or a
+    non-negative integer (what Gymnasium's ``seeding.np_random`` takes)."""
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"seed must be None, a non-negative int or one such seed (or None) per sub-env, got {given!r}")
