@@ -14,11 +14,22 @@ from typing import Any
 
 import pushenv
 from pushenv.io import load_json
-from pushenv_agents.config import ALGO_CONFIGS, ALGOS, TrainConfig, config_from_dict
+from pushenv_agents.config import ALGO_CONFIGS, ALGOS, MAX_SEED, TrainConfig, config_from_dict
 from pushenv_agents.ship import check_ship_name
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
+
+
+def _seed(text: str) -> int:
+    """A training seed, 0..MAX_SEED (what SB3 seeds numpy's global generator with)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer 0..{MAX_SEED}, got {text!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer 0..{MAX_SEED}, got {value}")
+    return value
 
 def _parse_value(name: str, text: str, default: Any) -> Any:
     """``text`` as the type of ``default``; ValueError naming ``--hp name=text`` if it is not one."""
@@ -143,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("LOW", "HIGH"),
         help="each episode at a noise level drawn in [LOW, HIGH] x the scenario's (default on noisy: 1 4)",
     )
-    parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--seed", type=_seed, default=defaults.seed, help=f"0..{MAX_SEED}")
     parser.add_argument("--eval-freq", type=int, default=defaults.eval_freq, help="env steps between evaluations")
     parser.add_argument("--n-eval-episodes", type=int, default=defaults.n_eval_episodes)
     parser.add_argument("--checkpoint-freq", type=int, default=defaults.checkpoint_freq, help="env steps")

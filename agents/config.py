@@ -19,6 +19,8 @@ from pushenv.scenarios import SCENARIOS
 FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
 ACTIVATIONS = ("relu", "tanh")  # PPOConfig.activation (DQN's Q-network is SB3's, ReLU)
 ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
+MAX_SEED = 2**32 - 1  # SB3 seeds numpy's global generator with it (np.random.seed: 0 .. 2**32 - 1)
+MAX_LAYERS, MAX_WIDTH = 8, 4096  # a network's hidden layers and units (the loader's bound on a model file too)
 
 
 def _check_positive_int(obj: Any, *names: str) -> None:
@@ -39,8 +41,12 @@ def _check_range(obj: Any, name: str, low: float, high: float, *, low_open: bool
 
 def _check_net_arch(obj: Any) -> None:
     arch = obj.net_arch
-    if not (isinstance(arch, tuple) and arch and all(isinstance(n, int) and n > 0 for n in arch)):
-        raise ValueError(f"{type(obj).__name__}.net_arch must be a non-empty tuple of positive ints, got {arch!r}")
+    ok = isinstance(arch, tuple) and 0 < len(arch) <= MAX_LAYERS
+    if not (ok and all(isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_WIDTH for n in arch)):
+        raise ValueError(
+            f"{type(obj).__name__}.net_arch must be 1..{MAX_LAYERS} layers of 1..{MAX_WIDTH} units (ints, not bools), "
+            f"got {arch!r}"
+        )
 
 
 @dataclass(frozen=True)
@@ -210,8 +216,10 @@ class TrainConfig:
         _check_positive_int(
             self, "total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq", "train_episode_steps"
         )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"TrainConfig.seed must be an integer >= 0, got {self.seed!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(
+                f"TrainConfig.seed must be an integer 0..{MAX_SEED} (what SB3 seeds numpy with), got {self.seed!r}"
+            )
         _check_range(self, "shaping_weight", 0.0, 100.0)
         _check_range(self, "reward_scale", 0.0, 100.0, low_open=True)
         _check_range(self, "failure_cost", 0.0, 1e9)

@@ -51,7 +51,7 @@ from gymnasium import spaces
 from pushenv.io import CorruptFileError, parse_json
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
-from pushenv_agents.config import DQNConfig, TrainConfig
+from pushenv_agents.config import MAX_LAYERS, MAX_WIDTH, DQNConfig, TrainConfig
 
 SERIALIZED = ":serialized:"
 LOADABLE_ALGOS = ("ppo", "a2c", "dqn")  # SB3's algorithms of a discrete action space
@@ -424,7 +424,8 @@ def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
 
 # -- policy_kwargs ---------------------------------------------------------------------------------
 
-MAX_LAYERS, MAX_WIDTH = 8, 4096  # bounds on a file's network: building it allocates before any weight is read
+# MAX_LAYERS, MAX_WIDTH (pushenv_agents.config): bounds on a file's network, as building it allocates
+# before any weight is read
 # The activation classes a file may name (as SB3 describes a class: its str), by torch.nn name.
 ACTIVATION_NAMES = (
     "ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Mish", "SELU", "CELU", "Sigmoid", "Softplus", "Hardswish",

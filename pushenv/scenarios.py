@@ -164,8 +164,8 @@ RESET_OPTIONS = ("robot", "object", "goal")
 def _finite_tuple(name: str, value: Any, size: int) -> tuple[float, ...]:
     try:
         arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"reset option {name!r} must be {size} numbers, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int past float's range (10**400)
+        raise ValueError(f"reset option {name!r} must be {size} numbers, got {repr(value)[:80]}") from None
     if arr.shape != (size,):
         raise ValueError(f"reset option {name!r} must have shape ({size},), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

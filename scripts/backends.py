@@ -66,14 +66,17 @@ def check_ray_address(text: str) -> str:
     if address == "auto":  # ray.init finds the running local cluster, or fails before any work
         return address
     host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not host or not port.isdigit():
-        raise argparse.ArgumentTypeError(f"expected host:port (e.g. 10.0.0.1:6379) or auto, got {text!r}")
+    if not sep or not host or not (port.isascii() and port.isdigit()) or not 1 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(
+            f"expected host:port with a port 1..65535 (e.g. 10.0.0.1:6379) or auto, got {text[:80]!r}"
+        )
     try:
         with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT):
             pass
-    except OSError as exc:
+    except (OSError, ValueError, UnicodeError) as exc:  # unreachable, or a host name no resolver takes
         raise argparse.ArgumentTypeError(
-            f"no Ray cluster answers at {address} within {CONNECT_TIMEOUT:g} s ({exc.strerror or exc}); "
+            f"no Ray cluster answers at {address[:80]} within {CONNECT_TIMEOUT:g} s "
+            f"({getattr(exc, 'strerror', None) or exc}); "
             "start one with `ray start --head` or check the address"
         ) from None
     return address

@@ -66,6 +66,17 @@ def nonnegative_int(text: str) -> int:
     return _int_at_least(text, 0)
 
 
+MAX_SEED = 2**32 - 1  # what a training accepts (SB3 seeds numpy's global generator: 0 .. 2**32 - 1)
+
+
+def seed_int(text: str) -> int:
+    """A training seed: an integer from 0 to ``MAX_SEED``."""
+    value = _int_at_least(text, 0)
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_SEED} (SB3 seeds numpy with it), got {value}")
+    return value
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0."""
     try:

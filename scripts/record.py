@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +26,7 @@ from pushenv.evaluation.protocols import Protocol, get_protocol, protocol_names
 from pushenv.io import atomic_path
 from pushenv.render import BACKGROUND, GOAL, HEADING, MODE_COLOURS, OBJECT, OUTSIDE
 
+from .cli import output_file
 from .policies import build_policy, check_policy_names
 
 DEFAULT_FPS = 10.0  # the env's metadata["render_fps"]
@@ -97,15 +97,10 @@ def out_problem(out: Path) -> str | None:
     """Why ``out`` cannot be written as a GIF, or None."""
     if out.suffix.lower() != ".gif":
         return f"{out} must end in .gif"
-    if out.is_dir():
-        return f"{out} is a directory"
-    parent = out.parent
-    while not parent.exists() and parent != parent.parent:  # atomic_path makes the missing directories
-        parent = parent.parent
-    if not parent.is_dir():
-        return f"{out}: {parent} is not a directory"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"{out}: {parent} is not writable"
+    try:
+        output_file(str(out))  # a probe file written (and removed) where the GIF will go: /proc, read-only, ...
+    except argparse.ArgumentTypeError as exc:
+        return str(exc)
     return None
 
 

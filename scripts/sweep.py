@@ -35,7 +35,7 @@ from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import TrainConfig
 
 from .backends import open_backend
-from .cli import add_run_options, nonnegative_int, output_dir, positive_int
+from .cli import add_run_options, output_dir, positive_int, seed_int
 from .policies import RL_EXTRA, agents_installed
 from .sweep_grid import Grid, grid_from_file, parse_hp_items
 from .sweep_report import summary_tables
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--grid", type=Path, default=None, metavar="FILE", help="grid keys from a JSON or TOML file")
     parser.add_argument("--algos", nargs="+", choices=tuple(ALGORITHMS), default=None, help="default: ppo")
     parser.add_argument("--scenarios", nargs="+", choices=sorted(SCENARIOS), default=None, help="default: paper")
-    parser.add_argument("--seeds", nargs="+", type=nonnegative_int, default=None, help="default: 0")
+    parser.add_argument("--seeds", nargs="+", type=seed_int, default=None, help="default: 0")
     parser.add_argument(
         "--hp", nargs="+", action="extend", default=None, metavar="NAME=VALUE", help="one axis value per item"
     )

@@ -22,8 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from pushenv.io import JSON_MAX_DEPTH, nested_deeper_than, parse_json, read_bounded
+from pushenv.scenarios import SCENARIOS
+from pushenv_agents.config import MAX_SEED
 
-from .trial import hyperparameter_defaults
+from .trial import ALGORITHMS, hyperparameter_defaults
 
 GRID_MAX_BYTES = 2**20  # a grid file: a few keys and their values
 
@@ -86,20 +88,50 @@ class Grid:
         return json.loads(json.dumps(data))
 
     def check(self) -> None:
-        """ValueError naming a bad axis (empty, repeated, an unknown hyperparameter)."""
-        for key in ("algos", "scenarios", "seeds", "protocols"):
+        """ValueError naming a bad axis: empty, of the wrong kind (an algorithm the sweep does not
+        train, an unknown scenario, a seed outside 0..MAX_SEED), repeated (also as equal numbers,
+        ``1`` and ``1.0``), an unknown hyperparameter or one with no values."""
+        kinds = {
+            "algos": (lambda v: isinstance(v, str) and v in ALGORITHMS, f"one of {list(ALGORITHMS)}"),
+            "scenarios": (lambda v: isinstance(v, str) and v in SCENARIOS, f"one of {sorted(SCENARIOS)}"),
+            "seeds": (
+                lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_SEED,
+                f"an integer 0..{MAX_SEED}",
+            ),
+            "protocols": (lambda v: isinstance(v, str), "a protocol name"),
+        }
+        for key, (ok, kind) in kinds.items():
             values = getattr(self, key)
             if not values:
                 raise ValueError(f"--{key}: give at least one")
+            bad = [v for v in values if not ok(v)]
+            if bad:
+                raise ValueError(f"--{key}: {str(bad[0])[:60]!r} is not {kind}")
             if len(set(values)) != len(values):
                 raise ValueError(f"--{key} repeats a value: {list(values)}")
-        known = {name for algo in self.algos for name in hyperparameter_defaults(algo)}
-        unknown = sorted(set(self.hp) - known)
+        defaults: dict[str, Any] = {}
+        for algo in self.algos:
+            for name, default in hyperparameter_defaults(algo).items():
+                defaults.setdefault(name, default)
+        unknown = sorted(set(self.hp) - set(defaults))
         if unknown:
-            raise ValueError(f"--hp: {unknown} is no hyperparameter of {list(self.algos)}; known: {sorted(known)}")
+            raise ValueError(f"--hp: {unknown} is no hyperparameter of {list(self.algos)}; known: {sorted(defaults)}")
         for name, values in self.hp.items():
-            if len(set(map(repr, values))) != len(values):
-                raise ValueError(f"--hp {name}: a value is given twice: {list(values)}")
+            if not values:
+                raise ValueError(f"--hp {name}: give at least one value (an empty axis would make no trials)")
+            seen = [_canonical(v, defaults[name]) for v in values]
+            if len(set(seen)) != len(seen):
+                raise ValueError(f"--hp {name}: a value is given twice (equal values): {list(values)}")
+
+
+def _canonical(value: Any, default: Any) -> str:
+    """``value`` as the training will take it, for telling equal values apart (``1`` and ``1.0``
+    of a float hyperparameter are one value)."""
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(value, (list, tuple)):
+        return repr(tuple(value))
+    return repr(value)
 
 
 def _typed(name: str, text: str, default: Any) -> Any:

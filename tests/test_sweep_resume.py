@@ -28,7 +28,8 @@ def finish(task: sweep.TrialTask, successes: int) -> None:
     folder = Path(task.folder)
     atomic_write_json(folder / "trained.json", {"trial": task.trial_id, "train_seconds": 12.0})
     summary = {"successes": successes, "episodes": 5, "success_rate": successes / 5}
-    atomic_write_json(folder / "eval.json", {"trial": task.trial_id, "protocols": {"paper-small": {"summary": summary}}})
+    document = {"trial": task.trial_id, "protocols": {"paper-small": {"summary": summary}}}
+    atomic_write_json(folder / "eval.json", document)
 
 
 def killed_record(out: Path, trials: dict[str, dict]) -> None:
