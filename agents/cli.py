@@ -212,7 +212,9 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
     try:  # every check before any work: a bad name must not cost a whole training run
         if args.ship_as is not None:
             check_ship_name(args.ship_as)
-        output_dir = args.output_dir or f"runs/{args.algo}-{args.scenario}"
+        if args.output_dir is not None and not args.output_dir.strip():
+            raise ValueError("--output-dir must name a folder, got an empty string")
+        output_dir = args.output_dir if args.output_dir is not None else f"runs/{args.algo}-{args.scenario}"
         if Path(output_dir).exists() and not Path(output_dir).is_dir():
             raise ValueError(f"--output-dir {output_dir!r} is a file, not a directory")
         _check_writable(Path(output_dir))

@@ -61,6 +61,8 @@ def cache_folder(directory: str | os.PathLike[str] | None = None) -> Path:
     if directory is not None:
         if not isinstance(directory, (str, os.PathLike)):
             raise TypeError(f"cache_dir must be a path (str or os.PathLike), got {type(directory).__name__}")
+        if not os.fspath(directory).strip():
+            raise ValueError("cache_dir must name a folder, got an empty path (it would be the current folder)")
         return Path(directory)
     env = os.environ.get("PUSHENV_CACHE")
     return Path(env) if env else Path(platformdirs.user_cache_dir(APP_NAME, appauthor=False))

@@ -90,6 +90,9 @@ class Axis:
         return (c >= self.low - tol) & (c <= self.high + tol)
 
 
+MAX_NODES = 2**62  # a grid's flat node indices are int64
+
+
 @dataclass(frozen=True)
 class Grid:
     """A regular grid over a box of axes; nodes numbered in C order."""
@@ -102,6 +105,10 @@ class Grid:
         names = [a.name for a in self.axes]
         if len(set(names)) != len(names):
             raise ValueError(f"Grid axis names must be distinct, got {names}")
+        if self.size > MAX_NODES:
+            raise ValueError(
+                f"Grid of shape {self.shape} has {self.size} nodes, more than {MAX_NODES} (flat node indices are int64)"
+            )
 
     # -- shape ---------------------------------------------------------------------------------
 
@@ -115,7 +122,8 @@ class Grid:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.shape))
+        """The number of nodes, in Python integers (never wrapped around as int64 would)."""
+        return math.prod(self.shape)
 
     @property
     def names(self) -> tuple[str, ...]:

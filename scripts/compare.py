@@ -55,7 +55,7 @@ from .cli import (
     run_main,
     sized_protocol,
 )
-from .policies import check_policy_names, default_policies, expand_agents, refuse_repeats, runs_per_seed
+from .policies import check_policy_names, default_policies, expand_agents, file_stem, refuse_repeats, runs_per_seed
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 
@@ -111,6 +111,8 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
     unknown = [p for p in protocols if p not in protocol_names()]
     if unknown:
         raise ValueError(f"unknown protocol(s) {unknown}; choose from {protocol_names()}")
+    if len(set(protocols)) != len(protocols):
+        raise ValueError(f"--protocols repeats a protocol: {protocols}; give each once")
     scenarios = tuple(dict.fromkeys(get_protocol(p).scenario for p in protocols))
     episodes = getattr(args, "episodes", None)
     if episodes is not None:
@@ -157,7 +159,7 @@ def specs_for(
 
 
 def _safe(label: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
+    return file_stem(label)
 
 
 def planner_figures(

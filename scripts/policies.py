@@ -85,11 +85,26 @@ def expand_agents(
     return out, expanded
 
 
+def file_stem(label: str) -> str:
+    """A policy's label as it appears in file names (figures): letters, digits, '-' and '_'."""
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
+
+
 def refuse_repeats(labels: list[str], when: str = "") -> None:
-    """ValueError naming the policies that ``labels`` lists more than once (``when``: where)."""
+    """ValueError naming the policies that ``labels`` lists more than once (``when``: where), or
+    whose labels would share a file name (``file_stem``: ``a/m.zip`` and ``a_m.zip``)."""
     repeated = sorted({label for label in labels if labels.count(label) > 1})
     if repeated:
         raise ValueError(f"policy list repeats a policy{when}: {repeated} in {labels}; give each policy once")
+    stems: dict[str, list[str]] = {}
+    for label in labels:
+        stems.setdefault(file_stem(label), []).append(label)
+    clashes = [found for found in stems.values() if len(found) > 1]
+    if clashes:
+        raise ValueError(
+            f"policies {clashes[0]}{when} would share the figure file name {file_stem(clashes[0][0])!r}; "
+            "rename one (a model file's label is its path)"
+        )
 
 
 def build_policy(
