@@ -190,6 +190,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FeatureFormatError as exc:
         print(f"error: --resume: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: one line, exit 130 as a shell reports SIGINT
+        print(
+            f"\ninterrupted: the checkpoints in {config.output_dir} are whole; --resume continues from the newest",
+            file=sys.stderr,
+        )
+        return 130
     print(f"trained {config.algo} on {config.scenario}: {out}/best_model.zip, curve {out}/learning_curve.json")
     if args.ship_as:
         print(f"shipped {ship(out, args.ship_as)}")

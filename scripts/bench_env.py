@@ -17,7 +17,7 @@ import numpy as np
 
 import pushenv
 
-from .cli import positive_int
+from .cli import interruptible, positive_int
 
 
 def steps_per_second(env: gym.Env, actions: list[int], seed: int = 0) -> float:
@@ -31,6 +31,7 @@ def steps_per_second(env: gym.Env, actions: list[int], seed: int = 0) -> float:
     return len(actions) / (time.perf_counter() - start)
 
 
+@interruptible("nothing written (the figures are printed at the end)")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=positive_int, default=100_000, help="steps per measurement")
@@ -51,4 +52,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

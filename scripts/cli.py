@@ -7,13 +7,14 @@ cannot be written is found here, before the first episode, not after the last.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from pushenv.evaluation.protocols import DEFAULT_EPISODES, MAX_EPISODES, SEEDED, Protocol, get_protocol
 from pushenv.evaluation.runner import default_workers
@@ -155,10 +156,48 @@ def check_run_options(args: argparse.Namespace) -> None:
         raise ValueError(f"--out {args.out} exists and is not a directory")
 
 
+INTERRUPTED = 130  # what a shell reports for a command ended by SIGINT (Ctrl-C)
+M = TypeVar("M", bound=Callable[..., Any])
+
+
+def report_interrupt(kept: str) -> int:
+    """One line on stderr saying what an interrupted command kept; ``INTERRUPTED``."""
+    print(f"\ninterrupted: {kept}", file=sys.stderr)
+    return INTERRUPTED
+
+
+def interruptible(kept: str) -> Callable[[M], M]:
+    """A command's ``main`` that ends on Ctrl-C (KeyboardInterrupt) with exit code 130 and one
+    line saying what was kept (``kept``), instead of a traceback. Every file a command writes
+    is whole (``pushenv.io``), so what was kept is what is on disk."""
+
+    def wrap(main: M) -> M:
+        @functools.wraps(main)
+        def wrapped(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return main(*args, **kwargs)
+            except KeyboardInterrupt:
+                return report_interrupt(kept)
+
+        return wrapped  # type: ignore[return-value]
+
+    return wrap
+
+
+RESULTS_KEPT = (
+    "the files --out's manifest.json lists are whole, its status says interrupted; "
+    "the same command again writes the whole set"
+)
+
+
 def run_main(
-    parser: argparse.ArgumentParser, run: Callable[[argparse.Namespace], Any], argv: Sequence[str] | None
+    parser: argparse.ArgumentParser,
+    run: Callable[[argparse.Namespace], Any],
+    argv: Sequence[str] | None,
+    kept: str = RESULTS_KEPT,
 ) -> int:
-    """Parse ``argv`` and run; bad input (ValueError) is one line on stderr and exit code 2.
+    """Parse ``argv`` and run; bad input (ValueError) is one line on stderr and exit code 2;
+    Ctrl-C is one line saying what was ``kept`` and exit code 130.
 
     The working folder goes first on ``sys.path``, as ``python -m`` puts it, so that a policy
     given as ``module:attr`` may live there (a console command's own path does not hold it); worker
@@ -171,4 +210,6 @@ def run_main(
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return report_interrupt(kept)
     return 0

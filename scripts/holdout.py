@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_main(build_parser(), run, argv)
+    return run_main(build_parser(), run, argv, kept="nothing written (--json is written whole at the end)")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from pushenv.evaluation.protocols import Protocol, get_protocol, protocol_names
 from pushenv.io import atomic_path
 from pushenv.render import BACKGROUND, GOAL, HEADING, MODE_COLOURS, OBJECT, OUTSIDE
 
-from .cli import output_file
+from .cli import interruptible, output_file
 from .policies import build_policy, check_policy_names
 
 DEFAULT_FPS = 10.0  # the env's metadata["render_fps"]
@@ -147,6 +147,7 @@ def write_gif(frames: list[np.ndarray], out: Path, fps: float = DEFAULT_FPS, sca
     return size
 
 
+@interruptible("no GIF written (it is written whole at the end)")
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

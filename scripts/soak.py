@@ -46,7 +46,7 @@ from pushenv.motions import N_MOTIONS, STRAIGHT
 from pushenv.observation import MODE_NAMES
 from pushenv.vector import PushVectorEnv
 
-from .cli import nonnegative_int, output_file, positive_int
+from .cli import interruptible, nonnegative_int, output_file, positive_int
 from .soak_checks import (
     CONTACT_DISTANCE,
     ELAPSED,
@@ -376,6 +376,7 @@ def _plain(value: Any) -> Any:
 # -- CLI --------------------------------------------------------------------------------------
 
 
+@interruptible("no counts kept (--json is written whole at the end); the same command again reruns it")
 def main(argv: Iterable[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=positive_int, default=1_000_000, help="single-env steps (at least)")

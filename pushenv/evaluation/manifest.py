@@ -109,6 +109,8 @@ class ResultsFolder:
             self.document["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
             if error is None:
                 self.document["status"] = "complete"
+            elif isinstance(error, KeyboardInterrupt):
+                self.document["status"] = "interrupted"  # Ctrl-C: the files listed are whole, the set is not
             else:
                 self.document["status"] = "failed"
                 self.document["error"] = f"{type(error).__name__}: {error}"
@@ -123,7 +125,8 @@ class ResultsFolder:
 class FolderState:
     """What ``check_folder`` found in a results folder."""
 
-    status: str  # the manifest's: "complete", "running" (killed part way, or still going), "failed"; "none"
+    status: str  # the manifest's: "complete", "running" (killed part way, or still going), "interrupted", "failed";
+    # "none" without a manifest
     files: list[str] = field(default_factory=list)  # listed and intact
     changed: list[str] = field(default_factory=list)  # listed, but missing or with another hash
     foreign: list[str] = field(default_factory=list)  # present, not listed: another run's

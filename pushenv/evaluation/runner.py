@@ -460,6 +460,15 @@ def one_thread_per_worker() -> None:
         torch.set_num_threads(1)
 
 
+def _pool_worker() -> None:
+    """A local worker process: one thread, and Ctrl-C left to the parent (which stops the pool and
+    reports once) instead of a traceback per worker."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    one_thread_per_worker()
+
+
 def default_workers() -> int:
     """The machine's cores (as many as this process may use)."""
     try:
@@ -515,7 +524,7 @@ class LocalPool:
             yield from map(fn, tasks)
             return
         if self._pool is None:
-            self._pool = _context().Pool(self._workers, initializer=one_thread_per_worker)
+            self._pool = _context().Pool(self._workers, initializer=_pool_worker)
         yield from self._pool.imap_unordered(fn, tasks)
 
     def close(self) -> None:

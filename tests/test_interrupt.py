@@ -1,0 +1,107 @@
+"""Ctrl-C ends every command with exit code 130 and one line saying what was kept, no traceback,
+nothing half-written."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pushenv.evaluation.manifest import MANIFEST, check_folder
+from pushenv.io import load_json
+
+
+def interrupt(*args: Any, **kwargs: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def call(main: Any, argv: list[str]) -> Any:
+    """``main(argv)``; a KeyboardInterrupt escaping it fails the test (instead of stopping pytest)."""
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        pytest.fail("the command let the KeyboardInterrupt out (a traceback)")
+
+
+def one_line(err: str) -> str:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert "Traceback" not in err and len(lines) == 1, err
+    assert lines[0].startswith("interrupted: ")
+    return lines[0]
+
+
+def test_compare_interrupted_says_what_it_kept(tmp_path: Path, monkeypatch, capsys) -> None:
+    from scripts import compare
+
+    monkeypatch.setattr(compare, "run_protocol", interrupt)
+    out = tmp_path / "out"
+    argv = ["--protocols", "paper-small", "--policies", "straight", "--out", str(out), "--no-progress"]
+    code = call(compare.main, argv)
+    assert code == 130
+    assert "manifest.json" in one_line(capsys.readouterr().err)
+    assert load_json(out / MANIFEST)["status"] == "interrupted" and not check_folder(out).complete
+
+
+@pytest.mark.parametrize(
+    ("module", "target", "argv"),
+    [
+        ("scripts.threshold_sweep", "run", ["--out", "{tmp}/t"]),
+        ("scripts.holdout", "run", ["straight", "--scenario", "random"]),
+        ("scripts.soak", "soak_single", ["--steps", "10", "--vector-steps", "0"]),
+        ("scripts.record", "record", ["--policy", "straight", "--protocol", "paper", "--episode", "1", "--out",
+                                      "{tmp}/e.gif"]),
+        ("scripts.bench_env", "gym", ["--steps", "10", "--repeats", "1"]),
+        ("pushenv_agents.train", "train", ["--output-dir", "{tmp}/run", "--total-timesteps", "64"]),
+    ],
+)  # fmt: skip
+def test_every_command_interrupted_exits_130_in_one_line(
+    module: str, target: str, argv: list[str], tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import importlib
+
+    mod = importlib.import_module(module)
+    if target == "gym":
+
+        class NoGym:
+            make = staticmethod(interrupt)
+
+        monkeypatch.setattr(mod, "gym", NoGym)
+    else:
+        monkeypatch.setattr(mod, target, interrupt)
+    assert call(mod.main, [a.replace("{tmp}", str(tmp_path)) for a in argv]) == 130
+    one_line(capsys.readouterr().err)
+    assert not (tmp_path / "e.gif").exists()
+    assert not [p for p in tmp_path.rglob("*") if ".pushenv-tmp-" in p.name]
+
+
+def test_a_real_ctrl_c_to_the_comparison_and_its_workers(tmp_path: Path) -> None:
+    """SIGINT to the whole process group (as a terminal's Ctrl-C): the workers stay quiet, the
+    command says once what it kept."""
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "scripts.compare", "--protocols", "random", "--episodes", "5000"]
+    command += ["--policies", "straight", "--out", str(out), "--workers", "2", "--no-progress"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen(
+        command, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("policies: "), line
+        import time
+
+        time.sleep(1.5)  # the workers are running episodes
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    one_line(err)
+    assert load_json(out / MANIFEST)["status"] == "interrupted"
