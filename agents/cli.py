@@ -20,7 +20,6 @@ from pushenv_agents.ship import check_ship_name
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
 
-
 def _seed(text: str) -> int:
     """A training seed, 0..MAX_SEED (what SB3 seeds numpy's global generator with)."""
     try:
@@ -30,6 +29,7 @@ def _seed(text: str) -> int:
     if not 0 <= value <= MAX_SEED:
         raise argparse.ArgumentTypeError(f"must be an integer 0..{MAX_SEED}, got {value}")
     return value
+
 
 def _parse_value(name: str, text: str, default: Any) -> Any:
     """``text`` as the type of ``default``; ValueError naming ``--hp name=text`` if it is not one."""

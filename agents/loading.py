@@ -665,9 +665,18 @@ _DQN_ENTRIES: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "n_steps": ("an integer 1..10000", _int(1, 10_000)),
     "target_update_interval": ("an integer >= 1", _int(1)),
     "_n_calls": ("a count", _COUNT),
-    **{key: ("a number", _number) for key in ("tau", "gamma", "max_grad_norm", "exploration_rate",
-                                              "exploration_initial_eps", "exploration_final_eps",
-                                              "exploration_fraction")},  # fmt: skip
+    **{
+        key: ("a number", _number)
+        for key in (
+            "tau",
+            "gamma",
+            "max_grad_norm",
+            "exploration_rate",
+            "exploration_initial_eps",
+            "exploration_final_eps",
+            "exploration_fraction",
+        )
+    },  # fmt: skip
     "optimize_memory_usage": ("a bool", _bool),
     "use_sde_at_warmup": ("a bool", _bool),
     "replay_buffer_class": ("null", _none),

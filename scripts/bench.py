@@ -32,7 +32,7 @@ import pushenv
 from pushenv_agents.config import RECIPE_N_ENVS, PPOConfig
 
 from .bench_env import steps_per_second
-from .cli import positive_int
+from .cli import interruptible, positive_int
 
 
 class Row(NamedTuple):
@@ -251,6 +251,7 @@ def print_table(rows: list[Row]) -> None:
         print(f"{r.measure:<{width}}  {r.ours:>12}  {r.baseline:>12}  {ratio:>7}  {target:>8}  {met}")
 
 
+@interruptible("nothing written (the figures are printed at the end)")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs (about a minute), noisier ratios")
@@ -277,4 +278,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -34,7 +34,7 @@ from pushenv_planners.baseline import baseline_value_iteration, to_sparse
 from pushenv_planners.mdp import ApproachProblem, PushProblem, build_approach_mdp, build_push_mdp
 from pushenv_planners.value_iteration import Solution, solve
 
-from .cli import output_file, positive_float, positive_int
+from .cli import interruptible, output_file, positive_float, positive_int
 
 SCHEMES = ("snap", "interp")
 
@@ -268,6 +268,7 @@ def _print(result: dict[str, Any]) -> None:
         print(f"approach + push, build + solve, both schemes: {t['total_s']:.1f} s ({parts})")
 
 
+@interruptible("nothing written but whole files (--json is written whole at the end)")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tol", type=positive_float, default=1e-3, help="stopping tolerance [steps]")
@@ -297,4 +298,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

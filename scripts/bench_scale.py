@@ -33,7 +33,7 @@ from pushenv.evaluation.runner import CHUNK, LocalPool, evaluate, get_policy
 from pushenv.io import atomic_write_json, load_json
 
 from .backends import RayBackend
-from .cli import output_file, positive_int
+from .cli import interruptible, output_file, positive_int
 from .sweep_grid import Grid
 from .trial import run_trial
 
@@ -182,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@interruptible("nothing written but whole files (--json is written whole at the end)")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     import ray

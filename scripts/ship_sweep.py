@@ -28,7 +28,7 @@ from pushenv.io import CorruptFileError, atomic_group, load_json
 from pushenv_agents.paths import user_models_dir
 from pushenv_agents.ship import stage_ship
 
-from .cli import input_dir, output_dir
+from .cli import input_dir, interruptible, output_dir
 
 __all__ = ["build_parser", "main", "model_names", "ship_sweep"]
 
@@ -120,6 +120,7 @@ def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[
     return shipped, [t for t in names if t not in finished]
 
 
+@interruptible("nothing shipped: the model folder is as it was (models and cards replace the old ones together, last)")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

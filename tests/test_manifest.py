@@ -176,8 +176,9 @@ def test_a_manifest_that_is_a_folder_or_a_link_is_a_clear_error(tmp_path, kind):
     else:
         (tmp_path / "m.json").write_text("{}")
         os.symlink(tmp_path / "m.json", tmp_path / MANIFEST)
-    with pytest.raises(ValueError, match="manifest.json is (not a regular file|a symbolic link)"), ResultsFolder(
-        tmp_path, {}
+    with (
+        pytest.raises(ValueError, match="manifest.json is (not a regular file|a symbolic link)"),
+        ResultsFolder(tmp_path, {}),
     ):
         pass
     with pytest.raises(ValueError, match="not a results manifest"):

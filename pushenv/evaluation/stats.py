@@ -91,6 +91,7 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
             term = term * (n - i + 1) // i
             total += term
         return min(1.0, (2 * total) / (1 << n))  # int / int: correctly rounded, however large
+
     # log C(n, i) - n log 2, summed from the largest term (i = k, as k <= n / 2) down
     def log_term(i: int) -> float:
         return math.lgamma(n + 1) - math.lgamma(i + 1) - math.lgamma(n - i + 1) - n * math.log(2.0)
