@@ -224,11 +224,11 @@ def parse_json(text: str | bytes, source: str | os.PathLike[str], max_depth: int
 
 def read_bounded(path: str | os.PathLike[str], limit: int, what: str = "file") -> bytes:
     """The bytes of the regular file ``path``, at most ``limit`` of them: ``CorruptFileError``
-    naming it if it is larger (read once, never more than ``limit + 1`` bytes), ``IsADirectoryError``
-    if it is a folder."""
+    naming it if it is larger (read once, never more than ``limit + 1`` bytes) or not a regular
+    file (a folder, a FIFO that would block the read); ``FileNotFoundError`` if it is missing."""
     p = Path(path)
-    if p.is_dir():
-        raise IsADirectoryError(f"{p}: a directory, not a {what}")
+    if not stat.S_ISREG(os.stat(p).st_mode):  # FileNotFoundError if missing
+        raise CorruptFileError(f"{p}: not a regular file (a folder or a device), not a {what}")
     with open(p, "rb") as fh:
         content = fh.read(limit + 1)
     if len(content) > limit:
@@ -238,7 +238,7 @@ def read_bounded(path: str | os.PathLike[str], limit: int, what: str = "file") -
 
 def load_json(path: str | os.PathLike[str], max_bytes: int = JSON_MAX_BYTES) -> Any:
     """Read JSON; ``CorruptFileError`` naming the file if it does not parse, is larger than
-    ``max_bytes`` or nests deeper than ``JSON_MAX_DEPTH``; ``IsADirectoryError`` for a folder."""
+    ``max_bytes``, nests deeper than ``JSON_MAX_DEPTH`` or is not a regular file."""
     return parse_json(read_bounded(path, max_bytes, "JSON file"), path)
 
 

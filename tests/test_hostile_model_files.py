@@ -246,3 +246,27 @@ def test_a_deeply_nested_manifest_is_a_corrupt_file_not_a_recursion_error(tmp_pa
     (tmp_path / "manifest.json").write_text('{"files": ' + "[" * depth + "]" * depth + "}")
     with pytest.raises(CorruptFileError, match="manifest.json.*nested deeper than"):
         check_folder(tmp_path)
+
+
+def test_a_json_file_that_is_a_folder_or_a_fifo_is_a_corrupt_file_not_a_hang(tmp_path: Path) -> None:
+    import os
+
+    from pushenv.io import load_json
+
+    (tmp_path / "folder.json").mkdir()
+    os.mkfifo(tmp_path / "fifo.json")  # opening it for reading would wait for a writer forever
+    for name in ("folder.json", "fifo.json"):
+        with pytest.raises(CorruptFileError, match=f"{name}: not a regular file"):
+            load_json(tmp_path / name)
+    with pytest.raises(FileNotFoundError):
+        load_json(tmp_path / "missing.json")
+
+
+def test_a_json_file_past_its_bound_is_refused_unread(tmp_path: Path) -> None:
+    from pushenv.io import load_json
+
+    big = tmp_path / "big.json"
+    big.write_bytes(b"[" + b" " * 2_000 + b"]")
+    with pytest.raises(CorruptFileError, match="larger than 1000 bytes"):
+        load_json(big, max_bytes=1000)
+    assert load_json(big, max_bytes=3000) == []
