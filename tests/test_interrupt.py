@@ -83,7 +83,7 @@ def test_a_real_ctrl_c_to_the_comparison_and_its_workers(tmp_path: Path) -> None
     """SIGINT to the whole process group (as a terminal's Ctrl-C): the workers stay quiet, the
     command says once what it kept."""
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "scripts.compare", "--protocols", "random", "--episodes", "5000"]
+    command = [sys.executable, "-m", "scripts.compare", "--protocols", "random", "noisy", "--episodes", "10000"]
     command += ["--policies", "straight", "--out", str(out), "--workers", "2", "--no-progress"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     root = Path(__file__).resolve().parents[1]
