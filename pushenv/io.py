@@ -13,8 +13,10 @@ import hashlib
 import io
 import json
 import os
+import re
+import stat
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +31,28 @@ __all__ = [
     "save_arrays",
     "load_arrays",
     "load_json",
+    "TEMPORARY_MARK",
+    "is_temporary",
+    "exclusive_lock",
+    "atomic_group",
+    "parse_json",
+    "read_bounded",
+    "nested_deeper_than",
+    "JSON_MAX_DEPTH",
+    "JSON_MAX_BYTES",
 ]
 
+JSON_MAX_DEPTH = 64  # nesting of arrays and objects a JSON file the project reads may have
+JSON_MAX_BYTES = 64 * 2**20  # size of a JSON file the project reads (its own are kilobytes)
+
 _CHECKSUM_KEY = "__sha256__"
+TEMPORARY_MARK = ".pushenv-tmp-"  # in every temporary's name: what tells ours from a user's dot-files
+_TEMPORARY = re.compile(r"^\..+" + re.escape(TEMPORARY_MARK) + r"[A-Za-z0-9_]{8}(\.[^.]*)?$")
+
+try:  # POSIX; elsewhere (Windows) msvcrt's lock: a missing fcntl never makes a module unimportable
+    import fcntl as _fcntl
+except ImportError:  # pragma: no cover - not POSIX
+    _fcntl = None  # type: ignore[assignment]
 
 
 class CorruptFileError(ValueError):
@@ -54,7 +75,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix if suffix is None else suffix
+        dir=target.parent, prefix=f".{target.name}{TEMPORARY_MARK}", suffix=target.suffix if suffix is None else suffix
     )
     os.close(fd)
     tmp = Path(tmp_name)
@@ -67,6 +88,92 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def is_temporary(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a temporary of ``atomic_path`` left by a killed write: a regular file (not
+    a link) named ``.<target>.pushenv-tmp-<8 characters><suffix>``. A user's dot-file
+    (``.env.template``, ``.my.settings.json``) is not."""
+    p = Path(path)
+    if not _TEMPORARY.match(p.name):
+        return False
+    try:
+        return stat.S_ISREG(os.lstat(p).st_mode)
+    except OSError:
+        return False
+
+
+def _lock_fd(fd: int, path: Path) -> None:
+    """Lock ``fd`` exclusively without waiting: BlockingIOError if another process holds it."""
+    if _fcntl is not None:
+        _fcntl.flock(fd, _fcntl.LOCK_EX | _fcntl.LOCK_NB)
+        return
+    import importlib
+
+    try:
+        msvcrt: Any = importlib.import_module("msvcrt")
+    except ImportError:  # neither: the folder is used unlocked, as before locks existed
+        import warnings
+
+        warnings.warn(f"{path}: no file locking on this platform; one run at a time", RuntimeWarning, stacklevel=3)
+        return
+    try:
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    except OSError:
+        raise BlockingIOError(f"{path} is held by another process") from None
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the lock file ``path`` (created if missing) for the block; ``BlockingIOError`` if another
+    process holds it, ``ValueError`` naming it if it is a link, a folder or not a regular file (a
+    lock is never followed elsewhere). fcntl locks on POSIX, msvcrt on Windows; the lock goes with
+    the process, so a killed run leaves none."""
+    p = Path(path)
+    if p.is_symlink() or (p.exists() and not p.is_file()):
+        kind = "a symbolic link" if p.is_symlink() else "a folder" if p.is_dir() else "not a regular file"
+        raise ValueError(f"{p} is {kind}, not a lock file this project made; remove it or choose another folder")
+    try:
+        fd = os.open(p, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    except OSError as exc:
+        raise ValueError(f"{p}: cannot open the lock file ({exc.strerror})") from None
+    try:
+        _lock_fd(fd, p)
+        yield
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_group() -> Iterator[Callable[[str | os.PathLike[str], bytes], Path]]:
+    """Several files replaced together: ``stage(path, data)`` writes ``data`` to a temporary beside
+    ``path`` (flushed to disk) and returns it, for the caller to check; when the block ends
+    without an error every staged temporary replaces its target, in the order staged (renames
+    only, back to back); on an error none does and the temporaries are removed."""
+    staged: list[tuple[Path, Path]] = []
+
+    def stage(path: str | os.PathLike[str], data: bytes) -> Path:
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.name}{TEMPORARY_MARK}", suffix=target.suffix
+        )
+        staged.append((Path(tmp_name), target))
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp_name, 0o666 & ~_current_umask())
+        return Path(tmp_name)
+
+    try:
+        yield stage
+        for tmp, target in staged:
+            os.replace(tmp, target)
+    finally:
+        for tmp, _ in staged:
+            if tmp.exists():
+                tmp.unlink()
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
@@ -85,12 +192,54 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
-def load_json(path: str | os.PathLike[str]) -> Any:
-    """Read JSON; ``CorruptFileError`` naming the file if it does not parse."""
+def nested_deeper_than(value: Any, max_depth: int) -> bool:
+    """Whether ``value`` nests arrays/objects deeper than ``max_depth`` (an iterative walk)."""
+    stack: list[tuple[Any, int]] = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is None:
+            continue
+        if depth > max_depth:
+            return True
+        stack.extend((child, depth + 1) for child in children if isinstance(child, (dict, list)))
+    return False
+
+
+def parse_json(text: str | bytes, source: str | os.PathLike[str], max_depth: int = JSON_MAX_DEPTH) -> Any:
+    """``text`` as JSON; ``CorruptFileError`` naming ``source`` if it is not UTF-8, does not parse,
+    or nests arrays and objects deeper than ``max_depth`` (never a RecursionError)."""
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CorruptFileError(f"{path}: not valid JSON ({exc})") from exc
+        if isinstance(text, bytes):
+            text = text.decode("utf-8")
+        value = json.loads(text)
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError, and integers of too many digits
+        raise CorruptFileError(f"{source}: not valid JSON ({str(exc)[:200]})") from None
+    except RecursionError:
+        raise CorruptFileError(f"{source}: JSON nested deeper than {max_depth} levels; not read") from None
+    if nested_deeper_than(value, max_depth):
+        raise CorruptFileError(f"{source}: JSON nested deeper than {max_depth} levels; not read")
+    return value
+
+
+def read_bounded(path: str | os.PathLike[str], limit: int, what: str = "file") -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them: ``CorruptFileError``
+    naming it if it is larger (read once, never more than ``limit + 1`` bytes) or not a regular
+    file (a folder, a FIFO that would block the read); ``FileNotFoundError`` if it is missing."""
+    p = Path(path)
+    if not stat.S_ISREG(os.stat(p).st_mode):  # FileNotFoundError if missing
+        raise CorruptFileError(f"{p}: not a regular file (a folder or a device), not a {what}")
+    with open(p, "rb") as fh:
+        content = fh.read(limit + 1)
+    if len(content) > limit:
+        raise CorruptFileError(f"{p}: larger than {limit} bytes, the bound of a {what}; not read")
+    return content
+
+
+def load_json(path: str | os.PathLike[str], max_bytes: int = JSON_MAX_BYTES) -> Any:
+    """Read JSON; ``CorruptFileError`` naming the file if it does not parse, is larger than
+    ``max_bytes``, nests deeper than ``JSON_MAX_DEPTH`` or is not a regular file."""
+    return parse_json(read_bounded(path, max_bytes, "JSON file"), path)
 
 
 def _digest(arrays: Mapping[str, np.ndarray]) -> str:

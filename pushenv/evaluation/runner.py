@@ -458,6 +458,15 @@ def one_thread_per_worker() -> None:
         torch.set_num_threads(1)
 
 
+def _pool_worker() -> None:
+    """A local worker process: one thread, and Ctrl-C left to the parent (which stops the pool and
+    reports once) instead of a traceback per worker."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    one_thread_per_worker()
+
+
 def default_workers() -> int:
     """The machine's cores (as many as this process may use)."""
     try:
@@ -487,8 +496,9 @@ class Backend(typing.Protocol):
 
 
 def _start_worker(*warm: Any) -> None:
-    """A local worker's initializer: one thread (``warm``'s modules are imported by now)."""
-    one_thread_per_worker()
+    """A local worker's initializer (``warm``'s modules are imported by now): ``_pool_worker``'s
+    one thread and Ctrl-C left to the parent."""
+    _pool_worker()
 
 
 class LocalPool:
