@@ -12,7 +12,6 @@ import json
 import pickle
 import re
 import warnings
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
+from test_agents_loading import payload, rewrite  # the crafted-file helpers of the loader's tests
 
 import pushenv
 import pushenv.observation
@@ -87,19 +87,6 @@ def plain_sb3(path: Path, algo: str) -> Any:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return sb3_class(algo).load(path, device="cpu")
-
-
-def rewrite(source: Path, target: Path, edit: Any) -> Path:
-    """Copy the SB3 zip ``source`` to ``target`` with ``edit(data)`` applied to its JSON ``data``."""
-    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
-        for item in zin.infolist():
-            content = zin.read(item.filename)
-            if item.filename == "data":
-                data = json.loads(content)
-                edit(data)
-                content = json.dumps(data).encode()
-            zout.writestr(item, content)
-    return target
 
 
 def with_space(source: Path, target: Path, key: str, space: gym.Space[Any]) -> Path:
@@ -365,11 +352,6 @@ def test_policy_kwargs_off_the_list_are_refused_naming_the_key(
     algo: str, change: dict[str, Any], why: str, models: dict[str, Path], tmp_path: Path, no_unpickling: None
 ) -> None:
     marker = tmp_path / "marker"
-
-    class CreatesMarker:
-        def __reduce__(self) -> tuple[Any, tuple[str, str]]:
-            return (open, (str(marker), "w"))
-
     def edit(data: dict[str, Any]) -> None:
         entry = data["policy_kwargs"]
         described = {k: v for k, v in entry.items() if k != ":serialized:"} if ":serialized:" in entry else entry
@@ -377,7 +359,7 @@ def test_policy_kwargs_off_the_list_are_refused_naming_the_key(
             ":type:": "<class 'dict'>",
             **{k: v for k, v in described.items() if k != ":type:"},
             **change,
-            ":serialized:": base64.b64encode(pickle.dumps(CreatesMarker())).decode(),
+            ":serialized:": payload(marker)[":serialized:"],
         }
 
     path = rewrite(models[algo], tmp_path / "kwargs.zip", edit)
@@ -408,14 +390,9 @@ def test_a_pickle_in_an_entry_with_a_stand_in_is_never_run(
     algo: str, key: str, models: dict[str, Path], tmp_path: Path
 ) -> None:
     marker = tmp_path / "marker"
-
-    class CreatesMarker:
-        def __reduce__(self) -> tuple[Any, tuple[str, str]]:
-            return (open, (str(marker), "w"))
-
     def edit(data: dict[str, Any]) -> None:
         assert ":serialized:" in data[key]
-        data[key][":serialized:"] = base64.b64encode(pickle.dumps(CreatesMarker())).decode()
+        data[key][":serialized:"] = payload(marker)[":serialized:"]
 
     path = rewrite(models[algo], tmp_path / "evil.zip", edit)
     model = load_model(path)
