@@ -157,6 +157,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # each file is written atomically: the done ones are whole, the others untouched
+        print("interrupted: the files reported above are rewritten, the others left as they were", file=sys.stderr)
+        return 130  # what a shell reports for a command ended by Ctrl-C
     return 0
 
 

@@ -177,3 +177,15 @@ def test_resave_refuses_other_models_naming_the_file(tmp_path: Path) -> None:
 
         main([str(features)])  # convert needs OLD NEW
     assert features.read_bytes() == before
+
+
+def test_ctrl_c_in_the_converter_is_one_line_and_exit_130(tmp_path: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    import pushenv_agents.convert as convert
+
+    def interrupted(path: Path) -> Path:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(convert, "resave", interrupted)
+    assert convert.main(["--resave", str(tmp_path / "a.zip")]) == 130
+    err = capsys.readouterr().err
+    assert err.startswith("interrupted:") and len(err.strip().splitlines()) == 1
