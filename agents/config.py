@@ -19,6 +19,7 @@ from pushenv.scenarios import SCENARIOS
 FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
 ACTIVATIONS = ("relu", "tanh")  # PPOConfig.activation (DQN's Q-network is SB3's, ReLU)
 ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
+RL_EXTRA = 'pip install "pushenv[rl]"'  # what brings stable-baselines3 and torch
 MAX_SEED = 2**32 - 1  # SB3 seeds numpy's global generator with it (np.random.seed: 0 .. 2**32 - 1)
 MAX_LAYERS, MAX_WIDTH = 8, 4096  # a network's hidden layers and units (the loader's bound on a model file too)
 

@@ -51,7 +51,7 @@ from gymnasium import spaces
 from pushenv.io import CorruptFileError, parse_json
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import observation_space
-from pushenv_agents.config import MAX_LAYERS, MAX_WIDTH, DQNConfig, TrainConfig
+from pushenv_agents.config import MAX_LAYERS, MAX_WIDTH, RL_EXTRA, DQNConfig, TrainConfig
 
 SERIALIZED = ":serialized:"
 LOADABLE_ALGOS = ("ppo", "a2c", "dqn")  # SB3's algorithms of a discrete action space
@@ -91,7 +91,6 @@ _SB3_DEFAULT = object()  # a stand-in of None: SB3 sets the entry up itself (or 
 EMPTY_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
 
 
-RL_EXTRA = 'pip install "pushenv[rl]"'
 
 
 def require_rl() -> None:

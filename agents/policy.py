@@ -34,7 +34,6 @@ class AgentPolicy(BasePolicy):
     recurrent policies use them; the shipped agents are memoryless and pass ``state`` through).
     """
 
-    batched = True  # predict takes a batch: the evaluator calls it once per step for all episodes
 
     def __init__(self, model: Any, name: str, path: Path) -> None:
         self.model = model

@@ -16,10 +16,9 @@ import os
 from pathlib import Path
 
 from pushenv import policies
-from pushenv_agents.config import ALGOS
+from pushenv_agents.config import ALGOS, RL_EXTRA
 from pushenv_agents.paths import MODEL_SCENARIO, ModelsDir, available_seeds, model_dirs, model_stem
 
-RL_EXTRA = 'pip install "pushenv[rl]"'  # what brings stable-baselines3 and torch
 CONTEXT = ("models_dir",)
 
 

@@ -39,6 +39,7 @@ import importlib
 import importlib.metadata
 import re
 import sys
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -159,15 +160,22 @@ class PolicySpec:
     def is_family(self) -> bool:
         return bool(self.params) and self.family is None
 
+    def why_not(self, scenario: str, models_dir: Any = None) -> str | None:
+        """Why this policy cannot run on ``scenario`` (``missing`` says so: no model file, no
+        learning library), else None; nothing is built."""
+        if self.missing is None:
+            return None
+        why: str | None = load_entry_point(self.missing)(scenario, models_dir, **self.kwargs)
+        return why
+
     def make(self, scenario: str = "paper", **kwargs: Any) -> Any:
         """The policy on ``scenario``: ``factory(scenario, **{**self.kwargs, **kwargs})``; ValueError
         first if ``missing`` says it cannot run there."""
         if self.is_family:
             raise ValueError(f"{self.id!r} is a family of policies; give one of its names ({self.description})")
-        if self.missing is not None:  # a clear refusal before any work (no model file, no library)
-            why = load_entry_point(self.missing)(scenario, kwargs.get("models_dir"), **self.kwargs)
-            if why is not None:
-                raise ValueError(f"policy {self.id!r}: {why}")
+        why = self.why_not(scenario, kwargs.get("models_dir"))  # a clear refusal before any work
+        if why is not None:
+            raise ValueError(f"policy {self.id!r}: {why}")
         factory = load_entry_point(self.entry_point)
         merged = {**self.kwargs, **kwargs}
         try:
@@ -233,8 +241,6 @@ def register(
     if unknown:
         raise ValueError(f"policy {id!r}: unknown context {unknown}; an evaluator hands only {list(CONTEXT)}")
     if id in registry:
-        import warnings
-
         warnings.warn(f"policy {id!r} is registered already; overriding it", stacklevel=2)
     registry[id] = PolicySpec(
         id, entry_point, dict(kwargs), params, tuple(context), variants, missing, description, listed and not params
@@ -252,8 +258,6 @@ def _load_plugins() -> None:
         try:
             plugin.load()()
         except Exception as exc:  # a broken plugin must not take the others down
-            import warnings
-
             warnings.warn(f"policy plugin {plugin.name!r} ({plugin.value}) failed to load: {exc}", stacklevel=2)
 
 
@@ -317,9 +321,7 @@ def check(id: str, scenario: str, models_dir: Any = None) -> str | None:
         found = spec(id)
     except ValueError as exc:
         return str(exc)
-    if found.missing is None:
-        return None
-    why = load_entry_point(found.missing)(scenario, models_dir, **found.kwargs)
+    why = found.why_not(scenario, models_dir)
     return None if why is None else f"{id!r}: {why}"
 
 

@@ -48,7 +48,6 @@ class RepushPolicy(BasePolicy):
     rule's threshold (a voluntary re-push). ``params``: the bodies of the world it acts in.
     """
 
-    batched = True  # predict takes a batch: the evaluator calls it once per step for all episodes
 
     def __init__(
         self,

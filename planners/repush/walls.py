@@ -29,7 +29,6 @@ class WallAwareApproach(BasePolicy):
     ``approach_policy.approach`` is the planner: its ``q_values``, ``at_target`` and
     ``problem.params`` (the bodies and workspace) are used."""
 
-    batched = True  # predict takes a batch: the evaluator calls it once per step for all episodes
 
     def __init__(self, approach_policy: Any) -> None:
         self.policy = approach_policy
