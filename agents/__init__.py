@@ -21,8 +21,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pushenv_agents.config import ALGOS as AGENT_NAMES
-from pushenv_agents.paths import SHIPPED_MODELS_DIR, available_seeds, model_path, shipped_model_path, user_models_dir
+from pushenv_agents.paths import (
+    AGENT_NAMES,
+    SHIPPED_MODELS_DIR,
+    available_seeds,
+    model_path,
+    shipped_model_path,
+    user_models_dir,
+)
 from pushenv_agents.policy import AgentPolicy, load_agent
 
 __all__ = [

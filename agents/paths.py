@@ -27,6 +27,7 @@ from pathlib import Path
 
 from pushenv_agents.config import ALGOS
 
+AGENT_NAMES = (*ALGOS, "bc")  # the shipped agents: the RL algorithms and behaviour cloning (pushenv_agents.bc)
 SHIPPED_MODELS_DIR = Path(__file__).resolve().parent / "models"
 MODEL_NAME = re.compile(r"[a-z0-9][a-z0-9_.-]*")  # a model file's stem, as --ship-as takes it
 MODEL_SCENARIO = {"paper": "paper", "random": "random", "noisy": "noisy"}  # scenario -> model's training scenario
@@ -63,8 +64,8 @@ def check_seed(seed: object) -> int:
 
 
 def _check_algo(algo: str) -> None:
-    if algo not in ALGOS:
-        raise ValueError(f"unknown agent {algo!r}; shipped agents are {list(ALGOS)}, or give a model path")
+    if algo not in AGENT_NAMES:
+        raise ValueError(f"unknown agent {algo!r}; shipped agents are {list(AGENT_NAMES)}, or give a model path")
 
 
 def model_prefix(algo: str, scenario: str) -> str:
@@ -77,6 +78,14 @@ def model_prefix(algo: str, scenario: str) -> str:
 def model_stem(algo: str, scenario: str, seed: int) -> str:
     """The file stem of ``algo``'s model for ``scenario`` trained with ``seed``: ``ppo-paper-seed3``."""
     return f"{model_prefix(algo, scenario)}-seed{check_seed(seed)}"
+
+
+def train_command(algo: str, scenario: str, seed: int) -> str:
+    """The command that trains and ships ``algo``'s model of ``seed`` for ``scenario`` into the user's folder."""
+    stem = model_stem(algo, scenario, seed)
+    if algo == "bc":
+        return f"python -m scripts.train_bc --scenario {MODEL_SCENARIO[scenario]} --seeds {seed}"
+    return f"python -m scripts.train --algo {algo} --scenario {MODEL_SCENARIO[scenario]} --seed {seed} --ship-as {stem}"
 
 
 def available_seeds(algo: str, scenario: str, models_dir: ModelsDir = None) -> list[int]:

@@ -10,10 +10,9 @@ import numpy as np
 
 from pushenv.observation import DecodedState
 from pushenv.policies import BasePolicy
-from pushenv_agents.config import ALGOS
 from pushenv_agents.paths import (
+    AGENT_NAMES,
     MODEL_NAME,
-    MODEL_SCENARIO,
     ModelsDir,
     available_seeds,
     check_scenario,
@@ -21,7 +20,7 @@ from pushenv_agents.paths import (
     find_model,
     model_dirs,
     model_path,
-    model_stem,
+    train_command,
 )
 
 
@@ -62,25 +61,23 @@ def _resolve(
         raise TypeError(f"load_agent needs an agent name or a model path (str), got {type(name_or_path).__name__}")
     text = os.fspath(name_or_path)
     if not isinstance(text, str) or not text:
-        raise ValueError(f"load_agent needs an agent name {list(ALGOS)} or a model path, got {name_or_path!r}")
-    if text in ALGOS:
+        raise ValueError(f"load_agent needs an agent name {list(AGENT_NAMES)} or a model path, got {name_or_path!r}")
+    if text in AGENT_NAMES:
         seeds = available_seeds(text, scenario, models_dir)
         if seed is None and seeds:
             seed = seeds[0]
         path = model_path(text, scenario, seed, models_dir)
         if not path.is_file():
-            stem = model_stem(text, scenario, 0 if seed is None else seed)
             which = "" if seed is None else f" seed {seed}"
             have = f"available seeds: {seeds}" if seeds else "no seed of it is there"
             raise FileNotFoundError(
                 f"the {text} model{which} for scenario {scenario!r} is missing (looked for {path.name} in "
-                f"{', '.join(map(str, model_dirs(models_dir)))}; {have}); train it with python -m scripts.train "
-                f"--algo {text} --scenario {MODEL_SCENARIO[scenario]} --seed {0 if seed is None else seed} "
-                f"--ship-as {stem} (docs/agents.md)"
+                f"{', '.join(map(str, model_dirs(models_dir)))}; {have}); train it with "
+                f"{train_command(text, scenario, 0 if seed is None else seed)} (docs/agents.md)"
             )
         return text if seed is None else f"{text}@{seed}", path
     if seed is not None:
-        raise ValueError(f"seed={seed!r} applies to the agent names {list(ALGOS)} only, not to {text!r}")
+        raise ValueError(f"seed={seed!r} applies to the agent names {list(AGENT_NAMES)} only, not to {text!r}")
     path = Path(text)
     if path.is_dir():
         raise ValueError(f"{text!r} is a directory; give the model's .zip file (e.g. {text}/best_model.zip)")
@@ -91,7 +88,7 @@ def _resolve(
         if found is not None:
             return text, found
         raise ValueError(
-            f"unknown agent {text!r}: not {list(ALGOS)} and no model {text}.zip in "
+            f"unknown agent {text!r}: not {list(AGENT_NAMES)} and no model {text}.zip in "
             f"{', '.join(map(str, model_dirs(models_dir)))}; or give a model path"
         )
     raise FileNotFoundError(f"model file {text!r} does not exist")

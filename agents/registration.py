@@ -1,6 +1,7 @@
 """The agents' policy ids, registered in ``pushenv.policies`` (the ``pushenv.policies`` entry point).
 
-- ``ppo``, ``dqn``: the shipped models of that algorithm for the scenario asked for, lowest
+- ``ppo``, ``dqn``, ``bc``: the shipped models of that agent (``bc``: behaviour cloning,
+  ``pushenv_agents.bc``) for the scenario asked for, lowest
   training seed (a comparison runs every seed there is: ``variants``);
 - ``<agent>@<seed>``: one training seed, e.g. ``ppo@3``;
 - ``<file>.zip``: a model file, e.g. ``runs/ppo/best_model.zip`` (any SB3 PPO, A2C or DQN on the
@@ -16,16 +17,25 @@ import os
 from pathlib import Path
 
 from pushenv import policies
-from pushenv_agents.config import ALGOS, RL_EXTRA
-from pushenv_agents.paths import MODEL_SCENARIO, ModelsDir, available_seeds, model_dirs, model_stem
+from pushenv_agents.config import RL_EXTRA
+from pushenv_agents.paths import (
+    AGENT_NAMES,
+    MODEL_SCENARIO,
+    ModelsDir,
+    available_seeds,
+    model_dirs,
+    model_stem,
+    train_command,
+)
 
 CONTEXT = ("models_dir",)
+DESCRIBED = {"ppo": "PPO", "dqn": "DQN", "bc": "behaviour-cloning (BC)"}
 
 
 def parse_agent(text: str) -> str:
-    """An agent's name (``ALGOS``); ValueError otherwise."""
-    if text not in ALGOS:
-        raise ValueError(f"{text!r} is no agent; agents are {list(ALGOS)}")
+    """An agent's name (``AGENT_NAMES``); ValueError otherwise."""
+    if text not in AGENT_NAMES:
+        raise ValueError(f"{text!r} is no agent; agents are {list(AGENT_NAMES)}")
     return text
 
 
@@ -90,9 +100,13 @@ def missing_model(scenario: str, models_dir: ModelsDir = None, agent: str = "", 
     folders = ", ".join(map(str, model_dirs(models_dir)))
     stem = model_stem(agent, scenario, 0 if seed is None else seed)
     if seed is None:
-        return (
-            f"no {agent} model for scenario {scenario!r} (no {stem}.zip nor other seed in {folders}; train it with "
-            f"pushenv-train --algo {agent} --scenario {MODEL_SCENARIO[scenario]} --seed 0 --ship-as {stem})"
+        how = (
+            train_command(agent, scenario, 0)
+            if agent == "bc"
+            else f"pushenv-train --algo {agent} --scenario {MODEL_SCENARIO[scenario]} --seed 0 --ship-as {stem}"
+        )
+        return f"no {agent} model for scenario {scenario!r} (no {stem}.zip nor other seed in {folders}; train it with " + (
+            f"{how})"
         )
     return (
         f"no {agent} model of seed {seed} for scenario {scenario!r} ({stem}.zip is in none of {folders}); "
@@ -114,14 +128,14 @@ def missing_file(scenario: str, models_dir: ModelsDir = None, file: str = "") ->
 def register_policies() -> None:
     """Register the agents' ids (called once by ``pushenv.policies`` through the entry point)."""
     here = "pushenv_agents.registration"
-    for name in ALGOS:
+    for name in AGENT_NAMES:
         policies.register(
             name,
             f"{here}:agent",
             context=CONTEXT,
             variants=f"{here}:seeds",
             missing=f"{here}:missing_model",
-            description=f"the shipped {name.upper()} models (every training seed in a comparison)",
+            description=f"the shipped {DESCRIBED.get(name, name.upper())} models (every training seed in a comparison)",
             agent=name,
         )
     policies.register(
@@ -130,7 +144,7 @@ def register_policies() -> None:
         params={"agent": f"{here}:parse_agent", "seed": f"{here}:parse_seed"},
         context=CONTEXT,
         missing=f"{here}:missing_model",
-        description=f"one training seed of an agent ({', '.join(ALGOS)}), e.g. ppo@3",
+        description=f"one training seed of an agent ({', '.join(AGENT_NAMES)}), e.g. ppo@3",
     )
     policies.register(
         "<file>.zip",

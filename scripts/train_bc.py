@@ -1,0 +1,215 @@
+"""Train and ship the behaviour-cloning agent ``bc``: one set of demonstrations, one student per seed.
+
+    python -m scripts.train_bc --scenario random --seeds 0 1 2 3 4 --into agents/models
+
+1. **Demonstrations** (once, shared by the seeds): ``--demonstrator`` (default ``repush-best``)
+   on ``--scenario`` for ``--episodes`` episodes seeded ``--first-seed`` .. (default 1000 ..:
+   training-side seeds, none of the PPO/DQN trainings' envs, their evaluations' 5000 .., the
+   held-out 8000 .. or the protocols' >= 10 000), written as the Minari dataset
+   ``pushenv/<scenario>/<demonstrator>-bc-v0`` under ``<out>/datasets`` (``scripts.demos``). On a
+   noisy scenario episode i runs at ``--noise-levels`` (default 1 2 3 4) times its noise, with
+   the demonstrator built for that level: the range of the noise-trained PPO and DQN. If the
+   dataset is there already (a run again), it is read back instead of generated.
+2. **Behaviour cloning** per seed (``pushenv_agents.bc.fit``) on the demonstrator's successful
+   episodes, read from the dataset through Minari: ``<out>/seed<k>/best_model.zip`` (a PPO file)
+   and ``config.json`` (the fit's record, the demonstrations' size and cost).
+3. **Shipping**: every seed as ``<into>/bc-<scenario>-seed<k>.zip`` with its card (``pushenv_agents.ship``:
+   checked, then replaced together), default into the user's model folder.
+
+The card's ``training_wall_time_s`` is the seed's fit; ``config.demos_wall_time_s`` the whole
+demonstrations' (they are generated once for all the seeds); ``config.budget_wall_time_s`` the
+two added, what the budget of a seed counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pushenv.io import atomic_group, atomic_path, atomic_write_json, load_json
+from pushenv.scenarios import SCENARIOS
+
+from .cli import nonnegative_int, output_dir, positive_float, positive_int, run_main, seed_int
+from .demos import collect, import_minari, level_noise, write_dataset
+
+DEFAULT_EPISODES = 1_000
+DEFAULT_FIRST_SEED = 1_000
+NOISY_LEVELS = (1.0, 2.0, 3.0, 4.0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from pushenv_agents.bc import BCConfig
+
+    defaults = BCConfig()
+    parser = argparse.ArgumentParser(
+        prog="python -m scripts.train_bc",
+        description="Demonstrations of a planner as a Minari dataset, then one behaviour-cloning agent per seed.",
+    )
+    parser.add_argument("--scenario", required=True, choices=sorted(SCENARIOS))
+    parser.add_argument("--seeds", type=seed_int, nargs="+", required=True, metavar="K")
+    parser.add_argument("--demonstrator", default="repush-best", help="a policy id (default: %(default)s)")
+    parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES, help="demonstrations (%(default)s)")
+    parser.add_argument("--first-seed", type=nonnegative_int, default=DEFAULT_FIRST_SEED, help="default: %(default)s")
+    parser.add_argument(
+        "--noise-levels", type=positive_float, nargs="+", default=None, metavar="K",
+        help=f"a noisy scenario: episode i at K[i mod len] times its noise (default {' '.join(map(str, NOISY_LEVELS))})",  # noqa: E501
+    )  # fmt: skip
+    parser.add_argument("--epochs", type=positive_int, default=defaults.epochs, help="default: %(default)s")
+    parser.add_argument("--batch-size", type=positive_int, default=defaults.batch_size, help="default: %(default)s")
+    parser.add_argument("--learning-rate", type=positive_float, default=defaults.learning_rate)
+    parser.add_argument("--out", type=output_dir, default=None, help="run folder (default: runs/bc-<scenario>)")
+    parser.add_argument(
+        "--into", type=output_dir, default=None, metavar="DIR",
+        help="model folder to ship into (default: the user's; the project's: agents/models)",
+    )  # fmt: skip
+    parser.add_argument("--no-ship", action="store_true", help="train only, ship nothing")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def demonstrations(args: argparse.Namespace, out: Path) -> tuple[str, dict[str, Any]]:
+    """The dataset id and the demonstrations' record (``<out>/demos.json``), generating them if
+    the dataset is not there."""
+    levels = args.noise_levels
+    if levels is None and SCENARIOS[args.scenario].noise.enabled:
+        levels = list(NOISY_LEVELS)
+    if levels is not None:
+        level_noise(args.scenario, levels[0])
+    dataset_id = f"pushenv/{args.scenario}/{args.demonstrator}-bc-v0"
+    root = out / "datasets"
+    record_path = out / "demos.json"
+    if (root / dataset_id).exists() and record_path.exists():
+        record = load_json(record_path)
+        asked = {"demonstrator": args.demonstrator, "episodes": args.episodes, "first_seed": args.first_seed,
+                 "noise_levels": levels}  # fmt: skip
+        if {k: record.get(k) for k in asked} != asked:
+            raise ValueError(
+                f"{root / dataset_id} holds other demonstrations ({ {k: record.get(k) for k in asked} }); "
+                f"give another --out or the same options ({asked})"
+            )
+        print(f"demonstrations: {dataset_id} read back from {root}", file=sys.stderr)
+        return dataset_id, record
+    if (root / dataset_id).exists():
+        raise ValueError(f"{root / dataset_id} exists without {record_path}; remove it or give another --out")
+    started = time.monotonic()
+    episodes = collect(args.demonstrator, args.scenario, args.episodes, args.first_seed, levels, not args.no_progress)
+    write_dataset(episodes, dataset_id, args.scenario, args.demonstrator, root)
+    record = {
+        "dataset_id": dataset_id,
+        "root": str(root),
+        "demonstrator": args.demonstrator,
+        "episodes": args.episodes,
+        "first_seed": args.first_seed,
+        "noise_levels": levels,
+        "successful_episodes": sum(e.success for e in episodes),
+        "env_steps": sum(len(e.actions) for e in episodes),
+        "wall_time_s": time.monotonic() - started,
+    }
+    atomic_write_json(record_path, record)
+    return dataset_id, record
+
+
+def load_successful(dataset_id: str, root: Path) -> list[tuple[Any, Any]]:
+    """(observations acted in (T, 10), actions (T,)) of every successful episode of the dataset, via Minari."""
+    import os
+
+    minari = import_minari()
+    before = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        dataset = minari.load_dataset(dataset_id)
+        return [
+            (episode.observations[:-1], episode.actions)
+            for episode in dataset.iterate_episodes()
+            if bool(episode.infos["is_success"][-1])
+        ]
+    finally:
+        if before is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = before
+
+
+def run(args: argparse.Namespace) -> list[Path]:
+    import torch
+
+    from pushenv_agents.bc import BCConfig, fit
+    from pushenv_agents.paths import model_stem, user_models_dir
+    from pushenv_agents.ship import stage_ship
+
+    from .policies import check_policy_names
+
+    if len(set(args.seeds)) != len(args.seeds):
+        raise ValueError(f"--seeds repeats a seed: {args.seeds}")
+    check_policy_names([args.demonstrator], (args.scenario,))
+    try:
+        import_minari()
+    except ImportError as exc:
+        raise ValueError(str(exc)) from None
+    configs = [
+        BCConfig(args.scenario, seed, args.epochs, args.batch_size, args.learning_rate) for seed in args.seeds
+    ]
+    torch.set_num_threads(1)
+    out = args.out or Path("runs") / f"bc-{args.scenario}"
+    command = shlex.join(["python", "-m", "scripts.train_bc", *sys.argv[1:]])
+    dataset_id, demos = demonstrations(args, out)
+    data = load_successful(dataset_id, Path(demos["root"]))
+    runs = []
+    for config in configs:
+        model, record = fit(data, config, progress=not args.no_progress)
+        folder = out / f"seed{config.seed}"
+        with atomic_path(folder / "best_model.zip") as tmp:
+            model.save(tmp)
+        atomic_write_json(
+            folder / "config.json",
+            {
+                "algo": "bc",
+                "scenario": args.scenario,
+                "seed": config.seed,
+                "bc": config.to_dict(),
+                "demonstrations": {k: v for k, v in demos.items() if k != "root"},
+                "demo_episodes_used": len(data),
+                "env_steps": demos["env_steps"],
+                "fit": record,
+                "demos_wall_time_s": demos["wall_time_s"],
+                "budget_wall_time_s": record["wall_time_s"] + demos["wall_time_s"],
+                "wall_time_s": record["wall_time_s"],
+                "command": command,
+            },
+        )
+        print(
+            f"bc seed {config.seed}: accuracy {record['train_accuracy']:.3f} (held-out episodes "
+            f"{record['validation_accuracy']:.3f}), fit {record['wall_time_s']:.1f} s + demonstrations "
+            f"{demos['wall_time_s']:.1f} s",
+            file=sys.stderr,
+        )
+        runs.append((config, folder))
+    if args.no_ship:
+        return [folder for _, folder in runs]
+    into = user_models_dir() if args.into is None else args.into
+    with atomic_group() as stage:
+        shipped = [
+            stage_ship(stage, folder, model_stem("bc", args.scenario, config.seed), into, command)
+            for config, folder in runs
+        ]
+    for path in shipped:
+        print(f"shipped {path}")
+    return shipped
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_main(
+        build_parser(),
+        run,
+        argv,
+        kept="the seeds finished under --out are whole (model, config.json); nothing shipped (all seeds ship together)",
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,137 @@
+"""Policies on episodes the project never uses, in a plain Gymnasium loop: the final check of a result.
+
+    python -m scripts.unseen bc --scenario random                  # every bc seed, 300 episodes
+    python -m scripts.unseen bc ppo@0 repush-best --scenario noisy --noise-scale 2 --json out.json
+
+Every seed the project uses lies below ``FIRST_UNSEEN``: training and its evaluations and
+demonstrations below 10 000, the protocols' 10 000 .. 29 999 (``random`` and ``noisy`` at their
+largest size). Each policy plays ``--episodes`` episodes seeded ``--first-seed`` .. (default
+30 000 ..) with ``env.reset(seed=...)`` and its deterministic ``predict`` on the raw observation,
+one episode after the other: no evaluator, no vector env, nothing of the project's but the env
+and the policy. An agent name (``bc``, ``ppo``) runs once per training seed it has a model of for
+the scenario. Printed per run: successes, episodes ended by the step limit, by a failure, mean
+steps of the successes; then per agent the seeds' median and range. ``--json FILE`` writes the
+per-episode outcomes too (atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from pushenv.evaluation.policies import RegistryBuilder, parse_policy
+from pushenv.io import atomic_write_json
+from pushenv.scenarios import SCENARIOS
+
+from .cli import nonnegative_int, output_file, positive_float, positive_int, run_main
+from .demos import ENV_ID, env_kwargs, level_noise
+from .policies import check_policy_names, expand_agents, refuse_repeats
+
+FIRST_UNSEEN = 30_000  # above every seed the project uses (the protocols' end at 29_999)
+DEFAULT_EPISODES = 300
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m scripts.unseen",
+        description="Success of policies on episodes seeded where the project never looks (a plain Gymnasium loop).",
+    )
+    parser.add_argument("policies", nargs="+", help="policy ids; an agent name (bc, ppo, dqn) runs every seed")
+    parser.add_argument("--scenario", required=True, choices=sorted(SCENARIOS))
+    parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES, help="default: %(default)s")
+    parser.add_argument("--first-seed", type=nonnegative_int, default=FIRST_UNSEEN, help="default: %(default)s")
+    parser.add_argument("--noise-scale", type=positive_float, default=None, help="a noisy scenario at K x its noise")
+    parser.add_argument("--json", type=output_file, default=None, help="also write the outcomes here")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bool, label: str) -> dict[str, list[Any]]:
+    """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps."""
+    success, truncated, steps = [], [], []
+    for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
+        obs, info = env.reset(seed=seed)
+        n, term, trunc = 0, False, False
+        while not (term or trunc):
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, _, term, trunc, info = env.step(int(action))
+            n += 1
+        success.append(bool(info["is_success"]))
+        truncated.append(bool(trunc and not term))
+        steps.append(n)
+    return {"success": success, "truncated": truncated, "steps": steps}
+
+
+def summary(outcome: dict[str, list[Any]]) -> dict[str, float]:
+    success = np.asarray(outcome["success"])
+    steps = np.asarray(outcome["steps"])
+    return {
+        "success_rate": float(success.mean()),
+        "step_limit_rate": float(np.mean(outcome["truncated"])),
+        "failure_rate": float(1 - success.mean() - np.mean(outcome["truncated"])),
+        "mean_steps_of_successes": float(steps[success].mean()) if success.any() else float("nan"),
+    }
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    noise = level_noise(args.scenario, args.noise_scale)
+    specs = [parse_policy(name) for name in args.policies]
+    check_policy_names([s.name for s in specs], (args.scenario,))
+    refuse_repeats([s.label for s in specs])
+    specs, expanded = expand_agents(specs, args.scenario)
+    refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
+    seeds = list(range(args.first_seed, args.first_seed + args.episodes))
+    builder = RegistryBuilder(progress=not args.no_progress)
+    env = gym.make(ENV_ID, **env_kwargs(args.scenario, noise))
+    started = time.monotonic()
+    runs: dict[str, Any] = {}
+    for spec in specs:
+        outcome = play(builder(spec, args.scenario, noise), env, seeds, not args.no_progress, spec.label)
+        runs[spec.label] = {**summary(outcome), "episodes": outcome}
+    env.close()
+    level = "" if args.noise_scale is None else f" at {args.noise_scale:g}x noise"
+    print(f"{args.scenario}{level}, {args.episodes} episodes seeded {seeds[0]}..{seeds[-1]} (plain Gymnasium loop)")
+    print("| policy | success | step limit | failure | steps (successes) |\n|---|---:|---:|---:|---:|")
+    for label, r in runs.items():
+        print(
+            f"| {label} | {100 * r['success_rate']:.1f} % | {100 * r['step_limit_rate']:.1f} % | "
+            f"{100 * r['failure_rate']:.1f} % | {r['mean_steps_of_successes']:.1f} |"
+        )
+    agents = {}
+    for name in expanded:
+        rates = [r["success_rate"] for label, r in runs.items() if label.startswith(f"{name}@")]
+        if rates:
+            agents[name] = {
+                "median": statistics.median(rates), "min": min(rates), "max": max(rates), "seeds": len(rates)
+            }
+            a = agents[name]
+            print(
+                f"{name}: median seed {100 * a['median']:.1f} %, range {100 * a['min']:.1f} .. "
+                f"{100 * a['max']:.1f} % ({a['seeds']} seeds)"
+            )
+    document = {
+        "scenario": args.scenario,
+        "noise_scale": args.noise_scale,
+        "seeds": [seeds[0], seeds[-1]],
+        "runs": runs,
+        "agents": agents,
+        "wall_time_s": time.monotonic() - started,
+    }
+    if args.json is not None:
+        atomic_write_json(args.json, document)
+    return document
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_main(build_parser(), run, argv, kept="nothing written (--json is written whole at the end)")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,132 @@
+"""``pushenv-demos``: a policy's episodes as a Minari dataset that Minari reads back and that replays
+in the env to the same outcomes; bad input refused; an interrupted or killed write leaves no
+dataset that looks complete."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from pushenv.io import TEMPORARY_MARK
+from scripts import demos
+
+minari = pytest.importorskip("minari")
+
+
+@pytest.fixture
+def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty Minari datasets root, also ``MINARI_DATASETS_PATH`` (so Minari's own calls see it)."""
+    folder = tmp_path / "datasets"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(folder))
+    return folder
+
+
+def test_three_episodes_written_reloaded_by_minari_and_replayed(root: Path, coarse_registry: dict, capsys) -> None:  # type: ignore[no-untyped-def]
+    argv = ["--policy", "repush-best", "--scenario", "paper", "--episodes", "3", "--first-seed", "7", "--no-progress"]
+    assert demos.main(argv) == 0
+    assert "pushenv/paper/repush-best-v0: 3 episodes" in capsys.readouterr().out
+    assert "pushenv/paper/repush-best-v0" in minari.list_local_datasets()
+    dataset = minari.load_dataset("pushenv/paper/repush-best-v0")
+    assert dataset.total_episodes == 3 and dataset.spec.env_spec.id == "pushenv/Push-v0"
+    assert dataset.spec.env_spec.kwargs == {"scenario": "paper"}
+    assert dataset.storage.metadata["algorithm_name"] == "repush-best" and dataset.observation_space.shape == (10,)
+    seeds = [m["seed"] for m in dataset.storage.get_episode_metadata(range(3))]
+    assert seeds == [7, 8, 9]
+    env = dataset.recover_environment()
+    outcomes = []
+    for seed, episode in zip(seeds, dataset.iterate_episodes()):
+        n = len(episode.actions)
+        assert episode.observations.shape == (n + 1, 10) and episode.observations.dtype == np.float32
+        assert all(len(episode.infos[k]) == n + 1 for k in demos.INFO_KEYS)
+        np.testing.assert_array_equal(episode.infos["mode"], episode.observations[:, 7:].argmax(axis=1))  # one-hot
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_array_equal(obs, episode.observations[0])
+        for t, action in enumerate(episode.actions):
+            obs, reward, terminated, truncated, info = env.step(int(action))
+            np.testing.assert_array_equal(obs, episode.observations[t + 1])
+            assert reward == episode.rewards[t]
+            assert (terminated, truncated) == (episode.terminations[t], episode.truncations[t])
+            assert info["is_success"] == episode.infos["is_success"][t + 1]
+            assert np.array_equal(info["robot"], episode.infos["robot"][t + 1])
+        assert terminated or truncated
+        outcomes.append(bool(info["is_success"]))
+    assert outcomes == [bool(e.infos["is_success"][-1]) for e in dataset.iterate_episodes()]
+    assert len({e.observations[0].tobytes() for e in dataset.iterate_episodes()}) == 3  # three starts
+
+
+def test_bad_input_is_refused_before_any_episode(root: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    base = ["--scenario", "random", "--no-progress"]
+    assert demos.main(["--policy", "nope", "--episodes", "2", *base]) == 2
+    assert "unknown policy 'nope'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        demos.main(["--policy", "straight", "--episodes", "0", *base])
+    assert exit_.value.code == 2 and "--episodes: must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert demos.main(["--policy", "straight", "--episodes", "2", "--dataset-id", "bad id", *base]) == 2
+    assert "--dataset-id 'bad id': Malformed dataset ID" in capsys.readouterr().err
+    assert demos.main(["--policy", "straight", "--episodes", "2", "--noise-levels", "2", *base]) == 2
+    assert "scenario 'random' has no noise to scale" in capsys.readouterr().err
+    assert demos.main(["--policy", "straight", "--episodes", "2", *base]) == 0
+    capsys.readouterr()
+    assert demos.main(["--policy", "straight", "--episodes", "5", *base]) == 2
+    assert "dataset 'pushenv/random/straight-v0' exists already" in capsys.readouterr().err
+    assert minari.load_dataset("pushenv/random/straight-v0").total_episodes == 2  # left as it was
+
+
+def test_an_interrupted_write_leaves_nothing(root: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Ctrl-C while Minari writes the episodes: exit 130, one line, no dataset, no temporary folder."""
+    from minari.dataset._storages.hdf5_storage import HDF5Storage
+
+    write = HDF5Storage.update_episodes
+
+    def interrupted(self, episodes):  # type: ignore[no-untyped-def]
+        write(self, list(episodes)[:1])  # one episode on disk, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(HDF5Storage, "update_episodes", interrupted)
+    assert demos.main(["--policy", "straight", "--scenario", "random", "--episodes", "3", "--no-progress"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"interrupted: {demos.KEPT}"]
+    assert minari.list_local_datasets() == {} and not (root / "pushenv" / "random" / "straight-v0").exists()
+    assert [p for p in root.rglob("*") if TEMPORARY_MARK in p.name] == []
+
+
+KILLED = """
+import os, signal, sys
+from minari.dataset._storages.hdf5_storage import HDF5Storage
+from scripts import demos
+write = HDF5Storage.update_episodes
+def killed(self, episodes):
+    write(self, list(episodes)[:2])  # two of three episodes on disk, then the process dies
+    os.kill(os.getpid(), signal.SIGKILL)
+HDF5Storage.update_episodes = killed
+demos.main(["--policy", "straight", "--scenario", "random", "--episodes", "3", "--no-progress"])
+"""
+
+
+def test_a_killed_write_does_not_look_like_a_dataset(root: Path) -> None:
+    """SIGKILL mid-write (no clean-up runs): what is left is a hidden temporary folder, which Minari
+    neither lists nor loads under the id; the same command then writes the whole dataset."""
+    done = subprocess.run([sys.executable, "-c", KILLED], env=os.environ.copy(), capture_output=True, cwd=os.getcwd())
+    assert done.returncode == -signal.SIGKILL
+    left = [p for p in root.iterdir() if p.name != "pushenv"]
+    assert len(left) == 1 and left[0].name.startswith(f".straight-v0{TEMPORARY_MARK}")  # hidden: Minari skips it
+    assert minari.list_local_datasets() == {}
+    with pytest.raises(Exception, match="straight-v0"):
+        minari.load_dataset("pushenv/random/straight-v0")
+    assert demos.main(["--policy", "straight", "--scenario", "random", "--episodes", "3", "--no-progress"]) == 0
+    assert minari.load_dataset("pushenv/random/straight-v0").total_episodes == 3
+
+
+def test_noise_levels_cycle_per_episode(root: Path) -> None:
+    episodes = demos.collect("straight", "noisy", 3, first_seed=0, noise_levels=[1, 3], progress=False)
+    assert [e.infos["noise_scale"][0] for e in episodes] == [1.0, 3.0, 1.0]
+    env = gym.make(demos.ENV_ID, **demos.env_kwargs("noisy", demos.level_noise("noisy", 3)))
+    base = gym.make(demos.ENV_ID, scenario="noisy").unwrapped.world.noise
+    assert env.unwrapped.world.noise.wheel_slip_std == pytest.approx(3 * base.wheel_slip_std)
