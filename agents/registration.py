@@ -105,9 +105,7 @@ def missing_model(scenario: str, models_dir: ModelsDir = None, agent: str = "", 
             if agent == "bc"
             else f"pushenv-train --algo {agent} --scenario {MODEL_SCENARIO[scenario]} --seed 0 --ship-as {stem}"
         )
-        return f"no {agent} model for scenario {scenario!r} (no {stem}.zip nor other seed in {folders}; train it with " + (
-            f"{how})"
-        )
+        return f"no {agent} model for scenario {scenario!r} (no {stem}.zip nor other seed in {folders}; train it with {how})"  # noqa: E501
     return (
         f"no {agent} model of seed {seed} for scenario {scenario!r} ({stem}.zip is in none of {folders}); "
         f"available seeds: {have or 'none'}"
