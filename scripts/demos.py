@@ -255,7 +255,7 @@ def write_dataset(
 
     if not episodes:
         raise ValueError("a dataset needs at least one episode")
-    base = datasets_root(root)
+    base = datasets_root(root).absolute()  # Minari joins its paths wrongly onto a relative root
     target = check_dataset_id(dataset_id, base)
     base.mkdir(parents=True, exist_ok=True)
     leaf = dataset_id.rsplit("/", 1)[-1]

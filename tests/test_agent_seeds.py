@@ -102,8 +102,9 @@ def test_agent_policy_names_with_a_seed(models: Path) -> None:
         check_policy_names(["ppo"], ("paper", "random"), models)
     assert policies.variants("ppo", "paper", models) == ["ppo@0", "ppo@2"]
     chosen, notes = default_policies(("paper",), models)
-    assert [r.name for r in chosen][-1] == "ppo" and "dqn" not in [r.name for r in chosen]
-    assert len(notes) == 1 and notes[0].startswith("dqn skipped: no dqn model for scenario 'paper'")
+    assert [r.name for r in chosen][-1] == "ppo" and not {"dqn", "bc"} & {r.name for r in chosen}
+    assert len(notes) == 2 and notes[0].startswith("dqn skipped: no dqn model for scenario 'paper'")
+    assert notes[1].startswith("bc skipped: no bc model for scenario 'paper'")
     assert build_policy(PolicyRequest("ppo@2"), "paper", models_dir=models).path == models / "ppo-paper-seed2.zip"  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match=r"policy 'ppo@1': .*available seeds: \[0, 2\]"):
         build_policy(PolicyRequest("ppo@1"), "paper", models_dir=models)

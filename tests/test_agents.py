@@ -319,7 +319,8 @@ def test_agent_names_and_model_folder_have_one_source() -> None:
     import pushenv_agents.config
     import pushenv_agents.paths
 
-    assert pushenv_agents.AGENT_NAMES is pushenv_agents.config.ALGOS
+    assert pushenv_agents.AGENT_NAMES is pushenv_agents.paths.AGENT_NAMES
+    assert pushenv_agents.AGENT_NAMES == (*pushenv_agents.config.ALGOS, "bc")  # the RL algorithms, then BC
     assert pushenv_agents.SHIPPED_MODELS_DIR is pushenv_agents.paths.SHIPPED_MODELS_DIR
     sources = [p.read_text() for p in Path(pushenv_agents.__file__).parent.glob("*.py")]
     assert sum(s.count('("ppo", "dqn")') for s in sources) == 1

@@ -130,3 +130,11 @@ def test_noise_levels_cycle_per_episode(root: Path) -> None:
     env = gym.make(demos.ENV_ID, **demos.env_kwargs("noisy", demos.level_noise("noisy", 3)))
     base = gym.make(demos.ENV_ID, scenario="noisy").unwrapped.world.noise
     assert env.unwrapped.world.noise.wheel_slip_std == pytest.approx(3 * base.wheel_slip_std)
+
+
+def test_a_relative_root_is_written_and_read_back(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    argv = ["--policy", "straight", "--scenario", "paper", "--episodes", "2", "--root", "rel", "--no-progress"]
+    assert demos.main(argv) == 0
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "rel"))
+    assert minari.load_dataset("pushenv/paper/straight-v0").total_episodes == 2

@@ -135,7 +135,8 @@ def test_a_core_install_compares_the_planners_and_names_the_skipped_agents_in_on
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     names, notes = out.splitlines()
-    assert "'ppo'" not in names and "'dqn'" not in names and "'repush-best'" in names and "'straight'" in names
+    assert "'ppo'" not in names and "'dqn'" not in names and "'bc'" not in names
+    assert "'repush-best'" in names and "'straight'" in names
     assert notes == (
-        "['ppo, dqn skipped: the agents need stable-baselines3 and torch (pip install \"pushenv[rl]\")']"
+        "['ppo, dqn, bc skipped: the agents need stable-baselines3 and torch (pip install \"pushenv[rl]\")']"
     )
