@@ -54,6 +54,13 @@ def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):
         ("bench_dp", ["--seeds", "0"], "--seeds"),
         ("bench_dp", ["--json", "{file}/x.json"], "--json"),
         ("bench_env", ["--steps", "1.5"], "--steps"),
+        ("demos", ["--policy", "straight", "--scenario", "paper", "--episodes", "-1"], "--episodes"),
+        ("demos", ["--policy", "straight", "--scenario", "paper", "--episodes", "2", "--noise-levels", "0"],
+         "--noise-levels"),
+        ("train_bc", ["--scenario", "paper", "--seeds", "-1"], "--seeds"),
+        ("train_bc", ["--scenario", "paper", "--seeds", "0", "--out", "{file}/sub"], "--out"),
+        ("unseen", ["straight", "--scenario", "paper", "--episodes", "0"], "--episodes"),
+        ("costs", ["--out", "{file}/sub"], "--out"),
     ],
 )
 def test_every_bad_flag_of_every_command_is_an_argparse_error_naming_it(tmp_path, capsys, module, argv, flag):

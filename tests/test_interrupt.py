@@ -57,6 +57,11 @@ def test_compare_interrupted_says_what_it_kept(tmp_path: Path, monkeypatch, caps
                                       "{tmp}/e.gif"]),
         ("scripts.bench_env", "gym", ["--steps", "10", "--repeats", "1"]),
         ("pushenv_agents.train", "train", ["--output-dir", "{tmp}/run", "--total-timesteps", "64"]),
+        ("scripts.demos", "collect", ["--policy", "straight", "--scenario", "paper", "--episodes", "2", "--root",
+                                      "{tmp}/d"]),
+        ("scripts.train_bc", "demonstrations", ["--scenario", "paper", "--seeds", "0", "--out", "{tmp}/bc"]),
+        ("scripts.unseen", "play", ["straight", "--scenario", "paper", "--episodes", "2"]),
+        ("scripts.costs", "agent_costs", ["--scenario", "paper", "--out", "{tmp}/costs"]),
     ],
 )  # fmt: skip
 def test_every_command_interrupted_exits_130_in_one_line(
