@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     labels = [f"{agent}@{seed}" for agent in AGENTS for seed in costs[agent]] + [PLANNER]
     rates = successes(args, labels)
     build = planner_build_time(args.scenario)
-    rows = [
+    rows: list[dict[str, Any]] = [
         {"family": agent, "run": f"{agent}@{seed}", **c, "success": rates[f"{agent}@{seed}"]}
         for agent in AGENTS
         for seed, c in costs[agent].items()

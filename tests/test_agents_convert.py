@@ -25,11 +25,11 @@ from pushenv_agents.loading import global_reference, read_data
 from pushenv_agents.paths import SHIPPED_MODELS_DIR
 
 SHIPPED = sorted(SHIPPED_MODELS_DIR.glob("*.zip"))
-POLICY_NAMES = {"ppo": "EgocentricActorCriticPolicy", "dqn": "EgocentricDQNPolicy"}
+POLICY_NAMES = {"ppo": "EgocentricActorCriticPolicy", "dqn": "EgocentricDQNPolicy", "bc": "EgocentricActorCriticPolicy"}
 
 
-def test_thirty_shipped_models_name_the_installed_policy_class_and_the_float32_space() -> None:
-    assert len(SHIPPED) == 30
+def test_the_shipped_models_name_the_installed_policy_class_and_the_float32_space() -> None:
+    assert len(SHIPPED) == 45  # PPO, DQN and BC (a PPO file), 3 training scenarios x 5 seeds each
     for path in SHIPPED:
         data = read_data(path)
         algo = path.name.split("-")[0]

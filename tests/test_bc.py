@@ -95,6 +95,13 @@ def test_bc_ships_as_plain_ppo_files_with_cards(trained: Path) -> None:
         plain, checked = PPO.load(path, device="cpu"), load_model(path)
         obs = gym.make("pushenv/Push-v0", scenario="paper").reset(seed=3)[0]
         assert plain.predict(obs, deterministic=True)[0] == checked.predict(obs, deterministic=True)[0]
+    from pushenv.sb3_vec import make_sb3_vec_env
+
+    tuned = PPO.load(models / "bc-paper-seed0.zip", env=make_sb3_vec_env(64, seed=0, scenario="paper"), device="cpu")
+    before = [p.detach().clone() for p in tuned.policy.parameters()]
+    tuned.learn(total_timesteps=2048)  # one PPO update of the recipe's rollout: the file fine-tunes as it is
+    assert tuned.num_timesteps == 2048
+    assert not all(np.array_equal(x, y.detach()) for x, y in zip(before, tuned.policy.parameters()))
     a, b = (pushenv_agents.load_agent("bc", "paper", seed=s, models_dir=models) for s in (0, 1))
     assert not all(np.array_equal(x, y) for x, y in zip(a.model.policy.parameters(), b.model.policy.parameters()))
 
