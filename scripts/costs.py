@@ -18,6 +18,7 @@ Writes ``costs_<scenario>.md`` (a table per seed and per family) and ``costs_<sc
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -68,24 +69,28 @@ def agent_costs(agent: str, scenario: str, models_dir: Path | None) -> dict[int,
     return out
 
 
-def planner_build_time(scenario: str) -> float:
-    """Wall time [s] of building ``PLANNER`` for ``scenario`` from an empty cache."""
+def planner_build_time(scenario: str) -> tuple[float, float]:
+    """Wall time [s] of building ``PLANNER`` for ``scenario`` from an empty cache, and the machine's
+    1-minute load average after it (what else ran)."""
     with tempfile.TemporaryDirectory() as cache:
         started = time.monotonic()
         policies.make(PLANNER, scenario, cache_dir=Path(cache), progress=False)
-        return time.monotonic() - started
+        return time.monotonic() - started, os.getloadavg()[0]
 
 
-def successes(args: argparse.Namespace, labels: list[str]) -> dict[str, float]:
-    """Success rate per run label on the unseen episodes (measured, or read from ``--unseen-json``)."""
+def successes(args: argparse.Namespace, labels: list[str]) -> tuple[dict[str, float], str]:
+    """Success rate per run label on the unseen episodes (measured, or read from ``--unseen-json``),
+    and which episodes they are."""
     if args.unseen_json is not None:
         record = load_json(args.unseen_json)
-        if record.get("scenario") != args.scenario:
-            raise ValueError(f"{args.unseen_json} is of scenario {record.get('scenario')!r}, not {args.scenario!r}")
+        if not isinstance(record, dict) or record.get("scenario") != args.scenario or record.get("noise_scale"):
+            raise ValueError(f"{args.unseen_json} is no scripts.unseen record of scenario {args.scenario!r}")
         missing = [label for label in labels if label not in record["runs"]]
         if missing:
             raise ValueError(f"{args.unseen_json} has no run of {missing}")
-        return {label: record["runs"][label]["success_rate"] for label in labels}
+        first, last = record["seeds"]
+        rates = {label: record["runs"][label]["success_rate"] for label in labels}
+        return rates, f"{last - first + 1} episodes seeded {first}..{last}"
     builder = RegistryBuilder(progress=not args.no_progress, models_dir=args.agent_models)
     env = gym.make(ENV_ID, scenario=args.scenario)
     seeds = range(args.first_seed, args.first_seed + args.episodes)
@@ -93,7 +98,7 @@ def successes(args: argparse.Namespace, labels: list[str]) -> dict[str, float]:
     for label in labels:
         policy = builder(PolicyRequest(label), args.scenario)
         rates[label] = summary(play(policy, env, seeds, not args.no_progress, label))["success_rate"]
-    return rates
+    return rates, f"{args.episodes} episodes seeded {seeds[0]}..{seeds[-1]}"
 
 
 def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
@@ -103,6 +108,9 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     colours = {"ppo": "tab:blue", "dqn": "tab:orange", "bc": "tab:green", PLANNER: "tab:red"}
+    from matplotlib.ticker import FixedLocator, NullLocator, ScalarFormatter
+
+    floor = 10 * (min(90, *(100 * r["success"] for r in rows if r["success"] >= 0.5)) // 10) - 2  # [%]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     for ax, key, label in ((axes[0], "env_steps", "env steps of training"), (axes[1], "wall_time_s", "wall time [s]")):
         for family in [*AGENTS, PLANNER]:
@@ -111,14 +119,26 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
                 continue
             xs = [max(r[key], 1.0) for r in mine]  # the planner's 0 env steps drawn at 1 (log axis)
             ys = [100 * r["success"] for r in mine]
-            ax.scatter(xs, ys, s=18, alpha=0.6, color=colours[family])
+            shown = [(x, y) for x, y in zip(xs, ys) if y >= floor]
+            ax.scatter([x for x, _ in shown], [y for _, y in shown], s=18, alpha=0.6, color=colours[family])
+            for r, x, y in zip(mine, xs, ys):
+                if y < floor:  # off the scale: a marker on the floor, its rate written beside it
+                    ax.scatter([x], [floor + 0.3], marker="v", s=30, color=colours[family])
+                    ax.annotate(f"{r['run']}: {y:.1f} %", (x, floor + 0.3), xytext=(-70, 6), textcoords="offset points",
+                                fontsize=7, color=colours[family])  # fmt: skip
             ax.scatter([statistics.median(xs)], [statistics.median(ys)], s=120, marker="*", color=colours[family],
                        label=f"{family} (median of {len(mine)})" if len(mine) > 1 else family)  # fmt: skip
         ax.set_xscale("log")
+        if key == "wall_time_s":
+            ax.xaxis.set_major_locator(FixedLocator([10, 30, 100, 300, 1000]))
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.xaxis.set_major_formatter(ScalarFormatter())
+            ax.set_xlim(8, 1500)
         ax.set_xlabel(label + (" (planner: none, drawn at 1)" if key == "env_steps" else " (planner: its build)"))
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("success on unseen episodes [%]")
-    axes[0].legend(loc="lower right", fontsize=8)
+    axes[0].set_ylim(floor, 100.5)
+    axes[0].legend(loc="center left", fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:
@@ -129,18 +149,14 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     costs = {agent: agent_costs(agent, args.scenario, args.agent_models) for agent in AGENTS}
     labels = [f"{agent}@{seed}" for agent in AGENTS for seed in costs[agent]] + [PLANNER]
-    rates = successes(args, labels)
-    build = planner_build_time(args.scenario)
+    rates, where = successes(args, labels)
+    build, load = planner_build_time(args.scenario)
     rows: list[dict[str, Any]] = [
         {"family": agent, "run": f"{agent}@{seed}", **c, "success": rates[f"{agent}@{seed}"]}
         for agent in AGENTS
         for seed, c in costs[agent].items()
     ]
     rows.append({"family": PLANNER, "run": PLANNER, "env_steps": 0.0, "wall_time_s": build, "success": rates[PLANNER]})
-    where = (
-        f"{args.unseen_json}" if args.unseen_json else f"{args.episodes} episodes seeded {args.first_seed}.."
-        f"{args.first_seed + args.episodes - 1}"
-    )
     lines = [
         f"# What each costs: `{args.scenario}`",
         "",
@@ -149,6 +165,10 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         "time per seed; BC: its demonstrations' env steps, and its fit plus the whole demonstrations' wall time), "
         f"for `{PLANNER}` its build from an empty cache (DP tables and re-push particles), timed by this command. "
         f"Regenerate: `python -m scripts.costs --scenario {args.scenario} --out docs/results`.",
+        "",
+        "Wall times are of the 2-core machine and not of one moment: PPO's and DQN's are their sweep's (two trials "
+        "at a time), BC's those of its `python -m scripts.train_bc` run (one seed at a time, beside the other "
+        f"sessions' jobs), the planner's this command's (load average {load:.1f} after the build).",
         "",
         "| family | seeds | env steps per seed | wall time per seed [s] | success per seed [%] | median success [%] |",
         "|---|---:|---|---|---|---:|",
