@@ -33,7 +33,8 @@ def test_costs_table_and_figure_from_cards_and_a_record(tmp_path: Path, monkeypa
     table = (tmp_path / "out" / "costs_random.md").read_text()
     bc = load_json(models / "bc-random-seed0.json")
     ppo = load_json(models / "ppo-random-seed0.json")
-    assert f"| bc | 1 | {bc['config']['env_steps']:,} | {bc['config']['budget_wall_time_s']:.0f} | 95.0 | 95.0 |" in table
+    steps, wall = bc["config"]["env_steps"], bc["config"]["budget_wall_time_s"]
+    assert f"| bc | 1 | {steps:,} | {wall:.0f} | 95.0 | 95.0 |" in table
     assert f"| ppo | 1 | {ppo['config']['total_timesteps']:,} | {ppo['training_wall_time_s']:.0f} | 97.0 |" in table
     assert "| repush-best | - | 0 | 12 | 99.0 | 99.0 |" in table and "10 episodes seeded 30000..30009" in table
     assert (tmp_path / "out" / "costs_random.png").read_bytes()[:4] == b"\x89PNG"
