@@ -133,13 +133,16 @@ def level_noise(scenario: str, level: float | None) -> NoiseConfig | None:
 
 
 def run_episode(env: gym.Env[Any, Any], policy: Any, seed: int, noise_scale: float = 1.0) -> Episode:
-    """One episode of ``policy`` (its deterministic ``predict``) on ``env`` from ``reset(seed=seed)``."""
+    """One episode of ``policy`` (its deterministic ``predict``) on ``env`` from ``reset(seed=seed)``.
+    The policy's ``state`` is handed back at every step and ``episode_start`` is true at the first
+    (SB3's recurrent contract: the re-push planners keep their plan in it)."""
     obs, info = env.reset(seed=seed)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_info_row(info, noise_scale)]
-    done = False
+    done, state, start = False, None, np.ones(1, dtype=bool)
     while not done:
-        action, _ = policy.predict(obs, deterministic=True)
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
         obs, reward, terminated, truncated, info = env.step(int(action))
         observations.append(obs)
         actions.append(int(action))

@@ -54,13 +54,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bool, label: str) -> dict[str, list[Any]]:
-    """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps."""
+    """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps. The
+    policy's ``state`` is handed back at every step, ``episode_start`` true at the first (the re-push
+    planners keep their plan in it; SB3's recurrent contract)."""
     success, truncated, steps = [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
         obs, info = env.reset(seed=seed)
-        n, term, trunc = 0, False, False
+        n, term, trunc, state, start = 0, False, False, None, np.ones(1, dtype=bool)
         while not (term or trunc):
-            action, _ = policy.predict(obs, deterministic=True)
+            action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+            start = np.zeros(1, dtype=bool)
             obs, _, term, trunc, info = env.step(int(action))
             n += 1
         success.append(bool(info["is_success"]))

@@ -140,3 +140,25 @@ def test_a_relative_root_is_written_and_read_back(tmp_path: Path, monkeypatch: p
     assert demos.main(argv) == 0
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "rel"))
     assert minari.load_dataset("pushenv/paper/straight-v0").total_episodes == 2
+
+
+class Counting:
+    """A recurrent policy: its state counts the steps of the episode (reset where episode_start),
+    and its action is that count (mod 20); SB3's ``predict`` contract."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
+        count = 0 if state is None or bool(np.asarray(episode_start).all()) else state
+        return np.asarray(count % 20), count + 1
+
+
+def test_a_recurrent_policy_gets_its_state_back_each_step_and_a_fresh_one_each_episode() -> None:
+    """The re-push planners keep their plan in ``state``: the demonstrations and the unseen-seeds
+    check hand it back at every step, as the project's evaluator does."""
+    from scripts import unseen
+
+    env = gym.make(demos.ENV_ID, scenario="random")
+    for seed in (0, 1):
+        episode = demos.run_episode(env, Counting(), seed)
+        np.testing.assert_array_equal(episode.actions, np.arange(len(episode.actions)) % 20)
+    outcome = unseen.play(Counting(), env, [0, 1], progress=False, label="counting")
+    assert outcome["steps"] == [len(demos.run_episode(env, Counting(), s).actions) for s in (0, 1)]
