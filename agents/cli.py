@@ -129,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The options of ``python -m scripts.train`` (defaults: ``TrainConfig``'s)."""
     defaults = TrainConfig()
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.train",
+        prog="pushenv-train",
         description="Train a PPO or DQN agent on pushenv. Hyperparameters: --hp name=value "
         "(names of agents.config.PPOConfig / DQNConfig, e.g. --hp learning_rate=1e-3 --hp net_arch=64,64). "
         "Bad input is refused (exit code 2) before training starts.",

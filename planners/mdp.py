@@ -86,11 +86,11 @@ SHOVE_TOLERANCE = 1e-6  # object displacement [mm] above which an approach step 
 class Costs:
     """Costs [steps] of the planners' MDPs (the paper minimizes time: one per motion).
 
-    failure: extra cost of leaving the workspace (absolute frame) or the grid, the env's
-        failure cost (its 400-step limit), so that no failure looks better than a success.
-    contact_loss: extra cost of leaving push mode (contact lost or |phi| beyond the grid's phi
-        range); about what a re-approach and the start of a new push cost (100 steps).
-    shove: extra cost of moving the object during an approach step (treated as a failure).
+    - ``failure``: extra cost of leaving the workspace (absolute frame) or the grid, the env's
+      failure cost (its 400-step limit), so that no failure looks better than a success.
+    - ``contact_loss``: extra cost of leaving push mode (contact lost or ``|phi|`` beyond the
+      grid's phi range); about what a re-approach and the start of a new push cost (100 steps).
+    - ``shove``: extra cost of moving the object during an approach step (treated as a failure).
     """
 
     step: float = 1.0

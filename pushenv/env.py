@@ -243,6 +243,10 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: ``seed`` reseeds the generator, ``options`` may fix ``robot`` (x, y,
+        theta) [mm, rad], ``object`` (x, y) and ``goal`` (x, y) [mm]; the rest is sampled by the
+        scenario. A start that fails ``check_start`` raises a ValueError and changes nothing.
+        Returns the observation and the info."""
         fixed = validate_options(options, self.params)  # before reseeding: a bad call changes nothing
         saved_rng = (self._np_random, self._np_random_seed)
         super().reset(seed=seed)
@@ -257,6 +261,10 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         return self._observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply motion ``action`` (an integer in [0, 20)) for dt = 1 s. Returns the observation,
+        the reward (-1 per step, minus ``failure_cost`` on leaving the workspace), terminated
+        (success or failure), truncated (always False here: the registration's TimeLimit
+        truncates) and the info (``mode``, ``is_success``, ``n_repush``, the exact state)."""
         a = action if type(action) is int else _as_action(action)
         if not 0 <= a < N_MOTIONS:
             raise ValueError(f"action must be an integer in [0, {N_MOTIONS}), got {action!r}")
@@ -274,6 +282,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         return self._observation(), t.reward, t.terminated, False, self._info()
 
     def render(self) -> np.ndarray | None:
+        """The current state drawn: a uint8 (540, 540, 3) frame for ``"rgb_array"``, a pygame
+        window for ``"human"`` (returns None), a warning and None without a render mode."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'.")
             return None
@@ -288,6 +298,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         return None
 
     def close(self) -> None:
+        """Close the ``"human"`` window, if one is open."""
         if self._window is not None:
             self._window.close()
             self._window = None

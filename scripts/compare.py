@@ -62,7 +62,7 @@ TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.compare",
+        prog="pushenv-compare",
         description="Compare policies (planners, agents, baselines) on fixed evaluation protocols.",
         epilog=f"Protocols: {', '.join(protocol_names())}. "
         "A policy is an id of pushenv.policies (see --list-policies), an SB3 model file (.zip) or "

@@ -40,13 +40,13 @@ DEFAULT_EPISODES = 1_000
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.holdout",
+        prog="pushenv-holdout",
         description="Success rates on held-out training-side episodes (seeds below the protocols'), for tuning.",
     )
     parser.add_argument(
         "policies",
         nargs="+",
-        help="policy names (as scripts.compare) or model files (.zip); an agent name ppo or dqn runs every "
+        help="policy names (as pushenv-compare) or model files (.zip); an agent name ppo or dqn runs every "
         "seed it has a model of for --scenario (ppo@0, ppo@1, ...), ppo@K only seed K",
     )
     parser.add_argument("--scenario", required=True, choices=sorted(SCENARIOS))

@@ -46,12 +46,12 @@ class Recording:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.record",
+        prog="pushenv-record",
         description="Record a policy on one protocol episode into an animated GIF.",
         epilog=f"Protocols: {', '.join(protocol_names())}. "
         "A policy is a name, optionally with keyword arguments: name:key=value,key=value.",
     )
-    parser.add_argument("--policy", required=True, help="policy name (as in scripts.compare) or agent model path")
+    parser.add_argument("--policy", required=True, help="policy name (as in pushenv-compare) or agent model path")
     parser.add_argument("--protocol", required=True, help="evaluation protocol, e.g. paper, random, noisy")
     parser.add_argument(
         "--episode", type=int, required=True, metavar="K", help="episode index in the protocol (0-based)"

@@ -39,10 +39,10 @@ TRIAL_ID = re.compile(r"(?P<algo>[a-z0-9]+)-(?P<scenario>[a-z0-9]+)-seed(?P<seed
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.ship_sweep",
+        prog="pushenv-ship-sweep",
         description="Ship a training sweep's finished trials as <algo>-<scenario>-seed<k> models.",
     )
-    parser.add_argument("sweep", type=input_dir, metavar="SWEEP_DIR", help="the folder of python -m scripts.sweep")
+    parser.add_argument("sweep", type=input_dir, metavar="SWEEP_DIR", help="the folder of pushenv-sweep")
     parser.add_argument(
         "--into",
         type=output_dir,
@@ -59,7 +59,7 @@ def model_names(sweep: Path) -> dict[str, str]:
     would get the same name."""
     path = sweep / SWEEP_FILE
     if not path.is_file():
-        raise ValueError(f"{sweep} is no sweep: it holds no {SWEEP_FILE} (python -m scripts.sweep writes it)")
+        raise ValueError(f"{sweep} is no sweep: it holds no {SWEEP_FILE} (pushenv-sweep writes it)")
     try:
         trials = load_json(path)["trials"]
         ids = list(trials)

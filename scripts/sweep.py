@@ -50,7 +50,7 @@ LOCK = ".lock"
 def build_parser() -> argparse.ArgumentParser:
     d = Grid(algos=("ppo",), scenarios=("paper",), seeds=(0,))
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.sweep",
+        prog="pushenv-sweep",
         description="Train a grid of agents (algorithm x scenario x seed x hyperparameters), evaluate each, tabulate.",
         epilog="Resumable: the same command again finishes what is missing. Bad input: exit code 2 before any work.",
     )

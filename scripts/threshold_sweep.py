@@ -48,7 +48,7 @@ SWEEP_PROTOCOLS = tuple(p for p in COMPARISON_PROTOCOLS if p != "paper")  # rand
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.threshold_sweep",
+        prog="pushenv-thresholds",
         description="Fixed re-push thresholds against the value-based rule (eq. 9) on the same seeds.",
         epilog=f"Protocols: {', '.join(protocol_names())}.",
     )

@@ -37,7 +37,7 @@ def run_main_expecting_usage_error(argv: list[str], capsys: pytest.CaptureFixtur
     assert exit_info.value.code == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err.startswith("usage: python -m scripts.train"), captured.err
+    assert captured.err.startswith("usage: pushenv-train"), captured.err
     return captured.err
 
 

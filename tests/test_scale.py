@@ -126,7 +126,7 @@ def test_ray_flag_without_ray_says_how_to_install_it(tmp_path):
     assert result.returncode == 0, result.stderr
     lines = result.stdout.strip().splitlines()
     message = 'error: argument --ray: Ray is not installed; install it with pip install "pushenv[ray]"'
-    assert lines == [f"python -m scripts.compare: {message}", f"python -m scripts.sweep: {message}"]
+    assert lines == [f"pushenv-compare: {message}", f"pushenv-sweep: {message}"]
     assert list(tmp_path.iterdir()) == []
 
 
