@@ -23,7 +23,6 @@ release = version = pushenv.__version__
 extensions = [
     "myst_nb",  # MyST Markdown pages and .ipynb notebooks (includes myst_parser)
     "sphinx.ext.autodoc",
-    "sphinx.ext.napoleon",  # the few Google-style "Args:" sections
     "pushenv_docs",  # docs/_ext/pushenv_docs.py: the env page from the PushEnv docstring, results pages
 ]
 
@@ -42,8 +41,6 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_typehints_format = "short"
 autoclass_content = "class"
-napoleon_google_docstring = True
-napoleon_numpy_docstring = False
 # Type hints name classes of numpy, gymnasium, torch and SB3, whose objects this site does not
 # document: a hint is text, not a link that must resolve.
 nitpicky = False
@@ -56,5 +53,6 @@ html_theme_options = {
     "source_directory": "docs/",
     "navigation_with_keys": True,
 }
+highlight_language = "none"  # a fence without a language (a diagram, a listing) is plain text
 pygments_style = "friendly"
 pygments_dark_style = "monokai"

@@ -2,9 +2,10 @@
 
 Serves the built site (``sphinx-build -b html docs docs/_build/html`` first) on 127.0.0.1 at a free
 port, for as long as the screenshots take, and has Debian's ``chromium`` (``apt-get install
-chromium``) take full-width PNGs of the index, the env page and the tutorial, at a laptop's width
-and a phone's, into ``docs/_build/screenshots/``: to look at what a reader sees (tables too wide,
-figures missing, code unreadable). Nothing here runs in the tests.
+chromium``) take whole-page PNGs of the index, the env page, the tutorial, the results and an API
+page, at a laptop's width and a phone's, cut into tiles of 1600 px (empty ones left out), into
+``docs/_build/screenshots/``: to look at what a reader sees (tables too wide, figures missing, code
+unreadable). Nothing here runs in the tests.
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ import threading
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-PAGES = {"index": "index.html", "env": "env.html", "tutorial": "tutorial.html", "results": "results.html"}
-SIZES = {"desktop": (1280, 2400), "phone": (390, 2400)}  # width x height [px] of the window
+PAGES = {"index": "index.html", "env": "env.html", "tutorial": "tutorial.html", "results": "results.html",
+         "api": "api/pushenv.html"}
+SIZES = {"desktop": (1280, 12000), "phone": (390, 12000)}  # width x height [px]: taller than any page
+TILE = 1600  # [px] height of each PNG the page is cut into, so that each can be read at full size
 CHROMIUM_FLAGS = [  # no sandbox as root; no network but loopback here: no background requests
     "--headless",
     "--no-sandbox",
@@ -32,6 +35,7 @@ CHROMIUM_FLAGS = [  # no sandbox as root; no network but loopback here: no backg
     "--disable-component-update",
     "--disable-sync",
     "--hide-scrollbars",
+    "--virtual-time-budget=5000",  # [ms] of page time to load fonts, images and scripts before the shot
 ]
 
 
@@ -58,6 +62,26 @@ def screenshot(browser: str, url: str, out: Path, size: tuple[int, int]) -> None
         raise SystemExit(f"error: chromium failed on {url} (exit {result.returncode}): {result.stderr[-2000:]}")
 
 
+def tiles(shot: Path, stem: str) -> list[Path]:
+    """Cut ``shot`` into ``stem``-1.png, -2.png, ... of ``TILE`` px each, leaving out the tiles in
+    which every row is the same (the empty window below a short page); remove ``shot``."""
+    from PIL import Image, ImageChops
+
+    with Image.open(shot) as image:
+        page = image.convert("RGB")
+    out = []
+    for top in range(0, page.height, TILE):
+        tile = page.crop((0, top, page.width, min(top + TILE, page.height)))
+        first_row = tile.crop((0, 0, tile.width, 1)).resize(tile.size)
+        if ImageChops.difference(tile, first_row).getbbox() is None:
+            continue
+        path = shot.with_name(f"{stem}-{len(out) + 1}.png")
+        tile.save(path)
+        out.append(path)
+    shot.unlink()
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python docs/screenshots.py", description=__doc__.splitlines()[0])
     parser.add_argument("--site", type=Path, default=HERE / "_build" / "html", help="the built site")
@@ -76,9 +100,12 @@ def main(argv: list[str] | None = None) -> int:
             port = server.server_address[1]
             for name in args.pages:
                 for kind, size in SIZES.items():
-                    out = args.out / f"{name}-{kind}.png"
-                    screenshot(browser, f"http://127.0.0.1:{port}/{PAGES[name]}", out, size)
-                    print(f"wrote {out}")
+                    for old in args.out.glob(f"{name}-{kind}-*.png"):
+                        old.unlink()
+                    shot = args.out / f"{name}-{kind}.png"
+                    screenshot(browser, f"http://127.0.0.1:{port}/{PAGES[name]}", shot, size)
+                    for path in tiles(shot, f"{name}-{kind}"):
+                        print(f"wrote {path}")
         finally:
             server.shutdown()
     return 0

@@ -193,7 +193,7 @@ def test_tutorial_notebook_runs_on_a_small_budget(tmp_path, monkeypatch):
     client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3", resources=resources)
     client.execute()  # raises CellExecutionError on the first failing cell
     text = "\n".join(o.get("text", "") for c in notebook.cells if c.cell_type == "code" for o in c.outputs)
-    assert "budget: small, 4096 training steps, 20 episodes" in text
+    assert "budget: small, 2048 training steps, 20 episodes" in text
     assert re.search(r"repush-best: \d+/20, ", text) and re.search(r"PPO, seed 0: \d+/20, ", text)
     assert "exact McNemar p = " in text
     html = notebook.cells[-2].outputs[-1]["data"]["text/html"]
@@ -262,6 +262,9 @@ def test_index_lists_every_page_not_in_its_toctrees():
     source = ["```{toctree}\n:caption: A\n\nenv\n```\n\n<!-- toctree: unlisted -->\n"]
     pushenv_docs.list_unlisted(App, "index", source)
     assert source[0].endswith("```{toctree}\n:caption: More\n:hidden:\n\nextra\n```\n")
+    source = ["```{toctree}\nresults/noisy\n```\n<!-- toctree: unlisted results/ -->\n"]
+    pushenv_docs.list_unlisted(App, "results", source)
+    assert source[0].endswith("```{toctree}\n:maxdepth: 1\n\nresults/paper\n```\n")  # visible, in its page
     App.env.found_docs = {"index", "env"}
     source = ["```{toctree}\nenv\n```\n<!-- toctree: unlisted -->"]
     pushenv_docs.list_unlisted(App, "index", source)

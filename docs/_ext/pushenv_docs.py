@@ -8,7 +8,9 @@
   lifted to start at ``##``, in the text Sphinx reads (the files stay as the commands wrote them).
 - ``<!-- toctree: unlisted -->`` in the index becomes a toctree "More" of the top-level pages
   that no toctree of the index names, so that a new page is in the navigation (and the build,
-  whose warnings are errors, does not fail on a page in no toctree) before it gets its place.
+  whose warnings are errors, does not fail on a page in no toctree) before it gets its place;
+  ``<!-- toctree: unlisted results/ -->`` lists the pages of ``results/`` that the page's own
+  toctrees do not name (a table a command wrote there since).
 - API pages: ``PushEnv``'s class docstring is Markdown, not reStructuredText, so autodoc shows its
   summary line and a link to the env page instead of the Markdown.
 """
@@ -21,7 +23,7 @@ import re
 from typing import Any
 
 MARKER = re.compile(r"^<!-- docstring: ([\w.]+) -->$", re.MULTILINE)
-UNLISTED = "<!-- toctree: unlisted -->"
+UNLISTED = re.compile(r"^<!-- toctree: unlisted(?: ([\w-]+/))? -->$", re.MULTILINE)
 TOCTREE = re.compile(r"^```\{toctree\}\n(.*?)^```", re.MULTILINE | re.DOTALL)
 HEADING = re.compile(r"^(#{1,6}) ")
 FENCE = re.compile(r"^(```|~~~)")
@@ -75,16 +77,21 @@ def fill_docstrings(app: Any, docname: str, source: list[str]) -> None:
 
 
 def list_unlisted(app: Any, docname: str, source: list[str]) -> None:
-    if UNLISTED not in source[0]:
+    match = UNLISTED.search(source[0])
+    if not match:
         return
+    prefix = match.group(1) or ""
     listed = set()
     for body in TOCTREE.findall(source[0]):
         listed.update(line.strip() for line in body.splitlines() if line.strip() and not line.startswith(":"))
     unlisted = sorted(
-        name for name in app.env.found_docs if "/" not in name and name != docname and name not in listed
+        name
+        for name in app.env.found_docs
+        if name.startswith(prefix) and "/" not in name[len(prefix) :] and name != docname and name not in listed
     )
-    toctree = "```{toctree}\n:caption: More\n:hidden:\n\n" + "\n".join(unlisted) + "\n```" if unlisted else ""
-    source[0] = source[0].replace(UNLISTED, toctree)
+    options = ":maxdepth: 1\n" if prefix else ":caption: More\n:hidden:\n"
+    toctree = "```{toctree}\n" + options + "\n" + "\n".join(unlisted) + "\n```" if unlisted else ""
+    source[0] = source[0][: match.start()] + toctree + source[0][match.end() :]
 
 
 def heading_levels(text: str) -> list[int]:
@@ -128,7 +135,9 @@ def short_markdown_docstring(app: Any, what: str, name: str, obj: Any, options: 
 def setup(app: Any) -> dict[str, Any]:
     app.connect("source-read", fill_docstrings)
     app.connect("source-read", list_unlisted)
-    app.connect("env-get-outdated", lambda app, env, added, changed, removed: ["index"] if added or removed else [])
+    app.connect(
+        "env-get-outdated", lambda app, env, added, changed, removed: ["index", "results"] if added or removed else []
+    )
     app.connect("source-read", lift_results_page)
     app.connect("autodoc-process-docstring", short_markdown_docstring)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
