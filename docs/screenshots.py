@@ -69,7 +69,7 @@ def tiles(shot: Path, stem: str) -> list[Path]:
 
     with Image.open(shot) as image:
         page = image.convert("RGB")
-    out = []
+    out: list[Path] = []
     for top in range(0, page.height, TILE):
         tile = page.crop((0, top, page.width, min(top + TILE, page.height)))
         first_row = tile.crop((0, 0, tile.width, 1)).resize(tile.size)

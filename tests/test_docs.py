@@ -98,8 +98,9 @@ TESTED_BLOCKS = {"sb3", "cleanrl", "use", "policies", "own-agent"}  # each is ru
 
 
 def doc_pages() -> list[Path]:
-    """README.md and the site's own pages (the generated results tables hold no code)."""
-    return [ROOT / "README.md", *sorted(p for p in DOCS.rglob("*.md") if "_build" not in p.parts)]
+    """README.md, CONTRIBUTING.md and the site's pages."""
+    site = sorted(p for p in DOCS.rglob("*.md") if "_build" not in p.parts)
+    return [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *site]
 
 
 def test_every_marked_block_is_run_by_a_test():
@@ -145,6 +146,14 @@ def test_own_agent_block_runs_as_a_policy_of_the_commands(tmp_path, monkeypatch)
     assert action.shape == () and int(action) == expected
 
 
+def test_readme_is_short_names_the_commands_and_carries_ci_test_command():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    assert "pushenv-compare" in text and text.count("python -m scripts.") == 1  # once, for a checkout
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if "-m pytest" in line]
+    assert len(ci) == 1 and re.search(rf"^{re.escape(ci[0])}$", text, re.MULTILINE), ci
+
+
 # -- console commands -----------------------------------------------------------------------------
 
 
@@ -163,6 +172,11 @@ def test_console_command_help_names_itself(name, capsys):
     out = capsys.readouterr().out
     assert out.startswith(f"usage: {name} "), out[:200]
     assert "python -m scripts" not in out
+
+
+def test_every_command_the_docs_name_is_a_console_command():
+    named = {m for page in doc_pages() for m in re.findall(r"(?<![\w/.-])pushenv-[a-z][a-z-]*[a-z]", page.read_text())}
+    assert named and named <= set(console_scripts()), named - set(console_scripts())
 
 
 def test_checkout_module_still_runs_and_names_the_console_command():

@@ -81,7 +81,7 @@ def list_unlisted(app: Any, docname: str, source: list[str]) -> None:
     if not match:
         return
     prefix = match.group(1) or ""
-    listed = set()
+    listed: set[str] = set()
     for body in TOCTREE.findall(source[0]):
         listed.update(line.strip() for line in body.splitlines() if line.strip() and not line.startswith(":"))
     unlisted = sorted(
