@@ -2,7 +2,11 @@
 
 Sphinx with MyST (the pages are Markdown, as on GitHub), myst-nb for the tutorial notebook
 (rendered from its stored outputs, never executed at build time), autodoc for the API reference
-and the furo theme, as Gymnasium's and the other Farama sites use.
+and the furo theme, as Gymnasium's and the other Farama sites use. Sphinx rather than MkDocs
+Material: autodoc reads the docstrings of the installed packages (the env page is ``PushEnv``'s
+docstring), MyST takes the existing Markdown pages unchanged, cross-references and anchors are
+checked at build time (``-W`` makes a broken one an error), and myst-nb renders a notebook's
+stored outputs; the Farama sites are built the same way.
 """
 
 from __future__ import annotations
