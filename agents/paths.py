@@ -29,6 +29,7 @@ from pushenv_agents.config import ALGOS
 
 SHIPPED_MODELS_DIR = Path(__file__).resolve().parent / "models"
 MODEL_NAME = re.compile(r"[a-z0-9][a-z0-9_.-]*")  # a model file's stem, as --ship-as takes it
+MAX_MODEL_BYTES = 2**31  # a model zip the project copies or hashes (the shipped ones: about 0.5 MB)
 MODEL_SCENARIO = {"paper": "paper", "random": "random", "noisy": "noisy"}  # scenario -> model's training scenario
 SEED_SUFFIX = re.compile(r"-seed(0|[1-9][0-9]*)")  # ``-seed<k>`` ending a model stem
 

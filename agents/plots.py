@@ -14,6 +14,7 @@ each seed's curve is linearly interpolated.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from collections.abc import Sequence
@@ -24,9 +25,10 @@ from typing import Any
 import numpy as np
 
 from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, stratified_bootstrap_ci
-from pushenv.io import atomic_path, load_json
+from pushenv.io import atomic_path, complete_groups, load_json, read_bounded
 from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import ALGOS
+from pushenv_agents.paths import MAX_MODEL_BYTES
 
 __all__ = [
     "METRICS",
@@ -109,11 +111,27 @@ def _number(value: Any, where: str) -> float:
     return float(value)
 
 
+def _check_card_describes_model(path: Path, card: dict[str, Any]) -> None:
+    """ValueError naming both files if the card's ``model_sha256`` is not the digest of the model
+    beside it (``NAME.zip`` for ``NAME.json``): a card of another model is never drawn as this one's."""
+    recorded = card.get("model_sha256")
+    model = path.with_suffix(".zip")
+    if recorded is None or not model.is_file():
+        return
+    digest = hashlib.sha256(read_bounded(model, MAX_MODEL_BYTES, "model file")).hexdigest()
+    if digest != recorded:
+        raise ValueError(
+            f"{path} describes another model than {model} (its model_sha256 is {str(recorded)[:16]}..., "
+            f"the file's {digest[:16]}...); ship the pair again"
+        )
+
+
 def _read_card(path: Path) -> SeedCurve | None:
     """The card's curve; None for a card without a learning curve (or a JSON file that is no card)."""
     card = load_json(path)  # CorruptFileError naming the file
     if not isinstance(card, dict) or not card.get("learning_curve"):
         return None
+    _check_card_describes_model(path, card)
     config = card.get("config")
     seed = config.get("seed") if isinstance(config, dict) else None
     algo, scenario, points = card.get("algo"), card.get("scenario"), card["learning_curve"]
@@ -176,6 +194,7 @@ def read_learning_curves(models_dir: str | os.PathLike[str]) -> dict[tuple[str, 
     (``pushenv_agents.AGENT_NAMES``), unknown names after them.
     """
     found: dict[tuple[str, str, int], SeedCurve] = {}
+    complete_groups(models_dir)  # a ship killed between its model and its card is finished first
     for path in sorted(Path(models_dir).glob("*.json")):
         curve = _read_card(path)
         if curve is None:

@@ -18,7 +18,7 @@ from typing import Any
 from pushenv.io import CorruptFileError, atomic_group, load_json, read_bounded
 from pushenv_agents.callbacks import score
 from pushenv_agents.loading import global_reference, load_model, read_data
-from pushenv_agents.paths import MODEL_NAME, user_models_dir
+from pushenv_agents.paths import MAX_MODEL_BYTES, MODEL_NAME, user_models_dir
 
 OBSERVATION = "the env's float32 observation (10,); the policy computes the 23 features of pushenv_agents.features"
 
@@ -30,9 +30,6 @@ def check_ship_name(name: str) -> None:
             f"--ship-as must be a simple lowercase name like 'ppo-paper-seed0' "
             f"(letters a-z, digits, '_', '.', '-'; no path), got {name!r}"
         )
-
-
-MAX_MODEL_BYTES = 2**31  # a best_model.zip to ship (the shipped ones: about 0.5 MB)
 
 
 def _card(out: Path, name: str, command: str | None, policy: tuple[str, str] | None, digest: str) -> dict[str, Any]:

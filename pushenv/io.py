@@ -14,6 +14,7 @@ import io
 import json
 import os
 import re
+import secrets
 import stat
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
@@ -35,6 +36,7 @@ __all__ = [
     "is_temporary",
     "exclusive_lock",
     "atomic_group",
+    "complete_groups",
     "parse_json",
     "read_bounded",
     "nested_deeper_than",
@@ -95,10 +97,13 @@ def is_temporary(path: str | os.PathLike[str]) -> bool:
     a link) named ``.<target>.pushenv-tmp-<8 characters><suffix>``. A user's dot-file
     (``.env.template``, ``.my.settings.json``) is not."""
     p = Path(path)
-    if not _TEMPORARY.match(p.name):
-        return False
+    return bool(_TEMPORARY.match(p.name)) and _is_regular(p)
+
+
+def _is_regular(path: Path) -> bool:
+    """Whether ``path`` is a regular file itself (a link is not)."""
     try:
-        return stat.S_ISREG(os.lstat(p).st_mode)
+        return stat.S_ISREG(os.lstat(path).st_mode)
     except OSError:
         return False
 
@@ -144,17 +149,79 @@ def exclusive_lock(path: str | os.PathLike[str]) -> Iterator[None]:
         os.close(fd)
 
 
+_GROUP_JOURNAL = re.compile(r"^\.pushenv-group-[0-9a-f]{16}\.json$")
+_GROUP_JOURNAL_MAX_BYTES = 2**20
+
+
+def _is_group_journal(path: Path) -> bool:
+    """Whether ``path`` is a journal of ``atomic_group``: a regular file named
+    ``.pushenv-group-<16 hex digits>.json`` (a name only this module makes)."""
+    return bool(_GROUP_JOURNAL.match(path.name)) and _is_regular(path)
+
+
+def complete_groups(folder: str | os.PathLike[str]) -> list[Path]:
+    """Finish the groups of ``atomic_group`` that a killed process left half-replaced in
+    ``folder``; return the targets replaced now (in the order staged).
+
+    A group's journal lists its (temporary, target) pairs; it is written complete before the
+    first rename and removed after the last, so a journal on disk means some renames may not
+    have happened: each temporary still there replaces its target (renames already done left no
+    temporary), then the journal goes. Only names this module makes are acted on: a pair is
+    taken only if both are plain names in ``folder`` and the temporary is
+    ``.<target>.pushenv-tmp-...``; a journal that does not parse, or a pair that is not ours,
+    is left as it is. Idempotent; a folder that is missing or unreadable completes nothing."""
+    where = Path(folder)
+    try:
+        journals = sorted(p for p in where.iterdir() if _is_group_journal(p))
+    except OSError:
+        return []
+    done: list[Path] = []
+    for journal in journals:
+        try:
+            pairs = parse_json(read_bounded(journal, _GROUP_JOURNAL_MAX_BYTES, "group journal"), journal)
+        except (OSError, CorruptFileError):
+            continue
+        if not isinstance(pairs, list) or not all(_ours(pair) for pair in pairs):
+            continue
+        for tmp_name, target_name in pairs:
+            tmp = where / tmp_name
+            if is_temporary(tmp):
+                os.replace(tmp, where / target_name)
+                done.append(where / target_name)
+        journal.unlink()
+    return done
+
+
+def _ours(pair: Any) -> bool:
+    """Whether a journal entry is a (temporary, target) pair that ``atomic_group`` wrote."""
+    if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair)):
+        return False
+    tmp_name, target_name = pair
+    plain = all(n and n == Path(n).name and n not in (".", "..") for n in pair)
+    return plain and tmp_name.startswith(f".{target_name}{TEMPORARY_MARK}") and bool(_TEMPORARY.match(tmp_name))
+
+
 @contextlib.contextmanager
 def atomic_group() -> Iterator[Callable[[str | os.PathLike[str], bytes], Path]]:
-    """Several files replaced together: ``stage(path, data)`` writes ``data`` to a temporary beside
-    ``path`` (flushed to disk) and returns it, for the caller to check; when the block ends
-    without an error every staged temporary replaces its target, in the order staged (renames
-    only, back to back); on an error none does and the temporaries are removed."""
+    """Several files replaced together, all or none, even if the process is killed.
+
+    ``stage(path, data)`` writes ``data`` to a temporary beside ``path`` (flushed to disk) and
+    returns it, for the caller to check. When the block ends without an error, a journal of the
+    (temporary, target) pairs is written in each target folder (atomically), then every
+    temporary replaces its target in the order staged, then the journals go. On an error no
+    target is replaced and the temporaries are removed. A process killed between the journal
+    and its last rename leaves the journal: ``complete_groups(folder)`` rolls the group forward,
+    and the first ``stage`` into a folder calls it, as do the readers that rely on a group
+    (``pushenv_agents.plots.read_learning_curves``)."""
     staged: list[tuple[Path, Path]] = []
+    seen: set[Path] = set()
 
     def stage(path: str | os.PathLike[str], data: bytes) -> Path:
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
+        if target.parent not in seen:
+            seen.add(target.parent)
+            complete_groups(target.parent)  # an earlier group killed half-way is finished first
         fd, tmp_name = tempfile.mkstemp(
             dir=target.parent, prefix=f".{target.name}{TEMPORARY_MARK}", suffix=target.suffix
         )
@@ -166,14 +233,27 @@ def atomic_group() -> Iterator[Callable[[str | os.PathLike[str], bytes], Path]]:
         os.chmod(tmp_name, 0o666 & ~_current_umask())
         return Path(tmp_name)
 
+    journals: list[Path] = []
+    renaming = False
     try:
         yield stage
+        folders: dict[Path, list[list[str]]] = {}
+        for tmp, target in staged:
+            folders.setdefault(target.parent, []).append([tmp.name, target.name])
+        for folder, pairs in folders.items():
+            journal = folder / f".pushenv-group-{secrets.token_hex(8)}.json"
+            atomic_write_json(journal, pairs)
+            journals.append(journal)
+        renaming = True  # from here on the group is committed: complete_groups finishes it
         for tmp, target in staged:
             os.replace(tmp, target)
+        for journal in journals:
+            journal.unlink()
     finally:
-        for tmp, _ in staged:
-            if tmp.exists():
-                tmp.unlink()
+        if not renaming:  # an error before the renames: the group did not happen
+            for path in [tmp for tmp, _ in staged] + journals:
+                if path.exists():
+                    path.unlink()
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
