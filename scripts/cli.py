@@ -62,6 +62,33 @@ def sized_protocol(name: str, episodes: int | None) -> Protocol:
     return get_protocol(name, episodes if name in SEEDED else None)
 
 
+MAX_WORKERS = 4096  # tasks at once, even on a Ray cluster: a protocol of 10 000 episodes has at most 40 chunks a policy
+MAX_LOCAL_WORKERS_PER_CORE = 4  # worker processes on this machine (each imports torch: about 0.3 GB), per core
+
+
+def worker_count(text: str) -> int:
+    """``--workers``: an integer from 1 to ``MAX_WORKERS``."""
+    value = _int_at_least(text, 1)
+    if value > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_WORKERS}, got {value}")
+    return value
+
+
+def check_local_workers(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Exit through ``parser.error`` if ``--workers`` asks for more processes on this machine than
+    ``MAX_LOCAL_WORKERS_PER_CORE`` per core (they would start, each importing the project, and
+    wait for the cores); with ``--ray``/``--ray-address`` the cluster's CPUs decide."""
+    workers = getattr(args, "workers", None)
+    if workers is None or getattr(args, "ray", False) or getattr(args, "ray_address", None):
+        return
+    cores = os.cpu_count() or 1
+    if workers > MAX_LOCAL_WORKERS_PER_CORE * cores:
+        parser.error(
+            f"argument --workers: {workers} processes on a machine of {cores} cores is more than "
+            f"{MAX_LOCAL_WORKERS_PER_CORE} per core; use at most {MAX_LOCAL_WORKERS_PER_CORE * cores}, or --ray"
+        )
+
+
 def nonnegative_int(text: str) -> int:
     """An integer >= 0 (a seed, or a count where 0 skips)."""
     return _int_at_least(text, 0)
@@ -142,7 +169,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     each command's own; ``scripts.backends.open_backend`` turns the first three into a backend)."""
     parser.add_argument(
         "--workers",
-        type=positive_int,
+        type=worker_count,
         default=None,
         help=f"tasks at once: worker processes, or Ray CPUs (default: the cores, {default_workers()})",
     )
@@ -203,6 +230,7 @@ def run_main(
     given as ``module:attr`` may live there (a console command's own path does not hold it); worker
     processes inherit the path."""
     args = parser.parse_args(argv)
+    check_local_workers(parser, args)
     if os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())
     try:

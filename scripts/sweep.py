@@ -35,7 +35,7 @@ from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import TrainConfig
 
 from .backends import open_backend
-from .cli import add_run_options, output_dir, positive_int, seed_int
+from .cli import add_run_options, check_local_workers, output_dir, positive_int, seed_int
 from .policies import RL_EXTRA, agents_installed
 from .sweep_grid import Grid, grid_from_file, parse_hp_items
 from .sweep_report import summary_tables
@@ -261,6 +261,7 @@ def _run_trials(
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    check_local_workers(parser, args)
     args.argv = argv
     try:
         if not agents_installed():

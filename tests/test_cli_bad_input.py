@@ -1,5 +1,7 @@
 """The comparison CLI and the planners' cache name bad input before any work starts."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -37,6 +39,10 @@ def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):
     ("module", "argv", "flag"),
     [
         ("compare", ["--workers", "0"], "--workers"),
+        ("compare", ["--workers", "100000000000000000000000"], "--workers"),
+        ("compare", ["--workers", str(64 * (os.cpu_count() or 1))], "--workers"),
+        ("holdout", ["straight", "--scenario", "random", "--workers", str(64 * (os.cpu_count() or 1))], "--workers"),
+        ("sweep", ["--out", "{file}-sweep", "--workers", str(64 * (os.cpu_count() or 1))], "--workers"),
         ("compare", ["--out", ""], "--out"),
         ("compare", ["--out", "/proc/pushenv-results"], "--out"),
         ("threshold_sweep", ["--workers", "-2"], "--workers"),
