@@ -4,7 +4,9 @@
 scenario (the push frame "absolute" for ``paper``, "goal" otherwise), solve them or load them
 from the disk cache (``pushenv_planners.cache``), and keep them for the process. ``approach_policy``,
 ``push_policy`` and ``approach_push_policy`` are the factories of the names ``"approach"``,
-``"push"`` and ``"approach-push"`` (``pushenv_planners.registry``).
+``"push"`` and ``"approach-push"`` (``pushenv_planners.registry``). ``load_workspace_approach_planner``
+and ``workspace_approach_policy`` give the paper-frame approach (``pushenv_planners.workspace``) that
+the paper's re-push rows use.
 """
 
 from __future__ import annotations
@@ -18,6 +20,12 @@ from pushenv_planners.grid import Grid, table1_push_grid
 from pushenv_planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
 from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 from pushenv_planners.policy import ApproachPolicy, ApproachPushPolicy, PushPolicy
+from pushenv_planners.workspace import (
+    WorkspaceApproachPlanner,
+    WorkspaceApproachPolicy,
+    WorkspaceApproachProblem,
+    workspace_approach_grid,
+)
 
 __all__ = [
     "BASIC_POLICIES",
@@ -28,6 +36,8 @@ __all__ = [
     "load_push_planner",
     "make_planner_policy",
     "push_policy",
+    "load_workspace_approach_planner",
+    "workspace_approach_policy",
 ]
 
 _MEMO: dict[tuple[Any, ...], Any] = {}
@@ -152,7 +162,46 @@ def approach_push_policy(scenario: str = "paper", **kwargs: Any) -> ApproachPush
     return ApproachPushPolicy(approach, push, act)
 
 
-BASIC_POLICIES = {"approach": approach_policy, "push": push_policy, "approach-push": approach_push_policy}
+def load_workspace_approach_planner(
+    scenario: str = "paper", scheme: str = "snap", **kwargs: Any
+) -> WorkspaceApproachPlanner:
+    """The paper-frame approach planner (memoized). Its grid: ``approach_grid``, which must then be a
+    workspace grid (x, y over [0, workspace size], theta); by default the push grid's divisions
+    of x, y and its theta axis over the workspace (Table 1: one grid for both modes; for the
+    ``paper`` scenario exactly the push grid's (x, y, theta) nodes). Only the snapped scheme
+    exists for it. ``load_planners``'s keywords (``interpolation`` does not apply)."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of {sorted(SCENARIOS)}")
+    if scheme != "snap":
+        raise ValueError(f"the workspace approach planner is snapped only (scheme='snap'), got scheme={scheme!r}")
+    run, problem = _split_load(kwargs, "")
+    params = problem.get("params") or PhysicsParams()
+    costs = problem.get("costs") or Costs()
+    grid = problem.get("approach_grid")
+    if grid is None:
+        _, push_problem = _problems(scenario, problem.get("push_grid"), None, problem.get("frame"), costs, params)
+        grid = workspace_approach_grid(push_problem.grid, params.workspace_size)
+    ws_problem = WorkspaceApproachProblem(grid=grid, params=params, costs=costs)
+    key = ("workspace-approach", repr(ws_problem), str(run["cache_dir"]))
+    if key not in _MEMO:
+        _MEMO[key] = WorkspaceApproachPlanner(ws_problem, cache_dir=run["cache_dir"], progress=run["progress"])
+    planner: WorkspaceApproachPlanner = _MEMO[key]
+    return planner
+
+
+def workspace_approach_policy(scenario: str = "paper", **kwargs: Any) -> WorkspaceApproachPolicy:
+    """The paper-frame approach planner as a policy (``act`` "cell" by default, the paper's)."""
+    kwargs.setdefault("act", "cell")
+    act = _act(kwargs)
+    return WorkspaceApproachPolicy(load_workspace_approach_planner(scenario, **kwargs), act)
+
+
+BASIC_POLICIES = {
+    "approach": approach_policy,
+    "push": push_policy,
+    "approach-push": approach_push_policy,
+    "workspace-approach": workspace_approach_policy,
+}
 
 
 def make_planner_policy(kind: str, scenario: str = "paper", **kwargs: Any) -> Any:

@@ -4,8 +4,11 @@
   (``pushenv_planners.loading``; keywords: ``scheme``, ``act``, grids, ``costs``, ``params``, ...);
 - the re-push policies of §4.2 (``pushenv_planners.repush.factory.repush_policy``): ``repush``
   (eq. 9's threshold), ``fixed-10``, ``fixed-20`` (fixed thresholds [deg]), ``push-only`` (never),
-  with the paper's discretization, and each with our settings as ``<id>-best``;
-- the families ``fixed-<deg>`` and ``fixed-<deg>-best``: any fixed threshold, e.g. ``fixed-7.5-best``.
+  with the paper's discretization in the paper's frame (Table 1's grids in the workspace: the
+  approach DP knows the walls), each also as ``<id>-object-frame`` (the paper's discretization
+  with the approach in the object's frame) and with our settings as ``<id>-best``;
+- the families ``fixed-<deg>``, ``fixed-<deg>-object-frame`` and ``fixed-<deg>-best``: any fixed
+  threshold, e.g. ``fixed-7.5-best``.
 
 The listed ids are registered in alphabetical order, the order of the comparison's rows.
 """
@@ -41,15 +44,26 @@ def register_policies() -> None:
     for name, settings in repush.items():
         listed[name] = (
             REPUSH,
-            {**settings, "best": False},
+            {**settings, "best": False, "approach_frame": "workspace"},
             REPUSH_CONTEXT,
-            "re-push planner, the paper's discretization",
+            "re-push planner, the paper's discretization in the paper's frame (Table 2)",
+        )
+        listed[f"{name}-object-frame"] = (
+            REPUSH,
+            {**settings, "best": False, "approach_frame": "object"},
+            REPUSH_CONTEXT,
+            "re-push planner, the paper's discretization, approach in the object's frame",
         )
         listed[f"{name}-best"] = (REPUSH, {**settings, "best": True}, REPUSH_CONTEXT, "re-push planner, our settings")
     for name in sorted(listed):
         entry_point, kwargs, context, about = listed[name]
         policies.register(name, entry_point, context=context, description=about, **kwargs)
-    for suffix, best in (("", False), ("-best", True)):
+    families: tuple[tuple[str, dict[str, Any]], ...] = (
+        ("", {"best": False, "approach_frame": "workspace"}),
+        ("-object-frame", {"best": False, "approach_frame": "object"}),
+        ("-best", {"best": True}),
+    )
+    for suffix, variant in families:
         policies.register(
             f"fixed-<deg>{suffix}",
             REPUSH,
@@ -57,5 +71,5 @@ def register_policies() -> None:
             context=REPUSH_CONTEXT,
             description="any fixed threshold [deg], 0 < deg <= 90, plain decimals (7.5, not 07.5 or 7.50)",
             rule="fixed",
-            best=best,
+            **variant,
         )

@@ -34,6 +34,12 @@ def coarse(tmp_path_factory):
     return _coarse_planner_kwargs(tmp_path_factory.mktemp("cache"))
 
 
+def paper_frame_kwargs(kwargs):
+    """``kwargs`` for the paper-frame ids: their approach grid comes from the push grid (Table 1:
+    one grid for both modes), so the object-frame ``approach_grid`` is left out."""
+    return {k: v for k, v in kwargs.items() if k != "approach_grid"}
+
+
 def coarse_planner_ids(monkeypatch, kwargs):
     """Every planner id of ``pushenv.policies`` (families too) builds on ``kwargs``' grids: the
     registry is data, so the specs are replaced for the test (monkeypatch undoes it)."""
@@ -44,7 +50,8 @@ def coarse_planner_ids(monkeypatch, kwargs):
     policies.ids()  # the plugins are loaded
     for key, spec in list(policies.registry.items()):
         if isinstance(spec.entry_point, str) and spec.entry_point.startswith("pushenv_planners."):
-            monkeypatch.setitem(policies.registry, key, replace(spec, kwargs={**spec.kwargs, **kwargs}))
+            extra = paper_frame_kwargs(kwargs) if spec.kwargs.get("approach_frame") == "workspace" else kwargs
+            monkeypatch.setitem(policies.registry, key, replace(spec, kwargs={**spec.kwargs, **extra}))
 
 
 @pytest.fixture

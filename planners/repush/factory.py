@@ -21,6 +21,7 @@ from pushenv_planners.repush.policy import RepushPolicy
 from pushenv_planners.repush.rules import FixedThreshold, ValueThreshold
 from pushenv_planners.repush.tables import CACHE_VERSION, build_tables, cached_tables
 from pushenv_planners.repush.walls import WallAwareApproach
+from pushenv_planners.workspace import WorkspaceApproachPolicy
 
 __all__ = ["RULES", "make_repush_policy", "repush_policy"]
 
@@ -30,7 +31,7 @@ NOT_IN_KEY = ("cache_dir", "progress")
 
 def _planner_of(policy: Any) -> Any:
     """The solved planner under one of our planner policies (None for any other policy)."""
-    if isinstance(policy, WallAwareApproach):
+    if isinstance(policy, (WallAwareApproach, WorkspaceApproachPolicy)):
         return policy.approach
     if isinstance(policy, ApproachPolicy):
         return policy.approach
@@ -43,7 +44,11 @@ def _planner_identity(planner_policy: Any) -> dict[str, Any]:
     """What a planner policy's solved table is: its problem, scheme, act and a hash of its values."""
     ident: dict[str, Any] = {"type": type(planner_policy).__name__}
     planner = _planner_of(planner_policy)
-    if planner is not None:
+    if isinstance(planner_policy, WorkspaceApproachPolicy):
+        # One table per target cell, each a function of this description (and the code version).
+        ident["act"] = planner_policy.act
+        ident["planner"] = planner_policy.approach.describe()
+    elif planner is not None:
         ident["act"] = planner_policy.act
         ident["problem"] = planner.problem.describe()
         ident["scheme"] = planner.scheme
@@ -94,6 +99,7 @@ def _value_rule(
 
 
 RULES = ("repush", "fixed", "push-only")  # eq. 9's threshold, a fixed phi_a, never
+APPROACH_FRAMES = ("workspace", "object")  # the paper-frame approach of Table 1's grid, or the object's frame
 
 
 def repush_policy(
@@ -102,6 +108,7 @@ def repush_policy(
     rule: str = "repush",
     best: bool = False,
     deg: float | None = None,
+    approach_frame: str | None = None,
     make_planner: Callable[..., Any] | None = None,
     config: RepushConfig | None = None,
     noise: NoiseConfig | None = None,
@@ -112,8 +119,12 @@ def repush_policy(
     ``rule``: ``"repush"`` (eq. 9's threshold), ``"fixed"`` (the fixed threshold ``deg`` [deg],
     0 < deg <= ``MAX_FIXED_DEG``) or ``"push-only"`` (never re-push); ``best``: our planners'
     settings (``BEST_SETTINGS``: interpolated values, one-step lookahead, a wall-aware approach)
-    instead of the paper's discretization (``PAPER_SETTINGS``).
-    ``make_planner(kind, scenario, **kwargs)`` builds the approach and push planner policies
+    instead of the paper's discretization (``PAPER_SETTINGS``). ``approach_frame``: ``"workspace"``
+    (the paper's frame: the approach DP over (x, y, theta) of the workspace, walls included,
+    ``pushenv_planners.workspace``; the default of the paper's discretization) or ``"object"``
+    (the approach in the object's frame; the ``-object-frame`` ids, and always with ``best``).
+    ``make_planner(kind, scenario, **kwargs)`` builds the approach (kind ``"approach"``, or
+    ``"workspace-approach"``) and push planner policies
     (default: ``pushenv_planners.loading.make_planner_policy``); ``planner_overrides`` override the
     variant's planner settings (``scheme``, ``act``, grids, ``params``: see ``pushenv_planners``).
     ``noise``: the world's noise when it is not the scenario's (a noise sweep); the ``-best``
@@ -130,11 +141,17 @@ def repush_policy(
         raise ValueError("repush_policy: give the noise in config, or noise without config, not both")
     if noise is not None and not isinstance(noise, NoiseConfig):
         raise TypeError(f"repush_policy: noise must be a NoiseConfig or None, got {noise!r}")
-    name = (f"fixed-{deg:g}" if rule == "fixed" else rule) + ("-best" if best else "")
+    frame = approach_frame if approach_frame is not None else ("object" if best else "workspace")
+    if frame not in APPROACH_FRAMES:
+        raise ValueError(f"approach_frame must be one of {APPROACH_FRAMES}, got {approach_frame!r}")
+    if best and frame != "object":
+        raise ValueError("the -best planners approach in the object's frame (approach_frame='object')")
+    suffix = "-best" if best else ("-object-frame" if frame == "object" else "")
+    name = (f"fixed-{deg:g}" if rule == "fixed" else rule) + suffix
     make = make_planner_policy if make_planner is None else make_planner
     kwargs = planner_kwargs(best, planner_overrides)
     params = kwargs.get("params") or PhysicsParams()
-    approach = make("approach", scenario, **kwargs)
+    approach = make("workspace-approach" if frame == "workspace" else "approach", scenario, **kwargs)
     if best and isinstance(approach, ApproachPolicy) and approach.act == "lookahead":
         approach = WallAwareApproach(approach)
     push = make("push", scenario, **kwargs)
@@ -155,16 +172,14 @@ def repush_policy(
 def make_repush_policy(
     name: str, scenario: str = "paper", make_planner: Callable[..., Any] | None = None, **kwargs: Any
 ) -> RepushPolicy:
-    """The re-push policy called ``name`` (``REPUSH_POLICY_NAMES``, or ``fixed-<deg>[-best]``):
+    """The re-push policy called ``name`` (``REPUSH_POLICY_NAMES``, or ``fixed-<deg>[-object-frame|-best]``):
     ``repush_policy`` with the settings the name stands for (``repush_policy``'s keywords)."""
-    rule, best = rule_name(name)
+    rule, variant = rule_name(name)
+    settings: dict[str, Any] = {
+        "best": variant == "best",
+        "approach_frame": "workspace" if variant == "paper" else "object",
+        "make_planner": make_planner,
+    }
     if rule in ("repush", "push-only"):
-        return repush_policy(scenario, rule=rule, best=best, make_planner=make_planner, **kwargs)
-    return repush_policy(
-        scenario,
-        rule="fixed",
-        best=best,
-        deg=fixed_degrees(rule.removeprefix("fixed-")),
-        make_planner=make_planner,
-        **kwargs,
-    )
+        return repush_policy(scenario, rule=rule, **settings, **kwargs)
+    return repush_policy(scenario, rule="fixed", deg=fixed_degrees(rule.removeprefix("fixed-")), **settings, **kwargs)

@@ -1,7 +1,10 @@
 """The re-push policies' names: the listed variants and the ``fixed-<deg>[-best]`` family.
 
 Each name is a threshold rule ("repush": eq. 9's; "fixed-<deg>": a fixed phi_a; "push-only":
-never) over planners with the paper's discretization, or with ours (the ``-best`` suffix).
+never) over one of three variants of the planners (``VARIANTS``, by suffix): the paper's
+discretization in the paper's frame (no suffix: Table 1's grids in the workspace, the approach
+knowing the walls), the paper's discretization with the approach in the object's frame
+(``-object-frame``), or our settings (``-best``).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ __all__ = [
     "MAX_FIXED_DEG",
     "PAPER_SETTINGS",
     "REPUSH_POLICY_NAMES",
+    "VARIANTS",
     "fixed_degrees",
     "fixed_threshold",
     "fixed_threshold_name",
@@ -28,22 +32,20 @@ __all__ = [
 PAPER_SETTINGS: dict[str, Any] = {"scheme": "snap", "act": "cell"}
 BEST_SETTINGS: dict[str, Any] = {"scheme": "interp", "act": "lookahead"}
 
-REPUSH_POLICY_NAMES = (
-    "repush",
-    "fixed-10",
-    "fixed-20",
-    "push-only",
-    "repush-best",
-    "fixed-10-best",
-    "fixed-20-best",
-    "push-only-best",
-)
+# The variants by name suffix: the paper's frame, the object-frame approach, our settings.
+VARIANTS = {"": "paper", "-object-frame": "object-frame", "-best": "best"}
+_RULES = ("repush", "fixed-10", "fixed-20", "push-only")
+REPUSH_POLICY_NAMES = tuple(f"{rule}{suffix}" for suffix in VARIANTS for rule in _RULES)
 
 
-# Any fixed threshold by name: "fixed-7.5" (the paper's discretization), "fixed-7.5-best" (ours) [deg].
+# Any fixed threshold by name: "fixed-7.5" (the paper's frame), "fixed-7.5-object-frame",
+# "fixed-7.5-best" (ours) [deg].
 MAX_FIXED_DEG = 90.0  # a larger threshold is push-only
-FIXED_FAMILY = f"fixed-<deg>[-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: 7.5, not 07.5 or 7.50)"
-_FIXED_NAME = re.compile(r"fixed-([0-9]+(?:\.[0-9]+)?)(-best)?")
+FIXED_FAMILY = (
+    f"fixed-<deg>[-object-frame|-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: "
+    "7.5, not 07.5 or 7.50)"
+)
+_FIXED_NAME = re.compile(r"fixed-([0-9]+(?:\.[0-9]+)?)(-best|-object-frame)?")
 
 
 def fixed_degrees(text: str) -> float:
@@ -72,12 +74,15 @@ def is_repush_policy_name(name: str) -> bool:
     return name in REPUSH_POLICY_NAMES or _fixed_degrees(name) is not None
 
 
-def rule_name(name: str) -> tuple[str, bool]:
-    """(the rule's name, whether the -best planners) of a re-push policy name; ValueError if none."""
+def rule_name(name: str) -> tuple[str, str]:
+    """(the rule's name, the variant: "paper", "object-frame" or "best") of a re-push policy name;
+    ValueError if it is none."""
     if not is_repush_policy_name(name):
         raise ValueError(f"unknown re-push policy {name!r}; known: {list(REPUSH_POLICY_NAMES)} and {FIXED_FAMILY}")
-    best = name.endswith("-best")
-    return (name[: -len("-best")] if best else name), best
+    for suffix, variant in VARIANTS.items():
+        if suffix and name.endswith(suffix):
+            return name[: -len(suffix)], variant
+    return name, "paper"
 
 
 def fixed_threshold_name(phi_a: float, best: bool = True) -> str:

@@ -16,6 +16,7 @@ name               scenario  episodes  episodes
 ``random-small``   random    50        the first 50 episodes of ``random``
 ``noisy-small``    noisy     50        the first 50 episodes of ``noisy``
 ``paper-small``    paper     5         phi_0 = -10, -5, 0, 5, 10 deg (seeds 0, 5, 10, 15, 20)
+``paper-offgrid``  paper     50        seeds 100..149, phi_0 uniform in [-10, 10] deg, not whole degrees
 ``noisy-2x-small`` noisy     50        the first 50 of ``noisy-2x`` (``-3x-small``, ``-4x-small`` too)
 =================  ========  ========  ==================================================
 
@@ -24,6 +25,10 @@ same 500 starts (a reset draws the start before any noise), at 1 to 4 times the 
 scenario's wheel slip and push deflection (a protocol's ``noise`` overrides its scenario's, for the env and
 for the planners that model noise). Where the default noise leaves almost no failure, the
 harsher levels show whether the policies still differ.
+
+``paper-offgrid`` asks whether a result on ``paper`` depends on its 21 whole-degree starts: the
+same start, the object at 50 angles drawn from the same range by ``numpy.random.default_rng(2026)``
+(uniform, each at least 0.05 deg from a whole degree, redrawn otherwise), in the order drawn.
 
 500 episodes tell a 71 % success rate from 57 % with room to spare (a two-sided test at 5 % with 80 %
 power needs about 175 per policy); the ``-small`` ones are for smoke runs (``--quick``) and tests.
@@ -39,6 +44,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from pushenv.scenarios import NOISY_DEFAULT, SCENARIOS, NoiseConfig, paper_start
 
 __all__ = [
@@ -52,6 +59,7 @@ __all__ = [
     "QUICK_VARIANT",
     "SEEDED",
     "get_protocol",
+    "offgrid_angles",
     "scaled_noise",
     "protocol_names",
 ]
@@ -127,6 +135,33 @@ def _paper() -> Protocol:
     return Protocol("paper", "paper", episodes, "§5.1 / Table 2: phi_0 = -10..10 deg, 21 episodes")
 
 
+OFFGRID_SEED = 2026  # numpy generator seed of paper-offgrid's angles
+OFFGRID_EPISODES = 50
+OFFGRID_FIRST_SEED = 100  # episode seeds 100..149 (the paper protocol's are 0..20)
+OFFGRID_MIN_GAP = 0.05  # [deg]: an angle closer than this to a whole degree is redrawn
+
+
+def offgrid_angles(n: int = OFFGRID_EPISODES, seed: int = OFFGRID_SEED) -> list[float]:
+    """``n`` angles [deg] uniform in [-10, 10], each at least ``OFFGRID_MIN_GAP`` from a whole degree."""
+    rng = np.random.default_rng(seed)
+    angles: list[float] = []
+    while len(angles) < n:
+        d = float(rng.uniform(-10.0, 10.0))
+        if abs(d - round(d)) >= OFFGRID_MIN_GAP:
+            angles.append(d)
+    return angles
+
+
+def _paper_offgrid() -> Protocol:
+    episodes = tuple(
+        Episode(seed=OFFGRID_FIRST_SEED + i, options=paper_start(math.radians(d)), label=f"phi0={d:+.2f}deg")
+        for i, d in enumerate(offgrid_angles())
+    )
+    return Protocol(
+        "paper-offgrid", "paper", episodes, "the paper's start at 50 phi_0 in -10..10 deg that are not whole degrees"
+    )
+
+
 def _seeded(name: str, scenario: str, seeds: range) -> Protocol:
     episodes = tuple(Episode(seed=s, label=f"seed={s}") for s in seeds)
     return Protocol(name, scenario, episodes, f"{scenario} scenario, seeds {seeds.start}..{seeds.stop - 1}")
@@ -151,6 +186,7 @@ def _build() -> dict[str, Protocol]:
         "random": random,
         "noisy": noisy,
         "paper-small": paper.subset("paper-small", (0, 5, 10, 15, 20), "paper at phi_0 = -10, -5, 0, 5, 10 deg"),
+        "paper-offgrid": _paper_offgrid(),
         "random-small": random.subset("random-small", small, "the first 50 episodes of random"),
         "noisy-small": noisy.subset("noisy-small", small, "the first 50 episodes of noisy"),
     }

@@ -1,0 +1,356 @@
+"""The paper-frame approach planner: the approach DP over (x, y, theta) of the workspace (Table 1).
+
+The paper discretizes x and y over the workspace, [0, 250] mm in 26 divisions, and theta in 36
+for the non-contact mode as for the contact mode; its approach planner therefore lives in the
+workspace, where leaving it is a state like any other. ``WorkspaceApproachProblem`` is that
+problem: the robot pose (x, y, theta) on the (x, y, theta) axes of the push grid, the object an
+obstacle that must not move (moving it is shoving, a failure), the walls a failure, and as target
+the pre-push pose behind the object on the goal line (§3.2), snapped to its nearest node: the
+*target cell*. docs/planners.md, "The paper's frame", gives every choice and the paper's sentence
+it rests on.
+
+The target moves with the object, so one DP is solved per target cell (on demand; memoized in
+the process and cached on disk through ``pushenv_planners.cache``, keyed by the problem and the
+cell). The model puts the object where it touches a robot standing on the target node, so the
+target node is exactly at contact in the model; the real object may lie up to half a cell away
+(the "inherent error caused by discretization" of §4.1).
+
+Every transition is ``pushenv.physics.step_bodies``; the scheme is the paper's (successor snapped
+to its nearest node, deterministic) and the policy acts by the stored action of the state's node
+(``act="cell"``) or by a one-step lookahead on the snapped values (``act="lookahead"``).
+
+Units: mm, rad; values in steps.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pushenv.motions import STEP_LENGTH, make_motions
+from pushenv.observation import DecodedState
+from pushenv.physics import PhysicsParams, outside_workspace, step_bodies
+from pushenv_planners.cache import cached_arrays
+from pushenv_planners.grid import Axis, Grid, table1_push_grid
+from pushenv_planners.mdp import FAILURE, INTERIOR, SHOVE_TOLERANCE, SUCCESS, Costs, MDPBuild
+from pushenv_planners.planner import ACT_MODES, CELL_TIE_TOLERANCE, DEFAULT_TOL, SNAP_ACTION_PREFERENCE
+from pushenv_planners.policy import PlannerPolicy, state_args
+from pushenv_planners.value_iteration import TabularMDP, argmin_preferring, solve
+
+__all__ = [
+    "MEMO_TABLES",
+    "WorkspaceApproachPlanner",
+    "WorkspaceApproachPolicy",
+    "WorkspaceApproachProblem",
+    "build_workspace_approach_mdp",
+    "workspace_approach_grid",
+]
+
+MEMO_TABLES = 256  # solved target cells kept in memory per planner (about 100 KB each on Table 1's grid)
+
+
+def workspace_approach_grid(push_grid: Grid | None = None, workspace_size: float = 250.0) -> Grid:
+    """The approach grid of Table 1: x, y over [0, ``workspace_size``] mm with the push grid's
+    divisions, and the push grid's theta axis (for Table 1's push grid: its (x, y, theta) nodes)."""
+    g = push_grid if push_grid is not None else table1_push_grid()
+    if not isinstance(g, Grid) or g.names[:3] != ("x", "y", "theta"):
+        raise ValueError("workspace_approach_grid needs a push grid with axes (x, y, theta, ...)")
+    x, y, th = g.axes[:3]
+    return Grid((Axis("x", 0.0, workspace_size, x.divisions), Axis("y", 0.0, workspace_size, y.divisions), th))
+
+
+def _check_workspace_grid(grid: Any, params: PhysicsParams) -> None:
+    if not isinstance(grid, Grid) or grid.names != ("x", "y", "theta"):
+        raise ValueError("WorkspaceApproachProblem.grid must be a Grid with axes (x, y, theta)")
+    x, y, th = grid.axes
+    size = params.workspace_size
+    for axis in (x, y):
+        if axis.periodic or abs(axis.low) > 1e-9 or abs(axis.high - size) > 1e-9:
+            raise ValueError(
+                f"WorkspaceApproachProblem.grid: axis {axis.name!r} must span the workspace [0, {size:g}] mm "
+                f"(an absolute grid, e.g. the push grid's axes), got [{axis.low:g}, {axis.high:g}]"
+            )
+    if not th.periodic:
+        raise ValueError("WorkspaceApproachProblem.grid: the theta axis must be periodic")
+
+
+@dataclass(frozen=True)
+class WorkspaceApproachProblem:
+    """The approach MDP of the workspace: grid (x, y, theta) [mm, mm, rad], physics and costs.
+
+    A transition fails (cost ``costs.step + costs.failure``) when the robot centre leaves the
+    workspace, and (cost ``costs.step + costs.shove``) when the step moves the object; the target
+    node is terminal (value 0).
+    """
+
+    grid: Grid = field(default_factory=workspace_approach_grid)
+    params: PhysicsParams = field(default_factory=PhysicsParams)
+    costs: Costs = field(default_factory=Costs)
+
+    def __post_init__(self) -> None:
+        _check_workspace_grid(self.grid, self.params)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "kind": "workspace-approach",
+            "grid": self.grid.describe(),
+            "params": self.params.as_dict(),
+            "costs": vars(self.costs),
+        }
+
+    def target_cell(self, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """Flat node index (N,) of the pre-push pose behind each object (touching it, facing the
+        goal): the nearest node, clipped to the grid."""
+        arrays = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (ox, oy, gx, gy))
+        ox, oy, gx, gy = np.broadcast_arrays(*arrays)
+        heading = np.arctan2(gy - oy, gx - ox)
+        d = self.params.contact_distance
+        pose = np.stack([ox - d * np.cos(heading), oy - d * np.sin(heading), np.mod(heading, 2 * math.pi)], axis=1)
+        return self.grid.snap(pose.reshape(-1, 3))
+
+    def modelled_object(self, cell: int) -> tuple[float, float]:
+        """Where the model puts the object for target ``cell``: touching a robot on that node, dead ahead [mm]."""
+        x, y, th = _node(self.grid, cell)
+        d = self.params.contact_distance
+        return (x + d * math.cos(th), y + d * math.sin(th))
+
+
+def _node(grid: Grid, cell: int) -> tuple[float, float, float]:
+    idx = grid.unravel(np.array([cell]))[0]
+    return tuple(float(a.nodes[i]) for a, i in zip(grid.axes, idx))  # type: ignore[return-value]
+
+
+def step_near_object(
+    params: PhysicsParams, rx: np.ndarray, ry: np.ndarray, th: np.ndarray, ox: float, oy: float, actions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``step_bodies`` of robots (N,) around one object at (ox, oy): (x, y, theta in [0, 2 pi), moved (N,)).
+
+    Far robots take one exact arc, near ones the contact substeps: split so that the far majority
+    does not wait on the near ones' substeps (each element's result is what it gets alone)."""
+    motions = make_motions(params)
+    n = rx.shape[0]
+    x1, y1, th1 = np.empty(n), np.empty(n), np.empty(n)
+    moved = np.zeros(n, dtype=bool)
+    gap = np.hypot(rx - ox, ry - oy) - params.contact_distance
+    near = gap < 2.0 * STEP_LENGTH + params.contact_tolerance  # > any motion's travel [mm]
+    for mask in (near, ~near):
+        if not mask.any():
+            continue
+        m = int(mask.sum())
+        ox0, oy0 = np.full(m, ox), np.full(m, oy)
+        wl, wr = motions[actions[mask], 0], motions[actions[mask], 1]
+        r = step_bodies(rx[mask], ry[mask], th[mask], ox0, oy0, wl, wr, params)
+        x1[mask], y1[mask], th1[mask] = r[0], r[1], np.mod(r[2], 2 * math.pi)
+        moved[mask] = np.hypot(r[3] - ox0, r[4] - oy0) > SHOVE_TOLERANCE
+    return x1, y1, th1, moved
+
+
+def build_workspace_approach_mdp(problem: WorkspaceApproachProblem, cell: int) -> MDPBuild:
+    """The snapped approach MDP towards target node ``cell`` (terminal, value 0), object modelled
+    by ``problem.modelled_object(cell)``; states in flat-index order, actions the 20 motions."""
+    g, params, costs = problem.grid, problem.params, problem.costs
+    if not (0 <= int(cell) < g.size):
+        raise ValueError(f"target cell {cell!r} outside the grid's {g.size} nodes")
+    ox, oy = problem.modelled_object(int(cell))
+    nodes = g.node_coords()
+    n_actions = make_motions(params).shape[0]
+    terminal = np.zeros(g.size, dtype=bool)
+    terminal[int(cell)] = True
+    succ = np.full((1, g.size, n_actions), g.size, dtype=np.int32)
+    cost = np.full((g.size, n_actions), costs.step, dtype=np.float32)
+    status = np.full((g.size, n_actions), INTERIOR, dtype=np.int8)
+    for a in range(n_actions):
+        x1, y1, th1, moved = step_near_object(params, nodes[:, 0], nodes[:, 1], nodes[:, 2], ox, oy, np.full(g.size, a))
+        out = np.asarray(outside_workspace(x1, y1, params), dtype=bool).reshape(-1)
+        fail = out | moved
+        st = np.where(fail, FAILURE, INTERIOR).astype(np.int8)
+        c = np.full(g.size, costs.step)
+        c[out & ~moved] += costs.failure
+        c[moved] += costs.shove
+        ok = ~fail
+        succ[0, ok, a] = g.snap(np.stack([x1[ok], y1[ok], th1[ok]], axis=1))
+        st[terminal] = SUCCESS
+        c[terminal] = 0.0
+        succ[0, terminal, a] = g.size
+        status[:, a], cost[:, a] = st, c
+    return MDPBuild(TabularMDP(succ, None, cost), status, terminal)
+
+
+class WorkspaceApproachPlanner:
+    """The paper-frame approach planner: one solved snapped DP per target cell, on demand.
+
+    Answers for batches of world states (robot x, y, theta, object x, y, goal x, y) [mm, rad],
+    each row towards its own target cell: ``value`` (the node's value: the snapped model's cost to
+    go [steps], 0 at the target, ``costs.failure`` outside the grid), ``cell_action``,
+    ``q_values`` / ``lookahead_action``, ``action(act, ...)``, ``at_target``. ``tables_solved``
+    counts the DPs solved or loaded by this planner (a changed target cell is a new one).
+    """
+
+    scheme = "snap"
+    interpolation = "snap"
+
+    def __init__(
+        self,
+        problem: WorkspaceApproachProblem | None = None,
+        tol: float = DEFAULT_TOL,
+        cache_dir: Path | None = None,
+        progress: bool = True,
+    ) -> None:
+        self.problem = problem or WorkspaceApproachProblem()
+        self.grid = self.problem.grid
+        self.motions = make_motions(self.problem.params)
+        self.tol = tol
+        self.cache_dir = cache_dir
+        self.progress = progress
+        self._tables: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self.tables_solved = 0
+        self.build_seconds = 0.0  # build + solve time of the tables this planner built (not loaded) [s]
+
+    def describe(self) -> dict[str, Any]:
+        """What every table of this planner is made from (its cache key without the target cell)."""
+        return {
+            **self.problem.describe(),
+            "scheme": self.scheme,
+            "motions": self.motions,
+            "tol": self.tol,
+            "preference": SNAP_ACTION_PREFERENCE,
+        }
+
+    def table(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
+        """(values (S,) float64 [steps], policy (S,) int64) of the DP towards target node ``cell``."""
+        cell = int(cell)
+        if cell in self._tables:
+            self._tables.move_to_end(cell)
+            return self._tables[cell]
+
+        def make() -> dict[str, np.ndarray]:
+            t0 = time.perf_counter()
+            built = build_workspace_approach_mdp(self.problem, cell)
+            sol = solve(built.mdp, tol=self.tol, action_order=SNAP_ACTION_PREFERENCE)
+            self.build_seconds += time.perf_counter() - t0
+            return {"values": sol.values.astype(np.float32), "policy": sol.policy.astype(np.int8)}
+
+        arrays, _ = cached_arrays(
+            "approach-ws", {**self.describe(), "target_cell": cell}, make, self.cache_dir, ("values", "policy")
+        )
+        values, policy = arrays["values"], arrays["policy"]
+        if values.shape != (self.grid.size,) or policy.shape != (self.grid.size,):
+            raise ValueError(f"workspace approach table of cell {cell}: wrong shape {values.shape}, {policy.shape}")
+        table = (values.astype(np.float64), policy.astype(np.int64))
+        self._tables[cell] = table
+        self.tables_solved += 1
+        if len(self._tables) > MEMO_TABLES:
+            self._tables.popitem(last=False)
+        return table
+
+    # -- states ------------------------------------------------------------------------------
+
+    @staticmethod
+    def _arrays(*values: Any) -> list[np.ndarray]:
+        return list(np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in values)))
+
+    def target_cells(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """The target cell (N,) of each state: the node of the pre-push pose behind its object."""
+        s = self._arrays(rx, ry, th, ox, oy, gx, gy)
+        return self.problem.target_cell(s[3], s[4], s[5], s[6])
+
+    def _robot_coords(self, rx: np.ndarray, ry: np.ndarray, th: np.ndarray) -> np.ndarray:
+        return np.stack([rx, ry, np.mod(th, 2 * math.pi)], axis=1)
+
+    def _per_cell(self, cells: np.ndarray, fill: Any) -> Any:
+        """Call ``fill(rows, values, policy)`` once per distinct target cell."""
+        for cell in np.unique(cells):
+            values, policy = self.table(int(cell))
+            fill(cells == cell, values, policy)
+
+    def at_target(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """True where the robot's node is its target cell (the approach's end)."""
+        s = self._arrays(rx, ry, th, ox, oy, gx, gy)
+        cells = self.problem.target_cell(s[3], s[4], s[5], s[6])
+        coords = self._robot_coords(s[0], s[1], s[2])
+        return np.asarray(self.grid.contains(coords) & (self.grid.snap(coords, CELL_TIE_TOLERANCE) == cells))
+
+    def _values_at(self, coords: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """The node value of each robot pose (N, 3) towards its target cell; failure cost off the grid."""
+        out = np.empty(coords.shape[0])
+        nodes = self.grid.snap(coords, CELL_TIE_TOLERANCE)
+
+        def fill(rows: np.ndarray, values: np.ndarray, policy: np.ndarray) -> None:
+            out[rows] = values[nodes[rows]]
+
+        self._per_cell(cells, fill)
+        out[~self.grid.contains(coords)] = self.problem.costs.failure
+        out[nodes == cells] = 0.0
+        return out
+
+    def value(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """V_approach [steps] of the state's node towards its target cell (the snapped model's)."""
+        s = self._arrays(rx, ry, th, ox, oy, gx, gy)
+        cells = self.problem.target_cell(s[3], s[4], s[5], s[6])
+        return self._values_at(self._robot_coords(s[0], s[1], s[2]), cells)
+
+    def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """The action stored at each robot's node in the DP of its current target cell."""
+        s = self._arrays(rx, ry, th, ox, oy, gx, gy)
+        cells = self.problem.target_cell(s[3], s[4], s[5], s[6])
+        nodes = self.grid.snap(self._robot_coords(s[0], s[1], s[2]), CELL_TIE_TOLERANCE)
+        out = np.empty(nodes.shape[0], dtype=np.int64)
+
+        def fill(rows: np.ndarray, values: np.ndarray, policy: np.ndarray) -> None:
+            out[rows] = policy[nodes[rows]]
+
+        self._per_cell(cells, fill)
+        return out
+
+    def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        """(N, A): each motion simulated exactly from the state (the real object), then step cost plus
+        the failure or shove cost, or the node value of the successor towards the same target cell."""
+        s = self._arrays(rx, ry, th, ox, oy, gx, gy)
+        n, na = s[0].shape[0], self.motions.shape[0]
+        cells = np.repeat(self.problem.target_cell(s[3], s[4], s[5], s[6]), na)
+        rep = [np.repeat(v, na) for v in s[:5]]
+        acts = np.tile(np.arange(na), n)
+        params, costs = self.problem.params, self.problem.costs
+        r = step_bodies(rep[0], rep[1], rep[2], rep[3], rep[4], self.motions[acts, 0], self.motions[acts, 1], params)
+        moved = np.hypot(r[3] - rep[3], r[4] - rep[4]) > SHOVE_TOLERANCE
+        out = np.asarray(outside_workspace(r[0], r[1], params), dtype=bool).reshape(-1)
+        q = np.full(n * na, costs.step)
+        q[moved] += costs.shove
+        q[out & ~moved] += costs.failure
+        ok = ~moved & ~out
+        if ok.any():
+            q[ok] += self._values_at(self._robot_coords(r[0][ok], r[1][ok], r[2][ok]), cells[ok])
+        return q.reshape(n, na)
+
+    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
+        return argmin_preferring(q, SNAP_ACTION_PREFERENCE).astype(np.int64)
+
+    def action(self, act: str, *state: Any) -> np.ndarray:
+        if act == "cell":
+            return self.cell_action(*state)
+        if act == "lookahead":
+            return self.lookahead_action(*state)
+        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
+
+
+class WorkspaceApproachPolicy(PlannerPolicy):
+    """The paper-frame approach planner as a policy (stateless; ``predict`` as every planner policy)."""
+
+    def __init__(self, approach: WorkspaceApproachPlanner, act: str = "cell") -> None:
+        super().__init__(act)
+        self.approach = approach
+
+    @property
+    def params(self) -> PhysicsParams:
+        return self.approach.problem.params
+
+    def choose(self, d: DecodedState) -> np.ndarray:
+        return self.approach.action(self.act, *state_args(d))
+
