@@ -1,0 +1,171 @@
+"""The paper-frame planners: the approach DP over (x, y, theta) of the workspace per target cell
+(``pushenv_planners.workspace``) and the paper's re-push rows built on it."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pushenv
+from pushenv.motions import STRAIGHT, make_motions
+from pushenv.physics import PhysicsParams, outside_workspace, step_bodies
+from pushenv.scenarios import paper_start
+from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.mdp import FAILURE, approach_grid
+from pushenv_planners.workspace import (
+    WorkspaceApproachPlanner,
+    WorkspaceApproachPolicy,
+    WorkspaceApproachProblem,
+    build_workspace_approach_mdp,
+    workspace_approach_grid,
+)
+
+PARAMS = PhysicsParams()
+MOTIONS = make_motions(PARAMS)
+GOAL = (200.0, 200.0)
+# A small grid on which the snapped 10 mm / 10 deg motions still leave their node (nodes 16.7 mm,
+# 15 deg apart; with 25 mm / 30 deg every motion would snap back to its own node).
+SMALL = table1_push_grid(xy_divisions=16, theta_divisions=24, phi_divisions=7)
+
+
+@pytest.fixture(scope="module")
+def table1(tmp_path_factory):
+    """The approach planner on Table 1's grid, its tables cached for this module."""
+    return WorkspaceApproachPlanner(cache_dir=tmp_path_factory.mktemp("ws-cache"), progress=False)
+
+
+def approach_rollout(planner, robot, obj, steps=150):
+    """Cell actions from robots (N, 3) towards objects (N, 2), the env's physics: (reached, left
+    the workspace, object moved) per row; a row stops at its target."""
+    rx, ry, th = (np.array(robot[:, i], dtype=float) for i in range(3))
+    ox, oy = (np.array(obj[:, i], dtype=float) for i in range(2))
+    ox0, oy0 = ox.copy(), oy.copy()
+    gx, gy = np.full(rx.shape, GOAL[0]), np.full(rx.shape, GOAL[1])
+    done = np.zeros(rx.shape, dtype=bool)
+    left = np.zeros(rx.shape, dtype=bool)
+    for _ in range(steps):
+        done |= planner.at_target(rx, ry, th, ox, oy, gx, gy)
+        if done.all():
+            break
+        a = planner.cell_action(rx, ry, th, ox, oy, gx, gy)
+        new = step_bodies(rx, ry, th, ox, oy, MOTIONS[a, 0], MOTIONS[a, 1], PARAMS)
+        rx, ry, th, ox, oy = (np.where(done, old, n) for old, n in zip((rx, ry, th, ox, oy), new))
+        left |= np.asarray(outside_workspace(rx, ry, PARAMS)) | np.asarray(outside_workspace(ox, oy, PARAMS))
+    return done, left, np.hypot(ox - ox0, oy - oy0) > 1e-6
+
+
+def test_the_approach_grid_is_table1_in_the_workspace():
+    grid = workspace_approach_grid()
+    assert grid.shape == (26, 26, 36) and grid.axes[:3] == table1_push_grid().axes[:3]
+    assert grid.axes[0].nodes[[0, -1]].tolist() == [0.0, 250.0] and math.isclose(grid.axes[2].nodes[4], math.radians(45))
+    with pytest.raises(ValueError, match="must span the workspace"):
+        WorkspaceApproachProblem(grid=approach_grid())  # the object-frame grid is no workspace grid
+
+
+def test_leaving_the_workspace_and_shoving_are_failures_of_the_model():
+    problem = WorkspaceApproachProblem(grid=workspace_approach_grid(SMALL))
+    cell = int(problem.target_cell(125.0, 125.0, *GOAL)[0])
+    built = build_workspace_approach_mdp(problem, cell)
+    nodes = problem.grid.node_coords()
+    ox, oy = problem.modelled_object(cell)
+    for a in range(MOTIONS.shape[0]):
+        rx, ry, _, ox1, oy1 = step_bodies(
+            nodes[:, 0], nodes[:, 1], nodes[:, 2], np.full(len(nodes), ox), np.full(len(nodes), oy),
+            MOTIONS[a, 0], MOTIONS[a, 1], PARAMS,
+        )
+        expected = np.asarray(outside_workspace(rx, ry, PARAMS)) | (np.hypot(ox1 - ox, oy1 - oy) > 1e-6)
+        expected[cell] = False  # the target is terminal
+        assert np.array_equal(built.status[:, a] == FAILURE, expected), a
+        assert np.all(built.mdp.costs[expected, a] == 401.0)
+    assert built.terminal_states.sum() == 1 and built.terminal_states[cell]
+
+
+def test_the_approach_near_a_wall_never_leaves_the_workspace(table1):
+    """Robots 10 mm from each wall, facing it, with a path to the target (value below a failure):
+    acting by the cell's action they never leave the workspace (the approach knows the walls)."""
+    robots = []
+    for c in (40.0, 125.0, 210.0):
+        robots += [(10.0, c, math.pi), (240.0, c, 0.0), (c, 10.0, -math.pi / 2), (c, 240.0, math.pi / 2)]
+    robot = np.array(robots)
+    obj = np.tile([125.0, 125.0], (len(robot), 1))
+    value = table1.value(robot[:, 0], robot[:, 1], robot[:, 2], obj[:, 0], obj[:, 1], *GOAL)
+    assert np.all(value < 100), "a path exists from every start"
+    reached, left, _ = approach_rollout(table1, robot, obj)
+    assert not left.any()
+    # The cell action may loop (the snapped scheme) or nudge the real object, which lies up to half a
+    # cell from the modelled one (the target then moves with it), but never takes the robot out.
+    assert reached.sum() >= len(robot) // 2
+
+
+@pytest.mark.parametrize("deg", [-10.0, 10.0])
+def test_the_approach_reaches_the_pre_push_target_from_the_paper_start(table1, deg):
+    """From the paper's start (70, 70) mm, 45 deg with the object touching at phi_0 = +-10 deg,
+    whose pre-push cell is another one, the approach arrives there without leaving the workspace."""
+    start = paper_start(math.radians(deg))
+    robot = np.array([start["robot"]])
+    obj = np.array([start["object"]])
+    assert not table1.at_target(*robot.T, *obj.T, *GOAL)[0]
+    reached, left, _ = approach_rollout(table1, robot, obj, steps=80)
+    assert reached[0] and not left[0]
+
+
+def test_a_changed_target_cell_replans(tmp_path):
+    """When the object moves to another target cell mid-episode the planner acts on that cell's DP."""
+    grid = workspace_approach_grid(SMALL)
+    planner = WorkspaceApproachPlanner(WorkspaceApproachProblem(grid=grid), cache_dir=tmp_path, progress=False)
+    robot = (30.0, 200.0, 0.0)
+    first, second = (150.0, 100.0), (100.0, 150.0)
+    cells = [int(planner.problem.target_cell(*o, *GOAL)[0]) for o in (first, second)]
+    assert cells[0] != cells[1]
+    a1 = planner.cell_action(*robot, *first, *GOAL)
+    a2 = planner.cell_action(*robot, *second, *GOAL)
+    assert planner.tables_solved == 2
+    node = int(grid.snap(np.array([robot]))[0])
+    assert a1[0] == planner.table(cells[0])[1][node] and a2[0] == planner.table(cells[1])[1][node]
+    assert a1[0] != a2[0]  # another target, another plan from the same pose
+    v1 = planner.value(*robot, *first, *GOAL)[0]
+    v2 = planner.value(*robot, *second, *GOAL)[0]
+    assert v1 != v2
+    # A second planner on the same cache loads the tables (same values), and a corrupt file is rebuilt.
+    files = sorted(tmp_path.glob("approach-ws-*.npz"))
+    assert len(files) == 2
+    files[0].write_bytes(b"not an npz")
+    again = WorkspaceApproachPlanner(WorkspaceApproachProblem(grid=grid), cache_dir=tmp_path, progress=False)
+    assert again.value(*robot, *first, *GOAL)[0] == v1 and again.value(*robot, *second, *GOAL)[0] == v2
+
+
+def test_the_repush_policy_replans_when_its_target_cell_moves(tmp_path):
+    """The re-push policy's approach phase follows the object: shoved to another target cell, the
+    next action is that cell's plan."""
+    kwargs = {"push_grid": SMALL}
+    policy = pushenv.policies.make("push-only", "paper", cache_dir=tmp_path, progress=False, **kwargs)
+    assert isinstance(policy.approach, WorkspaceApproachPolicy)
+    planner = policy.approach.approach
+    from pushenv.observation import APPROACH, encode
+
+    robot = (30.0, 200.0, 0.0)
+    state = None
+    actions = []
+    for obj in ((150.0, 100.0), (100.0, 150.0)):
+        obs = encode(*(np.array([v]) for v in (*robot, *obj, *GOAL)), np.array([APPROACH]), np.float32)
+        a, state = policy.predict(obs, state=state, episode_start=np.array([state is None]))
+        actions.append(int(a[0]))
+        assert actions[-1] == int(planner.cell_action(*robot, *obj, *GOAL)[0])
+    assert actions[0] != actions[1] and planner.tables_solved == 2
+
+
+def test_the_push_dp_delivers_from_phi0_zero(tmp_path):
+    """push-only (the paper's push DP on Table 1's grid, walls as failures) from phi_0 = 0."""
+    policy = pushenv.policies.make("push-only", "paper", cache_dir=tmp_path, progress=False)
+    env = gym.make(pushenv.ENV_ID, scenario="paper")
+    obs, _ = env.reset(seed=0, options=paper_start(0.0))
+    state, start = None, np.array([True])
+    for step in range(1, 60):
+        a, state = policy.predict(obs, state=state, episode_start=start)
+        start = np.array([False])
+        obs, _, terminated, truncated, info = env.step(int(a))
+        if terminated or truncated:
+            break
+    assert terminated and info["is_success"] and step <= 20
+    assert int(a) == STRAIGHT  # straight on the goal line to the end
