@@ -353,4 +353,3 @@ class WorkspaceApproachPolicy(PlannerPolicy):
 
     def choose(self, d: DecodedState) -> np.ndarray:
         return self.approach.action(self.act, *state_args(d))
-

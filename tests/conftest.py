@@ -40,6 +40,13 @@ def paper_frame_kwargs(kwargs):
     return {k: v for k, v in kwargs.items() if k != "approach_grid"}
 
 
+def kwargs_for(name, kwargs):
+    """``kwargs`` as the policy id ``name`` takes them (``paper_frame_kwargs`` for a paper-frame id)."""
+    from pushenv import policies
+
+    return paper_frame_kwargs(kwargs) if policies.spec(name).kwargs.get("approach_frame") == "workspace" else kwargs
+
+
 def coarse_planner_ids(monkeypatch, kwargs):
     """Every planner id of ``pushenv.policies`` (families too) builds on ``kwargs``' grids: the
     registry is data, so the specs are replaced for the test (monkeypatch undoes it)."""

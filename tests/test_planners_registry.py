@@ -18,8 +18,9 @@ from pushenv.observation import OBS_SIZE, decode
 from pushenv_planners.grid import table1_push_grid
 from pushenv_planners.mdp import approach_grid
 from pushenv_planners.repush import RepushPolicy
+from conftest import kwargs_for
 
-FAMILY_EXAMPLES = ["fixed-7.5", "fixed-12.5-best"]  # names of the fixed-<deg>[-best] families
+FAMILY_EXAMPLES = ["fixed-7.5", "fixed-7.5-object-frame", "fixed-12.5-best"]  # the fixed-<deg>[...] families
 PLANNER_IDS = [i for i in policies.ids() if str(policies.spec(i).entry_point).startswith("pushenv_planners.")]
 NAMES = PLANNER_IDS + FAMILY_EXAMPLES
 
@@ -37,7 +38,10 @@ def test_the_registry_lists_every_planner_and_the_family():
     assert {"approach", "push", "approach-push", "repush", "repush-best", "push-only", "fixed-10"} <= set(NAMES)
     assert all(policies.spec(name).entry_point == policies.spec("repush").entry_point for name in FAMILY_EXAMPLES)
     assert policies.spec("fixed-12.5-best").kwargs == {"rule": "fixed", "best": True, "deg": 12.5}
-    assert policies.spec("fixed-10").kwargs == {"rule": "fixed", "deg": 10.0, "best": False}  # listed: as the family's
+    paper_frame = {"rule": "fixed", "deg": 10.0, "best": False, "approach_frame": "workspace"}
+    assert policies.spec("fixed-10").kwargs == paper_frame  # listed: as the family's
+    assert policies.spec("fixed-10-object-frame").kwargs == {**paper_frame, "approach_frame": "object"}
+    assert policies.spec("fixed-10.5").kwargs == {**paper_frame, "deg": 10.5}
     for bad in ("fixed-07.5", "fixed-10.0", "fixed-95", "fixed-"):
         with pytest.raises(ValueError, match=rf"policy '{bad}': not a valid name of the form fixed-<deg>"):
             policies.spec(bad)
@@ -64,7 +68,7 @@ BAD_OBSERVATIONS = {
 
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_refuses_bad_observations_as_decode_does(name, coarse):
-    policy = policies.make(name, "paper", **coarse)
+    policy = policies.make(name, "paper", **kwargs_for(name, coarse))
     good = _observations(1)[0]
     for what, damage in BAD_OBSERVATIONS.items():
         bad = damage(good)
@@ -77,7 +81,7 @@ def test_predict_refuses_bad_observations_as_decode_does(name, coarse):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_shapes_for_any_batch_size_and_state(name, coarse):
-    policy = policies.make(name, "paper", **coarse)
+    policy = policies.make(name, "paper", **kwargs_for(name, coarse))
     obs = _observations(5)
     stateful = isinstance(policy, RepushPolicy)
     singles = []
@@ -159,7 +163,7 @@ def solve_kwargs(tmp_path_factory):
 def test_every_planner_solves_the_paper_starts_it_claims(name, solve_kwargs):
     protocol = get_protocol("paper-small")
     assert [e.label for e in protocol.episodes] == [f"phi0={phi0:+.0f}deg" for phi0 in PAPER_SMALL_PHI0]
-    policy = policies.make(name, protocol.scenario, **solve_kwargs)
+    policy = policies.make(name, protocol.scenario, **kwargs_for(name, solve_kwargs))
     results = run_episodes(policy, name, protocol.scenario, list(enumerate(protocol.episodes)), noise=protocol.noise)
     solved = [k for k, r in enumerate(results) if r.success]
     claimed = claimed_starts(name)
@@ -198,11 +202,11 @@ def test_the_physics_parameters_reach_every_planner(name, coarse):
     from pushenv.physics import PhysicsParams
 
     params = PhysicsParams(object_radius=18.0)
-    policy = policies.make(name, "paper", params=params, **coarse)
+    policy = policies.make(name, "paper", params=params, **kwargs_for(name, coarse))
     if isinstance(policy, RepushPolicy):
         assert policy.params == params  # equal: the planners are memoized by their problem
         assert policy.push.push.problem.params == params and policy.approach.approach.problem.params == params
-        default = policies.make(name, "paper", **coarse)
+        default = policies.make(name, "paper", **kwargs_for(name, coarse))
         assert default.params == PhysicsParams() and default.push is not policy.push
     else:
         assert policy.push.problem.params == params and policy.approach.problem.params == params

@@ -58,7 +58,8 @@ def approach_rollout(planner, robot, obj, steps=150):
 def test_the_approach_grid_is_table1_in_the_workspace():
     grid = workspace_approach_grid()
     assert grid.shape == (26, 26, 36) and grid.axes[:3] == table1_push_grid().axes[:3]
-    assert grid.axes[0].nodes[[0, -1]].tolist() == [0.0, 250.0] and math.isclose(grid.axes[2].nodes[4], math.radians(45))
+    assert grid.axes[0].nodes[[0, -1]].tolist() == [0.0, 250.0]
+    assert math.isclose(grid.axes[2].nodes[4], math.radians(45))  # the start heading is a node
     with pytest.raises(ValueError, match="must span the workspace"):
         WorkspaceApproachProblem(grid=approach_grid())  # the object-frame grid is no workspace grid
 
@@ -71,8 +72,14 @@ def test_leaving_the_workspace_and_shoving_are_failures_of_the_model():
     ox, oy = problem.modelled_object(cell)
     for a in range(MOTIONS.shape[0]):
         rx, ry, _, ox1, oy1 = step_bodies(
-            nodes[:, 0], nodes[:, 1], nodes[:, 2], np.full(len(nodes), ox), np.full(len(nodes), oy),
-            MOTIONS[a, 0], MOTIONS[a, 1], PARAMS,
+            nodes[:, 0],
+            nodes[:, 1],
+            nodes[:, 2],
+            np.full(len(nodes), ox),
+            np.full(len(nodes), oy),
+            MOTIONS[a, 0],
+            MOTIONS[a, 1],
+            PARAMS,
         )
         expected = np.asarray(outside_workspace(rx, ry, PARAMS)) | (np.hypot(ox1 - ox, oy1 - oy) > 1e-6)
         expected[cell] = False  # the target is terminal
@@ -160,12 +167,13 @@ def test_the_push_dp_delivers_from_phi0_zero(tmp_path):
     policy = pushenv.policies.make("push-only", "paper", cache_dir=tmp_path, progress=False)
     env = gym.make(pushenv.ENV_ID, scenario="paper")
     obs, _ = env.reset(seed=0, options=paper_start(0.0))
-    state, start = None, np.array([True])
-    for step in range(1, 60):
+    state, start, steps = None, np.array([True]), 0
+    for _ in range(60):
+        steps += 1
         a, state = policy.predict(obs, state=state, episode_start=start)
         start = np.array([False])
         obs, _, terminated, truncated, info = env.step(int(a))
         if terminated or truncated:
             break
-    assert terminated and info["is_success"] and step <= 20
+    assert terminated and info["is_success"] and steps <= 20
     assert int(a) == STRAIGHT  # straight on the goal line to the end

@@ -1,0 +1,189 @@
+"""The paper's Table 2 in the paper's frame, beside the paper's numbers, and what each stated choice moves.
+
+    python -m scripts.paper_table2 [--out docs/results] [--skip-ablations]
+
+Runs the paper's rows (``repush``, ``fixed-20``, ``fixed-10``, ``push-only``: the paper-frame
+planners, docs/planners.md "The paper's frame") on the ``paper`` protocol (Table 2's 21 starts)
+and on ``paper-offgrid`` (50 starts of the same phi_0 range that are not whole degrees), then on
+``paper`` once per ablation, each changing one stated choice of that section. Writes
+``paper-table2.md`` and ``paper-table2.json`` (rates, 95 % Wilson intervals, mean steps over
+successes as Table 2 counts them). Episodes are seeded and the planners deterministic: a second
+run gives the same numbers (the planners' disk cache only saves time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from pushenv.evaluation.protocols import get_protocol
+from pushenv.evaluation.runner import run_episodes
+from pushenv.evaluation.stats import wilson_interval
+from pushenv.io import atomic_write_json, atomic_write_text
+from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.mdp import Costs
+from pushenv_planners.repush import RepushConfig, make_repush_policy
+
+ROWS = ("repush", "fixed-20", "fixed-10", "push-only")  # Table 2's order, push-only added
+PAPER = {  # Table 2: successes of 21, printed rate, mean steps
+    "repush": (15, "71.4 % (15/21)", 50.4),
+    "fixed-20": (11, "52.4 % (11/21)", 74.3),
+    "fixed-10": (10, "57.1 % (10/21)", 52.2),
+}
+TARGETS = {"repush": (11, 18), "fixed-20": (7, 15), "fixed-10": (6, 15)}  # the paper's 95 % Wilson intervals, of 21
+COMMAND = "python -m scripts.paper_table2"
+
+
+def _paper_config(**changes: Any) -> RepushConfig:
+    """The paper variant's eq. 9 settings for the paper scenario (``default_config``) with ``changes``."""
+    return RepushConfig(goal=(200.0, 200.0), r_max=250.0, **changes)
+
+
+# One stated choice changed at a time: (name, what changes, keyword arguments of the policies).
+ABLATIONS: tuple[tuple[str, str, Callable[[], dict[str, Any]]], ...] = (
+    (
+        "theta-nodes-0",
+        "grid node placement: theta nodes at 0, 10, ..., 350 deg (the start heading a rounding tie)",
+        lambda: {"push_grid": table1_push_grid(theta_offset=0.0)},
+    ),
+    (
+        "failure-100",
+        "value of a failure: 1 + 100 steps (leaving the workspace, shoving) instead of 1 + 400",
+        lambda: {"costs": Costs(failure=100.0, shove=100.0)},
+    ),
+    (
+        "eq9-horizon-5",
+        "eq. 9: particle sets pushed 5 steps per backup instead of 1 (repush only)",
+        lambda: {"config": _paper_config(horizon=5)},
+    ),
+    (
+        "eq9-d-simulated",
+        "eq. 9: d(psi) simulated with the approach planner instead of its values (repush only)",
+        lambda: {"config": _paper_config(reapproach="simulated")},
+    ),
+)
+
+
+def _summary(results: list[Any]) -> dict[str, Any]:
+    n = len(results)
+    wins = [r for r in results if r.success]
+    low, high = wilson_interval(len(wins), n)
+    return {
+        "episodes": n,
+        "successes": len(wins),
+        "rate": len(wins) / n,
+        "wilson95": [low, high],
+        "mean_steps_successes": (sum(r.steps for r in wins) / len(wins)) if wins else None,
+        "left_workspace": sum(r.failure for r in results),
+        "step_limit": sum(r.truncated for r in results),
+        "solved": [r.label for r in results if r.success],
+    }
+
+
+def run_rows(protocol_name: str, rows: tuple[str, ...], **kwargs: Any) -> dict[str, Any]:
+    """Each row's summary on a protocol (rows built with ``kwargs``; ``config`` only for repush)."""
+    protocol = get_protocol(protocol_name)
+    episodes = list(enumerate(protocol.episodes))
+    out = {}
+    for name in rows:
+        extra = dict(kwargs)
+        if name != "repush":
+            extra.pop("config", None)
+        policy = make_repush_policy(name, protocol.scenario, progress=False, **extra)
+        out[name] = _summary(run_episodes(policy, name, protocol.scenario, episodes))
+    return out
+
+
+def _pct(s: dict[str, Any]) -> str:
+    low, high = s["wilson95"]
+    return f"{100 * s['rate']:.1f} % ({s['successes']}/{s['episodes']}) [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def _steps(s: dict[str, Any]) -> str:
+    return "-" if s["mean_steps_successes"] is None else f"{s['mean_steps_successes']:.1f}"
+
+
+def _within(name: str, s: dict[str, Any]) -> str:
+    if name not in TARGETS:
+        return "-"
+    lo, hi = TARGETS[name]
+    return "yes" if lo <= s["successes"] <= hi else ("no (above)" if s["successes"] > hi else "no (below)")
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    lines = [
+        "# Table 2 in the paper's frame",
+        "",
+        f"Regenerate: `{COMMAND}` (writes this file and `paper-table2.json`; "
+        f"{doc['seconds']:.0f} s on the 2-core machine, tables cached). The planners: docs/planners.md, "
+        '"The paper\'s frame" (every choice the paper leaves open, written down before these runs).',
+        "",
+        "## `paper`: the paper's 21 starts (phi_0 = -10, -9, ..., 10 deg)",
+        "",
+        "| row | ours: success [95 % Wilson] | ours: mean steps (successes) | paper: success | paper: mean steps "
+        "| paper's interval (of 21) | inside | left workspace | step limit |",
+        "|---|---|---:|---|---:|---|---|---:|---:|",
+    ]
+    for name, s in doc["paper"].items():
+        paper = PAPER.get(name)
+        target = TARGETS.get(name)
+        lines.append(
+            f"| `{name}` | {_pct(s)} | {_steps(s)} | {paper[1] if paper else '-'} | "
+            f"{paper[2] if paper else '-'} | {f'{target[0]}..{target[1]}' if target else '-'} | "
+            f"{_within(name, s)} | {s['left_workspace']} | {s['step_limit']} |"
+        )
+    lines += [
+        "",
+        "## `paper-offgrid`: 50 starts of the same range, not whole degrees",
+        "",
+        "| row | success [95 % Wilson] | mean steps (successes) | left workspace | step limit |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for name, s in doc["paper-offgrid"].items():
+        lines.append(f"| `{name}` | {_pct(s)} | {_steps(s)} | {s['left_workspace']} | {s['step_limit']} |")
+    if doc.get("ablations"):
+        lines += [
+            "",
+            "## One stated choice changed at a time (`paper`, successes of 21)",
+            "",
+            "| change | " + " | ".join(f"`{n}`" for n in ROWS) + " |",
+            "|---|" + "---:|" * len(ROWS),
+            "| none (the stated choices) | " + " | ".join(str(doc["paper"][n]["successes"]) for n in ROWS) + " |",
+        ]
+        for ab in doc["ablations"]:
+            cells = [str(ab["rows"][n]["successes"]) if n in ab["rows"] else "=" for n in ROWS]
+            lines.append(f"| {ab['what']} | " + " | ".join(cells) + " |")
+        lines += ["", "(`=`: the change does not reach that row; its count is the stated one.)"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("docs/results"))
+    parser.add_argument("--skip-ablations", action="store_true")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    doc: dict[str, Any] = {"command": COMMAND, "paper_table2": PAPER, "targets": TARGETS}
+    for protocol in ("paper", "paper-offgrid"):
+        doc[protocol] = run_rows(protocol, ROWS)
+        print(protocol, {n: s["successes"] for n, s in doc[protocol].items()}, flush=True)
+    doc["ablations"] = []
+    if not args.skip_ablations:
+        for name, what, kwargs in ABLATIONS:
+            rows = ("repush",) if name.startswith("eq9") else ROWS
+            result = run_rows("paper", rows, **kwargs())
+            doc["ablations"].append({"name": name, "what": what, "rows": result})
+            print(name, {n: s["successes"] for n, s in result.items()}, flush=True)
+    doc["seconds"] = time.perf_counter() - t0
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(args.out / "paper-table2.json", doc)
+    atomic_write_text(args.out / "paper-table2.md", markdown(doc))
+    print(f"wrote {args.out / 'paper-table2.md'} in {doc['seconds']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
