@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import paper_frame_kwargs
 
 from pushenv.evaluation.manifest import check_folder
 from pushenv.evaluation.protocols import get_protocol
@@ -85,9 +86,10 @@ def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_plan
     policies.ids()
     monkeypatch.setattr(policies, "registry", dict(policies.registry))
     factory = "pushenv_planners.repush.factory:repush_policy"
-    policies.register("test-repush", factory, rule="repush", **coarse_planners)
-    policies.register("test-fixed-10", factory, rule="fixed", deg=10.0, **coarse_planners)
-    policies.register("test-push-only", factory, rule="push-only", **coarse_planners)
+    planners = paper_frame_kwargs(coarse_planners)  # the paper-frame rows: the approach grid is the push grid's
+    policies.register("test-repush", factory, rule="repush", **planners)
+    policies.register("test-fixed-10", factory, rule="fixed", deg=10.0, **planners)
+    policies.register("test-push-only", factory, rule="push-only", **planners)
     out = tmp_path / "results"
     names = ["test-repush", "test-fixed-10", "test-push-only"]
     args = ["--protocols", "paper-small", "--policies", *names, "--out", str(out), "--workers", "1", "--no-progress"]

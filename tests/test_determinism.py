@@ -218,12 +218,15 @@ def repush_rollout(name: str, scenario: str, cache_dir: str, num_envs: int = 4, 
     from pushenv_planners.repush import make_repush_policy
 
     push_grid = table1_push_grid if scenario == "paper" else goal_push_grid
+    # The paper-frame rows take their approach grid from the push grid (Table 1), on which the
+    # snapped 10 mm / 10 deg motions must still leave their node (16.7 mm, 15 deg).
     coarse = {
-        "push_grid": push_grid(xy_divisions=11, theta_divisions=12, phi_divisions=7),
-        "approach_grid": approach_grid(xy_divisions=25, theta_divisions=12),
+        "push_grid": push_grid(xy_divisions=16, theta_divisions=24, phi_divisions=7),
         "cache_dir": Path(cache_dir),
         "progress": False,
     }
+    if name.endswith("-best") or name.endswith("-object-frame"):
+        coarse["approach_grid"] = approach_grid(xy_divisions=25, theta_divisions=12)
     policy = make_repush_policy(name, scenario, **coarse)
     venv = gym.make_vec(pushenv.ENV_ID, num_envs=num_envs, scenario=scenario)
     obs, _ = venv.reset(seed=31)

@@ -8,6 +8,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import kwargs_for
 
 import pushenv  # noqa: F401  (registers the env)
 import pushenv_planners
@@ -18,7 +19,6 @@ from pushenv.observation import OBS_SIZE, decode
 from pushenv_planners.grid import table1_push_grid
 from pushenv_planners.mdp import approach_grid
 from pushenv_planners.repush import RepushPolicy
-from conftest import kwargs_for
 
 FAMILY_EXAMPLES = ["fixed-7.5", "fixed-7.5-object-frame", "fixed-12.5-best"]  # the fixed-<deg>[...] families
 PLANNER_IDS = [i for i in policies.ids() if str(policies.spec(i).entry_point).startswith("pushenv_planners.")]

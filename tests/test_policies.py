@@ -8,6 +8,7 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import kwargs_for
 
 import pushenv
 import pushenv.policies
@@ -78,7 +79,7 @@ def every_kind_of_policy(coarse):
     """A built-in, planners of each family (coarse grids) and a shipped agent."""
     built = {"straight": build_policy(PolicyRequest("straight"), "paper")}
     for name in ("approach-push", "repush-best", "fixed-10", "push-only-best"):
-        built[name] = build_policy(PolicyRequest(name, tuple(coarse.items())), "paper")
+        built[name] = build_policy(PolicyRequest(name, tuple(kwargs_for(name, coarse).items())), "paper")
     for name in ("ppo", "dqn"):
         built[name] = build_policy(PolicyRequest(name), "paper")
     return built
