@@ -4,9 +4,11 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
 
 - Policies by id through ``pushenv.policies`` (``pushenv.policies.make("repush-best", "paper")``):
   ``"approach"``, ``"push"``, ``"approach-push"``, the re-push policies of ``pushenv_planners.repush``
-  (``"repush"``, ``"repush-best"``, ``"push-only"``, ``"fixed-10"``, ... and the ``fixed-<deg>[-best]``
-  families), registered by ``pushenv_planners.registration``; each an SB3-style policy
-  (``pushenv.policies.BasePolicy``) with ``predict(obs, state=None, episode_start=None, deterministic=True)``.
+  (``"repush"``, ``"push-only"``, ``"fixed-10"``, ...: the paper's planners in the paper's frame;
+  ``"repush-object-frame"``, ...: the approach in the object's frame; ``"repush-best"``, ...: ours;
+  and the ``fixed-<deg>[-object-frame|-best]`` families), registered by ``pushenv_planners.registration``;
+  each an SB3-style policy (``pushenv.policies.BasePolicy``) with
+  ``predict(obs, state=None, episode_start=None, deterministic=True)``.
   kwargs: ``scheme`` ("interp" | "snap"), ``act`` ("lookahead" | "cell"), ``push_grid``,
   ``approach_grid``, ``frame`` ("absolute" for the paper's fixed goal, "goal" for any goal;
   default by scenario), ``costs``, ``params``, ``cache_dir``, ``progress``. The paper's
@@ -20,6 +22,9 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
   ``step_bodies``; ``cell_action(...)``, ``lookahead_action(...)``, ``action(act, ...)``.
 - ``ApproachPlanner``: the same methods for V_approach (object's frame, goal along +x; 0 in the
   target box around the pre-push pose), plus ``at_target(...)``.
+- ``WorkspaceApproachPlanner`` (``pushenv_planners.workspace``): the paper-frame approach, one snapped
+  DP over (x, y, theta) of the workspace per target cell (the pre-push pose's node), walls and
+  shoving as failures, solved on demand and cached; the same methods (``load_workspace_approach_planner``).
 - From ``pushenv_planners.repush``: ``MAX_FIXED_DEG``, ``fixed_threshold``, ``fixed_threshold_name``,
   ``is_repush_policy_name``.
 - Lower levels: ``pushenv_planners.grid`` (Grid, snapping, multilinear/Kuhn weights), ``pushenv_planners.mdp``
@@ -31,11 +36,17 @@ API summary (everything vectorized over batches of states given as arrays; mm, r
 from __future__ import annotations
 
 from pushenv_planners.grid import Axis, Grid, table1_approach_grid, table1_push_grid
-from pushenv_planners.loading import load_approach_planner, load_planners, load_push_planner
+from pushenv_planners.loading import (
+    load_approach_planner,
+    load_planners,
+    load_push_planner,
+    load_workspace_approach_planner,
+)
 from pushenv_planners.mdp import ApproachProblem, Costs, PushProblem, approach_grid, goal_push_grid
 from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 from pushenv_planners.policy import ApproachPolicy, ApproachPushPolicy, PlannerPolicy, PushPolicy
 from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name, is_repush_policy_name
+from pushenv_planners.workspace import WorkspaceApproachPlanner, WorkspaceApproachPolicy, WorkspaceApproachProblem
 
 __all__ = [
     "ACT_MODES",
@@ -51,6 +62,9 @@ __all__ = [
     "PushPlanner",
     "PushPolicy",
     "PushProblem",
+    "WorkspaceApproachPlanner",
+    "WorkspaceApproachPolicy",
+    "WorkspaceApproachProblem",
     "approach_grid",
     "fixed_threshold",
     "fixed_threshold_name",
@@ -59,6 +73,7 @@ __all__ = [
     "load_approach_planner",
     "load_planners",
     "load_push_planner",
+    "load_workspace_approach_planner",
     "table1_approach_grid",
     "table1_push_grid",
 ]
