@@ -39,7 +39,7 @@ from pushenv.physics import PhysicsParams, outside_workspace, step_bodies
 from pushenv_planners.cache import cached_arrays
 from pushenv_planners.grid import Axis, Grid, table1_push_grid
 from pushenv_planners.mdp import FAILURE, INTERIOR, SHOVE_TOLERANCE, SUCCESS, Costs, MDPBuild
-from pushenv_planners.planner import ACT_MODES, CELL_TIE_TOLERANCE, DEFAULT_TOL, SNAP_ACTION_PREFERENCE
+from pushenv_planners.planner import ACT_MODES, CELL_TIE_TOLERANCE, DEFAULT_TOL, action_preference
 from pushenv_planners.policy import PlannerPolicy, state_args
 from pushenv_planners.value_iteration import TabularMDP, argmin_preferring, solve
 
@@ -92,9 +92,12 @@ class WorkspaceApproachProblem:
     grid: Grid = field(default_factory=workspace_approach_grid)
     params: PhysicsParams = field(default_factory=PhysicsParams)
     costs: Costs = field(default_factory=Costs)
+    standoff: float = 0.0  # gap [mm] between the bodies at the target pose (0: touching)
 
     def __post_init__(self) -> None:
         _check_workspace_grid(self.grid, self.params)
+        if not (isinstance(self.standoff, (int, float)) and math.isfinite(self.standoff) and self.standoff >= 0):
+            raise ValueError(f"WorkspaceApproachProblem.standoff must be a finite gap >= 0 mm, got {self.standoff!r}")
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -102,22 +105,25 @@ class WorkspaceApproachProblem:
             "grid": self.grid.describe(),
             "params": self.params.as_dict(),
             "costs": vars(self.costs),
+            "standoff": float(self.standoff),
         }
 
     def target_cell(self, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        """Flat node index (N,) of the pre-push pose behind each object (touching it, facing the
-        goal): the nearest node, clipped to the grid."""
+        """Flat node index (N,) of the pre-push pose behind each object (touching it, or ``standoff``
+        short of it, facing the goal): the nearest node, clipped to the grid (a pose outside the
+        workspace has no node: the wall's nearest one stands for it, and no approach reaches it)."""
         arrays = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (ox, oy, gx, gy))
         ox, oy, gx, gy = np.broadcast_arrays(*arrays)
         heading = np.arctan2(gy - oy, gx - ox)
-        d = self.params.contact_distance
+        d = self.params.contact_distance + self.standoff
         pose = np.stack([ox - d * np.cos(heading), oy - d * np.sin(heading), np.mod(heading, 2 * math.pi)], axis=1)
         return self.grid.snap(pose.reshape(-1, 3))
 
     def modelled_object(self, cell: int) -> tuple[float, float]:
-        """Where the model puts the object for target ``cell``: touching a robot on that node, dead ahead [mm]."""
+        """Where the model puts the object for target ``cell``: dead ahead of a robot on that node,
+        touching it (or ``standoff`` beyond) [mm]."""
         x, y, th = _node(self.grid, cell)
-        d = self.params.contact_distance
+        d = self.params.contact_distance + self.standoff
         return (x + d * math.cos(th), y + d * math.sin(th))
 
 
@@ -219,7 +225,7 @@ class WorkspaceApproachPlanner:
             "scheme": self.scheme,
             "motions": self.motions,
             "tol": self.tol,
-            "preference": SNAP_ACTION_PREFERENCE,
+            "preference": action_preference(self.scheme),
         }
 
     def table(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
@@ -232,7 +238,7 @@ class WorkspaceApproachPlanner:
         def make() -> dict[str, np.ndarray]:
             t0 = time.perf_counter()
             built = build_workspace_approach_mdp(self.problem, cell)
-            sol = solve(built.mdp, tol=self.tol, action_order=SNAP_ACTION_PREFERENCE)
+            sol = solve(built.mdp, tol=self.tol, action_order=action_preference(self.scheme))
             self.build_seconds += time.perf_counter() - t0
             return {"values": sol.values.astype(np.float32), "policy": sol.policy.astype(np.int8)}
 
@@ -330,7 +336,7 @@ class WorkspaceApproachPlanner:
 
     def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         q = self.q_values(rx, ry, th, ox, oy, gx, gy)
-        return argmin_preferring(q, SNAP_ACTION_PREFERENCE).astype(np.int64)
+        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
 
     def action(self, act: str, *state: Any) -> np.ndarray:
         if act == "cell":

@@ -14,8 +14,9 @@ run gives the same numbers (the planners' disk cache only saves time).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +24,12 @@ from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
 from pushenv.evaluation.stats import wilson_interval
 from pushenv.io import atomic_write_json, atomic_write_text
+from pushenv_planners import loading, planner
 from pushenv_planners.grid import table1_push_grid
+from pushenv_planners.loading import make_planner_policy
 from pushenv_planners.mdp import Costs
 from pushenv_planners.repush import RepushConfig, make_repush_policy
+from pushenv_planners.workspace import WorkspaceApproachPlanner, WorkspaceApproachPolicy, WorkspaceApproachProblem
 
 ROWS = ("repush", "fixed-20", "fixed-10", "push-only")  # Table 2's order, push-only added
 PAPER = {  # Table 2: successes of 21, printed rate, mean steps
@@ -42,6 +46,30 @@ def _paper_config(**changes: Any) -> RepushConfig:
     return RepushConfig(goal=(200.0, 200.0), r_max=250.0, **changes)
 
 
+def _standoff_planners(kind: str, scenario: str, **kwargs: Any) -> Any:
+    """The paper's planners with the approach's target one step (10 mm) short of contact."""
+    if kind != "workspace-approach":
+        return make_planner_policy(kind, scenario, **kwargs)
+    problem = WorkspaceApproachProblem(standoff=10.0)
+    return WorkspaceApproachPolicy(WorkspaceApproachPlanner(problem, cache_dir=kwargs.get("cache_dir")), kwargs["act"])
+
+
+@contextlib.contextmanager
+def _plain_tie_order() -> Iterator[None]:
+    """Both snapped DPs and their cell actions with the interpolated scheme's tie order
+    (``ACTION_PREFERENCE``: straight, then the gentler arcs, so +-5 deg before +-10 deg) instead of
+    ``SNAP_ACTION_PREFERENCE``; the solved planners of the process are forgotten before and after
+    (the disk cache keys every table by its order)."""
+    stated = planner.SNAP_ACTION_PREFERENCE
+    loading._MEMO.clear()
+    planner.SNAP_ACTION_PREFERENCE = planner.ACTION_PREFERENCE
+    try:
+        yield
+    finally:
+        planner.SNAP_ACTION_PREFERENCE = stated
+        loading._MEMO.clear()
+
+
 # One stated choice changed at a time: (name, what changes, keyword arguments of the policies).
 ABLATIONS: tuple[tuple[str, str, Callable[[], dict[str, Any]]], ...] = (
     (
@@ -53,6 +81,16 @@ ABLATIONS: tuple[tuple[str, str, Callable[[], dict[str, Any]]], ...] = (
         "failure-100",
         "value of a failure: 1 + 100 steps (leaving the workspace, shoving) instead of 1 + 400",
         lambda: {"costs": Costs(failure=100.0, shove=100.0)},
+    ),
+    (
+        "target-10mm-short",
+        "pre-push target: the node of the pose 10 mm short of contact (then the closing step) instead of at contact",
+        lambda: {"make_planner": _standoff_planners},
+    ),
+    (
+        "ties-gentle-first",
+        "tie-breaking: straight, then the gentler arcs (+-5 before +-10 deg), turns, backward, in both DPs",
+        lambda: {"tie_order": _plain_tie_order},
     ),
     (
         "eq9-horizon-5",
@@ -84,16 +122,19 @@ def _summary(results: list[Any]) -> dict[str, Any]:
 
 
 def run_rows(protocol_name: str, rows: tuple[str, ...], **kwargs: Any) -> dict[str, Any]:
-    """Each row's summary on a protocol (rows built with ``kwargs``; ``config`` only for repush)."""
+    """Each row's summary on a protocol (rows built with ``kwargs``; ``config`` only for repush;
+    ``tie_order``: a context manager the rows are built and run in)."""
     protocol = get_protocol(protocol_name)
     episodes = list(enumerate(protocol.episodes))
+    context = kwargs.pop("tie_order", contextlib.nullcontext)
     out = {}
-    for name in rows:
-        extra = dict(kwargs)
-        if name != "repush":
-            extra.pop("config", None)
-        policy = make_repush_policy(name, protocol.scenario, progress=False, **extra)
-        out[name] = _summary(run_episodes(policy, name, protocol.scenario, episodes))
+    with context():
+        for name in rows:
+            extra = dict(kwargs)
+            if name != "repush":
+                extra.pop("config", None)
+            policy = make_repush_policy(name, protocol.scenario, progress=False, **extra)
+            out[name] = _summary(run_episodes(policy, name, protocol.scenario, episodes))
     return out
 
 

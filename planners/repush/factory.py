@@ -41,7 +41,8 @@ def _planner_of(policy: Any) -> Any:
 
 
 def _planner_identity(planner_policy: Any) -> dict[str, Any]:
-    """What a planner policy's solved table is: its problem, scheme, act and a hash of its values."""
+    """What a planner policy's solved table is: its problem, scheme, act and hashes of its values
+    and stored policy (for the workspace approach: its planner's description)."""
     ident: dict[str, Any] = {"type": type(planner_policy).__name__}
     planner = _planner_of(planner_policy)
     if isinstance(planner_policy, WorkspaceApproachPolicy):
@@ -53,6 +54,8 @@ def _planner_identity(planner_policy: Any) -> dict[str, Any]:
         ident["problem"] = planner.problem.describe()
         ident["scheme"] = planner.scheme
         ident["values_sha256"] = hashlib.sha256(np.ascontiguousarray(planner.values).tobytes()).hexdigest()
+        # The particles are pushed by the policy, which equal values leave to the tie order.
+        ident["policy_sha256"] = hashlib.sha256(np.ascontiguousarray(planner.policy).tobytes()).hexdigest()
     return ident
 
 
