@@ -22,7 +22,7 @@ from typing import Any
 
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
-from pushenv.evaluation.stats import wilson_interval
+from pushenv.evaluation.stats import discordant_pairs, mcnemar_exact, wilson_interval
 from pushenv.io import atomic_write_json, atomic_write_text
 from pushenv_planners import loading, planner
 from pushenv_planners.grid import table1_push_grid
@@ -118,7 +118,18 @@ def _summary(results: list[Any]) -> dict[str, Any]:
         "left_workspace": sum(r.failure for r in results),
         "step_limit": sum(r.truncated for r in results),
         "solved": [r.label for r in results if r.success],
+        "outcomes": [bool(r.success) for r in results],
     }
+
+
+def _mcnemar(rows: dict[str, Any]) -> dict[str, Any]:
+    """``repush`` against each other row on the same episodes: discordant pairs and the exact p."""
+    out = {}
+    for name, s in rows.items():
+        if name != "repush":
+            a_only, b_only = discordant_pairs(rows["repush"]["outcomes"], s["outcomes"])
+            out[name] = {"repush_only": a_only, "other_only": b_only, "p": mcnemar_exact(a_only, b_only)}
+    return out
 
 
 def run_rows(protocol_name: str, rows: tuple[str, ...], **kwargs: Any) -> dict[str, Any]:
@@ -164,6 +175,10 @@ def markdown(doc: dict[str, Any]) -> str:
         "",
         "## `paper`: the paper's 21 starts (phi_0 = -10, -9, ..., 10 deg)",
         "",
+        "Mean steps are over the successful episodes (Table 2's \"Average steps required to reach the goal "
+        "region\"); the paper's interval is the 95 % Wilson interval of its rate, in successes of 21 "
+        "(`fixed-10`: of either reading, 10/21 or the printed 57.1 % = 12/21).",
+        "",
         "| row | ours: success [95 % Wilson] | ours: mean steps (successes) | paper: success | paper: mean steps "
         "| paper's interval (of 21) | inside | left workspace | step limit |",
         "|---|---|---:|---|---:|---|---|---:|---:|",
@@ -185,6 +200,16 @@ def markdown(doc: dict[str, Any]) -> str:
     ]
     for name, s in doc["paper-offgrid"].items():
         lines.append(f"| `{name}` | {_pct(s)} | {_steps(s)} | {s['left_workspace']} | {s['step_limit']} |")
+    lines += [
+        "",
+        "`repush` against each row on the same episodes (exact McNemar; discordant pairs repush-only / row-only):",
+        "",
+    ]
+    for protocol in ("paper", "paper-offgrid"):
+        tests = ", ".join(
+            f"`{n}` {t['repush_only']}/{t['other_only']}, p = {t['p']:.2g}" for n, t in doc["mcnemar"][protocol].items()
+        )
+        lines.append(f"- `{protocol}`: {tests}")
     if doc.get("ablations"):
         lines += [
             "",
@@ -210,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     doc: dict[str, Any] = {"command": COMMAND, "paper_table2": PAPER, "targets": TARGETS}
     for protocol in ("paper", "paper-offgrid"):
         doc[protocol] = run_rows(protocol, ROWS)
+        doc.setdefault("mcnemar", {})[protocol] = _mcnemar(doc[protocol])
         print(protocol, {n: s["successes"] for n, s in doc[protocol].items()}, flush=True)
     doc["ablations"] = []
     if not args.skip_ablations:
