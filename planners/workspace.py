@@ -132,6 +132,12 @@ def _node(grid: Grid, cell: int) -> tuple[float, float, float]:
     return tuple(float(a.nodes[i]) for a, i in zip(grid.axes, idx))  # type: ignore[return-value]
 
 
+def _near(params: PhysicsParams, rx: np.ndarray, ry: np.ndarray, ox: float, oy: float) -> np.ndarray:
+    """Robots that may touch the object within one step (a gap below any motion's travel)."""
+    gap = np.hypot(rx - ox, ry - oy) - params.contact_distance
+    return np.asarray(gap < 2.0 * STEP_LENGTH + params.contact_tolerance)
+
+
 def step_near_object(
     params: PhysicsParams, rx: np.ndarray, ry: np.ndarray, th: np.ndarray, ox: float, oy: float, actions: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -143,8 +149,7 @@ def step_near_object(
     n = rx.shape[0]
     x1, y1, th1 = np.empty(n), np.empty(n), np.empty(n)
     moved = np.zeros(n, dtype=bool)
-    gap = np.hypot(rx - ox, ry - oy) - params.contact_distance
-    near = gap < 2.0 * STEP_LENGTH + params.contact_tolerance  # > any motion's travel [mm]
+    near = _near(params, rx, ry, ox, oy)
     for mask in (near, ~near):
         if not mask.any():
             continue
@@ -155,6 +160,19 @@ def step_near_object(
         x1[mask], y1[mask], th1[mask] = r[0], r[1], np.mod(r[2], 2 * math.pi)
         moved[mask] = np.hypot(r[3] - ox0, r[4] - oy0) > SHOVE_TOLERANCE
     return x1, y1, th1, moved
+
+
+def free_arcs(params: PhysicsParams, theta_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The robot's step from the origin at each heading node and motion with no object in reach:
+    (dx, dy, new heading in [0, 2 pi)), each (n_theta, A). ``step_bodies`` of a robot out of the
+    object's reach is one exact arc, x + chord cos(mid), so a robot at (x, y) lands at
+    (x + dx, y + dy) to the last bit (translation invariance; ``tests/test_planners_workspace.py``)."""
+    motions = make_motions(params)
+    th, act = np.meshgrid(theta_nodes, np.arange(motions.shape[0]), indexing="ij")
+    far = np.full(th.shape, 1e6)  # the object out of reach of every motion [mm]
+    zero = np.zeros(th.shape)
+    r = step_bodies(zero, zero, th, far, far, motions[act, 0], motions[act, 1], params)
+    return r[0], r[1], np.mod(r[2], 2 * math.pi)
 
 
 def build_workspace_approach_mdp(problem: WorkspaceApproachProblem, cell: int) -> MDPBuild:
@@ -171,8 +189,19 @@ def build_workspace_approach_mdp(problem: WorkspaceApproachProblem, cell: int) -
     succ = np.full((1, g.size, n_actions), g.size, dtype=np.int32)
     cost = np.full((g.size, n_actions), costs.step, dtype=np.float32)
     status = np.full((g.size, n_actions), INTERIOR, dtype=np.int8)
+    # Out of the object's reach a step is a translated arc (``free_arcs``); near it, the physics.
+    theta_index = g.unravel(np.arange(g.size))[:, 2]
+    dx, dy, dth = free_arcs(params, g.axes[2].nodes)
+    near = _near(params, nodes[:, 0], nodes[:, 1], ox, oy)
     for a in range(n_actions):
-        x1, y1, th1, moved = step_near_object(params, nodes[:, 0], nodes[:, 1], nodes[:, 2], ox, oy, np.full(g.size, a))
+        x1 = nodes[:, 0] + dx[theta_index, a]
+        y1 = nodes[:, 1] + dy[theta_index, a]
+        th1 = dth[theta_index, a]
+        moved = np.zeros(g.size, dtype=bool)
+        xn, yn, thn, mn = step_near_object(
+            params, nodes[near, 0], nodes[near, 1], nodes[near, 2], ox, oy, np.full(int(near.sum()), a)
+        )
+        x1[near], y1[near], th1[near], moved[near] = xn, yn, thn, mn
         out = np.asarray(outside_workspace(x1, y1, params), dtype=bool).reshape(-1)
         fail = out | moved
         st = np.where(fail, FAILURE, INTERIOR).astype(np.int8)

@@ -177,3 +177,24 @@ def test_the_push_dp_delivers_from_phi0_zero(tmp_path):
             break
     assert terminated and info["is_success"] and steps <= 20
     assert int(a) == STRAIGHT  # straight on the goal line to the end
+
+
+def test_the_translated_build_equals_the_physics_on_every_node():
+    """The build steps far robots by translated arcs (``free_arcs``): the same successors, to the
+    last bit, as ``step_bodies`` on every node with the modelled object."""
+    from pushenv_planners.workspace import step_near_object
+
+    problem = WorkspaceApproachProblem()
+    cell = int(problem.target_cell(120.0, 140.0, *GOAL)[0])
+    built = build_workspace_approach_mdp(problem, cell)
+    g = problem.grid
+    nodes = g.node_coords()
+    ox, oy = problem.modelled_object(cell)
+    for a in (0, 6, 9, 13, 19):  # a turn, straight, arcs both ways, backward
+        x1, y1, th1, moved = step_near_object(PARAMS, nodes[:, 0], nodes[:, 1], nodes[:, 2], ox, oy, np.full(g.size, a))
+        out = np.asarray(outside_workspace(x1, y1, PARAMS))
+        ok = ~(out | moved)
+        ok[cell] = False
+        expected = g.snap(np.stack([x1[ok], y1[ok], th1[ok]], axis=1))
+        assert np.array_equal(built.mdp.successors[0, ok, a], expected), a
+        assert np.array_equal(built.status[:, a] == FAILURE, (out | moved) & (np.arange(g.size) != cell)), a
