@@ -52,7 +52,7 @@ __all__ = [
     "workspace_approach_grid",
 ]
 
-MEMO_TABLES = 256  # solved target cells kept in memory per planner (about 100 KB each on Table 1's grid)
+MEMO_TABLES = 256  # solved target cells kept in memory per planner (120 KB each on Table 1's grid: 31 MB)
 
 
 def workspace_approach_grid(push_grid: Grid | None = None, workspace_size: float = 250.0) -> Grid:
@@ -258,7 +258,8 @@ class WorkspaceApproachPlanner:
         }
 
     def table(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
-        """(values (S,) float64 [steps], policy (S,) int64) of the DP towards target node ``cell``."""
+        """(values (S,) float32 [steps], policy (S,) int8) of the DP towards target node ``cell``
+        (the snapped values are whole steps or inf: float32 holds them exactly)."""
         cell = int(cell)
         if cell in self._tables:
             self._tables.move_to_end(cell)
@@ -277,7 +278,7 @@ class WorkspaceApproachPlanner:
         values, policy = arrays["values"], arrays["policy"]
         if values.shape != (self.grid.size,) or policy.shape != (self.grid.size,):
             raise ValueError(f"workspace approach table of cell {cell}: wrong shape {values.shape}, {policy.shape}")
-        table = (values.astype(np.float64), policy.astype(np.int64))
+        table = (np.asarray(values, dtype=np.float32), np.asarray(policy, dtype=np.int8))
         self._tables[cell] = table
         self.tables_solved += 1
         if len(self._tables) > MEMO_TABLES:

@@ -32,6 +32,7 @@ from pushenv_planners.repush import RepushConfig, make_repush_policy
 from pushenv_planners.workspace import WorkspaceApproachPlanner, WorkspaceApproachPolicy, WorkspaceApproachProblem
 
 ROWS = ("repush", "fixed-20", "fixed-10", "push-only")  # Table 2's order, push-only added
+OBJECT_FRAME_ROWS = tuple(f"{name}-object-frame" for name in ROWS)  # for reference: the approach in the object's frame
 PAPER = {  # Table 2: successes of 21, printed rate, mean steps
     "repush": (15, "71.4 % (15/21)", 50.4),
     "fixed-20": (11, "52.4 % (11/21)", 74.3),
@@ -142,7 +143,7 @@ def run_rows(protocol_name: str, rows: tuple[str, ...], **kwargs: Any) -> dict[s
     with context():
         for name in rows:
             extra = dict(kwargs)
-            if name != "repush":
+            if not name.startswith("repush"):
                 extra.pop("config", None)
             policy = make_repush_policy(name, protocol.scenario, progress=False, **extra)
             out[name] = _summary(run_episodes(policy, name, protocol.scenario, episodes))
@@ -210,6 +211,17 @@ def markdown(doc: dict[str, Any]) -> str:
             f"`{n}` {t['repush_only']}/{t['other_only']}, p = {t['p']:.2g}" for n, t in doc["mcnemar"][protocol].items()
         )
         lines.append(f"- `{protocol}`: {tests}")
+    lines += [
+        "",
+        "For reference, the same rows with the approach in the object's frame (the walls not modelled; "
+        "the push DP and eq. 9 the same):",
+        "",
+        "| row | `paper` | `paper-offgrid` |",
+        "|---|---|---|",
+    ]
+    for name in OBJECT_FRAME_ROWS:
+        cells = [_pct(doc["object_frame"][p][name]) for p in ("paper", "paper-offgrid")]
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     if doc.get("ablations"):
         lines += [
             "",
@@ -233,10 +245,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     doc: dict[str, Any] = {"command": COMMAND, "paper_table2": PAPER, "targets": TARGETS}
+    doc["object_frame"] = {}
     for protocol in ("paper", "paper-offgrid"):
         doc[protocol] = run_rows(protocol, ROWS)
         doc.setdefault("mcnemar", {})[protocol] = _mcnemar(doc[protocol])
         print(protocol, {n: s["successes"] for n, s in doc[protocol].items()}, flush=True)
+        doc["object_frame"][protocol] = run_rows(protocol, OBJECT_FRAME_ROWS)
     doc["ablations"] = []
     if not args.skip_ablations:
         for name, what, kwargs in ABLATIONS:
