@@ -12,6 +12,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import kwargs_for
 
 import pushenv  # noqa: F401  (registers the envs)
 from pushenv import policies
@@ -174,7 +175,7 @@ def _every_id() -> list[str]:
 def test_every_policy_is_a_base_policy_with_sb3_shapes(name: str, coarse: dict) -> None:
     if name in AGENTS:
         pytest.importorskip("stable_baselines3")
-    kwargs = coarse if str(policies.spec(name).entry_point).startswith("pushenv_planners.") else {}
+    kwargs = kwargs_for(name, coarse) if str(policies.spec(name).entry_point).startswith("pushenv_planners.") else {}
     policy = policies.make(name, "paper", **kwargs)
     assert isinstance(policy, policies.BasePolicy) and policy.batched
     obs = _observation()
