@@ -52,7 +52,9 @@ __all__ = [
     "workspace_approach_grid",
 ]
 
-MEMO_TABLES = 256  # solved target cells kept in memory per planner (120 KB each on Table 1's grid: 31 MB)
+# Solved target cells kept in memory per planner (120 KB each on Table 1's grid: 123 MB), more than
+# a lockstep batch of 500 episodes needs at once (one cell each).
+MEMO_TABLES = 1024
 
 
 def workspace_approach_grid(push_grid: Grid | None = None, workspace_size: float = 250.0) -> Grid:
@@ -300,10 +302,15 @@ class WorkspaceApproachPlanner:
         return np.stack([rx, ry, np.mod(th, 2 * math.pi)], axis=1)
 
     def _per_cell(self, cells: np.ndarray, fill: Any) -> Any:
-        """Call ``fill(rows, values, policy)`` once per distinct target cell."""
-        for cell in np.unique(cells):
-            values, policy = self.table(int(cell))
-            fill(cells == cell, values, policy)
+        """Call ``fill(rows, values, policy)`` once per distinct target cell, ``rows`` the indices
+        of its states (grouped by one sort: a lockstep batch of hundreds of episodes has as many cells)."""
+        order = np.argsort(cells, kind="stable")
+        ordered = cells[order]
+        starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(cells) else np.zeros(0, np.int64)
+        ends = np.r_[starts[1:], len(cells)].astype(np.int64)
+        for start, end in zip(starts, ends):
+            values, policy = self.table(int(ordered[start]))
+            fill(order[start:end], values, policy)
 
     def at_target(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """True where the robot's node is its target cell (the approach's end)."""
