@@ -171,7 +171,8 @@ def markdown(doc: dict[str, Any]) -> str:
         "# Table 2 in the paper's frame",
         "",
         f"Regenerate: `{COMMAND}` (writes this file and `paper-table2.json`; "
-        f"{doc['seconds']:.0f} s on the 2-core machine, tables cached). The planners: docs/planners.md, "
+        f"{doc['seconds']:.0f} s on the 2-core machine with the planners' tables cached, about 6 min from an "
+        "empty cache). The planners: docs/planners.md, "
         '"The paper\'s frame" (every choice the paper leaves open, written down before these runs).',
         "",
         "## `paper`: the paper's 21 starts (phi_0 = -10, -9, ..., 10 deg)",

@@ -282,3 +282,18 @@ def test_mcnemar_exact_at_large_counts_agrees_with_scipys_binomial_test(a_only: 
     p = mcnemar_exact(a_only, b_only)
     assert 0.0 <= p <= 1.0
     assert p == pytest.approx(expected, rel=1e-8, abs=1e-300)
+
+
+def test_paper_offgrid_draws_seeded_angles_of_the_paper_range_off_whole_degrees():
+    import math
+
+    from pushenv.evaluation.protocols import OFFGRID_MIN_GAP, get_protocol, offgrid_angles
+    from pushenv.scenarios import paper_start
+
+    protocol = get_protocol("paper-offgrid")
+    angles = offgrid_angles()
+    assert len(protocol) == len(angles) == 50 and angles == offgrid_angles()  # seeded: the same every time
+    assert all(-10.0 <= d <= 10.0 and abs(d - round(d)) >= OFFGRID_MIN_GAP for d in angles)
+    assert [e.seed for e in protocol.episodes] == list(range(100, 150))
+    assert protocol.episodes[0].options == paper_start(math.radians(angles[0])) and protocol.scenario == "paper"
+    assert offgrid_angles(5, seed=1) != angles[:5]
