@@ -261,6 +261,9 @@ def test_results_page_gets_a_title_and_lifted_headings():
     assert source[0].splitlines()[0] == "# Protocol `noisy`"
     assert "\n## `noisy`: a table\n" in source[0] and "\n### detail\n" in source[0]
     assert "\n### not a heading\n" in source[0]  # code is left alone
+    other = ["### a table\n"]
+    pushenv_docs.lift_results_page(None, "results/costs", other)
+    assert other == ["# Results: `costs`\n\n## a table\n"]
     titled = ["# A page\n\n## Part\n"]
     pushenv_docs.lift_results_page(None, "results/float32", titled)
     assert titled == ["# A page\n\n## Part\n"]

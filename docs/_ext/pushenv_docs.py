@@ -4,8 +4,9 @@
   that object's docstring as Markdown (the env page is ``PushEnv``'s docstring, Gymnasium-style:
   ``## Description``, ``## Action Space``, ...), with its doctest lines in a ``pycon`` block.
 - The tables under ``results/`` are written by the commands (``pushenv-compare``, ...) and start
-  at ``###``, or with a paragraph: each gets a page title from its file name and its headings
-  lifted to start at ``##``, in the text Sphinx reads (the files stay as the commands wrote them).
+  at ``###``, or with a paragraph: each without a title of its own gets one from its file name
+  (a protocol's: "Protocol `noisy`") and its headings lifted to start at ``##``, in the text
+  Sphinx reads (the files stay as the commands wrote them).
 - ``<!-- toctree: unlisted -->`` in the index becomes a toctree "More" of the top-level pages
   that no toctree of the index names, so that a new page is in the navigation (and the build,
   whose warnings are errors, does not fail on a page in no toctree) before it gets its place;
@@ -35,6 +36,13 @@ RESULTS_TITLES = {
     "thresholds-paper": "Fixed thresholds against eq. 9, the paper's discretization",
     "thresholds-2000": "Fixed thresholds against eq. 9, 2,000 episodes per noise level",
 }
+
+
+def protocol_names() -> set[str]:
+    """The evaluator's protocol names (a results table named after one is that protocol's)."""
+    from pushenv.evaluation.protocols import protocol_names as names
+
+    return set(names())
 
 
 def resolve(dotted: str) -> Any:
@@ -122,7 +130,7 @@ def lift_results_page(app: Any, docname: str, source: list[str]) -> None:
             line = line[shift:]
         lines.append(line)
     stem = docname.split("/", 1)[1]
-    title = RESULTS_TITLES.get(stem, f"Protocol `{stem}`")
+    title = RESULTS_TITLES.get(stem) or (f"Protocol `{stem}`" if stem in protocol_names() else f"Results: `{stem}`")
     source[0] = f"# {title}\n\n" + "\n".join(lines) + "\n"
 
 
