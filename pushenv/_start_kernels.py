@@ -1,7 +1,14 @@
-"""The random scenario's rejection test, compiled (numba): private to ``pushenv.scenarios``.
+"""The random scenario's rejection sampler, compiled (numba): private to ``pushenv.scenarios``.
 
 A file of its own: it calls no kernel of another file, so numba's per-file cache cannot keep a
 stale copy of one (see ``pushenv._kernels``). IEEE arithmetic, libm's ``sqrt``, as there.
+
+``random_starts`` draws from numpy generators inside compiled code through their bit
+generators' C interface (``BitGenerator.ctypes``: the ``next_double`` function and the state
+address, numpy's documented way to use a bit generator from numba), passed as integers at each
+call, so nothing process-specific is frozen into the cache. ``Generator.random(k)`` fills its k
+values with the same ``next_double`` calls, so the draws, and the generator's state after them,
+are those of one ``rng.random(k)`` per try.
 """
 
 from __future__ import annotations
@@ -9,7 +16,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from pushenv._kernels import B, F, _nt
+import numba
+import numpy as np
+from llvmlite import ir
+from numba.extending import intrinsic
+
+from pushenv._kernels import B, F, N, _nt
 from pushenv._kernels import jit as _jit  # the decorator only: no kernel of that file is called here
 
 START = _nt.UniTuple(F, 7)  # a start: robot x, y, theta, object x, y, goal x, y [mm, rad]
@@ -78,3 +90,51 @@ def random_try(u: Any, free_goal: bool, free_object: bool, free_robot: bool, fix
     if (free_robot or free_object) and _distance(rx, ry, ox, oy) < contact_distance + min_gap:
         return False, start
     return True, start
+
+
+@intrinsic
+def _next_double(typingctx: Any, function: Any, state: Any) -> Any:
+    """``next_double(state)`` of a bit generator: a call of the C function at address ``function``
+    with the state at address ``state`` (both from ``BitGenerator.ctypes``), a double in [0, 1)."""
+    signature = _nt.float64(_nt.intp, _nt.intp)
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        pointer = ir.IntType(8).as_pointer()
+        function_type = ir.FunctionType(ir.DoubleType(), [pointer])
+        call = builder.inttoptr(args[0], function_type.as_pointer())
+        return builder.call(call, [builder.inttoptr(args[1], pointer)])
+
+    return signature, codegen
+
+
+# The GIL stays held: the generators' states are written in place, as numpy does under its lock.
+@numba.njit(
+    [N(_nt.intp[::1], _nt.intp[::1], B, B, B, START, _nt.UniTuple(F, 5), F, F, N, F[:, ::1])],
+    cache=True, fastmath=False, nogil=False,
+)  # fmt: skip
+def random_starts(functions: Any, states: Any, free_goal: bool, free_object: bool, free_robot: bool, fixed: Any,
+                  limits: Any, contact_distance: float, size: float, max_tries: int, out: Any) -> int:  # fmt: skip
+    """The random scenario's rejection sampler for several generators: row j of ``out`` (robot
+    x, y, theta, object x, y, goal x, y [mm, rad]) from the generator of ``functions[j]``,
+    ``states[j]`` (its ``next_double`` and state addresses), in order.
+
+    Each try draws the free parts' coordinates (``random_try``'s order) and tests them with
+    ``random_try``, at most ``max_tries`` tries per row. Returns -1, or the first row j that found
+    no start (rows after it untouched, their generators not drawn from).
+    """
+    n_draws = 2 * free_goal + 2 * free_object + 3 * free_robot
+    u = np.zeros(7)
+    for j in range(out.shape[0]):
+        found = False
+        for _ in range(max_tries):
+            for q in range(n_draws):
+                u[q] = _next_double(functions[j], states[j])
+            accepted, start = random_try(u, free_goal, free_object, free_robot, fixed, limits, contact_distance, size)
+            if accepted:
+                for c in range(7):
+                    out[j, c] = start[c]
+                found = True
+                break
+        if not found:
+            return j
+    return -1

@@ -11,15 +11,16 @@ the object not in the goal.
 
 from __future__ import annotations
 
+import ctypes
 import math
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from pushenv._start_kernels import pre_push_point as _pre_push_point
-from pushenv._start_kernels import random_try as _random_try
+from pushenv._start_kernels import random_starts as _random_starts
 from pushenv.params import NoiseConfig, PhysicsParams
 from pushenv.physics import object_in_goal, outside_workspace
 
@@ -37,16 +38,33 @@ class Start:
 
 
 Sampler = Callable[[np.random.Generator, Mapping[str, Any], PhysicsParams], Start]
+# The starts of several generators at once, one row (robot x, y, theta, object x, y, goal x, y)
+# per generator, each drawn as ``Sampler`` draws it.
+RowSampler = Callable[[Sequence[np.random.Generator], Mapping[str, Any], PhysicsParams], np.ndarray]
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named start distribution with its noise level."""
+    """A named start distribution with its noise level.
+
+    ``sample_rows`` (optional) samples the starts of several generators in one call, each
+    generator drawn from exactly as ``sample`` draws it (the vector env's resets use it).
+    """
 
     name: str
     sample: Sampler = field(repr=False)
     noise: NoiseConfig = NoiseConfig()
     description: str = ""
+    sample_rows: RowSampler | None = field(default=None, repr=False)
+
+    def sample_many(
+        self, rngs: Sequence[np.random.Generator], fixed: Mapping[str, Any], params: PhysicsParams
+    ) -> np.ndarray:
+        """(len(rngs), 7) starts, row j from ``rngs[j]``: ``sample_rows``, else ``sample`` per generator."""
+        if self.sample_rows is not None:
+            return self.sample_rows(rngs, fixed, params)
+        starts = [self.sample(rng, fixed, params) for rng in rngs]
+        return np.array([(*s.robot, *s.object, *s.goal) for s in starts], dtype=np.float64).reshape(-1, 7)
 
 
 # -- paper (§5.1) -----------------------------------------------------------------------------
@@ -101,29 +119,59 @@ RANDOM_LIMITS = (GOAL_MARGIN, OBJECT_MARGIN, ROBOT_MARGIN, MIN_OBJECT_GOAL, MIN_
 _NOTHING_FIXED = (0.0,) * 7
 
 
-def _sample_random(rng: np.random.Generator, fixed: Mapping[str, Any], params: PhysicsParams) -> Start:
-    """Rejection sampling; a constraint is imposed only where it involves a sampled part.
+_FUNCTIONS: dict[type, int] = {}  # next_double's address per bit generator class of numpy's own
+_NUMPY_BIT_GENERATORS = (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937, np.random.Philox, np.random.SFC64)
 
-    One generator call per try, ``rng.random(k)`` for the k free coordinates (goal x, y, object
-    x, y, robot x, y, theta, in that order), tested by the compiled ``_random_try``.
+
+def _addresses(rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+    """The generators' ``next_double`` and state addresses (``BitGenerator.ctypes``), as the
+    compiled sampler takes them."""
+    functions = np.empty(len(rngs), dtype=np.intp)
+    states = np.empty(len(rngs), dtype=np.intp)
+    for j, rng in enumerate(rngs):
+        bits = rng.bit_generator
+        interface = bits.ctypes
+        kind = type(bits)
+        function = _FUNCTIONS.get(kind)
+        if function is None:
+            function = ctypes.cast(interface.next_double, ctypes.c_void_p).value
+            if kind in _NUMPY_BIT_GENERATORS:  # one C function per class: looked up once
+                _FUNCTIONS[kind] = function
+        functions[j], states[j] = function, interface.state_address
+    return functions, states
+
+
+def _random_rows(rngs: Sequence[np.random.Generator], fixed: Mapping[str, Any], params: PhysicsParams) -> np.ndarray:
+    """Rejection sampling, one start per generator (``random_starts``, compiled); a constraint is
+    imposed only where it involves a sampled part.
+
+    Each try draws the k free coordinates (goal x, y, object x, y, robot x, y, theta, in that
+    order) as one ``rng.random(k)`` would, and tests them with the compiled ``random_try``.
     """
     free_goal, free_object, free_robot = ("goal" not in fixed), ("object" not in fixed), ("robot" not in fixed)
-    n_draws = 2 * free_goal + 2 * free_object + 3 * free_robot
     given: tuple[float, ...] = _NOTHING_FIXED
     if fixed:  # the fixed parts as a start (the free ones are placeholders)
         robot, obj = fixed.get("robot", (0.0, 0.0, 0.0)), fixed.get("object", (0.0, 0.0))
         given = tuple(map(float, (*robot, *obj, *fixed.get("goal", (0.0, 0.0)))))
     reach, size = float(params.contact_distance), float(params.workspace_size)
-    for _ in range(MAX_TRIES):
-        u = rng.random(n_draws)
-        accepted, s = _random_try(u, free_goal, free_object, free_robot, given, RANDOM_LIMITS, reach, size)
-        if accepted:
-            return Start(robot=(s[0], s[1], s[2]), object=(s[3], s[4]), goal=(s[5], s[6]))
-    raise ValueError(
-        f"no solvable random start exists with the fixed options {sorted(fixed)}: "
-        f"the object must be >= {MIN_OBJECT_GOAL} mm from the goal, the robot >= {MIN_GAP} mm from "
-        "the object, and the pre-push pose inside the workspace"
+    functions, states = _addresses(rngs)
+    out = np.empty((len(rngs), 7))
+    bad = _random_starts(
+        functions, states, free_goal, free_object, free_robot, given, RANDOM_LIMITS, reach, size, MAX_TRIES, out
     )
+    if bad >= 0:
+        raise ValueError(
+            f"no solvable random start exists with the fixed options {sorted(fixed)}: "
+            f"the object must be >= {MIN_OBJECT_GOAL} mm from the goal, the robot >= {MIN_GAP} mm from "
+            "the object, and the pre-push pose inside the workspace"
+        )
+    return out
+
+
+def _sample_random(rng: np.random.Generator, fixed: Mapping[str, Any], params: PhysicsParams) -> Start:
+    """One random start from ``rng`` (``_random_rows`` of one generator)."""
+    s = _random_rows((rng,), fixed, params)[0].tolist()
+    return Start(robot=(s[0], s[1], s[2]), object=(s[3], s[4]), goal=(s[5], s[6]))
 
 
 NOISY_DEFAULT = NoiseConfig(wheel_slip_std=0.05, push_deflection_std=math.radians(5.0))
@@ -138,12 +186,14 @@ SCENARIOS: dict[str, Scenario] = {
         "random",
         _sample_random,
         description="robot pose, object and goal uniform with margins; needs approach and push",
+        sample_rows=_random_rows,
     ),
     "noisy": Scenario(
         "noisy",
         _sample_random,
         NOISY_DEFAULT,
         description="random, with 5 % wheel slip and 5 deg push deflection (std, per step)",
+        sample_rows=_random_rows,
     ),
 }
 

@@ -42,7 +42,7 @@ from pushenv.motions import N_MOTIONS
 from pushenv.observation import INDEX, MODE_NAMES, OBS_SIZE
 from pushenv.params import DEFAULT_MAX_EPISODE_STEPS, NoiseConfig, PhysicsParams
 from pushenv.render import draw_state
-from pushenv.scenarios import check_start, validate_options
+from pushenv.scenarios import Start, check_start, validate_options
 from pushenv.world import NO_NOISE, WorldParams, noise_factors
 
 _MODE_NAMES = np.array(MODE_NAMES, dtype=object)
@@ -341,14 +341,15 @@ class PushVectorEnv(VectorEnv):
         """
         if index.size == 0:
             return
-        sample, physics = self.world.scenario.sample, self.params
-        starts = [sample(self._rng(i), fixed, physics) for i in index.tolist()]
-        rows = np.array([(*s.robot, *s.object, *s.goal) for s in starts], dtype=np.float64)
+        physics = self.params
+        rows = self.world.scenario.sample_many([self._rng(i) for i in index.tolist()], fixed, physics)
         k = physics.kernel_constants
         bad = K.first_bad_start(rows, k)  # check_start's test of all of them in one compiled call
         if bad >= 0:
-            check_start(starts[bad], physics, fixed)  # its message, naming the reset options
-            raise AssertionError(f"start {starts[bad]} failed the compiled start check but not check_start")
+            row = rows[bad].tolist()
+            start = Start(robot=(row[0], row[1], row[2]), object=(row[3], row[4]), goal=(row[5], row[6]))
+            check_start(start, physics, fixed)  # its message, naming the reset options
+            raise AssertionError(f"start {start} failed the compiled start check but not check_start")
         K.reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
     def _observations(self) -> np.ndarray:

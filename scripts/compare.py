@@ -133,13 +133,19 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
     refuse_repeats([s.label for s in specs])
     check_run_options(args)
     build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
+    listed = set(policies.ids())
     for scenario in scenarios:
         expanded, _ = expand_agents(specs, scenario, models)
         refuse_repeats([s.label for s in expanded], f" once the agents' seeds are listed ({scenario})")
-        for spec in expanded:  # what is not a listed id as given (a file, a factory, keywords) is built now
-            if spec.kwargs or spec.name not in policies.ids():
-                if policies.check(spec.name, scenario, models) is None:
-                    get_policy(spec, scenario, build=build)
+        # What is not a listed id as given (a file, a factory, keywords) is built now; a listed
+        # agent's seeds (ppo -> ppo@0 ..) are checked (their model files exist) and loaded only
+        # in the workers that run them.
+        for spec in specs:
+            if not spec.kwargs and spec.name in listed:
+                continue
+            for member in expand_agents([spec], scenario, models)[0]:
+                if policies.check(member.name, scenario, models) is None:
+                    get_policy(member, scenario, build=build)
     return protocols, specs, notes
 
 
@@ -240,6 +246,13 @@ def noise_sweeps(protocols: Sequence[Any]) -> list[list[str]]:
     ]
 
 
+def built_here(spec: PolicyRequest) -> bool:
+    """Whether the comparison builds ``spec`` in its own process before the chunks run (the
+    planners: their tables cached once, and used again for their figures); an agent's seed is
+    loaded only in the workers that evaluate it, so that this process never loads torch for it."""
+    return not runs_per_seed(spec.name)
+
+
 def run_protocol(
     name: str,
     specs: list[PolicyRequest],
@@ -253,7 +266,7 @@ def run_protocol(
     protocol = sized_protocol(name, getattr(args, "episodes", None))
     build = RegistryBuilder(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
     start = time.perf_counter()
-    runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
+    runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend, prebuild=built_here)
     wall = time.perf_counter() - start
     document = results_document(protocol, runs, wall, backend.workers, aggregate)
     for path in write_results(folder.out, document):

@@ -14,7 +14,7 @@ model folder).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -84,7 +84,10 @@ class RegistryBuilder:
 
     progress: bool = True
     models_dir: Path | None = None
-    specs: tuple[policies.PolicySpec, ...] = ()  # resolved here, so that workers need not know them
+    # Resolved here, so that workers need not know them; not part of the builder's identity (a
+    # process's registry gives the same specs), so that its built policies are found again
+    # (``runner.get_policy``) whether or not they were resolved.
+    specs: tuple[policies.PolicySpec, ...] = field(default=(), compare=False)
 
     def resolving(self, requests: Iterable[PolicyRequest]) -> RegistryBuilder:
         """This builder with the specs of ``requests`` resolved now, in this process: a worker

@@ -568,15 +568,18 @@ def evaluate(
     progress: bool = True,
     build: PolicyBuilder = DEFAULT_BUILDER,
     backend: Backend | None = None,
+    prebuild: Callable[[PolicyRequest], bool] | None = None,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
 
     ``build(spec, scenario, noise)`` makes each policy (module-level, so that it pickles).
     ``backend`` runs the chunks (default: ``LocalPool(workers)``, ``workers`` defaulting to the
     machine's cores, closed at the end). ``record``: protocol indices whose trajectories are
-    kept. Each policy is built once here first, so that bad arguments fail before any episode
-    runs and the planners' caches are warm. ``progress``: one bar for the protocol, counting
-    episodes (the policies' building first, then every chunk as it ends).
+    kept. Each policy for which ``prebuild(spec)`` holds (default: every one) is built once here
+    first, so that bad arguments fail before any episode runs and the planners' caches are warm;
+    the others are built only in the processes that run their chunks (an agent's model and
+    torch are then never loaded here). ``progress``: one bar for the protocol, counting episodes
+    (the policies' building first, then every chunk as it ends).
     """
     own = backend is None
     pool = LocalPool(default_workers() if workers is None else workers) if backend is None else backend
@@ -587,8 +590,9 @@ def evaluate(
         total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
     )
     try:
-        for k, spec in enumerate(specs):
-            bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(specs)})", refresh=True)
+        here = [spec for spec in specs if prebuild is None or prebuild(spec)]
+        for k, spec in enumerate(here):
+            bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(here)})", refresh=True)
             get_policy(spec, protocol.scenario, protocol.noise, build)
         bar.set_postfix_str("")
         tasks = episode_tasks(protocol, specs, record, build, pool.workers)
