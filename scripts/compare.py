@@ -27,8 +27,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,58 @@ from .cli import (
 from .policies import check_policy_names, default_policies, expand_agents, file_stem, refuse_repeats, runs_per_seed
 
 TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
+# pyplot keeps global state: one thread of this process draws at a time (see ``Background``).
+PYPLOT = threading.Lock()
+
+
+class Background:
+    """``fn()`` in a thread of this process, started now; ``result()`` waits for it and returns
+    its value or raises its exception.
+
+    The comparison's process mostly waits for its workers; this overlaps that wait with work of
+    its own (the results document, the figures that need no episode). Only where the episodes
+    and the trajectory figures run in other processes (``overlapping``): with one worker they
+    run in this process, whose pyplot drawing must not be shared between threads.
+    """
+
+    def __init__(self, fn: Callable[[], Any]) -> None:
+        self._value: Any = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(fn,), daemon=True)
+        self._thread.start()
+
+    def _run(self, fn: Callable[[], Any]) -> None:
+        try:
+            self._value = fn()
+        except BaseException as exc:  # raised again in the caller's thread by result()
+            self._error = exc
+
+    def result(self) -> Any:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def overlapping(backend: Backend) -> bool:
+    """Whether the backend runs its tasks in other processes, so that this process may draw in a
+    thread of its own meanwhile."""
+    return backend.workers > 1 or isinstance(backend, RayBackend)
+
+
+class RunNow:
+    """``Background``'s interface, ``fn()`` run at once in this thread (when nothing may overlap)."""
+
+    def __init__(self, fn: Callable[[], Any]) -> None:
+        self._value = fn()
+
+    def result(self) -> Any:
+        return self._value
+
+
+def start_background(fn: Callable[[], Any], backend: Backend) -> Background | RunNow:
+    """``fn`` in a ``Background`` thread if the backend's tasks run elsewhere, else at once."""
+    return Background(fn) if overlapping(backend) else RunNow(fn)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -214,11 +267,11 @@ def trajectory_index(policy_run: PolicyRun) -> int:
 
 
 def trajectory_figures(
-    protocol: Any, runs: dict[str, PolicyRun], build: RegistryBuilder, backend: Backend, folder: ResultsFolder, bar: Any
-) -> None:
+    protocol: Any, runs: dict[str, PolicyRun], build: RegistryBuilder, backend: Backend, bar: Any
+) -> dict[str, bytes]:
     """Each policy's ``trajectory_index`` episode, re-run with its trajectory recorded (episodes
     are deterministic given their seed, so it is the same episode) and drawn, on the backend's
-    workers; written here as ``<protocol>_trajectory_<policy>.png``."""
+    workers: the PNG of each policy, by label."""
     tasks = []
     for policy_run in runs.values():
         index = trajectory_index(policy_run)
@@ -228,7 +281,14 @@ def trajectory_figures(
     for result, png in backend.map_unordered(figures.record_trajectory, tasks):
         drawn[result.policy] = png
         bar.update(1)
-    for label in runs:  # in the policies' order
+    return drawn
+
+
+def write_trajectories(
+    protocol: Any, runs: dict[str, PolicyRun], drawn: dict[str, bytes], folder: ResultsFolder
+) -> None:
+    """``<protocol>_trajectory_<policy>.png`` for each policy, in the policies' order."""
+    for label in runs:
         path = folder.out / f"{protocol.name}_trajectory_{_safe(label)}.png"
         atomic_write_bytes(path, drawn[label])
         folder.record(path)
@@ -268,16 +328,30 @@ def run_protocol(
     start = time.perf_counter()
     runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend, prebuild=built_here)
     wall = time.perf_counter() - start
-    document = results_document(protocol, runs, wall, backend.workers, aggregate)
-    for path in write_results(folder.out, document):
-        folder.record(path)
     with tqdm(total=len(runs), unit="figure", desc=f"{name}: figures", disable=args.no_progress, leave=False) as bar:
-        folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
-        trajectory_figures(protocol, runs, build, backend, folder, bar)
+        # The workers re-run and draw the trajectories while this process writes the results.
+        drawing = start_background(lambda: trajectory_figures(protocol, runs, build, backend, bar), backend)
+        document = results_document(protocol, runs, wall, backend.workers, aggregate)
+        for path in write_results(folder.out, document):
+            folder.record(path)
+        drawn = drawing.result()
+        with PYPLOT:
+            folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
+        write_trajectories(protocol, runs, drawn, folder)
     print()
     print(markdown_table(document, pairwise=False))
     print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; pairwise tests in {name}.md")
     return document
+
+
+def side_figures(all_specs: Sequence[PolicyRequest], protocols: Sequence[Any], args: argparse.Namespace) -> list[Path]:
+    """The figures that need no episode: ``planner_figures`` and ``agent_figures`` (pyplot held)."""
+    models = getattr(args, "agent_models", None)
+    build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
+    planner_specs = [s for s in all_specs if not runs_per_seed(s.name)]  # the figures take the re-push planners
+    with PYPLOT:
+        paths = planner_figures(planner_specs, protocols, args.out, build)
+        return paths + agent_figures(all_specs, args.out, models)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -310,7 +384,12 @@ def _run_on(
     if models is not None:
         settings["agent_models"] = str(models)
     documents = {}
+    episodes = getattr(args, "episodes", None)
+    sized = [sized_protocol(p, episodes) for p in protocols]
     with ResultsFolder(args.out, settings) as folder:
+        # The figures that need no episode (the re-push planners' particles and value maps, the
+        # agents' learning curves) are drawn in this process while the workers evaluate.
+        side = start_background(lambda: side_figures(all_specs, sized, args), backend)
         for name in protocols:
             protocol_notes: list[str] = []
             explicit = args.policies is not None
@@ -318,23 +397,18 @@ def _run_on(
             for note in protocol_notes:
                 print(f"note ({name}): {note}")
             documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
-        episodes = getattr(args, "episodes", None)
         if not args.no_progress:
             print("figures: noise sweep, re-push planners' particles and value maps, learning curves ...", flush=True)
-        sweeps = noise_sweeps([sized_protocol(p, episodes) for p in protocols])
+        sweeps = noise_sweeps(sized)
         for group in sweeps:  # one sweep: noise_sweep.*; several: noise_sweep_<first protocol>.*
             stem = "noise_sweep" if len(sweeps) == 1 else f"noise_sweep_{group[0]}"
             table = noise_sweep_table([documents[p] for p in group])
             print("\n" + table)
             atomic_write_text(args.out / f"{stem}.md", table)
             folder.record(args.out / f"{stem}.md")
-            folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
-        build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
-        planner_specs = [s for s in all_specs if not runs_per_seed(s.name)]  # the figures take the re-push planners
-        sized = [sized_protocol(p, episodes) for p in protocols]
-        for path in planner_figures(planner_specs, sized, args.out, build):
-            folder.record(path)
-        for path in agent_figures(all_specs, args.out, models):
+            with PYPLOT:
+                folder.record(figures.noise_sweep_figure([documents[p] for p in group], args.out / f"{stem}.png"))
+        for path in side.result():
             folder.record(path)
     manifest = args.out / "manifest.json"
     print(f"\nwrote {len(folder.document['files'])} files to {args.out} (list and hashes: {manifest})")

@@ -16,7 +16,8 @@
 
 from __future__ import annotations
 
-import tempfile
+import io
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from pushenv.evaluation.policies import PolicyBuilder, PolicyRequest  # noqa: E4
 from pushenv.evaluation.protocols import Episode  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
 from pushenv.evaluation.runner import EpisodeResult, get_policy, run_episodes  # noqa: E402
-from pushenv.io import atomic_path  # noqa: E402
+from pushenv.io import atomic_path, atomic_write_bytes  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
 from pushenv.scenarios import NoiseConfig  # noqa: E402
 
@@ -61,6 +62,15 @@ def _save(fig: Any, path: Path) -> Path:
         fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def _png(fig: Any) -> bytes:
+    """The figure as PNG bytes, at its own size (its layout fixed by the caller: no second
+    drawing pass for a tight bounding box)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=DPI, format="png")
+    plt.close(fig)
+    return buffer.getvalue()
 
 
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
@@ -168,6 +178,10 @@ def _draw_world(ax: Any, goal: Sequence[float], params: PhysicsParams) -> None:
     ax.add_patch(Rectangle((goal[0] - half, goal[1] - half), 2 * half, 2 * half, color="gold", alpha=0.6))
     ax.set_xlim(-5, size + 5)
     ax.set_ylim(-5, size + 5)
+    ticks = np.arange(0.0, size + 1e-9, 100.0 if size > 150 else 50.0)  # a few fixed ticks [mm]:
+    names = [f"{t:g}" for t in ticks]  # each tick is several artists to draw
+    ax.set_xticks(ticks, names)
+    ax.set_yticks(ticks, names)
     ax.set_aspect("equal")
     ax.tick_params(labelsize=7)
 
@@ -176,7 +190,9 @@ def trajectory_figure(
     trajectory: Mapping[str, Any], path: Path, title: str, params: PhysicsParams | None = None, max_panels: int = 6
 ) -> Path:
     """Fig. 10: the episode's phases side by side, robot and object drawn at every step."""
-    return _save(_trajectory(trajectory, title, params, max_panels), path)
+    path = Path(path)
+    atomic_write_bytes(path, trajectory_png(trajectory, title, params, max_panels))
+    return path
 
 
 TrajectoryTask = tuple[PolicyBuilder, PolicyRequest, str, "NoiseConfig | None", int, Episode, str]
@@ -199,9 +215,8 @@ def record_trajectory(task: TrajectoryTask) -> tuple[EpisodeResult, bytes]:
 def trajectory_png(
     trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None = None, max_panels: int = 6
 ) -> bytes:
-    """``trajectory_figure``'s PNG file, as bytes (drawn in a temporary folder)."""
-    with tempfile.TemporaryDirectory() as folder:
-        return _save(_trajectory(trajectory, title, params, max_panels), Path(folder) / "trajectory.png").read_bytes()
+    """``trajectory_figure``'s PNG file, as bytes."""
+    return _png(_trajectory(trajectory, title, params, max_panels))
 
 
 def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None, max_panels: int) -> Any:
@@ -213,7 +228,15 @@ def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams
     if len(spans) > max_panels:  # keep the first ones, fold the rest into the last panel
         spans = spans[: max_panels - 1] + [(spans[max_panels - 1][0], spans[-1][1])]
     cols = len(spans)
-    fig, axes = plt.subplots(1, cols, figsize=(3.1 * cols, 3.4), squeeze=False)
+    width = 3.1 * cols  # [in]
+    legend = "(robot: blue pushing, green approaching, teal re-approaching; object red)"
+    heading = [line for text in (title, legend) for line in textwrap.wrap(text, int(width * 13))]
+    top = 0.35 + 0.16 * len(heading)  # [in] above the panels: the heading and the panels' titles
+    height = 3.0 + top
+    fig, axes = plt.subplots(1, cols, figsize=(width, height), squeeze=False)
+    # A fixed layout [in from the edges], so the PNG is drawn once (no tight bounding-box pass).
+    fig.subplots_adjust(left=0.4 / width, right=1 - 0.1 / width, bottom=0.3 / height, top=1 - top / height,
+                        wspace=0.5 / 3.1)  # fmt: skip
     for k, (ax, (a, b)) in enumerate(zip(axes[0], spans)):
         _draw_world(ax, trajectory["goal"], params)
         if a > 0:  # where the previous phases went, faint
@@ -231,9 +254,7 @@ def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams
         ax.add_collection(PatchCollection(objects, facecolors="none", edgecolors=OBJECT_COLOUR, linewidths=0.6))
         phase_modes = sorted(set(modes[a:b]))
         ax.set_title(f"({chr(ord('a') + k)}) steps {a}-{b - 1}: {'/'.join(phase_modes)}", fontsize=8)
-    fig.suptitle(
-        f"{title}  (robot: blue pushing, green approaching, teal re-approaching; object red)", fontsize=9, y=1.02
-    )
+    fig.suptitle("\n".join(heading), fontsize=9, y=1 - 0.06 / height, va="top")
     return fig
 
 

@@ -25,6 +25,7 @@ import math
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 import typing
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -424,16 +425,19 @@ def _append(traj: dict[str, list[Any]], info: dict[str, Any], action: int, plan_
 # -- parallel evaluation ------------------------------------------------------------------------
 
 _POLICIES: dict[tuple[Any, PolicyRequest, str, NoiseConfig | None], Policy] = {}  # per process: built once
+_BUILDING = threading.RLock()  # one thread builds at a time, so that a policy is built once per process
 
 
 def get_policy(
     spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = DEFAULT_BUILDER
 ) -> Policy:
-    """The policy for (spec, scenario, noise) from ``build``, built on first use in this process."""
+    """The policy for (spec, scenario, noise) from ``build``, built on first use in this process
+    (by any of its threads)."""
     key = (build, spec, scenario, noise)
-    if key not in _POLICIES:
-        _POLICIES[key] = build(spec, scenario, noise)
-    return _POLICIES[key]
+    with _BUILDING:
+        if key not in _POLICIES:
+            _POLICIES[key] = build(spec, scenario, noise)
+        return _POLICIES[key]
 
 
 Task = tuple[PolicyBuilder, PolicyRequest, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
