@@ -928,6 +928,7 @@ def load_sb3_model(
     observation: spaces.Space[Any] | None = None,
     action: spaces.Space[Any] | None = None,
     for_prediction: bool = False,
+    optimizer: bool = True,
     **kwargs: Any,
 ) -> Any:
     """Load a PPO, A2C or DQN model without unpickling anything from ``path`` (module docstring).
@@ -944,8 +945,10 @@ def load_sb3_model(
     is loaded onto an ``env`` (then it gets the env's space). ``config``: the run's configuration,
     for the training-only entries of a model that will be trained further. ``for_prediction``:
     see ``stand_ins``; the model also gets no training buffer of the file's size (one
-    environment, a one-step rollout buffer or a one-transition replay buffer). ``kwargs`` go to
-    ``SB3.load`` (``env``, ...).
+    environment, a one-step rollout buffer or a one-transition replay buffer). ``optimizer``
+    False: the policy's optimizer is a ``PredictionOnlyOptimizer`` (a model that only predicts
+    never steps it; making a torch optimizer imports ``torch._dynamo``, about a second of a
+    process's start). ``kwargs`` go to ``SB3.load`` (``env``, ...).
     """
     require_rl()
     from stable_baselines3 import A2C, DQN, PPO
@@ -971,6 +974,12 @@ def load_sb3_model(
     objects = custom_objects(path, data, found, observation, action, config, for_prediction)
     if "policy_kwargs" in data and "policy_kwargs" not in objects:
         objects["policy_kwargs"] = stand_ins(data, found, observation, action, config)["policy_kwargs"]()
+    if not optimizer and isinstance(objects.get("policy_kwargs"), dict):
+        objects["policy_kwargs"] = {
+            **objects["policy_kwargs"],
+            "optimizer_class": PredictionOnlyOptimizer,
+            "optimizer_kwargs": {},
+        }
     plain = {key: (None if key in objects or key in DROPPED_ENTRIES else entry) for key, entry in data.items()}
     if for_prediction:
         sizes = {"buffer_size": 1} if found == "dqn" else {"n_steps": 1}
@@ -985,12 +994,36 @@ def load_sb3_model(
         ) from exc
 
 
-def load_model(path: str | Path) -> Any:
+def load_model(path: str | Path, optimizer: bool = True) -> Any:
     """A PPO, A2C or DQN model file for prediction (the errors of ``load_sb3_model``).
 
     The model holds no training buffer of the file's size: a DQN gets a one-transition replay
     buffer (the shipped ones name 300 000 transitions, 48 MB), a PPO or A2C a one-step rollout
     buffer, either one environment; prediction uses neither. Schedules that cannot be rebuilt
-    get constants (``stand_ins``). The file is read once.
+    get constants (``stand_ins``). ``optimizer`` False: no torch optimizer either
+    (``PredictionOnlyOptimizer``; ``load_sb3_model``). The file is read once.
     """
-    return load_sb3_model(path, for_prediction=True)
+    return load_sb3_model(path, for_prediction=True, optimizer=optimizer)
+
+
+class PredictionOnlyOptimizer:
+    """The optimizer of a model loaded only to predict (``load_sb3_model(..., optimizer=False)``):
+    it takes the file's optimizer state and keeps nothing; stepping it is a RuntimeError."""
+
+    def __init__(self, params: Any, **kwargs: Any) -> None:
+        del params, kwargs
+
+    def load_state_dict(self, state_dict: Any, strict: bool = True) -> None:
+        del state_dict, strict
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        self.step()
+
+    def step(self, closure: Any = None) -> None:
+        raise RuntimeError(
+            "this model was loaded for prediction only (no optimizer); load it with "
+            "pushenv_agents.loading.load_model(path) to train it"
+        )

@@ -122,4 +122,4 @@ def load_agent(
     if seed is not None:
         check_seed(seed)
     name, path = _resolve(name_or_path, scenario, seed, models_dir)
-    return AgentPolicy(load_model(path), name, path)
+    return AgentPolicy(load_model(path, optimizer=False), name, path)  # a policy only predicts
