@@ -281,28 +281,40 @@ def _set_mode(obs: Any, i: int, mode: int) -> None:
         obs[i, MODE_COLUMN + m] = 1.0 if m == mode else 0.0
 
 
-_VSTEP_SIG = N(
+_VSTEP_SIG = _nt.UniTuple(N, 2)(
     F[:, ::1], N[::1], B[::1], B[::1], N[::1], N[::1],  # obs, mode, contact, success, n_repush, elapsed
-    N[::1], F[:, ::1], F[:, ::1], B[::1], N, KT, RT,  # actions, motions, noise, skip, limit, k, r
-    F[::1], B[:, ::1],  # reward, ends
+    N[::1], F[:, ::1], F[:, ::1], B[::1], B, N, KT, RT,  # actions, motions, noise, skip, next_step, limit, k, r
+    F[::1], B[:, ::1], N[::1],  # reward, ends, restart
 )  # fmt: skip
 
 
 @jit(_VSTEP_SIG)
 def vector_step(obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any, elapsed: Any, actions: Any,
-                motions: Any, noise: Any, skip: Any, max_steps: int, k: Any, r: Any, reward: Any,
-                ends: Any) -> int:  # fmt: skip
+                motions: Any, noise: Any, skip: Any, next_step: bool, max_steps: int, k: Any, r: Any, reward: Any,
+                ends: Any, restart: Any) -> Any:  # fmt: skip
     """``transition_one`` of every world i with ``skip[i]`` False, in place.
 
-    ``actions`` (N,) index ``motions`` (n_motions, 2) [rad/s] (checked by the caller); ``noise``
-    (3, N): left and right wheel factors and slide ratio (1, 1, 0 without noise). Fills
-    ``reward`` (N,) (0 where skipped) and ``ends`` (2, N) (terminated, truncated: ``elapsed``
-    reached ``max_steps``; 0 means no limit). Returns the number of worlds whose episode ended.
+    ``actions`` (N,) index ``motions`` (n_motions, 2) [rad/s]: if one is not a motion index,
+    nothing changes and (-1, -1) is returned. ``noise`` (3, N): left and right wheel factors and
+    slide ratio (1, 1, 0 without noise). Fills ``reward`` (N,) (0 where skipped) and ``ends``
+    (2, N) (terminated, truncated: ``elapsed`` reached ``max_steps``; 0 means no limit); the
+    skipped worlds' indices go to the front of ``restart`` (N,), in order. ``next_step``: set
+    ``skip[i]`` to whether world i's episode ended (the next step restarts it). Returns (the
+    number of worlds whose episode ended, the number skipped).
     """
+    n_motions = motions.shape[0]
+    for i in range(actions.shape[0]):  # every action checked before anything changes
+        if actions[i] < 0 or actions[i] >= n_motions:
+            return -1, -1
     n_ended = 0
+    n_skipped = 0
     for i in range(obs.shape[0]):
         if skip[i]:
             reward[i], ends[0, i], ends[1, i] = 0.0, False, False
+            restart[n_skipped] = i
+            n_skipped += 1
+            if next_step:
+                skip[i] = False
             continue
         a = actions[i]
         s = transition_one(
@@ -320,7 +332,9 @@ def vector_step(obs: Any, mode: Any, contact: Any, success: Any, n_repush: Any, 
         ends[1, i] = max_steps > 0 and elapsed[i] >= max_steps
         if ends[0, i] or ends[1, i]:
             n_ended += 1
-    return n_ended
+            if next_step:
+                skip[i] = True
+    return n_ended, n_skipped
 
 
 @jit(B(N[::1], N))

@@ -117,11 +117,15 @@ class PushVectorEnv(VectorEnv):
         # [mm, rad] (pushenv.observation's layout, float64); the compiled kernels update it in place.
         self._obs = np.zeros((n, OBS_SIZE))
         self._mode = np.zeros(n, dtype=np.int64)
-        self._contact = np.zeros(n, dtype=bool)
-        self._success = np.zeros(n, dtype=bool)
+        # Contact, success, then seven True rows: one copy gives the info's contact, is_success and
+        # its seven "_key" masks.
+        self._flags = np.zeros((2 + len(_INFO_KEYS), n), dtype=bool)
+        self._flags[2:] = True
+        self._contact, self._success = self._flags[0], self._flags[1]
         self._n_repush = np.zeros(n, dtype=np.int64)
         self._elapsed = np.zeros(n, dtype=np.int64)  # steps since reset (the TimeLimit's count)
         self._needs_reset = np.zeros(n, dtype=bool)  # NEXT_STEP: ended last step, reset on this one
+        self._restart = np.zeros(n, dtype=np.int64)  # vector_step's list of the sub-envs that restart
         self._no_noise = np.repeat(np.array(NO_NOISE)[:, None], n, axis=1)  # wheel factors, slide ratio (3, N)
         self._noise_scale: np.ndarray | None = None  # per-sub-env multiplier of the noise stds (None: all 1)
         self._has_reset = False
@@ -224,28 +228,28 @@ class PushVectorEnv(VectorEnv):
         a = self._check_actions(actions)
         if not self._has_reset:
             raise RuntimeError("call reset() before step()")
-        restart = None
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._needs_reset.any():
-            restart = np.flatnonzero(self._needs_reset)
-        noise = self._noise_factors() if self.noise.enabled else self._no_noise
-        obs = self._obs
+        noise = self._no_noise
+        if self.noise.enabled:  # the noise is drawn before the step: the actions' range checked first
+            if not K.actions_in_range(a, N_MOTIONS):
+                raise ValueError(f"actions must be integers in [0, {N_MOTIONS}), got {a!r}")
+            noise = self._noise_factors()
         n = self.num_envs
         reward, ends = np.empty(n), np.empty((2, n), dtype=bool)
+        next_step = self.autoreset_mode is AutoresetMode.NEXT_STEP
         limit = self.max_episode_steps or 0  # 0: no limit
-        n_ended = K.vector_step(
-            obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed, a, self._motions, noise,
-            self._needs_reset, limit, self.params.kernel_constants, self.world.reward.kernel_constants, reward, ends,
+        n_ended, n_restart = K.vector_step(
+            self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed, a, self._motions,
+            noise, self._needs_reset, next_step, limit, self.params.kernel_constants,
+            self.world.reward.kernel_constants, reward, ends, self._restart,
         )  # fmt: skip
+        if n_ended < 0:  # nothing changed
+            raise ValueError(f"actions must be integers in [0, {N_MOTIONS}), got {a!r}")
         terminated, truncated = ends[0], ends[1]
-        if restart is not None:  # these sub-envs start a new episode instead of stepping
-            self._reset_worlds(restart, {})
-            reward[restart] = 0.0
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
-            self._needs_reset = terminated | truncated
-            return self._observations(), reward, terminated, truncated, self._infos()
+        if n_restart:  # these sub-envs started a new episode instead of stepping (NEXT_STEP)
+            self._reset_worlds(self._restart[:n_restart], {})
+        if next_step or not n_ended:
+            return self._obs.astype(self.observation_dtype), reward, terminated, truncated, self._infos()
         # SAME_STEP: report the final observation and info, then reset at once.
-        if not n_ended:
-            return self._observations(), reward, terminated, truncated, self._infos()
         done = terminated | truncated
         final_obs = self._observations()
         final_info = self._infos(done)
@@ -271,7 +275,7 @@ class PushVectorEnv(VectorEnv):
     # -- internals --------------------------------------------------------------------------
 
     def _check_actions(self, actions: Any) -> np.ndarray:
-        """The actions as int64 (N,); TypeError/ValueError before any state changes."""
+        """The actions as int64 (N,); TypeError/ValueError for a wrong dtype or shape."""
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype.kind not in "iu":
             raise TypeError(f"actions must be integers in [0, {N_MOTIONS}), got dtype {a.dtype}")
@@ -279,9 +283,9 @@ class PushVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {a.shape}")
         if a.dtype != np.int64 or not a.flags.c_contiguous:
             a = np.ascontiguousarray(a, dtype=np.int64) if a.dtype.kind == "i" or a.max() <= _INT64_MAX else a
-        if a.dtype != np.int64 or not K.actions_in_range(a, N_MOTIONS):  # one compiled pass, no reductions
+        if a.dtype != np.int64:
             raise ValueError(f"actions must be integers in [0, {N_MOTIONS}), got {a!r}")
-        return a
+        return a  # the range is checked by vector_step, before any state changes
 
     def _noise_factors(self) -> np.ndarray:
         """(3, N): wheel factors and slide ratio of this step (``draw_noise``'s) for the stepping
@@ -359,17 +363,18 @@ class PushVectorEnv(VectorEnv):
     def _infos(self, mask: np.ndarray | None = None) -> dict[str, Any]:
         """Batched info of ``PushEnv``'s keys, each with its ``"_key"`` mask (default: all)."""
         poses = self._obs[:, : _GOAL.stop].copy()  # one copy; the three keys are views of it
+        flags = self._flags.copy()  # contact, is_success, and a True row per key
         info: dict[str, Any] = {
             "robot": poses[:, _ROBOT],
             "object": poses[:, _OBJECT],
             "goal": poses[:, _GOAL],
             "mode": _MODE_NAMES.take(self._mode),
-            "contact": self._contact.copy(),
-            "is_success": self._success.copy(),
+            "contact": flags[0],
+            "is_success": flags[1],
             "n_repush": self._n_repush.copy(),
         }
         if mask is None:
-            masks = np.ones((len(_INFO_KEYS), self.num_envs), dtype=bool)  # one row per key
+            masks = flags[2:]
         else:
             masks = np.empty((len(_INFO_KEYS), self.num_envs), dtype=bool)
             masks[:] = mask
