@@ -1,8 +1,9 @@
 """The random scenario's compiled sampler against the Python rejection sampler it replaced.
 
-``_sample_random`` tests each try with the compiled ``pushenv.physics._random_try`` (shared by
-the single env and the vector env); the reference below is the Python code of commit 6128f30.
-The same generator must give the same starts and be left at the same position.
+``_sample_random`` and the vector env's ``_random_rows`` run the compiled rejection sampler,
+which draws from each generator through its bit generator's ``next_double``; the reference
+below is the Python code of commit 6128f30 (``rng.random(k)`` per try). The same generator must
+give the same starts and be left at the same position.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from pushenv.scenarios import (
     MIN_OBJECT_GOAL,
     OBJECT_MARGIN,
     ROBOT_MARGIN,
+    SCENARIOS,
     Start,
+    _random_rows,
     _sample_random,
     pre_push_pose,
 )
@@ -91,6 +94,36 @@ def test_compiled_sampler_gives_the_python_samplers_starts_and_generator_positio
         for _ in range(4):
             assert _sample_random(ours, fixed, PARAMS) == reference_sample_random(theirs, fixed, PARAMS)
         assert ours.random() == theirs.random()
+
+
+BIT_GENERATORS = (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937, np.random.Philox, np.random.SFC64)
+
+
+@pytest.mark.parametrize("fixed", FIXED[:4], ids=lambda f: "+".join(sorted(f)) or "none")
+def test_one_call_for_many_generators_draws_each_as_the_python_sampler(fixed):
+    """Row j from generator j, each of any numpy bit generator, left where the reference leaves it."""
+    ours = [np.random.Generator(BIT_GENERATORS[j % 5](j)) for j in range(40)]
+    theirs = [np.random.Generator(BIT_GENERATORS[j % 5](j)) for j in range(40)]
+    rows = _random_rows(ours, fixed, PARAMS)
+    assert rows.shape == (40, 7)
+    for row, rng in zip(rows.tolist(), theirs):
+        start = reference_sample_random(rng, fixed, PARAMS)
+        assert tuple(row) == (*start.robot, *start.object, *start.goal)
+    assert [g.random() for g in ours] == [g.random() for g in theirs]
+    assert np.array_equal(
+        SCENARIOS["random"].sample_many(theirs[:3], fixed, PARAMS), _random_rows(ours[:3], fixed, PARAMS)
+    )
+
+
+def test_a_row_without_a_start_stops_the_batch_before_the_next_generator_draws():
+    impossible = {"robot": (10.0, 10.0, 0.0), "object": (200.0, 200.0)}  # the robot cannot be behind it
+    rngs = [np.random.default_rng(s) for s in range(3)]
+    with pytest.raises(ValueError, match="no solvable random start"):
+        _random_rows(rngs, impossible, PARAMS)
+    first = np.random.default_rng(0)
+    first.random(2 * MAX_TRIES)  # each try draws the goal's two coordinates
+    assert rngs[0].random() == first.random()
+    assert rngs[1].random() == np.random.default_rng(1).random()  # not drawn from
 
 
 def test_pre_push_pose_matches_the_python_formula():
