@@ -10,6 +10,7 @@ against ``rliable``'s values on a fixed sample.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -67,15 +68,25 @@ def stratified_bootstrap_ci(
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     if reps < 1:
         raise ValueError(f"reps must be >= 1, got {reps}")
-    rng = np.random.default_rng(seed)
     runs, tasks = data.shape
-    rows = rng.integers(0, runs, size=(reps, runs, tasks))  # every resample's rows, in one draw
-    samples = data[rows, np.arange(tasks)]  # (reps, runs, tasks)
+    samples = data.ravel().take(_resample_index(seed, reps, runs, tasks))  # (reps, runs, tasks)
     batched = _BATCHED.get(statistic)
     estimates = batched(samples) if batched is not None else np.array([statistic(sample) for sample in samples])
     tail = 100.0 * (1.0 - confidence) / 2.0
     low, high = np.percentile(estimates, [tail, 100.0 - tail])
     return float(statistic(data)), float(low), float(high)
+
+
+@functools.lru_cache(maxsize=8)
+def _resample_index(seed: int, reps: int, runs: int, tasks: int) -> np.ndarray:
+    """Flat indices into a (runs, tasks) array of every resample's rows, (reps, runs, tasks): one
+    draw ``default_rng(seed).integers(0, runs, (reps, runs, tasks))``, row r of column c at
+    ``r * tasks + c``. The same for every call with these arguments (a learning curve's band
+    asks for it at each of its points), so it is kept (read-only)."""
+    rows = np.random.default_rng(seed).integers(0, runs, size=(reps, runs, tasks))
+    index = rows * tasks + np.arange(tasks)
+    index.flags.writeable = False
+    return index
 
 
 def probability_of_improvement(x: Any, y: Any) -> float:
