@@ -99,17 +99,19 @@ def overlapping(backend: Backend) -> bool:
 
 
 class RunNow:
-    """``Background``'s interface, ``fn()`` run at once in this thread (when nothing may overlap)."""
+    """``Background``'s interface without a thread: ``fn()`` runs when its result is asked for
+    (when nothing may overlap, the work keeps its place in the sequence)."""
 
     def __init__(self, fn: Callable[[], Any]) -> None:
-        self._value = fn()
+        self._fn = fn
 
     def result(self) -> Any:
-        return self._value
+        return self._fn()
 
 
 def start_background(fn: Callable[[], Any], backend: Backend) -> Background | RunNow:
-    """``fn`` in a ``Background`` thread if the backend's tasks run elsewhere, else at once."""
+    """``fn`` in a ``Background`` thread if the backend's tasks run elsewhere, else when its
+    result is asked for (``RunNow``)."""
     return Background(fn) if overlapping(backend) else RunNow(fn)
 
 

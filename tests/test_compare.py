@@ -104,3 +104,31 @@ def test_compare_runs_the_repush_family_end_to_end(tmp_path, capsys, coarse_plan
     assert trajectory["seed"] == 0 and not math.isnan(trajectory["steps"])
     assert any((tmp_path / "cache").glob("repush-*.npz"))  # the eq. 9 tables were cached
     assert "test-repush_value_map.png" in check_folder(out).files
+
+
+def test_the_default_policies_are_checked_without_loading_an_agent_in_this_process():
+    """The names are checked (an agent's model files exist) in the comparison's process; the
+    agents' seeds are loaded only in the workers that run them, so torch is never imported here."""
+    code = (
+        "import sys\n"
+        "from scripts import compare\n"
+        "args = compare.build_parser().parse_args(['--protocols', 'random-small', '--no-progress'])\n"
+        "protocols, specs, notes = compare.resolve(args)\n"
+        "seeds = compare.specs_for(specs, 'random', False, [], None)[0]\n"
+        "agents = [s.name for s in seeds if not compare.built_here(s)]\n"
+        "print(len(agents), 'torch' in sys.modules, 'stable_baselines3' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[1:] == ["False", "False"], out
+    from scripts.policies import agents_installed
+
+    assert (int(out[0]) > 0) == agents_installed()  # the shipped models: ppo@0 .. dqn@4
+
+
+def test_background_work_returns_its_value_or_raises_in_the_callers_thread():
+    assert compare.Background(lambda: 41 + 1).result() == 42
+    with pytest.raises(ZeroDivisionError):
+        compare.Background(lambda: 1 / 0).result()
+    calls = []
+    later = compare.RunNow(lambda: calls.append(1) or len(calls))
+    assert calls == [] and later.result() == 1  # runs when asked, in this thread

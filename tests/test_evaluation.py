@@ -18,7 +18,7 @@ from pushenv.evaluation import (
     parse_policy,
     straight_line_bound,
 )
-from pushenv.evaluation.policies import StraightPolicy
+from pushenv.evaluation.policies import RegistryBuilder, StraightPolicy
 from pushenv.evaluation.protocols import Episode, Protocol, scaled_noise
 from pushenv.evaluation.report import markdown_table, pairwise_mcnemar, results_document, summarize
 from pushenv.evaluation.runner import EpisodeResult, PolicyRun, run_episodes
@@ -282,3 +282,17 @@ def test_mcnemar_exact_at_large_counts_agrees_with_scipys_binomial_test(a_only: 
     p = mcnemar_exact(a_only, b_only)
     assert 0.0 <= p <= 1.0
     assert p == pytest.approx(expected, rel=1e-8, abs=1e-300)
+
+
+def test_a_builder_with_resolved_specs_builds_the_same_policies():
+    """``RegistryBuilder.resolving`` (what ``evaluate`` hands its workers) is the same builder,
+    so a policy built before the chunks is the one used after them (no second build)."""
+    from pushenv.evaluation.runner import get_policy
+
+    plain = RegistryBuilder(progress=False)
+    resolved = plain.resolving([PolicyRequest("straight")])
+    assert resolved.specs and resolved == plain and hash(resolved) == hash(plain)
+    assert get_policy(PolicyRequest("straight"), "random", None, plain) is get_policy(
+        PolicyRequest("straight"), "random", None, resolved
+    )
+    assert RegistryBuilder(progress=True) != plain
