@@ -128,7 +128,7 @@ def random_starts(functions: Any, states: Any, free_goal: bool, free_object: boo
         found = False
         for _ in range(max_tries):
             for q in range(n_draws):
-                u[q] = _next_double(functions[j], states[j])
+                u[q] = _next_double(functions[j], states[j])  # type: ignore[call-arg]  # typed by numba
             accepted, start = random_try(u, free_goal, free_object, free_robot, fixed, limits, contact_distance, size)
             if accepted:
                 for c in range(7):

@@ -134,7 +134,10 @@ def _addresses(rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndar
         kind = type(bits)
         function = _FUNCTIONS.get(kind)
         if function is None:
-            function = ctypes.cast(interface.next_double, ctypes.c_void_p).value
+            address = ctypes.cast(interface.next_double, ctypes.c_void_p).value
+            if not address:
+                raise ValueError(f"the bit generator {kind.__name__} has no next_double function")
+            function = address
             if kind in _NUMPY_BIT_GENERATORS:  # one C function per class: looked up once
                 _FUNCTIONS[kind] = function
         functions[j], states[j] = function, interface.state_address
