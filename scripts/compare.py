@@ -117,7 +117,7 @@ def start_background(fn: Callable[[], Any], backend: Backend) -> Background | Ru
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.compare",
+        prog="pushenv-compare",
         description="Compare policies (planners, agents, baselines) on fixed evaluation protocols.",
         epilog=f"Protocols: {', '.join(protocol_names())}. "
         "A policy is an id of pushenv.policies (see --list-policies), an SB3 model file (.zip) or "
