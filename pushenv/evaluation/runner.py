@@ -25,6 +25,7 @@ import math
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 import typing
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -424,16 +425,19 @@ def _append(traj: dict[str, list[Any]], info: dict[str, Any], action: int, plan_
 # -- parallel evaluation ------------------------------------------------------------------------
 
 _POLICIES: dict[tuple[Any, PolicyRequest, str, NoiseConfig | None], Policy] = {}  # per process: built once
+_BUILDING = threading.RLock()  # one thread builds at a time, so that a policy is built once per process
 
 
 def get_policy(
     spec: PolicyRequest, scenario: str, noise: NoiseConfig | None = None, build: PolicyBuilder = DEFAULT_BUILDER
 ) -> Policy:
-    """The policy for (spec, scenario, noise) from ``build``, built on first use in this process."""
+    """The policy for (spec, scenario, noise) from ``build``, built on first use in this process
+    (by any of its threads)."""
     key = (build, spec, scenario, noise)
-    if key not in _POLICIES:
-        _POLICIES[key] = build(spec, scenario, noise)
-    return _POLICIES[key]
+    with _BUILDING:
+        if key not in _POLICIES:
+            _POLICIES[key] = build(spec, scenario, noise)
+        return _POLICIES[key]
 
 
 Task = tuple[PolicyBuilder, PolicyRequest, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
@@ -568,15 +572,18 @@ def evaluate(
     progress: bool = True,
     build: PolicyBuilder = DEFAULT_BUILDER,
     backend: Backend | None = None,
+    prebuild: Callable[[PolicyRequest], bool] | None = None,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
 
     ``build(spec, scenario, noise)`` makes each policy (module-level, so that it pickles).
     ``backend`` runs the chunks (default: ``LocalPool(workers)``, ``workers`` defaulting to the
     machine's cores, closed at the end). ``record``: protocol indices whose trajectories are
-    kept. Each policy is built once here first, so that bad arguments fail before any episode
-    runs and the planners' caches are warm. ``progress``: one bar for the protocol, counting
-    episodes (the policies' building first, then every chunk as it ends).
+    kept. Each policy for which ``prebuild(spec)`` holds (default: every one) is built once here
+    first, so that bad arguments fail before any episode runs and the planners' caches are warm;
+    the others are built only in the processes that run their chunks (an agent's model and
+    torch are then never loaded here). ``progress``: one bar for the protocol, counting episodes
+    (the policies' building first, then every chunk as it ends).
     """
     own = backend is None
     pool = LocalPool(default_workers() if workers is None else workers) if backend is None else backend
@@ -587,8 +594,9 @@ def evaluate(
         total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
     )
     try:
-        for k, spec in enumerate(specs):
-            bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(specs)})", refresh=True)
+        here = [spec for spec in specs if prebuild is None or prebuild(spec)]
+        for k, spec in enumerate(here):
+            bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(here)})", refresh=True)
             get_policy(spec, protocol.scenario, protocol.noise, build)
         bar.set_postfix_str("")
         tasks = episode_tasks(protocol, specs, record, build, pool.workers)
