@@ -12,8 +12,8 @@ of agent names) name the models
 package's ``agents/models/``, then the user's model folder, or one ``models_dir`` given
 instead): ``load_agent("ppo", "random", seed=3)``; without ``seed`` the lowest seed there is.
 ``available_seeds(algo, scenario)`` lists them. The ``noisy`` scenario has models of its own,
-trained under noise. Training: ``python -m scripts.train --help``, a sweep of seeds
-``python -m scripts.sweep`` and ``python -m scripts.ship_sweep``; BC ``python -m scripts.train_bc``
+trained under noise. Training: ``pushenv-train --help``, a sweep of seeds
+``pushenv-sweep`` and ``pushenv-ship-sweep``; BC ``python -m scripts.train_bc``
 (docs/agents.md).
 
 Importing this package loads neither torch nor stable-baselines3; loading a model does.

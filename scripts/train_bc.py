@@ -156,7 +156,8 @@ def run(args: argparse.Namespace) -> list[Path]:
     ]
     torch.set_num_threads(1)
     out = args.out or Path("runs") / f"bc-{args.scenario}"
-    command = shlex.join(["python", "-m", "scripts.train_bc", *sys.argv[1:]])
+    given = getattr(args, "argv", None)
+    command = shlex.join(["python", "-m", "scripts.train_bc", *(sys.argv[1:] if given is None else given)])
     dataset_id, demos = demonstrations(args, out)
     data = load_successful(dataset_id, Path(demos["root"]))
     runs = []
@@ -203,9 +204,13 @@ def run(args: argparse.Namespace) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    def run_given(args: argparse.Namespace) -> list[Path]:
+        args.argv = None if argv is None else list(argv)  # the card's command: what was asked, not this process's argv
+        return run(args)
+
     return run_main(
         build_parser(),
-        run,
+        run_given,
         argv,
         kept="the seeds finished under --out are whole (model, config.json); nothing shipped (all seeds ship together)",
     )
