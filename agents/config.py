@@ -50,6 +50,53 @@ def _check_net_arch(obj: Any) -> None:
         )
 
 
+def going_on_cost(gamma: float, horizon: int | None = None) -> float:
+    """The discounted cost [steps] of going on without ever ending: -1 a step for ``horizon`` steps,
+    (1 - gamma**horizon) / (1 - gamma), or for ever (``horizon=None``: a step limit whose value is
+    bootstrapped), 1 / (1 - gamma); infinite for gamma = 1 without a horizon. ValueError on a gamma
+    outside [0, 1] or a horizon that is not a positive integer."""
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
+    if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, int) or horizon <= 0):
+        raise ValueError(f"horizon must be a positive integer of steps or None (bootstrapped), got {horizon!r}")
+    if horizon is None:
+        return math.inf if gamma == 1.0 else 1.0 / (1.0 - gamma)
+    return float(horizon) if gamma == 1.0 else (1.0 - gamma**horizon) / (1.0 - gamma)
+
+
+def failure_margin(gamma: float, failure_cost: float, horizon: int | None = None) -> float:
+    """How much worse [steps] failing on the next step is than the worst way of going on, from any state.
+
+    Failing earns -(1 + failure_cost) and ends the episode; going on earns at worst -1 a step,
+    ``going_on_cost(gamma, horizon)`` in all. Both futures follow the same history, which is
+    discounted alike, so margin > 0 is the invariant **any failure is worth less than any episode
+    that goes on** (an episode cut by a bootstrapped step limit included), at every step: with
+    the limit bootstrapped it reads failure_cost > gamma / (1 - gamma). Potential-based shaping
+    (Phi = 0 at termination, the agent's gamma) adds the same -Phi(s) to both futures when the
+    limit is bootstrapped, so it leaves the margin as it is; under a terminal limit
+    (``horizon`` steps) the margin counts the step and failure costs only.
+    """
+    if isinstance(failure_cost, bool) or not isinstance(failure_cost, (int, float)) or not math.isfinite(failure_cost):
+        raise ValueError(f"failure_cost must be a finite number of steps, got {failure_cost!r}")
+    if failure_cost < 0:
+        raise ValueError(f"failure_cost must be >= 0 steps, got {failure_cost!r}")
+    return 1.0 + float(failure_cost) - going_on_cost(gamma, horizon)
+
+
+def check_failure_invariant(gamma: float, failure_cost: float, horizon: int | None = None) -> float:
+    """``failure_margin`` if it is positive; else a ValueError saying what a failure and going on are worth."""
+    margin = failure_margin(gamma, failure_cost, horizon)
+    if margin > 0:
+        return margin
+    limit = "the step limit bootstrapped" if horizon is None else f"a terminal limit of {horizon} steps"
+    needed = going_on_cost(gamma, horizon) - 1.0
+    raise ValueError(
+        f"failure cost {failure_cost:g} at gamma {gamma:g} with {limit}: failing on the next step is worth "
+        f"{-(1.0 + failure_cost):g} and going on without ending {-going_on_cost(gamma, horizon):.6g}, so a failure "
+        f"is not worth less than every episode that goes on; it needs failure_cost > {needed:.6g} steps"
+    )
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     """``stable_baselines3.PPO`` arguments (names as SB3's)."""
@@ -179,19 +226,17 @@ class TrainConfig:
     shaping_weight: float = 10.0  # potential-based shaping w (0 = none); shaping_gamma := the agent's gamma.
     # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
     # taught both agents only to avoid failing (they timed out instead)
-    train_episode_steps: int = 200  # TimeLimit of the training envs [steps]; shorter = more starts per
-    # update. Truncation is bootstrapped by SB3 (the limit is not the task's end) unless
-    # bootstrap_time_limit is False; evaluation always
-    # uses the registered 400-step limit.
-    failure_cost: float = 400.0  # of the training envs [steps]; evaluation always uses the env's 400. Truncation
-    # is bootstrapped, so a training episode that never ends is worth -1 / (1 - gamma) = -1000 steps at
-    # gamma 0.999, and leaving the workspace (-401) looks better than going on: one PPO seed of five on
-    # random learned only that. 1000 removed it but taught another seed to dawdle, and 700 slowed
-    # learning on 5 seeds of 6 (docs/agents.md)
-    bootstrap_time_limit: bool = True  # False: the training step limit ends an episode as a terminal state
-    # (agents.vec_wrappers.TerminalTimeLimit), so a never-ending episode is worth at most -train_episode_steps.
-    # On 15 PPO seeds that removed the collapse but slowed learning: 8 of 15 were at <= 12 % after
-    # 200 k steps, against 1 of 20 with the bootstrap (docs/agents.md)
+    train_episode_steps: int = 400  # TimeLimit of the training envs [steps]: the registered limit, so the
+    # training episodes end where the evaluation's do
+    failure_cost: float = 400.0  # of the training envs [steps]: the env's own. With bootstrap_time_limit
+    # False and gamma 0.999 a failure (-401) is worth less than going on to the limit (at worst
+    # -(1 - 0.999**400) / 0.001 = -329.8): the invariant of failure_margin, by 71.2 steps. With a 200-step
+    # limit bootstrapped instead, going on for ever is worth -1000 and -401 looked better: one PPO seed
+    # of five on random learned only to leave the workspace (docs/agents.md)
+    bootstrap_time_limit: bool = False  # False: the training step limit ends an episode as a terminal state
+    # (agents.vec_wrappers.TerminalTimeLimit, the shaping's potential 0 there as at any end). True: SB3
+    # bootstraps the value at the limit (a limit that is not the task's end), and then the invariant
+    # needs failure_cost > gamma / (1 - gamma)
     reward_scale: float = 0.1  # training rewards x this (a positive constant keeps the optimal policy;
     # -401 failures at scale 1 give value targets in the hundreds, which slows the value nets)
     output_dir: str = "runs/ppo-paper"
@@ -251,6 +296,12 @@ class TrainConfig:
                 f"TrainConfig.algo_config must be a {expected.__name__} for algo={self.algo!r}, "
                 f"got {type(self.algo_config).__name__}"
             )
+
+        horizon = None if self.bootstrap_time_limit else self.train_episode_steps
+        try:  # any failure worth less than any episode that goes on, for the discount used
+            check_failure_invariant(self.hyper.gamma, self.failure_cost, horizon)
+        except ValueError as exc:
+            raise ValueError(f"TrainConfig.failure_cost: {exc}") from None
 
     @property
     def num_envs(self) -> int:

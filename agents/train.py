@@ -137,7 +137,9 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         eval_env = DummyVecEnv([make_env_fn(config.scenario)])
         eval_env.seed(config.seed + EVAL_SEED_OFFSET)
     if not config.bootstrap_time_limit:  # the training limit as a terminal state (evaluation keeps the env's)
-        train_env = TerminalTimeLimit(train_env)
+        train_env = TerminalTimeLimit(
+            train_env, config.shaping_weight, gamma, reward_scale=config.reward_scale
+        )  # the potential 0 at the cut, as at any end
 
     # -- model: new, or resumed from the newest readable checkpoint ----------------------------
     curve: list[dict[str, Any]] = []

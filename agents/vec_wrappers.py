@@ -8,6 +8,9 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
+from pushenv._kernels import potential_one
+from pushenv.motions import STEP_LENGTH
+from pushenv.params import PhysicsParams
 from pushenv.sb3_vec import PushSB3VecEnv
 from pushenv.vector import PushVectorEnv
 
@@ -88,7 +91,30 @@ class TerminalTimeLimit(VecEnvWrapper):
     ``infos[i]["TimeLimit.truncated"] = False``, so SB3 (PPO's rollouts, DQN's replay buffer) does
     not bootstrap its value there. For the agent an episode that never ends is then worth at most
     the limit's steps, not -1 / (1 - gamma). Works on any VecEnv that follows SB3's info
-    conventions (the native env, ``DummyVecEnv``)."""
+    conventions (the native env, ``DummyVecEnv``).
+
+    With the env's potential-based shaping (``shaping_weight`` > 0, its ``shaping_gamma`` and
+    ``shaping_length``, the rewards already times ``reward_scale``), the cut step's reward gets
+    ``-reward_scale * shaping_weight * shaping_gamma * Phi(s_T) / shaping_length`` more: the
+    potential is 0 at the cut as at any other end, so the shaping of every episode sums to
+    -Phi(s_0) and leaves the comparison of a failure with going on as it is unshaped
+    (``pushenv_agents.config.failure_margin``). Phi is the env's (``pushenv._kernels.potential_one``)
+    of the terminal observation.
+    """
+
+    def __init__(
+        self,
+        venv: VecEnv,
+        shaping_weight: float = 0.0,
+        shaping_gamma: float = 1.0,
+        shaping_length: float = STEP_LENGTH,
+        reward_scale: float = 1.0,
+        contact_distance: float | None = None,
+    ) -> None:
+        super().__init__(venv)
+        self.potential_step = float(reward_scale) * float(shaping_weight) * float(shaping_gamma) / float(shaping_length)
+        contact = PhysicsParams().contact_distance if contact_distance is None else contact_distance
+        self.contact_distance = float(contact)  # robot + object radius [mm], the potential's gap
 
     def reset(self) -> Any:
         return self.venv.reset()
@@ -98,6 +124,10 @@ class TerminalTimeLimit(VecEnvWrapper):
         for i in np.flatnonzero(done).tolist():
             if infos[i].get("TimeLimit.truncated"):
                 infos[i]["TimeLimit.truncated"] = False
+                if self.potential_step:
+                    last = np.asarray(infos[i]["terminal_observation"], dtype=np.float64)
+                    phi = potential_one(last[0], last[1], last[3], last[4], last[5], last[6], self.contact_distance)
+                    reward[i] -= self.potential_step * phi
         return obs, reward, done, infos
 
 

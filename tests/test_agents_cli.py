@@ -180,6 +180,14 @@ def test_bootstrap_time_limit_flag(tmp_path: Path) -> None:
     from pushenv_agents.cli import parse_args
 
     config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
+    assert config.bootstrap_time_limit is False  # the recipe: the 400-step limit is a terminal state
+    config, _ = parse_args(["--bootstrap-time-limit", "--failure-cost", "1000", "--output-dir", str(tmp_path / "b")])
     assert config.bootstrap_time_limit is True
-    config, _ = parse_args(["--no-bootstrap-time-limit", "--output-dir", str(tmp_path / "b")])
-    assert config.bootstrap_time_limit is False
+
+
+def test_a_run_whose_failure_beats_going_on_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Bootstrapped at the env's failure cost, a failure (-401) is worth more than never ending (-1000 at
+    gamma 0.999): a usage error naming the invariant, before any training."""
+    message = run_main_expecting_usage_error(["--bootstrap-time-limit", "--output-dir", str(tmp_path / "c")], capsys)
+    assert "failure_cost" in message and "-401" in message and "-1000" in message and "999" in message
+    assert not (tmp_path / "c").exists()

@@ -238,22 +238,25 @@ def test_train_makes_the_training_limit_terminal_only_without_the_bootstrap(
     vec_env: str, bootstrap: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``TrainConfig.bootstrap_time_limit=False`` wraps the training envs (not the evaluation env)
-    in ``TerminalTimeLimit``; the default leaves them as they are."""
+    in ``TerminalTimeLimit`` (the recipe); ``True`` leaves them as they are."""
     import pushenv_agents.train
     import pushenv_agents.vec_wrappers
 
     wrapped: list[int] = []
 
     class Recording(TerminalTimeLimit):
-        def __init__(self, venv):  # type: ignore[no-untyped-def]
+        def __init__(self, venv, *args, **kwargs):  # type: ignore[no-untyped-def]
             wrapped.append(venv.num_envs)
-            super().__init__(venv)
+            super().__init__(venv, *args, **kwargs)
 
     monkeypatch.setattr(pushenv_agents.vec_wrappers, "TerminalTimeLimit", Recording)
     pushenv_agents.train.train(
-        tiny_ppo_run(tmp_path, vec_env, bootstrap_time_limit=bootstrap, n_eval_episodes=3), progress_bar=False
+        tiny_ppo_run(  # bootstrapped, the invariant needs a failure dearer than going on for ever (999 steps)
+            tmp_path, vec_env, bootstrap_time_limit=bootstrap, failure_cost=1000.0, n_eval_episodes=3
+        ),
+        progress_bar=False,
     )
     assert wrapped == ([] if bootstrap else [2])  # the 2 training envs, never the 3-episode evaluation env
-    assert TrainConfig().bootstrap_time_limit is True
+    assert TrainConfig().bootstrap_time_limit is False
     with pytest.raises(ValueError, match="bootstrap_time_limit"):
         TrainConfig(bootstrap_time_limit=1)  # type: ignore[arg-type]
