@@ -73,8 +73,8 @@ def failure_margin(gamma: float, failure_cost: float, horizon: int | None = None
     that goes on** (an episode cut by a bootstrapped step limit included), at every step: with
     the limit bootstrapped it reads failure_cost > gamma / (1 - gamma). Potential-based shaping
     (Phi = 0 at termination, the agent's gamma) adds the same -Phi(s) to both futures when the
-    limit is bootstrapped, so it leaves the margin as it is; under a terminal limit
-    (``horizon`` steps) the margin counts the step and failure costs only.
+    limit is bootstrapped, and under a terminal limit of ``horizon`` steps when Phi is 0 at the
+    cut too (``pushenv_agents.vec_wrappers.TerminalTimeLimit``), so it leaves the margin as it is.
     """
     if isinstance(failure_cost, bool) or not isinstance(failure_cost, (int, float)) or not math.isfinite(failure_cost):
         raise ValueError(f"failure_cost must be a finite number of steps, got {failure_cost!r}")
