@@ -6,7 +6,7 @@ import re
 import time
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -57,16 +57,65 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
                 self.next_at += config.checkpoint_freq
             return True
 
+    class AveragedQNetwork(BaseCallback):
+        """An exponential moving average of the Q network's weights, updated every vec-env step at a
+        rate of num_envs / window; on the steps the evaluation runs, the average stands in for the
+        network (swapped in before ``EvalCallback``, the network's own weights back after it), so the
+        evaluations, and the best model they save, are of the average. Training never sees it."""
+
+        def __init__(self, window: int, every: int) -> None:
+            super().__init__()
+            self.rate = min(1.0, config.num_envs / window)
+            self.every = every
+            self.average: list[Any] = []
+            self.online: list[Any] = []
+
+        def parameters(self) -> list[Any]:
+            """The Q network's parameters (a DQN's ``q_net``, the one its predictions use)."""
+            return list(cast(Any, self.model).q_net.parameters())
+
+        def _on_training_start(self) -> None:
+            self.average = [p.detach().clone() for p in self.parameters()]
+
+        def _on_step(self) -> bool:
+            for mean, p in zip(self.average, self.parameters(), strict=True):
+                mean.lerp_(p.detach(), self.rate)
+            if self.n_calls % self.every == 0:  # EvalCallback evaluates on this call
+                self.online = [p.detach().clone() for p in self.parameters()]
+                for p, mean in zip(self.parameters(), self.average, strict=True):
+                    p.data.copy_(mean)
+            return True
+
+        def restore(self) -> None:
+            for p, own in zip(self.parameters(), self.online, strict=True):
+                p.data.copy_(own)
+            self.online = []
+
+    class RestoreOnline(BaseCallback):
+        def __init__(self, averaged: AveragedQNetwork) -> None:
+            super().__init__()
+            self.averaged = averaged
+
+        def _on_step(self) -> bool:
+            if self.averaged.online:
+                self.averaged.restore()
+            return True
+
     started = time.monotonic()
     warnings.filterwarnings("ignore", "Training and eval env are not of the same type")  # by design: see agents.envs
+    every = max(config.eval_freq // config.num_envs, 1)  # EvalCallback counts vec-env steps
     evaluation = EvalCallback(
         eval_env,
         callback_after_eval=RecordEvaluation(),
         n_eval_episodes=config.n_eval_episodes,
-        eval_freq=max(config.eval_freq // config.num_envs, 1),  # EvalCallback counts vec-env steps
+        eval_freq=every,
         deterministic=True,
         verbose=0,
     )
+    window = getattr(config.hyper, "average_window", 0)
+    if window:
+        averaged = AveragedQNetwork(window, every)
+        return [averaged, evaluation, RestoreOnline(averaged), AtomicCheckpoint()]
     return [evaluation, AtomicCheckpoint()]
 
 

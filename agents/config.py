@@ -165,11 +165,17 @@ class DQNConfig:
     exploration_final_eps: float = 0.05
     max_grad_norm: float = 10.0  # SB3 default
     net_arch: tuple[int, ...] = (128, 128)  # one Q network (+ target); ~20k weights
+    average_window: int = 0  # env steps: the evaluations (and so the shipped model) use an exponential
+    # moving average of the Q network's weights over about this many env steps (0: the network as it is;
+    # not an SB3 argument: agents.callbacks.AveragedQNetwork)
 
     def __post_init__(self) -> None:
         _check_positive_int(
             self, "buffer_size", "batch_size", "train_freq", "gradient_steps", "n_steps", "target_update_interval"
         )
+        window = self.average_window
+        if isinstance(window, bool) or not isinstance(window, int) or window < 0:
+            raise ValueError(f"DQNConfig.average_window must be an integer >= 0 (env steps), got {window!r}")
         if (
             isinstance(self.learning_starts, bool)
             or not isinstance(self.learning_starts, int)
@@ -184,8 +190,9 @@ class DQNConfig:
         _check_net_arch(self)
 
     def to_sb3_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for ``DQN(policy, env, **kwargs)``."""
+        """Keyword arguments for ``DQN(policy, env, **kwargs)`` (``average_window`` is the callbacks')."""
         kwargs = dataclasses.asdict(self)
+        kwargs.pop("average_window")
         kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch")), "optimizer_kwargs": FUSED_ADAM}
         return kwargs
 
