@@ -83,6 +83,7 @@ def test_the_best_model_holds_the_moving_average_and_training_its_own_weights(tm
 
 
 def test_average_window_is_checked_and_not_handed_to_sb3() -> None:
+    assert DQNConfig().average_window == 50_000  # the recipe
     assert "average_window" not in DQNConfig(average_window=50_000).to_sb3_kwargs()
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="average_window"):
