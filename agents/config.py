@@ -168,8 +168,8 @@ class DQNConfig:
     average_window: int = 50_000  # env steps: the evaluations (and so the shipped model) use an exponential
     # moving average of the Q network's weights over about this many env steps (0: the network as it is;
     # not an SB3 argument: agents.callbacks.AveragedQNetwork). Each snapshot of the network has its own
-    # near-ties that trap the greedy policy in 2-cycles; on random (seed 0) the average ended 8 of 500
-    # held-out episodes at the step limit where the network itself ended 20 (docs/results/dqn_loops.md)
+    # near-ties that trap the greedy policy in 2-cycles; on random (seeds 0, 1) the average ended 8 and 18
+    # of 500 held-out episodes at the step limit where the network itself ended 20 and 40 (docs/results/dqn_loops.md)
 
     def __post_init__(self) -> None:
         _check_positive_int(
