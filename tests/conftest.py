@@ -1,6 +1,8 @@
 """Shared test set-up: headless SDL so that render_mode="human" checks need no display."""
 
 import os
+import sys
+from collections.abc import Iterator
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -66,3 +68,15 @@ def coarse_registry(monkeypatch, coarse_planners):
     """The planners' ids on coarse grids (``coarse_planners``), for this test."""
     coarse_planner_ids(monkeypatch, coarse_planners)
     return coarse_planners
+
+
+USER_MODULES = ("my_agents",)  # modules the tests write into their own folders, as a user would
+
+
+@pytest.fixture(autouse=True)
+def _forget_user_modules() -> Iterator[None]:
+    """Each test imports its own ``my_agents`` (several tests write one, each in its own folder):
+    none is left in ``sys.modules`` for the next test of the process to find instead of its own."""
+    yield
+    for name in USER_MODULES:
+        sys.modules.pop(name, None)
