@@ -151,10 +151,34 @@ def _solve_cached(
     return arrays["values"].astype(np.float64), arrays["policy"].astype(np.int64), stats
 
 
-class _Planner:
-    """What the push and approach planners share: solving (cached), lookahead and acting."""
+class ActingPlanner:
+    """Acting on batches of world states (robot x, y, theta, object x, y, goal x, y) [mm, rad]:
+    ``action("cell" | "lookahead", ...)``, from a subclass's ``cell_action`` and ``q_values``
+    (N, A); the lookahead's ties go by the scheme's preference order."""
 
     scheme: str
+
+    def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
+        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
+        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
+
+    def action(self, act: str, *state: Any) -> np.ndarray:
+        if act == "cell":
+            return self.cell_action(*state)
+        if act == "lookahead":
+            return self.lookahead_action(*state)
+        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
+
+
+class _Planner(ActingPlanner):
+    """What the push and approach planners share: solving (cached), lookahead and acting."""
+
     interpolation: str
     values: np.ndarray
     policy: np.ndarray
@@ -194,22 +218,6 @@ class _Planner:
             q[interior] += self.grid.interpolate(self.values, coords[interior], self.interpolation)
         return q.reshape(n, self.motions.shape[0])
 
-    def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        raise NotImplementedError
-
-    def cell_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        raise NotImplementedError
-
-    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
-        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
-
-    def action(self, act: str, *state: Any) -> np.ndarray:
-        if act == "cell":
-            return self.cell_action(*state)
-        if act == "lookahead":
-            return self.lookahead_action(*state)
-        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
 
 
 class PushPlanner(_Planner):

@@ -39,9 +39,9 @@ from pushenv.physics import PhysicsParams, outside_workspace, step_bodies
 from pushenv_planners.cache import cached_arrays
 from pushenv_planners.grid import Axis, Grid, table1_push_grid
 from pushenv_planners.mdp import FAILURE, INTERIOR, SHOVE_TOLERANCE, SUCCESS, Costs, MDPBuild
-from pushenv_planners.planner import ACT_MODES, CELL_TIE_TOLERANCE, DEFAULT_TOL, action_preference
+from pushenv_planners.planner import CELL_TIE_TOLERANCE, DEFAULT_TOL, ActingPlanner, action_preference
 from pushenv_planners.policy import PlannerPolicy, state_args
-from pushenv_planners.value_iteration import TabularMDP, argmin_preferring, solve
+from pushenv_planners.value_iteration import TabularMDP, solve
 
 __all__ = [
     "MEMO_TABLES",
@@ -219,7 +219,7 @@ def build_workspace_approach_mdp(problem: WorkspaceApproachProblem, cell: int) -
     return MDPBuild(TabularMDP(succ, None, cost), status, terminal)
 
 
-class WorkspaceApproachPlanner:
+class WorkspaceApproachPlanner(ActingPlanner):
     """The paper-frame approach planner: one solved snapped DP per target cell, on demand.
 
     Answers for batches of world states (robot x, y, theta, object x, y, goal x, y) [mm, rad],
@@ -371,16 +371,6 @@ class WorkspaceApproachPlanner:
             q[ok] += self._values_at(self._robot_coords(r[0][ok], r[1][ok], r[2][ok]), cells[ok])
         return q.reshape(n, na)
 
-    def lookahead_action(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
-        q = self.q_values(rx, ry, th, ox, oy, gx, gy)
-        return argmin_preferring(q, action_preference(self.scheme)).astype(np.int64)
-
-    def action(self, act: str, *state: Any) -> np.ndarray:
-        if act == "cell":
-            return self.cell_action(*state)
-        if act == "lookahead":
-            return self.lookahead_action(*state)
-        raise ValueError(f"act must be one of {ACT_MODES}, got {act!r}")
 
 
 class WorkspaceApproachPolicy(PlannerPolicy):

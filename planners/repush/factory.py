@@ -31,9 +31,7 @@ NOT_IN_KEY = ("cache_dir", "progress")
 
 def _planner_of(policy: Any) -> Any:
     """The solved planner under one of our planner policies (None for any other policy)."""
-    if isinstance(policy, (WallAwareApproach, WorkspaceApproachPolicy)):
-        return policy.approach
-    if isinstance(policy, ApproachPolicy):
+    if isinstance(policy, (WallAwareApproach, WorkspaceApproachPolicy, ApproachPolicy)):
         return policy.approach
     if isinstance(policy, PushPolicy):
         return policy.push
