@@ -14,6 +14,7 @@ each seed's curve is linearly interpolated.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, stratified_bootstrap_ci
-from pushenv.io import atomic_path, complete_groups, load_json, read_bounded
+from pushenv.io import atomic_write_bytes, complete_groups, load_json, read_bounded
 from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import ALGOS
 from pushenv_agents.paths import MAX_MODEL_BYTES
@@ -300,12 +301,10 @@ def plot_learning_curves(
 ) -> list[Path]:
     """One figure per training scenario with cards in ``models_dir``,
     ``out_dir/learning_curves_<scenario>.png`` (written atomically); returns the files in scenario
-    order. ``FileNotFoundError`` if no card has a learning curve. ``reps``: bootstrap resamples."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
+    order. ``FileNotFoundError`` if no card has a learning curve. ``reps``: bootstrap resamples.
+    A figure whose curves, code and style are those of a figure drawn before comes from the
+    pushenv cache (``pushenv.evaluation.figures.memo_png``)."""
+    from pushenv.evaluation.figures import memo_png
 
     grouped = read_learning_curves(models_dir)
     if not grouped:
@@ -313,55 +312,72 @@ def plot_learning_curves(
     algos = [a for _, a in grouped]
     written = []
     for scenario in dict.fromkeys(s for s, _ in grouped):
-        fig, axes = plt.subplots(2, 2, figsize=(11.0, 7.6), sharex="row")
-        for algo in dict.fromkeys(a for s, a in grouped if s == scenario):
-            seeds = grouped[(scenario, algo)]
-            colour = _colour(algo, algos)
-            timed = [s for s in seeds if s.timed.size]
-            for col, metric in enumerate(METRICS):
-                scale = 100.0 if metric == "success_rate" else 1.0
-                for row, band in enumerate((step_band(seeds, metric, reps), time_band(seeds, metric, reps))):
-                    ax = axes[row, col]
-                    to_x = 1e-6 if row == 0 else 1 / 60
-                    for s in seeds if row == 0 else timed:
-                        xs = s.timesteps if row == 0 else s.times
-                        ys = s.values(metric) if row == 0 else s.values(metric)[s.timed]
-                        ax.plot(xs * to_x, ys * scale, "-", color=colour, linewidth=0.7, alpha=0.45)
-                        k = s.selected_index
-                        if k is not None and (row == 0 or k in s.timed):
-                            x_star = s.timesteps[k] if row == 0 else s.times[np.flatnonzero(s.timed == k)[0]]
-                            ax.plot(x_star * to_x, s.values(metric)[k] * scale, "*", color=colour, markersize=10)
-                    ax.plot([], [], "-", color=colour, linewidth=2.0, label=_label(algo, seeds, row, band))
-                    if band is None:
-                        continue
-                    ax.plot(band.x * to_x, band.mean * scale, "-", color=colour, linewidth=2.0)
-                    if band.n_seeds > 1:
-                        ax.fill_between(band.x * to_x, band.low * scale, band.high * scale, color=colour, alpha=0.2)
-        for row, xlabel in enumerate(("environment steps [millions]", "wall-clock training time [min]")):
-            axes[row, 0].set_ylabel("success rate [%]")
-            axes[row, 0].set_ylim(-3, 103)
-            axes[row, 1].set_ylabel("return\n(unshaped: -steps, -failure cost per failure)")
-            for ax in axes[row]:
-                ax.set_xlabel(xlabel)
-                ax.grid(alpha=0.3)
-            handles, _ = axes[row, 0].get_legend_handles_labels()
-            handles += [
-                Line2D([], [], color="grey", linewidth=0.7, alpha=0.6, label="one seed"),
-                Line2D([], [], color="grey", marker="*", linestyle="", markersize=10, label="selected checkpoint"),
-            ]
-            axes[row, 0].legend(handles=handles, fontsize=8, loc="lower right")
-        fig.suptitle(
-            f"Learning curves, training scenario '{scenario}': deterministic policy on the unshaped env, "
-            "training-side evaluation seeds\nthick line: mean over seeds; band: its 95 % stratified-bootstrap "
-            "interval over seeds; thin lines: seeds; star: each seed's selected checkpoint",
-            fontsize=9,
-        )
-        fig.tight_layout()
+        curves = {algo: grouped[(s, algo)] for s, algo in grouped if s == scenario}
+        inputs = {"scenario": scenario, "curves": curves, "algos": algos, "reps": reps}
+        draw = functools.partial(_figure, scenario, curves, algos, reps)
+        png = memo_png("learning-curves", inputs, draw, code=[__file__])
         out = figure_path(out_dir, scenario)
-        try:
-            with atomic_path(out) as tmp:
-                fig.savefig(tmp, dpi=120)
-        finally:
-            plt.close(fig)
+        atomic_write_bytes(out, png)
         written.append(out)
     return written
+
+
+def _figure(scenario: str, curves: dict[str, list[SeedCurve]], algos: list[str], reps: int) -> bytes:
+    """One scenario's learning-curve figure (``plot_learning_curves``), as PNG bytes."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    fig, axes = plt.subplots(2, 2, figsize=(11.0, 7.6), sharex="row")
+    for algo, seeds in curves.items():
+        colour = _colour(algo, algos)
+        timed = [s for s in seeds if s.timed.size]
+        for col, metric in enumerate(METRICS):
+            scale = 100.0 if metric == "success_rate" else 1.0
+            for row, band in enumerate((step_band(seeds, metric, reps), time_band(seeds, metric, reps))):
+                ax = axes[row, col]
+                to_x = 1e-6 if row == 0 else 1 / 60
+                for s in seeds if row == 0 else timed:
+                    xs = s.timesteps if row == 0 else s.times
+                    ys = s.values(metric) if row == 0 else s.values(metric)[s.timed]
+                    ax.plot(xs * to_x, ys * scale, "-", color=colour, linewidth=0.7, alpha=0.45)
+                    k = s.selected_index
+                    if k is not None and (row == 0 or k in s.timed):
+                        x_star = s.timesteps[k] if row == 0 else s.times[np.flatnonzero(s.timed == k)[0]]
+                        ax.plot(x_star * to_x, s.values(metric)[k] * scale, "*", color=colour, markersize=10)
+                ax.plot([], [], "-", color=colour, linewidth=2.0, label=_label(algo, seeds, row, band))
+                if band is None:
+                    continue
+                ax.plot(band.x * to_x, band.mean * scale, "-", color=colour, linewidth=2.0)
+                if band.n_seeds > 1:
+                    ax.fill_between(band.x * to_x, band.low * scale, band.high * scale, color=colour, alpha=0.2)
+    for row, xlabel in enumerate(("environment steps [millions]", "wall-clock training time [min]")):
+        axes[row, 0].set_ylabel("success rate [%]")
+        axes[row, 0].set_ylim(-3, 103)
+        axes[row, 1].set_ylabel("return\n(unshaped: -steps, -failure cost per failure)")
+        for ax in axes[row]:
+            ax.set_xlabel(xlabel)
+            ax.grid(alpha=0.3)
+        handles, _ = axes[row, 0].get_legend_handles_labels()
+        handles += [
+            Line2D([], [], color="grey", linewidth=0.7, alpha=0.6, label="one seed"),
+            Line2D([], [], color="grey", marker="*", linestyle="", markersize=10, label="selected checkpoint"),
+        ]
+        axes[row, 0].legend(handles=handles, fontsize=8, loc="lower right")
+    fig.suptitle(
+        f"Learning curves, training scenario '{scenario}': deterministic policy on the unshaped env, "
+        "training-side evaluation seeds\nthick line: mean over seeds; band: its 95 % stratified-bootstrap "
+        "interval over seeds; thin lines: seeds; star: each seed's selected checkpoint",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, dpi=120, format="png")
+    finally:
+        plt.close(fig)
+    return buffer.getvalue()

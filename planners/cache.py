@@ -1,39 +1,27 @@
-"""Solved tables cached on disk: one cache for every table the planners build.
+"""Solved tables cached on disk: every table the planners build goes through ``pushenv.cache``.
 
-Every entry (the DP tables of ``pushenv_planners.planner``, the re-push tables of
-``pushenv_planners.repush.tables``) goes through ``cached_arrays(name, description, build, directory)``:
-
-- **Key**: the SHA-256 (hex) of the JSON of ``description`` (everything that shapes the table:
-  problem, grid, physics constants, costs, motions, scheme, tolerance, ...) plus
-  ``CODE_VERSION`` (bump it whenever the model or a solver changes).
-- **File**: ``<folder>/<name>-<first 16 hex digits of the key>.npz``, written atomically and
-  checksummed by ``pushenv.io.save_arrays``. The file stores the full key and the description;
-  a read checks the stored key, so a file under the expected name that holds another key (or
-  none) is a miss and is rebuilt, never trusted by its name. A file that fails its checksum
-  (``CorruptFileError``), cannot be read, or lacks one of the ``required`` arrays is rebuilt
-  and overwritten too.
-- **Folder** (``cache_folder``): the ``directory`` argument if given, else ``$PUSHENV_CACHE`` if
-  set, else the user cache folder of ``platformdirs`` (``$XDG_CACHE_HOME/pushenv``, by default
-  ``~/.cache/pushenv`` on Linux).
-- **Bad locations**: where the folder cannot be created or written (a file in its place, no
-  permission), the table is built in memory and a ``CacheWarning`` names the path and the
-  reason; nothing raises.
+Every entry (the DP tables of ``pushenv_planners.planner`` and ``pushenv_planners.workspace``, the
+re-push tables of ``pushenv_planners.repush.tables``) goes through
+``cached_arrays(name, description, build, directory)``, which is ``pushenv.cache.cached_arrays``
+under this module's ``CODE_VERSION`` (bump it whenever the model or a solver changes): the key is
+the SHA-256 of the description (problem, grid, physics constants, costs, motions, scheme,
+tolerance, ...) and the code version; files are ``<folder>/<name>-<key[:16]>.npz``, atomic and
+checksummed, the full key checked on read, a corrupt or foreign file rebuilt; the folder is
+``cache_dir`` if given, else ``$PUSHENV_CACHE``, else the user cache folder; an unusable folder
+gives a ``CacheWarning`` and the table built in memory. ``pushenv.cache`` says each in full.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import warnings
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import platformdirs
 
-from pushenv.io import CorruptFileError, load_arrays, save_arrays
+from pushenv import cache as _cache
+from pushenv.cache import CacheWarning, cache_dir, cache_folder
 
 __all__ = [
     "CODE_VERSION",
@@ -46,92 +34,16 @@ __all__ = [
 ]
 
 CODE_VERSION = "planners-5"  # bump when the MDP model, the schemes or the solver change
-APP_NAME = "pushenv"
-KEY_ARRAY = "cache_key"  # the stored full key
-DESCRIPTION_ARRAY = "cache_description"  # the stored JSON description (for people reading a file)
-
-
-class CacheWarning(UserWarning):
-    """The cache folder is unusable: the table was built in memory only."""
-
-
-def cache_folder(directory: str | os.PathLike[str] | None = None) -> Path:
-    """The folder of the cache: ``directory``, else ``$PUSHENV_CACHE``, else the user cache
-    folder (``platformdirs.user_cache_dir("pushenv")``: ``$XDG_CACHE_HOME/pushenv`` on Linux)."""
-    if directory is not None:
-        if not isinstance(directory, (str, os.PathLike)):
-            raise TypeError(f"cache_dir must be a path (str or os.PathLike), got {type(directory).__name__}")
-        if not os.fspath(directory).strip():
-            raise ValueError("cache_dir must name a folder, got an empty path (it would be the current folder)")
-        return Path(directory)
-    env = os.environ.get("PUSHENV_CACHE")
-    return Path(env) if env else Path(platformdirs.user_cache_dir(APP_NAME, appauthor=False))
-
-
-def cache_dir() -> Path:
-    """The default cache folder (``cache_folder()`` without a ``directory``)."""
-    return cache_folder()
-
-
-def _canonical(description: dict[str, Any]) -> str:
-    return json.dumps({"code": CODE_VERSION, **description}, sort_keys=True, default=_jsonable)
 
 
 def cache_key(description: dict[str, Any]) -> str:
-    """SHA-256 (hex) of a JSON description plus the code version."""
-    return hashlib.sha256(_canonical(description).encode()).hexdigest()
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    raise TypeError(f"cannot hash {type(obj).__name__} into a cache key")
+    """SHA-256 (hex) of a JSON description plus the planners' code version."""
+    return _cache.cache_key(description, CODE_VERSION)
 
 
 def cache_path(name: str, description: dict[str, Any], directory: str | os.PathLike[str] | None = None) -> Path:
     """Where the entry of ``description`` lives: ``<folder>/<name>-<key[:16]>.npz``."""
-    return cache_folder(directory) / f"{name}-{cache_key(description)[:16]}.npz"
-
-
-def _read(path: Path, key: str, required: Iterable[str]) -> dict[str, np.ndarray] | None:
-    """The arrays stored at ``path`` if it holds ``key`` and every required array, else None."""
-    if not path.is_file():
-        return None
-    try:
-        arrays = load_arrays(path)
-    except (CorruptFileError, OSError, ValueError, KeyError):
-        return None  # rebuilt and overwritten by the caller
-    stored = arrays.pop(KEY_ARRAY, None)
-    arrays.pop(DESCRIPTION_ARRAY, None)
-    if stored is None or str(stored) != key or any(name not in arrays for name in required):
-        return None
-    return arrays
-
-
-def _unusable(folder: Path) -> str | None:
-    """Why ``folder`` cannot hold cache files (None if it can)."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        return "a file is in the way (not a folder)"
-    except OSError as exc:
-        return exc.strerror or type(exc).__name__
-    if not folder.is_dir():
-        return "not a folder"
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return "not writable"
-    return None
-
-
-def _warn(path: Path, reason: str) -> None:
-    warnings.warn(
-        f"planners cache: cannot use {path} ({reason}); the table is built in memory and not saved "
-        "(pass cache_dir=..., or set PUSHENV_CACHE or XDG_CACHE_HOME to a writable folder)",
-        CacheWarning,
-        stacklevel=3,
-    )
+    return _cache.cache_path(name, description, CODE_VERSION, directory)
 
 
 def cached_arrays(
@@ -141,26 +53,5 @@ def cached_arrays(
     directory: str | os.PathLike[str] | None = None,
     required: Iterable[str] = (),
 ) -> tuple[dict[str, np.ndarray], bool]:
-    """Load the arrays stored for ``description``, or ``build()`` them and store them.
-
-    Returns (arrays, hit). A missing, corrupt or foreign file (another key, no key, a required
-    array missing) is rebuilt and overwritten; an unusable folder gives a ``CacheWarning`` and
-    the arrays built in memory.
-    """
-    path = cache_path(name, description, directory)
-    key = cache_key(description)
-    required = tuple(required)
-    arrays = _read(path, key, required)
-    if arrays is not None:
-        return arrays, True
-    reason = _unusable(path.parent)
-    arrays = build()
-    if reason is not None:
-        _warn(path.parent, reason)
-        return arrays, False
-    stored = {**arrays, KEY_ARRAY: np.array(key), DESCRIPTION_ARRAY: np.array(_canonical(description))}
-    try:
-        save_arrays(path, stored)
-    except OSError as exc:
-        _warn(path, exc.strerror or type(exc).__name__)
-    return arrays, False
+    """``pushenv.cache.cached_arrays`` under the planners' ``CODE_VERSION``: (arrays, hit)."""
+    return _cache.cached_arrays(name, description, build, directory, required, version=CODE_VERSION)

@@ -12,13 +12,22 @@
   protocols that share their starts (``noisy``, ``noisy-2x`` .. ``noisy-4x``);
 - ``threshold_sweep_figure``: success and mean cost of fixed re-push thresholds phi_a against
   phi_a, one line per protocol, the value-based rule as a level line (``scripts.threshold_sweep``).
+
+Figures are drawn again only when what they show changes: ``memo_png`` keeps each PNG in the
+pushenv cache (``pushenv.cache``) under the digest of the figure's data and title, keyed also by
+the drawing code (the source of this module and of any module named by the caller), matplotlib's
+version and its rcParams, so a rerun of the comparison with the same data does not redraw, and
+any change of the data, the code or the style does.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import inspect
 import io
 import textwrap
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +40,7 @@ from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
+from pushenv.cache import cached_arrays, content_digest  # noqa: E402
 from pushenv.evaluation.policies import PolicyBuilder, PolicyRequest  # noqa: E402
 from pushenv.evaluation.protocols import Episode  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
@@ -49,6 +59,7 @@ __all__ = [
     "value_map_figure",
     "noise_sweep_figure",
     "threshold_sweep_figure",
+    "memo_png",
 ]
 
 DPI = 110
@@ -71,6 +82,59 @@ def _png(fig: Any) -> bytes:
     fig.savefig(buffer, dpi=DPI, format="png")
     plt.close(fig)
     return buffer.getvalue()
+
+
+@functools.cache
+def _source_digest(files: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for name in (__file__, *files):
+        h.update(Path(name).read_bytes())
+    return h.hexdigest()
+
+
+def memo_png(kind: str, inputs: Any, draw: Callable[[], bytes], code: Sequence[str | Path] = ()) -> bytes:
+    """The PNG ``draw()`` makes, from the pushenv cache when the same ``inputs`` (anything
+    ``pushenv.cache.content_digest`` takes: the figure's data, title, sizes) were drawn before by
+    the same code: this module and the source files ``code``, matplotlib's version and rcParams."""
+    style = content_digest([(key, repr(value)) for key, value in sorted(matplotlib.rcParams.items())])
+    source = _source_digest(tuple(map(str, code)))
+    version = f"figures matplotlib-{matplotlib.__version__} dpi-{DPI} rc-{style} src-{source}"
+    arrays, _ = cached_arrays(
+        f"figure-{kind}",
+        {"kind": kind, "inputs": content_digest(inputs)},
+        lambda: {"png": np.frombuffer(draw(), dtype=np.uint8)},
+        required=("png",),
+        version=version,
+    )
+    return arrays["png"].tobytes()
+
+
+def _memo_file(kind: str) -> Callable[[Callable[..., Path]], Callable[..., Path]]:
+    """Decorate a ``figure(..., path, ...) -> path`` function with ``memo_png``: every argument
+    but ``path`` is the figure's input; a hit writes the stored PNG to ``path`` atomically."""
+
+    def decorate(figure: Callable[..., Path]) -> Callable[..., Path]:
+        signature = inspect.signature(figure)
+
+        @functools.wraps(figure)
+        def memoized(*args: Any, **kwargs: Any) -> Path:
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()
+            path = Path(bound.arguments.pop("path"))
+            drawn = []
+
+            def draw() -> bytes:
+                drawn.append(figure(*args, **kwargs))
+                return path.read_bytes()
+
+            png = memo_png(kind, dict(bound.arguments), draw)
+            if not drawn:
+                atomic_write_bytes(path, png)
+            return path
+
+        return memoized
+
+    return decorate
 
 
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
@@ -215,8 +279,10 @@ def record_trajectory(task: TrajectoryTask) -> tuple[EpisodeResult, bytes]:
 def trajectory_png(
     trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None = None, max_panels: int = 6
 ) -> bytes:
-    """``trajectory_figure``'s PNG file, as bytes."""
-    return _png(_trajectory(trajectory, title, params, max_panels))
+    """``trajectory_figure``'s PNG file, as bytes (``memo_png``: drawn again only for new data)."""
+    data = {key: np.asarray(value) for key, value in trajectory.items()}
+    inputs = {"trajectory": data, "title": title, "params": params or PhysicsParams(), "max_panels": max_panels}
+    return memo_png("trajectory", inputs, lambda: _png(_trajectory(trajectory, title, params, max_panels)))
 
 
 def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams | None, max_panels: int) -> Any:
@@ -258,6 +324,7 @@ def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams
     return fig
 
 
+@_memo_file("particles")
 def particles_figure(
     robot_paths: np.ndarray | None,
     object_paths: np.ndarray,
@@ -287,6 +354,7 @@ def particles_figure(
     return _save(fig, path)
 
 
+@_memo_file("value-map")
 def value_map_figure(
     r_mm: np.ndarray, phi_rad: np.ndarray, value: np.ndarray, threshold_rad: np.ndarray, path: Path, title: str
 ) -> Path:

@@ -1,0 +1,86 @@
+"""Figures drawn again only when what they show changes (``pushenv.evaluation.figures.memo_png``)."""
+
+from __future__ import annotations
+
+import matplotlib
+import numpy as np
+import pytest
+
+from pushenv.cache import content_digest
+from pushenv.evaluation import figures
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("PUSHENV_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def counting_draw(calls: list[int], payload: bytes = b"\x89PNG fake"):
+    def draw() -> bytes:
+        calls.append(1)
+        return payload
+
+    return draw
+
+
+def test_same_inputs_are_drawn_once_and_new_inputs_again():
+    calls: list[int] = []
+    data = {"x": np.arange(5.0), "title": "t"}
+    first = figures.memo_png("test", data, counting_draw(calls))
+    again = figures.memo_png("test", {"title": "t", "x": np.arange(5.0)}, counting_draw(calls))
+    assert first == again == b"\x89PNG fake" and len(calls) == 1
+    figures.memo_png("test", {"x": np.arange(5.0) + 1e-12, "title": "t"}, counting_draw(calls))
+    figures.memo_png("test", {"x": np.arange(5.0), "title": "u"}, counting_draw(calls))
+    figures.memo_png("test", {"x": np.arange(5, dtype=np.float32), "title": "t"}, counting_draw(calls))
+    assert len(calls) == 4
+
+
+def test_a_style_change_draws_again():
+    calls: list[int] = []
+    figures.memo_png("test", {"x": 1}, counting_draw(calls))
+    with matplotlib.rc_context({"lines.linewidth": 7.0}):
+        figures.memo_png("test", {"x": 1}, counting_draw(calls))
+    assert len(calls) == 2
+
+
+def test_a_corrupt_stored_figure_is_drawn_again(own_cache):
+    calls: list[int] = []
+    figures.memo_png("test", {"x": 2}, counting_draw(calls))
+    (stored,) = own_cache.glob("figure-test-*.npz")
+    stored.write_bytes(stored.read_bytes()[:40])
+    assert figures.memo_png("test", {"x": 2}, counting_draw(calls)) == b"\x89PNG fake"
+    assert len(calls) == 2
+
+
+def trajectory(n: int = 30) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(0)
+    return {
+        "robot": rng.uniform(20, 230, (n, 3)),
+        "object": rng.uniform(20, 230, (n, 2)),
+        "goal": np.array([200.0, 150.0]),
+        "mode": np.array(["approach"] * 10 + ["push"] * (n - 10)),
+    }
+
+
+def test_a_trajectory_figure_comes_back_byte_for_byte_without_drawing(monkeypatch):
+    drawn = figures.trajectory_png(trajectory(), "ppo on random, episode 3: success")
+    assert drawn.startswith(b"\x89PNG")
+    monkeypatch.setattr(figures, "_trajectory", lambda *a, **k: pytest.fail("drawn again"))
+    assert figures.trajectory_png(trajectory(), "ppo on random, episode 3: success") == drawn
+
+
+def test_a_file_figure_hit_writes_the_same_png_to_its_new_path(tmp_path, monkeypatch):
+    paths = np.cumsum(np.ones((5, 4, 2)), axis=0)
+    first = figures.particles_figure(None, paths, (150.0, 150.0), tmp_path / "a.png", "particles")
+    monkeypatch.setattr(figures.plt, "subplots", lambda *a, **k: pytest.fail("drawn again"))
+    second = figures.particles_figure(None, paths, (150.0, 150.0), tmp_path / "b.png", "particles")
+    assert second == tmp_path / "b.png" and second.read_bytes() == first.read_bytes()
+
+
+def test_content_digest_tells_values_and_types_apart():
+    assert content_digest({"a": [1, "x"], "b": np.zeros(2)}) == content_digest({"b": np.zeros(2), "a": [1, "x"]})
+    assert content_digest(1) != content_digest(1.0) != content_digest(True)
+    assert content_digest(np.zeros((2, 3))) != content_digest(np.zeros((3, 2)))
+    with pytest.raises(TypeError, match="cannot digest object"):
+        content_digest(object())
