@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,8 +51,8 @@ __all__ = [
     "workspace_approach_grid",
 ]
 
-# Solved target cells kept in memory per planner (120 KB each on Table 1's grid: 123 MB), more than
-# a lockstep batch of 500 episodes needs at once (one cell each).
+# Solved target cells kept in memory per planner (120 KB each on Table 1's grid: 123 MB at most),
+# more than a lockstep batch of 500 episodes needs at once (one cell each).
 MEMO_TABLES = 1024
 
 
@@ -245,7 +244,18 @@ class WorkspaceApproachPlanner(ActingPlanner):
         self.tol = tol
         self.cache_dir = cache_dir
         self.progress = progress
-        self._tables: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        # The solved tables in memory: row k of ``_values`` / ``_policy`` is the table of cell
+        # ``_cell_in_slot[k]``, ``_slot_of[cell]`` its row (-1: not in memory), so a batch's
+        # lookups are one gather over (row, node) pairs; rows grow by doubling, at most
+        # MEMO_TABLES (or a batch's distinct cells if more), the least recently used one replaced.
+        size = self.grid.size
+        self._slot_of = np.full(size, -1, dtype=np.int64)
+        self._values = np.empty((0, size), dtype=np.float32)
+        self._policy = np.empty((0, size), dtype=np.int8)
+        self._cell_in_slot = np.empty(0, dtype=np.int64)
+        self._last_used = np.empty(0, dtype=np.int64)
+        self._used = 0
+        self._tick = 0
         self.tables_solved = 0
         self.build_seconds = 0.0  # build + solve time of the tables this planner built (not loaded) [s]
 
@@ -261,11 +271,12 @@ class WorkspaceApproachPlanner(ActingPlanner):
 
     def table(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
         """(values (S,) float32 [steps], policy (S,) int8) of the DP towards target node ``cell``
-        (the snapped values are whole steps or inf: float32 holds them exactly)."""
-        cell = int(cell)
-        if cell in self._tables:
-            self._tables.move_to_end(cell)
-            return self._tables[cell]
+        (the snapped values are whole steps or inf: float32 holds them exactly); copies."""
+        (slot,) = self._slots(np.array([int(cell)], dtype=np.int64))
+        return self._values[slot].copy(), self._policy[slot].copy()
+
+    def _solved(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
+        """The table of ``cell`` from the disk cache, or built, solved and stored there."""
 
         def make() -> dict[str, np.ndarray]:
             t0 = time.perf_counter()
@@ -280,12 +291,41 @@ class WorkspaceApproachPlanner(ActingPlanner):
         values, policy = arrays["values"], arrays["policy"]
         if values.shape != (self.grid.size,) or policy.shape != (self.grid.size,):
             raise ValueError(f"workspace approach table of cell {cell}: wrong shape {values.shape}, {policy.shape}")
-        table = (np.asarray(values, dtype=np.float32), np.asarray(policy, dtype=np.int8))
-        self._tables[cell] = table
         self.tables_solved += 1
-        if len(self._tables) > MEMO_TABLES:
-            self._tables.popitem(last=False)
-        return table
+        return np.asarray(values, dtype=np.float32), np.asarray(policy, dtype=np.int8)
+
+    def _slots(self, cells: np.ndarray) -> np.ndarray:
+        """The memory row (N,) of each target cell's table, loading or solving the missing ones."""
+        self._tick += 1
+        slots = self._slot_of[cells]
+        self._last_used[slots[slots >= 0]] = self._tick  # this batch's rows are not replaced
+        for cell in np.unique(cells[slots < 0]):
+            values, policy = self._solved(int(cell))
+            slot = self._free_slot()
+            self._values[slot], self._policy[slot] = values, policy
+            old = self._cell_in_slot[slot]
+            if old >= 0:
+                self._slot_of[old] = -1
+            self._cell_in_slot[slot], self._slot_of[cell], self._last_used[slot] = cell, slot, self._tick
+        return self._slot_of[cells] if (slots < 0).any() else slots
+
+    def _free_slot(self) -> int:
+        """A row for one more table: an unused one, a new one (doubling up to MEMO_TABLES, or past
+        it when this batch uses every row), else the least recently used row of an earlier batch."""
+        rows = self._values.shape[0]
+        if self._used == rows:
+            lru = int(np.argmin(self._last_used)) if rows else -1
+            if rows < MEMO_TABLES or self._last_used[lru] == self._tick:
+                grow = min(max(16, rows), MEMO_TABLES - rows) if rows < MEMO_TABLES else max(1, rows // 4)
+                size = self.grid.size
+                self._values = np.concatenate([self._values, np.empty((grow, size), np.float32)])
+                self._policy = np.concatenate([self._policy, np.empty((grow, size), np.int8)])
+                self._cell_in_slot = np.concatenate([self._cell_in_slot, np.full(grow, -1, np.int64)])
+                self._last_used = np.concatenate([self._last_used, np.zeros(grow, np.int64)])
+            else:
+                return lru
+        self._used += 1
+        return self._used - 1
 
     # -- states ------------------------------------------------------------------------------
 
@@ -301,17 +341,6 @@ class WorkspaceApproachPlanner(ActingPlanner):
     def _robot_coords(self, rx: np.ndarray, ry: np.ndarray, th: np.ndarray) -> np.ndarray:
         return np.stack([rx, ry, np.mod(th, 2 * math.pi)], axis=1)
 
-    def _per_cell(self, cells: np.ndarray, fill: Any) -> Any:
-        """Call ``fill(rows, values, policy)`` once per distinct target cell, ``rows`` the indices
-        of its states (grouped by one sort: a lockstep batch of hundreds of episodes has as many cells)."""
-        order = np.argsort(cells, kind="stable")
-        ordered = cells[order]
-        starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(cells) else np.zeros(0, np.int64)
-        ends = np.r_[starts[1:], len(cells)].astype(np.int64)
-        for start, end in zip(starts, ends):
-            values, policy = self.table(int(ordered[start]))
-            fill(order[start:end], values, policy)
-
     def at_target(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """True where the robot's node is its target cell (the approach's end)."""
         s = self._arrays(rx, ry, th, ox, oy, gx, gy)
@@ -321,13 +350,9 @@ class WorkspaceApproachPlanner(ActingPlanner):
 
     def _values_at(self, coords: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """The node value of each robot pose (N, 3) towards its target cell; failure cost off the grid."""
-        out = np.empty(coords.shape[0])
         nodes = self.grid.snap(coords, CELL_TIE_TOLERANCE)
-
-        def fill(rows: np.ndarray, values: np.ndarray, policy: np.ndarray) -> None:
-            out[rows] = values[nodes[rows]]
-
-        self._per_cell(cells, fill)
+        slots = self._slots(cells)  # first: it may replace the store
+        out = self._values[slots, nodes].astype(np.float64)
         out[~self.grid.contains(coords)] = self.problem.costs.failure
         out[nodes == cells] = 0.0
         return out
@@ -343,13 +368,8 @@ class WorkspaceApproachPlanner(ActingPlanner):
         s = self._arrays(rx, ry, th, ox, oy, gx, gy)
         cells = self.problem.target_cell(s[3], s[4], s[5], s[6])
         nodes = self.grid.snap(self._robot_coords(s[0], s[1], s[2]), CELL_TIE_TOLERANCE)
-        out = np.empty(nodes.shape[0], dtype=np.int64)
-
-        def fill(rows: np.ndarray, values: np.ndarray, policy: np.ndarray) -> None:
-            out[rows] = policy[nodes[rows]]
-
-        self._per_cell(cells, fill)
-        return out
+        slots = self._slots(cells)  # first: it may replace the store
+        return self._policy[slots, nodes].astype(np.int64)
 
     def q_values(self, rx: Any, ry: Any, th: Any, ox: Any, oy: Any, gx: Any, gy: Any) -> np.ndarray:
         """(N, A): each motion simulated exactly from the state (the real object), then step cost plus
@@ -370,7 +390,6 @@ class WorkspaceApproachPlanner(ActingPlanner):
         if ok.any():
             q[ok] += self._values_at(self._robot_coords(r[0][ok], r[1][ok], r[2][ok]), cells[ok])
         return q.reshape(n, na)
-
 
 
 class WorkspaceApproachPolicy(PlannerPolicy):

@@ -198,3 +198,29 @@ def test_the_translated_build_equals_the_physics_on_every_node():
         expected = g.snap(np.stack([x1[ok], y1[ok], th1[ok]], axis=1))
         assert np.array_equal(built.mdp.successors[0, ok, a], expected), a
         assert np.array_equal(built.status[:, a] == FAILURE, (out | moved) & (np.arange(g.size) != cell)), a
+
+
+def test_the_tables_in_memory_stay_bounded_and_each_lookup_is_its_cells(tmp_path, monkeypatch):
+    """Rows of the in-memory store are reused least recently used first, never for a cell of the
+    same batch (a batch with more cells than rows grows the store), and a gather is the table of
+    the row's own cell."""
+    import pushenv_planners.workspace as ws
+
+    monkeypatch.setattr(ws, "MEMO_TABLES", 4)
+    planner = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
+    rng = np.random.default_rng(3)
+    cells = rng.choice(planner.grid.size, 8, replace=False)
+    own = {int(c): WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)._solved(int(c)) for c in cells}
+    nodes = rng.integers(0, planner.grid.size, 12)
+    widest = 4  # rows: MEMO_TABLES, or the most distinct cells of one batch so far
+    for batch in (cells[:3], cells[3:6], cells[:2], cells[2:8], cells[5:7]):
+        rows = np.resize(batch, 12)
+        slots = planner._slots(rows)
+        assert np.array_equal(planner._values[slots, nodes], [own[int(c)][0][n] for c, n in zip(rows, nodes)])
+        assert np.array_equal(planner._policy[slots, nodes], [own[int(c)][1][n] for c, n in zip(rows, nodes)])
+        assert len(set(slots.tolist())) == len(set(batch.tolist()))  # one row per cell of the batch
+        widest = max(widest, len(batch))
+        assert planner._values.shape[0] <= widest
+    assert planner.tables_solved > len(cells)  # rows were reused: evicted cells loaded again
+    values, policy = planner.table(int(cells[0]))
+    assert np.array_equal(values, own[int(cells[0])][0]) and np.array_equal(policy, own[int(cells[0])][1])
