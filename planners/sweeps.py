@@ -1,10 +1,13 @@
 """The compiled (numba) loops of value iteration's ``"compiled"`` solver: the tables renumbered
 state-major, one in-place Gauss-Seidel sweep with the min over actions fused, a sweep of a fixed
-policy, and the greedy policy of the final values. Arrays only (float32 tables, float64 values
-[steps]); ``pushenv_planners.value_iteration`` drives them.
+policy, and the greedy policy of the final values; and the exact shortest-path values of the
+``"dial"`` solver. Arrays only (float32 tables, float64 values [steps]);
+``pushenv_planners.value_iteration`` drives them.
 """
 
 from __future__ import annotations
+
+import heapq
 
 import numba
 import numpy as np
@@ -113,3 +116,53 @@ def greedy(
         policy[s] = arg
         backed[s] = best
     return policy, backed
+
+
+@numba.njit(cache=True, nogil=True)
+def shortest_values(successors: np.ndarray, costs: np.ndarray, step: float) -> tuple[np.ndarray, int]:
+    """Exact values (S,) of a deterministic MDP, successors int32 (S, A) (S: the sink), whose
+    non-terminal transitions all cost ``step`` > 0 and whose terminal ones (to the sink) cost
+    anything >= 0: Dijkstra on the reversed graph from every state's cheapest exit. A value is
+    an exit cost plus ``step`` added once per step, in path order, as value iteration's backups
+    add it. Returns (values, states settled)."""
+    n_states, n_actions = successors.shape
+    values = np.full(n_states, np.inf)
+    count = np.zeros(n_states + 1, dtype=np.int64)
+    for s in range(n_states):
+        for a in range(n_actions):
+            t = successors[s, a]
+            if t == n_states:
+                c = np.float64(costs[s, a])
+                if c < values[s]:
+                    values[s] = c
+            else:
+                count[t + 1] += 1
+    indptr = np.cumsum(count)
+    fill = indptr[:-1].copy()
+    preds = np.empty(indptr[-1], dtype=np.int32)
+    for s in range(n_states):
+        for a in range(n_actions):
+            t = successors[s, a]
+            if t != n_states:
+                preds[fill[t]] = s
+                fill[t] += 1
+    heap = [(0.0, np.int64(0)) for _ in range(0)]
+    for s in range(n_states):
+        if np.isfinite(values[s]):
+            heap.append((values[s], np.int64(s)))
+    heapq.heapify(heap)
+    settled = np.zeros(n_states, dtype=np.bool_)
+    n_settled = 0
+    while len(heap) > 0:
+        v, u = heapq.heappop(heap)
+        if settled[u] or v > values[u]:
+            continue
+        settled[u] = True
+        n_settled += 1
+        label = v + step
+        for k in range(indptr[u], indptr[u + 1]):
+            p = preds[k]
+            if not settled[p] and label < values[p]:
+                values[p] = label
+                heapq.heappush(heap, (label, np.int64(p)))
+    return values, n_settled

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from pushenv_planners.sweeps import full_sweep, greedy, policy_sweep, renumber
+from pushenv_planners.sweeps import full_sweep, greedy, policy_sweep, renumber, shortest_values
 
 __all__ = [
     "TabularMDP",
@@ -198,42 +198,13 @@ def _unit_step_cost(mdp: TabularMDP, successors: np.ndarray) -> float | None:
 def _dial(successors: np.ndarray, costs: np.ndarray, step: float) -> tuple[np.ndarray, int]:
     """Exact values of a deterministic MDP whose non-terminal transitions all cost ``step`` > 0.
 
-    Dijkstra with buckets of width ``step`` (Dial's algorithm), vectorized: every label below
-    (current minimum + step) is final, since any improvement would add at least ``step``.
-    Terminal transitions (to the sink) may cost anything >= 0. Returns (values, rounds).
+    Dijkstra from every state's cheapest exit on the reversed graph (``sweeps.shortest_values``,
+    compiled): a label is final when it is the least open one, any improvement adding at least
+    ``step``. Terminal transitions (to the sink) may cost anything >= 0. Returns (values, states
+    settled).
     """
-    n_states, _ = successors.shape
-    sink = n_states
-    terminal = successors == sink
-    values = np.where(terminal, costs, np.inf).min(axis=1).astype(np.float64)
-    # Reverse graph of the non-terminal transitions: for each successor, its predecessors.
-    src = np.broadcast_to(np.arange(n_states, dtype=np.int32)[:, None], successors.shape)[~terminal]
-    dst = successors[~terminal]
-    order = np.argsort(dst, kind="stable")
-    preds = src[order]
-    indptr = np.zeros(n_states + 1, dtype=np.int64)
-    np.cumsum(np.bincount(dst, minlength=n_states), out=indptr[1:])
-    settled = np.zeros(n_states, dtype=bool)
-    rounds = 0
-    while True:
-        open_ = ~settled & np.isfinite(values)
-        if not open_.any():
-            break
-        rounds += 1
-        low = float(values[open_].min())
-        frontier = np.flatnonzero(open_ & (values < low + step))
-        settled[frontier] = True
-        starts, stops = indptr[frontier], indptr[frontier + 1]
-        counts = stops - starts
-        total = int(counts.sum())
-        if total == 0:
-            continue
-        offsets = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
-        who = preds[offsets]
-        label = np.repeat(values[frontier] + step, counts)
-        keep = ~settled[who]
-        np.minimum.at(values, who[keep], label[keep])
-    return values, rounds
+    values, settled = shortest_values(np.ascontiguousarray(successors, dtype=np.int32), costs, float(step))
+    return values, int(settled)
 
 
 def _most_likely(mdp: TabularMDP) -> np.ndarray:

@@ -47,7 +47,9 @@ __all__ = [
     "WorkspaceApproachPlanner",
     "WorkspaceApproachPolicy",
     "WorkspaceApproachProblem",
+    "FreeSteps",
     "build_workspace_approach_mdp",
+    "free_steps",
     "workspace_approach_grid",
 ]
 
@@ -176,46 +178,71 @@ def free_arcs(params: PhysicsParams, theta_nodes: np.ndarray) -> tuple[np.ndarra
     return r[0], r[1], np.mod(r[2], 2 * math.pi)
 
 
-def build_workspace_approach_mdp(problem: WorkspaceApproachProblem, cell: int) -> MDPBuild:
+@dataclass(frozen=True, eq=False)
+class FreeSteps:
+    """Every node's step with the object out of reach, for one problem (the same for every
+    target cell): snapped successor (S, A) int64 where the step stays inside, and whether it
+    leaves the workspace (S, A) bool."""
+
+    successors: np.ndarray
+    outside: np.ndarray
+
+
+def free_steps(problem: WorkspaceApproachProblem) -> FreeSteps:
+    """``FreeSteps`` of ``problem``: each node's translated free arc (``free_arcs``), snapped."""
+    g, params = problem.grid, problem.params
+    nodes = g.node_coords()
+    theta_index = g.unravel(np.arange(g.size))[:, 2]
+    dx, dy, dth = free_arcs(params, g.axes[2].nodes)
+    x1 = nodes[:, 0, None] + dx[theta_index]
+    y1 = nodes[:, 1, None] + dy[theta_index]
+    th1 = dth[theta_index]
+    out = np.asarray(outside_workspace(x1.ravel(), y1.ravel(), params), dtype=bool).reshape(x1.shape)
+    succ = np.full(x1.shape, g.size, dtype=np.int64)
+    succ[~out] = g.snap(np.stack([x1[~out], y1[~out], th1[~out]], axis=1))
+    return FreeSteps(succ, out)
+
+
+def build_workspace_approach_mdp(
+    problem: WorkspaceApproachProblem, cell: int, free: FreeSteps | None = None
+) -> MDPBuild:
     """The snapped approach MDP towards target node ``cell`` (terminal, value 0), object modelled
-    by ``problem.modelled_object(cell)``; states in flat-index order, actions the 20 motions."""
+    by ``problem.modelled_object(cell)``; states in flat-index order, actions the 20 motions.
+
+    Out of the object's reach a step is a translated arc (``free``: ``free_steps(problem)``,
+    computed here if not given: a planner computes it once for all its cells); the nodes near
+    the object take the physics' contact steps."""
     g, params, costs = problem.grid, problem.params, problem.costs
     if not (0 <= int(cell) < g.size):
         raise ValueError(f"target cell {cell!r} outside the grid's {g.size} nodes")
+    free = free if free is not None else free_steps(problem)
     ox, oy = problem.modelled_object(int(cell))
     nodes = g.node_coords()
     n_actions = make_motions(params).shape[0]
+    out = free.outside.copy()
+    moved = np.zeros_like(out)
+    succ = free.successors.copy()
+    near = np.flatnonzero(_near(params, nodes[:, 0], nodes[:, 1], ox, oy))
+    if near.size:  # every (near node, action) pair in one call of the physics
+        rows = np.repeat(near, n_actions)
+        acts = np.tile(np.arange(n_actions), near.size)
+        xn, yn, thn, mn = step_near_object(params, nodes[rows, 0], nodes[rows, 1], nodes[rows, 2], ox, oy, acts)
+        on = np.asarray(outside_workspace(xn, yn, params), dtype=bool).reshape(-1)
+        out[rows, acts], moved[rows, acts] = on, mn
+        ok = ~(on | mn)
+        succ[rows, acts] = g.size
+        succ[rows[ok], acts[ok]] = g.snap(np.stack([xn[ok], yn[ok], thn[ok]], axis=1))
+    fail = out | moved
+    succ[fail] = g.size
+    status = np.where(fail, FAILURE, INTERIOR).astype(np.int8)
+    cost = np.full(out.shape, costs.step)
+    cost[out & ~moved] += costs.failure
+    cost[moved] += costs.shove
+    status[int(cell)], cost[int(cell)], succ[int(cell)] = SUCCESS, 0.0, g.size
     terminal = np.zeros(g.size, dtype=bool)
     terminal[int(cell)] = True
-    succ = np.full((1, g.size, n_actions), g.size, dtype=np.int32)
-    cost = np.full((g.size, n_actions), costs.step, dtype=np.float32)
-    status = np.full((g.size, n_actions), INTERIOR, dtype=np.int8)
-    # Out of the object's reach a step is a translated arc (``free_arcs``); near it, the physics.
-    theta_index = g.unravel(np.arange(g.size))[:, 2]
-    dx, dy, dth = free_arcs(params, g.axes[2].nodes)
-    near = _near(params, nodes[:, 0], nodes[:, 1], ox, oy)
-    for a in range(n_actions):
-        x1 = nodes[:, 0] + dx[theta_index, a]
-        y1 = nodes[:, 1] + dy[theta_index, a]
-        th1 = dth[theta_index, a]
-        moved = np.zeros(g.size, dtype=bool)
-        xn, yn, thn, mn = step_near_object(
-            params, nodes[near, 0], nodes[near, 1], nodes[near, 2], ox, oy, np.full(int(near.sum()), a)
-        )
-        x1[near], y1[near], th1[near], moved[near] = xn, yn, thn, mn
-        out = np.asarray(outside_workspace(x1, y1, params), dtype=bool).reshape(-1)
-        fail = out | moved
-        st = np.where(fail, FAILURE, INTERIOR).astype(np.int8)
-        c = np.full(g.size, costs.step)
-        c[out & ~moved] += costs.failure
-        c[moved] += costs.shove
-        ok = ~fail
-        succ[0, ok, a] = g.snap(np.stack([x1[ok], y1[ok], th1[ok]], axis=1))
-        st[terminal] = SUCCESS
-        c[terminal] = 0.0
-        succ[0, terminal, a] = g.size
-        status[:, a], cost[:, a] = st, c
-    return MDPBuild(TabularMDP(succ, None, cost), status, terminal)
+    mdp = TabularMDP(succ.astype(np.int32)[None], None, cost.astype(np.float32))
+    return MDPBuild(mdp, status, terminal)
 
 
 class WorkspaceApproachPlanner(ActingPlanner):
@@ -258,6 +285,7 @@ class WorkspaceApproachPlanner(ActingPlanner):
         self._tick = 0
         self.tables_solved = 0
         self.build_seconds = 0.0  # build + solve time of the tables this planner built (not loaded) [s]
+        self._free: FreeSteps | None = None  # free_steps(problem), made with the first table built
 
     def describe(self) -> dict[str, Any]:
         """What every table of this planner is made from (its cache key without the target cell)."""
@@ -280,7 +308,9 @@ class WorkspaceApproachPlanner(ActingPlanner):
 
         def make() -> dict[str, np.ndarray]:
             t0 = time.perf_counter()
-            built = build_workspace_approach_mdp(self.problem, cell)
+            if self._free is None:
+                self._free = free_steps(self.problem)
+            built = build_workspace_approach_mdp(self.problem, cell, self._free)
             sol = solve(built.mdp, tol=self.tol, action_order=action_preference(self.scheme))
             self.build_seconds += time.perf_counter() - t0
             return {"values": sol.values.astype(np.float32), "policy": sol.policy.astype(np.int8)}
