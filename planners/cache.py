@@ -52,6 +52,7 @@ def cached_arrays(
     build: Callable[[], dict[str, np.ndarray]],
     directory: str | os.PathLike[str] | None = None,
     required: Iterable[str] = (),
+    compress: bool = False,
 ) -> tuple[dict[str, np.ndarray], bool]:
     """``pushenv.cache.cached_arrays`` under the planners' ``CODE_VERSION``: (arrays, hit)."""
-    return _cache.cached_arrays(name, description, build, directory, required, version=CODE_VERSION)
+    return _cache.cached_arrays(name, description, build, directory, required, version=CODE_VERSION, compress=compress)

@@ -10,7 +10,7 @@ the pre-push pose behind the object on the goal line (§3.2), snapped to its nea
 it rests on.
 
 The target moves with the object, so one DP is solved per target cell (on demand; memoized in
-the process and cached on disk through ``pushenv_planners.cache``, keyed by the problem and the
+the process and cached on disk through ``pushenv_planners.cache``, deflated, keyed by the problem and the
 cell). The model puts the object where it touches a robot standing on the target node, so the
 target node is exactly at contact in the model; the real object may lie up to half a cell away
 (the "inherent error caused by discretization" of §4.1).
@@ -315,9 +315,8 @@ class WorkspaceApproachPlanner(ActingPlanner):
             self.build_seconds += time.perf_counter() - t0
             return {"values": sol.values.astype(np.float32), "policy": sol.policy.astype(np.int8)}
 
-        arrays, _ = cached_arrays(
-            "approach-ws", {**self.describe(), "target_cell": cell}, make, self.cache_dir, ("values", "policy")
-        )
+        description = {**self.describe(), "target_cell": cell}  # deflated: 10 KB on disk instead of 127
+        arrays, _ = cached_arrays("approach-ws", description, make, self.cache_dir, ("values", "policy"), compress=True)
         values, policy = arrays["values"], arrays["policy"]
         if values.shape != (self.grid.size,) or policy.shape != (self.grid.size,):
             raise ValueError(f"workspace approach table of cell {cell}: wrong shape {values.shape}, {policy.shape}")

@@ -176,9 +176,10 @@ def cached_arrays(
     required: Iterable[str] = (),
     *,
     version: str,
+    compress: bool = False,
 ) -> tuple[dict[str, np.ndarray], bool]:
     """Load the arrays stored for ``description`` (under code ``version``), or ``build()`` them
-    and store them.
+    and store them (deflated if ``compress``: either kind of file is read).
 
     Returns (arrays, hit). A missing, corrupt or foreign file (another key, no key, a required
     array missing) is rebuilt and overwritten; an unusable folder gives a ``CacheWarning`` and
@@ -197,7 +198,7 @@ def cached_arrays(
         return arrays, False
     stored = {**arrays, KEY_ARRAY: np.array(key), DESCRIPTION_ARRAY: np.array(_canonical(description, version))}
     try:
-        save_arrays(path, stored)
+        save_arrays(path, stored, compress=compress)
     except OSError as exc:
         _warn(path, exc.strerror or type(exc).__name__)
     return arrays, False

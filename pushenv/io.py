@@ -333,14 +333,15 @@ def _digest(arrays: Mapping[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) -> None:
-    """Save named arrays as an ``.npz`` with a content checksum, atomically."""
+def save_arrays(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], compress: bool = False) -> None:
+    """Save named arrays as an ``.npz`` with a content checksum, atomically; ``compress``: zip's
+    deflate (``np.savez_compressed``: for tables with many repeated values)."""
     if _CHECKSUM_KEY in arrays:
         raise ValueError(f"array name {_CHECKSUM_KEY!r} is reserved")
     buffer = io.BytesIO()
     payload = {k: np.asarray(v) for k, v in arrays.items()}
     payload[_CHECKSUM_KEY] = np.array(_digest(payload))
-    np.savez(buffer, **payload)  # type: ignore[arg-type]
+    (np.savez_compressed if compress else np.savez)(buffer, **payload)  # type: ignore[arg-type]
     atomic_write_bytes(path, buffer.getvalue())
 
 

@@ -224,3 +224,25 @@ def test_the_tables_in_memory_stay_bounded_and_each_lookup_is_its_cells(tmp_path
     assert planner.tables_solved > len(cells)  # rows were reused: evicted cells loaded again
     values, policy = planner.table(int(cells[0]))
     assert np.array_equal(values, own[int(cells[0])][0]) and np.array_equal(policy, own[int(cells[0])][1])
+
+
+def test_a_cached_table_is_stored_deflated_and_read_back_equal(tmp_path):
+    import zipfile
+
+    from pushenv.io import CorruptFileError, load_arrays
+
+    planner = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
+    values, policy = planner.table(4321)
+    (path,) = tmp_path.glob("approach-ws-*.npz")
+    with zipfile.ZipFile(path) as archive:
+        assert {info.compress_type for info in archive.infolist()} == {zipfile.ZIP_DEFLATED}
+    assert path.stat().st_size < values.nbytes / 4
+    again = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
+    loaded = again.table(4321)
+    assert again.build_seconds == 0.0  # read, not built
+    assert np.array_equal(loaded[0], values) and np.array_equal(loaded[1], policy)
+    path.write_bytes(path.read_bytes()[:-30])
+    with pytest.raises(CorruptFileError):
+        load_arrays(path)
+    rebuilt = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
+    assert np.array_equal(rebuilt.table(4321)[0], values) and rebuilt.build_seconds > 0
