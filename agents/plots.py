@@ -19,12 +19,13 @@ import hashlib
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pushenv.evaluation import aggregate
 from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, stratified_bootstrap_ci
 from pushenv.io import atomic_write_bytes, complete_groups, load_json, read_bounded
 from pushenv.scenarios import SCENARIOS
@@ -313,9 +314,10 @@ def plot_learning_curves(
     written = []
     for scenario in dict.fromkeys(s for s, _ in grouped):
         curves = {algo: grouped[(s, algo)] for s, algo in grouped if s == scenario}
-        inputs = {"scenario": scenario, "curves": curves, "algos": algos, "reps": reps}
+        shown = {a: [replace(seed, source=Path(seed.source.name)) for seed in seeds] for a, seeds in curves.items()}
+        inputs = {"scenario": scenario, "curves": shown, "algos": algos, "reps": reps}  # not the cards' folder
         draw = functools.partial(_figure, scenario, curves, algos, reps)
-        png = memo_png("learning-curves", inputs, draw, code=[__file__])
+        png = memo_png("learning-curves", inputs, draw, code=[__file__, aggregate.__file__])
         out = figure_path(out_dir, scenario)
         atomic_write_bytes(out, png)
         written.append(out)

@@ -7,8 +7,8 @@ under this module's ``CODE_VERSION`` (bump it whenever the model or a solver cha
 the SHA-256 of the description (problem, grid, physics constants, costs, motions, scheme,
 tolerance, ...) and the code version; files are ``<folder>/<name>-<key[:16]>.npz``, atomic and
 checksummed, the full key checked on read, a corrupt or foreign file rebuilt; the folder is
-``cache_dir`` if given, else ``$PUSHENV_CACHE``, else the user cache folder; an unusable folder
-gives a ``CacheWarning`` and the table built in memory. ``pushenv.cache`` says each in full.
+``directory`` (a planner's ``cache_dir``) if given, else ``$PUSHENV_CACHE``, else the user cache
+folder; an unusable folder gives a ``CacheWarning`` and the table built in memory. ``pushenv.cache`` says each in full.
 """
 
 from __future__ import annotations

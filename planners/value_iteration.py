@@ -203,7 +203,10 @@ def _dial(successors: np.ndarray, costs: np.ndarray, step: float) -> tuple[np.nd
     ``step``. Terminal transitions (to the sink) may cost anything >= 0. Returns (values, states
     settled).
     """
-    values, settled = shortest_values(np.ascontiguousarray(successors, dtype=np.int32), costs, float(step))
+    successors = np.ascontiguousarray(successors, dtype=np.int32)
+    if successors.size and (successors.min() < 0 or successors.max() > successors.shape[0]):
+        raise ValueError(f"successors must lie in [0, {successors.shape[0]}] (the last: the sink)")
+    values, settled = shortest_values(successors, costs, float(step))
     return values, int(settled)
 
 

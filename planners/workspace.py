@@ -216,9 +216,11 @@ def build_workspace_approach_mdp(
     if not (0 <= int(cell) < g.size):
         raise ValueError(f"target cell {cell!r} outside the grid's {g.size} nodes")
     free = free if free is not None else free_steps(problem)
+    n_actions = make_motions(params).shape[0]
+    if free.successors.shape != (g.size, n_actions) or free.outside.shape != (g.size, n_actions):
+        raise ValueError(f"free steps of shape {free.successors.shape} do not fit the problem's {(g.size, n_actions)}")
     ox, oy = problem.modelled_object(int(cell))
     nodes = g.node_coords()
-    n_actions = make_motions(params).shape[0]
     out = free.outside.copy()
     moved = np.zeros_like(out)
     succ = free.successors.copy()
@@ -273,8 +275,9 @@ class WorkspaceApproachPlanner(ActingPlanner):
         self.progress = progress
         # The solved tables in memory: row k of ``_values`` / ``_policy`` is the table of cell
         # ``_cell_in_slot[k]``, ``_slot_of[cell]`` its row (-1: not in memory), so a batch's
-        # lookups are one gather over (row, node) pairs; rows grow by doubling, at most
-        # MEMO_TABLES (or a batch's distinct cells if more), the least recently used one replaced.
+        # lookups are one gather over (row, node) pairs; rows grow by doubling up to MEMO_TABLES,
+        # then the least recently used row is replaced (a batch needing more distinct cells than
+        # there are rows grows the store by a quarter at a time; it never shrinks).
         size = self.grid.size
         self._slot_of = np.full(size, -1, dtype=np.int64)
         self._values = np.empty((0, size), dtype=np.float32)
@@ -315,7 +318,7 @@ class WorkspaceApproachPlanner(ActingPlanner):
             self.build_seconds += time.perf_counter() - t0
             return {"values": sol.values.astype(np.float32), "policy": sol.policy.astype(np.int8)}
 
-        description = {**self.describe(), "target_cell": cell}  # deflated: 10 KB on disk instead of 127
+        description = {**self.describe(), "target_cell": cell}  # deflated: about 10 KB, 127 KB uncompressed
         arrays, _ = cached_arrays("approach-ws", description, make, self.cache_dir, ("values", "policy"), compress=True)
         values, policy = arrays["values"], arrays["policy"]
         if values.shape != (self.grid.size,) or policy.shape != (self.grid.size,):

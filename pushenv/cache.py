@@ -107,9 +107,14 @@ def _feed(h: Any, obj: Any) -> None:
         h.update(f"dataclass {type(obj).__qualname__}".encode())
         _feed(h, {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
     elif isinstance(obj, PurePath):
-        h.update(f"path {obj}".encode())
-    elif obj is None or isinstance(obj, (str, bytes, bool, int, float, np.generic)):
-        h.update(f"{type(obj).__name__} {obj!r}".encode() if not isinstance(obj, bytes) else b"bytes " + obj)
+        _feed(h, f"path {obj}")
+    elif isinstance(obj, bytes):
+        h.update(f"bytes {len(obj)} ".encode() + obj)
+    elif isinstance(obj, str):
+        text = obj.encode()
+        h.update(f"str {len(text)} ".encode() + text)
+    elif obj is None or isinstance(obj, (bool, int, float, np.generic)):
+        h.update(f"{type(obj).__name__} {obj!r};".encode())
     else:
         raise TypeError(f"content_digest: cannot digest {type(obj).__name__}")
 

@@ -12,7 +12,7 @@ from pushenv.evaluation import figures
 
 @pytest.fixture(autouse=True)
 def own_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("PUSHENV_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("PUSHENV_FIGURE_CACHE", str(tmp_path / "cache"))
     return tmp_path / "cache"
 
 
@@ -80,7 +80,25 @@ def test_a_file_figure_hit_writes_the_same_png_to_its_new_path(tmp_path, monkeyp
 
 def test_content_digest_tells_values_and_types_apart():
     assert content_digest({"a": [1, "x"], "b": np.zeros(2)}) == content_digest({"b": np.zeros(2), "a": [1, "x"]})
-    assert content_digest(1) != content_digest(1.0) != content_digest(True)
+    assert content_digest(1) != content_digest(1.0)
+    assert content_digest(1) != content_digest(True)
+    assert content_digest(1.0) != content_digest(True)
+    assert content_digest([b"Pseq 1bytes Q", b"R"]) != content_digest([b"P", [b"Qbytes R"]])
+    assert content_digest(["ab", "c"]) != content_digest(["a", "bc"])
     assert content_digest(np.zeros((2, 3))) != content_digest(np.zeros((3, 2)))
     with pytest.raises(TypeError, match="cannot digest object"):
         content_digest(object())
+
+
+def test_an_edit_of_the_drawing_code_draws_again(tmp_path):
+    from pushenv.evaluation.figures import _source_digest
+
+    module = tmp_path / "my_plots.py"
+    module.write_text("LINE_WIDTH = 1\n")
+    calls: list[int] = []
+    figures.memo_png("test", {"x": 3}, counting_draw(calls), code=[module])
+    figures.memo_png("test", {"x": 3}, counting_draw(calls), code=[module])
+    module.write_text("LINE_WIDTH = 2\n")
+    _source_digest.cache_clear()  # a process reads each source once; a new process sees the edit
+    figures.memo_png("test", {"x": 3}, counting_draw(calls), code=[module])
+    assert len(calls) == 2

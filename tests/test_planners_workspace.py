@@ -246,3 +246,13 @@ def test_a_cached_table_is_stored_deflated_and_read_back_equal(tmp_path):
         load_arrays(path)
     rebuilt = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
     assert np.array_equal(rebuilt.table(4321)[0], values) and rebuilt.build_seconds > 0
+    # A file stored uncompressed (as ``save_arrays`` does by default) is read as well.
+    from pushenv_planners.cache import cached_arrays
+
+    description = {**rebuilt.describe(), "target_cell": 4321}
+    path.unlink()
+    cached_arrays("approach-ws", description, lambda: {"values": values, "policy": policy}, tmp_path)
+    with zipfile.ZipFile(path) as archive:
+        assert {info.compress_type for info in archive.infolist()} == {zipfile.ZIP_STORED}
+    plain = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
+    assert np.array_equal(plain.table(4321)[1], policy) and plain.build_seconds == 0.0

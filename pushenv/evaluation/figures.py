@@ -26,10 +26,11 @@ import functools
 import hashlib
 import inspect
 import io
+import os
 import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec
 
 import matplotlib
 
@@ -63,6 +64,7 @@ __all__ = [
 ]
 
 DPI = 110
+P = ParamSpec("P")
 MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "darkcyan"}
 OBJECT_COLOUR = "tab:red"
 
@@ -95,7 +97,8 @@ def _source_digest(files: tuple[str, ...]) -> str:
 def memo_png(kind: str, inputs: Any, draw: Callable[[], bytes], code: Sequence[str | Path] = ()) -> bytes:
     """The PNG ``draw()`` makes, from the pushenv cache when the same ``inputs`` (anything
     ``pushenv.cache.content_digest`` takes: the figure's data, title, sizes) were drawn before by
-    the same code: this module and the source files ``code``, matplotlib's version and rcParams."""
+    the same code: this module and the source files ``code``, matplotlib's version and rcParams.
+    Kept in ``$PUSHENV_FIGURE_CACHE`` if set, else in the pushenv cache folder."""
     style = content_digest([(key, repr(value)) for key, value in sorted(matplotlib.rcParams.items())])
     source = _source_digest(tuple(map(str, code)))
     version = f"figures matplotlib-{matplotlib.__version__} dpi-{DPI} rc-{style} src-{source}"
@@ -103,24 +106,28 @@ def memo_png(kind: str, inputs: Any, draw: Callable[[], bytes], code: Sequence[s
         f"figure-{kind}",
         {"kind": kind, "inputs": content_digest(inputs)},
         lambda: {"png": np.frombuffer(draw(), dtype=np.uint8)},
+        os.environ.get("PUSHENV_FIGURE_CACHE") or None,  # else the pushenv cache folder
         required=("png",),
         version=version,
     )
     return arrays["png"].tobytes()
 
 
-def _memo_file(kind: str) -> Callable[[Callable[..., Path]], Callable[..., Path]]:
+def _memo_file(kind: str) -> Callable[[Callable[P, Path]], Callable[P, Path]]:
     """Decorate a ``figure(..., path, ...) -> path`` function with ``memo_png``: every argument
-    but ``path`` is the figure's input; a hit writes the stored PNG to ``path`` atomically."""
+    but ``path`` is the figure's input (``params=None`` as the default ``PhysicsParams()`` it
+    draws); a hit writes the stored PNG to ``path`` atomically."""
 
-    def decorate(figure: Callable[..., Path]) -> Callable[..., Path]:
+    def decorate(figure: Callable[P, Path]) -> Callable[P, Path]:
         signature = inspect.signature(figure)
 
         @functools.wraps(figure)
-        def memoized(*args: Any, **kwargs: Any) -> Path:
+        def memoized(*args: P.args, **kwargs: P.kwargs) -> Path:
             bound = signature.bind(*args, **kwargs)
             bound.apply_defaults()
             path = Path(bound.arguments.pop("path"))
+            if "params" in bound.arguments and bound.arguments["params"] is None:
+                bound.arguments["params"] = PhysicsParams()
             drawn = []
 
             def draw() -> bytes:
