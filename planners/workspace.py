@@ -275,9 +275,9 @@ class WorkspaceApproachPlanner(ActingPlanner):
         self.progress = progress
         # The solved tables in memory: row k of ``_values`` / ``_policy`` is the table of cell
         # ``_cell_in_slot[k]``, ``_slot_of[cell]`` its row (-1: not in memory), so a batch's
-        # lookups are one gather over (row, node) pairs; rows grow by doubling up to MEMO_TABLES,
-        # then the least recently used row is replaced (a batch needing more distinct cells than
-        # there are rows grows the store by a quarter at a time; it never shrinks).
+        # lookups are one gather over (row, node) pairs; MEMO_TABLES rows, the least recently used
+        # one replaced (a batch needing more distinct cells than there are rows grows the store
+        # by a quarter at a time; it never shrinks).
         size = self.grid.size
         self._slot_of = np.full(size, -1, dtype=np.int64)
         self._values = np.empty((0, size), dtype=np.float32)
@@ -342,16 +342,19 @@ class WorkspaceApproachPlanner(ActingPlanner):
         return self._slot_of[cells] if (slots < 0).any() else slots
 
     def _free_slot(self) -> int:
-        """A row for one more table: an unused one, a new one (doubling up to MEMO_TABLES, or past
-        it when this batch uses every row), else the least recently used row of an earlier batch."""
+        """A row for one more table: an unused one, else the least recently used row of an earlier
+        batch, else a new one (when this batch uses every row). The first table allocates
+        MEMO_TABLES rows with ``np.empty``: the OS backs only the pages written, so the rows cost
+        memory as they fill, and nothing is copied as they do."""
         rows = self._values.shape[0]
         if self._used == rows:
             lru = int(np.argmin(self._last_used)) if rows else -1
-            if rows < MEMO_TABLES or self._last_used[lru] == self._tick:
-                grow = min(max(16, rows), MEMO_TABLES - rows) if rows < MEMO_TABLES else max(1, rows // 4)
+            if rows == 0 or self._last_used[lru] == self._tick:
+                grow = MEMO_TABLES if rows == 0 else max(1, rows // 4)
                 size = self.grid.size
-                self._values = np.concatenate([self._values, np.empty((grow, size), np.float32)])
-                self._policy = np.concatenate([self._policy, np.empty((grow, size), np.int8)])
+                values, policy = np.empty((rows + grow, size), np.float32), np.empty((rows + grow, size), np.int8)
+                values[:rows], policy[:rows] = self._values, self._policy  # nothing to copy at the first
+                self._values, self._policy = values, policy
                 self._cell_in_slot = np.concatenate([self._cell_in_slot, np.full(grow, -1, np.int64)])
                 self._last_used = np.concatenate([self._last_used, np.zeros(grow, np.int64)])
             else:

@@ -190,8 +190,8 @@ def cached_arrays(
     array missing) is rebuilt and overwritten; an unusable folder gives a ``CacheWarning`` and
     the arrays built in memory.
     """
-    path = cache_path(name, description, version, directory)
     key = cache_key(description, version)
+    path = cache_folder(directory) / f"{name}-{key[:16]}.npz"  # as cache_path, the key made once
     required = tuple(required)
     arrays = _read(path, key, required)
     if arrays is not None:
