@@ -3,7 +3,6 @@
 import os
 import sys
 from collections.abc import Iterator
-from pathlib import Path
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -84,7 +83,8 @@ def _forget_user_modules() -> Iterator[None]:
 
 
 @pytest.fixture(autouse=True)
-def own_figure_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every test draws its figures (``pushenv.evaluation.figures.memo_png``) into its own cache:
-    none is a hit of an earlier run, and the user's cache gets none of them."""
-    monkeypatch.setenv("PUSHENV_FIGURE_CACHE", str(tmp_path / "figure-cache"))
+def own_figure_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every test draws its figures (``pushenv.evaluation.figures.memo_png``) into its own cache,
+    outside the test's own ``tmp_path`` (which tests read as an output folder): none is a hit of
+    an earlier run, and the user's cache gets none of them."""
+    monkeypatch.setenv("PUSHENV_FIGURE_CACHE", str(tmp_path_factory.mktemp("figure-cache")))
