@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BOOTSTRAP_REPS", "iqm", "probability_of_improvement", "stratified_bootstrap_ci"]
+__all__ = ["BOOTSTRAP_REPS", "ImprovementOver", "iqm", "probability_of_improvement", "stratified_bootstrap_ci"]
 
 BOOTSTRAP_REPS = 5000  # bootstrap resamples: intervals reproducible to ~0.005 on success rates
 
@@ -70,7 +70,7 @@ def stratified_bootstrap_ci(
         raise ValueError(f"reps must be >= 1, got {reps}")
     runs, tasks = data.shape
     samples = data.ravel().take(_resample_index(seed, reps, runs, tasks))  # (reps, runs, tasks)
-    batched = _BATCHED.get(statistic)
+    batched = getattr(statistic, "batched", None) or _BATCHED.get(statistic)
     estimates = batched(samples) if batched is not None else np.array([statistic(sample) for sample in samples])
     tail = 100.0 * (1.0 - confidence) / 2.0
     low, high = np.percentile(estimates, [tail, 100.0 - tail])
@@ -102,3 +102,25 @@ def probability_of_improvement(x: Any, y: Any) -> float:
     wins = (a[:, None, :] > b[None, :, :]).mean(axis=(0, 1))
     ties = (a[:, None, :] == b[None, :, :]).mean(axis=(0, 1))
     return float((wins + 0.5 * ties).mean())
+
+
+class ImprovementOver:
+    """The statistic ``x -> probability_of_improvement(x, reference)`` for ``stratified_bootstrap_ci``,
+    with a batched form over all resamples at once when the reference is one run (a planner's):
+    per task the fraction of runs above it plus half those level with it, then the mean over
+    tasks, as ``probability_of_improvement`` computes them (the same values, tested)."""
+
+    def __init__(self, reference: Any) -> None:
+        self.reference = _scores(reference, "reference")
+
+    def __call__(self, x: Any) -> float:
+        return probability_of_improvement(x, self.reference)
+
+    def batched(self, samples: np.ndarray) -> np.ndarray:
+        """The statistic of every resample (reps, runs, tasks) -> (reps,)."""
+        if self.reference.shape[0] != 1:
+            return np.array([self(sample) for sample in samples])
+        ref = self.reference[0]
+        wins = (samples > ref).mean(axis=1)
+        ties = (samples == ref).mean(axis=1)
+        return np.asarray((wins + 0.5 * ties).mean(axis=1))

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, iqm, probability_of_improvement, stratified_bootstrap_ci
+from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, ImprovementOver, iqm, stratified_bootstrap_ci
 
 __all__ = [
     "CONFIDENCE",
@@ -151,7 +151,7 @@ def aggregate_seeds(
         record["probability_of_improvement"] = {
             "reference": ref_label,
             "score": "episode return",
-            **_interval(scores, lambda x: probability_of_improvement(x, ref), 0),
+            **_interval(scores, ImprovementOver(ref), 0),
         }
     return record
 
