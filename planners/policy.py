@@ -36,7 +36,15 @@ from pushenv.physics import contact_state
 from pushenv.policies import BasePolicy
 from pushenv_planners.planner import ACT_MODES, ApproachPlanner, PushPlanner
 
-__all__ = ["PlannerPolicy", "ApproachPolicy", "PushPolicy", "ApproachPushPolicy", "restore_contact", "state_args"]
+__all__ = [
+    "PlannerPolicy",
+    "ApproachPlannerPolicy",
+    "ApproachPolicy",
+    "PushPolicy",
+    "ApproachPushPolicy",
+    "restore_contact",
+    "state_args",
+]
 
 ROUNDED_GAP = 1e-4  # [mm]: the most float32 rounding of two positions can open between touching bodies (4.3e-5)
 
@@ -93,10 +101,11 @@ class PlannerPolicy(BasePolicy):
         return self.choose(restore_contact(decoded, self.params)), state  # state: as given, as SB3
 
 
-class ApproachPolicy(PlannerPolicy):
-    def __init__(self, approach: ApproachPlanner, act: str = "lookahead") -> None:
-        super().__init__(act)
-        self.approach = approach
+class ApproachPlannerPolicy(PlannerPolicy):
+    """A policy that acts by one approach planner's ``action(act, ...)`` (the object-frame
+    ``ApproachPlanner`` or the workspace's ``WorkspaceApproachPlanner``), in ``self.approach``."""
+
+    approach: Any
 
     @property
     def params(self) -> PhysicsParams:
@@ -104,6 +113,12 @@ class ApproachPolicy(PlannerPolicy):
 
     def choose(self, d: DecodedState) -> np.ndarray:
         return self.approach.action(self.act, *state_args(d))
+
+
+class ApproachPolicy(ApproachPlannerPolicy):
+    def __init__(self, approach: ApproachPlanner, act: str = "lookahead") -> None:
+        super().__init__(act)
+        self.approach = approach
 
 
 class PushPolicy(PlannerPolicy):

@@ -33,13 +33,12 @@ from typing import Any
 import numpy as np
 
 from pushenv.motions import STEP_LENGTH, make_motions
-from pushenv.observation import DecodedState
 from pushenv.physics import PhysicsParams, outside_workspace, step_bodies
 from pushenv_planners.cache import cached_arrays
 from pushenv_planners.grid import Axis, Grid, table1_push_grid
 from pushenv_planners.mdp import FAILURE, INTERIOR, SHOVE_TOLERANCE, SUCCESS, Costs, MDPBuild
 from pushenv_planners.planner import CELL_TIE_TOLERANCE, DEFAULT_TOL, ActingPlanner, action_preference
-from pushenv_planners.policy import PlannerPolicy, state_args
+from pushenv_planners.policy import ApproachPlannerPolicy
 from pushenv_planners.value_iteration import TabularMDP, solve
 
 __all__ = [
@@ -427,16 +426,9 @@ class WorkspaceApproachPlanner(ActingPlanner):
         return q.reshape(n, na)
 
 
-class WorkspaceApproachPolicy(PlannerPolicy):
+class WorkspaceApproachPolicy(ApproachPlannerPolicy):
     """The paper-frame approach planner as a policy (stateless; ``predict`` as every planner policy)."""
 
     def __init__(self, approach: WorkspaceApproachPlanner, act: str = "cell") -> None:
         super().__init__(act)
         self.approach = approach
-
-    @property
-    def params(self) -> PhysicsParams:
-        return self.approach.problem.params
-
-    def choose(self, d: DecodedState) -> np.ndarray:
-        return self.approach.action(self.act, *state_args(d))

@@ -131,7 +131,11 @@ def cache_path(
     name: str, description: dict[str, Any], version: str, directory: str | os.PathLike[str] | None = None
 ) -> Path:
     """Where the entry of ``description`` lives: ``<folder>/<name>-<key[:16]>.npz``."""
-    return cache_folder(directory) / f"{name}-{cache_key(description, version)[:16]}.npz"
+    return _entry_path(name, cache_key(description, version), directory)
+
+
+def _entry_path(name: str, key: str, directory: str | os.PathLike[str] | None) -> Path:
+    return cache_folder(directory) / f"{name}-{key[:16]}.npz"
 
 
 def _read(path: Path, key: str, required: Iterable[str]) -> dict[str, np.ndarray] | None:
@@ -191,7 +195,7 @@ def cached_arrays(
     the arrays built in memory.
     """
     key = cache_key(description, version)
-    path = cache_folder(directory) / f"{name}-{key[:16]}.npz"  # as cache_path, the key made once
+    path = _entry_path(name, key, directory)
     required = tuple(required)
     arrays = _read(path, key, required)
     if arrays is not None:
