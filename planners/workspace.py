@@ -52,9 +52,15 @@ __all__ = [
     "workspace_approach_grid",
 ]
 
-# Solved target cells kept in memory per planner (120 KB each on Table 1's grid: 123 MB at most),
-# more than a lockstep batch of 500 episodes needs at once (one cell each).
-MEMO_TABLES = 1024
+# Solved target cells kept in memory per planner: 3 bytes a node (values as float16, below), 73 KB
+# a table on Table 1's grid, 299 MB at most, backed by the OS only as rows fill. Enough for every
+# cell a worker meets in the comparison's six protocols (about 3,000), so that none is read from
+# the disk cache twice; a lockstep batch of 500 episodes needs at most 500 at once.
+MEMO_TABLES = 4096
+# The store's values: the tables' values are whole steps or inf on the planners' costs (at most
+# 413 on Table 1's grid), which float16 holds exactly (integers up to 2048). A table that float16
+# does not hold exactly (other costs) widens the store to float32, so every lookup is exact.
+STORE_VALUES = np.float16
 
 
 def workspace_approach_grid(push_grid: Grid | None = None, workspace_size: float = 250.0) -> Grid:
@@ -279,7 +285,7 @@ class WorkspaceApproachPlanner(ActingPlanner):
         # by a quarter at a time; it never shrinks).
         size = self.grid.size
         self._slot_of = np.full(size, -1, dtype=np.int64)
-        self._values = np.empty((0, size), dtype=np.float32)
+        self._values: np.ndarray = np.empty((0, size), dtype=STORE_VALUES)
         self._policy = np.empty((0, size), dtype=np.int8)
         self._cell_in_slot = np.empty(0, dtype=np.int64)
         self._last_used = np.empty(0, dtype=np.int64)
@@ -303,7 +309,7 @@ class WorkspaceApproachPlanner(ActingPlanner):
         """(values (S,) float32 [steps], policy (S,) int8) of the DP towards target node ``cell``
         (the snapped values are whole steps or inf: float32 holds them exactly); copies."""
         (slot,) = self._slots(np.array([int(cell)], dtype=np.int64))
-        return self._values[slot].copy(), self._policy[slot].copy()
+        return self._values[slot].astype(np.float32), self._policy[slot].copy()
 
     def _solved(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
         """The table of ``cell`` from the disk cache, or built, solved and stored there."""
@@ -332,6 +338,8 @@ class WorkspaceApproachPlanner(ActingPlanner):
         self._last_used[slots[slots >= 0]] = self._tick  # this batch's rows are not replaced
         for cell in np.unique(cells[slots < 0]):
             values, policy = self._solved(int(cell))
+            if self._values.dtype != np.float32 and not np.array_equal(values.astype(self._values.dtype), values):
+                self._widen()
             slot = self._free_slot()
             self._values[slot], self._policy[slot] = values, policy
             old = self._cell_in_slot[slot]
@@ -351,7 +359,8 @@ class WorkspaceApproachPlanner(ActingPlanner):
             if rows == 0 or self._last_used[lru] == self._tick:
                 grow = MEMO_TABLES if rows == 0 else max(1, rows // 4)
                 size = self.grid.size
-                values, policy = np.empty((rows + grow, size), np.float32), np.empty((rows + grow, size), np.int8)
+                values = np.empty((rows + grow, size), self._values.dtype)
+                policy = np.empty((rows + grow, size), np.int8)
                 values[:rows], policy[:rows] = self._values, self._policy  # nothing to copy at the first
                 self._values, self._policy = values, policy
                 self._cell_in_slot = np.concatenate([self._cell_in_slot, np.full(grow, -1, np.int64)])
@@ -360,6 +369,12 @@ class WorkspaceApproachPlanner(ActingPlanner):
                 return lru
         self._used += 1
         return self._used - 1
+
+    def _widen(self) -> None:
+        """The store's values as float32 from now on (the rows filled so far copied, exactly)."""
+        values = np.empty(self._values.shape, np.float32)
+        values[: self._used] = self._values[: self._used]
+        self._values = values
 
     # -- states ------------------------------------------------------------------------------
 

@@ -26,6 +26,7 @@ the agents' models from ``DIR`` instead of the shipped and the user's model fold
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import threading
 import time
@@ -58,7 +59,6 @@ from .cli import (
 )
 from .policies import check_policy_names, default_policies, expand_agents, file_stem, refuse_repeats, runs_per_seed
 
-TRAJECTORY_EPISODE = 0  # drawn when a policy re-pushed in no successful episode (paper: phi_0 = -10 deg)
 # pyplot keeps global state: one thread of this process draws at a time (see ``Background``).
 PYPLOT = threading.Lock()
 
@@ -261,27 +261,16 @@ def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | 
         return []
 
 
-def trajectory_index(policy_run: PolicyRun) -> int:
-    """The episode to draw as in Fig. 10: the successful one with the most re-pushes (the lowest
-    index among equals), else ``TRAJECTORY_EPISODE``."""
-    wins = [r for r in policy_run.results if r.success]
-    return max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else TRAJECTORY_EPISODE
-
-
-def trajectory_figures(
-    protocol: Any, runs: dict[str, PolicyRun], build: RegistryBuilder, backend: Backend, bar: Any
-) -> dict[str, bytes]:
-    """Each policy's ``trajectory_index`` episode, re-run with its trajectory recorded (episodes
-    are deterministic given their seed, so it is the same episode) and drawn, on the backend's
-    workers: the PNG of each policy, by label."""
+def trajectory_figures(protocol: Any, runs: dict[str, PolicyRun], backend: Backend, bar: Any) -> dict[str, bytes]:
+    """Each policy's episode chosen by ``figures.trajectory_key`` (as in Fig. 10; its trajectory
+    recorded while the episodes ran) drawn on the backend's workers: the PNG of each policy, by label."""
     tasks = []
     for policy_run in runs.values():
-        index = trajectory_index(policy_run)
-        spec = policy_run.spec
-        tasks.append((build, spec, protocol.scenario, protocol.noise, index, protocol.episodes[index], protocol.name))
+        assert policy_run.best is not None, "evaluate(..., record_best=figures.trajectory_key) keeps it"
+        tasks.append((policy_run.best, protocol.name))
     drawn: dict[str, bytes] = {}
-    for result, png in backend.map_unordered(figures.record_trajectory, tasks):
-        drawn[result.policy] = png
+    for label, png in backend.map_unordered(figures.draw_trajectory, tasks):
+        drawn[label] = png
         bar.update(1)
     return drawn
 
@@ -316,23 +305,41 @@ def built_here(spec: PolicyRequest) -> bool:
 
 
 def run_protocol(
-    name: str,
-    specs: list[PolicyRequest],
-    args: argparse.Namespace,
-    folder: ResultsFolder,
-    backend: Backend,
-    aggregate: Sequence[str] = (),
-) -> dict[str, Any]:
-    """One protocol on ``backend``: evaluate, write its JSON, table and figures, print its summary
-    table; ``aggregate``: the agents whose seed runs (``ppo@k``) are reported across seeds."""
+    name: str, specs: list[PolicyRequest], args: argparse.Namespace, backend: Backend
+) -> tuple[Any, dict[str, PolicyRun], float]:
+    """One protocol's episodes on ``backend`` (each policy's figure episode recorded as it runs,
+    ``figures.trajectory_key``): the protocol, its runs by label and the wall time [s]."""
     protocol = sized_protocol(name, getattr(args, "episodes", None))
     build = RegistryBuilder(progress=not args.no_progress, models_dir=getattr(args, "agent_models", None))
     start = time.perf_counter()
-    runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend, prebuild=built_here)
-    wall = time.perf_counter() - start
+    runs = evaluate(
+        protocol,
+        specs,
+        progress=not args.no_progress,
+        build=build,
+        backend=backend,
+        prebuild=built_here,
+        record_best=figures.trajectory_key,
+    )
+    return protocol, runs, time.perf_counter() - start
+
+
+def report_protocol(
+    protocol: Any,
+    runs: dict[str, PolicyRun],
+    wall: float,
+    folder: ResultsFolder,
+    backend: Backend,
+    args: argparse.Namespace,
+    aggregate: Sequence[str] = (),
+) -> dict[str, Any]:
+    """Write one protocol's JSON, table and figures and print its summary table (``tqdm.write``:
+    it may print while the next protocol's bar runs); ``aggregate``: the agents whose seed runs
+    (``ppo@k``) are reported across seeds."""
+    name = protocol.name
     with tqdm(total=len(runs), unit="figure", desc=f"{name}: figures", disable=args.no_progress, leave=False) as bar:
-        # The workers re-run and draw the trajectories while this process writes the results.
-        drawing = start_background(lambda: trajectory_figures(protocol, runs, build, backend, bar), backend)
+        # The workers draw the trajectories while this process writes the results.
+        drawing = start_background(lambda: trajectory_figures(protocol, runs, backend, bar), backend)
         document = results_document(protocol, runs, wall, backend.workers, aggregate)
         for path in write_results(folder.out, document):
             folder.record(path)
@@ -340,9 +347,8 @@ def run_protocol(
         with PYPLOT:
             folder.record(figures.success_figure(document, folder.out / f"{name}_success.png"))
         write_trajectories(protocol, runs, drawn, folder)
-    print()
-    print(markdown_table(document, pairwise=False))
-    print(f"{name}: {len(protocol)} episodes x {len(specs)} policies in {wall:.1f} s; pairwise tests in {name}.md")
+    tqdm.write("\n" + markdown_table(document, pairwise=False))
+    tqdm.write(f"{name}: {len(protocol)} episodes x {len(runs)} policies in {wall:.1f} s; pairwise tests in {name}.md")
     return document
 
 
@@ -392,13 +398,22 @@ def _run_on(
         # The figures that need no episode (the re-push planners' particles and value maps, the
         # agents' learning curves) are drawn in this process while the workers evaluate.
         side = start_background(lambda: side_figures(all_specs, sized, args), backend)
+        # A protocol's results and figures are written while the next one's episodes run (in the
+        # workers; one report at a time, in the protocols' order).
+        reporting: tuple[str, Background | RunNow] | None = None
         for name in protocols:
             protocol_notes: list[str] = []
             explicit = args.policies is not None
             specs, aggregate = specs_for(all_specs, get_protocol(name).scenario, explicit, protocol_notes, models)
             for note in protocol_notes:
-                print(f"note ({name}): {note}")
-            documents[name] = run_protocol(name, specs, args, folder, backend, aggregate)
+                tqdm.write(f"note ({name}): {note}")
+            protocol, runs, wall = run_protocol(name, specs, args, backend)
+            if reporting is not None:
+                documents[reporting[0]] = reporting[1].result()
+            report = functools.partial(report_protocol, protocol, runs, wall, folder, backend, args, aggregate)
+            reporting = (name, start_background(report, backend))
+        if reporting is not None:
+            documents[reporting[0]] = reporting[1].result()
         if not args.no_progress:
             print("figures: noise sweep, re-push planners' particles and value maps, learning curves ...", flush=True)
         sweeps = noise_sweeps(sized)

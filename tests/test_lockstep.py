@@ -152,6 +152,67 @@ def test_a_chunk_split_across_two_workers_equals_one_chunk(monkeypatch):
     assert records(one) == records(two)
 
 
+def _best_policy(kind, scenario, tmp_path_factory):
+    if kind == "planner":
+        cache = tmp_path_factory.getbasetemp() / "lockstep-planners"
+        return pushenv.policies.make("repush-best", scenario, **coarse_planners(scenario, cache))
+    if kind == "agent":
+        pytest.importorskip("stable_baselines3")
+        from pushenv_agents import load_agent
+
+        return load_agent("ppo", scenario, seed=0)
+    return RowPolicy()
+
+
+@pytest.mark.parametrize(
+    ("kind", "name"), [("planner", "paper-small"), ("agent", "random-small"), ("row", "noisy-small")]
+)
+def test_the_best_episode_is_recorded_while_the_batch_runs_as_it_runs_alone(kind, name, tmp_path_factory):
+    from pushenv.evaluation.figures import trajectory_key
+
+    protocol = get_protocol(name)
+    policy = _best_policy(kind, protocol.scenario, tmp_path_factory)
+    episodes = list(enumerate(protocol.episodes))[:20]
+    kwargs = {"noise": protocol.noise, "record_best": trajectory_key}
+    together = run_episodes(policy, "p", protocol.scenario, episodes, record=[4], **kwargs)
+    alone = run_episodes(policy, "p", protocol.scenario, episodes, record=[4], lockstep=False, **kwargs)
+    assert records(together) == records(alone)
+    kept = {r.index for r in together if r.trajectory is not None}
+    wins = [r for r in together if r.success]
+    best = max(wins, key=lambda r: (r.n_repush, -r.index)).index if wins else 0  # Fig. 10's choice
+    assert kept == {4, best}
+    (again,) = run_episodes(policy, "p", protocol.scenario, [episodes[best]], record=[best], lockstep=False, **kwargs)
+    assert again.as_dict() == together[best].as_dict()  # the same as running that episode again
+
+
+def test_the_figures_episode_is_the_most_re_pushed_success_else_the_first():
+    from pushenv.evaluation.figures import trajectory_key
+
+    def result(index, success, n_repush):
+        return runner.EpisodeResult("p", index, index, "", success, not success, False, 9, n_repush, -9.0, 3)
+
+    assert (
+        max([result(0, False, 5), result(1, True, 1), result(2, True, 2), result(3, True, 2)], key=trajectory_key).index
+        == 2
+    )
+    assert max([result(0, False, 0), result(1, False, 7), result(2, False, 1)], key=trajectory_key).index == 0
+    assert max([result(0, False, 4), result(1, True, 0)], key=trajectory_key).index == 1
+
+
+def test_the_best_episode_of_chunks_on_two_workers_is_the_one_of_one_chunk(monkeypatch):
+    from pushenv.evaluation.figures import trajectory_key
+
+    protocol = get_protocol("noisy-small").subset("tiny", tuple(range(12)))
+    specs = [PolicyRequest("straight")]
+    one = evaluate(protocol, specs, workers=1, progress=False, record_best=trajectory_key)["straight"]
+    monkeypatch.setattr(runner, "CHUNK", 5)
+    two = evaluate(protocol, specs, workers=2, progress=False, record_best=trajectory_key)["straight"]
+    assert one.best is not None and two.best is not None
+    assert one.best.as_dict() == two.best.as_dict() and one.best.trajectory
+    assert records(one.results) == records(two.results)
+    assert all(r.trajectory is None for r in two.results)  # only ``best`` keeps a trajectory
+
+
 def test_chunk_sizes_give_each_worker_several_tasks_within_the_bounds():
     assert chunk_size(500, 22, 2) == runner.CHUNK  # many policies: the largest batches
     assert chunk_size(500, 1, 2) == 63  # one policy: 8 tasks for 2 workers

@@ -226,6 +226,32 @@ def test_the_tables_in_memory_stay_bounded_and_each_lookup_is_its_cells(tmp_path
     assert np.array_equal(values, own[int(cells[0])][0]) and np.array_equal(policy, own[int(cells[0])][1])
 
 
+def test_a_table_that_half_precision_cannot_hold_widens_the_store_and_every_lookup_stays_exact(tmp_path, monkeypatch):
+    """The store keeps values as float16 (whole steps up to 2048 exactly); a table with other
+    values (costs that are not whole steps) turns it to float32, the tables already in it kept."""
+    planner = WorkspaceApproachPlanner(cache_dir=tmp_path, progress=False)
+    size = planner.grid.size
+    rng = np.random.default_rng(5)
+    whole = {
+        c: (rng.integers(0, 414, size).astype(np.float32), rng.integers(0, 20, size).astype(np.int8)) for c in (1, 2)
+    }
+    whole[1][0][:3] = np.inf  # unreachable nodes
+    fine = (rng.integers(0, 414, size) + 0.1).astype(np.float32), rng.integers(0, 20, size).astype(np.int8)
+    tables = {**whole, 3: fine}
+    monkeypatch.setattr(planner, "_solved", lambda cell: tables[cell])
+    nodes = np.arange(size)
+    slots = planner._slots(np.array([1, 2]))
+    assert planner._values.dtype == np.float16
+    for cell, slot in zip((1, 2), slots):
+        assert np.array_equal(planner._values[slot, nodes].astype(np.float64), whole[cell][0])
+    planner._slots(np.array([3]))
+    assert planner._values.dtype == np.float32
+    for cell in (1, 2, 3):
+        values, policy = planner.table(cell)
+        assert values.dtype == np.float32 and np.array_equal(values, tables[cell][0])
+        assert np.array_equal(policy, tables[cell][1])
+
+
 def test_a_cached_table_is_stored_deflated_and_read_back_equal(tmp_path):
     import zipfile
 

@@ -42,19 +42,17 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from pushenv.cache import cached_arrays, content_digest  # noqa: E402
-from pushenv.evaluation.policies import PolicyBuilder, PolicyRequest  # noqa: E402
-from pushenv.evaluation.protocols import Episode  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
-from pushenv.evaluation.runner import EpisodeResult, get_policy, run_episodes  # noqa: E402
+from pushenv.evaluation.runner import EpisodeResult  # noqa: E402
 from pushenv.io import atomic_path, atomic_write_bytes  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
-from pushenv.scenarios import NoiseConfig  # noqa: E402
 
 __all__ = [
     "success_figure",
     "trajectory_figure",
     "trajectory_png",
-    "record_trajectory",
+    "trajectory_key",
+    "draw_trajectory",
     "phases",
     "particles_figure",
     "value_map_figure",
@@ -266,21 +264,24 @@ def trajectory_figure(
     return path
 
 
-TrajectoryTask = tuple[PolicyBuilder, PolicyRequest, str, "NoiseConfig | None", int, Episode, str]
+def trajectory_key(result: EpisodeResult) -> tuple[bool, int, int]:
+    """Which episode of a policy's run is drawn, as in the paper's Fig. 10: the largest key, given
+    to ``evaluate(..., record_best=trajectory_key)``. A successful episode first, among them the
+    one with the most re-pushes, then the lowest protocol index; with no success, the protocol's
+    first episode."""
+    return (result.success, result.n_repush if result.success else 0, -result.index)
 
 
-def record_trajectory(task: TrajectoryTask) -> tuple[EpisodeResult, bytes]:
-    """One episode re-run with its trajectory recorded, and its ``trajectory_png``: a task for any
-    ``Backend`` (``build, spec, scenario, noise, index, episode, protocol name``), so that the
-    comparison draws its figures on the workers. The title names the policy, the protocol, the
-    episode and its outcome."""
-    build, spec, scenario, noise, index, episode, protocol = task
-    policy = get_policy(spec, scenario, noise, build)
-    (result,) = run_episodes(policy, spec.label, scenario, [(index, episode)], record=[index], noise=noise)
-    assert result.trajectory is not None
-    title = f"{spec.label} on {protocol}, {result.label}: " + ("success" if result.success else "failure")
+def draw_trajectory(task: tuple[EpisodeResult, str]) -> tuple[str, bytes]:
+    """``(result, protocol name)`` -> ``(result.policy, trajectory_png)`` of its recorded
+    trajectory: a task for any ``Backend``, so that the comparison draws on its workers. The title
+    names the policy, the protocol, the episode and its outcome."""
+    result, protocol = task
+    if result.trajectory is None:
+        raise ValueError(f"episode {result.index} of {result.policy!r} on {protocol} has no recorded trajectory")
+    title = f"{result.policy} on {protocol}, {result.label}: " + ("success" if result.success else "failure")
     title += f", {result.n_repush} re-push(es)"
-    return result, trajectory_png(result.trajectory, title)
+    return result.policy, trajectory_png(result.trajectory, title)
 
 
 def trajectory_png(

@@ -122,6 +122,8 @@ def parse_policy(text: str) -> PolicyRequest:
             raise ValueError(f"policy {text!r}: keyword arguments must look like key=value, got {item!r}")
         kwargs.append((key.strip(), _parse_value(raw.strip())))
     return PolicyRequest(name.strip(), tuple(kwargs))
+
+
 def _parse_value(raw: str) -> Any:
     lowered = raw.lower()
     if lowered in ("true", "false"):

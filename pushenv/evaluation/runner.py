@@ -29,7 +29,7 @@ import threading
 import time
 import typing
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, TypeVar
 
 import gymnasium as gym
@@ -231,6 +231,7 @@ def run_episodes(
     record: Iterable[int] = (),
     noise: NoiseConfig | None = None,
     lockstep: bool = True,
+    record_best: Callable[[EpisodeResult], Any] | None = None,
 ) -> list[EpisodeResult]:
     """Run ``episodes`` (protocol index, episode) of ``scenario`` with one policy.
 
@@ -242,14 +243,23 @@ def run_episodes(
     the lockstep one must equal, episode for episode.
 
     ``record``: protocol indices whose trajectories (robot, object, env mode, action and, if the
-    policy has ``describe_state(state)``, its own mode per step) are kept. ``noise``: the world's
-    noise (None: the scenario's).
+    policy has ``describe_state(state)``, its own mode per step) are kept. ``record_best``: a sort
+    key on results; the episode with the largest key (the first of equals) also keeps its
+    trajectory, chosen once the batch has run. The lockstep batch logs every step as the env's
+    arrays for it (a few MB for 250 episodes of 400 steps, no per-episode Python), so the chosen
+    episode need not be run again. ``noise``: the world's noise (None: the scenario's).
     """
     if not lockstep:
-        return [
-            _run_alone(policy, policy_label, scenario, index, episode, index in set(record), noise)
+        alone = [
+            _run_alone(
+                policy, policy_label, scenario, index, episode, record_best is not None or index in set(record), noise
+            )
             for index, episode in episodes
         ]
+        if record_best is not None:
+            keep = set(record) | {max(alone, key=record_best).index}
+            alone = [r if r.index in keep else replace(r, trajectory=None) for r in alone]
+        return alone
     record = set(record)
     n = len(episodes)
     if n == 0:
@@ -263,6 +273,7 @@ def run_episodes(
         for i, (index, _) in enumerate(episodes)
     ]
     recorded = np.array([t is not None for t in trajectories])
+    log = _StepLog(starts) if record_best is not None else None
     driver = _Driver(policy, policy_label, n)
     episode_start = np.ones(n, dtype=bool)
     steps = np.zeros(n, dtype=np.int64)
@@ -274,7 +285,7 @@ def run_episodes(
     rows = np.arange(n)
     while rows.size:
         acts = driver.act(obs, rows, episode_start)
-        modes = driver.modes(rows) if recorded[rows].any() else None
+        modes = driver.modes(rows) if log is not None or recorded[rows].any() else None
         actions[:] = IDLE
         actions[rows] = acts
         episode_start[rows] = False
@@ -284,7 +295,9 @@ def run_episodes(
             raise ValueError(f"policy {policy_label!r}: {exc}") from exc
         steps[rows] += 1
         returns[rows] += reward[rows]
-        if modes is not None:
+        if log is not None:
+            log.add(info, rows, acts, modes)
+        if modes is not None and recorded[rows].any():
             for k, i in enumerate(rows.tolist()):
                 traj = trajectories[i]
                 if traj is not None:
@@ -297,7 +310,7 @@ def run_episodes(
             ends[ended, 0], ends[ended, 1] = terminated[ended], truncated[ended]
             rows = rows[~done]
     env.close()
-    return [
+    results = [
         EpisodeResult(
             policy=policy_label,
             index=index,
@@ -314,6 +327,34 @@ def run_episodes(
         )
         for i, (index, episode) in enumerate(episodes)
     ]
+    if log is not None:
+        assert record_best is not None
+        i = max(range(n), key=lambda j: record_best(results[j]))  # the first of equals
+        if results[i].trajectory is None:
+            results[i].trajectory = log.trajectory(i, results[i].steps)
+    return results
+
+
+class _StepLog:
+    """Every step of a lockstep batch as the env's own arrays (``info``'s robot, object and mode
+    of every world, fresh each step), the running rows, their actions and plan modes: any one
+    episode's trajectory, rebuilt afterwards, is the one ``record`` keeps while it runs."""
+
+    def __init__(self, starts: dict[str, list[Any]]) -> None:
+        self.starts = starts
+        self.steps: list[tuple[Any, Any, Any, np.ndarray, np.ndarray, list[str | None] | None]] = []
+
+    def add(self, info: dict[str, Any], rows: np.ndarray, acts: np.ndarray, modes: list[str | None] | None) -> None:
+        self.steps.append((info["robot"], info["object"], info["mode"], rows, acts, modes))
+
+    def trajectory(self, i: int, steps: int) -> dict[str, list[Any]]:
+        """The trajectory of the batch's episode ``i`` (its first ``steps`` steps)."""
+        traj = _new_trajectory({key: values[i] for key, values in self.starts.items()})
+        for robot, obj, mode, rows, acts, modes in self.steps[:steps]:
+            k = int(np.searchsorted(rows, i))
+            row = {"robot": robot[i], "object": obj[i], "mode": mode[i]}
+            _append(traj, row, int(acts[k]), modes[k] if modes else None)
+        return traj
 
 
 IDLE = TURN_LEFT  # the action of a world whose episode has ended: turning in place ends nothing
@@ -440,13 +481,22 @@ def get_policy(
         return _POLICIES[key]
 
 
-Task = tuple[PolicyBuilder, PolicyRequest, str, NoiseConfig | None, tuple[tuple[int, Episode], ...], tuple[int, ...]]
+Task = tuple[
+    PolicyBuilder,
+    PolicyRequest,
+    str,
+    NoiseConfig | None,
+    tuple[tuple[int, Episode], ...],
+    tuple[int, ...],
+    Callable[[EpisodeResult], Any] | None,
+]
 
 
 def _execute(task: Task) -> tuple[PolicyRequest, list[EpisodeResult], float]:
-    build, spec, scenario, noise, chunk, record = task
+    build, spec, scenario, noise, chunk, record, record_best = task
     start = time.perf_counter()
-    results = run_episodes(get_policy(spec, scenario, noise, build), spec.label, scenario, chunk, record, noise)
+    policy = get_policy(spec, scenario, noise, build)
+    results = run_episodes(policy, spec.label, scenario, chunk, record, noise, record_best=record_best)
     return spec, results, time.perf_counter() - start
 
 
@@ -562,6 +612,7 @@ class PolicyRun:
     spec: PolicyRequest
     results: list[EpisodeResult]
     compute_seconds: float  # summed over the chunks (CPU time spent in workers, roughly)
+    best: EpisodeResult | None = None  # with ``evaluate(record_best=key)``: the largest key's, with its trajectory
 
 
 def evaluate(
@@ -573,17 +624,20 @@ def evaluate(
     build: PolicyBuilder = DEFAULT_BUILDER,
     backend: Backend | None = None,
     prebuild: Callable[[PolicyRequest], bool] | None = None,
+    record_best: Callable[[EpisodeResult], Any] | None = None,
 ) -> dict[str, PolicyRun]:
     """Run every policy on every episode of ``protocol``; results keyed by policy label.
 
     ``build(spec, scenario, noise)`` makes each policy (module-level, so that it pickles).
     ``backend`` runs the chunks (default: ``LocalPool(workers)``, ``workers`` defaulting to the
     machine's cores, closed at the end). ``record``: protocol indices whose trajectories are
-    kept. Each policy for which ``prebuild(spec)`` holds (default: every one) is built once here
-    first, so that bad arguments fail before any episode runs and the planners' caches are warm;
-    the others are built only in the processes that run their chunks (an agent's model and
-    torch are then never loaded here). ``progress``: one bar for the protocol, counting episodes
-    (the policies' building first, then every chunk as it ends).
+    kept. ``record_best``: a sort key (module-level, so that it pickles); each policy's episode with
+    the largest key (the first of equals) is its run's ``best``, with its trajectory, recorded
+    while the chunks run (``run_episodes``). Each policy for which ``prebuild(spec)`` holds
+    (default: every one) is built once here first, so that bad arguments fail before any episode
+    runs and the planners' caches are warm; the others are built only in the processes that run
+    their chunks (an agent's model and torch are then never loaded here). ``progress``: one bar
+    for the protocol, counting episodes (the policies' building first, then every chunk as it ends).
     """
     own = backend is None
     pool = LocalPool(default_workers() if workers is None else workers) if backend is None else backend
@@ -599,7 +653,7 @@ def evaluate(
             bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(here)})", refresh=True)
             get_policy(spec, protocol.scenario, protocol.noise, build)
         bar.set_postfix_str("")
-        tasks = episode_tasks(protocol, specs, record, build, pool.workers)
+        tasks = episode_tasks(protocol, specs, record, build, pool.workers, record_best)
         collected: dict[PolicyRequest, list[EpisodeResult]] = {spec: [] for spec in specs}
         seconds: dict[PolicyRequest, float] = {spec: 0.0 for spec in specs}
         for spec, results, sec in pool.map_unordered(_execute, tasks):
@@ -610,9 +664,25 @@ def evaluate(
         bar.close()
         if own:
             typing.cast(LocalPool, pool).close()
-    return {
-        spec.label: PolicyRun(spec, sorted(collected[spec], key=lambda r: r.index), seconds[spec]) for spec in specs
-    }
+    return {spec.label: _policy_run(spec, collected[spec], seconds[spec], record, record_best) for spec in specs}
+
+
+def _policy_run(
+    spec: PolicyRequest,
+    results: list[EpisodeResult],
+    seconds: float,
+    record: Sequence[int],
+    record_best: Callable[[EpisodeResult], Any] | None,
+) -> PolicyRun:
+    """The results in protocol order; with ``record_best``, the best of the chunks' best episodes
+    (each chunk's has the largest key of its chunk, so theirs is the protocol's), and no trajectory
+    left on the other results than ``record``'s."""
+    results = sorted(results, key=lambda r: r.index)
+    if record_best is None:
+        return PolicyRun(spec, results, seconds)
+    best = max((r for r in results if r.trajectory is not None), key=record_best)
+    kept = [r if r.index in record or r.trajectory is None else replace(r, trajectory=None) for r in results]
+    return PolicyRun(spec, kept, seconds, best)
 
 
 def chunk_size(episodes: int, policies: int, workers: int) -> int:
@@ -626,7 +696,12 @@ def chunk_size(episodes: int, policies: int, workers: int) -> int:
 
 
 def episode_tasks(
-    protocol: Protocol, specs: Sequence[PolicyRequest], record: Sequence[int], build: PolicyBuilder, workers: int = 1
+    protocol: Protocol,
+    specs: Sequence[PolicyRequest],
+    record: Sequence[int],
+    build: PolicyBuilder,
+    workers: int = 1,
+    record_best: Callable[[EpisodeResult], Any] | None = None,
 ) -> list[Task]:
     """The protocol's work as tasks of ``chunk_size`` consecutive episodes per policy."""
     indexed = list(enumerate(protocol.episodes))
@@ -636,5 +711,5 @@ def episode_tasks(
         for k in range(0, len(indexed), size):
             chunk = tuple(indexed[k : k + size])
             recorded = tuple(i for i in record if k <= i < k + size)
-            tasks.append((build, spec, protocol.scenario, protocol.noise, chunk, recorded))
+            tasks.append((build, spec, protocol.scenario, protocol.noise, chunk, recorded, record_best))
     return tasks
