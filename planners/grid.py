@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from pushenv_planners._grid_kernels import interpolation_weights, snap_points
+
 __all__ = [
     "Axis",
     "Grid",
@@ -202,86 +204,34 @@ class Grid:
         """
         if not (math.isfinite(tie_tolerance) and 0.0 <= tie_tolerance < 0.5):
             raise ValueError(f"tie_tolerance must be in [0, 0.5) node units, got {tie_tolerance!r}")
-        pts = self._points(points)
-        flat = np.zeros(pts.shape[0], dtype=np.int64)
-        for i, axis in enumerate(self.axes):
-            pos = axis.position(pts[:, i])
-            if tie_tolerance > 0.0:
-                half = np.floor(pos) + 0.5
-                pos = np.where(np.abs(pos - half) <= tie_tolerance, half, pos)
-            idx = np.rint(pos).astype(np.int64)
-            if axis.periodic:
-                idx %= axis.divisions
-            else:
-                np.clip(idx, 0, axis.divisions - 1, out=idx)
-            flat += idx * self.strides[i]
-        return flat
+        return snap_points(self._points(points), *self._snap_axes, float(tie_tolerance))
+
+    @cached_property
+    def _snap_axes(self) -> tuple[np.ndarray, ...]:
+        """The axes as the compiled kernels read them: lows, steps, divisions, periodicity, strides."""
+        return (
+            np.array([float(a.low) for a in self.axes]),
+            np.array([a.step for a in self.axes]),
+            np.array([a.divisions for a in self.axes], dtype=np.int64),
+            np.array([a.periodic for a in self.axes], dtype=np.bool_),
+            self.strides,
+        )
 
     # -- interpolation -------------------------------------------------------------------------
-
-    def _cell(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per axis: lower node index, upper node index (N, d) and fraction in [0, 1] (N, d)."""
-        n = pts.shape[0]
-        lo = np.empty((n, self.ndim), dtype=np.int64)
-        hi = np.empty((n, self.ndim), dtype=np.int64)
-        frac = np.empty((n, self.ndim), dtype=np.float64)
-        for i, axis in enumerate(self.axes):
-            pos = axis.position(pts[:, i])
-            if axis.periodic:
-                base = np.floor(pos).astype(np.int64)
-                f = pos - base
-                base %= axis.divisions
-                lo[:, i], hi[:, i] = base, (base + 1) % axis.divisions
-            else:
-                pos = np.clip(pos, 0.0, axis.divisions - 1.0)
-                base = np.minimum(np.floor(pos).astype(np.int64), axis.divisions - 2)
-                f = pos - base
-                lo[:, i], hi[:, i] = base, base + 1
-            frac[:, i] = np.clip(f, 0.0, 1.0)
-        return lo, hi, frac
 
     def interpolation(self, points: Any, method: str = "multilinear") -> tuple[np.ndarray, np.ndarray]:
         """Corner nodes (N, K) int64 and weights (N, K) float64 of each point.
 
-        ``method`` is ``"multilinear"`` (K = 2^d) or ``"kuhn"`` (K = d + 1). Points outside the
-        box are clipped to it (test ``contains`` first where that matters).
+        ``method`` is ``"multilinear"`` (K = 2^d: the corners of the point's cell, each weight the
+        product of the fractions or their complements) or ``"kuhn"`` (K = d + 1: sort the
+        fractions in decreasing order, walk from the lower corner raising one coordinate at a
+        time in that order; the weights are the successive differences). Points outside the box
+        are clipped to it (test ``contains`` first where that matters). One compiled pass over the
+        points (``pushenv_planners._grid_kernels``).
         """
         if method not in INTERPOLATIONS:
             raise ValueError(f"interpolation method must be one of {INTERPOLATIONS}, got {method!r}")
-        pts = self._points(points)
-        lo, hi, frac = self._cell(pts)
-        n, d = pts.shape
-        strides = self.strides
-        if method == "multilinear":
-            k = 1 << d
-            corners = np.zeros((n, k), dtype=np.int64)
-            weights = np.ones((n, k), dtype=np.float64)
-            for c in range(k):
-                for i in range(d):
-                    upper = (c >> (d - 1 - i)) & 1
-                    if upper:
-                        corners[:, c] += hi[:, i] * strides[i]
-                        weights[:, c] *= frac[:, i]
-                    else:
-                        corners[:, c] += lo[:, i] * strides[i]
-                        weights[:, c] *= 1.0 - frac[:, i]
-            return corners, weights
-        # Kuhn: sort the fractions in decreasing order; walk from the lower corner raising one
-        # coordinate at a time in that order. Weights are the successive differences.
-        order = np.argsort(-frac, axis=1, kind="stable")
-        sorted_f = np.take_along_axis(frac, order, axis=1)
-        corners = np.empty((n, d + 1), dtype=np.int64)
-        weights = np.empty((n, d + 1), dtype=np.float64)
-        current = (lo * strides).sum(axis=1)
-        corners[:, 0] = current
-        weights[:, 0] = 1.0 - sorted_f[:, 0]
-        rows = np.arange(n)
-        step = (hi - lo) * strides  # flat-index increment of raising each axis (wraps for periodic)
-        for j in range(d):
-            current = current + step[rows, order[:, j]]
-            corners[:, j + 1] = current
-            weights[:, j + 1] = sorted_f[:, j] - (sorted_f[:, j + 1] if j + 1 < d else 0.0)
-        return corners, weights
+        return interpolation_weights(self._points(points), *self._snap_axes, method == "kuhn")
 
     def interpolate(self, values: np.ndarray, points: Any, method: str = "multilinear") -> np.ndarray:
         """Values at points (N,) from node values (size,) by ``method`` interpolation."""

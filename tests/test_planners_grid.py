@@ -99,3 +99,96 @@ def test_contains_and_bad_input():
         SMALL.snap(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="method"):
         SMALL.interpolation(np.zeros((1, 4)), "cubic")
+
+
+# -- the compiled kernels against numpy, operation for operation --------------------------------
+
+
+def _numpy_positions(grid, pts):
+    """Each axis' position in node units, as numpy computes it (``Axis.position``)."""
+    return [axis.position(pts[:, i]) for i, axis in enumerate(grid.axes)]
+
+
+def _numpy_snap(grid, pts, tie):
+    flat = np.zeros(pts.shape[0], dtype=np.int64)
+    for i, (axis, pos) in enumerate(zip(grid.axes, _numpy_positions(grid, pts))):
+        if tie > 0.0:
+            half = np.floor(pos) + 0.5
+            pos = np.where(np.abs(pos - half) <= tie, half, pos)
+        idx = np.rint(pos).astype(np.int64)
+        idx = idx % axis.divisions if axis.periodic else np.clip(idx, 0, axis.divisions - 1)
+        flat += idx * grid.strides[i]
+    return flat
+
+
+def _numpy_interpolation(grid, pts, method):
+    n, d = pts.shape
+    lo, hi, frac = (np.empty((n, d), dtype=t) for t in (np.int64, np.int64, np.float64))
+    for i, (axis, pos) in enumerate(zip(grid.axes, _numpy_positions(grid, pts))):
+        if axis.periodic:
+            base = np.floor(pos).astype(np.int64)
+            f = pos - base
+            base %= axis.divisions
+            lo[:, i], hi[:, i] = base, (base + 1) % axis.divisions
+        else:
+            pos = np.clip(pos, 0.0, axis.divisions - 1.0)
+            base = np.minimum(np.floor(pos).astype(np.int64), axis.divisions - 2)
+            f = pos - base
+            lo[:, i], hi[:, i] = base, base + 1
+        frac[:, i] = np.clip(f, 0.0, 1.0)
+    s = grid.strides
+    if method == "multilinear":
+        corners, weights = np.zeros((n, 1 << d), dtype=np.int64), np.ones((n, 1 << d))
+        for c in range(1 << d):
+            for i in range(d):
+                up = (c >> (d - 1 - i)) & 1
+                corners[:, c] += (hi if up else lo)[:, i] * s[i]
+                weights[:, c] *= frac[:, i] if up else 1.0 - frac[:, i]
+        return corners, weights
+    order = np.argsort(-frac, axis=1, kind="stable")
+    sf = np.take_along_axis(frac, order, axis=1)
+    corners, weights = np.empty((n, d + 1), dtype=np.int64), np.empty((n, d + 1))
+    current = (lo * s).sum(axis=1)
+    corners[:, 0], weights[:, 0] = current, 1.0 - sf[:, 0]
+    step = (hi - lo) * s
+    for j in range(d):
+        current = current + step[np.arange(n), order[:, j]]
+        corners[:, j + 1] = current
+        weights[:, j + 1] = sf[:, j] - (sf[:, j + 1] if j + 1 < d else 0.0)
+    return corners, weights
+
+
+def _hard_points(grid, rng, n=4000):
+    """Points in and around the box: uniform ones, nodes and midpoints give or take a few ulps,
+    equal fractions on every axis (Kuhn's ties), and NaN and inf."""
+    low = np.array([a.low for a in grid.axes])
+    span = np.array([a.high for a in grid.axes]) - low
+    steps = np.array([a.step for a in grid.axes])
+    uniform = low + (rng.random((n, grid.ndim)) * 1.4 - 0.2) * span
+    near = low + (rng.integers(-2, 40, (n, grid.ndim)) + 0.5 * rng.integers(0, 3, (n, grid.ndim))) * steps
+    near += rng.choice([0.0, 1e-12, -1e-12, 1e-7], (n, grid.ndim))
+    pts = np.where(rng.random((n, grid.ndim)) < 0.5, uniform, near)
+    pts[:200] = low + (rng.integers(0, 5, (200, 1)) + 0.25) * steps
+    pts[200:210], pts[210:220, 0], pts[220:230] = np.nan, np.inf, -np.inf
+    return pts
+
+
+@pytest.mark.parametrize(
+    "grid",
+    [
+        table1_push_grid(),
+        table1_approach_grid(),
+        Grid((Axis("a", -3.0, 7.0, 11), Axis("t", 0.0, 2 * math.pi, 36, periodic=True))),
+    ],
+)
+def test_the_compiled_snap_and_interpolation_equal_numpys_operations_bit_for_bit(grid):
+    rng = np.random.default_rng(7)
+    pts = _hard_points(grid, rng)
+    with np.errstate(invalid="ignore"):
+        for tie in (0.0, 1e-6, 0.25):
+            assert np.array_equal(grid.snap(pts, tie), _numpy_snap(grid, pts, tie))
+        for method in INTERPOLATIONS:
+            corners, weights = grid.interpolation(pts, method)
+            want_corners, want_weights = _numpy_interpolation(grid, pts, method)
+            assert np.array_equal(corners, want_corners)
+            assert np.array_equal(weights, want_weights, equal_nan=True)
