@@ -17,6 +17,19 @@ from pushenv._kernels import jit  # the decorator only: no kernel of that file i
 _INT64_MIN = np.int64(-(2**63))
 
 
+@jit("float64(float64, float64, float64, int64, boolean)")
+def _position(c: float, low: float, step: float, divisions: int, periodic: bool) -> float:  # pragma: no cover
+    """A coordinate in node units (``Axis.position``): node i at i, periodic axes wrapped into
+    [0, divisions) by numpy's (Python's) float modulo."""
+    pos = (c - low) / step
+    if periodic:
+        period = np.float64(divisions)
+        pos = pos % period
+        if pos >= period:  # the modulo can round up to the period itself
+            pos = 0.0
+    return pos
+
+
 @jit("int64[::1](float64[:, :], float64[::1], float64[::1], int64[::1], boolean[::1], int64[::1], float64)")
 def snap_points(
     pts: np.ndarray,
@@ -34,12 +47,7 @@ def snap_points(
     for k in range(n):
         total = np.int64(0)
         for i in range(d):
-            pos = (pts[k, i] - low[i]) / step[i]
-            if periodic[i]:
-                period = np.float64(divisions[i])
-                pos = pos % period
-                if pos >= period:  # the modulo can round up to the period itself
-                    pos = 0.0
+            pos = _position(pts[k, i], low[i], step[i], divisions[i], periodic[i])
             if tie_tolerance > 0.0:
                 half = np.floor(pos) + 0.5
                 if np.abs(pos - half) <= tie_tolerance:
@@ -94,12 +102,8 @@ def interpolation_weights(
     order = np.empty(d, dtype=np.int64)
     for p in range(n):
         for i in range(d):  # the point's cell: lower and upper node and fraction on each axis
-            pos = (pts[p, i] - low[i]) / step[i]
+            pos = _position(pts[p, i], low[i], step[i], divisions[i], periodic[i])
             if periodic[i]:
-                period = np.float64(divisions[i])
-                pos = pos % period
-                if pos >= period:
-                    pos = 0.0
                 base = _as_int64(np.floor(pos))
                 f = pos - np.float64(base)
                 base = base % divisions[i]
