@@ -20,6 +20,7 @@ from pushenv.evaluation.protocols import DEFAULT_EPISODES, MAX_EPISODES, SEEDED,
 from pushenv.evaluation.runner import default_workers
 
 from .backends import add_backend_options
+from .launch import working_folder_first
 
 
 def _int_at_least(text: str, low: int) -> int:
@@ -231,8 +232,7 @@ def run_main(
     processes inherit the path."""
     args = parser.parse_args(argv)
     check_local_workers(parser, args)
-    if os.getcwd() not in sys.path:
-        sys.path.insert(0, os.getcwd())
+    working_folder_first()
     try:
         run(args)
     except ValueError as exc:

@@ -25,6 +25,11 @@ the agents' models from ``DIR`` instead of the shipped and the user's model fold
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m scripts.compare: as pushenv-compare, the workers' server first
+    from pushenv_scripts.launch import start_worker_server
+
+    start_worker_server()
+
 import argparse
 import functools
 import sys

@@ -134,3 +134,54 @@ def test_background_work_returns_its_value_or_raises_in_the_callers_thread():
     calls = []
     later = compare.RunNow(lambda: calls.append(1) or len(calls))
     assert calls == [] and later.result() == 1  # runs when asked, in this thread
+
+
+OWN_POLICY = '''
+import numpy as np
+
+
+class Same:
+    """Always motion 0, one observation per call."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.int64(0), state
+
+
+def make(scenario, **kwargs):
+    return Same()
+'''
+
+
+def test_the_console_entry_starts_the_worker_server_first_and_workers_find_the_working_folder(tmp_path):
+    """``pushenv-compare`` (``pushenv_scripts.launch:compare``) starts the forkserver with the
+    comparison's module preloaded before importing it; its two workers still import a factory
+    that lives in the working folder, and the results are the one-worker run's."""
+    (tmp_path / "ahead_policy.py").write_text(OWN_POLICY)
+    command = "import sys; from pushenv_scripts.launch import compare; sys.exit(compare())"
+    common = ["--protocols", "paper-small", "--policies", "straight", "ahead_policy:make", "--no-progress"]
+    for workers in ("2", "1"):
+        out = tmp_path / f"out{workers}"
+        done = subprocess.run(
+            [sys.executable, "-c", command, *common, "--workers", workers, "--out", str(out)],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr
+    two, one = (load_json(tmp_path / f"out{w}" / "paper-small.json")["runs"] for w in ("2", "1"))
+    assert two == one and set(two) == {"straight", "ahead_policy:make"}
+    assert len(two["ahead_policy:make"]) == 5
+
+
+def test_the_worker_server_preloads_the_comparison(monkeypatch):
+    import multiprocessing.forkserver
+
+    from scripts import launch
+
+    started, preload = [], []
+    monkeypatch.setattr(multiprocessing.forkserver, "ensure_running", lambda: started.append(True))
+    monkeypatch.setattr(multiprocessing, "set_forkserver_preload", preload.extend)
+    launch.start_worker_server()
+    assert started == ([True] if "forkserver" in multiprocessing.get_all_start_methods() else [])
+    assert preload == (list(launch.WORKER_PRELOAD) if started else [])
