@@ -11,10 +11,21 @@ numpy's conversion gives on the x86-64 and arm64 machines it runs on, before the
 from __future__ import annotations
 
 import numpy as np
+from numba import types as nt
 
 from pushenv._kernels import jit  # the decorator only: no kernel of that file is called here
 
 _INT64_MIN = np.int64(-(2**63))
+# The inputs as read-only arrays: a signature of read-only arrays takes writeable ones too (a
+# grid's arrays unpickled by Ray, or a caller's points, may be read-only).
+_POINTS = nt.Array(nt.float64, 2, "A", readonly=True)
+_AXES = (
+    nt.Array(nt.float64, 1, "C", readonly=True),  # low
+    nt.Array(nt.float64, 1, "C", readonly=True),  # step
+    nt.Array(nt.int64, 1, "C", readonly=True),  # divisions
+    nt.Array(nt.boolean, 1, "C", readonly=True),  # periodic
+    nt.Array(nt.int64, 1, "C", readonly=True),  # strides
+)
 
 
 @jit("float64(float64, float64, float64, int64, boolean)")
@@ -30,7 +41,7 @@ def _position(c: float, low: float, step: float, divisions: int, periodic: bool)
     return pos
 
 
-@jit("int64[::1](float64[:, :], float64[::1], float64[::1], int64[::1], boolean[::1], int64[::1], float64)")
+@jit(nt.int64[::1](_POINTS, *_AXES, nt.float64))
 def snap_points(
     pts: np.ndarray,
     low: np.ndarray,
@@ -77,10 +88,7 @@ def _sorts_before(a: float, b: float) -> bool:  # pragma: no cover - compiled
     return a < b or (b != b and a == a)
 
 
-@jit(
-    "Tuple((int64[:, ::1], float64[:, ::1]))"
-    "(float64[:, :], float64[::1], float64[::1], int64[::1], boolean[::1], int64[::1], boolean)"
-)
+@jit(nt.Tuple((nt.int64[:, ::1], nt.float64[:, ::1]))(_POINTS, *_AXES, nt.boolean))
 def interpolation_weights(
     pts: np.ndarray,
     low: np.ndarray,

@@ -456,3 +456,33 @@ def world_many(inp: Any, start: int, count: int, k: Any, state: Any, mode: Any, 
         state[0, j], state[1, j], state[2, j], state[3, j], state[4, j] = s[0], s[1], s[2], s[3], s[4]
         mode[0, j] = s[5]
         flags[0, j], flags[1, j], flags[2, j], flags[3, j] = s[6], s[7], s[8], s[9]
+
+
+# -- observations: decode's checks ---------------------------------------------------------------
+
+NOT_FINITE, NOT_ONE_HOT = 1, 2  # modes_of's findings
+_FIRST_MODE_COLUMN = INDEX["mode_approach"]
+
+
+@jit(N(_nt.Array(F, 2, "A", readonly=True), N[::1]))
+def modes_of(obs: Any, mode: Any) -> int:
+    """``observation.decode``'s checks in one pass over a batch (N, 10): ``NOT_FINITE`` if a value
+    is NaN or inf, else ``NOT_ONE_HOT`` if a row's mode columns are not one 1.0 and zeros, else 0
+    with ``mode[k]`` the mode of row k (the column of its 1.0)."""
+    n = obs.shape[0]
+    for k in range(n):
+        for j in range(obs.shape[1]):
+            if not math.isfinite(obs[k, j]):
+                return NOT_FINITE
+    for k in range(n):
+        ones = 0
+        for j in range(N_MODES):
+            v = obs[k, _FIRST_MODE_COLUMN + j]
+            if v == 1.0:
+                ones += 1
+                mode[k] = j
+            elif v != 0.0:
+                return NOT_ONE_HOT
+        if ones != 1:
+            return NOT_ONE_HOT
+    return 0

@@ -32,11 +32,9 @@ either dtype and returns float64 arrays of the values it was given.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any, NamedTuple
 
-import numba
 import numpy as np
 from gymnasium import spaces
 
@@ -166,12 +164,14 @@ def decode(observation: Any) -> DecodedState:
         obs = obs[None, :]
     if obs.ndim != 2 or obs.shape[1] != OBS_SIZE:
         raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {np.shape(observation)}")
+    from pushenv import _kernels as K  # compiled; imported here: that module imports this one
+
     mode = np.empty(obs.shape[0], dtype=np.int64)
-    problem = _modes_of(obs, mode)  # one compiled pass: the checks below, and each row's mode
-    if problem == _NOT_FINITE:
+    problem = K.modes_of(obs, mode)  # one compiled pass: the checks below, and each row's mode
+    if problem == K.NOT_FINITE:
         rows = np.flatnonzero(~np.isfinite(obs).all(axis=1))[:10].tolist()
         raise ValueError(f"observation has non-finite values (NaN or inf) in row(s) {rows}")
-    if problem == _NOT_ONE_HOT:
+    if problem == K.NOT_ONE_HOT:
         modes = obs[:, _MODE_COLUMNS]
         bad = ~(((modes == 0.0) | (modes == 1.0)).all(axis=1) & (modes.sum(axis=1) == 1.0))
         raise ValueError(f"observation's mode columns are not one-hot in row(s) {np.flatnonzero(bad)[:10].tolist()}")
@@ -185,32 +185,3 @@ def decode(observation: Any) -> DecodedState:
         goal_y=obs[:, 6],
         mode=mode,
     )
-
-
-_NOT_FINITE, _NOT_ONE_HOT = 1, 2
-_COMPILE: Any = functools.partial(numba.njit, cache=True, fastmath=False, nogil=True)  # as pushenv._kernels.jit
-
-
-@_COMPILE("int64(float64[:, :], int64[::1])")
-def _modes_of(obs: np.ndarray, mode: np.ndarray) -> int:  # pragma: no cover - compiled
-    """``decode``'s checks in one pass over a batch (N, 10): ``_NOT_FINITE`` if a value is NaN or
-    inf, else ``_NOT_ONE_HOT`` if a row's mode columns are not one 1.0 and zeros, else 0 with
-    ``mode[k]`` the mode of row k (the column of its 1.0)."""
-    n = obs.shape[0]
-    for k in range(n):
-        for j in range(obs.shape[1]):
-            if not np.isfinite(obs[k, j]):
-                return _NOT_FINITE
-    first = _MODE_COLUMNS.start
-    for k in range(n):
-        ones = 0
-        for j in range(len(MODE_NAMES)):
-            v = obs[k, first + j]
-            if v == 1.0:
-                ones += 1
-                mode[k] = j
-            elif v != 0.0:
-                return _NOT_ONE_HOT
-        if ones != 1:
-            return _NOT_ONE_HOT
-    return 0

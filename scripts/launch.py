@@ -16,6 +16,7 @@ import multiprocessing
 import multiprocessing.forkserver
 import os
 import sys
+from collections.abc import Sequence
 
 WORKER_PRELOAD = ("pushenv_scripts.compare",)  # imports everything a comparison's worker runs
 
@@ -37,9 +38,9 @@ def start_worker_server() -> None:
     multiprocessing.forkserver.ensure_running()
 
 
-def compare() -> int:
-    """``pushenv-compare``: ``pushenv_scripts.compare.main`` once the worker server is starting."""
+def compare(argv: Sequence[str] | None = None) -> int:
+    """``pushenv-compare``: ``pushenv_scripts.compare.main(argv)`` once the worker server is starting."""
     start_worker_server()
     from pushenv_scripts.compare import main
 
-    return main()
+    return main(argv)

@@ -192,3 +192,19 @@ def test_the_compiled_snap_and_interpolation_equal_numpys_operations_bit_for_bit
             want_corners, want_weights = _numpy_interpolation(grid, pts, method)
             assert np.array_equal(corners, want_corners)
             assert np.array_equal(weights, want_weights, equal_nan=True)
+
+
+def test_read_only_points_and_a_grid_unpickled_read_only_are_taken():
+    """The compiled kernels read their inputs only: a read-only array (Ray's unpickled ones, a
+    caller's) gives what a writeable copy gives."""
+    import pickle
+
+    grid = table1_push_grid()
+    pts = np.random.default_rng(2).random((50, grid.ndim)) * 200
+    want = grid.snap(pts), grid.interpolation(pts, "kuhn")
+    frozen = pickle.loads(pickle.dumps(grid))
+    for array in frozen._snap_axes:
+        array.flags.writeable = False
+    pts.flags.writeable = False
+    assert np.array_equal(frozen.snap(pts), want[0])
+    assert all(np.array_equal(a, b) for a, b in zip(frozen.interpolation(pts, "kuhn"), want[1]))

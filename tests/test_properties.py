@@ -320,6 +320,9 @@ def test_observation_encode_decode_round_trip(state, gx, gy, mode):
         assert d.mode[0] == mode
         batch = decode(np.stack([observation, observation]))
         assert batch.mode.tolist() == [mode, mode]
+        frozen = np.array(exact)  # a read-only batch (Ray's unpickled arrays) decodes alike
+        frozen.flags.writeable = False
+        assert decode(frozen).mode[0] == mode and decode(frozen[None]).robot_x[0] == state[0]
 
 
 def _at_bounds(low: float, high: float) -> st.SearchStrategy[float]:
