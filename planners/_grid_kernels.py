@@ -4,8 +4,10 @@ axis, which dominate at the planners' batch sizes (a few hundred points per call
 The same IEEE operations as the numpy code they replaced, in the same order (no fastmath):
 position ``(c - low) / step``, the periodic wrap with numpy's (Python's) float modulo, the tie
 rule, ``rint`` (round half to even), the periodic index's floor modulo or the clip to the box.
-A position numpy cannot convert to int64 (NaN, inf, beyond 2**63) gives int64's minimum, as
-numpy's conversion gives on the x86-64 and arm64 machines it runs on, before the wrap or clip.
+A position beyond int64 (NaN, inf, at least 2**63 in size) gives int64's minimum before the wrap
+or clip: what numpy's conversion gives on x86-64. C leaves that conversion undefined, and on
+other processors numpy gives other values (arm64: 0 for NaN, the maximum for +inf); these
+kernels keep x86-64's everywhere. Finite positions within int64 are the same everywhere.
 """
 
 from __future__ import annotations

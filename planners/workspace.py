@@ -53,7 +53,8 @@ __all__ = [
 ]
 
 # Solved target cells kept in memory per planner: 3 bytes a node (values as float16, below), 73 KB
-# a table on Table 1's grid, 299 MB at most, backed by the OS only as rows fill. Enough for every
+# a table on Table 1's grid, 299 MB at most (498 MB if a table widens the store to float32),
+# backed by the OS only as rows fill. Enough for every
 # cell a worker meets in the comparison's six protocols (about 3,000), so that none is read from
 # the disk cache twice; a lockstep batch of 500 episodes needs at most 500 at once.
 MEMO_TABLES = 4096
@@ -338,8 +339,11 @@ class WorkspaceApproachPlanner(ActingPlanner):
         self._last_used[slots[slots >= 0]] = self._tick  # this batch's rows are not replaced
         for cell in np.unique(cells[slots < 0]):
             values, policy = self._solved(int(cell))
-            if self._values.dtype != np.float32 and not np.array_equal(values.astype(self._values.dtype), values):
-                self._widen()
+            if self._values.dtype != np.float32:
+                with np.errstate(over="ignore"):  # a value beyond float16's range is not exact: widen
+                    exact = np.array_equal(values.astype(self._values.dtype), values)
+                if not exact:
+                    self._widen()
             slot = self._free_slot()
             self._values[slot], self._policy[slot] = values, policy
             old = self._cell_in_slot[slot]

@@ -31,6 +31,7 @@ if __name__ == "__main__":  # python -m scripts.compare: as pushenv-compare, the
     start_worker_server()
 
 import argparse
+import contextlib
 import functools
 import sys
 import threading
@@ -404,19 +405,32 @@ def _run_on(
         # agents' learning curves) are drawn in this process while the workers evaluate.
         side = start_background(lambda: side_figures(all_specs, sized, args), backend)
         # A protocol's results and figures are written while the next one's episodes run (in the
-        # workers; one report at a time, in the protocols' order).
-        reporting: tuple[str, Background | RunNow] | None = None
-        for name in protocols:
-            protocol_notes: list[str] = []
-            explicit = args.policies is not None
-            specs, aggregate = specs_for(all_specs, get_protocol(name).scenario, explicit, protocol_notes, models)
-            for note in protocol_notes:
-                tqdm.write(f"note ({name}): {note}")
-            protocol, runs, wall = run_protocol(name, specs, args, backend)
+        # workers; one report at a time, in the protocols' order). With nothing to overlap (one
+        # local worker) each report is written at once.
+        reporting: tuple[str, Background] | None = None
+        try:
+            for name in protocols:
+                protocol_notes: list[str] = []
+                explicit = args.policies is not None
+                specs, aggregate = specs_for(all_specs, get_protocol(name).scenario, explicit, protocol_notes, models)
+                for note in protocol_notes:
+                    tqdm.write(f"note ({name}): {note}")
+                protocol, runs, wall = run_protocol(name, specs, args, backend)
+                if reporting is not None:
+                    documents[reporting[0]] = reporting[1].result()
+                    reporting = None
+                report = functools.partial(report_protocol, protocol, runs, wall, folder, backend, args, aggregate)
+                if overlapping(backend):
+                    reporting = (name, Background(report))
+                else:
+                    documents[name] = report()
+        except BaseException:
+            # An error or Ctrl-C in a later protocol: the report under way is finished before the
+            # folder is closed (its own error, if any, gives way to the one leaving).
             if reporting is not None:
-                documents[reporting[0]] = reporting[1].result()
-            report = functools.partial(report_protocol, protocol, runs, wall, folder, backend, args, aggregate)
-            reporting = (name, start_background(report, backend))
+                with contextlib.suppress(BaseException):
+                    reporting[1].result()
+            raise
         if reporting is not None:
             documents[reporting[0]] = reporting[1].result()
         if not args.no_progress:

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from pushenv.evaluation.manifest import MANIFEST, check_folder
+from pushenv.evaluation.manifest import LOCK, MANIFEST, check_folder
 from pushenv.io import load_json
 
 
@@ -45,6 +45,35 @@ def test_compare_interrupted_says_what_it_kept(tmp_path: Path, monkeypatch, caps
     assert code == 130
     assert "manifest.json" in one_line(capsys.readouterr().err)
     assert load_json(out / MANIFEST)["status"] == "interrupted" and not check_folder(out).complete
+
+
+@pytest.mark.parametrize("workers", ["2", "1"])
+def test_compare_interrupted_in_a_later_protocol_keeps_the_earlier_ones_report(
+    workers: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """The first protocol's report (written while the second runs, with two workers) is finished
+    and listed before the folder is closed as interrupted."""
+    from scripts import compare
+
+    real = compare.run_protocol
+
+    def second_interrupted(name: str, *args: Any, **kwargs: Any) -> Any:
+        if name != "paper-small":
+            raise KeyboardInterrupt
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(compare, "run_protocol", second_interrupted)
+    out = tmp_path / "out"
+    argv = ["--protocols", "paper-small", "random-small", "--policies", "straight", "--out", str(out)]
+    assert call(compare.main, [*argv, "--no-progress", "--workers", workers]) == 130
+    manifest = load_json(out / MANIFEST)
+    assert manifest["status"] == "interrupted"
+    listed = set(manifest["files"])
+    want = {"paper-small.json", "paper-small.md", "paper-small_success.png", "paper-small_trajectory_straight.png"}
+    assert want <= listed and {p.name for p in out.iterdir()} - {MANIFEST, LOCK} == listed
+    state = check_folder(out)
+    assert not state.complete and not state.changed and set(state.files) == listed
+    assert "| straight | 5 | 1 |" in capsys.readouterr().out  # its table was printed
 
 
 @pytest.mark.parametrize(

@@ -185,6 +185,13 @@ def test_the_best_episode_is_recorded_while_the_batch_runs_as_it_runs_alone(kind
     assert again.as_dict() == together[best].as_dict()  # the same as running that episode again
 
 
+def test_no_episodes_give_no_results_with_a_best_episode_asked_for():
+    from pushenv.evaluation.figures import trajectory_key
+
+    for lockstep in (True, False):
+        assert run_episodes(RowPolicy(), "p", "random", [], lockstep=lockstep, record_best=trajectory_key) == []
+
+
 def test_the_figures_episode_is_the_most_re_pushed_success_else_the_first():
     from pushenv.evaluation.figures import trajectory_key
 

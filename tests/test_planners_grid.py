@@ -1,6 +1,7 @@
 """Grids: Table 1's size, nearest-node snapping, multilinear and Kuhn weights, periodic wrap."""
 
 import math
+import platform
 
 import numpy as np
 import pytest
@@ -160,7 +161,8 @@ def _numpy_interpolation(grid, pts, method):
 
 def _hard_points(grid, rng, n=4000):
     """Points in and around the box: uniform ones, nodes and midpoints give or take a few ulps,
-    equal fractions on every axis (Kuhn's ties), and NaN and inf."""
+    equal fractions on every axis (Kuhn's ties), and on x86-64 NaN and inf (elsewhere numpy's
+    conversion of those to int64 differs: ``pushenv_planners._grid_kernels``)."""
     low = np.array([a.low for a in grid.axes])
     span = np.array([a.high for a in grid.axes]) - low
     steps = np.array([a.step for a in grid.axes])
@@ -169,7 +171,8 @@ def _hard_points(grid, rng, n=4000):
     near += rng.choice([0.0, 1e-12, -1e-12, 1e-7], (n, grid.ndim))
     pts = np.where(rng.random((n, grid.ndim)) < 0.5, uniform, near)
     pts[:200] = low + (rng.integers(0, 5, (200, 1)) + 0.25) * steps
-    pts[200:210], pts[210:220, 0], pts[220:230] = np.nan, np.inf, -np.inf
+    if platform.machine().lower() in ("x86_64", "amd64"):  # numpy's float -> int64 of NaN and inf is x86-64's
+        pts[200:210], pts[210:220, 0], pts[220:230] = np.nan, np.inf, -np.inf
     return pts
 
 

@@ -19,6 +19,7 @@ import importlib.metadata
 import os
 import platform
 import sys
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +69,7 @@ class ResultsFolder:
             "files": {},
         }
         self._lock: contextlib.ExitStack | None = None
+        self._writing = threading.Lock()  # the comparison records files from a report thread too
 
     def __enter__(self) -> ResultsFolder:
         if self.out.exists() and not self.out.is_dir():
@@ -95,26 +97,30 @@ class ResultsFolder:
         """Add a file this run wrote (inside the folder) to the manifest, with its hash."""
         path = Path(path)
         name = path.resolve().relative_to(self.out.resolve()).as_posix()
-        self.document["files"][name] = _sha256(path)
-        self._write()
+        digest = _sha256(path)
+        with self._writing:
+            self.document["files"][name] = digest
+            self._write()
         return path
 
     def _write(self) -> None:
+        """The manifest, atomically (callers hold ``_writing`` once threads may record)."""
         atomic_write_json(self.out / MANIFEST, self.document)
 
     def __exit__(
         self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
     ) -> None:
         try:
-            self.document["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-            if error is None:
-                self.document["status"] = "complete"
-            elif isinstance(error, KeyboardInterrupt):
-                self.document["status"] = "interrupted"  # Ctrl-C: the files listed are whole, the set is not
-            else:
-                self.document["status"] = "failed"
-                self.document["error"] = f"{type(error).__name__}: {error}"
-            self._write()
+            with self._writing:
+                self.document["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+                if error is None:
+                    self.document["status"] = "complete"
+                elif isinstance(error, KeyboardInterrupt):
+                    self.document["status"] = "interrupted"  # Ctrl-C: the files listed are whole, the set is not
+                else:
+                    self.document["status"] = "failed"
+                    self.document["error"] = f"{type(error).__name__}: {error}"
+                self._write()
         finally:
             if self._lock is not None:
                 self._lock.close()

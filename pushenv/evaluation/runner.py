@@ -186,6 +186,7 @@ class _Driver:
         self.rows = np.arange(n)  # the episodes the batched state's rows belong to
         self.state: Any = None
         self.states: list[Any] = [None] * n  # per row: each episode's own state
+        self.describes = getattr(policy, "describe_state", None) is not None  # its own plan modes
 
     def act(self, obs: np.ndarray, rows: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         """Actions (len(rows),) for the episodes ``rows`` (ascending)."""
@@ -256,7 +257,7 @@ def run_episodes(
             )
             for index, episode in episodes
         ]
-        if record_best is not None:
+        if record_best is not None and alone:
             keep = set(record) | {max(alone, key=record_best).index}
             alone = [r if r.index in keep else replace(r, trajectory=None) for r in alone]
         return alone
@@ -285,7 +286,7 @@ def run_episodes(
     rows = np.arange(n)
     while rows.size:
         acts = driver.act(obs, rows, episode_start)
-        modes = driver.modes(rows) if log is not None or recorded[rows].any() else None
+        modes = driver.modes(rows) if (log is not None and driver.describes) or recorded[rows].any() else None
         actions[:] = IDLE
         actions[rows] = acts
         episode_start[rows] = False
@@ -345,7 +346,7 @@ class _StepLog:
         self.steps: list[tuple[Any, Any, Any, np.ndarray, np.ndarray, list[str | None] | None]] = []
 
     def add(self, info: dict[str, Any], rows: np.ndarray, acts: np.ndarray, modes: list[str | None] | None) -> None:
-        self.steps.append((info["robot"], info["object"], info["mode"], rows, acts, modes))
+        self.steps.append((info["robot"], info["object"], info["mode"], rows, acts.copy(), modes))
 
     def trajectory(self, i: int, steps: int) -> dict[str, list[Any]]:
         """The trajectory of the batch's episode ``i`` (its first ``steps`` steps)."""
