@@ -43,6 +43,12 @@ def _position(c: float, low: float, step: float, divisions: int, periodic: bool)
     return pos
 
 
+@jit("int64(float64)")
+def _as_int64(x: float) -> np.int64:  # pragma: no cover - compiled
+    """``np.asarray(x).astype(np.int64)`` of a float already rounded (``floor``, ``rint``)."""
+    return np.int64(x) if -9.223372036854775808e18 <= x < 9.223372036854775808e18 else _INT64_MIN
+
+
 @jit(nt.int64[::1](_POINTS, *_AXES, nt.float64))
 def snap_points(
     pts: np.ndarray,
@@ -65,8 +71,7 @@ def snap_points(
                 half = np.floor(pos) + 0.5
                 if np.abs(pos - half) <= tie_tolerance:
                     pos = half
-            r = np.rint(pos)
-            idx: np.int64 = np.int64(r) if -9.223372036854775808e18 <= r < 9.223372036854775808e18 else _INT64_MIN
+            idx = _as_int64(np.rint(pos))
             if periodic[i]:
                 idx = idx % divisions[i]
             elif idx < 0:
@@ -76,12 +81,6 @@ def snap_points(
             total += idx * strides[i]
         flat[k] = total
     return flat
-
-
-@jit("int64(float64)")
-def _as_int64(x: float) -> np.int64:  # pragma: no cover - compiled
-    """``np.asarray(x).astype(np.int64)`` of a float already rounded (``floor``, ``rint``)."""
-    return np.int64(x) if -9.223372036854775808e18 <= x < 9.223372036854775808e18 else _INT64_MIN
 
 
 @jit("boolean(float64, float64)")
