@@ -18,6 +18,7 @@ from pushenv.scenarios import SCENARIOS
 
 FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
 ACTIVATIONS = ("relu", "tanh")  # PPOConfig.activation (DQN's Q-network is SB3's, ReLU)
+LR_SCHEDULES = ("constant", "linear")  # PPOConfig.lr_schedule: the rate throughout, or decayed to 0 at the budget
 ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
 RL_EXTRA = 'pip install "pushenv[rl]"'  # what brings stable-baselines3 and torch
 MAX_SEED = 2**32 - 1  # SB3 seeds numpy's global generator with it (np.random.seed: 0 .. 2**32 - 1)
@@ -102,6 +103,8 @@ class PPOConfig:
     """``stable_baselines3.PPO`` arguments (names as SB3's)."""
 
     learning_rate: float = 3e-4  # SB3/Schulman default; stable with Adam on small MLPs
+    lr_schedule: str = "constant"  # "linear": SB3's LinearSchedule from learning_rate to 0 over the run's
+    # budget (CleanRL's anneal_lr); screened against the constant rate on 20 seeds (docs/agents.md)
     n_steps: int = 32  # rollout per env; x 64 native envs = 2048 steps per update, ~40 paper episodes
     batch_size: int = 512  # 4 minibatches per epoch of a 2048-step rollout (256 learned no better per
     # env step on random and cost more per step; 1024 with 5 epochs learned ~2x slower: docs/agents.md)
@@ -129,10 +132,16 @@ class PPOConfig:
         _check_net_arch(self)
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"PPOConfig.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"PPOConfig.lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
 
     def to_sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``PPO(policy, env, **kwargs)`` (imports torch for the activation)."""
         kwargs = dataclasses.asdict(self)
+        if kwargs.pop("lr_schedule") == "linear":  # SB3 calls it with the progress remaining, 1 -> 0
+            from stable_baselines3.common.utils import LinearSchedule
+
+            kwargs["learning_rate"] = LinearSchedule(self.learning_rate, 0.0, 1.0)
         arch = list(kwargs.pop("net_arch"))
         policy_kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "vf": arch}, "optimizer_kwargs": FUSED_ADAM}
         if kwargs.pop("activation") == "relu":  # tanh is SB3's default: its files keep a plain-JSON policy_kwargs

@@ -10,6 +10,7 @@ import pytest
 
 import pushenv
 from pushenv.evaluation import PolicyRequest, evaluate, get_protocol, runner
+from pushenv.evaluation.policies import RegistryBuilder
 from pushenv.evaluation.runner import chunk_size, is_batched, run_episodes
 from pushenv.observation import INDEX
 
@@ -143,7 +144,7 @@ def test_a_chunk_split_across_two_workers_equals_one_chunk(monkeypatch):
     one = evaluate(protocol, specs, workers=1, progress=False)["straight"].results
     assert len(runner.episode_tasks(protocol, specs, (), runner.DEFAULT_BUILDER, workers=1)) == 1
     monkeypatch.setattr(runner, "CHUNK", 5)
-    assert [len(t[4]) for t in runner.episode_tasks(protocol, specs, (), runner.DEFAULT_BUILDER, workers=2)] == [
+    assert [len(t[4][0][1]) for t in runner.episode_tasks(protocol, specs, (), runner.DEFAULT_BUILDER, workers=2)] == [
         5,
         5,
         2,
@@ -226,6 +227,29 @@ def test_chunk_sizes_give_each_worker_several_tasks_within_the_bounds():
     assert chunk_size(10_000, 12, 2) == runner.CHUNK
     assert chunk_size(50, 1, 8) == runner.MIN_CHUNK  # never below MIN_CHUNK episodes ...
     assert chunk_size(5, 1, 8) == 5  # ... unless the protocol is smaller
+
+
+def test_policies_built_only_in_the_workers_share_the_fewest_tasks_that_keep_the_load_even(monkeypatch):
+    assert runner.grouped_bundles(15, 31, 2) == 1  # the comparison's agents beside its planners
+    assert runner.grouped_bundles(16, 31, 2) == 2  # more than half the policies: every worker
+    assert runner.grouped_bundles(3, 3, 4) == 4 and runner.grouped_bundles(0, 5, 2) == 0
+    protocol = get_protocol("noisy-small").subset("tiny", tuple(range(12)))
+    monkeypatch.setattr(runner, "CHUNK", 5)
+    monkeypatch.setattr(pushenv.policies, "registry", dict(pushenv.policies.registry))
+    for name in ("test-a", "test-b"):  # the straight baseline under other names (run-time registrations)
+        pushenv.policies.register(name, "pushenv.policies:_straight")
+    specs = [PolicyRequest("straight"), PolicyRequest("test-a"), PolicyRequest("test-b")]
+    build = RegistryBuilder(progress=False)
+    tasks = runner.episode_tasks(protocol, specs, (3,), build, 2, grouped=[specs[2]])
+    parts = [[(spec.name, len(episodes), recorded) for spec, episodes, recorded in t[4]] for t in tasks]
+    assert parts[0] == [("test-b", 5, (3,)), ("test-b", 5, ()), ("test-b", 2, ())]  # one task, first
+    assert parts[1:] == [[(name, n, r)] for name in ("straight", "test-a") for n, r in ((5, (3,)), (5, ()), (2, ()))]
+    alone = runner.episode_tasks(protocol, specs, (3,), build, 2)
+    assert [len(t[4]) for t in alone] == [1] * 9  # nothing grouped: one chunk a task
+    # the same episodes whichever way the tasks are cut: 1 worker, 2 workers with one grouped
+    one = evaluate(protocol, specs, workers=1, progress=False, build=build)
+    two = evaluate(protocol, specs, workers=2, progress=False, build=build, prebuild=lambda s: s.name != "test-b")
+    assert {k: records(v.results) for k, v in one.items()} == {k: records(v.results) for k, v in two.items()}
 
 
 def test_which_policies_are_batched():

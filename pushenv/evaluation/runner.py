@@ -56,6 +56,7 @@ __all__ = [
     "one_thread_per_worker",
     "episode_tasks",
     "evaluate",
+    "grouped_bundles",
     "run_episodes",
     "straight_line_bound",
 ]
@@ -482,23 +483,20 @@ def get_policy(
         return _POLICIES[key]
 
 
-Task = tuple[
-    PolicyBuilder,
-    PolicyRequest,
-    str,
-    NoiseConfig | None,
-    tuple[tuple[int, Episode], ...],
-    tuple[int, ...],
-    Callable[[EpisodeResult], Any] | None,
-]
+Chunk = tuple[PolicyRequest, tuple[tuple[int, Episode], ...], tuple[int, ...]]  # (spec, its episodes, recorded)
+Task = tuple[PolicyBuilder, str, NoiseConfig | None, Callable[[EpisodeResult], Any] | None, tuple[Chunk, ...]]
 
 
-def _execute(task: Task) -> tuple[PolicyRequest, list[EpisodeResult], float]:
-    build, spec, scenario, noise, chunk, record, record_best = task
-    start = time.perf_counter()
-    policy = get_policy(spec, scenario, noise, build)
-    results = run_episodes(policy, spec.label, scenario, chunk, record, noise, record_best=record_best)
-    return spec, results, time.perf_counter() - start
+def _execute(task: Task) -> list[tuple[PolicyRequest, list[EpisodeResult], float]]:
+    """Run a task's chunks one after the other in this process: (spec, results, seconds) each."""
+    build, scenario, noise, record_best, chunks = task
+    done = []
+    for spec, episodes, record in chunks:
+        start = time.perf_counter()
+        policy = get_policy(spec, scenario, noise, build)
+        results = run_episodes(policy, spec.label, scenario, episodes, record, noise, record_best=record_best)
+        done.append((spec, results, time.perf_counter() - start))
+    return done
 
 
 def one_thread_per_worker() -> None:
@@ -637,7 +635,8 @@ def evaluate(
     while the chunks run (``run_episodes``). Each policy for which ``prebuild(spec)`` holds
     (default: every one) is built once here first, so that bad arguments fail before any episode
     runs and the planners' caches are warm; the others are built only in the processes that run
-    their chunks (an agent's model and torch are then never loaded here). ``progress``: one bar
+    their chunks (an agent's model and torch are then never loaded here), and their chunks go to
+    as few workers as keep the load even (``episode_tasks``'s ``grouped``). ``progress``: one bar
     for the protocol, counting episodes (the policies' building first, then every chunk as it ends).
     """
     own = backend is None
@@ -654,13 +653,15 @@ def evaluate(
             bar.set_postfix_str(f"building {spec.label} ({k + 1}/{len(here)})", refresh=True)
             get_policy(spec, protocol.scenario, protocol.noise, build)
         bar.set_postfix_str("")
-        tasks = episode_tasks(protocol, specs, record, build, pool.workers, record_best)
+        grouped = [spec for spec in specs if spec not in here]
+        tasks = episode_tasks(protocol, specs, record, build, pool.workers, record_best, grouped)
         collected: dict[PolicyRequest, list[EpisodeResult]] = {spec: [] for spec in specs}
         seconds: dict[PolicyRequest, float] = {spec: 0.0 for spec in specs}
-        for spec, results, sec in pool.map_unordered(_execute, tasks):
-            collected[spec].extend(results)
-            seconds[spec] += sec
-            bar.update(len(results))
+        for done in pool.map_unordered(_execute, tasks):
+            for spec, results, sec in done:
+                collected[spec].extend(results)
+                seconds[spec] += sec
+                bar.update(len(results))
     finally:
         bar.close()
         if own:
@@ -703,14 +704,44 @@ def episode_tasks(
     build: PolicyBuilder,
     workers: int = 1,
     record_best: Callable[[EpisodeResult], Any] | None = None,
+    grouped: Sequence[PolicyRequest] = (),
 ) -> list[Task]:
-    """The protocol's work as tasks of ``chunk_size`` consecutive episodes per policy."""
+    """The protocol's work as tasks: chunks of ``chunk_size`` consecutive episodes per policy,
+    one chunk a task, except ``grouped``'s.
+
+    ``grouped``: policies whose build is dear in every new process (an agent: each worker that
+    runs one imports torch and SB3, about 2.5 s here). Their chunks are bundled into the fewest
+    tasks that keep the load even, counting episodes (``grouped_bundles``), placed first: with
+    two workers and as many planners' episodes as agents', one worker runs every agent and loads
+    torch while the other runs planners. Which process runs an episode changes nothing in it."""
     indexed = list(enumerate(protocol.episodes))
     size = chunk_size(len(indexed), len(specs), workers)
-    tasks: list[Task] = []
-    for spec in specs:
-        for k in range(0, len(indexed), size):
-            chunk = tuple(indexed[k : k + size])
-            recorded = tuple(i for i in record if k <= i < k + size)
-            tasks.append((build, spec, protocol.scenario, protocol.noise, chunk, recorded, record_best))
-    return tasks
+
+    def chunks_of(spec: PolicyRequest) -> list[Chunk]:
+        return [
+            (spec, tuple(indexed[k : k + size]), tuple(i for i in record if k <= i < k + size))
+            for k in range(0, len(indexed), size)
+        ]
+
+    def task(chunks: Sequence[Chunk]) -> Task:
+        return (build, protocol.scenario, protocol.noise, record_best, tuple(chunks))
+
+    wanted = set(grouped)
+    group = [spec for spec in specs if spec in wanted]
+    bundles = grouped_bundles(len(group), len(specs), workers)
+    if bundles == 0 or bundles >= workers:  # nothing to gain: one chunk a task
+        return [task([chunk]) for spec in specs for chunk in chunks_of(spec)]
+    shares: list[list[Chunk]] = [[] for _ in range(bundles)]
+    for k, spec in enumerate(group):  # whole policies, in turn: a worker loads each of its models once
+        shares[k % bundles].extend(chunks_of(spec))
+    rest = [task([chunk]) for spec in specs if spec not in wanted for chunk in chunks_of(spec)]
+    return [task(share) for share in shares] + rest
+
+
+def grouped_bundles(grouped: int, policies: int, workers: int) -> int:
+    """How many tasks ``grouped`` of ``policies`` policies (on the same episodes) are bundled into
+    on ``workers`` workers: their share of the work times the workers, rounded up (at least one
+    if any): 15 agents beside 16 planners on 2 workers make 1 bundle, agents alone ``workers``."""
+    if grouped <= 0:
+        return 0
+    return min(workers, math.ceil(workers * grouped / policies))
