@@ -347,7 +347,8 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
 
     A partial ``algo_config`` (a sweep trial's overrides) takes the dataclass defaults for the
     fields it leaves out. A full PPO dump (every other PPOConfig field) that lacks ``activation``
-    describes a run with SB3's default tanh hidden layers, so it gets ``activation="tanh"``.
+    describes a run with SB3's default tanh hidden layers, so it gets ``activation="tanh"``
+    (one that lacks ``lr_schedule`` as well: those runs came before it, at a constant rate).
     """
     data = dict(data)
     algo_data = dict(data.pop("algo_config", None) or {})
@@ -356,7 +357,7 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     if "net_arch" in algo_data:
         algo_data["net_arch"] = tuple(algo_data["net_arch"])
     if algo == "ppo" and "activation" not in algo_data:
-        other_fields = {f.name for f in dataclasses.fields(PPOConfig)} - {"activation"}
+        other_fields = {f.name for f in dataclasses.fields(PPOConfig)} - {"activation", "lr_schedule"}
         if other_fields <= set(algo_data):
             algo_data["activation"] = "tanh"
     if isinstance(data.get("noise_scales"), list):
