@@ -222,7 +222,8 @@ def test_the_best_episode_of_chunks_on_two_workers_is_the_one_of_one_chunk(monke
 
 
 def test_chunk_sizes_give_each_worker_several_tasks_within_the_bounds():
-    assert chunk_size(500, 22, 2) == runner.CHUNK  # many policies: the largest batches
+    assert chunk_size(500, 22, 2) == 500  # many policies: each policy's protocol one batch
+    assert chunk_size(5000, 22, 2) == runner.CHUNK  # ... up to the largest batch
     assert chunk_size(500, 1, 2) == 63  # one policy: 8 tasks for 2 workers
     assert chunk_size(10_000, 12, 2) == runner.CHUNK
     assert chunk_size(50, 1, 8) == runner.MIN_CHUNK  # never below MIN_CHUNK episodes ...

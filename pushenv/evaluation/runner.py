@@ -65,7 +65,9 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 DEFAULT_BUILDER = RegistryBuilder()  # every id of pushenv.policies
-CHUNK = 250  # at most this many episodes per task: one lockstep batch
+CHUNK = 1000  # at most this many episodes per task: one lockstep batch. Each batch ends with its longest
+# episodes at a batch of a few, where a step costs a call's overhead: the fewer batches, the fewer such tails
+# (the step log of 1000 episodes of 400 steps, for the figure's episode: about 22 MB)
 MIN_CHUNK = 25  # fewer only for a smaller protocol
 TASKS_PER_WORKER = 4  # chunks are made smaller until each worker has this many tasks (load balance)
 
