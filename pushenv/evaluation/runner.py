@@ -729,13 +729,12 @@ def episode_tasks(
         return (build, protocol.scenario, protocol.noise, record_best, tuple(chunks))
 
     wanted = set(grouped)
-    group = [spec for spec in specs if spec in wanted]
-    bundles = grouped_bundles(len(group), len(specs), workers)
-    if bundles == 0 or bundles >= workers:  # nothing to gain: one chunk a task
-        return [task([chunk]) for spec in specs for chunk in chunks_of(spec)]
+    bundles = grouped_bundles(sum(spec in wanted for spec in specs), len(specs), workers)
+    if bundles >= workers:  # every worker would load them anyway: one chunk a task
+        wanted, bundles = set(), 0
     shares: list[list[Chunk]] = [[] for _ in range(bundles)]
-    for k, spec in enumerate(group):  # whole policies, in turn: a worker loads each of its models once
-        shares[k % bundles].extend(chunks_of(spec))
+    for k, spec in enumerate(s for s in specs if s in wanted):  # whole policies, in turn: a worker
+        shares[k % bundles].extend(chunks_of(spec))  # loads each of its models once
     rest = [task([chunk]) for spec in specs if spec not in wanted for chunk in chunks_of(spec)]
     return [task(share) for share in shares] + rest
 
