@@ -10,8 +10,10 @@ largest size). Each policy plays ``--episodes`` episodes seeded ``--first-seed``
 one episode after the other: no evaluator, no vector env, nothing of the project's but the env
 and the policy. An agent name (``bc``, ``ppo``) runs once per training seed it has a model of for
 the scenario. Printed per run: successes, episodes ended by the step limit, by a failure, mean
-steps of the successes; then per agent the seeds' median and range. ``--json FILE`` writes the
-per-episode outcomes too (atomically).
+steps of the successes; then where the failures happened: who left the workspace (the robot's
+or the object's centre) and in which mode (the env's ``info["mode"]`` at the last step:
+approach, push or repush); then per agent the seeds' median and range. ``--json FILE`` writes
+the per-episode outcomes too (atomically).
 """
 
 from __future__ import annotations
@@ -53,11 +55,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def left_workspace(info: dict[str, Any], size: float) -> str:
+    """Who is outside the ``size`` mm workspace at a failure: "robot", "object" or "both"."""
+    out = [name for name in ("robot", "object") if not all(0.0 <= c <= size for c in info[name][:2])]
+    return "both" if len(out) == 2 else out[0] if out else "neither"
+
+
 def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bool, label: str) -> dict[str, list[Any]]:
-    """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps. The
+    """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps, and
+    for a failure who left the workspace in which mode ("robot in approach"; None otherwise). The
     policy's ``state`` is handed back at every step, ``episode_start`` true at the first (the re-push
     planners keep their plan in it; SB3's recurrent contract)."""
-    success, truncated, steps = [], [], []
+    size = float(env.unwrapped.params.workspace_size)  # type: ignore[attr-defined]
+    success, truncated, steps, failures = [], [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
         obs, info = env.reset(seed=seed)
         n, term, trunc, state, start = 0, False, False, None, np.ones(1, dtype=bool)
@@ -69,7 +79,9 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
         success.append(bool(info["is_success"]))
         truncated.append(bool(trunc and not term))
         steps.append(n)
-    return {"success": success, "truncated": truncated, "steps": steps}
+        failed = term and not info["is_success"]
+        failures.append(f"{left_workspace(info, size)} in {info['mode']}" if failed else None)
+    return {"success": success, "truncated": truncated, "steps": steps, "failures": failures}
 
 
 def summary(outcome: dict[str, list[Any]]) -> dict[str, float]:
@@ -107,6 +119,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             f"| {label} | {100 * r['success_rate']:.1f} % | {100 * r['step_limit_rate']:.1f} % | "
             f"{100 * r['failure_rate']:.1f} % | {r['mean_steps_of_successes']:.1f} |"
         )
+    kinds = sorted({kind for r in runs.values() for kind in r["episodes"]["failures"] if kind is not None})
+    if kinds:
+        print("\nfailures by who left the workspace, in which mode (episodes):")
+        print("| policy | " + " | ".join(kinds) + " |\n|---|" + "---:|" * len(kinds))
+        for label, r in runs.items():
+            print(f"| {label} | " + " | ".join(str(r["episodes"]["failures"].count(kind)) for kind in kinds) + " |")
     agents = {}
     for name in expanded:
         rates = [r["success_rate"] for label, r in runs.items() if label.startswith(f"{name}@")]

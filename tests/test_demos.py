@@ -162,3 +162,27 @@ def test_a_recurrent_policy_gets_its_state_back_each_step_and_a_fresh_one_each_e
         np.testing.assert_array_equal(episode.actions, np.arange(len(episode.actions)) % 20)
     outcome = unseen.play(Counting(), env, [0, 1], progress=False, label="counting")
     assert outcome["steps"] == [len(demos.run_episode(env, Counting(), s).actions) for s in (0, 1)]
+
+
+def test_the_unseen_check_names_who_left_the_workspace_and_in_which_mode() -> None:
+    """A failure is told by who is outside the workspace at the last step, and the mode then;
+    a success or a step-limit cut has none."""
+    from scripts import unseen
+
+    inside, outside = (10.0, 20.0, 0.0), (-1.0, 20.0, 0.0)
+    assert unseen.left_workspace({"robot": outside, "object": (5.0, 5.0)}, 250.0) == "robot"
+    assert unseen.left_workspace({"robot": inside, "object": (5.0, 251.0)}, 250.0) == "object"
+    assert unseen.left_workspace({"robot": outside, "object": (260.0, 5.0)}, 250.0) == "both"
+
+    class Forward:
+        """Drives straight on (action 6, 10 mm forward) until it leaves the workspace."""
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
+            return np.asarray(6), state
+
+    env = gym.make(demos.ENV_ID, scenario="random")
+    outcome = unseen.play(Forward(), env, list(range(20)), progress=False, label="forward")
+    for success, cut, kind in zip(outcome["success"], outcome["truncated"], outcome["failures"], strict=True):
+        assert (kind is None) == (success or cut)
+        assert kind is None or kind.split(" in ")[0] in {"robot", "object", "both"}
+    assert outcome["failures"].count("robot in approach") >= 10  # a robot driving off mostly misses the object
