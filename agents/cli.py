@@ -14,6 +14,7 @@ from typing import Any
 
 import pushenv
 from pushenv.io import load_json
+from pushenv.world import SHAPING_TARGETS
 from pushenv_agents.config import ALGO_CONFIGS, ALGOS, MAX_SEED, TrainConfig, config_from_dict
 from pushenv_agents.ship import check_ship_name
 
@@ -159,6 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-eval-episodes", type=int, default=defaults.n_eval_episodes)
     parser.add_argument("--checkpoint-freq", type=int, default=defaults.checkpoint_freq, help="env steps")
     parser.add_argument("--shaping-weight", type=float, default=defaults.shaping_weight, help="0 = no shaping")
+    parser.add_argument(
+        "--shaping-target",
+        choices=SHAPING_TARGETS,
+        default=defaults.shaping_target,
+        help="the robot's term of the shaping potential: its gap to the object, or its distance to the pre-push point",
+    )
     parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale)
     parser.add_argument(
         "--failure-cost", type=float, default=defaults.failure_cost, help="of the training envs [steps]"
@@ -240,6 +247,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             n_eval_episodes=args.n_eval_episodes,
             checkpoint_freq=args.checkpoint_freq,
             shaping_weight=args.shaping_weight,
+            shaping_target=args.shaping_target,
             reward_scale=args.reward_scale,
             failure_cost=args.failure_cost,
             train_episode_steps=args.train_episode_steps,

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pushenv.scenarios import SCENARIOS
+from pushenv.world import SHAPING_TARGETS
 
 FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
 ACTIVATIONS = ("relu", "tanh")  # PPOConfig.activation (DQN's Q-network is SB3's, ReLU)
@@ -244,6 +245,8 @@ class TrainConfig:
     shaping_weight: float = 10.0  # potential-based shaping w (0 = none); shaping_gamma := the agent's gamma.
     # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
     # taught both agents only to avoid failing (they timed out instead)
+    shaping_target: str = "object"  # the robot's term of the potential (pushenv.world.SHAPING_TARGETS):
+    # "object", its gap to the object; "prepush", its distance to the pre-push point behind the object
     train_episode_steps: int = 400  # TimeLimit of the training envs [steps]: the registered limit, so the
     # training episodes end where the evaluation's do
     failure_cost: float = 400.0  # of the training envs [steps]: the env's own. With bootstrap_time_limit
@@ -285,6 +288,9 @@ class TrainConfig:
                 f"TrainConfig.seed must be an integer 0..{MAX_SEED} (what SB3 seeds numpy with), got {self.seed!r}"
             )
         _check_range(self, "shaping_weight", 0.0, 100.0)
+        if self.shaping_target not in SHAPING_TARGETS:
+            target = self.shaping_target
+            raise ValueError(f"TrainConfig.shaping_target must be one of {SHAPING_TARGETS}, got {target!r}")
         _check_range(self, "reward_scale", 0.0, 100.0, low_open=True)
         _check_range(self, "failure_cost", 0.0, 1e9)
         if not isinstance(self.bootstrap_time_limit, bool):

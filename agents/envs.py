@@ -34,6 +34,7 @@ def make_env_fn(
     reward_scale: float = 1.0,
     max_episode_steps: int = pushenv.DEFAULT_MAX_EPISODE_STEPS,
     failure_cost: float = float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
+    shaping_target: str = "object",
 ) -> Callable:
     """A factory for DummyVecEnv: pushenv -> Monitor -> reward scale, observing the env's observation.
 
@@ -49,6 +50,7 @@ def make_env_fn(
             scenario=scenario,
             shaping_weight=shaping_weight,
             shaping_gamma=gamma,
+            shaping_target=shaping_target,
             failure_cost=failure_cost,
             max_episode_steps=max_episode_steps,
         )
@@ -71,6 +73,7 @@ def make_native_env(
     noise_scales: tuple[float, float] | None = None,
     fixed_episodes: bool = False,
     failure_cost: float = float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
+    shaping_target: str = "object",
 ) -> Any:
     """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> reward scale.
 
@@ -89,6 +92,7 @@ def make_native_env(
         scenario=scenario,
         shaping_weight=shaping_weight,
         shaping_gamma=gamma,
+        shaping_target=shaping_target,
         failure_cost=failure_cost,
         max_episode_steps=max_episode_steps,
     )

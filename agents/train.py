@@ -114,6 +114,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         train_env = make_native_env(
             config.scenario, config.num_envs, config.seed, config.shaping_weight, gamma, config.reward_scale,
             config.train_episode_steps, config.noise_scales, failure_cost=config.failure_cost,
+            shaping_target=config.shaping_target,
         )  # fmt: skip
         eval_env = make_native_env(  # one episode per sub-env, the same ones at every evaluation
             config.scenario, config.n_eval_episodes, config.seed + EVAL_SEED_OFFSET,
@@ -129,6 +130,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
                     config.reward_scale,
                     config.train_episode_steps,
                     config.failure_cost,
+                    config.shaping_target,
                 )  # fmt: skip
                 for _ in range(config.num_envs)
             ]
@@ -138,7 +140,8 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         eval_env.seed(config.seed + EVAL_SEED_OFFSET)
     if not config.bootstrap_time_limit:  # the training limit as a terminal state (evaluation keeps the env's)
         train_env = TerminalTimeLimit(
-            train_env, config.shaping_weight, gamma, reward_scale=config.reward_scale
+            train_env, config.shaping_weight, gamma, reward_scale=config.reward_scale,
+            shaping_target=config.shaping_target,
         )  # the potential 0 at the cut, as at any end
 
     # -- model: new, or resumed from the newest readable checkpoint ----------------------------

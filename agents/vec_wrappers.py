@@ -13,6 +13,7 @@ from pushenv.motions import STEP_LENGTH
 from pushenv.params import PhysicsParams
 from pushenv.sb3_vec import PushSB3VecEnv
 from pushenv.vector import PushVectorEnv
+from pushenv.world import RewardParams
 
 
 class ScaleVecReward(VecEnvWrapper):
@@ -94,7 +95,7 @@ class TerminalTimeLimit(VecEnvWrapper):
     conventions (the native env, ``DummyVecEnv``).
 
     With the env's potential-based shaping (``shaping_weight`` > 0, its ``shaping_gamma`` and
-    ``shaping_length``, the rewards already times ``reward_scale``), the cut step's reward gets
+    ``shaping_length``, ``shaping_target``, the rewards already times ``reward_scale``), the cut step's reward gets
     ``-reward_scale * shaping_weight * shaping_gamma * Phi(s_T) / shaping_length`` more: the
     potential is 0 at the cut as at any other end, so the shaping of every episode sums to
     -Phi(s_0) and leaves the comparison of a failure with going on as it is unshaped
@@ -110,11 +111,13 @@ class TerminalTimeLimit(VecEnvWrapper):
         shaping_length: float = STEP_LENGTH,
         reward_scale: float = 1.0,
         contact_distance: float | None = None,
+        shaping_target: str = "object",
     ) -> None:
         super().__init__(venv)
         self.potential_step = float(reward_scale) * float(shaping_weight) * float(shaping_gamma) / float(shaping_length)
         contact = PhysicsParams().contact_distance if contact_distance is None else contact_distance
         self.contact_distance = float(contact)  # robot + object radius [mm], the potential's gap
+        self.shaping_prepush = RewardParams(shaping_target=shaping_target).shaping_prepush  # checks the name
 
     def reset(self) -> Any:
         return self.venv.reset()
@@ -126,7 +129,8 @@ class TerminalTimeLimit(VecEnvWrapper):
                 infos[i]["TimeLimit.truncated"] = False
                 if self.potential_step:
                     last = np.asarray(infos[i]["terminal_observation"], dtype=np.float64)
-                    phi = potential_one(last[0], last[1], last[3], last[4], last[5], last[6], self.contact_distance)
+                    rx, ry, _, ox, oy, gx, gy = (float(v) for v in last[:7])
+                    phi = potential_one(rx, ry, ox, oy, gx, gy, self.contact_distance, self.shaping_prepush)
                     reward[i] -= self.potential_step * phi
         return obs, reward, done, infos
 

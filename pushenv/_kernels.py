@@ -53,8 +53,8 @@ KERNEL_CONSTANTS = (
 (WHEEL_RADIUS, AXLE_LENGTH, DT, MAX_SUBSTEP_TRAVEL, CONTACT_TOLERANCE, CONTACT_DISTANCE, TOUCH_DISTANCE,
  COS_PUSH_HALF_ANGLE, GOAL_HALF_SIZE, WORKSPACE_SIZE, MAX_SUBSTEPS) = range(len(KERNEL_CONSTANTS))  # fmt: skip
 # The reward's constants r, in this order (RewardParams.kernel_constants).
-REWARD_CONSTANTS = ("failure_cost", "shaping_weight", "shaping_gamma", "shaping_length")
-FAILURE_COST, SHAPING_WEIGHT, SHAPING_GAMMA, SHAPING_LENGTH = range(len(REWARD_CONSTANTS))
+REWARD_CONSTANTS = ("failure_cost", "shaping_weight", "shaping_gamma", "shaping_length", "shaping_prepush")
+FAILURE_COST, SHAPING_WEIGHT, SHAPING_GAMMA, SHAPING_LENGTH, SHAPING_PREPUSH = range(len(REWARD_CONSTANTS))
 MAX_DEFLECTION = math.pi / 3  # push deflections are clipped to +-60 deg so tan() stays finite [rad]
 
 F, B, N = _nt.float64, _nt.boolean, _nt.int64  # float, bool, integer
@@ -231,13 +231,21 @@ def world_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float, 
     return rx, ry, th, ox, oy, new_mode, contact, success, failure, new_mode == REPUSH and mode == PUSH
 
 
-@jit(F(F, F, F, F, F, F, F))
-def potential_one(rx: float, ry: float, ox: float, oy: float, gx: float, gy: float, contact_distance: float) -> float:
-    """Shaping potential [mm]: minus (robot-object gap + object-goal distance)."""
-    rox, roy = ox - rx, oy - ry
+@jit(F(F, F, F, F, F, F, F, F))
+def potential_one(rx: float, ry: float, ox: float, oy: float, gx: float, gy: float, contact_distance: float,
+                  prepush: float) -> float:  # fmt: skip
+    """Shaping potential [mm]: minus (the robot's distance to where it should be + object-goal
+    distance). ``prepush`` 0: the robot-object gap (centre distance - contact distance); else the
+    robot's distance to the pre-push point, where its centre touches the object from the side away
+    from the goal (the gap again when the object sits on the goal point)."""
     ogx, ogy = gx - ox, gy - oy
+    distance = math.sqrt(ogx * ogx + ogy * ogy)
+    if prepush != 0.0 and distance > 0.0:
+        px, py = ox - contact_distance * ogx / distance - rx, oy - contact_distance * ogy / distance - ry
+        return -(math.sqrt(px * px + py * py) + distance)
+    rox, roy = ox - rx, oy - ry
     gap = math.sqrt(rox * rox + roy * roy) - contact_distance
-    return -(gap + math.sqrt(ogx * ogx + ogy * ogy))
+    return -(gap + distance)
 
 
 @jit(F(F, F, F, F, F, F, F, F, F, F, B, B, KT, RT))
@@ -246,8 +254,9 @@ def reward_one(rx: float, ry: float, ox: float, oy: float, nrx: float, nry: floa
     """``world.reward`` of one step from bodies (rx, ry, ox, oy) to (nrx, nry, nox, noy)."""
     reward = -1.0 - r[FAILURE_COST] if failure and not success else -1.0
     if r[SHAPING_WEIGHT] != 0.0:
-        before = potential_one(rx, ry, ox, oy, gx, gy, k[CONTACT_DISTANCE])
-        after = 0.0 if success or failure else potential_one(nrx, nry, nox, noy, gx, gy, k[CONTACT_DISTANCE])
+        cd, target = k[CONTACT_DISTANCE], r[SHAPING_PREPUSH]
+        before = potential_one(rx, ry, ox, oy, gx, gy, cd, target)
+        after = 0.0 if success or failure else potential_one(nrx, nry, nox, noy, gx, gy, cd, target)
         reward = reward + r[SHAPING_WEIGHT] * (r[SHAPING_GAMMA] * after - before) / r[SHAPING_LENGTH]
     return reward
 

@@ -102,7 +102,9 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     ever scores better than a success. Optional potential-based shaping for RL
     (``shaping_weight`` > 0) adds ``w (gamma Phi(s') - Phi(s)) / 10 mm`` with
     Phi = -(robot-object gap + object-goal distance) [mm] and Phi = 0 at termination; it keeps
-    the optimal policy (Ng et al., 1999) when ``shaping_gamma`` is the agent's discount.
+    the optimal policy (Ng et al., 1999) when ``shaping_gamma`` is the agent's discount. With
+    ``shaping_target="prepush"`` the robot's term is its distance to the pre-push point instead
+    (its centre touching the object from the side away from the goal), where a push starts.
 
     ## Starting State
 
@@ -150,7 +152,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     - ``wheel_slip_std`` [1], in [0, 1], ``push_deflection_std`` [rad], in [0, pi/4): noise
       levels; ``None`` takes the scenario's (zero except for ``noisy``).
     - ``shaping_weight`` [1], in [0, 1e6], ``shaping_gamma`` [1], in [0, 1]: optional
-      potential-based shaping.
+      potential-based shaping; ``shaping_target``: ``"object"`` (default) or ``"prepush"``, the
+      robot's term of its potential (above).
     - ``failure_cost`` [steps], in [0, 1e9]: extra cost of leaving the workspace; ``None`` uses
       the registered step limit, 400 (pass it when you raise ``max_episode_steps``).
     - ``params``: a ``PhysicsParams`` to change the physical constants (each with its range,
@@ -178,13 +181,15 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         shaping_gamma: float = 1.0,
         failure_cost: float | None = None,
         params: PhysicsParams | None = None,
+        shaping_target: str = "object",
         observation_dtype: Any = obs_layout.OBSERVATION_DTYPE,
     ) -> None:
         self.observation_dtype = obs_layout.check_dtype(observation_dtype)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.world = WorldParams.from_env_arguments(
-            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
+            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params,
+            shaping_target,
         )
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(N_MOTIONS)
@@ -222,6 +227,10 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     @property
     def shaping_gamma(self) -> float:
         return self.world.reward.shaping_gamma
+
+    @property
+    def shaping_target(self) -> str:
+        return self.world.reward.shaping_target
 
     @property
     def dt(self) -> float:

@@ -60,9 +60,9 @@ class PushVectorEnv(VectorEnv):
     """N independent ``PushEnv`` worlds stepped together (see the module docstring).
 
     Arguments are ``PushEnv``'s (``scenario``, ``render_mode``, ``wheel_slip_std``,
-    ``push_deflection_std``, ``shaping_weight``, ``shaping_gamma``, ``failure_cost``,
-    ``params``, ``observation_dtype``) plus ``num_envs``, ``max_episode_steps`` [steps] (truncation, as the single env's
-    TimeLimit; None: never) and ``autoreset_mode``
+    ``push_deflection_std``, ``shaping_weight``, ``shaping_gamma``, ``shaping_target``,
+    ``failure_cost``, ``params``, ``observation_dtype``) plus ``num_envs``, ``max_episode_steps``
+    [steps] (truncation, as the single env's TimeLimit; None: never) and ``autoreset_mode``
     (``NEXT_STEP``, Gymnasium's default, or ``SAME_STEP``, which puts ``final_obs`` and
     ``final_info`` in the info of the step that ended an episode).
     """
@@ -80,6 +80,7 @@ class PushVectorEnv(VectorEnv):
         shaping_gamma: float = 1.0,
         failure_cost: float | None = None,
         params: PhysicsParams | None = None,
+        shaping_target: str = "object",
         max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         observation_dtype: Any = obs_layout.OBSERVATION_DTYPE,
@@ -87,7 +88,8 @@ class PushVectorEnv(VectorEnv):
         mode = _check_arguments(num_envs, render_mode, max_episode_steps, autoreset_mode)
         self.observation_dtype = obs_layout.check_dtype(observation_dtype)
         self.world = WorldParams.from_env_arguments(
-            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params
+            scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params,
+            shaping_target,
         )
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
@@ -98,6 +100,7 @@ class PushVectorEnv(VectorEnv):
         self.noise = self.world.noise
         self.shaping_weight = self.world.reward.shaping_weight
         self.shaping_gamma = self.world.reward.shaping_gamma
+        self.shaping_target = self.world.reward.shaping_target
         self.failure_cost = self.world.reward.failure_cost
         self.motions = self.world.motions
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)

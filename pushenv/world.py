@@ -61,18 +61,26 @@ __all__ = [
 _transition_one = K.transition_one  # module globals: the single env's hot path
 
 
+SHAPING_TARGETS = ("object", "prepush")  # where the shaping's potential wants the robot (RewardParams)
+
+
 @dataclass(frozen=True)
 class RewardParams:
     """The reward: -1 per step, ``failure_cost`` more on failure, optional potential-based shaping
     ``shaping_weight (shaping_gamma Phi(s') - Phi(s)) / shaping_length`` with
-    Phi = -(robot-object gap + object-goal distance) [mm] and Phi(s') = 0 at termination."""
+    Phi = -(robot's distance to its target + object-goal distance) [mm] and Phi(s') = 0 at
+    termination. The target (``shaping_target``): ``"object"``, the robot-object gap, or
+    ``"prepush"``, the pre-push point (the robot touching the object from the side away from the goal)."""
 
     failure_cost: float = float(DEFAULT_MAX_EPISODE_STEPS)  # [steps], in [0, 1e9]
     shaping_weight: float = 0.0  # w [1], in [0, 1e6]; 0: no shaping
     shaping_gamma: float = 1.0  # the agent's discount [1], in [0, 1]
     shaping_length: float = STEP_LENGTH  # the potential's unit: one motion's path [mm], in (0, 1e6]
+    shaping_target: str = "object"  # one of SHAPING_TARGETS
 
     def __post_init__(self) -> None:  # checked, and stored as floats
+        if self.shaping_target not in SHAPING_TARGETS:
+            raise ValueError(f"shaping_target must be one of {SHAPING_TARGETS}, got {self.shaping_target!r}")
         for name, value in (
             ("failure_cost", check_range("failure_cost", self.failure_cost, 0.0, 1e9, unit="steps")),
             ("shaping_weight", check_range("shaping_weight", self.shaping_weight, 0.0, 1e6)),
@@ -80,6 +88,11 @@ class RewardParams:
             ("shaping_length", check_range("shaping_length", self.shaping_length, 0.0, 1e6, open_low=True, unit="mm")),
         ):
             object.__setattr__(self, name, value)
+
+    @property
+    def shaping_prepush(self) -> float:
+        """1.0 when the potential's target is the pre-push point, else 0.0 (the kernel's flag)."""
+        return float(self.shaping_target == "prepush")
 
     @cached_property
     def kernel_constants(self) -> tuple[float, ...]:
@@ -113,6 +126,7 @@ class WorldParams:
         shaping_gamma: float = 1.0,
         failure_cost: float | None = None,
         params: PhysicsParams | None = None,
+        shaping_target: str = "object",
     ) -> WorldParams:
         """The world of the envs' keyword arguments (both envs take these): ``None`` noise takes
         the scenario's, ``None`` failure cost the registered step limit. ValueError or TypeError
@@ -126,7 +140,7 @@ class WorldParams:
             default.push_deflection_std if push_deflection_std is None else push_deflection_std,
         )
         cost = DEFAULT_MAX_EPISODE_STEPS if failure_cost is None else failure_cost
-        reward = RewardParams(cost, shaping_weight, shaping_gamma)
+        reward = RewardParams(cost, shaping_weight, shaping_gamma, shaping_target=shaping_target)
         return cls(chosen, params or PhysicsParams(), noise, reward)
 
     @cached_property

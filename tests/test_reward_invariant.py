@@ -111,11 +111,12 @@ def test_the_recipe_holds_the_invariant_and_a_run_that_breaks_it_is_refused() ->
         failure_margin(0.999, 400.0, 0)
 
 
-def test_the_shaping_leaves_a_cut_episode_its_unshaped_return_minus_the_first_potential() -> None:
+@pytest.mark.parametrize("target", ["object", "prepush"])
+def test_the_shaping_leaves_a_cut_episode_its_unshaped_return_minus_the_first_potential(target: str) -> None:
     """In the training envs (shaping w = 10, gamma 0.999, rewards x 0.1, a 5-step terminal limit)
     a robot turning in place for 5 steps is cut; its shaped discounted return is its unshaped one,
     -(1 - gamma**5) / (1 - gamma) x 0.1, minus Phi(s_0) x 0.1: the potential is 0 at the cut, as at
-    any end, so the shaping moves a cut and a failure from the same start alike."""
+    any end, so the shaping moves a cut and a failure from the same start alike. For either target."""
     pytest.importorskip("stable_baselines3")
     from pushenv._kernels import potential_one
     from pushenv_agents.envs import make_native_env
@@ -123,10 +124,12 @@ def test_the_shaping_leaves_a_cut_episode_its_unshaped_return_minus_the_first_po
 
     gamma, weight, scale, steps = 0.999, 10.0, 0.1, 5
     env = TerminalTimeLimit(
-        make_native_env("random", 3, 7, weight, gamma, scale, steps), weight, gamma, reward_scale=scale
-    )
+        make_native_env("random", 3, 7, weight, gamma, scale, steps, shaping_target=target),
+        weight, gamma, reward_scale=scale, shaping_target=target,
+    )  # fmt: skip
     obs = env.reset()
-    phi0 = np.array([potential_one(*(float(o[i]) for i in (0, 1, 3, 4, 5, 6)), 40.0) for o in obs])
+    prepush = float(target == "prepush")
+    phi0 = np.array([potential_one(*(float(o[i]) for i in (0, 1, 3, 4, 5, 6)), 40.0, prepush) for o in obs])
     shaped = np.zeros(3)
     for t in range(steps):
         obs, reward, done, infos = env.step(np.zeros(3, dtype=np.int64))  # motion 0: turn left in place
@@ -136,3 +139,53 @@ def test_the_shaping_leaves_a_cut_episode_its_unshaped_return_minus_the_first_po
     unshaped = -(1 - gamma**steps) / (1 - gamma)
     np.testing.assert_allclose(shaped, scale * (unshaped - phi0), rtol=0, atol=1e-4)
     env.close()
+
+
+def test_the_prepush_potential_is_the_distance_to_the_point_behind_the_object() -> None:
+    """Hand-computed: object at (100, 100), goal at (200, 100); the pre-push point is 40 mm behind
+    the object, (60, 100). Robot there: Phi = -100 (the object-goal distance) with the pre-push
+    target, and -(0 + 100) too with the object target (touching). Robot touching the object's front
+    at (140, 100): the object target sees a gap of 0, the pre-push one 80 mm to go."""
+    from pushenv._kernels import potential_one
+
+    assert potential_one(60.0, 100.0, 100.0, 100.0, 200.0, 100.0, 40.0, 1.0) == pytest.approx(-100.0)
+    assert potential_one(60.0, 100.0, 100.0, 100.0, 200.0, 100.0, 40.0, 0.0) == pytest.approx(-100.0)
+    assert potential_one(140.0, 100.0, 100.0, 100.0, 200.0, 100.0, 40.0, 0.0) == pytest.approx(-100.0)
+    assert potential_one(140.0, 100.0, 100.0, 100.0, 200.0, 100.0, 40.0, 1.0) == pytest.approx(-180.0)
+    # the object on the goal point: no direction to push in, the gap to the object again
+    assert potential_one(0.0, 100.0, 100.0, 100.0, 100.0, 100.0, 40.0, 1.0) == pytest.approx(-60.0)
+
+
+def test_the_shaping_target_reaches_the_reward_and_is_checked() -> None:
+    """Both envs and the training config take ``shaping_target``; a bad one is refused by name.
+    Object at (100, 100), goal at (200, 100): the pre-push point is (60, 100). Driving 10 mm
+    straight at the pre-push point from (20, 100) is paid alike by both targets (10 mm nearer the
+    object and the point). Driving 10 mm alongside the object towards the goal, from (90, 160),
+    comes 0.8 mm nearer the object (paid by the object target) and goes 5 mm away from the
+    pre-push point (charged by that target). Shaping w = 10 over 10 mm at gamma 1: reward = -1 +
+    the potential's gain in mm."""
+    import gymnasium as gym
+
+    from pushenv.vector import PushVectorEnv
+    from pushenv.world import RewardParams
+
+    def first_reward(target: str, robot: tuple[float, float, float]) -> float:
+        env = gym.make("pushenv/PushRandom-v0", shaping_weight=10.0, shaping_gamma=1.0, shaping_target=target)
+        env.reset(seed=0, options={"robot": robot, "object": (100.0, 100.0), "goal": (200.0, 100.0)})
+        assert env.unwrapped.shaping_target == target  # type: ignore[attr-defined]
+        reward = float(env.step(6)[1])  # motion 6: 10 mm forward, straight
+        env.close()
+        return reward
+
+    for target in ("object", "prepush"):
+        assert first_reward(target, (20.0, 100.0, 0.0)) == pytest.approx(-1.0 + 10.0, abs=0.2)
+    gain_object = math.hypot(10.0, 60.0) - 60.0  # 0.83 mm
+    gain_prepush = math.hypot(30.0, 60.0) - math.hypot(40.0, 60.0)  # -5.0 mm
+    assert first_reward("object", (90.0, 160.0, 0.0)) == pytest.approx(-1.0 + gain_object, abs=0.2)
+    assert first_reward("prepush", (90.0, 160.0, 0.0)) == pytest.approx(-1.0 + gain_prepush, abs=0.2)
+    with pytest.raises(ValueError, match="shaping_target"):
+        RewardParams(shaping_target="goal")
+    with pytest.raises(ValueError, match="shaping_target"):
+        PushVectorEnv(2, scenario="random", shaping_target="robot")
+    with pytest.raises(ValueError, match="TrainConfig.shaping_target"):
+        TrainConfig(shaping_target="behind")

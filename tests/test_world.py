@@ -275,4 +275,8 @@ def test_kernel_constants_are_named():
     assert k["contact_distance"] == P.contact_distance and k["goal_half_size"] == P.goal_size / 2
     assert k["max_substeps"] == P.max_substeps and P.kernel_constants[_kernels.WORKSPACE_SIZE] == P.workspace_size
     r = dict(zip(_kernels.REWARD_CONSTANTS, RewardParams(7.0, 2.0, 0.5).kernel_constants))
-    assert r == {"failure_cost": 7.0, "shaping_weight": 2.0, "shaping_gamma": 0.5, "shaping_length": STEP_LENGTH}
+    assert r == {
+        "failure_cost": 7.0, "shaping_weight": 2.0, "shaping_gamma": 0.5, "shaping_length": STEP_LENGTH,
+        "shaping_prepush": 0.0,
+    }  # fmt: skip
+    assert RewardParams(shaping_target="prepush").kernel_constants[_kernels.SHAPING_PREPUSH] == 1.0
