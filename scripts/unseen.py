@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def left_workspace(info: dict[str, Any], size: float) -> str:
-    """Who is outside the ``size`` mm workspace at a failure: "robot", "object" or "both"."""
+    """Who is outside the ``size`` mm workspace at a failure: "robot", "object" or "both" ("neither"
+    for a state inside, which a failure never is)."""
     out = [name for name in ("robot", "object") if not all(0.0 <= c <= size for c in info[name][:2])]
     return "both" if len(out) == 2 else out[0] if out else "neither"
 

@@ -143,6 +143,8 @@ def test_configuration_round_trips_and_maps_onto_sb3() -> None:
     for algo in ("ppo", "dqn"):
         config = TrainConfig(algo=algo, seed=3)
         assert config_from_dict(config_to_dict(config)) == config
+        prepush = TrainConfig(algo=algo, seed=3, shaping_target="prepush")
+        assert config_from_dict(config_to_dict(prepush)) == prepush != config
         kwargs = config.hyper.to_sb3_kwargs()
         assert "policy_kwargs" in kwargs and "net_arch" not in kwargs
 

@@ -176,6 +176,38 @@ def test_failure_cost_flag_sets_the_training_envs_cost(tmp_path: Path, capsys: p
     assert "failure_cost" in message and "-5" in message
 
 
+def test_shaping_target_flag_reaches_the_training_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--shaping-target prepush`` sets the config, and ``train`` builds the training envs and the
+    terminal step limit with it (the envs are caught before any model is built)."""
+    from pushenv_agents import train as train_module
+    from pushenv_agents import vec_wrappers
+    from pushenv_agents.cli import parse_args
+
+    config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
+    assert config.shaping_target == "object"  # the recipe
+    config, _ = parse_args(["--shaping-target", "prepush", "--output-dir", str(tmp_path / "b")])
+    assert config.shaping_target == "prepush"
+    seen: dict[str, object] = {}
+    real_env, real_limit = train_module.make_native_env, vec_wrappers.TerminalTimeLimit
+
+    def make_native_env(*args: object, **kwargs: object) -> object:
+        seen.setdefault("env", kwargs.get("shaping_target", "object"))
+        return real_env(*args, **kwargs)  # type: ignore[arg-type]
+
+    class Stop(Exception):
+        pass
+
+    def terminal_time_limit(venv: object, *args: object, **kwargs: object) -> object:
+        seen["limit"] = real_limit(venv, *args, **kwargs).shaping_prepush  # type: ignore[arg-type]
+        raise Stop
+
+    monkeypatch.setattr(train_module, "make_native_env", make_native_env)
+    monkeypatch.setattr(vec_wrappers, "TerminalTimeLimit", terminal_time_limit)
+    with pytest.raises(Stop):
+        train_module.train(config, progress_bar=False)
+    assert seen == {"env": "prepush", "limit": 1.0}
+
+
 def test_bootstrap_time_limit_flag(tmp_path: Path) -> None:
     from pushenv_agents.cli import parse_args
 
