@@ -118,6 +118,12 @@ class TerminalTimeLimit(VecEnvWrapper):
         contact = PhysicsParams().contact_distance if contact_distance is None else contact_distance
         self.contact_distance = float(contact)  # robot + object radius [mm], the potential's gap
         self.shaping_prepush = RewardParams(shaping_target=shaping_target).shaping_prepush  # checks the name
+        native = _native_or_none(venv)
+        if native is not None and shaping_weight and native.world.reward.shaping_target != shaping_target:
+            raise ValueError(
+                f"TerminalTimeLimit: shaping_target {shaping_target!r} is not the env's "
+                f"({native.world.reward.shaping_target!r}); the cut's potential must be the env's"
+            )
 
     def reset(self) -> Any:
         return self.venv.reset()
@@ -133,6 +139,14 @@ class TerminalTimeLimit(VecEnvWrapper):
                     phi = potential_one(rx, ry, ox, oy, gx, gy, self.contact_distance, self.shaping_prepush)
                     reward[i] -= self.potential_step * phi
         return obs, reward, done, infos
+
+
+def _native_or_none(venv: VecEnv) -> PushVectorEnv | None:
+    """The ``PushVectorEnv`` under ``venv``'s wrappers, or None for another VecEnv (a DummyVecEnv)."""
+    try:
+        return native_vector_env(venv)
+    except ValueError:
+        return None
 
 
 def native_vector_env(venv: VecEnv) -> PushVectorEnv:

@@ -139,6 +139,10 @@ def test_the_shaping_leaves_a_cut_episode_its_unshaped_return_minus_the_first_po
     unshaped = -(1 - gamma**steps) / (1 - gamma)
     np.testing.assert_allclose(shaped, scale * (unshaped - phi0), rtol=0, atol=1e-4)
     env.close()
+    other = "object" if target == "prepush" else "prepush"
+    with pytest.raises(ValueError, match=f"shaping_target '{other}' is not the env's"):
+        TerminalTimeLimit(make_native_env("random", 2, 7, weight, gamma, scale, steps, shaping_target=target),
+                          weight, gamma, reward_scale=scale, shaping_target=other)  # fmt: skip
 
 
 def test_the_prepush_potential_is_the_distance_to_the_point_behind_the_object() -> None:
