@@ -425,11 +425,13 @@ def _run_on(
                 else:
                     documents[name] = report()
         except BaseException:
-            # An error or Ctrl-C in a later protocol: the report under way is finished before the
-            # folder is closed (its own error, if any, gives way to the one leaving).
-            if reporting is not None:
+            # An error or Ctrl-C: the report under way and the side figures are finished before the
+            # folder is closed (their own errors, if any, give way to the one leaving). A thread left
+            # running would meet the interpreter's exit inside compiled code (numba's LLVM loading
+            # the planners' kernels), which aborts the process instead of exiting with the code given.
+            for pending in ([reporting[1]] if reporting is not None else []) + [side]:
                 with contextlib.suppress(BaseException):
-                    reporting[1].result()
+                    pending.result()
             raise
         if reporting is not None:
             documents[reporting[0]] = reporting[1].result()

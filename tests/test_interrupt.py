@@ -146,3 +146,31 @@ def test_a_real_ctrl_c_to_the_comparison_and_its_workers(tmp_path: Path) -> None
     assert proc.returncode == 130, err
     one_line(err)
     assert load_json(out / MANIFEST)["status"] == "interrupted"
+
+
+def test_an_interrupted_comparison_waits_for_its_side_figures(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C while the episodes run: the figures drawn in a thread meanwhile are finished before
+    the command leaves (a thread left running meets the interpreter's exit inside compiled code)."""
+    import threading
+    import time
+
+    from scripts import compare
+
+    finished = threading.Event()
+
+    def slow_side_figures(*args: object, **kwargs: object) -> list[Path]:
+        time.sleep(1.0)
+        finished.set()
+        return []
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(compare, "side_figures", slow_side_figures)
+    monkeypatch.setattr(compare, "run_protocol", interrupted)
+    monkeypatch.setattr(compare, "overlapping", lambda backend: True)  # the figures in a thread
+    argv = ["--protocols", "paper", "--policies", "straight", "--out", str(tmp_path / "out"), "--workers", "1"]
+    args = compare.build_parser().parse_args([*argv, "--no-progress"])
+    with pytest.raises(KeyboardInterrupt):
+        compare.run(args)
+    assert finished.is_set()
