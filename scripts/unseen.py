@@ -1,7 +1,10 @@
 """Policies on episodes the project never uses, in a plain Gymnasium loop: the final check of a result.
 
-    python -m scripts.unseen bc --scenario random                  # every bc seed, 300 episodes
-    python -m scripts.unseen bc ppo@0 repush-best --scenario noisy --noise-scale 2 --json out.json
+    pushenv-unseen bc --scenario random                  # every bc seed, 300 episodes
+    pushenv-unseen bc ppo@0 repush-best --scenario noisy --noise-scale 2 --json out.json
+    pushenv-unseen my_model.zip repush-best --scenario random    # your own agent beside the planner
+
+(``python -m scripts.unseen`` in a checkout.)
 
 Every seed the project uses lies below ``FIRST_UNSEEN``: training and its evaluations and
 demonstrations below 10 000, the protocols' 10 000 .. 29 999 (``random`` and ``noisy`` at their
@@ -42,7 +45,7 @@ DEFAULT_EPISODES = 300
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.unseen",
+        prog="pushenv-unseen",
         description="Success of policies on episodes seeded where the project never looks (a plain Gymnasium loop).",
     )
     parser.add_argument("policies", nargs="+", help="policy ids; an agent name (bc, ppo, dqn) runs every seed")
