@@ -33,6 +33,8 @@ from tqdm import tqdm
 
 from pushenv.evaluation.policies import RegistryBuilder, parse_policy
 from pushenv.io import atomic_write_json
+from pushenv.params import PhysicsParams
+from pushenv.physics import outside_workspace
 from pushenv.scenarios import SCENARIOS
 
 from .cli import nonnegative_int, output_file, positive_float, positive_int, run_main
@@ -58,10 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def left_workspace(info: dict[str, Any], size: float) -> str:
-    """Who is outside the ``size`` mm workspace at a failure: "robot", "object" or "both" ("neither"
-    for a state inside, which a failure never is)."""
-    out = [name for name in ("robot", "object") if not all(0.0 <= c <= size for c in info[name][:2])]
+def left_workspace(info: dict[str, Any], params: PhysicsParams) -> str:
+    """Who is outside the workspace at a failure (the env's own test, ``outside_workspace``):
+    "robot", "object" or "both" ("neither" for a state inside, which a failure never is)."""
+    out = [name for name in ("robot", "object") if outside_workspace(info[name][0], info[name][1], params)]
     return "both" if len(out) == 2 else out[0] if out else "neither"
 
 
@@ -70,7 +72,7 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
     for a failure who left the workspace in which mode ("robot in approach"; None otherwise). The
     policy's ``state`` is handed back at every step, ``episode_start`` true at the first (the re-push
     planners keep their plan in it; SB3's recurrent contract)."""
-    size = float(env.unwrapped.params.workspace_size)  # type: ignore[attr-defined]
+    params = env.unwrapped.params  # type: ignore[attr-defined]
     success, truncated, steps, failures = [], [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
         obs, info = env.reset(seed=seed)
@@ -84,7 +86,7 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
         truncated.append(bool(trunc and not term))
         steps.append(n)
         failed = term and not info["is_success"]
-        failures.append(f"{left_workspace(info, size)} in {info['mode']}" if failed else None)
+        failures.append(f"{left_workspace(info, params)} in {info['mode']}" if failed else None)
     return {"success": success, "truncated": truncated, "steps": steps, "failures": failures}
 
 

@@ -167,12 +167,13 @@ def test_a_recurrent_policy_gets_its_state_back_each_step_and_a_fresh_one_each_e
 def test_the_unseen_check_names_who_left_the_workspace_and_in_which_mode() -> None:
     """A failure is told by who is outside the workspace at the last step, and the mode then;
     a success or a step-limit cut has none."""
+    from pushenv.params import PhysicsParams
     from scripts import unseen
 
-    inside, outside = (10.0, 20.0, 0.0), (-1.0, 20.0, 0.0)
-    assert unseen.left_workspace({"robot": outside, "object": (5.0, 5.0)}, 250.0) == "robot"
-    assert unseen.left_workspace({"robot": inside, "object": (5.0, 251.0)}, 250.0) == "object"
-    assert unseen.left_workspace({"robot": outside, "object": (260.0, 5.0)}, 250.0) == "both"
+    inside, outside, params = (10.0, 20.0, 0.0), (-1.0, 20.0, 0.0), PhysicsParams()  # a 250 mm workspace
+    assert unseen.left_workspace({"robot": outside, "object": (5.0, 5.0)}, params) == "robot"
+    assert unseen.left_workspace({"robot": inside, "object": (5.0, 251.0)}, params) == "object"
+    assert unseen.left_workspace({"robot": outside, "object": (260.0, 5.0)}, params) == "both"
 
     class Forward:
         """Drives straight on (action 6, 10 mm forward) until it leaves the workspace."""
