@@ -15,8 +15,10 @@ and the policy. An agent name (``bc``, ``ppo``) runs once per training seed it h
 the scenario. Printed per run: successes, episodes ended by the step limit, by a failure, mean
 steps of the successes; then where the failures happened: who left the workspace (the robot's
 or the object's centre) and in which mode (the env's ``info["mode"]`` at the last step:
-approach, push or repush); then per agent the seeds' median and range. ``--json FILE`` writes
-the per-episode outcomes too (atomically).
+approach, push or repush) and in how many the object was near a wall at the end; then success
+on the starts with the object near a wall (its centre closer to one than the contact distance,
+40 mm: no robot pose can touch it from the wall's side) and on the others; then per agent the
+seeds' median and range. ``--json FILE`` writes the per-episode outcomes too (atomically).
 """
 
 from __future__ import annotations
@@ -67,15 +69,32 @@ def left_workspace(info: dict[str, Any], params: PhysicsParams) -> str:
     return "both" if len(out) == 2 else out[0] if out else "neither"
 
 
+def wall_clearance(point: Sequence[float], params: PhysicsParams) -> float:
+    """Distance [mm] from a point inside the workspace to its nearest wall (negative outside)."""
+    size = float(params.workspace_size)
+    x, y = float(point[0]), float(point[1])
+    return min(x, y, size - x, size - y)
+
+
+def near_wall(point: Sequence[float], params: PhysicsParams) -> bool:
+    """An object centre closer to a wall than the contact distance: the robot, whose centre must
+    stay inside, cannot touch it from the wall's side, so it can only be pushed along the wall or
+    off it at a slant."""
+    return wall_clearance(point, params) < float(params.contact_distance)
+
+
 def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bool, label: str) -> dict[str, list[Any]]:
     """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps, and
-    for a failure who left the workspace in which mode ("robot in approach"; None otherwise). The
+    for a failure who left the workspace in which mode ("robot in approach"; None otherwise), and
+    whether the object started near a wall (``near_wall``) and, for a failure, was near one at the
+    end (an object centre outside the workspace counts as near). The
     policy's ``state`` is handed back at every step, ``episode_start`` true at the first (the re-push
     planners keep their plan in it; SB3's recurrent contract)."""
     params = env.unwrapped.params  # type: ignore[attr-defined]
-    success, truncated, steps, failures = [], [], [], []
+    success, truncated, steps, failures, near, near_at_failure = [], [], [], [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
         obs, info = env.reset(seed=seed)
+        near.append(near_wall(info["object"], params))
         n, term, trunc, state, start = 0, False, False, None, np.ones(1, dtype=bool)
         while not (term or trunc):
             action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
@@ -87,7 +106,9 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
         steps.append(n)
         failed = term and not info["is_success"]
         failures.append(f"{left_workspace(info, params)} in {info['mode']}" if failed else None)
-    return {"success": success, "truncated": truncated, "steps": steps, "failures": failures}
+        near_at_failure.append(bool(failed and near_wall(info["object"], params)))
+    return {"success": success, "truncated": truncated, "steps": steps, "failures": failures, "near_wall": near,
+            "near_wall_at_failure": near_at_failure}  # fmt: skip
 
 
 def summary(outcome: dict[str, list[Any]]) -> dict[str, float]:
@@ -111,6 +132,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     builder = RegistryBuilder(progress=not args.no_progress)
     env = gym.make(ENV_ID, **env_kwargs(args.scenario, noise))
+    contact_distance = float(env.unwrapped.params.contact_distance)  # type: ignore[attr-defined]
     started = time.monotonic()
     runs: dict[str, Any] = {}
     for spec in specs:
@@ -128,9 +150,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     kinds = sorted({kind for r in runs.values() for kind in r["episodes"]["failures"] if kind is not None})
     if kinds:
         print("\nfailures by who left the workspace, in which mode (episodes):")
-        print("| policy | " + " | ".join(kinds) + " |\n|---|" + "---:|" * len(kinds))
+        header = " | ".join([*kinds, "object near a wall at the end"])
+        print(f"| policy | {header} |\n|---|" + "---:|" * (len(kinds) + 1))
         for label, r in runs.items():
-            print(f"| {label} | " + " | ".join(str(r["episodes"]["failures"].count(kind)) for kind in kinds) + " |")
+            counts = [str(r["episodes"]["failures"].count(kind)) for kind in kinds]
+            print(f"| {label} | " + " | ".join(counts) + f" | {sum(r['episodes']['near_wall_at_failure'])} |")
+    print(f"\nsuccess by start: the object within {contact_distance:g} mm of a wall or not (episodes):")
+    print("| policy | near a wall | success there | elsewhere | success there |\n|---|---:|---:|---:|---:|")
+    for label, r in runs.items():
+        near, success = np.asarray(r["episodes"]["near_wall"]), np.asarray(r["episodes"]["success"])
+        cells = [f"{int(m.sum())} | " + (f"{100 * success[m].mean():.1f} %" if m.any() else "-") for m in (near, ~near)]
+        print(f"| {label} | " + " | ".join(cells) + " |")
     agents = {}
     for name in expanded:
         rates = [r["success_rate"] for label, r in runs.items() if label.startswith(f"{name}@")]

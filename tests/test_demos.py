@@ -187,3 +187,33 @@ def test_the_unseen_check_names_who_left_the_workspace_and_in_which_mode() -> No
         assert (kind is None) == (success or cut)
         assert kind is None or kind.split(" in ")[0] in {"robot", "object", "both"}
     assert outcome["failures"].count("robot in approach") >= 10  # a robot driving off mostly misses the object
+
+
+def test_the_unseen_check_tells_starts_with_the_object_near_a_wall() -> None:
+    """Near a wall is a centre closer to one than the contact distance (40 mm): from the wall's
+    side no robot pose can touch it. ``play`` marks the starts, and a failure's end, by it."""
+    from pushenv.params import PhysicsParams
+    from scripts import unseen
+
+    params = PhysicsParams()  # 250 mm workspace, 40 mm contact distance
+    assert unseen.wall_clearance((30.0, 120.0), params) == 30.0
+    assert unseen.wall_clearance((120.0, 215.0), params) == 35.0
+    assert unseen.wall_clearance((-2.0, 120.0), params) == -2.0
+    assert unseen.near_wall((39.9, 120.0), params) and unseen.near_wall((120.0, 211.0), params)
+    assert not unseen.near_wall((40.0, 120.0), params) and not unseen.near_wall((125.0, 125.0), params)
+
+    class Forward:
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
+            return np.asarray(6), state
+
+    env = gym.make(demos.ENV_ID, scenario="random")
+    seeds = list(range(60))
+    outcome = unseen.play(Forward(), env, seeds, progress=False, label="forward")
+    starts = [env.reset(seed=s)[1]["object"] for s in seeds]
+    assert outcome["near_wall"] == [unseen.near_wall(o, params) for o in starts]
+    assert 0 < sum(outcome["near_wall"]) < len(seeds)  # random starts put the object 30 mm or more inside
+    for kind, near_end in zip(outcome["failures"], outcome["near_wall_at_failure"], strict=True):
+        assert kind is not None or not near_end
+    object_left = [near for kind, near in zip(outcome["failures"], outcome["near_wall_at_failure"], strict=True)
+                   if kind is not None and kind.startswith(("object", "both"))]  # fmt: skip
+    assert all(object_left)  # an object outside the workspace is nearer than 40 mm to a wall
