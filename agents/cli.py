@@ -166,6 +166,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=defaults.shaping_target,
         help="the robot's term of the shaping potential: its gap to the object, or its distance to the pre-push point",
     )
+    parser.add_argument(
+        "--near-wall-fraction",
+        type=float,
+        default=defaults.near_wall_fraction,
+        help="share of the training episodes that start with the object near a wall (0: the scenario's starts)",
+    )
     parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale)
     parser.add_argument(
         "--failure-cost", type=float, default=defaults.failure_cost, help="of the training envs [steps]"
@@ -248,6 +254,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             checkpoint_freq=args.checkpoint_freq,
             shaping_weight=args.shaping_weight,
             shaping_target=args.shaping_target,
+            near_wall_fraction=args.near_wall_fraction,
             reward_scale=args.reward_scale,
             failure_cost=args.failure_cost,
             train_episode_steps=args.train_episode_steps,

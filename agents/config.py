@@ -266,6 +266,9 @@ class TrainConfig:
     noise_scales: tuple[float, float] | None = None  # (low, high): each training and evaluation episode
     # runs at a noise level drawn uniformly in [low, high] x the scenario's (native only). None: the
     # recipe's, RECIPE_NOISE_SCALES on a noisy scenario with the native env, else the scenario's own
+    near_wall_fraction: float = 0.0  # share of the training episodes that start with the object near a
+    # wall (pushenv_agents.vec_wrappers.NearWallStarts; native only); 0: the scenario's starts, ~4 % of
+    # them near a wall on random. The evaluation episodes keep the scenario's starts
     algo_config: PPOConfig | DQNConfig | None = field(default=None)
 
     def __post_init__(self) -> None:
@@ -312,6 +315,9 @@ class TrainConfig:
                 raise ValueError("TrainConfig.noise_scales needs vec_env='native' (the noise level is set per sub-env)")
             if not SCENARIOS[self.scenario].noise.enabled:
                 raise ValueError(f"TrainConfig.noise_scales: scenario {self.scenario!r} has no noise to scale")
+        _check_range(self, "near_wall_fraction", 0.0, 1.0)
+        if self.near_wall_fraction and self.vec_env != "native":
+            raise ValueError("TrainConfig.near_wall_fraction needs vec_env='native' (it restarts sub-envs one by one)")
         expected = ALGO_CONFIGS[self.algo]
         if self.algo_config is None:
             object.__setattr__(self, "algo_config", expected())

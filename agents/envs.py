@@ -74,6 +74,7 @@ def make_native_env(
     fixed_episodes: bool = False,
     failure_cost: float = float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
     shaping_target: str = "object",
+    near_wall_fraction: float = 0.0,
 ) -> Any:
     """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> reward scale.
 
@@ -81,10 +82,11 @@ def make_native_env(
     given, sub-env i seeded ``seed + i``), without N Python env objects. ``noise_scales`` = (low, high):
     each episode runs at a noise level drawn uniformly in [low, high] times the scenario's.
     ``fixed_episodes``: every ``reset()`` reseeds with ``seed`` (an evaluation env: the same
-    ``n_envs`` episodes, one per sub-env, at every evaluation).
+    ``n_envs`` episodes, one per sub-env, at every evaluation). ``near_wall_fraction``: that share
+    of the episodes starts with the object near a wall (``NearWallStarts``; 0: the scenario's starts).
     """
     from pushenv.sb3_vec import make_sb3_vec_env
-    from pushenv_agents.vec_wrappers import FixedEpisodes, RandomNoiseLevel, ScaleVecReward
+    from pushenv_agents.vec_wrappers import FixedEpisodes, NearWallStarts, RandomNoiseLevel, ScaleVecReward
 
     env = make_sb3_vec_env(
         n_envs,
@@ -98,6 +100,8 @@ def make_native_env(
     )
     if noise_scales is not None:
         env = RandomNoiseLevel(env, noise_scales, seed)
+    if near_wall_fraction:
+        env = NearWallStarts(env, near_wall_fraction, seed)
     if reward_scale != 1.0:
         env = ScaleVecReward(env, reward_scale)
     if fixed_episodes:

@@ -1,4 +1,5 @@
-"""SB3 ``VecEnv`` wrappers of the training envs: reward scale, a noise level per episode, a terminal step limit."""
+"""SB3 ``VecEnv`` wrappers of the training envs: reward scale, a noise level per episode, starts with
+the object near a wall, a terminal step limit."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pushenv._kernels import potential_one
 from pushenv.motions import STEP_LENGTH
 from pushenv.params import PhysicsParams
 from pushenv.sb3_vec import PushSB3VecEnv
+from pushenv.scenarios import OBJECT_MARGIN
 from pushenv.vector import PushVectorEnv
 from pushenv.world import RewardParams
 
@@ -68,6 +70,75 @@ class RandomNoiseLevel(VecEnvWrapper):
         obs, reward, done, infos = self.venv.step_wait()
         self._draw(np.flatnonzero(done))  # the episodes that start now
         return obs, reward, done, infos
+
+
+MAX_NEAR_WALL_TRIES = 100  # object positions drawn before NearWallStarts gives up (never seen)
+
+
+def near_wall_object(rng: np.random.Generator, params: PhysicsParams) -> tuple[float, float]:
+    """An object centre [mm] near a wall: ``OBJECT_MARGIN`` (30 mm) to the contact distance
+    (40 mm) from one of the four walls (each as likely), uniform along it within the margins.
+    There no robot pose touches the object from the wall's side."""
+    size, contact = float(params.workspace_size), float(params.contact_distance)
+    wall = int(rng.integers(4))
+    depth = float(rng.uniform(OBJECT_MARGIN, contact))
+    along = float(rng.uniform(OBJECT_MARGIN, size - OBJECT_MARGIN))
+    across = depth if wall < 2 else size - depth
+    return (across, along) if wall % 2 == 0 else (along, across)
+
+
+class NearWallStarts(VecEnvWrapper):
+    """A share of the training episodes start with the object near a wall (``near_wall_object``):
+    each new episode of each sub-env, with probability ``fraction``, is restarted at once with its
+    object there and the rest of the start drawn by the scenario (``PushVectorEnv.reset`` with the
+    ``object`` option and a ``reset_mask`` of that sub-env). On ``random`` about 4 % of the starts
+    have the object that near a wall, and the agents succeed least there (docs/agents.md, "Limits").
+
+    The draws (which episodes, where) come from this wrapper's own generator, seeded with
+    ``seed``. The restart happens in the step that ended the previous episode, before the agent
+    sees the new one, so the wrappers below (``VecMonitor``'s episode counts, the noise level of
+    ``RandomNoiseLevel``) count it as the episode that starts there. For training only: the
+    evaluation envs keep the scenario's starts.
+    """
+
+    def __init__(self, venv: VecEnv, fraction: float, seed: int) -> None:
+        super().__init__(venv)
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"near-wall fraction must be a number in [0, 1], got {fraction!r}")
+        self.fraction = float(fraction)
+        self.rng = np.random.default_rng([seed, 0x77616C6C])  # a stream of its own ("wall")
+        self.target = native_vector_env(venv)
+
+    def seed(self, seed: int | None = None) -> Any:
+        """Seed the envs (sub-env i: ``seed + i``) and, from ``seed``, this wrapper's draws."""
+        if seed is not None:
+            self.rng = np.random.default_rng([seed, 0x77616C6C])
+        return self.venv.seed(seed)
+
+    def _restart(self, index: np.ndarray, obs: Any) -> Any:
+        """Restart the chosen ones of the sub-envs ``index`` near a wall; ``obs`` updated in place."""
+        chosen = index[self.rng.random(index.size) < self.fraction] if index.size else index
+        for i in chosen.tolist():
+            mask = np.zeros(self.num_envs, dtype=bool)
+            mask[i] = True
+            for _ in range(MAX_NEAR_WALL_TRIES):
+                point = near_wall_object(self.rng, self.target.params)
+                try:  # near a corner no start is solvable: another point (the sub-env's generator kept)
+                    fresh, _ = self.target.reset(options={"object": point, "reset_mask": mask})
+                except ValueError:
+                    continue
+                obs[i] = fresh[i]
+                break
+            else:  # pragma: no cover - about two in three points have a solvable start
+                raise RuntimeError(f"no solvable start near a wall in {MAX_NEAR_WALL_TRIES} object positions")
+        return obs
+
+    def reset(self) -> Any:
+        return self._restart(np.arange(self.num_envs), self.venv.reset())
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = self.venv.step_wait()
+        return self._restart(np.flatnonzero(done), obs), reward, done, infos
 
 
 class FixedEpisodes(VecEnvWrapper):

@@ -176,6 +176,17 @@ def test_failure_cost_flag_sets_the_training_envs_cost(tmp_path: Path, capsys: p
     assert "failure_cost" in message and "-5" in message
 
 
+def test_near_wall_fraction_flag_sets_the_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from pushenv_agents.cli import parse_args
+
+    config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
+    assert config.near_wall_fraction == 0.0  # the recipe: the scenario's starts
+    config, _ = parse_args(["--near-wall-fraction", "0.25", "--output-dir", str(tmp_path / "b")])
+    assert config.near_wall_fraction == 0.25
+    message = run_main_expecting_usage_error(["--near-wall-fraction", "2", "--output-dir", str(tmp_path / "c")], capsys)
+    assert "near_wall_fraction" in message and "2" in message
+
+
 def test_shaping_target_flag_reaches_the_training_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """``--shaping-target prepush`` sets the config, and ``train`` builds the training envs and the
     terminal step limit with it (the envs are caught before any model is built)."""

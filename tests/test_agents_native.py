@@ -260,3 +260,75 @@ def test_train_makes_the_training_limit_terminal_only_without_the_bootstrap(
     assert TrainConfig().bootstrap_time_limit is False
     with pytest.raises(ValueError, match="bootstrap_time_limit"):
         TrainConfig(bootstrap_time_limit=1)  # type: ignore[arg-type]
+
+
+def _object_near_a_wall(obs: np.ndarray) -> np.ndarray:
+    """Rows whose object centre (columns 3, 4) is closer than 40 mm to a wall of the 250 mm square."""
+    clearance = np.minimum(obs[:, 3:5], 250.0 - obs[:, 3:5]).min(axis=1)
+    return clearance < 40.0
+
+
+def _new_episodes(env, steps: int) -> tuple[list[np.ndarray], list[np.ndarray]]:  # type: ignore[no-untyped-def]
+    """First observations of every episode of ``steps`` random steps, and the true states behind them."""
+    from pushenv_agents.vec_wrappers import native_vector_env
+
+    first, states = [env.reset()], [native_vector_env(env)._obs.copy()]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        obs, _, done, _ = env.step(rng.integers(0, 20, size=env.num_envs))
+        first.append(obs[done])
+        states.append(native_vector_env(env)._obs[done].copy())
+    return first, states
+
+
+def test_near_wall_starts_put_that_share_of_the_new_episodes_near_a_wall() -> None:
+    """``NearWallStarts`` (``TrainConfig.near_wall_fraction``): about that share of the episodes
+    start with the object 30-40 mm from a wall, the observation the agent gets is the restarted
+    world's, the draws repeat with the seed, and fraction 0 leaves the scenario's starts."""
+    from pushenv_agents.vec_wrappers import NearWallStarts, near_wall_object
+
+    rng = np.random.default_rng(5)
+    points = np.array([near_wall_object(rng, WorldParams().physics) for _ in range(400)])
+    assert _object_near_a_wall(np.column_stack([np.zeros((400, 3)), points])).all()
+    assert np.minimum(points, 250.0 - points).min() >= 30.0  # the random scenario's object margin
+
+    shares = {}
+    for fraction in (0.0, 0.5):
+        first, states = _new_episodes(make_native_env("random", 32, 7, near_wall_fraction=fraction), 1500)
+        obs = np.concatenate(first)
+        np.testing.assert_array_equal(obs, np.concatenate(states).astype(np.float32))  # what the agent sees
+        shares[fraction] = float(_object_near_a_wall(obs).mean())
+        assert obs.shape[0] > 300
+    assert shares[0.0] < 0.1 and 0.4 < shares[0.5] < 0.65  # about 3 % near a wall as drawn, + half of the rest
+    again = np.concatenate(_new_episodes(make_native_env("random", 32, 7, near_wall_fraction=0.5), 1500)[0])
+    np.testing.assert_array_equal(again, obs)
+    plain = make_native_env("random", 16, 7)
+    assert not isinstance(plain, NearWallStarts)
+    with pytest.raises(ValueError, match="near-wall fraction"):
+        make_native_env("random", 2, 0, near_wall_fraction=1.5)
+    with pytest.raises(ValueError, match="near_wall_fraction"):
+        TrainConfig(scenario="random", near_wall_fraction=-0.1)
+    with pytest.raises(ValueError, match="needs vec_env='native'"):
+        TrainConfig(scenario="random", near_wall_fraction=0.25, vec_env="dummy")
+
+
+def test_train_hands_the_near_wall_fraction_to_the_training_env_only(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The training env gets ``TrainConfig.near_wall_fraction``; the evaluation env the scenario's starts."""
+    import pushenv_agents.train
+
+    received: list[float] = []
+    real = pushenv_agents.train.make_native_env
+
+    def recording(*args, near_wall_fraction: float = 0.0, **kwargs):  # type: ignore[no-untyped-def]
+        received.append(near_wall_fraction)
+        return real(*args, near_wall_fraction=near_wall_fraction, **kwargs)
+
+    monkeypatch.setattr(pushenv_agents.train, "make_native_env", recording)
+    pushenv_agents.train.train(
+        tiny_ppo_run(tmp_path, "native", near_wall_fraction=0.25, n_eval_episodes=2), progress_bar=False
+    )
+    assert received == [0.25, 0.0]
+    saved = __import__("json").loads((tmp_path / "run" / "config.json").read_text())
+    assert saved["near_wall_fraction"] == 0.25
