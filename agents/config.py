@@ -222,6 +222,7 @@ RECIPE_TIMESTEPS = {
 }
 RECIPE_NOISE_SCALES = (1.0, 4.0)  # noise-trained agents: each episode at 1x to 4x the noisy scenario's
 # noise, the range of the noise-sweep protocols (noisy .. noisy-4x), so one model serves all four
+NEAR_WALL_SCENARIOS = ("random", "noisy")  # whose starts are drawn whole (paper's robot and goal are fixed)
 assert set(RECIPE_TIMESTEPS) == {(a, s) for a in ALGOS for s in SCENARIOS}
 
 ALGO_CONFIGS: dict[str, type[PPOConfig] | type[DQNConfig]] = {"ppo": PPOConfig, "dqn": DQNConfig}
@@ -267,7 +268,7 @@ class TrainConfig:
     # runs at a noise level drawn uniformly in [low, high] x the scenario's (native only). None: the
     # recipe's, RECIPE_NOISE_SCALES on a noisy scenario with the native env, else the scenario's own
     near_wall_fraction: float = 0.0  # share of the training episodes that start with the object near a
-    # wall (pushenv_agents.vec_wrappers.NearWallStarts; native only); 0: the scenario's starts, ~4 % of
+    # wall (pushenv_agents.vec_wrappers.NearWallStarts; native only); 0: the scenario's starts, ~3 % of
     # them near a wall on random. The evaluation episodes keep the scenario's starts
     algo_config: PPOConfig | DQNConfig | None = field(default=None)
 
@@ -316,6 +317,11 @@ class TrainConfig:
             if not SCENARIOS[self.scenario].noise.enabled:
                 raise ValueError(f"TrainConfig.noise_scales: scenario {self.scenario!r} has no noise to scale")
         _check_range(self, "near_wall_fraction", 0.0, 1.0)
+        if self.near_wall_fraction and self.scenario not in NEAR_WALL_SCENARIOS:
+            raise ValueError(
+                f"TrainConfig.near_wall_fraction needs a scenario that draws the whole start, one of "
+                f"{NEAR_WALL_SCENARIOS}, not {self.scenario!r}"
+            )
         if self.near_wall_fraction and self.vec_env != "native":
             raise ValueError("TrainConfig.near_wall_fraction needs vec_env='native' (it restarts sub-envs one by one)")
         expected = ALGO_CONFIGS[self.algo]

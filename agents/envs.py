@@ -76,7 +76,8 @@ def make_native_env(
     shaping_target: str = "object",
     near_wall_fraction: float = 0.0,
 ) -> Any:
-    """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> reward scale.
+    """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> near-wall
+    starts -> reward scale.
 
     The same envs as ``make_env_fn``'s (the failure cost that of the registered step limit unless
     given, sub-env i seeded ``seed + i``), without N Python env objects. ``noise_scales`` = (low, high):

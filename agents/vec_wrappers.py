@@ -91,11 +91,12 @@ class NearWallStarts(VecEnvWrapper):
     """A share of the training episodes start with the object near a wall (``near_wall_object``):
     each new episode of each sub-env, with probability ``fraction``, is restarted at once with its
     object there and the rest of the start drawn by the scenario (``PushVectorEnv.reset`` with the
-    ``object`` option and a ``reset_mask`` of that sub-env). On ``random`` about 4 % of the starts
+    ``object`` option and a ``reset_mask`` of that sub-env). On ``random`` about 3 % of the starts
     have the object that near a wall, and the agents succeed least there (docs/agents.md, "Limits").
 
     The draws (which episodes, where) come from this wrapper's own generator, seeded with
-    ``seed``. The restart happens in the step that ended the previous episode, before the agent
+    ``seed``; the rest of a restarted start comes from the sub-env's own generator, so its later
+    draws shift (deterministically). The restart happens in the step that ended the previous episode, before the agent
     sees the new one, so the wrappers below (``VecMonitor``'s episode counts, the noise level of
     ``RandomNoiseLevel``) count it as the episode that starts there. For training only: the
     evaluation envs keep the scenario's starts.
@@ -106,8 +107,14 @@ class NearWallStarts(VecEnvWrapper):
         if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
             raise ValueError(f"near-wall fraction must be a number in [0, 1], got {fraction!r}")
         self.fraction = float(fraction)
-        self.rng = np.random.default_rng([seed, 0x77616C6C])  # a stream of its own ("wall")
         self.target = native_vector_env(venv)
+        params = self.target.params
+        if not OBJECT_MARGIN < params.contact_distance < params.workspace_size / 2:
+            raise ValueError(
+                f"near-wall starts need a contact distance ({params.contact_distance} mm) between the object "
+                f"margin ({OBJECT_MARGIN} mm) and half the workspace ({params.workspace_size / 2} mm)"
+            )
+        self.rng = np.random.default_rng([seed, 0x77616C6C])  # a stream of its own ("wall")
 
     def seed(self, seed: int | None = None) -> Any:
         """Seed the envs (sub-env i: ``seed + i``) and, from ``seed``, this wrapper's draws."""
@@ -123,7 +130,7 @@ class NearWallStarts(VecEnvWrapper):
             mask[i] = True
             for _ in range(MAX_NEAR_WALL_TRIES):
                 point = near_wall_object(self.rng, self.target.params)
-                try:  # near a corner no start is solvable: another point (the sub-env's generator kept)
+                try:  # near a corner no start is solvable: another point (the sub-env's generator has advanced)
                     fresh, _ = self.target.reset(options={"object": point, "reset_mask": mask})
                 except ValueError:
                     continue

@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for label, r in runs.items():
             counts = [str(r["episodes"]["failures"].count(kind)) for kind in kinds]
             print(f"| {label} | " + " | ".join(counts) + f" | {sum(r['episodes']['near_wall_at_failure'])} |")
-    print(f"\nsuccess by start: the object within {contact_distance:g} mm of a wall or not (episodes):")
+    print(f"\nsuccess by start: the object closer than {contact_distance:g} mm to a wall or not (episodes):")
     print("| policy | near a wall | success there | elsewhere | success there |\n|---|---:|---:|---:|---:|")
     for label, r in runs.items():
         near, success = np.asarray(r["episodes"]["near_wall"]), np.asarray(r["episodes"]["success"])

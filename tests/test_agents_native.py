@@ -310,6 +310,11 @@ def test_near_wall_starts_put_that_share_of_the_new_episodes_near_a_wall() -> No
         TrainConfig(scenario="random", near_wall_fraction=-0.1)
     with pytest.raises(ValueError, match="needs vec_env='native'"):
         TrainConfig(scenario="random", near_wall_fraction=0.25, vec_env="dummy")
+    with pytest.raises(ValueError, match="draws the whole start"):
+        TrainConfig(scenario="paper", near_wall_fraction=0.25)
+    reseeded = make_native_env("random", 32, 99, near_wall_fraction=0.5)
+    reseeded.seed(7)  # as SB3 seeds its env: the same episodes as built with seed 7
+    np.testing.assert_array_equal(np.concatenate(_new_episodes(reseeded, 1500)[0]), obs)
 
 
 def test_train_hands_the_near_wall_fraction_to_the_training_env_only(

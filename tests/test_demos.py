@@ -191,7 +191,8 @@ def test_the_unseen_check_names_who_left_the_workspace_and_in_which_mode() -> No
 
 def test_the_unseen_check_tells_starts_with_the_object_near_a_wall() -> None:
     """Near a wall is a centre closer to one than the contact distance (40 mm): from the wall's
-    side no robot pose can touch it. ``play`` marks the starts, and a failure's end, by it."""
+    side no robot pose can touch it. ``play`` marks the starts by it, and each failure by where
+    the object is at its last step."""
     from pushenv.params import PhysicsParams
     from scripts import unseen
 
@@ -206,14 +207,29 @@ def test_the_unseen_check_tells_starts_with_the_object_near_a_wall() -> None:
         def predict(self, obs, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
             return np.asarray(6), state
 
-    env = gym.make(demos.ENV_ID, scenario="random")
-    seeds = list(range(60))
+    class Shove(gym.Wrapper):  # type: ignore[type-arg]
+        """Odd seeds start with the object just ahead of a robot that faces the wall at x = 250 mm:
+        driving on pushes the object out (it leaves first); it starts 39, 40 or 41 mm from that wall."""
+
+        def reset(self, *, seed=None, options=None):  # type: ignore[no-untyped-def]
+            if seed is not None and seed % 2:
+                y = 60.0 + seed % 100
+                options = {"robot": (150.0, y, 0.0), "object": (211.0 - seed % 3, y), "goal": (60.0, 200.0)}
+            return self.env.reset(seed=seed, options=options)
+
+    env = Shove(gym.make(demos.ENV_ID, scenario="random"))
+    seeds = list(range(30_000, 30_060))
     outcome = unseen.play(Forward(), env, seeds, progress=False, label="forward")
-    starts = [env.reset(seed=s)[1]["object"] for s in seeds]
-    assert outcome["near_wall"] == [unseen.near_wall(o, params) for o in starts]
-    assert 0 < sum(outcome["near_wall"]) < len(seeds)  # random starts put the object 30 mm or more inside
-    for kind, near_end in zip(outcome["failures"], outcome["near_wall_at_failure"], strict=True):
-        assert kind is not None or not near_end
-    object_left = [near for kind, near in zip(outcome["failures"], outcome["near_wall_at_failure"], strict=True)
-                   if kind is not None and kind.startswith(("object", "both"))]  # fmt: skip
-    assert all(object_left)  # an object outside the workspace is nearer than 40 mm to a wall
+    ends = []
+    for seed in seeds:  # the same episodes again, to read each one's first and last info
+        _, first = env.reset(seed=seed)
+        term = trunc = False
+        while not (term or trunc):
+            _, _, term, trunc, info = env.step(6)
+        ends.append((first["object"], info["object"], term and not info["is_success"]))
+    assert outcome["near_wall"] == [unseen.near_wall(start, params) for start, _, _ in ends]
+    assert outcome["near_wall_at_failure"] == [failed and unseen.near_wall(end, params) for _, end, failed in ends]
+    assert outcome["failures"][1::2] == ["object in push"] * 30  # the shoved object leaves first
+    assert all(outcome["near_wall_at_failure"][1::2])
+    assert outcome["near_wall"][1::2].count(True) == 10  # the object at x = 211 mm (39 mm from the wall), not 210, 209
+    assert outcome["failures"][::2].count("robot in approach") >= 20  # a robot driving off mostly misses the object
