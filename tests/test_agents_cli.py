@@ -181,10 +181,12 @@ def test_near_wall_fraction_flag_sets_the_config(tmp_path: Path, capsys: pytest.
 
     config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
     assert config.near_wall_fraction == 0.0  # the recipe: the scenario's starts
-    config, _ = parse_args(["--near-wall-fraction", "0.25", "--output-dir", str(tmp_path / "b")])
+    config, _ = parse_args(["--scenario", "random", "--near-wall-fraction", "0.25", "--output-dir", str(tmp_path)])
     assert config.near_wall_fraction == 0.25
-    message = run_main_expecting_usage_error(["--near-wall-fraction", "2", "--output-dir", str(tmp_path / "c")], capsys)
-    assert "near_wall_fraction" in message and "2" in message
+    for value, scenario in (("2", "random"), ("0.25", "paper")):
+        argv = ["--scenario", scenario, "--near-wall-fraction", value, "--output-dir", str(tmp_path / "c")]
+        message = run_main_expecting_usage_error(argv, capsys)
+        assert "near_wall_fraction" in message and (value in message or "'paper'" in message)
 
 
 def test_shaping_target_flag_reaches_the_training_envs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
