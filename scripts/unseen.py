@@ -18,7 +18,10 @@ or the object's centre) and in which mode (the env's ``info["mode"]`` at the las
 approach, push or repush) and in how many the object was near a wall at the end; then success
 on the starts with the object near a wall (its centre closer to one than the contact distance,
 40 mm: no robot pose can touch it from the wall's side) and on the others; then per agent the
-seeds' median and range. ``--json FILE`` writes the per-episode outcomes too (atomically).
+seeds' median and range. ``--json FILE`` writes the per-episode outcomes too, ``--figure FILE``
+where each agent's (its seeds pooled) and each other policy's misses ended: the object's centre
+at the last step of each failure and each step-limit cut, on the workspace with its near-wall band
+(both atomically).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -34,7 +38,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pushenv.evaluation.policies import RegistryBuilder, parse_policy
-from pushenv.io import atomic_write_json
+from pushenv.io import atomic_path, atomic_write_json
 from pushenv.params import PhysicsParams
 from pushenv.physics import outside_workspace
 from pushenv.scenarios import SCENARIOS
@@ -58,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--first-seed", type=nonnegative_int, default=FIRST_UNSEEN, help="default: %(default)s")
     parser.add_argument("--noise-scale", type=positive_float, default=None, help="a noisy scenario at K x its noise")
     parser.add_argument("--json", type=output_file, default=None, help="also write the outcomes here")
+    parser.add_argument("--figure", type=output_file, default=None, help="also draw where the misses ended (PNG)")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -87,11 +92,12 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
     """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps, and
     for a failure who left the workspace in which mode ("robot in approach"; None otherwise), and
     whether the object started near a wall (``near_wall``) and, for a failure, was near one at the
-    end (an object centre outside the workspace counts as near). The
+    end (an object centre outside the workspace counts as near), and the object's centre [mm] at the
+    last step. The
     policy's ``state`` is handed back at every step, ``episode_start`` true at the first (the re-push
     planners keep their plan in it; SB3's recurrent contract)."""
     params = env.unwrapped.params  # type: ignore[attr-defined]
-    success, truncated, steps, failures, near, near_at_failure = [], [], [], [], [], []
+    success, truncated, steps, failures, near, near_at_failure, last_object = [], [], [], [], [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
         obs, info = env.reset(seed=seed)
         near.append(near_wall(info["object"], params))
@@ -107,19 +113,71 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
         failed = term and not info["is_success"]
         failures.append(f"{left_workspace(info, params)} in {info['mode']}" if failed else None)
         near_at_failure.append(bool(failed and near_wall(info["object"], params)))
+        last_object.append([float(v) for v in info["object"]])
     return {"success": success, "truncated": truncated, "steps": steps, "failures": failures, "near_wall": near,
-            "near_wall_at_failure": near_at_failure}  # fmt: skip
+            "near_wall_at_failure": near_at_failure, "last_object": last_object}  # fmt: skip
 
 
-def summary(outcome: dict[str, list[Any]]) -> dict[str, float]:
+def _steps(mean: float | None) -> str:
+    return "-" if mean is None else f"{mean:.1f}"
+
+
+def summary(outcome: dict[str, list[Any]]) -> dict[str, float | None]:
     success = np.asarray(outcome["success"])
     steps = np.asarray(outcome["steps"])
     return {
         "success_rate": float(success.mean()),
         "step_limit_rate": float(np.mean(outcome["truncated"])),
         "failure_rate": float(1 - success.mean() - np.mean(outcome["truncated"])),
-        "mean_steps_of_successes": float(steps[success].mean()) if success.any() else float("nan"),
+        "mean_steps_of_successes": float(steps[success].mean()) if success.any() else None,  # JSON has no NaN
     }
+
+
+def misses_figure(
+    runs: dict[str, Any], groups: dict[str, list[str]], params: PhysicsParams, title: str, path: Path
+) -> None:
+    """One panel per group of runs (an agent's seeds, or one policy): the object's centre at the end
+    of each failure (x) and each step-limit cut (o) on the workspace square [mm], the band within
+    the contact distance of the walls shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    size, band = float(params.workspace_size), float(params.contact_distance)
+    columns = min(len(groups), 4)
+    rows = -(-len(groups) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.4 * rows), squeeze=False)
+    for ax, (name, labels) in zip(axes.flat, groups.items(), strict=False):
+        ax.add_patch(Rectangle((0, 0), size, size, facecolor="0.85", edgecolor="black", linewidth=1))
+        ax.add_patch(Rectangle((band, band), size - 2 * band, size - 2 * band, facecolor="white", edgecolor="none"))
+        counts = {"failure": 0, "step limit": 0}
+        for label in labels:
+            episodes = runs[label]["episodes"]
+            ends = zip(episodes["failures"], episodes["truncated"], episodes["last_object"], strict=True)
+            for kind, cut, end in ends:
+                if kind is not None:
+                    ax.scatter(*end, marker="x", s=22, color="tab:red", linewidths=1.2)
+                    counts["failure"] += 1
+                elif cut:
+                    ax.scatter(*end, marker="o", s=22, facecolors="none", edgecolors="tab:orange")
+                    counts["step limit"] += 1
+        seeds = f" ({len(labels)} seeds)" if len(labels) > 1 else ""
+        ax.set_title(f"{name}{seeds}: {counts['failure']} failures (x), {counts['step limit']} cut (o)", fontsize=8)
+        ax.set_xlim(-15, size + 15)
+        ax.set_ylim(-15, size + 15)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm]", fontsize=7)
+        ax.set_ylabel("y [mm]", fontsize=7)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(groups) :]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title}\nthe object at the end of each miss; grey: within {band:g} mm of a wall", fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -132,7 +190,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     builder = RegistryBuilder(progress=not args.no_progress)
     env = gym.make(ENV_ID, **env_kwargs(args.scenario, noise))
-    contact_distance = float(env.unwrapped.params.contact_distance)  # type: ignore[attr-defined]
+    params = env.unwrapped.params  # type: ignore[attr-defined]
+    contact_distance = float(params.contact_distance)
     started = time.monotonic()
     runs: dict[str, Any] = {}
     for spec in specs:
@@ -145,7 +204,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for label, r in runs.items():
         print(
             f"| {label} | {100 * r['success_rate']:.1f} % | {100 * r['step_limit_rate']:.1f} % | "
-            f"{100 * r['failure_rate']:.1f} % | {r['mean_steps_of_successes']:.1f} |"
+            f"{100 * r['failure_rate']:.1f} % | {_steps(r['mean_steps_of_successes'])} |"
         )
     kinds = sorted({kind for r in runs.values() for kind in r["episodes"]["failures"] if kind is not None})
     if kinds:
@@ -183,6 +242,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.json is not None:
         atomic_write_json(args.json, document)
+    if args.figure is not None:
+        groups: dict[str, list[str]] = {}
+        for label in runs:
+            name = label.split("@")[0] if label.split("@")[0] in expanded else label
+            groups.setdefault(name, []).append(label)
+        title = f"{args.scenario}{level}, {args.episodes} episodes seeded {seeds[0]}..{seeds[-1]}"
+        misses_figure(runs, groups, params, title, args.figure)
+        print(f"wrote {args.figure}")
     return document
 
 

@@ -233,3 +233,25 @@ def test_the_unseen_check_tells_starts_with_the_object_near_a_wall() -> None:
     assert all(outcome["near_wall_at_failure"][1::2])
     assert outcome["near_wall"][1::2].count(True) == 10  # the object at x = 211 mm (39 mm from the wall), not 210, 209
     assert outcome["failures"][::2].count("robot in approach") >= 20  # a robot driving off mostly misses the object
+
+
+def test_the_unseen_check_draws_where_the_misses_ended(tmp_path: Path) -> None:
+    """``--figure`` writes a PNG of where each policy's misses ended, ``--json`` each episode's last
+    object position [mm]."""
+    from pushenv.io import load_json
+    from scripts import unseen
+
+    figure, record = tmp_path / "misses.png", tmp_path / "unseen.json"
+    argv = ["straight", "--scenario", "random", "--episodes", "6", "--no-progress"]
+    assert unseen.main([*argv, "--figure", str(figure), "--json", str(record)]) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    run = load_json(record)["runs"]["straight"]
+    assert run["mean_steps_of_successes"] is None  # straight ahead never succeeds here: no NaN in the JSON
+    env = gym.make(demos.ENV_ID, scenario="random")
+    seeds = range(unseen.FIRST_UNSEEN, unseen.FIRST_UNSEEN + 6)
+    for seed, end in zip(seeds, run["episodes"]["last_object"], strict=True):
+        env.reset(seed=seed)
+        term = trunc = False
+        while not (term or trunc):
+            _, _, term, trunc, info = env.step(6)
+        assert end == list(info["object"])
