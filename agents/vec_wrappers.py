@@ -130,7 +130,7 @@ class NearWallStarts(VecEnvWrapper):
             mask[i] = True
             for _ in range(MAX_NEAR_WALL_TRIES):
                 point = near_wall_object(self.rng, self.target.params)
-                try:  # near a corner no start is solvable: another point (the sub-env's generator has advanced)
+                try:  # near a corner no start is solvable: another point (the refused reset draws nothing)
                     fresh, _ = self.target.reset(options={"object": point, "reset_mask": mask})
                 except ValueError:
                     continue

@@ -258,11 +258,14 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         Returns the observation and the info."""
         fixed = validate_options(options, self.params)  # before reseeding: a bad call changes nothing
         saved_rng = (self._np_random, self._np_random_seed)
+        saved_state = None if self._np_random is None else self._np_random.bit_generator.state  # a copy
         super().reset(seed=seed)
         try:
             _, self._state = initial(self.world, self.np_random, fixed)
-        except ValueError:
+        except ValueError:  # the generator as it was: the sampler's draws undone too
             self._np_random, self._np_random_seed = saved_rng
+            if self._np_random is not None and saved_state is not None:
+                self._np_random.bit_generator.state = saved_state
             raise
         self._ended = self._warned = False
         if self.render_mode == "human":

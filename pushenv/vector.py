@@ -214,13 +214,16 @@ class PushVectorEnv(VectorEnv):
             _check_seed(value, seed)
         fresh = {i: seeding.np_random(int(value)) for i in index.tolist() if (value := seeds[i]) is not None}
         saved = (list(self._rngs), list(self._seeds), list(self._snapshots), self._used.copy())
+        states = {i: rng.bit_generator.state for i in index.tolist() if (rng := self._rngs[i]) is not None}  # copies
         for i, (rng, used_seed) in fresh.items():
             self._rngs[i], self._seeds[i] = rng, used_seed
             self._snapshots[i], self._used[i] = None, NOISE_READ_AHEAD
         try:
             self._reset_worlds(index, fixed)
-        except ValueError:  # a rejected start: the generators as they were, as PushEnv does
+        except ValueError:  # a rejected start: the generators as they were, their draws undone, as PushEnv
             self._rngs, self._seeds, self._snapshots, self._used = saved
+            for i, state in states.items():
+                self._rngs[i].bit_generator.state = state  # type: ignore[union-attr]
             raise
         self._needs_reset[index] = False
         self._has_reset = True

@@ -135,6 +135,33 @@ def test_paper_with_a_robot_in_a_corner_is_refused_naming_the_option():
         venv.reset(seed=1, options={"robot": (10.0, 10.0, math.radians(225.0))})
 
 
+@pytest.mark.parametrize("scenario", ["random", "noisy", "paper"])
+def test_a_refused_reset_without_a_seed_leaves_the_episodes_that_follow_as_they_were(scenario: str) -> None:
+    """A start the scenario cannot complete (random: the object in a corner, where no start is
+    solvable; paper: a robot facing a corner) raises and undoes the sampler's draws: the next
+    episodes are those of an env that was never asked, in the single env and in each sub-env of
+    the vector env (whose other sub-env, not reset, is untouched too)."""
+    bad = {"object": (31.0, 31.0)} if scenario != "paper" else {"robot": (10.0, 10.0, math.radians(225.0))}
+    asked, twin = gym.make(pushenv.ENV_ID, scenario=scenario), gym.make(pushenv.ENV_ID, scenario=scenario)
+    asked.reset(seed=3)
+    twin.reset(seed=3)
+    with pytest.raises(ValueError):
+        asked.reset(options=bad)
+    for _ in range(3):
+        np.testing.assert_array_equal(asked.reset()[0], twin.reset()[0])
+        for action in (6, 0, 15):
+            np.testing.assert_array_equal(asked.step(action)[0], twin.step(action)[0])
+    vectors = PushVectorEnv(2, scenario=scenario), PushVectorEnv(2, scenario=scenario)
+    for v in vectors:
+        v.reset(seed=3)
+        v.step(np.array([6, 6]))
+    with pytest.raises(ValueError):
+        vectors[0].reset(options={**bad, "reset_mask": np.array([True, False])})
+    for _ in range(3):
+        np.testing.assert_array_equal(vectors[0].reset()[0], vectors[1].reset()[0])
+        np.testing.assert_array_equal(vectors[0].step(np.array([6, 15]))[0], vectors[1].step(np.array([6, 15]))[0])
+
+
 def test_check_start_tests_every_centre_as_a_fixed_option_is_tested():
     with pytest.raises(ValueError, match=r"reset option 'object' = \(250\.5, 100\.0\) lies outside"):
         check_start(Start((100.0, 100.0, 0.0), (250.5, 100.0), (200.0, 200.0)), P)
