@@ -126,6 +126,43 @@ def test_policy_pushes_below_the_threshold_and_backs_off_above():
     assert policy.describe_state(state)[0] == "approach" and state[0, 4] == 0
 
 
+def test_a_state_without_episode_start_goes_on_as_sb3s_recurrent_policies() -> None:
+    """SB3's recurrent ``predict``: ``state=None`` starts every row, a state without an
+    ``episode_start`` starts none. So the plain loop that hands the state back and nothing
+    else plays the evaluator's episode."""
+    policy = RepushPolicy(_Constant(TURN_LEFT), _Constant(STRAIGHT), FixedThreshold(math.radians(10.0)))
+    _, state = policy.predict(_obs(15.0, PUSH), None)
+    assert policy.describe_state(state) == ["back-off"]
+    assert state[0, 4] == 1  # one voluntary re-push so far
+    _, kept = policy.predict(_obs(15.0, REPUSH), state)  # no episode_start: the episode goes on
+    _, fresh = policy.predict(_obs(15.0, REPUSH), state, np.ones(1, dtype=bool))
+    assert kept[0, 4] == 1 and fresh[0, 4] == 0
+
+    import gymnasium as gym
+
+    import pushenv
+    from pushenv.evaluation import PolicyRequest, evaluate, get_protocol
+
+    planner = pushenv.policies.make("repush", "paper")
+    protocol = get_protocol("paper")  # its 21 starts
+    runs = evaluate(protocol, [PolicyRequest("repush")], workers=1, progress=False)["repush"].results
+    env = gym.make(pushenv.ENV_ID, scenario="paper")
+
+    def play(episode, keep_state: bool) -> tuple[bool, int, int]:  # type: ignore[no-untyped-def]
+        obs, info = env.reset(seed=episode.seed, options=episode.options)
+        done, state, steps = False, None, 0
+        while not done:
+            action, new_state = planner.predict(obs, state=state, deterministic=True)
+            state = new_state if keep_state else None
+            obs, _, terminated, truncated, info = env.step(int(action))
+            done, steps = terminated or truncated, steps + 1
+        return bool(info["is_success"]), int(info["n_repush"]), steps
+
+    expected = [(r.success, r.n_repush, r.steps) for r in runs]
+    assert [play(e, keep_state=True) for e in protocol.episodes] == expected
+    assert [play(e, keep_state=False) for e in protocol.episodes] != expected  # the plan lives in the state
+
+
 def _obs_with_gap(gap: float, phi_deg: float = 0.0) -> np.ndarray:
     """Robot at (100, 100) mm facing the goal (200, 200) mm, the object ``gap`` mm off contact at
     ``phi_deg`` from the heading; the env's flag says out of contact (REPUSH)."""

@@ -46,6 +46,10 @@ class RepushPolicy(BasePolicy):
     the robot touches the object with it ahead); a push phase that has made contact ends when
     the push is lost (the object out of reach: ``in_push_reach``), or when |psi| exceeds the
     rule's threshold (a voluntary re-push). ``params``: the bodies of the world it acts in.
+
+    ``predict`` as SB3's recurrent policies: ``state=None`` starts every row's episode;
+    with a state, the rows where ``episode_start`` is true start one, and without an
+    ``episode_start`` none does. Hand the returned state back at the next step.
     """
 
 
@@ -110,7 +114,8 @@ class RepushPolicy(BasePolicy):
                 raise ValueError(
                     f"RepushPolicy state must be a ({n}, {STATE_SIZE}) array without NaN, got shape {state.shape}"
                 )
-            starting = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
+            # SB3's recurrent contract (sb3_contrib's predict): no episode_start with a state goes on
+            starting = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
             if starting.size != n:
                 raise ValueError(f"episode_start must have {n} entries, got shape {starting.shape}")
             starting = starting.reshape(n)
