@@ -110,7 +110,7 @@ def _split_load(kwargs: dict[str, Any], drop: str) -> tuple[dict[str, Any], dict
     allowed = {"push_grid", "approach_grid", "frame", "costs", "params"}
     unknown = set(kwargs) - allowed
     if unknown:
-        raise TypeError(f"unexpected keyword(s) {sorted(unknown)}")
+        raise TypeError(f"unexpected keyword argument(s) {sorted(unknown)}")
     return run, kwargs
 
 

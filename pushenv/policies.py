@@ -181,9 +181,10 @@ class PolicySpec:
         try:
             return factory(scenario, **merged)
         except TypeError as exc:
-            if not kwargs or "argument" not in str(exc):
+            if not kwargs or "keyword" not in str(exc) and "argument" not in str(exc):
                 raise
-            raise ValueError(f"policy {self.id!r}: bad keyword arguments {sorted(kwargs)} ({exc})") from exc
+            given = sorted(set(kwargs) - set(self.context)) or sorted(kwargs)  # not those the registry offers
+            raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from exc
 
 
 registry: dict[str, PolicySpec] = {}

@@ -31,6 +31,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from pushenv.scenarios import validate_options
 from pushenv.vector import PushVectorEnv
 
 
@@ -52,8 +53,9 @@ class PushSB3VecEnv(VecEnv):
     # -- VecEnv API ---------------------------------------------------------------------------
 
     def reset(self) -> np.ndarray:
-        options = self._options[0]
-        if any(o != options for o in self._options[1:]):
+        # compared as validate_options' float tuples: options may hold numpy arrays, which == cannot compare
+        options, *others = (validate_options(o or None, self.venv.params) for o in self._options)
+        if any(o != options for o in others):
             raise ValueError("PushSB3VecEnv applies one set of reset options to all sub-envs; got different ones")
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
         obs, info = self.venv.reset(seed=seeds, options=options or None)

@@ -144,6 +144,41 @@ def test_the_default_builder_builds_registered_ids_and_names_bad_ones():
         build(PolicyRequest("repush-bst"), "paper")
     with pytest.raises(ValueError, match=r"policy 'straight': bad keyword arguments \['speed'\]"):
         build(PolicyRequest("straight", (("speed", 2),)), "paper")
+    for planner in ("repush-best", "approach", "fixed-10"):  # the planners' loader names the keyword too
+        with pytest.raises(ValueError, match=rf"policy '{planner}': bad keyword arguments \['foo'\]"):
+            build(PolicyRequest(planner, (("foo", 1),)), "paper")  # not 'progress', which the builder offers
+
+
+def test_evaluate_refuses_a_policy_requested_twice() -> None:
+    """The results are keyed by the policy's label: a repeat would put its episodes twice in one run."""
+    protocol = get_protocol("random", 2)
+    with pytest.raises(ValueError, match=r"requested more than once: \['straight'\]"):
+        evaluate(protocol, [PolicyRequest("straight"), PolicyRequest("repush-best"), PolicyRequest("straight")],
+                 workers=1, progress=False)  # fmt: skip
+
+
+def test_episode_options_may_hold_numpy_arrays() -> None:
+    """``env.reset`` takes numpy arrays as options, and so do the evaluator and the SB3 adapter:
+    the same episodes as with tuples."""
+    from pushenv.sb3_vec import PushSB3VecEnv
+
+    as_arrays = Protocol(
+        "mine", "random", tuple(Episode(seed=i, options={"goal": np.array([150.0, 150.0])}) for i in range(3))
+    )
+    as_tuples = Protocol("mine", "random", tuple(Episode(seed=i, options={"goal": (150.0, 150.0)}) for i in range(3)))
+    runs = [
+        evaluate(p, [PolicyRequest("straight")], workers=1, progress=False)["straight"] for p in (as_arrays, as_tuples)
+    ]
+    assert [(r.seed, r.steps, r.success) for r in runs[0].results] == [
+        (r.seed, r.steps, r.success) for r in runs[1].results
+    ]
+    venv = PushSB3VecEnv(2, scenario="random")
+    venv.set_options([{"goal": np.array([150.0, 150.0])}] * 2)
+    obs = venv.reset()
+    np.testing.assert_array_equal(obs[:, 5:7], np.full((2, 2), 150.0, dtype=np.float32))
+    venv.set_options([{"goal": np.array([150.0, 150.0])}, {"goal": np.array([150.0, 160.0])}])
+    with pytest.raises(ValueError, match="one set of reset options"):
+        venv.reset()
 
 
 def test_policy_specs_parse():

@@ -42,7 +42,7 @@ from pushenv.evaluation.protocols import Episode, Protocol
 from pushenv.motions import STEP_LENGTH, TURN_LEFT
 from pushenv.observation import OBS_SIZE
 from pushenv.physics import PhysicsParams
-from pushenv.scenarios import NoiseConfig
+from pushenv.scenarios import NoiseConfig, validate_options
 from pushenv.vector import PushVectorEnv
 
 __all__ = [
@@ -371,7 +371,8 @@ def _reset_each(env: PushVectorEnv, episodes: Sequence[Episode]) -> tuple[np.nda
     seeds = [e.seed for e in episodes]
     groups: list[tuple[dict[str, Any] | None, list[int]]] = []
     for i, episode in enumerate(episodes):
-        options = dict(episode.options) if episode.options else None
+        # compared as validate_options' float tuples: options may hold numpy arrays, which == cannot compare
+        options = validate_options(episode.options, env.params) or None
         for opts, members in groups:
             if opts == options:
                 members.append(i)
@@ -641,6 +642,10 @@ def evaluate(
     as few workers as keep the load even (``episode_tasks``'s ``grouped``). ``progress``: one bar
     for the protocol, counting episodes (the policies' building first, then every chunk as it ends).
     """
+    labels = [spec.label for spec in specs]
+    repeated = sorted({label for label in labels if labels.count(label) > 1})
+    if repeated:  # the results are keyed by label: a repeat would run its episodes twice into one run
+        raise ValueError(f"evaluate: policies requested more than once: {repeated}")
     own = backend is None
     pool = LocalPool(default_workers() if workers is None else workers) if backend is None else backend
     record = tuple(sorted(set(record)))
