@@ -49,6 +49,7 @@ import numpy as np
 
 from pushenv.motions import STRAIGHT
 from pushenv.observation import OBS_SIZE, DecodedState, decode
+from pushenv.scenarios import SCENARIOS
 
 __all__ = [
     "CONTEXT",
@@ -173,6 +174,8 @@ class PolicySpec:
         first if ``missing`` says it cannot run there."""
         if self.is_family:
             raise ValueError(f"{self.id!r} is a family of policies; give one of its names ({self.description})")
+        if scenario not in SCENARIOS:
+            raise ValueError(f"policy {self.id!r}: unknown scenario {scenario!r}; known: {sorted(SCENARIOS)}")
         why = self.why_not(scenario, kwargs.get("models_dir"))  # a clear refusal before any work
         if why is not None:
             raise ValueError(f"policy {self.id!r}: {why}")

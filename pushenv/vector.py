@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -200,6 +201,8 @@ class PushVectorEnv(VectorEnv):
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {seed!r}") from None
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
         options = dict(options) if options is not None else {}
         mask = options.pop("reset_mask", None)
         if mask is None:
@@ -273,6 +276,8 @@ class PushVectorEnv(VectorEnv):
         """One uint8 (H, W, 3) frame per sub-env, as ``SyncVectorEnv.render`` returns."""
         if self.render_mode is None:
             return None
+        if not self._has_reset:
+            raise ResetNeeded("PushVectorEnv.render() called before reset()")
         frames = []
         for (rx, ry, th, ox, oy, gx, gy, *_), mode in zip(self._obs.tolist(), self._mode.tolist()):
             frames.append(draw_state((rx, ry, th), (ox, oy), (gx, gy), mode, self.params))

@@ -144,6 +144,8 @@ def test_the_default_builder_builds_registered_ids_and_names_bad_ones():
         build(PolicyRequest("repush-bst"), "paper")
     with pytest.raises(ValueError, match=r"policy 'straight': bad keyword arguments \['speed'\]"):
         build(PolicyRequest("straight", (("speed", 2),)), "paper")
+    with pytest.raises(ValueError, match=r"policy 'straight': unknown scenario 'bogus'"):
+        build(PolicyRequest("straight"), "bogus")
     for planner in ("repush-best", "approach", "fixed-10"):  # the planners' loader names the keyword too
         with pytest.raises(ValueError, match=rf"policy '{planner}': bad keyword arguments \['foo'\]"):
             build(PolicyRequest(planner, (("foo", 1),)), "paper")  # not 'progress', which the builder offers
@@ -346,3 +348,15 @@ def test_paper_offgrid_draws_seeded_angles_of_the_paper_range_off_whole_degrees(
     assert [e.seed for e in protocol.episodes] == list(range(100, 150))
     assert protocol.episodes[0].options == paper_start(math.radians(angles[0])) and protocol.scenario == "paper"
     assert offgrid_angles(5, seed=1) != angles[:5]
+
+
+def test_counts_and_sizes_may_be_numpy_integers() -> None:
+    """Counts summed with numpy are np.int64: the statistics and the protocols take them as ints
+    (the exact McNemar sums in Python integers, where np.int64 would overflow), bools stay refused."""
+    assert wilson_interval(np.int64(3), np.int64(5)) == wilson_interval(3, 5)
+    assert mcnemar_exact(np.int64(400), np.int64(420)) == mcnemar_exact(400, 420)
+    assert get_protocol("random", np.int64(5)) == get_protocol("random", 5)
+    with pytest.raises(TypeError, match="not bools"):
+        wilson_interval(np.bool_(True), 5)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        mcnemar_exact(np.float64(3.0), 4)

@@ -162,6 +162,19 @@ def test_a_refused_reset_without_a_seed_leaves_the_episodes_that_follow_as_they_
         np.testing.assert_array_equal(vectors[0].step(np.array([6, 15]))[0], vectors[1].step(np.array([6, 15]))[0])
 
 
+def test_the_vector_env_refuses_to_render_before_reset_and_options_that_are_not_a_dict() -> None:
+    from gymnasium.error import ResetNeeded
+
+    venv = PushVectorEnv(2, scenario="random", render_mode="rgb_array")
+    with pytest.raises(ResetNeeded, match="before reset"):
+        venv.render()
+    for options in ([], "goal", [("goal", (150.0, 150.0))]):
+        with pytest.raises(ValueError, match="reset options must be a dict"):
+            venv.reset(seed=0, options=options)  # type: ignore[arg-type]
+    venv.reset(seed=0)
+    assert len(venv.render()) == 2  # type: ignore[arg-type]
+
+
 def test_check_start_tests_every_centre_as_a_fixed_option_is_tested():
     with pytest.raises(ValueError, match=r"reset option 'object' = \(250\.5, 100\.0\) lies outside"):
         check_start(Start((100.0, 100.0, 0.0), (250.5, 100.0), (200.0, 200.0)), P)

@@ -40,6 +40,7 @@ The seeded protocols (``SEEDED``) take any number of episodes up to ``MAX_EPISOD
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -236,8 +237,10 @@ def get_protocol(name: str, episodes: int | None = None) -> Protocol:
             f"protocol {name!r} has a fixed set of {len(protocol)} episodes; a number of episodes applies to "
             f"the seeded protocols {list(SEEDED)} only"
         )
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
+    integer = isinstance(episodes, numbers.Integral) and not isinstance(episodes, (bool, np.bool_))
+    if not integer or not 1 <= episodes <= MAX_EPISODES:
         raise ValueError(f"episodes must be an integer from 1 to {MAX_EPISODES}, got {episodes!r}")
+    episodes = int(episodes)
     scenario, first, scale = SEEDED[name]
     sized = _seeded(name, scenario, range(first, first + episodes))
     return sized if scale is None else _noisier(sized, scale)

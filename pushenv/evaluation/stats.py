@@ -12,7 +12,9 @@ only counts are known. Pure Python and numpy: no scipy needed at run time.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,10 +32,15 @@ __all__ = [
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
 
+def _is_integer(value: Any) -> bool:
+    """A Python or numpy integer (counts summed with numpy are np.int64), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_counts(successes: int, n: int) -> None:
-    if isinstance(successes, bool) or isinstance(n, bool):
+    if isinstance(successes, (bool, np.bool_)) or isinstance(n, (bool, np.bool_)):
         raise TypeError("counts must be integers, not bools")
-    if not (isinstance(successes, int) and isinstance(n, int)):
+    if not (_is_integer(successes) and _is_integer(n)):
         raise TypeError(f"counts must be integers, got successes={successes!r}, n={n!r}")
     if n < 0 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
@@ -79,8 +86,9 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
     end), log-space sums beyond (relative error about 1e-12): never an overflow, at any count.
     """
     for name, value in (("a_only", a_only), ("b_only", b_only)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        if not _is_integer(value) or value < 0:
             raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    a_only, b_only = int(a_only), int(b_only)  # exact Python integers below, never np.int64's overflow
     n = a_only + b_only
     if n == 0:
         return 1.0
@@ -184,8 +192,9 @@ def mcnemar_power(n: int, p_a: float, p_b: float, alpha: float = 0.05) -> float:
     A's share ~ Binomial(d, p_a (1 - p_b) / that); the power sums the probability of every
     (d, share) whose exact p-value is <= ``alpha``.
     """
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+    if not _is_integer(n) or n < 1:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    n = int(n)
     for name, value in (("p_a", p_a), ("p_b", p_b), ("alpha", alpha)):
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"{name} must be in [0, 1], got {value!r}")
