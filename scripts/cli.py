@@ -154,6 +154,16 @@ def input_dir(text: str) -> Path:
     return path
 
 
+def input_file(text: str) -> Path:
+    """A file that exists (to read from)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a file, got an empty string")
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{path} is a directory" if path.is_dir() else f"{path} does not exist")
+    return path
+
+
 def output_file(text: str) -> Path:
     """A file path that can be written (a folder is refused)."""
     if not text.strip():

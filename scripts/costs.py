@@ -33,7 +33,7 @@ from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
 from pushenv.io import atomic_path, atomic_write_text, load_json
 from pushenv.scenarios import SCENARIOS
 
-from .cli import input_dir, nonnegative_int, output_dir, positive_int, run_main
+from .cli import input_dir, input_file, nonnegative_int, output_dir, positive_int, run_main
 from .demos import ENV_ID
 from .unseen import DEFAULT_EPISODES, FIRST_UNSEEN, play, summary
 
@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=output_dir, default=Path("docs/results"))
     parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES)
     parser.add_argument("--first-seed", type=nonnegative_int, default=FIRST_UNSEEN)
-    parser.add_argument("--unseen-json", type=Path, default=None, help="success from this scripts.unseen record")
+    parser.add_argument("--unseen-json", type=input_file, default=None, help="success from this scripts.unseen record")
     parser.add_argument("--agent-models", type=input_dir, default=None, help="model folder (default: the shipped)")
     parser.add_argument("--no-progress", action="store_true")
     return parser
@@ -110,7 +110,7 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     colours = {"ppo": "tab:blue", "dqn": "tab:orange", "bc": "tab:green", PLANNER: "tab:red"}
     from matplotlib.ticker import FixedLocator, NullLocator, ScalarFormatter
 
-    floor = 10 * (min(90, *(100 * r["success"] for r in rows if r["success"] >= 0.5)) // 10) - 2  # [%]
+    floor = 10 * (min([90, *(100 * r["success"] for r in rows if r["success"] >= 0.5)]) // 10) - 2  # [%]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     for ax, key, label in ((axes[0], "env_steps", "env steps of training"), (axes[1], "wall_time_s", "wall time [s]")):
         for family in [*AGENTS, PLANNER]:
@@ -184,8 +184,8 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         seeds = len(mine) if family != PLANNER else "-"
         lines.append(f"| {family} | {seeds} | {steps} | {wall} | {rate} | {median:.1f} |")
     lines += ["", f"![success against compute](costs_{args.scenario}.png)", ""]
-    atomic_write_text(args.out / f"costs_{args.scenario}.md", "\n".join(lines))
     figure(rows, args.out / f"costs_{args.scenario}.png", f"{args.scenario}: success against compute ({where})")
+    atomic_write_text(args.out / f"costs_{args.scenario}.md", "\n".join(lines))  # after its figure: no table without it
     print("\n".join(lines))
     return rows
 

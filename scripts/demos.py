@@ -47,11 +47,12 @@ from tqdm import tqdm
 
 from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import scaled_noise
+from pushenv.evaluation.runner import one_action
 from pushenv.io import TEMPORARY_MARK
 from pushenv.observation import MODE_NAMES
 from pushenv.scenarios import SCENARIOS, NoiseConfig
 
-from .cli import nonnegative_int, positive_float, positive_int, run_main
+from .cli import nonnegative_int, output_dir, positive_float, positive_int, run_main
 from .policies import check_policy_names, file_stem, runs_per_seed
 
 DEMOS_EXTRA = 'pip install "pushenv[demos]"'
@@ -121,14 +122,14 @@ def env_kwargs(scenario: str, noise: NoiseConfig | None) -> dict[str, Any]:
     return kwargs
 
 
-def level_noise(scenario: str, level: float | None) -> NoiseConfig | None:
+def level_noise(scenario: str, level: float | None, flag: str = "--noise-levels") -> NoiseConfig | None:
     """The noise of ``scenario`` at ``level`` times its own (None: the scenario's, unchanged);
-    ValueError for a level asked of a scenario without noise."""
+    ValueError naming ``flag`` for a level asked of a scenario without noise."""
     if level is None:
         return None
     base = SCENARIOS[scenario].noise
     if not base.enabled:
-        raise ValueError(f"--noise-levels: scenario {scenario!r} has no noise to scale")
+        raise ValueError(f"{flag}: scenario {scenario!r} has no noise to scale")
     return scaled_noise(level, base)
 
 
@@ -143,9 +144,10 @@ def run_episode(env: gym.Env[Any, Any], policy: Any, seed: int, noise_scale: flo
     while not done:
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
         start = np.zeros(1, dtype=bool)
-        obs, reward, terminated, truncated, info = env.step(int(action))
+        a = one_action(action, "the policy")
+        obs, reward, terminated, truncated, info = env.step(a)
         observations.append(obs)
-        actions.append(int(action))
+        actions.append(a)
         rewards.append(float(reward))
         terminations.append(bool(terminated))
         truncations.append(bool(truncated))
@@ -212,7 +214,7 @@ def check_dataset_id(dataset_id: str, root: Path) -> Path:
 
     try:
         parse_dataset_id(dataset_id)
-    except ValueError as exc:
+    except (ValueError, TypeError) as exc:  # Minari raises a TypeError for an id without -vN
         raise ValueError(f"--dataset-id {dataset_id!r}: {exc}") from None
     if any(part in ("", ".", "..") or part.startswith(".") for part in dataset_id.split("/")):
         raise ValueError(f"--dataset-id {dataset_id!r}: each part must be a plain name (no '.', '..' or hidden part)")
@@ -331,7 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--dataset-id", default=None, help="Minari id namespace/name-vN (default: pushenv/<scenario>/<policy>-v0)"
     )
     parser.add_argument(
-        "--root", default=None, help="datasets root (default: MINARI_DATASETS_PATH or ~/.minari/datasets)"
+        "--root",
+        type=output_dir,
+        default=None,
+        help="datasets root (default: MINARI_DATASETS_PATH or ~/.minari/datasets)",
     )
     parser.add_argument(
         "--noise-levels",
@@ -345,10 +350,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+MAX_EPISODE_SEED = 2**63 - 1  # the seeds are stored as HDF5 int64
+
+
 def check_args(args: argparse.Namespace) -> tuple[str, Path]:
     """The dataset id and its folder, every input checked before any episode runs; ValueError otherwise."""
     if args.episodes > MAX_DEMO_EPISODES:
         raise ValueError(f"--episodes must be at most {MAX_DEMO_EPISODES}, got {args.episodes}")
+    if args.first_seed + args.episodes - 1 > MAX_EPISODE_SEED:
+        raise ValueError(f"--first-seed: the episodes' seeds must be at most {MAX_EPISODE_SEED} (HDF5 int64)")
     request = parse_policy(args.policy)
     if runs_per_seed(request.name) and "@" not in request.name:
         raise ValueError(f"--policy {request.name!r} names every training seed; give one, e.g. {request.name}@0")

@@ -38,6 +38,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pushenv.evaluation.policies import RegistryBuilder, parse_policy
+from pushenv.evaluation.runner import one_action
 from pushenv.io import atomic_path, atomic_write_json
 from pushenv.params import PhysicsParams
 from pushenv.physics import outside_workspace
@@ -105,7 +106,7 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
         while not (term or trunc):
             action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
             start = np.zeros(1, dtype=bool)
-            obs, _, term, trunc, info = env.step(int(action))
+            obs, _, term, trunc, info = env.step(one_action(action, label))
             n += 1
         success.append(bool(info["is_success"]))
         truncated.append(bool(trunc and not term))
@@ -128,7 +129,7 @@ def summary(outcome: dict[str, list[Any]]) -> dict[str, float | None]:
     return {
         "success_rate": float(success.mean()),
         "step_limit_rate": float(np.mean(outcome["truncated"])),
-        "failure_rate": float(1 - success.mean() - np.mean(outcome["truncated"])),
+        "failure_rate": float(np.mean([kind is not None for kind in outcome["failures"]])),
         "mean_steps_of_successes": float(steps[success].mean()) if success.any() else None,  # JSON has no NaN
     }
 
@@ -181,7 +182,7 @@ def misses_figure(
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    noise = level_noise(args.scenario, args.noise_scale)
+    noise = level_noise(args.scenario, args.noise_scale, "--noise-scale")
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (args.scenario,))
     refuse_repeats([s.label for s in specs])

@@ -255,3 +255,48 @@ def test_the_unseen_check_draws_where_the_misses_ended(tmp_path: Path) -> None:
         while not (term or trunc):
             _, _, term, trunc, info = env.step(6)
         assert end == list(info["object"])
+
+
+def test_more_bad_input_is_refused_before_any_episode(root: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A root that is a file, an id without a version, seeds past HDF5's int64: refused by name."""
+    base = ["--policy", "straight", "--scenario", "random", "--episodes", "2", "--no-progress"]
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    with pytest.raises(SystemExit) as exit_:
+        demos.main([*base, "--root", str(a_file)])
+    assert exit_.value.code == 2 and "--root" in capsys.readouterr().err
+    assert demos.main([*base, "--dataset-id", "pushenv/random/straight"]) == 2
+    assert "--dataset-id 'pushenv/random/straight'" in capsys.readouterr().err
+    assert demos.main([*base, "--first-seed", str(2**63 - 1)]) == 2
+    assert "--first-seed" in capsys.readouterr().err
+    assert minari.list_local_datasets() == {}
+
+
+class _FloatAction:
+    """Returns a float action: a policy with a continuous head, not one of the 20 motions."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
+        return np.asarray(6.7), state
+
+
+def test_a_float_action_is_refused_not_truncated() -> None:
+    from scripts import unseen
+
+    env = gym.make(demos.ENV_ID, scenario="random")
+    with pytest.raises(ValueError, match="returned array\\(6.7\\)"):
+        demos.run_episode(env, _FloatAction(), 0)
+    with pytest.raises(ValueError, match="policy 'float' returned"):
+        unseen.play(_FloatAction(), env, [0], progress=False, label="float")
+
+
+def test_the_unseen_rates_add_up_exactly() -> None:
+    """Success, step-limit cut and failure are counted, not derived: no -0.0 % failure rate."""
+    from scripts import unseen
+
+    outcome = {"success": [True, True, False, False], "truncated": [False, False, True, False], "steps": [3, 5, 9, 2],
+               "failures": [None, None, None, "robot in approach"]}  # fmt: skip
+    rates = unseen.summary(outcome)
+    assert rates == {"success_rate": 0.5, "step_limit_rate": 0.25, "failure_rate": 0.25, "mean_steps_of_successes": 4.0}
+    all_won = {"success": [True] * 3, "truncated": [False] * 3, "steps": [1, 2, 3], "failures": [None] * 3}
+    everything = unseen.summary(all_won)
+    assert str(everything["failure_rate"]) == "0.0"

@@ -168,7 +168,9 @@ def _plan_modes(policy: Any, state: Any, n: int) -> list[str] | None:
     return [str(m) for m in describe(state)][:n]
 
 
-def _one_action(action: Any, label: str) -> int:
+def one_action(action: Any, label: str) -> int:
+    """The one integer action a policy returned for one observation; ValueError naming ``label``
+    for anything else (a float, a batch): every loop of the project reads actions through it."""
     a = np.asarray(action)
     if a.size != 1 or a.dtype.kind not in "iu":
         raise ValueError(f"policy {label!r} returned {a!r} for one observation; expected one integer action")
@@ -199,7 +201,7 @@ class _Driver:
                 a, self.states[i] = self.policy.predict(
                     obs[i], state=self.states[i], episode_start=episode_start[i : i + 1], deterministic=True
                 )
-                actions[k] = _one_action(a, self.label)
+                actions[k] = one_action(a, self.label)
             return actions
         if len(rows) != len(self.rows):  # some episodes ended: their rows leave the state
             self.state = _take_rows(self.state, np.isin(self.rows, rows))
@@ -418,7 +420,7 @@ def _run_alone(
     steps, total, terminated, truncated = 0, 0.0, False, False
     while not (terminated or truncated):
         a, state = policy.predict(o[None] if batched else o, state=state, episode_start=start, deterministic=True)
-        action = _one_action(a, label)
+        action = one_action(a, label)
         mode = _plan_modes(policy, state, 1) if record else None
         start = np.zeros(1, dtype=bool)
         o, reward, terminated, truncated, info = env.step(action)
