@@ -37,6 +37,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.metadata
+import inspect
 import re
 import sys
 import warnings
@@ -181,13 +182,39 @@ class PolicySpec:
             raise ValueError(f"policy {self.id!r}: {why}")
         factory = load_entry_point(self.entry_point)
         merged = {**self.kwargs, **kwargs}
+        given = sorted(set(kwargs) - set(self.context)) or sorted(kwargs)  # not those the registry offers
+        self._check_call(factory, scenario, merged, given)
         try:
-            return factory(scenario, **merged)
+            policy = factory(scenario, **merged)
         except TypeError as exc:
             if not kwargs or "keyword" not in str(exc) and "argument" not in str(exc):
                 raise
-            given = sorted(set(kwargs) - set(self.context)) or sorted(kwargs)  # not those the registry offers
             raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from exc
+        if not callable(getattr(policy, "predict", None)):
+            raise ValueError(
+                f"policy {self.id!r}: its factory returned a {type(policy).__name__}, which has no "
+                "predict(observation, state, episode_start, deterministic)"
+            )
+        return policy
+
+    def _check_call(self, factory: Factory, scenario: str, merged: dict[str, Any], given: list[str]) -> None:
+        """ValueError if ``factory(scenario, **merged)`` does not fit the factory's signature: one
+        that does not take the scenario and the spec's own arguments names the factory, one that
+        refuses the caller's keywords names ``given``."""
+        try:
+            signature = inspect.signature(factory)
+        except (TypeError, ValueError):  # no signature to read (a builtin): the call says it
+            return
+        try:
+            signature.bind(scenario, **self.kwargs)  # the spec's own arguments
+        except TypeError as exc:
+            raise ValueError(
+                f"policy {self.id!r}: its factory cannot be called as factory(scenario, **kwargs) ({exc})"
+            ) from None
+        try:
+            signature.bind(scenario, **merged)
+        except TypeError as exc:
+            raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from None
 
 
 registry: dict[str, PolicySpec] = {}

@@ -235,7 +235,8 @@ def run_main(
     kept: str = RESULTS_KEPT,
 ) -> int:
     """Parse ``argv`` and run; bad input (ValueError) is one line on stderr and exit code 2;
-    Ctrl-C is one line saying what was ``kept`` and exit code 130.
+    Ctrl-C is one line saying what was ``kept`` and exit code 130; a closed stdout pipe ends the
+    command quietly (``closed_pipe``).
 
     The working folder goes first on ``sys.path``, as ``python -m`` puts it, so that a policy
     given as ``module:attr`` may live there (a console command's own path does not hold it); worker
@@ -245,9 +246,24 @@ def run_main(
     working_folder_first()
     try:
         run(args)
+        sys.stdout.flush()  # here, so that a closed pipe is met below, not at the interpreter's exit
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return report_interrupt(kept)
+    except BrokenPipeError:
+        return closed_pipe()
     return 0
+
+
+BROKEN_PIPE = 141  # what a shell reports for a process ended by SIGPIPE (128 + 13)
+
+
+def closed_pipe() -> int:
+    """The reader of stdout went away (``pushenv-compare --list-policies | head``): stop quietly,
+    as a command-line tool does, with ``BROKEN_PIPE``. What is still buffered goes to the null
+    device (Python's own advice), so that the interpreter's last flush raises nothing."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return BROKEN_PIPE

@@ -63,7 +63,15 @@ from .cli import (
     run_main,
     sized_protocol,
 )
-from .policies import check_policy_names, default_policies, expand_agents, file_stem, refuse_repeats, runs_per_seed
+from .policies import (
+    build_unlisted,
+    check_policy_names,
+    default_policies,
+    expand_agents,
+    file_stem,
+    refuse_repeats,
+    runs_per_seed,
+)
 
 # pyplot keeps global state: one thread of this process draws at a time (see ``Background``).
 PYPLOT = threading.Lock()
@@ -190,23 +198,11 @@ def resolve(args: argparse.Namespace) -> tuple[list[str], list[PolicyRequest], l
         specs = [parse_policy(t) for t in args.policies]
         check_policy_names([s.name for s in specs], scenarios, models)
     else:
-        specs, notes = default_policies(scenarios, models)
+        specs, skipped = default_policies(scenarios, models)
+        notes += skipped
     refuse_repeats([s.label for s in specs])
     check_run_options(args)
-    build = RegistryBuilder(progress=not args.no_progress, models_dir=models)
-    listed = set(policies.ids())
-    for scenario in scenarios:
-        expanded, _ = expand_agents(specs, scenario, models)
-        refuse_repeats([s.label for s in expanded], f" once the agents' seeds are listed ({scenario})")
-        # What is not a listed id as given (a file, a factory, keywords) is built now; a listed
-        # agent's seeds (ppo -> ppo@0 ..) are checked (their model files exist) and loaded only
-        # in the workers that run them.
-        for spec in specs:
-            if not spec.kwargs and spec.name in listed:
-                continue
-            for member in expand_agents([spec], scenario, models)[0]:
-                if policies.check(member.name, scenario, models) is None:
-                    get_policy(member, scenario, build=build)
+    build_unlisted(specs, scenarios, RegistryBuilder(progress=not args.no_progress, models_dir=models), models)
     return protocols, specs, notes
 
 
@@ -263,7 +259,7 @@ def agent_figures(specs: Sequence[PolicyRequest], out: Path, models_dir: Path | 
     try:
         return pushenv_agents.plot_learning_curves(out, models_dir)
     except (FileNotFoundError, ValueError) as exc:  # no training logs shipped
-        print(f"note: no learning curves ({exc})")
+        print(f"note: {exc}" if str(exc).startswith("no learning curves") else f"note: no learning curves ({exc})")
         return []
 
 

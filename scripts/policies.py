@@ -15,6 +15,7 @@ from typing import Any
 
 from pushenv import policies
 from pushenv.evaluation.policies import Policy, PolicyRequest, RegistryBuilder
+from pushenv.evaluation.runner import get_policy
 from pushenv.scenarios import NoiseConfig
 from pushenv_agents.registration import RL_EXTRA, installed
 
@@ -22,6 +23,7 @@ __all__ = [
     "RL_EXTRA",
     "agents_installed",
     "build_policy",
+    "build_unlisted",
     "check_policy_names",
     "default_policies",
     "expand_agents",
@@ -85,15 +87,41 @@ def expand_agents(
     return out, expanded
 
 
+def build_unlisted(
+    requests: Sequence[PolicyRequest], scenarios: Sequence[str], build: RegistryBuilder, models_dir: Path | None = None
+) -> None:
+    """Build now, on each of ``scenarios``, every request that is not a listed id as given (a model
+    file, a factory, keywords), so that a bad one is refused (ValueError) before any output is
+    written; a listed agent's seeds (``ppo`` -> ``ppo@0`` ..) are only checked (their model files
+    exist) and loaded in the workers that run them. Also refuses a list whose labels repeat once
+    the agents' seeds are listed."""
+    listed = set(policies.ids())
+    for scenario in scenarios:
+        expanded, _ = expand_agents(requests, scenario, models_dir)
+        refuse_repeats([r.label for r in expanded], f" once the agents' seeds are listed ({scenario})")
+        for request in requests:
+            if not request.kwargs and request.name in listed:
+                continue
+            for member in expand_agents([request], scenario, models_dir)[0]:
+                if policies.check(member.name, scenario, models_dir) is None:
+                    get_policy(member, scenario, build=build)
+
+
 def file_stem(label: str) -> str:
     """A policy's label as it appears in file names (figures): letters, digits, '-' and '_'."""
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in label)
 
 
 def refuse_repeats(labels: list[str], when: str = "") -> None:
-    """ValueError naming the policies that ``labels`` lists more than once (``when``: where), or
-    whose labels would share a file name (``file_stem``: ``a/m.zip`` and ``a_m.zip``)."""
+    """ValueError naming the policies that ``labels`` lists more than once (``when``: where; a model
+    file counts by its resolved path), or whose labels would share a file name (``file_stem``:
+    ``a/m.zip`` and ``a_m.zip``)."""
     repeated = sorted({label for label in labels if labels.count(label) > 1})
+    files: dict[str, list[str]] = {}
+    for label in labels:  # one model file spelled two ways (runs/m.zip, ./runs/m.zip) is one policy
+        if label.endswith(".zip"):
+            files.setdefault(str(Path(label).resolve()), []).append(label)
+    repeated += [sorted(found)[0] for found in files.values() if len(set(found)) > 1]
     if repeated:
         raise ValueError(f"policy list repeats a policy{when}: {repeated} in {labels}; give each policy once")
     stems: dict[str, list[str]] = {}

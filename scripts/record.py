@@ -30,6 +30,7 @@ from .cli import interruptible, output_file
 from .policies import build_policy, check_policy_names
 
 DEFAULT_FPS = 10.0  # the env's metadata["render_fps"]
+FPS_RANGE = (0.01, 100.0)  # [frames/s]: a GIF stores a frame's duration in 1/100 s, as a 16-bit count
 PALETTE = (BACKGROUND, OUTSIDE, GOAL, OBJECT, HEADING, *MODE_COLOURS.values())  # every colour the renderer uses
 
 
@@ -79,8 +80,8 @@ def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tup
         parser.error(
             f"argument --episode: {args.episode} is out of range; {args.protocol!r} has episodes 0..{len(protocol) - 1}"
         )
-    if not (math.isfinite(args.fps) and 0 < args.fps <= 100):
-        parser.error(f"argument --fps: must be in (0, 100] frames/s, got {args.fps}")
+    if not (math.isfinite(args.fps) and FPS_RANGE[0] <= args.fps <= FPS_RANGE[1]):
+        parser.error(f"argument --fps: must be in [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}] frames/s, got {args.fps}")
     if args.max_steps is not None and args.max_steps < 1:
         parser.error(f"argument --max-steps: must be >= 1, got {args.max_steps}")
     if args.every < 1:

@@ -8,7 +8,8 @@
 The paper compares its value-based threshold with two fixed ones, 10 and 20 deg. This runs
 every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
 (``push-only[-best]``), the value-based rule (``repush[-best]``, the reference) and any
-``--policies`` (one's own agent, say) on the same seeds, and tests each against the reference:
+``--policies`` (one's own agent, say; an agent id such as ``ppo`` runs each training seed and is
+reported across them, as in the comparison) on the same seeds, and tests each against the reference:
 McNemar on success, the paired permutation test
 on the return (time, a failure also paying its cost: the paper's objective). ``--variant best``
 uses our best planners (the ``-best`` names), ``paper`` the paper's discretization.
@@ -36,11 +37,11 @@ from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, SEEDED, get_proto
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import Backend, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
-from pushenv_planners.repush import MAX_FIXED_DEG, fixed_threshold, fixed_threshold_name
+from pushenv_planners.repush import MAX_FIXED_DEG, MIN_FIXED_DEG, fixed_threshold, fixed_threshold_name
 
 from .backends import RayBackend, open_backend
 from .cli import add_episodes_option, add_run_options, check_run_options, output_dir, run_main, sized_protocol
-from .policies import check_policy_names, refuse_repeats
+from .policies import build_unlisted, check_policy_names, expand_agents, refuse_repeats
 
 DEFAULT_THRESHOLDS = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)  # [deg]
 SWEEP_PROTOCOLS = tuple(p for p in COMPARISON_PROTOCOLS if p != "paper")  # random and the noise sweep
@@ -61,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=list(DEFAULT_THRESHOLDS),
         metavar="DEG",
-        help=f"fixed thresholds phi_a [deg], each in (0, {MAX_FIXED_DEG:g}] (default: %(default)s)",
+        help=f"fixed thresholds phi_a [deg], each in [{MIN_FIXED_DEG:g}, {MAX_FIXED_DEG:g}], named to 6 significant "
+        "digits (default: %(default)s)",
     )
     parser.add_argument(
         "--variant", choices=("best", "paper"), default="best", help="planner settings (default: %(default)s)"
@@ -120,8 +122,10 @@ def resolve(args: argparse.Namespace) -> list[str]:
     if len(set(names)) != len(names):
         raise ValueError(f"--protocols repeats a protocol: {names}")
     extra = [parse_policy(text) for text in getattr(args, "policies", [])]
-    check_policy_names([r.name for r in extra], tuple(dict.fromkeys(get_protocol(n).scenario for n in names)))
+    scenarios = tuple(dict.fromkeys(get_protocol(n).scenario for n in names))
+    check_policy_names([r.name for r in extra], scenarios)
     check_run_options(args)
+    build_unlisted(extra, scenarios, RegistryBuilder(progress=not args.no_progress))  # a bad model: before --out
     return names
 
 
@@ -151,9 +155,10 @@ def _run_on(backend: Backend, names: list[str], args: argparse.Namespace) -> lis
     with ResultsFolder(out, settings) as folder:
         for name in names:
             protocol = sized_protocol(name, args.episodes)
+            here, aggregate = expand_agents(specs, protocol.scenario)  # ppo: each training seed, reported across
             start = time.perf_counter()
-            runs = evaluate(protocol, specs, progress=not args.no_progress, build=build, backend=backend)
-            document = results_document(protocol, runs, time.perf_counter() - start, workers)
+            runs = evaluate(protocol, here, progress=not args.no_progress, build=build, backend=backend)
+            document = results_document(protocol, runs, time.perf_counter() - start, workers, aggregate)
             document.update(reference=reference, never=never, phi_a=fixed, versus=versus_reference(runs, reference))
             atomic_write_json(out / f"{name}.json", document)
             folder.record(out / f"{name}.json")

@@ -1,6 +1,8 @@
 """The comparison CLI and the planners' cache name bad input before any work starts."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -24,6 +26,36 @@ def test_compare_refuses_an_out_path_that_is_a_file(tmp_path, capsys):
         compare_main(["--policies", "straight", "--protocols", "paper-small", "--out", str(target), "--no-progress"])
     assert exit_.value.code == 2 and "argument --out:" in capsys.readouterr().err
     assert target.read_text() == "not a directory"
+
+
+def test_a_model_file_spelled_two_ways_is_one_policy(tmp_path, monkeypatch):
+    from scripts.policies import refuse_repeats
+
+    monkeypatch.chdir(tmp_path)
+    refuse_repeats(["runs/a.zip", "runs/b.zip", "straight"])
+    with pytest.raises(ValueError, match=r"repeats a policy: \['./runs/a.zip'\]"):
+        refuse_repeats(["runs/a.zip", "./runs/a.zip", str(tmp_path / "runs" / "a.zip")])
+
+
+def test_the_episodes_note_stays_with_the_default_policies(tmp_path):
+    """``--episodes`` on a protocol of fixed episodes says so, also when ``--policies`` is left
+    to its default (whose own notes, the agents skipped, come after it)."""
+    from scripts import compare
+
+    args = compare.build_parser().parse_args(["--protocols", "paper", "random", "--episodes", "10", "--no-progress"])
+    _, _, notes = compare.resolve(args)
+    assert "--episodes 10: paper keep their own episodes" in notes
+
+
+def test_a_closed_stdout_pipe_ends_a_command_quietly():
+    """``pushenv-compare --list-policies | head``: the reader gone, the command stops with the
+    shell's SIGPIPE code and no traceback."""
+    command = [sys.executable, "-m", "scripts.compare", "--list-policies"]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+        proc.stdout.close()  # before the command writes anything
+        err = proc.stderr.read().decode()
+    assert proc.returncode == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
 
 
 def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):

@@ -24,7 +24,7 @@ def test_the_protocols_noise_reaches_the_noise_aware_planners(monkeypatch):
     pushenv.policies.ids()  # the plugins are loaded
     for key, spec in list(pushenv.policies.registry.items()):
         if isinstance(spec.entry_point, str) and spec.entry_point.startswith("pushenv_planners."):
-            spy = lambda scenario, _id=key, **kw: seen.append((_id, kw)) or _id  # noqa: E731
+            spy = lambda scenario, _id=key, **kw: seen.append((_id, kw)) or pushenv.policies.StraightPolicy()  # noqa: E731
             monkeypatch.setitem(pushenv.policies.registry, key, replace(spec, entry_point=spy, kwargs={}))
     loud = scaled_noise(3)
     build_policy(PolicyRequest("repush-best"), "noisy", loud)

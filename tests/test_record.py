@@ -59,6 +59,9 @@ def test_a_planner_episode_is_the_comparisons(coarse_planners, tmp_path):
     assert rec.write_gif(recording.frames, out, fps=20) == (540, 540)
     n, size, total = gif_facts(out)  # identical consecutive frames merge, their time adds up
     assert size == (540, 540) and 1 < n <= len(recording.frames) and total == 50 * len(recording.frames)
+    slowest = tmp_path / "slowest.gif"
+    rec.write_gif(recording.frames[:2], slowest, fps=rec.FPS_RANGE[0])  # the slowest --fps: 100 s a frame
+    assert gif_facts(slowest)[2] == 2 * 100_000
 
 
 def test_the_episode_runs_under_the_protocols_noise():
@@ -82,6 +85,7 @@ def test_the_episode_runs_under_the_protocols_noise():
         ({"--out": "{tmp}/x.png"}, "--out"),
         ({"--fps": "0"}, "--fps"),
         ({"--fps": "nan"}, "--fps"),
+        ({"--fps": "0.001"}, "--fps"),  # a frame of 1000 s: more than a GIF's 16-bit 1/100 s count
         ({"--max-steps": "0"}, "--max-steps"),
         ({"--every": "0"}, "--every"),
         ({"--scale": "0"}, "--scale"),

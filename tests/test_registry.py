@@ -135,6 +135,34 @@ def test_module_attr_is_a_factory_of_ones_own(tmp_path: Path, monkeypatch: pytes
     assert policies.spec("my_policies:make").entry_point == "my_policies:make"
 
 
+def test_a_broken_factory_of_ones_own_is_named_not_a_traceback(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A factory that takes no scenario, one that refuses a keyword, one that returns no policy:
+    each a ValueError naming the id; a TypeError raised inside a factory stays the factory's."""
+    (tmp_path / "broken_policies.py").write_text(
+        textwrap.dedent(
+            """
+            def no_scenario():
+                return None
+
+            def fixed(scenario):
+                return object()
+
+            def inside(scenario):
+                return len(5)
+            """
+        )
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match=r"'broken_policies:no_scenario': its factory cannot be called as factory"):
+        policies.make("broken_policies:no_scenario", "paper")
+    with pytest.raises(ValueError, match=r"'broken_policies:fixed': bad keyword arguments \['speed'\]"):
+        policies.make("broken_policies:fixed", "paper", speed=2)
+    with pytest.raises(ValueError, match=r"its factory returned a object, which has no predict"):
+        policies.make("broken_policies:fixed", "paper")
+    with pytest.raises(TypeError, match="has no len"):
+        policies.make("broken_policies:inside", "paper")
+
+
 def test_plugins_join_through_the_entry_point_group(fresh: dict, monkeypatch: pytest.MonkeyPatch) -> None:
     """A package that declares a ``pushenv.policies`` entry point has its ids registered on the
     first lookup, like the planners' and the agents' (which this project declares itself)."""

@@ -30,7 +30,7 @@ def test_any_fixed_threshold_is_a_policy_name():
     assert fixed_threshold_name(math.radians(7.5)) == "fixed-7.5-best"
     assert fixed_threshold_name(math.radians(10), best=False) == "fixed-10"
     assert fixed_threshold_name(math.radians(12.3456789)) == "fixed-12.3457-best"  # 6 digits
-    with pytest.raises(ValueError, match=r"\[1e-4, 90\] deg, got 120 deg"):
+    with pytest.raises(ValueError, match=r"\[0.0001, 90\] deg, got 120 deg"):
         fixed_threshold_name(math.radians(120))
     with pytest.raises(ValueError, match=r"got 1e-05 deg"):
         fixed_threshold_name(math.radians(1e-5))
@@ -162,7 +162,7 @@ def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):
     assert threshold_sweep.main(["--protocols", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown protocol(s) ['nope']" in capsys.readouterr().err
     assert threshold_sweep.main(["--thresholds", "0", "--out", str(tmp_path)]) == 2
-    assert "--thresholds: a fixed threshold must be in [1e-4, 90] deg, got 0 deg" in capsys.readouterr().err
+    assert "--thresholds: a fixed threshold must be in [0.0001, 90] deg, got 0 deg" in capsys.readouterr().err
     assert threshold_sweep.main(["--thresholds", "7.5", "7.5000001", "--out", str(tmp_path)]) == 2
     assert "names fixed-7.5-best a second time" in capsys.readouterr().err
     assert threshold_sweep.main(["--protocols", "noisy", "noisy", "--out", str(tmp_path)]) == 2
@@ -171,6 +171,32 @@ def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):
         threshold_sweep.main(["--workers", "0", "--out", str(tmp_path)])
     assert exit_.value.code == 2 and "argument --workers: must be an integer >= 1, got 0" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_a_bad_model_file_is_refused_before_the_output_folder_is_touched(tmp_path, capsys):
+    bad = tmp_path / "broken.zip"
+    bad.write_bytes(b"not a zip")
+    out = tmp_path / "out"
+    argv = ["--protocols", "paper-small", "--thresholds", "20", "--policies", str(bad), "--out", str(out)]
+    assert threshold_sweep.main([*argv, "--workers", "1", "--no-progress"]) == 2
+    assert "broken.zip" in capsys.readouterr().err
+    assert not out.exists()  # no manifest of a failed run
+
+
+def test_an_agent_id_runs_each_training_seed_reported_across_them(coarse_repush, tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    import pushenv_agents
+
+    seeds = pushenv.policies.variants("ppo", "paper")
+    assert seeds is not None and len(seeds) >= 2
+    out = tmp_path / "sweep"
+    argv = ["--protocols", "paper-small", "--thresholds", "20", "--policies", "ppo", "--out", str(out)]
+    assert threshold_sweep.main([*argv, "--workers", "1", "--no-progress"]) == 0
+    doc = load_json(out / "paper-small.json")
+    assert [s["policy"] for s in doc["summary"]][3:] == seeds  # every seed, after the sweep's own
+    assert set(seeds) <= set(doc["versus"])
+    assert set(doc["aggregates"]["ppo"]["runs"]) == set(seeds)
+    assert pushenv_agents.shipped_model_path("ppo", "paper", 0).exists()
 
 
 def test_threshold_sweep_help_runs_as_a_module():

@@ -17,6 +17,7 @@ __all__ = [
     "BEST_SETTINGS",
     "FIXED_FAMILY",
     "MAX_FIXED_DEG",
+    "MIN_FIXED_DEG",
     "PAPER_SETTINGS",
     "REPUSH_POLICY_NAMES",
     "VARIANTS",
@@ -41,6 +42,7 @@ REPUSH_POLICY_NAMES = tuple(f"{rule}{suffix}" for suffix in VARIANTS for rule in
 # Any fixed threshold by name: "fixed-7.5" (the paper's frame), "fixed-7.5-object-frame",
 # "fixed-7.5-best" (ours) [deg].
 MAX_FIXED_DEG = 90.0  # a larger threshold is push-only
+MIN_FIXED_DEG = 1e-4  # a smaller one has no plain-decimal name (%g writes 1e-05)
 FIXED_FAMILY = (
     f"fixed-<deg>[-object-frame|-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: "
     "7.5, not 07.5 or 7.50)"
@@ -91,7 +93,7 @@ def fixed_threshold_name(phi_a: float, best: bool = True) -> str:
     deg = math.degrees(phi_a)
     name = f"fixed-{deg:g}" + ("-best" if best else "")
     if not is_repush_policy_name(name):
-        raise ValueError(f"a fixed threshold must be in [1e-4, {MAX_FIXED_DEG:g}] deg, got {deg:g} deg")
+        raise ValueError(f"a fixed threshold must be in [{MIN_FIXED_DEG:g}, {MAX_FIXED_DEG:g}] deg, got {deg:g} deg")
     return name
 
 
