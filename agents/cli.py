@@ -88,8 +88,61 @@ def parse_hyperparameters(items: Sequence[str], algo: str) -> dict[str, Any]:
     return overrides
 
 
+_RECORD_FIELDS = ("command", "resumed_by", "wall_time_s")  # what train writes into config.json beside the config
+# Fields a run's config.json may lack: they came after runs were saved without them, and what a
+# missing one is given is what those runs did (no near-wall starts, the gap to the object as the
+# shaping target, a constant learning rate, tanh layers: ``config_from_dict``).
+_MISSING_MEANS_BEFORE = ("near_wall_fraction", "shaping_target", "algo_config.lr_schedule", "algo_config.activation")
+
+
+def _check_saved_fields(fields: dict[str, Any]) -> None:
+    """ValueError naming every field of a run's saved configuration that is missing or unknown, and
+    the fields not of their JSON type that the config classes cannot name themselves.
+
+    ``train`` writes every field of ``TrainConfig`` and of the algorithm's config class, so a run's
+    config.json must hold them all: a field left out (deleted by hand, say) is refused rather than
+    resumed with its default, which may not be what the run was started with; only the fields of
+    ``_MISSING_MEANS_BEFORE`` may be missing, in runs saved before they existed. The values' ranges
+    (and the other fields' types) are then checked by the config classes.
+    """
+    known = [f.name for f in dataclasses.fields(TrainConfig)]
+    missing = [name for name in known if name not in fields]
+    unknown = sorted(set(fields) - set(known))
+    problems = []
+    algo_data = fields.get("algo_config")
+    algo_cls = ALGO_CONFIGS.get(fields["algo"]) if isinstance(fields.get("algo"), str) else None
+    if "algo_config" in fields and not isinstance(algo_data, dict):
+        problems.append(f"algo_config is {_json_type(algo_data)}, not an object of hyperparameters")
+    elif isinstance(algo_data, dict) and algo_cls is not None:  # an unknown algo: TrainConfig names it
+        names = [f.name for f in dataclasses.fields(algo_cls)]
+        missing += [f"algo_config.{name}" for name in names if name not in algo_data]
+        unknown += [f"algo_config.{name}" for name in sorted(set(algo_data) - set(names))]
+        arch = algo_data.get("net_arch", [])
+        if not isinstance(arch, list):
+            problems.append(f"algo_config.net_arch is {_json_type(arch)} {arch!r}, not a list of layer widths")
+    scales = fields.get("noise_scales")
+    if scales is not None and not isinstance(scales, list):
+        problems.append(f"noise_scales is {_json_type(scales)} {scales!r}, not null or a list [low, high]")
+    missing = [name for name in missing if name not in _MISSING_MEANS_BEFORE]
+    if unknown:
+        problems.insert(0, f"it holds the field(s) {unknown}, which the configuration does not have")
+    if missing:
+        hint = "put each back with the value the run was started with"
+        problems.insert(0, f"it lacks the field(s) {missing}, which a run's config.json holds ({hint})")
+    if problems:
+        raise ValueError("; ".join(problems))
+
+
+def _json_type(value: Any) -> str:
+    """The JSON type of a parsed value, in words."""
+    names = {bool: "a boolean", int: "a number", float: "a number", str: "a string", list: "a list", dict: "an object"}
+    return "null" if value is None else names.get(type(value), type(value).__name__)
+
+
 def _load_saved_config(output_dir: str, total_timesteps: int | None) -> TrainConfig:
-    """The configuration of the run in ``output_dir`` (for --resume); ValueError naming the problem."""
+    """The configuration of the run in ``output_dir`` (for --resume); ValueError naming the problem
+    and the file: unreadable, not an object, or a field missing, unknown or of the wrong type
+    (``_check_saved_fields``) or out of its range (the config classes)."""
     directory = Path(output_dir)
     saved_path = directory / "config.json"
     if not directory.exists():
@@ -105,7 +158,8 @@ def _load_saved_config(output_dir: str, total_timesteps: int | None) -> TrainCon
         saved = load_json(saved_path)
         if not isinstance(saved, dict):
             raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
-        fields = {k: v for k, v in saved.items() if k not in ("command", "resumed_by", "wall_time_s")}
+        fields = {k: v for k, v in saved.items() if k not in _RECORD_FIELDS}
+        _check_saved_fields(fields)
         config = config_from_dict(fields)
         # The run continues in the folder given, wherever it was started: a moved or copied run
         # never writes back into the folder its config.json names.
@@ -122,7 +176,9 @@ RESUME_HELP = (
     "writing only inside --output-dir (a moved or copied run continues where it is now), "
     "with the run's saved configuration: the other options are ignored except --total-timesteps (extends "
     "the budget) and --ship-as, though --hp items are still checked. It is an error if --output-dir "
-    "holds no run (no config.json): a mistyped directory never silently starts a new run"
+    "holds no run (no config.json), so a mistyped directory never silently starts a new run, and if its "
+    "config.json lacks a field of the configuration or holds an unknown one (no field is filled in with a default "
+    "but those that runs saved before them lack)"
 )
 
 
@@ -230,11 +286,12 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
         output_dir = args.output_dir if args.output_dir is not None else f"runs/{args.algo}-{args.scenario}"
         if Path(output_dir).exists() and not Path(output_dir).is_dir():
             raise ValueError(f"--output-dir {output_dir!r} is a file, not a directory")
-        _check_writable(Path(output_dir))
-        if args.resume:
+        if args.resume:  # the saved run is checked before the write probe: a refused run's folder is left as it was
             config = _load_saved_config(output_dir, args.total_timesteps)
             parse_hyperparameters(args.hp, config.algo)  # checked (against the saved algo), not applied
+            _check_writable(Path(output_dir))
             return config, args
+        _check_writable(Path(output_dir))
         overrides = parse_hyperparameters(args.hp, args.algo)
         if (Path(output_dir) / "config.json").exists():
             raise ValueError(

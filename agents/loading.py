@@ -21,8 +21,11 @@ nothing imports a module a file names:
   the entry), never unpickled;
 - the ``*.pth`` members are read by SB3 with ``torch.load(weights_only=True)`` (tensors only).
 
-A model that does not fit the env (another observation or action space) is a ``ValueError``
-naming the file, its spaces and the env's, before any network is built; a model of SB3's own
+A model of an algorithm other than PPO, A2C and DQN (SAC, TD3, sb3-contrib's, ...) is a
+``CorruptFileError`` naming the file, its algorithm (as the module of its policy class tells it,
+read as above) and the algorithms the agents load. A model that does not fit the env (another
+observation or action space) is a ``ValueError`` naming the file, its spaces and the env's,
+before any network is built; a model of SB3's own
 policy on the 23 features of ``pushenv_agents.features`` is a ``FeatureFormatError`` naming
 the converter (``python -m pushenv_agents.convert``).
 """
@@ -89,8 +92,15 @@ BUFFER_CLASSES = {
 OBSERVATION_DTYPES = ("float32", "float64")  # a file's Box of the env's observation: the new default, or older
 _SB3_DEFAULT = object()  # a stand-in of None: SB3 sets the entry up itself (or before training)
 EMPTY_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
-
-
+LOADABLE_TEXT = "the agents load only SB3's PPO, A2C and DQN models (of the env's discrete motions)"
+# How messages name the algorithm of a model the agents do not load, by the package of its policy class's
+# module: stable_baselines3.<package>.policies, sb3_contrib.<package>.policies or sb3_contrib.common.<package>.policies
+# (DDPG saves TD3's policy classes; PPO and A2C save SB3's common ones); another package is named upper-cased.
+OTHER_ALGORITHMS = {
+    "sac": "SAC", "td3": "TD3 (or DDPG)", "qrdqn": "QR-DQN", "tqc": "TQC", "crossq": "CrossQ", "ars": "ARS",
+    "ppo_mask": "MaskablePPO", "maskable": "MaskablePPO", "ppo_recurrent": "RecurrentPPO", "recurrent": "RecurrentPPO",
+}  # fmt: skip
+_ALGORITHM_MODULE = re.compile(r"(stable_baselines3|sb3_contrib)\.(?:common\.)?([a-z0-9_]+)\.policies")
 
 
 def require_rl() -> None:
@@ -183,11 +193,26 @@ def _read_member(path: Path, zf: zipfile.ZipFile, info: zipfile.ZipInfo, limit: 
     return content
 
 
+def _other_algorithm_of_zip(path: Path, zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo]) -> str | None:
+    """``other_algorithm`` of the zip's ``data`` member (read within its bound, as JSON); None if it
+    has none, it is unreadable, or it names no algorithm the agents do not load."""
+    found = [info for info in infos if info.filename == "data"]
+    if len(found) != 1:
+        return None
+    try:
+        data = parse_json(_read_member(path, zf, found[0], MAX_DATA_BYTES), f"{path} (its 'data' member)")
+    except (CorruptFileError, OSError, EOFError, ValueError, zlib.error, NotImplementedError, RuntimeError):
+        return None
+    return other_algorithm(data) if isinstance(data, dict) else None
+
+
 def read_model_file(path: str | Path) -> ModelFile:
     """FileNotFoundError if missing; CorruptFileError naming the file if it is not a complete zip
     of SB3's members (``MEMBER_LIMITS``), one of them is larger than its bound, encrypted,
     compressed other than SB3 does, fails its CRC, or ``data`` is not a JSON object (nested at
-    most ``pushenv.io.JSON_MAX_DEPTH``). Each member is decompressed once, never past its bound."""
+    most ``pushenv.io.JSON_MAX_DEPTH``). Each member is decompressed once, never past its bound. A
+    file of members SB3 writes for another algorithm's networks (SAC's ``actor.optimizer.pth``, ...)
+    is refused naming that algorithm if its ``data`` tells it (``other_algorithm``)."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"model file {str(p)!r} does not exist")
@@ -199,6 +224,9 @@ def read_model_file(path: str | Path) -> ModelFile:
             names = [info.filename for info in infos]
             unknown = [name for name in names if name not in MEMBER_LIMITS]
             if unknown or len(names) != len(set(names)) or len(names) > MAX_MEMBERS:
+                other = _other_algorithm_of_zip(p, zf, infos) if unknown else None
+                if other is not None:  # an SB3 model of an algorithm with other networks (SAC, TD3, ...)
+                    raise CorruptFileError(f"{p}: {other}; not loaded")
                 what = f"member(s) {_keys(unknown)} that SB3 does not write" if unknown else "repeated members"
                 raise CorruptFileError(f"{p}: not an SB3 model file (it holds {what}); not loaded")
             infos.sort(key=lambda info: info.filename != "data")  # data first: it bounds the tensors
@@ -390,10 +418,35 @@ def _policy_class_list() -> str:
     return f"SB3's {sb3}, and pushenv_agents.extractor's EgocentricActorCriticPolicy, EgocentricDQNPolicy"
 
 
+def other_algorithm(data: dict[str, Any]) -> str | None:
+    """What a model of an algorithm the agents do not load is, in words ("an SB3 SAC model (its policy
+    class stable_baselines3.sac.policies.SACPolicy); the agents load only ..."), from the module of
+    the policy class its ``data`` names: the bare class reference of the pickle (read with
+    ``pickletools``, not run) or else the module SB3's JSON description beside it gives. None if that
+    is no package of SB3's or sb3-contrib's algorithms, or one of the algorithms the agents load."""
+    entry = data.get("policy_class")
+    reference = global_reference(entry)
+    if reference is None and isinstance(entry, dict) and isinstance(entry.get("__module__"), str):
+        reference = (entry["__module__"], "")
+    if reference is None or reference in POLICY_CLASSES:
+        return None
+    match = _ALGORITHM_MODULE.fullmatch(reference[0])
+    if match is None:
+        return None
+    library, package = match.groups()
+    if package == "common" or (library == "stable_baselines3" and package in LOADABLE_ALGOS):
+        return None
+    name = OTHER_ALGORITHMS.get(package, package.upper())
+    kind = f"an SB3 {name}" if library == "stable_baselines3" else f"an sb3-contrib {name}"
+    shown = ".".join(part for part in reference if part)[:120]
+    return f"{kind} model (its policy class {shown}); {LOADABLE_TEXT}"
+
+
 def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
     """``"ppo"``, ``"a2c"`` or ``"dqn"`` from the policy class an SB3 zip names (on the fixed
     list) and, for an actor-critic policy, the entries only PPO saves. ``FeatureFormatError`` for
-    a model on the 23 features (by its observation space), CorruptFileError otherwise."""
+    a model on the 23 features (by its observation space), CorruptFileError otherwise (naming the
+    file's algorithm for a model of another one, ``other_algorithm``)."""
     data = read_data(path) if data is None else data
     if observes_features(data):
         raise FeatureFormatError(
@@ -404,6 +457,9 @@ def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
     reference = global_reference(data.get("policy_class"))
     family = POLICY_CLASSES.get(reference) if reference is not None else None
     if family is None:
+        other = other_algorithm(data)
+        if other is not None:
+            raise CorruptFileError(f"{path}: {other}; not loaded")
         shown = reference or json.dumps(data.get("policy_class", ""))[:120]
         raise CorruptFileError(
             f"{path}: its policy class {shown} is not one of the policies the agents load ({_policy_class_list()}); "

@@ -8,8 +8,10 @@ parts live beside it: ``pushenv_agents.cli`` (the command line), ``pushenv_agent
 Output directory layout (``TrainConfig.output_dir``)::
 
     config.json            the resolved configuration and the command line
-    learning_curve.json    success rate and mean reward vs env steps (one point per evaluation)
-    best_model.zip         the evaluated model with the best success rate (ties: best mean reward)
+    learning_curve.json    success rate and mean reward vs env steps (one point per evaluation); always
+                           written, with no points when no evaluation ran (a budget below eval_freq)
+    best_model.zip         the evaluated model with the best success rate (ties: best mean reward);
+                           the final model when no evaluation ran
     final_model.zip        the model at the end of training
     checkpoints/           ckpt_<steps>.zip (+ the DQN replay buffer) every checkpoint_freq steps
     tb/                    TensorBoard logs (``tensorboard --logdir <output_dir>/tb``)
@@ -86,7 +88,12 @@ def resume_model(config: TrainConfig, env: Any, out: Path) -> tuple[Any, int] | 
 
 
 def train(config: TrainConfig, *, resume: bool = False, command: str = "", progress_bar: bool = True) -> Path:
-    """Run one training; return the output directory (see the module docstring)."""
+    """Run one training; return the output directory (see the module docstring).
+
+    The folder always ends with config.json, learning_curve.json, best_model.zip and final_model.zip,
+    whatever the budget: with a budget below ``eval_freq`` no evaluation runs, the curve has no points
+    and the best model is the final one.
+    """
     import torch
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -171,9 +178,12 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
     wall = history + time.monotonic() - started
     with atomic_path(out / "final_model.zip") as tmp:
         model.save(tmp)
-    if not (out / "best_model.zip").exists():  # no evaluation ran (a budget below eval_freq)
+    if not curve or not (out / "best_model.zip").exists():  # no evaluation ran (a budget below eval_freq)
         with atomic_path(out / "best_model.zip") as tmp:
             shutil.copyfile(out / "final_model.zip", tmp)
+    # the curve of the whole run, as the evaluations left it: no points if none ran, and after a resume
+    # without an evaluation not the points past the checkpoint the run continued from
+    atomic_write_json(out / "learning_curve.json", {"points": curve})
     atomic_write_json(saved_config, {**config_to_dict(config), **record, "wall_time_s": round(wall, 1)})
     train_env.close()
     eval_env.close()
@@ -201,7 +211,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
-    print(f"trained {config.algo} on {config.scenario}: {out}/best_model.zip, curve {out}/learning_curve.json")
+    curve = out / "learning_curve.json"  # train writes it, with no points if no evaluation ran
+    points = load_json(curve)["points"] if curve.is_file() else []
+    note = ""
+    if not points:
+        note = (
+            f" (no points: no evaluation ran in {config.total_timesteps} steps at --eval-freq {config.eval_freq}; "
+            "best_model.zip is the final model)"
+        )
+    print(f"trained {config.algo} on {config.scenario}: {out}/best_model.zip, curve {curve}{note}")
     if args.ship_as:
         print(f"shipped {ship(out, args.ship_as)}")
     return 0

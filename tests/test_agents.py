@@ -258,6 +258,29 @@ def test_tiny_training_saves_loads_predicts_and_resumes(algo: str, tmp_path: Pat
     assert figure.stat().st_size > 1000
 
 
+def test_a_budget_below_eval_freq_writes_an_empty_curve_and_names_only_files_that_exist(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No evaluation runs: the command still leaves the whole layout (learning_curve.json with no
+    points, best_model.zip = final_model.zip), says so, and every file it names is there; a resume
+    that evaluates no more keeps it so."""
+    from pushenv_agents.train import main
+
+    out = tmp_path / "run"
+    tiny = ["--algo", "dqn", "--scenario", "random", "--n-envs", "2", "--eval-freq", "128", "--n-eval-episodes", "1"]
+    tiny += ["--checkpoint-freq", "64", "--hp", "learning_starts=64", "--hp", "buffer_size=1000"]
+    tiny += ["--hp", "batch_size=32"]
+    for extra in (["--total-timesteps", "64"], ["--resume", "--total-timesteps", "96"]):
+        assert main([*tiny, *extra, "--output-dir", str(out), "--no-progress-bar"]) == 0
+        printed = capsys.readouterr().out.strip().splitlines()[-1]
+        named = re.findall(r"(\S+\.(?:zip|json))", printed)
+        assert named == [f"{out}/best_model.zip", f"{out}/learning_curve.json", "best_model.zip"], printed
+        assert all((out / Path(name).name).is_file() for name in named), printed
+        assert "no points: no evaluation ran" in printed and "--eval-freq 128" in printed
+        assert pushenv.io.load_json(out / "learning_curve.json") == {"points": []}
+        assert (out / "best_model.zip").read_bytes() == (out / "final_model.zip").read_bytes()
+
+
 # -- loading errors -------------------------------------------------------------------------------
 
 

@@ -110,6 +110,87 @@ def test_resume_of_a_damaged_saved_run_names_the_file(
     assert "colour" in message
 
 
+def _saved_run(run: Path) -> dict[str, object]:
+    """A whole config.json as ``train`` writes it, for ``run``."""
+    from pushenv_agents.config import TrainConfig, config_to_dict
+
+    return {**config_to_dict(TrainConfig(output_dir=str(run))), "command": "x", "wall_time_s": 1.0}
+
+
+def _edited(saved: dict[str, object], edit: str) -> dict[str, object]:
+    data = json.loads(json.dumps(saved))
+    algo_config = data["algo_config"]
+    if edit == "missing":
+        del data["eval_freq"], data["shaping_weight"], algo_config["learning_rate"]
+    elif edit == "unknown":
+        data["colour"] = "red"
+        algo_config["learning_starts"] = 10  # a DQNConfig field in a PPO run
+    elif edit == "algo_config":
+        data["algo_config"] = [1, 2]
+    elif edit == "net_arch":
+        algo_config["net_arch"] = 64
+    elif edit == "noise_scales":
+        data["noise_scales"] = "1,4"
+    return data
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        ("missing", ["lacks the field(s) ['eval_freq', 'shaping_weight', 'algo_config.learning_rate']"]),
+        ("unknown", ["holds the field(s) ['colour', 'algo_config.learning_starts']", "does not have"]),
+        ("algo_config", ["algo_config is a list, not an object of hyperparameters"]),
+        ("net_arch", ["algo_config.net_arch is a number 64, not a list of layer widths"]),
+        ("noise_scales", ["noise_scales is a string '1,4', not null or a list"]),
+    ],
+)
+def test_resume_of_a_saved_run_with_a_missing_unknown_or_mistyped_field_names_it_and_the_file(
+    edit: str, expected: list[str], no_training: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A field deleted by hand is refused, not filled in with its default, before any training; the
+    run's folder is left as it was (not a byte, a file nor the folder's own timestamp changed)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(_edited(_saved_run(run), edit)))
+    before = sorted((p.name, p.read_bytes(), p.stat().st_mtime_ns) for p in run.iterdir()), run.stat().st_mtime_ns
+    message = run_main_expecting_usage_error(["--resume", "--output-dir", str(run)], capsys)
+    assert f"cannot use the saved run {run / 'config.json'}" in message
+    for part in expected:
+        assert part in message, (part, message)
+    after = sorted((p.name, p.read_bytes(), p.stat().st_mtime_ns) for p in run.iterdir()), run.stat().st_mtime_ns
+    assert after == before
+
+
+def test_resume_of_a_whole_saved_run_is_accepted(tmp_path: Path) -> None:
+    from pushenv_agents.cli import parse_args
+    from pushenv_agents.config import TrainConfig
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(_saved_run(run)))
+    config, args = parse_args(["--resume", "--output-dir", str(run)])
+    assert args.resume and config == TrainConfig(output_dir=str(run))
+
+
+def test_resume_of_a_run_saved_before_the_newer_fields_gives_them_what_it_did(tmp_path: Path) -> None:
+    """A run saved before ``near_wall_fraction``, ``shaping_target`` and PPO's ``lr_schedule`` and
+    ``activation`` existed resumes as it ran: no near-wall starts, the gap to the object, a
+    constant rate, tanh layers."""
+    from pushenv_agents.cli import parse_args
+
+    run = tmp_path / "run"
+    run.mkdir()
+    saved = _saved_run(run)
+    for name in ("near_wall_fraction", "shaping_target"):
+        del saved[name]
+    for name in ("lr_schedule", "activation"):
+        del saved["algo_config"][name]
+    (run / "config.json").write_text(json.dumps(saved))
+    config, _ = parse_args(["--resume", "--output-dir", str(run)])
+    assert (config.near_wall_fraction, config.shaping_target) == (0.0, "object")
+    assert (config.algo_config.lr_schedule, config.algo_config.activation) == ("constant", "tanh")  # type: ignore[union-attr]
+
+
 def test_resume_checks_hyperparameters_against_the_saved_algorithm(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -113,13 +113,34 @@ def test_every_command_interrupted_exits_130_in_one_line(
     assert not [p for p in tmp_path.rglob("*") if ".pushenv-tmp-" in p.name]
 
 
+SLOW_POLICY = """
+import time
+
+import numpy as np
+
+
+class Slow:
+    \"\"\"Straight ahead, 50 ms a call: the episodes outlast the test's wait, however fast the env.\"\"\"
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        time.sleep(0.05)
+        observation = np.asarray(observation)
+        return (np.full(len(observation), 6) if observation.ndim == 2 else np.asarray(6)), state
+
+
+def make(scenario):
+    return Slow()
+"""
+
+
 def test_a_real_ctrl_c_to_the_comparison_and_its_workers(tmp_path: Path) -> None:
     """SIGINT to the whole process group (as a terminal's Ctrl-C): the workers stay quiet, the
     command says once what it kept."""
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "scripts.compare", "--protocols", "random", "noisy", "--episodes", "10000"]
-    command += ["--policies", "straight", "--out", str(out), "--workers", "2", "--no-progress"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    (tmp_path / "slow_policies.py").write_text(SLOW_POLICY)
+    command = [sys.executable, "-m", "scripts.compare", "--protocols", "random", "noisy", "--episodes", "1000"]
+    command += ["--policies", "slow_policies:make", "--out", str(out), "--workers", "2", "--no-progress"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
     root = Path(__file__).resolve().parents[1]
     proc = subprocess.Popen(
         command,

@@ -449,6 +449,55 @@ def test_ppo_and_a2c_are_told_apart_by_ppos_entries(models: dict[str, Path], tmp
             load_sb3_model(models[algo], "dqn")
 
 
+class ContinuousActions(gym.Env[np.ndarray, np.ndarray]):
+    """The env's observation with a Box of actions: what SAC and TD3 need (never stepped here)."""
+
+    observation_space = pushenv.observation.observation_space()
+    action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+@pytest.mark.parametrize(("algo", "named"), [("SAC", "an SB3 SAC model"), ("TD3", "an SB3 TD3 (or DDPG) model")])
+def test_a_model_of_an_algorithm_the_agents_do_not_load_is_named_as_such(
+    algo: str, named: str, tmp_path: Path, no_unpickling: None
+) -> None:
+    """A real SB3 SAC or TD3 file (members for its actor and critic): the message says what the file
+    is, from its data's policy class (read, not unpickled), and what the agents load."""
+    import stable_baselines3
+
+    cls = getattr(stable_baselines3, algo)
+    path = tmp_path / f"{algo.lower()}.zip"
+    cls("MlpPolicy", ContinuousActions(), buffer_size=10, policy_kwargs={"net_arch": [8]}, device="cpu").save(path)
+    module = f"stable_baselines3.{algo.lower()}.policies.{algo}Policy"
+    for load in (pushenv_agents.load_agent, load_model, load_sb3_model):
+        with pytest.raises(CorruptFileError) as info:
+            load(path)
+        message = str(info.value)
+        assert message.startswith(f"{path}: {named} (its policy class {module})"), message
+        assert "the agents load only SB3's PPO, A2C and DQN models" in message and "does not write" not in message
+
+
+@pytest.mark.parametrize(
+    ("module", "name", "named"),
+    [
+        ("sb3_contrib.qrdqn.policies", "QRDQNPolicy", "an sb3-contrib QR-DQN model"),
+        ("sb3_contrib.common.maskable.policies", "MaskableActorCriticPolicy", "an sb3-contrib MaskablePPO model"),
+    ],
+)
+def test_a_model_of_an_sb3_contrib_algorithm_is_named_as_such(
+    module: str, name: str, named: str, models: dict[str, Path], tmp_path: Path, no_unpickling: None
+) -> None:
+    """SB3's own members, a policy class of sb3-contrib (not installed: the reference is only read)."""
+    reference = base64.b64encode(b"\x80\x02c" + f"{module}\n{name}\n".encode() + b".").decode()
+
+    def edit(data: dict[str, Any]) -> None:
+        data["policy_class"] = {":type:": "<class 'abc.ABCMeta'>", ":serialized:": reference, "__module__": module}
+
+    path = rewrite(models["dqn"], tmp_path / "contrib.zip", edit)
+    with pytest.raises(CorruptFileError) as info:
+        load_model(path)
+    assert str(info.value).startswith(f"{path}: {named} (its policy class {module}.{name}); the agents load only")
+
+
 def test_an_entry_of_another_algorithm_is_refused(models: dict[str, Path], tmp_path: Path) -> None:
     """Each algorithm has its own stand-ins: an A2C has no exploration schedule to rebuild."""
     from stable_baselines3.common.save_util import data_to_json
