@@ -228,7 +228,7 @@ def check_dataset_id(dataset_id: str, root: Path) -> Path:
 
 
 @contextlib.contextmanager
-def _minari_root(root: Path) -> Iterator[None]:
+def minari_root(root: Path) -> Iterator[None]:
     """``MINARI_DATASETS_PATH`` set to ``root`` for the block (Minari reads it at every call)."""
     before = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(root)
@@ -286,7 +286,7 @@ def write_dataset(
             f"{episodes[0].seed}..{episodes[-1].seed}, {successes} successful. Actions are the 20 motions "
             f"(pushenv.motions); infos: {', '.join(INFO_KEYS)} (mode: index into {list(MODE_NAMES)})."
         )
-        with _minari_root(staging), warnings.catch_warnings():
+        with minari_root(staging), warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=r"`author_email` is set to None")
             dataset = minari.create_dataset_from_buffers(
                 dataset_id,
@@ -308,7 +308,7 @@ def write_dataset(
                 )
         env.close()
         namespace = parse_dataset_id(dataset_id)[0]
-        with _minari_root(base):
+        with minari_root(base):
             if namespace is not None and namespace not in minari.namespace.list_local_namespaces():
                 minari.namespace.create_namespace(namespace)
         target.parent.mkdir(parents=True, exist_ok=True)

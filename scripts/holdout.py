@@ -32,7 +32,7 @@ from pushenv.scenarios import SCENARIOS
 
 from .backends import open_backend
 from .cli import add_run_options, nonnegative_int, output_file, positive_float, positive_int, run_main
-from .policies import check_policy_names, expand_agents, refuse_repeats
+from .policies import check_not_a_policy_file, check_policy_names, expand_agents, refuse_repeats
 
 DEFAULT_FIRST_SEED = 8_000
 DEFAULT_EPISODES = 1_000
@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     protocol = holdout_protocol(args.scenario, args.episodes, args.first_seed, args.noise_scale)
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (protocol.scenario,))
+    check_not_a_policy_file(args.json, "--json", [s.name for s in specs])
     refuse_repeats([s.label for s in specs])
     specs, aggregate = expand_agents(specs, protocol.scenario)
     refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")

@@ -31,6 +31,8 @@ from pushenv_planners.mdp import Costs
 from pushenv_planners.repush import RepushConfig, make_repush_policy
 from pushenv_planners.workspace import WorkspaceApproachPlanner, WorkspaceApproachPolicy, WorkspaceApproachProblem
 
+from .cli import output_dir, run_main
+
 ROWS = ("repush", "fixed-20", "fixed-10", "push-only")  # Table 2's order, push-only added
 OBJECT_FRAME_ROWS = tuple(f"{name}-object-frame" for name in ROWS)  # for reference: the approach in the object's frame
 PAPER = {  # Table 2: successes of 21, printed rate, mean steps
@@ -239,11 +241,14 @@ def markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("docs/results"))
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m scripts.paper_table2", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=output_dir, default=Path("docs/results"), help="default: %(default)s")
     parser.add_argument("--skip-ablations", action="store_true")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
     doc: dict[str, Any] = {"command": COMMAND, "paper_table2": PAPER, "targets": TARGETS}
     doc["object_frame"] = {}
@@ -264,7 +269,11 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_json(args.out / "paper-table2.json", doc)
     atomic_write_text(args.out / "paper-table2.md", markdown(doc))
     print(f"wrote {args.out / 'paper-table2.md'} in {doc['seconds']:.0f} s")
-    return 0
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_main(build_parser(), run, argv, kept="nothing written (the JSON and the table are written at the end)")
 
 
 if __name__ == "__main__":

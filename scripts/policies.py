@@ -24,6 +24,7 @@ __all__ = [
     "agents_installed",
     "build_policy",
     "build_unlisted",
+    "check_not_a_policy_file",
     "check_policy_names",
     "default_policies",
     "expand_agents",
@@ -105,6 +106,17 @@ def build_unlisted(
             for member in expand_agents([request], scenario, models_dir)[0]:
                 if policies.check(member.name, scenario, models_dir) is None:
                     get_policy(member, scenario, build=build)
+
+
+def check_not_a_policy_file(output: Path | None, flag: str, names: Sequence[str]) -> None:
+    """ValueError if the file a command would write (``flag``) is one of the policies' model files
+    (``--json my_ppo.zip``): the results would replace the model they were measured on."""
+    if output is None:
+        return
+    target = Path(output).resolve()
+    for name in names:
+        if Path(name).resolve() == target:
+            raise ValueError(f"{flag} {str(output)!r} is the model file of policy {name!r}; write elsewhere")
 
 
 def file_stem(label: str) -> str:

@@ -9,7 +9,10 @@
    ``pushenv/<scenario>/<demonstrator>-bc-v0`` under ``<out>/datasets`` (``scripts.demos``). On a
    noisy scenario episode i runs at ``--noise-levels`` (default 1 2 3 4) times its noise, with
    the demonstrator built for that level: the range of the noise-trained PPO and DQN. If the
-   dataset is there already (a run again), it is read back instead of generated.
+   dataset is there already (a run again into the same ``--out``), it is read back instead of
+   generated; a folder that holds another dataset's run, or a damaged one, is refused by name.
+   The demonstrator is one policy (``ppo@0``, not every seed) and its seeds stay below the
+   evaluation protocols'.
 2. **Behaviour cloning** per seed (``pushenv_agents.bc.fit``) on the demonstrator's successful
    episodes, read from the dataset through Minari: ``<out>/seed<k>/best_model.zip`` (a PPO file)
    and ``config.json`` (the fit's record, the demonstrations' size and cost).
@@ -31,11 +34,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from pushenv.evaluation.policies import parse_policy
+from pushenv.evaluation.protocols import EVAL_SEED_FLOOR
 from pushenv.io import atomic_group, atomic_path, atomic_write_json, load_json
 from pushenv.scenarios import SCENARIOS
 
 from .cli import nonnegative_int, output_dir, positive_float, positive_int, run_main, seed_int
-from .demos import collect, import_minari, level_noise, write_dataset
+from .demos import collect, import_minari, level_noise, minari_root, write_dataset
+from .policies import file_stem, runs_per_seed
 
 DEFAULT_EPISODES = 1_000
 DEFAULT_FIRST_SEED = 1_000
@@ -72,19 +78,72 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def demonstrations(args: argparse.Namespace, out: Path) -> tuple[str, dict[str, Any]]:
-    """The dataset id and the demonstrations' record (``<out>/demos.json``), generating them if
-    the dataset is not there."""
+RECORD_KEYS: dict[str, type | tuple[type, ...]] = {  # what demos.json holds, checked where it is read back
+    "dataset_id": str, "demonstrator": str, "episodes": int, "first_seed": int, "env_steps": int,
+    "successful_episodes": int, "wall_time_s": (int, float),
+}  # fmt: skip
+
+
+def noise_levels(args: argparse.Namespace) -> list[float] | None:
+    """The noise levels of the demonstrations (a noisy scenario's default: ``NOISY_LEVELS``);
+    ValueError for levels asked of a scenario without noise."""
     levels = args.noise_levels
     if levels is None and SCENARIOS[args.scenario].noise.enabled:
         levels = list(NOISY_LEVELS)
     if levels is not None:
         level_noise(args.scenario, levels[0])
-    dataset_id = f"pushenv/{args.scenario}/{args.demonstrator}-bc-v0"
+    return levels
+
+
+def check_demonstrations(args: argparse.Namespace) -> str:
+    """The dataset id of the demonstrations, every input checked before any episode runs: a
+    demonstrator of one model (``ppo@0``, not every seed), seeds below the protocols' (and within
+    HDF5's int64), an id Minari takes. ValueError otherwise."""
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    request = parse_policy(args.demonstrator)
+    if runs_per_seed(request.name) and "@" not in request.name:
+        raise ValueError(f"--demonstrator {request.name!r} names every training seed; give one, e.g. {request.name}@0")
+    last = args.first_seed + args.episodes - 1
+    if last >= EVAL_SEED_FLOOR:
+        raise ValueError(
+            f"--first-seed/--episodes: the demonstrations' seeds {args.first_seed}..{last} must stay below "
+            f"{EVAL_SEED_FLOOR}, where the evaluation protocols' seeds begin"
+        )
+    noise_levels(args)
+    dataset_id = f"pushenv/{args.scenario}/{file_stem(request.label)}-bc-v0"
+    try:
+        parse_dataset_id(dataset_id)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"--demonstrator {args.demonstrator!r} gives no dataset id Minari takes: {exc}") from None
+    return dataset_id
+
+
+def read_record(record_path: Path, dataset_id: str) -> dict[str, Any]:
+    """The demonstrations' record of a run folder; ValueError naming the file if it is not one, or
+    if it records another dataset (the folder holds another scenario's or demonstrator's run)."""
+    try:
+        record = load_json(record_path)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{record_path}: unreadable ({exc}); remove it and the datasets to regenerate") from None
+    bad = [k for k, kind in RECORD_KEYS.items() if not isinstance(record, dict) or not isinstance(record.get(k), kind)]
+    if bad:
+        raise ValueError(f"{record_path}: not a demonstrations record (no valid {bad}); remove it to regenerate")
+    if record["dataset_id"] != dataset_id:
+        raise ValueError(
+            f"{record_path.parent} holds the run of {record['dataset_id']!r}, not {dataset_id!r}; give another --out"
+        )
+    return {k: v for k, v in record.items() if k != "root"}  # where it was written: not part of the record
+
+
+def demonstrations(args: argparse.Namespace, out: Path, dataset_id: str) -> dict[str, Any]:
+    """The demonstrations' record (``<out>/demos.json``), generating the dataset ``dataset_id``
+    under ``<out>/datasets`` if it is not there, else checking that it holds what is asked."""
+    levels = noise_levels(args)
     root = out / "datasets"
     record_path = out / "demos.json"
-    if (root / dataset_id).exists() and record_path.exists():
-        record = load_json(record_path)
+    if record_path.exists():
+        record = read_record(record_path, dataset_id)
         asked = {"demonstrator": args.demonstrator, "episodes": args.episodes, "first_seed": args.first_seed,
                  "noise_levels": levels}  # fmt: skip
         if {k: record.get(k) for k in asked} != asked:
@@ -92,8 +151,10 @@ def demonstrations(args: argparse.Namespace, out: Path) -> tuple[str, dict[str, 
                 f"{root / dataset_id} holds other demonstrations ({ {k: record.get(k) for k in asked} }); "
                 f"give another --out or the same options ({asked})"
             )
+        if not (root / dataset_id).exists():
+            raise ValueError(f"{record_path} records {root / dataset_id}, which is gone; remove {record_path}")
         print(f"demonstrations: {dataset_id} read back from {root}", file=sys.stderr)
-        return dataset_id, record
+        return record
     if (root / dataset_id).exists():
         raise ValueError(f"{root / dataset_id} exists without {record_path}; remove it or give another --out")
     started = time.monotonic()
@@ -101,7 +162,6 @@ def demonstrations(args: argparse.Namespace, out: Path) -> tuple[str, dict[str, 
     write_dataset(episodes, dataset_id, args.scenario, args.demonstrator, root)
     record = {
         "dataset_id": dataset_id,
-        "root": str(root),
         "demonstrator": args.demonstrator,
         "episodes": args.episodes,
         "first_seed": args.first_seed,
@@ -111,28 +171,27 @@ def demonstrations(args: argparse.Namespace, out: Path) -> tuple[str, dict[str, 
         "wall_time_s": time.monotonic() - started,
     }
     atomic_write_json(record_path, record)
-    return dataset_id, record
+    return record
 
 
-def load_successful(dataset_id: str, root: Path) -> list[tuple[Any, Any]]:
-    """(observations acted in (T, 10), actions (T,)) of every successful episode of the dataset, via Minari."""
-    import os
-
+def load_successful(dataset_id: str, root: Path, expected_episodes: int) -> list[tuple[Any, Any]]:
+    """(observations acted in (T, 10), actions (T,)) of every successful episode of the dataset
+    under ``root``, via Minari; ValueError naming the folder if Minari cannot read it or it holds
+    another number of episodes than its record says."""
     minari = import_minari()
-    before = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    folder = root / dataset_id
     try:
-        dataset = minari.load_dataset(dataset_id)
-        return [
-            (episode.observations[:-1], episode.actions)
-            for episode in dataset.iterate_episodes()
-            if bool(episode.infos["is_success"][-1])
-        ]
-    finally:
-        if before is None:
-            os.environ.pop("MINARI_DATASETS_PATH", None)
-        else:
-            os.environ["MINARI_DATASETS_PATH"] = before
+        with minari_root(root):
+            dataset = minari.load_dataset(dataset_id)
+            if dataset.total_episodes != expected_episodes:
+                raise ValueError(f"{dataset.total_episodes} episodes, its record says {expected_episodes}")
+            return [
+                (episode.observations[:-1], episode.actions)
+                for episode in dataset.iterate_episodes()
+                if bool(episode.infos["is_success"][-1])
+            ]
+    except (OSError, ValueError, KeyError) as exc:  # a truncated HDF5 file, a missing part, a mismatch
+        raise ValueError(f"{folder}: not a readable dataset ({exc}); remove it and demos.json to regenerate") from None
 
 
 def run(args: argparse.Namespace) -> list[Path]:
@@ -146,11 +205,12 @@ def run(args: argparse.Namespace) -> list[Path]:
 
     if len(set(args.seeds)) != len(args.seeds):
         raise ValueError(f"--seeds repeats a seed: {args.seeds}")
-    check_policy_names([args.demonstrator], (args.scenario,))
+    check_policy_names([parse_policy(args.demonstrator).name], (args.scenario,))
     try:
         import_minari()
     except ImportError as exc:
         raise ValueError(str(exc)) from None
+    dataset_id = check_demonstrations(args)
     configs = [
         BCConfig(args.scenario, seed, args.epochs, args.batch_size, args.learning_rate) for seed in args.seeds
     ]
@@ -158,8 +218,8 @@ def run(args: argparse.Namespace) -> list[Path]:
     out = args.out or Path("runs") / f"bc-{args.scenario}"
     given = getattr(args, "argv", None)
     command = shlex.join(["python", "-m", "scripts.train_bc", *(sys.argv[1:] if given is None else given)])
-    dataset_id, demos = demonstrations(args, out)
-    data = load_successful(dataset_id, Path(demos["root"]))
+    demos = demonstrations(args, out, dataset_id)
+    data = load_successful(dataset_id, out / "datasets", demos["episodes"])
     runs = []
     for config in configs:
         model, record = fit(data, config, progress=not args.no_progress)
@@ -173,7 +233,7 @@ def run(args: argparse.Namespace) -> list[Path]:
                 "scenario": args.scenario,
                 "seed": config.seed,
                 "bc": config.to_dict(),
-                "demonstrations": {k: v for k, v in demos.items() if k != "root"},
+                "demonstrations": demos,
                 "demo_episodes_used": len(data),
                 "env_steps": demos["env_steps"],
                 "fit": record,

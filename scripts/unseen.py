@@ -46,7 +46,7 @@ from pushenv.scenarios import SCENARIOS
 
 from .cli import nonnegative_int, output_file, positive_float, positive_int, run_main
 from .demos import ENV_ID, env_kwargs, level_noise
-from .policies import check_policy_names, expand_agents, refuse_repeats
+from .policies import check_not_a_policy_file, check_policy_names, expand_agents, refuse_repeats
 
 FIRST_UNSEEN = 30_000  # above every seed the project uses (the protocols' end at 29_999)
 DEFAULT_EPISODES = 300
@@ -185,6 +185,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     noise = level_noise(args.scenario, args.noise_scale, "--noise-scale")
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (args.scenario,))
+    for flag, output in (("--json", args.json), ("--figure", args.figure)):
+        check_not_a_policy_file(output, flag, [s.name for s in specs])
     refuse_repeats([s.label for s in specs])
     specs, expanded = expand_agents(specs, args.scenario)
     refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")

@@ -125,3 +125,59 @@ def test_bc_is_a_row_of_the_comparison_across_its_seeds(trained: Path, capsys) -
     assert agg["seeds"] == [0, 1] and agg["success_rate"]["per_seed"] == [s["success_rate"] for s in doc["summary"][:2]]
     assert "| bc (2 seeds) | 2 x 5 | " in (out / "paper-small.md").read_text()
     assert "| bc (2 seeds) |" in capsys.readouterr().out
+
+
+RERUN = ["--scenario", "paper", "--seeds", "0", "--demonstrator", DEMONSTRATOR, "--episodes", "20", "--first-seed", "0"]
+RERUN += ["--epochs", "1", "--batch-size", "16", "--no-ship", "--no-progress"]
+
+
+def _copy_of_the_run(trained: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(trained / "out", copy)
+    return copy
+
+
+def test_a_run_again_reads_its_own_folders_demonstrations(trained: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A copied run folder whose record names where it was first written reads the copy's dataset."""
+    from pushenv.io import atomic_write_json
+
+    copy = _copy_of_the_run(trained, tmp_path)
+    record = load_json(copy / "demos.json")
+    atomic_write_json(copy / "demos.json", {**record, "root": str(tmp_path / "gone" / "datasets")})
+    assert train_bc.main([*RERUN, "--out", str(copy)]) == 0
+    assert f"read back from {copy / 'datasets'}" in capsys.readouterr().err
+    config = load_json(copy / "seed0" / "config.json")
+    assert config["demo_episodes_used"] == record["successful_episodes"] and "root" not in config["demonstrations"]
+    assert not (tmp_path / "gone").exists()
+
+
+def test_a_run_folder_of_another_dataset_or_a_damaged_one_is_refused(trained: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    copy = _copy_of_the_run(trained, tmp_path)
+    other = ["--scenario", "random", *RERUN[2:]]
+    assert train_bc.main([*other, "--out", str(copy)]) == 2  # another scenario's run into the same folder
+    assert f"holds the run of 'pushenv/paper/{DEMONSTRATOR}-bc-v0'" in capsys.readouterr().err
+    record = load_json(copy / "demos.json")
+    (copy / "demos.json").write_text("[1, 2]")
+    assert train_bc.main([*RERUN, "--out", str(copy)]) == 2
+    assert "demos.json: not a demonstrations record" in capsys.readouterr().err
+    (copy / "demos.json").write_text(__import__("json").dumps(record))
+    data = next((copy / "datasets").rglob("main_data.hdf5"))
+    data.write_bytes(data.read_bytes()[:2000])  # truncated
+    assert train_bc.main([*RERUN, "--out", str(copy)]) == 2
+    assert "not a readable dataset" in capsys.readouterr().err
+    model = Path("seed0") / "best_model.zip"
+    assert (copy / model).read_bytes() == (trained / "out" / model).read_bytes()  # nothing trained on it
+
+
+def test_bad_demonstrations_are_refused_before_any_episode(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    base = ["--scenario", "paper", "--seeds", "0", "--episodes", "3", "--out", str(tmp_path / "o"), "--no-ship"]
+    assert train_bc.main([*base, "--demonstrator", "ppo"]) == 2
+    assert "--demonstrator 'ppo' names every training seed; give one, e.g. ppo@0" in capsys.readouterr().err
+    assert train_bc.main([*base, "--first-seed", "9998"]) == 2
+    assert "must stay below 10000" in capsys.readouterr().err
+    assert train_bc.check_demonstrations(train_bc.build_parser().parse_args([*base, "--demonstrator", "ppo@0"])) == (
+        "pushenv/paper/ppo_0-bc-v0"
+    )
+    assert not (tmp_path / "o").exists()

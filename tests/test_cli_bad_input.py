@@ -99,6 +99,8 @@ def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):
         ("train_bc", ["--scenario", "paper", "--seeds", "0", "--out", "{file}/sub"], "--out"),
         ("unseen", ["straight", "--scenario", "paper", "--episodes", "0"], "--episodes"),
         ("costs", ["--out", "{file}/sub"], "--out"),
+        ("paper_table2", ["--out", "{file}/sub"], "--out"),
+        ("paper_table2", ["--out", ""], "--out"),
     ],
 )
 def test_every_bad_flag_of_every_command_is_an_argparse_error_naming_it(tmp_path, capsys, module, argv, flag):

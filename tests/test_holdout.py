@@ -75,3 +75,23 @@ def test_holdout_runs_an_agent_name_on_every_shipped_seed(tmp_path, monkeypatch,
     assert set(record["aggregates"]["ppo"]["runs"]) == set(record["runs"])
     assert main(["ppo", "ppo@0", "--scenario", "random", "--episodes", "1"]) == 2
     assert "repeats a policy once the agents' seeds are listed: ['ppo@0']" in capsys.readouterr().err
+
+
+def test_a_results_file_over_a_policys_model_file_is_refused(tmp_path, capsys) -> None:
+    """``--json my.zip`` of a command that evaluates ``my.zip`` would replace the model by its results."""
+    pytest.importorskip("stable_baselines3")
+    import shutil
+
+    import pushenv_agents
+    from scripts import unseen
+
+    model = tmp_path / "m.zip"
+    shutil.copyfile(pushenv_agents.shipped_model_path("ppo", "paper", 0), model)
+    before = model.read_bytes()
+    argv = [str(model), "--scenario", "paper", "--episodes", "2", "--no-progress"]
+    assert main([*argv, "--workers", "1", "--json", str(model)]) == 2
+    assert "--json" in capsys.readouterr().err
+    assert unseen.main([*argv, "--json", str(tmp_path / "." / "m.zip")]) == 2
+    assert unseen.main([*argv, "--figure", str(model)]) == 2
+    assert "is the model file of policy" in capsys.readouterr().err
+    assert model.read_bytes() == before

@@ -91,6 +91,7 @@ def test_compare_interrupted_in_a_later_protocol_keeps_the_earlier_ones_report(
         ("scripts.train_bc", "demonstrations", ["--scenario", "paper", "--seeds", "0", "--out", "{tmp}/bc"]),
         ("scripts.unseen", "play", ["straight", "--scenario", "paper", "--episodes", "2"]),
         ("scripts.costs", "agent_costs", ["--scenario", "paper", "--out", "{tmp}/costs"]),
+        ("scripts.paper_table2", "run_rows", ["--out", "{tmp}/table2"]),
     ],
 )  # fmt: skip
 def test_every_command_interrupted_exits_130_in_one_line(
