@@ -13,7 +13,7 @@ package's ``agents/models/``, then the user's model folder, or one ``models_dir`
 instead): ``load_agent("ppo", "random", seed=3)``; without ``seed`` the lowest seed there is.
 ``available_seeds(algo, scenario)`` lists them. The ``noisy`` scenario has models of its own,
 trained under noise. Training: ``pushenv-train --help``, a sweep of seeds
-``pushenv-sweep`` and ``pushenv-ship-sweep``; BC ``python -m scripts.train_bc``
+``pushenv-sweep`` and ``pushenv-ship-sweep``; BC ``pushenv-train-bc``
 (docs/agents.md).
 
 Importing this package loads neither torch nor stable-baselines3; loading a model does.

@@ -15,7 +15,15 @@ from typing import Any
 import pushenv
 from pushenv.io import load_json
 from pushenv.world import SHAPING_TARGETS
-from pushenv_agents.config import ALGO_CONFIGS, ALGOS, MAX_SEED, TrainConfig, config_from_dict
+from pushenv_agents.config import (
+    ALGO_CONFIGS,
+    ALGOS,
+    MAX_SEED,
+    RECIPE_N_ENVS,
+    RECIPE_TIMESTEPS,
+    TrainConfig,
+    config_from_dict,
+)
 from pushenv_agents.ship import check_ship_name
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
@@ -183,20 +191,28 @@ RESUME_HELP = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The options of ``python -m scripts.train`` (defaults: ``TrainConfig``'s)."""
+    """The options of ``pushenv-train`` (defaults: ``TrainConfig``'s)."""
     defaults = TrainConfig()
     parser = argparse.ArgumentParser(
         prog="pushenv-train",
         description="Train a PPO or DQN agent on pushenv. Hyperparameters: --hp name=value "
-        "(names of agents.config.PPOConfig / DQNConfig, e.g. --hp learning_rate=1e-3 --hp net_arch=64,64). "
+        "(names of pushenv_agents.config.PPOConfig / DQNConfig, e.g. --hp learning_rate=1e-3 --hp net_arch=64,64). "
         "Bad input is refused (exit code 2) before training starts.",
     )
     parser.add_argument("--algo", choices=ALGOS, default=defaults.algo)
     parser.add_argument("--scenario", choices=sorted(pushenv.SCENARIOS), default=defaults.scenario)
     parser.add_argument(
-        "--total-timesteps", type=int, default=None, help="env steps in all (default: the recipe's, RECIPE_TIMESTEPS)"
+        "--total-timesteps",
+        type=int,
+        default=None,
+        help=f"env steps in all (default: the recipe's, {_per_algo_and_scenario(RECIPE_TIMESTEPS)})",
     )
-    parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: RECIPE_N_ENVS)")
+    parser.add_argument(
+        "--n-envs",
+        type=int,
+        default=None,
+        help="parallel training envs (default: " + ", ".join(f"{a} {n}" for a, n in RECIPE_N_ENVS.items()) + ")",
+    )
     parser.add_argument(
         "--vec-env",
         choices=("native", "dummy"),
@@ -248,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--ship-as",
         default=None,
         metavar="NAME",
-        help="copy the best model to NAME.zip in the user's model folder (agents.paths.user_models_dir(): "
+        help="copy the best model to NAME.zip in the user's model folder (pushenv_agents.user_models_dir(): "
         "$XDG_DATA_HOME/pushenv/models on Linux), where load_agent finds it by NAME "
         "(NAME: lowercase letters, digits, '_', '.', '-')",
     )
@@ -256,6 +272,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-progress", "--no-progress-bar", dest="no_progress_bar", action="store_true", help="no progress bar"
     )
     return parser
+
+
+def _per_algo_and_scenario(values: dict[tuple[str, str], int]) -> str:
+    """``{("ppo", "random"): 800_000, ..}`` as "ppo random 800,000, ..." for a help text."""
+    return ", ".join(f"{algo} {scenario} {n:,}" for (algo, scenario), n in values.items())
 
 
 def _check_writable(folder: Path) -> None:

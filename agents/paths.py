@@ -85,8 +85,8 @@ def train_command(algo: str, scenario: str, seed: int) -> str:
     """The command that trains and ships ``algo``'s model of ``seed`` for ``scenario`` into the user's folder."""
     stem = model_stem(algo, scenario, seed)
     if algo == "bc":
-        return f"python -m scripts.train_bc --scenario {MODEL_SCENARIO[scenario]} --seeds {seed}"
-    return f"python -m scripts.train --algo {algo} --scenario {MODEL_SCENARIO[scenario]} --seed {seed} --ship-as {stem}"
+        return f"pushenv-train-bc --scenario {MODEL_SCENARIO[scenario]} --seeds {seed}"
+    return f"pushenv-train --algo {algo} --scenario {MODEL_SCENARIO[scenario]} --seed {seed} --ship-as {stem}"
 
 
 def available_seeds(algo: str, scenario: str, models_dir: ModelsDir = None) -> list[int]:

@@ -199,7 +199,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    command = "python -m scripts.train " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    command = "pushenv-train " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     try:
         out = train(config, resume=args.resume, command=command, progress_bar=not args.no_progress_bar)
     except FeatureFormatError as exc:

@@ -42,7 +42,7 @@ PLANNER = "repush-best"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m scripts.costs", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="pushenv-costs", description=__doc__.split("\n")[0])
     parser.add_argument("--scenario", default="random", choices=sorted(SCENARIOS))
     parser.add_argument("--out", type=output_dir, default=Path("docs/results"))
     parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES)

@@ -58,7 +58,7 @@ from .policies import check_policy_names, file_stem, runs_per_seed
 DEMOS_EXTRA = 'pip install "pushenv[demos]"'
 ENV_ID = "pushenv/Push-v0"
 AUTHOR = "the pushenv developers"
-CODE = "pushenv_scripts.demos (python -m scripts.demos)"
+CODE = "pushenv_scripts.demos (pushenv-demos)"
 MAX_DEMO_EPISODES = 1_000_000
 INFO_KEYS = ("is_success", "mode", "contact", "n_repush", "robot", "object", "goal", "noise_scale")
 

@@ -27,6 +27,7 @@ from pushenv.io import atomic_path
 from pushenv.render import BACKGROUND, GOAL, HEADING, MODE_COLOURS, OBJECT, OUTSIDE
 
 from .cli import interruptible, output_file
+from .launch import working_folder_first
 from .policies import build_policy, check_policy_names
 
 DEFAULT_FPS = 10.0  # the env's metadata["render_fps"]
@@ -152,6 +153,7 @@ def write_gif(frames: list[np.ndarray], out: Path, fps: float = DEFAULT_FPS, sca
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    working_folder_first()  # a module:attr policy may live in the working folder, as for the other commands
     spec, protocol = check_args(parser, args)
     try:
         policy = build_policy(spec, protocol.scenario, protocol.noise)

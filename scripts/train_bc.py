@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     defaults = BCConfig()
     parser = argparse.ArgumentParser(
-        prog="python -m scripts.train_bc",
+        prog="pushenv-train-bc",
         description="Demonstrations of a planner as a Minari dataset, then one behaviour-cloning agent per seed.",
     )
     parser.add_argument("--scenario", required=True, choices=sorted(SCENARIOS))
@@ -217,7 +217,7 @@ def run(args: argparse.Namespace) -> list[Path]:
     torch.set_num_threads(1)
     out = args.out or Path("runs") / f"bc-{args.scenario}"
     given = getattr(args, "argv", None)
-    command = shlex.join(["python", "-m", "scripts.train_bc", *(sys.argv[1:] if given is None else given)])
+    command = shlex.join(["pushenv-train-bc", *(sys.argv[1:] if given is None else given)])
     demos = demonstrations(args, out, dataset_id)
     data = load_successful(dataset_id, out / "datasets", demos["episodes"])
     runs = []

@@ -352,7 +352,7 @@ def test_shipped_model_cards_name_their_command() -> None:
 def test_missing_shipped_model_names_the_training_command(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setattr(pushenv_agents.paths, "SHIPPED_MODELS_DIR", tmp_path / "shipped")
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
-    with pytest.raises(FileNotFoundError, match="python -m scripts.train --algo dqn --scenario random --seed 0"):
+    with pytest.raises(FileNotFoundError, match="pushenv-train --algo dqn --scenario random --seed 0"):
         pushenv_agents.load_agent("dqn", "random")
     with pytest.raises(FileNotFoundError, match="--scenario noisy --seed 2 --ship-as dqn-noisy-seed2"):
         pushenv_agents.load_agent("dqn", "noisy", seed=2)  # the noisy scenario's agents are trained under noise

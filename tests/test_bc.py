@@ -91,7 +91,7 @@ def test_bc_ships_as_plain_ppo_files_with_cards(trained: Path) -> None:
         assert demos["episodes"] == 20 and demos["demonstrator"] == DEMONSTRATOR
         assert card["config"]["env_steps"] == demos["env_steps"] > 0
         assert card["training_wall_time_s"] > 0 and card["config"]["budget_wall_time_s"] > card["training_wall_time_s"]
-        assert card["command"].startswith("python -m scripts.train_bc ")
+        assert card["command"].startswith("pushenv-train-bc ")
         plain, checked = PPO.load(path, device="cpu"), load_model(path)
         obs = gym.make("pushenv/Push-v0", scenario="paper").reset(seed=3)[0]
         assert plain.predict(obs, deterministic=True)[0] == checked.predict(obs, deterministic=True)[0]
@@ -110,8 +110,8 @@ def test_a_missing_bc_model_names_its_command(tmp_path: Path) -> None:
     from pushenv import policies
 
     why = policies.check("bc", "random", tmp_path)
-    assert why is not None and "python -m scripts.train_bc --scenario random --seeds 0" in why
-    with pytest.raises(FileNotFoundError, match="train it with python -m scripts.train_bc --scenario noisy --seeds 2"):
+    assert why is not None and "pushenv-train-bc --scenario random --seeds 0" in why
+    with pytest.raises(FileNotFoundError, match="train it with pushenv-train-bc --scenario noisy --seeds 2"):
         pushenv_agents.load_agent("bc", "noisy", seed=2, models_dir=tmp_path)
 
 

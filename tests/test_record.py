@@ -106,3 +106,17 @@ def test_bad_options_name_the_flag_before_any_work(change, flag, tmp_path, capsy
     assert exc.value.code == 2
     assert f"argument {flag}" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
+
+
+def test_a_policy_of_ones_own_in_the_working_folder(tmp_path, monkeypatch):
+    """``--policy my_policies:make`` imports from the working folder, as the other commands do."""
+    import sys
+
+    (tmp_path / "my_own_policies.py").write_text(
+        "from pushenv.policies import StraightPolicy\n\n\ndef make(scenario):\n    return StraightPolicy()\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    argv = ["--policy", "my_own_policies:make", "--protocol", "paper-small", "--episode", "0", "--out", "own.gif"]
+    assert rec.main([*argv, "--max-steps", "3"]) == 0
+    assert (tmp_path / "own.gif").read_bytes()[:6] == b"GIF89a"

@@ -195,6 +195,12 @@ def results_document(
     return document
 
 
+def _described(document: Mapping[str, Any]) -> str:
+    """A protocol's description with its number of episodes, unless the description says it already."""
+    count = f"{document['episodes']} episodes"
+    return document["description"] if count in document["description"] else f"{document['description']} ({count})"
+
+
 def table_rows(document: Mapping[str, Any]) -> list[Mapping[str, Any]]:
     """The document's table rows in order: each summary of a single run, and in place of an
     agent's seed runs (at its first) its across-seed record (a dict with ``"runs"``)."""
@@ -222,7 +228,7 @@ def markdown_table(document: Mapping[str, Any], pairwise: bool = True) -> str:
     """The Markdown report of one protocol (``scripts.compare`` writes it whole and prints it
     without the ``pairwise`` McNemar matrix)."""
     lines = [
-        f"### `{document['protocol']}`: {document['description']} ({document['episodes']} episodes)",
+        f"### `{document['protocol']}`: {_described(document)}",
         "",
         "| policy | episodes | successes | success rate [95 % Wilson] | mean steps, successes | "
         "steps / bound, successes | mean steps, all episodes | mean re-pushes | left workspace | step limit |",
@@ -427,7 +433,7 @@ def threshold_sweep_table(documents: Sequence[Mapping[str, Any]]) -> str:
     for d in documents:
         ref = d["reference"]
         lines += [
-            f"### `{d['protocol']}`: {d['description']} ({d['episodes']} episodes), against `{ref}`",
+            f"### `{d['protocol']}`: {_described(d)}, against `{ref}`",
             "",
             "| policy | phi_a [deg] | successes | success rate [95 % Wilson] | mean steps, successes | "
             f"mean return | solved only by it / only by `{ref}`, McNemar p | "
