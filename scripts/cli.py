@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from pushenv.evaluation.protocols import DEFAULT_EPISODES, MAX_EPISODES, SEEDED, Protocol, get_protocol
-from pushenv.evaluation.runner import default_workers
+from pushenv.evaluation.runner import WorkerDied, default_workers
 
 from .backends import add_backend_options
 from .launch import working_folder_first
@@ -235,7 +235,8 @@ def run_main(
     kept: str = RESULTS_KEPT,
 ) -> int:
     """Parse ``argv`` and run; bad input (ValueError) is one line on stderr and exit code 2;
-    Ctrl-C is one line saying what was ``kept`` and exit code 130; a closed stdout pipe ends the
+    Ctrl-C is one line saying what was ``kept`` and exit code 130; a worker process that died is
+    one line and exit code 1; a closed stdout pipe ends the
     command quietly (``closed_pipe``).
 
     The working folder goes first on ``sys.path``, as ``python -m`` puts it, so that a policy
@@ -254,6 +255,9 @@ def run_main(
         return report_interrupt(kept)
     except BrokenPipeError:
         return closed_pipe()
+    except WorkerDied as exc:  # a worker process killed (the out-of-memory killer) or exited
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

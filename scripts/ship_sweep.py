@@ -4,14 +4,16 @@
     python -m scripts.ship_sweep runs/sweep --into agents/models    # how the project ships its own
     python -m scripts.compare --policies ppo repush-best --agent-models DIR   # then compare them
 
-Every finished trial of ``SWEEP_DIR`` (``scripts.sweep``: its ``eval.json`` is there) becomes
+Every finished trial of ``SWEEP_DIR`` (its ``eval.json`` is valid as ``scripts.sweep`` judges it,
+``scripts.trial.eval_is_valid``: a trial the sweep would run again is unfinished) becomes
 ``<into>/<algo>-<scenario>-seed<k>.zip`` with its JSON card beside it (``pushenv_agents.ship.ship``:
 the trial's best model and its training record, the sweep's command), the name ``load_agent(algo, scenario,
 seed=k)`` and the policy names ``ppo``/``ppo@k`` look for. Unfinished trials are listed and left
-out. Refused, before anything is written: a folder that holds no ``sweep.json``, a sweep
-in which two trials (the same algorithm, scenario and seed with other hyperparameters) would
-get the same name, a trial id that is not one folder name, and a finished trial whose model
-does not load or whose training record makes no card. Models and cards are checked, then
+out. Refused, before anything is written: a folder that holds no ``sweep.json`` (or one whose
+grid names no protocols, or whose command is no list of strings), a sweep in which two trials
+(the same algorithm, scenario and seed with other hyperparameters) would get the same name, a
+trial id that is not one folder name, and a finished trial whose model does not load or whose
+training record makes no card. Models and cards are checked, then
 replace the old ones together.
 """
 
@@ -29,6 +31,7 @@ from pushenv_agents.paths import user_models_dir
 from pushenv_agents.ship import stage_ship
 
 from .cli import input_dir, interruptible, output_dir
+from .trial import eval_is_valid
 
 __all__ = ["build_parser", "main", "model_names", "ship_sweep"]
 
@@ -48,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=output_dir,
         default=None,
         metavar="DIR",
-        help="model folder (default: the user's, agents.paths.user_models_dir(); the project's: agents/models)",
+        help="model folder (default: the user's, pushenv_agents.user_models_dir(); in a checkout the project's is "
+        "agents/models)",
     )
     return parser
 
@@ -99,9 +103,8 @@ def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[
     and for a finished trial that fails a check, naming it."""
     names = model_names(sweep)
     into = user_models_dir() if into is None else into
-    argv = load_json(sweep / SWEEP_FILE).get("command") or []
-    command = "python -m scripts.sweep " + shlex.join(map(str, argv[1:])) if argv else None  # argv[0]: the module
-    finished = {t: n for t, n in names.items() if (sweep / t / "eval.json").is_file()}
+    command, protocols = _command_and_protocols(sweep / SWEEP_FILE)
+    finished = {t: n for t, n in names.items() if eval_is_valid(sweep / t / "eval.json", t, protocols)}
     for trial_id, name in finished.items():
         try:
             config = load_json(sweep / trial_id / "config.json")
@@ -118,6 +121,22 @@ def ship_sweep(sweep: Path, into: Path | None = None) -> tuple[list[Path], list[
             except ValueError as exc:
                 raise ValueError(f"trial {trial_id}: {exc}; nothing shipped") from None
     return shipped, [t for t in names if t not in finished]
+
+
+def _command_and_protocols(path: Path) -> tuple[str | None, tuple[str, ...]]:
+    """The sweep's command for the cards (None if it recorded none) and the protocols its trials
+    were evaluated on, from ``sweep.json`` at ``path`` (read by ``model_names`` already);
+    ValueError naming the file if either is of another kind."""
+    document = load_json(path)
+    argv = document.get("command") or []
+    if not isinstance(argv, list) or not all(isinstance(a, str) for a in argv):
+        raise ValueError(f"{path}: not a sweep record (its command is no list of strings)")
+    grid = document.get("grid")
+    protocols = grid.get("protocols") if isinstance(grid, dict) else None
+    if not isinstance(protocols, list) or not protocols or not all(isinstance(p, str) for p in protocols):
+        raise ValueError(f"{path}: not a sweep record (its grid names no protocols)")
+    command = "pushenv-sweep " + shlex.join(argv[1:]) if argv else None  # argv[0]: the module
+    return command, tuple(protocols)
 
 
 @interruptible("nothing shipped: the model folder is as it was (models and cards replace the old ones together, last)")

@@ -2,6 +2,9 @@
 
     python -m scripts.soak [--steps 1000000] [--vector-steps 1000000] [--num-envs 64] [--seed 0] [--json PATH]
 
+``--steps`` is at least 1 (the single env is always soaked); ``--vector-steps 0`` skips the vector
+env; ``--num-envs`` is at most ``MAX_NUM_ENVS``.
+
 Episodes cycle through every scenario (``paper``, ``random``, ``noisy``); actions are random
 motions of one of three kinds per episode: uniform; "sticky" (the previous motion repeated with
 probability 0.8, so that the robot travels far enough to push, lose contact and push again); or
@@ -75,6 +78,10 @@ INFO_KEYS = ("robot", "object", "goal", "mode", "contact", "is_success", "n_repu
 STICKY = 0.8  # probability that a sticky episode repeats its previous motion
 FORWARD_BIAS = 0.9  # probability that a forward episode drives straight ahead
 OPTIONS_FRACTION = 0.2  # single-env episodes started from random valid reset options
+# Sub-envs of the vector soak, at most: about 6 kB each at the peak (the six vector envs, one per
+# scenario and autoreset mode, and each step's checked rows), so 2**16 take about 0.6 GB, and even
+# the shortest vector soak (one chunk of 50 vector steps) is then 3.3 M sub-env steps, ~5 s.
+MAX_NUM_ENVS = 2**16
 # -- random motions -----------------------------------------------------------------------------
 
 
@@ -378,23 +385,29 @@ def _plain(value: Any) -> Any:
 # -- CLI --------------------------------------------------------------------------------------
 
 
+def num_envs_count(text: str) -> int:
+    """A number of vector sub-envs: an integer from 1 to ``MAX_NUM_ENVS``."""
+    value = positive_int(text)
+    if value > MAX_NUM_ENVS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_NUM_ENVS} (memory: about 6 kB a sub-env), got {value}")
+    return value
+
+
 @interruptible("no counts kept (--json is written whole at the end); the same command again reruns it")
 def main(argv: Iterable[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=positive_int, default=1_000_000, help="single-env steps (at least)")
+    parser.add_argument("--steps", type=positive_int, default=1_000_000, help="single-env steps (at least; >= 1)")
     parser.add_argument(
         "--vector-steps", type=nonnegative_int, default=1_000_000, help="vector sub-env steps (0: skip)"
     )
-    parser.add_argument("--num-envs", type=positive_int, default=64, help="sub-envs of the vector env")
+    parser.add_argument(
+        "--num-envs", type=num_envs_count, default=64, help=f"sub-envs of the vector env (1..{MAX_NUM_ENVS})"
+    )
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="master seed of episodes and motions")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--json", type=output_file, default=None, metavar="PATH", help="also write the counts as JSON")
-    args = parser.parse_args(None if argv is None else list(argv))
-    if args.steps < 0 or args.vector_steps < 0 or args.num_envs < 1:
-        parser.error("--steps and --vector-steps must be >= 0 and --num-envs >= 1")
-    reports = []
-    if args.steps:
-        reports.append(soak_single(args.steps, args.seed, progress=not args.no_progress))
+    args = parser.parse_args(None if argv is None else list(argv))  # every bound checked by the flags' types
+    reports = [soak_single(args.steps, args.seed, progress=not args.no_progress)]
     if args.vector_steps:
         reports.append(soak_vector(args.vector_steps, args.num_envs, args.seed, progress=not args.no_progress))
     for report in reports:

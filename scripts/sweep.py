@@ -11,8 +11,9 @@ one core each. ``<out>/sweep.json`` holds the grid, every trial's status and res
 ``<out>/sweep.md`` a table per (algorithm, scenario): each seed's success rate per protocol.
 
 Started again with the same grid, a sweep runs only the trials without a valid ``eval.json``
-(a killed trial resumes: ``scripts.trial``); another grid into the same folder is refused, and
-so is a second sweep while one holds the folder (``<out>/.lock``). A trial that raises is
+(a killed trial resumes: ``scripts.trial``); another grid into the same folder is refused (the
+same axes' values in another order are the same grid), and so is a second sweep while one holds
+the folder (``<out>/.lock``). A trial that raises is
 reported with its error and the others go on; the exit code is then 1.
 """
 
@@ -29,7 +30,7 @@ from tqdm import tqdm
 
 from pushenv.evaluation.manifest import versions
 from pushenv.evaluation.protocols import protocol_names
-from pushenv.evaluation.runner import Backend
+from pushenv.evaluation.runner import Backend, WorkerDied
 from pushenv.io import CorruptFileError, atomic_write_json, atomic_write_text, exclusive_lock, load_json
 from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import TrainConfig
@@ -37,9 +38,9 @@ from pushenv_agents.config import TrainConfig
 from .backends import open_backend
 from .cli import add_run_options, check_local_workers, output_dir, positive_int, seed_int
 from .policies import RL_EXTRA, agents_installed
-from .sweep_grid import Grid, grid_from_file, parse_hp_items
+from .sweep_grid import AXES, Grid, grid_from_file, parse_hp_items
 from .sweep_report import summary_tables
-from .trial import ALGORITHMS, TrialTask, eval_is_valid, run_trial, train_config
+from .trial import ALGORITHMS, TrialTask, eval_is_valid, is_seconds, run_trial, train_config, trained_seconds
 
 __all__ = ["build_parser", "grid_of", "main", "run", "tasks_of"]
 
@@ -66,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--total-timesteps",
         type=positive_int,
         default=None,
-        help="default: the recipe's (agents.config.RECIPE_TIMESTEPS)",
+        help="default: the recipe's (pushenv_agents.config.RECIPE_TIMESTEPS; pushenv-train --help lists them)",
     )
     parser.add_argument("--n-envs", type=positive_int, default=None, help="default: the algorithm's")
     parser.add_argument(
@@ -91,16 +92,14 @@ _FLAGS += ("n_eval_episodes", "checkpoint_freq", "protocols")
 
 def grid_of(args: argparse.Namespace) -> Grid:
     """The grid from ``--grid FILE`` and the flags (a flag wins over the file); ValueError if bad."""
-    data: dict[str, Any] = grid_from_file(args.grid) if args.grid is not None else {}
+    data: dict[str, Any] = grid_from_file(args.grid) if args.grid is not None else {}  # its axes and hp checked
     data = {"algos": ["ppo"], "scenarios": ["paper"], "seeds": [0], **data}
     data.update({k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None})
-    hp = data.pop("hp", {}) or {}
-    if not isinstance(hp, dict) or not all(isinstance(v, list) for v in hp.values()):
-        raise ValueError(f"--grid {args.grid}: hp must map each name to a list of values")
+    hp = data.pop("hp", {})
     hp = {k: tuple(tuple(v) if isinstance(v, list) else v for v in vs) for k, vs in hp.items()}
     if args.hp is not None:
         hp = parse_hp_items(args.hp, data["algos"])
-    for key in ("algos", "scenarios", "seeds", "protocols"):
+    for key in AXES:
         if key in data:
             data[key] = tuple(data[key])
     try:
@@ -115,11 +114,19 @@ def grid_of(args: argparse.Namespace) -> Grid:
 
 
 def tasks_of(grid: Grid, out: Path) -> list[TrialTask]:
-    """One task per trial, each configuration checked by the training code's config classes."""
+    """One task per trial, each in a folder of its own, each configuration checked by the training
+    code's config classes; ValueError naming what is wrong."""
     names = ("total_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq")
     settings = {k: getattr(grid, k) for k in names if getattr(grid, k) is not None}  # None: TrainConfig's
+    trials = grid.trials()
+    named: dict[str, Any] = {}
+    for trial in trials:
+        if trial.id in named:  # values that differ only in characters a folder name cannot hold
+            first, again = dict(named[trial.id].hp), dict(trial.hp)
+            raise ValueError(f"--hp: the trials of {first} and {again} would share the folder {trial.id}")
+        named[trial.id] = trial
     tasks = []
-    for trial in grid.trials():
+    for trial in trials:
         try:
             config = train_config(trial.algo, trial.scenario, trial.seed, dict(trial.hp), settings, out / trial.id)
         except ValueError as exc:
@@ -151,11 +158,15 @@ def previous(out: Path, grid: Grid) -> dict[str, Any]:
         return {}
     try:
         document = load_json(path)
-        stored = document["grid"]
-    except (CorruptFileError, KeyError, TypeError) as exc:
+    except (OSError, CorruptFileError) as exc:
         raise ValueError(f"{path}: not a sweep record ({exc})") from None
-    if stored != grid.as_dict():
-        changed = sorted(k for k in set(stored) | set(grid.as_dict()) if stored.get(k) != grid.as_dict().get(k))
+    if not isinstance(document, dict):
+        raise ValueError(f"{path}: not a sweep record (a JSON {type(document).__name__}, not an object)")
+    for key, default in (("grid", None), ("trials", {})):
+        if not isinstance(document.get(key, default), dict):
+            raise ValueError(f"{path}: not a sweep record (its {key!r} is no object)")
+    changed = grid.differing_keys(document["grid"])
+    if changed:
         raise ValueError(f"--out {out} holds a sweep of another grid (differs in {changed}); choose another --out")
     return dict(document.get("trials", {}))
 
@@ -166,7 +177,8 @@ def state_on_disk(
     """Every trial's record as its folder says, and the trials to run. A trial with a valid
     ``eval.json`` is ``done`` with that file's results (whatever ``sweep.json`` said: a run killed
     between the two writes); any other is ``pending`` and to run (a ``done`` of ``sweep.json``
-    without its file included). ``sweep.json`` only lends a finished trial's timings."""
+    without its file included). ``sweep.json`` only lends a finished trial's timings (numbers
+    only), else ``trained.json`` its training time (if valid: ``scripts.trial.trained_seconds``)."""
     trials: dict[str, Any] = {}
     todo: list[TrialTask] = []
     for task in tasks:
@@ -176,14 +188,12 @@ def state_on_disk(
             todo.append(task)
             continue
         old = records.get(task.trial_id)
-        record = (
-            {k: v for k, v in old.items() if k in ("train_seconds", "eval_seconds")} if isinstance(old, dict) else {}
-        )
+        timings = old.items() if isinstance(old, dict) else ()
+        record = {k: v for k, v in timings if k in ("train_seconds", "eval_seconds") and is_seconds(v)}
         if "train_seconds" not in record:
-            try:
-                record["train_seconds"] = load_json(Path(task.folder) / "trained.json").get("train_seconds")
-            except (OSError, CorruptFileError, AttributeError):
-                pass
+            seconds = trained_seconds(Path(task.folder) / "trained.json", task.trial_id)
+            if seconds is not None:
+                record["train_seconds"] = seconds
         trials[task.trial_id] = {
             "trial": task.trial_id,
             "status": "done",
@@ -227,6 +237,9 @@ def run(args: argparse.Namespace) -> int:
                 write_record(out, grid, trials, "interrupted", argv)
                 print(f"\ninterrupted: run the same command again to finish {out}", file=sys.stderr)
                 raise
+            except WorkerDied as exc:  # a worker process killed (the out-of-memory killer): its trial is lost
+                write_record(out, grid, trials, final_status(trials), argv)
+                raise WorkerDied(f"{exc}; run the same command again to finish {out}") from None
         write_record(out, grid, trials, final_status(trials), argv)
     print("\n" + summary_tables(grid, trials))
     if failed:
@@ -274,6 +287,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except WorkerDied as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130  # what a shell reports for SIGINT; sweep.json says "interrupted"
 

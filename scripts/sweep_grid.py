@@ -1,8 +1,10 @@
 """A training sweep's grid: algorithm x training scenario x seed x hyperparameter values.
 
 ``Grid`` is what a sweep was asked, stored in ``<sweep>/sweep.json`` so that the same folder is
-never continued with another grid; ``Grid.trials()`` lists its trials in a fixed order, each
-with a folder name (``Trial.id``) that says what it is: ``ppo-paper-seed0-n_steps=64``.
+never continued with another grid (``Grid.differing_keys``: the order of an axis's values makes no
+other grid); ``Grid.trials()`` lists its trials in a fixed order, each with a folder name
+(``Trial.id``) that says what it is: ``ppo-paper-seed0-n_steps=64``. A name longer than a file
+name may be (``MAX_ID_LENGTH``) is cut, and ends in a hash of the whole name instead.
 
 A hyperparameter axis is ``NAME=VALUE`` given once per value (``n_steps=64 n_steps=128``); it
 applies to every algorithm whose config (``pushenv_agents.config.PPOConfig`` / ``DQNConfig``) has that
@@ -13,10 +15,11 @@ field, the others run without it. The same keys can come from a JSON or TOML fil
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import json
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,8 +31,11 @@ from pushenv_agents.config import MAX_SEED
 from .trial import ALGORITHMS, hyperparameter_defaults
 
 GRID_MAX_BYTES = 2**20  # a grid file: a few keys and their values
+MAX_ID_LENGTH = 255  # a trial's folder name: the longest file name of common filesystems (ext4, xfs, btrfs, APFS)
+ID_HASH_LENGTH = 16  # hex digits of the SHA-256 that end a name cut to MAX_ID_LENGTH
+AXES = ("algos", "scenarios", "seeds", "protocols")
 
-__all__ = ["Grid", "Trial", "grid_from_file", "parse_hp_items"]
+__all__ = ["AXES", "MAX_ID_LENGTH", "Grid", "Trial", "check_axis", "grid_from_file", "parse_hp_items"]
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
@@ -45,10 +51,19 @@ class Trial:
 
     @property
     def id(self) -> str:
-        """The trial's folder name inside the sweep."""
+        """The trial's folder name inside the sweep: ``<algo>-<scenario>-seed<k>[-<name>=<value>...]``.
+
+        One longer than ``MAX_ID_LENGTH`` characters (many or long hyperparameter values) would be
+        no file name: it is cut to what fits before ``-<hash>``, the first ``ID_HASH_LENGTH`` hex
+        digits of the SHA-256 of the whole name (the values themselves are in the trial's
+        ``config.json`` and the sweep's tables)."""
         parts = [self.algo, self.scenario, f"seed{self.seed}"]
         parts += [f"{k}={'x'.join(map(str, v)) if isinstance(v, (tuple, list)) else v}" for k, v in self.hp]
-        return re.sub(r"[^A-Za-z0-9._=-]", "_", "-".join(parts))
+        name = re.sub(r"[^A-Za-z0-9._=-]", "_", "-".join(parts))
+        if len(name) <= MAX_ID_LENGTH:
+            return name
+        digest = hashlib.sha256(name.encode()).hexdigest()[:ID_HASH_LENGTH]
+        return f"{name[: MAX_ID_LENGTH - ID_HASH_LENGTH - 1]}-{digest}"
 
 
 @dataclass(frozen=True)
@@ -80,35 +95,33 @@ class Grid:
         return sorted(found, key=lambda t: (order[t.algo], self.scenarios.index(t.scenario), repr(t.hp), t.seed))
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready, in a canonical form: two grids of the same trials give equal dicts."""
+        """JSON-ready: the hyperparameters sorted by name, each axis's values in the order given
+        (the order of the tables); ``differing_keys`` compares two of them regardless of that order."""
         data = dataclasses.asdict(self)
         data["hp"] = {k: [list(v) if isinstance(v, tuple) else v for v in vs] for k, vs in sorted(self.hp.items())}
-        for key in ("algos", "scenarios", "seeds", "protocols"):
+        for key in AXES:
             data[key] = list(data[key])
         return json.loads(json.dumps(data))
+
+    def differing_keys(self, stored: Mapping[str, Any]) -> list[str]:
+        """The keys in which ``stored`` (an ``as_dict`` read back) is another grid than this one,
+        sorted; [] for a grid of the same trials, its axes' values in any order."""
+        current = self.as_dict()
+
+        def unordered(key: str, value: Any) -> Any:
+            if key == "hp" and isinstance(value, dict):
+                return {name: _unordered(values) for name, values in value.items()}
+            return _unordered(value)
+
+        keys = set(stored) | set(current)
+        return sorted(k for k in keys if unordered(k, stored.get(k)) != unordered(k, current.get(k)))
 
     def check(self) -> None:
         """ValueError naming a bad axis: empty, of the wrong kind (an algorithm the sweep does not
         train, an unknown scenario, a seed outside 0..MAX_SEED), repeated (also as equal numbers,
         ``1`` and ``1.0``), an unknown hyperparameter or one with no values."""
-        kinds = {
-            "algos": (lambda v: isinstance(v, str) and v in ALGORITHMS, f"one of {list(ALGORITHMS)}"),
-            "scenarios": (lambda v: isinstance(v, str) and v in SCENARIOS, f"one of {sorted(SCENARIOS)}"),
-            "seeds": (
-                lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_SEED,
-                f"an integer 0..{MAX_SEED}",
-            ),
-            "protocols": (lambda v: isinstance(v, str), "a protocol name"),
-        }
-        for key, (ok, kind) in kinds.items():
-            values = getattr(self, key)
-            if not values:
-                raise ValueError(f"--{key}: give at least one")
-            bad = [v for v in values if not ok(v)]
-            if bad:
-                raise ValueError(f"--{key}: {str(bad[0])[:60]!r} is not {kind}")
-            if len(set(values)) != len(values):
-                raise ValueError(f"--{key} repeats a value: {list(values)}")
+        for key in AXES:
+            check_axis(key, getattr(self, key))
         defaults: dict[str, Any] = {}
         for algo in self.algos:
             for name, default in hyperparameter_defaults(algo).items():
@@ -122,6 +135,38 @@ class Grid:
             seen = [_canonical(v, defaults[name]) for v in values]
             if len(set(seen)) != len(seen):
                 raise ValueError(f"--hp {name}: a value is given twice (equal values): {list(values)}")
+
+
+_AXIS_KINDS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "algos": (lambda v: isinstance(v, str) and v in ALGORITHMS, f"one of {list(ALGORITHMS)}"),
+    "scenarios": (lambda v: isinstance(v, str) and v in SCENARIOS, f"one of {sorted(SCENARIOS)}"),
+    "seeds": (
+        lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_SEED,
+        f"an integer 0..{MAX_SEED}",
+    ),
+    "protocols": (lambda v: isinstance(v, str), "a protocol name"),
+}
+
+
+def check_axis(key: str, values: Sequence[Any]) -> None:
+    """ValueError naming ``--key`` if the axis ``key`` (one of ``AXES``) is empty, holds a value of
+    the wrong kind or repeats one."""
+    ok, kind = _AXIS_KINDS[key]
+    if not values:
+        raise ValueError(f"--{key}: give at least one")
+    bad = [v for v in values if not ok(v)]
+    if bad:
+        raise ValueError(f"--{key}: {str(bad[0])[:60]!r} is not {kind}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"--{key} repeats a value: {list(values)}")
+
+
+def _unordered(value: Any) -> Any:
+    """A list as the sorted JSON texts of its items (the order of an axis's values makes no other
+    trials); anything else as it is."""
+    if isinstance(value, list):
+        return sorted(json.dumps(v, sort_keys=True) for v in value)
+    return value
 
 
 def _canonical(value: Any, default: Any) -> str:
@@ -176,7 +221,9 @@ def parse_hp_items(items: Sequence[str], algos: Sequence[str]) -> dict[str, tupl
 
 
 def grid_from_file(path: Path) -> dict[str, Any]:
-    """The keys of a JSON or TOML grid file (those of ``Grid``); ValueError if unreadable or unknown."""
+    """The keys of a JSON or TOML grid file (those of ``Grid``); ValueError naming the file if it is
+    unreadable, has an unknown key, an axis (``AXES``) that is no list of valid values, or an
+    ``hp`` that is no table of lists."""
     try:
         raw = read_bounded(path, GRID_MAX_BYTES, "grid file")
         if path.suffix == ".toml":
@@ -198,4 +245,21 @@ def grid_from_file(path: Path) -> dict[str, Any]:
         raise ValueError(
             f"--grid {path}: unknown key(s) {unknown}; known: {[f.name for f in dataclasses.fields(Grid)]}"
         )
+    for key in AXES:
+        if key not in data:
+            continue
+        if not isinstance(data[key], list):
+            raise ValueError(f"--grid {path}: {key} must be a list of values, got {_shown(data[key])}")
+        try:
+            check_axis(key, data[key])
+        except ValueError as exc:
+            raise ValueError(f"--grid {path}: {exc}") from None
+    hp = data.get("hp", {})
+    if not isinstance(hp, dict) or not all(isinstance(v, list) for v in hp.values()):
+        raise ValueError(f"--grid {path}: hp must map each name to a list of values, got {_shown(hp)}")
     return data
+
+
+def _shown(value: Any) -> str:
+    """``value`` as JSON, cut short, for an error message."""
+    return json.dumps(value, default=str)[:60]

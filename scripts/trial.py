@@ -6,15 +6,18 @@ folder ``<sweep>/<trial-id>/`` holds what ``train`` writes (``config.json``, ``b
 ``final_model.zip``, ``learning_curve.json``, ``checkpoints/``), then ``trained.json`` (training
 finished) and ``eval.json`` (the trial finished: the best model's results on each protocol).
 
-``run_trial`` picks up where a killed trial stopped: nothing if ``eval.json`` is valid; only the
-evaluation if ``trained.json`` exists; ``train(..., resume=True)`` if ``config.json`` exists
-(the training code continues from its newest readable checkpoint, or from step 0 if there is
-none); otherwise a new training.
+``run_trial`` picks up where a killed trial stopped: nothing if ``eval.json`` is valid
+(``eval_is_valid``); only the evaluation if ``trained.json`` is valid (``trained_seconds``);
+``train(..., resume=True)`` if ``config.json`` exists (the training code continues from its
+newest readable checkpoint, or from step 0 if there is none); otherwise a new training. A file
+that does not parse, or holds what the sweep's record and tables could not read, counts as
+missing.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 import traceback
 from dataclasses import dataclass
@@ -28,7 +31,16 @@ from pushenv.evaluation.runner import LocalPool, evaluate
 from pushenv.io import CorruptFileError, atomic_write_json, load_json
 from pushenv_agents.config import DQNConfig, PPOConfig, TrainConfig, config_from_dict
 
-__all__ = ["ALGORITHMS", "TrialTask", "eval_is_valid", "hyperparameter_defaults", "run_trial", "train_config"]
+__all__ = [
+    "ALGORITHMS",
+    "TrialTask",
+    "eval_is_valid",
+    "hyperparameter_defaults",
+    "is_seconds",
+    "run_trial",
+    "train_config",
+    "trained_seconds",
+]
 
 MODEL = "best_model.zip"  # the model evaluated: the training's best on its own evaluations
 ALGORITHMS: dict[str, type[PPOConfig] | type[DQNConfig]] = {"ppo": PPOConfig, "dqn": DQNConfig}
@@ -60,8 +72,33 @@ def train_config(
     return data
 
 
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def is_seconds(value: Any) -> bool:
+    """Whether ``value`` is a duration as the trials record it: a finite number >= 0 (not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+
+
+def _summary_is_valid(result: Any) -> bool:
+    """Whether one protocol's entry of ``eval.json`` holds the summary the sweep's tables read."""
+    summary = result.get("summary") if isinstance(result, dict) else None
+    return (
+        isinstance(summary, dict)
+        and _count(summary.get("successes"))
+        and _count(summary.get("episodes"))
+        and summary["successes"] <= summary["episodes"]
+        and isinstance(summary.get("success_rate"), (int, float))
+        and not isinstance(summary["success_rate"], bool)
+        and 0 <= summary["success_rate"] <= 1
+    )
+
+
 def eval_is_valid(path: Path, trial_id: str, protocols: tuple[str, ...]) -> bool:
-    """Whether ``path`` is this trial's finished evaluation, on every protocol."""
+    """Whether ``path`` is this trial's finished evaluation, on every protocol: its ``trial`` is
+    ``trial_id`` and its ``protocols`` map exactly ``protocols`` each to a ``summary`` of whole
+    ``successes`` <= ``episodes`` and a ``success_rate`` in [0, 1] (what the sweep's tables show)."""
     try:
         document = load_json(path)
     except (OSError, CorruptFileError):
@@ -71,7 +108,22 @@ def eval_is_valid(path: Path, trial_id: str, protocols: tuple[str, ...]) -> bool
         and document.get("trial") == trial_id
         and isinstance(document.get("protocols"), dict)
         and set(document["protocols"]) == set(protocols)
+        and all(_summary_is_valid(result) for result in document["protocols"].values())
     )
+
+
+def trained_seconds(path: Path, trial_id: str) -> float | None:
+    """The training time [s] that ``path`` (a ``trained.json``) records for this trial; None if
+    it is missing, does not parse, is another trial's or its ``train_seconds`` is no duration
+    (``is_seconds``): then the training is not known to have finished."""
+    try:
+        document = load_json(path)
+    except (OSError, CorruptFileError):
+        return None
+    if not isinstance(document, dict) or document.get("trial") != trial_id:
+        return None
+    seconds: Any = document.get("train_seconds")
+    return float(seconds) if is_seconds(seconds) else None
 
 
 def _train(task: TrialTask, out: Path) -> float:
@@ -107,13 +159,14 @@ def run_trial(task: TrialTask) -> dict[str, Any]:
             raise FileNotFoundError(f"the sweep folder {out.parent} is not visible here (use a shared filesystem)")
         if eval_is_valid(out / "eval.json", task.trial_id, task.protocols):
             return {**record, "skipped": True}
-        if not (out / "trained.json").exists():
-            seconds = _train(task, out)
-            atomic_write_json(out / "trained.json", {"trial": task.trial_id, "train_seconds": round(seconds, 2)})
+        trained = trained_seconds(out / "trained.json", task.trial_id)
+        if trained is None:
+            trained = round(_train(task, out), 2)
+            atomic_write_json(out / "trained.json", {"trial": task.trial_id, "train_seconds": trained})
         start = time.perf_counter()
         protocols = _evaluate(task, out)
         record["eval_seconds"] = round(time.perf_counter() - start, 2)
-        record["train_seconds"] = load_json(out / "trained.json").get("train_seconds")
+        record["train_seconds"] = trained
         atomic_write_json(out / "eval.json", {"trial": task.trial_id, "model": MODEL, "protocols": protocols})
     except Exception as exc:  # a trial's failure is its record; the sweep goes on
         lines = traceback.format_exception(exc)

@@ -178,7 +178,7 @@ def test_a_two_seed_sweep_shipped_and_compared_across_seeds(
     assert pushenv_agents.available_seeds("ppo", "paper", models) == [0, 1]
     card = load_json(models / "ppo-paper-seed1.json")
     assert card["name"] == "ppo-paper-seed1" and card["config"]["seed"] == 1
-    assert card["command"].startswith("python -m scripts.sweep --out ") and "--seeds 0 1" in card["command"]
+    assert card["command"].startswith("pushenv-sweep --out ") and "--seeds 0 1" in card["command"]
 
     out = tmp_path / "results"
     argv = ["--protocols", "paper-small", "--policies", "ppo", "repush-best", "--agent-models", str(models)]

@@ -144,6 +144,12 @@ def test_own_agent_block_runs_as_a_policy_of_the_commands(tmp_path, monkeypatch)
     action, _ = policy.predict(obs, deterministic=True)
     expected = int(net(torch.as_tensor(obs[None, :])).argmax())
     assert action.shape == () and int(action) == expected
+    from pushenv.evaluation import get_protocol
+    from pushenv.evaluation.runner import run_episodes
+
+    episodes = list(enumerate(get_protocol("random-small").episodes))[:3]
+    results = run_episodes(policy, "my_agents:make", "random", episodes)  # the evaluator's lockstep batch
+    assert len(results) == 3 and all(r.steps >= 1 for r in results)
 
 
 def test_readme_is_short_names_the_commands_and_carries_ci_test_command():

@@ -127,6 +127,24 @@ def test_a_plain_gymnasium_loop_gives_the_same_episodes():
         )
 
 
+def test_a_policy_sees_the_envs_float32_observations_from_the_first_step():
+    """Lockstep or alone, every observation handed to ``predict`` is the env's float32, the first
+    (from the resets) too: a torch policy of float32 weights takes it as it is."""
+    seen: set[tuple[str, bool]] = set()
+
+    class Recording:
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
+            observation = np.asarray(observation)
+            seen.add((observation.dtype.name, bool(np.any(episode_start))))
+            n = len(observation) if observation.ndim == 2 else None
+            return (np.full(n, 6) if n is not None else np.asarray(6)), state
+
+    episodes = list(enumerate(get_protocol("random-small").episodes))[:4]
+    run_episodes(Recording(), "recording", "random", episodes)
+    run_episodes(Recording(), "recording", "random", episodes, lockstep=False)
+    assert seen == {("float32", True), ("float32", False)}
+
+
 def test_episodes_that_end_at_different_steps_leave_the_batch_with_their_state_rows():
     policy = GoalKeeper()
     together, alone = both(policy, "random-small", n=30)

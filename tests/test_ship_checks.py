@@ -30,12 +30,14 @@ def trial(sweep: Path, trial_id: str, model: Path | bytes | None = GOOD, finishe
     elif isinstance(model, bytes):
         (folder / "best_model.zip").write_bytes(model)
     if finished:
-        atomic_write_json(folder / "eval.json", {"protocols": {}})
+        summary = {"successes": 4, "episodes": 5, "success_rate": 0.8}
+        atomic_write_json(folder / "eval.json", {"trial": trial_id, "protocols": {"paper-small": {"summary": summary}}})
     return folder
 
 
-def sweep_of(folder: Path, trials: list[str]) -> Path:
-    atomic_write_json(folder / "sweep.json", {"grid": {}, "command": ["sweep"], "trials": {t: {} for t in trials}})
+def sweep_of(folder: Path, trials: list[str], **record: object) -> Path:
+    document = {"grid": {"protocols": ["paper-small"]}, "command": ["sweep"], "trials": {t: {} for t in trials}}
+    atomic_write_json(folder / "sweep.json", {**document, **record})
     return folder
 
 
@@ -126,3 +128,46 @@ def test_a_trial_folder_that_is_a_link_is_refused(tmp_path: Path) -> None:
     (sweep / "ppo-paper-seed0").symlink_to(elsewhere, target_is_directory=True)
     with pytest.raises(ValueError, match="is a link or not a folder"):
         ship_sweep.ship_sweep(sweep, tmp_path / "models")
+
+
+@pytest.mark.parametrize(
+    ("record", "problem"),
+    [
+        ({"command": 5}, "its command is no list of strings"),
+        ({"command": "abc"}, "its command is no list of strings"),
+        ({"command": ["sweep", 3]}, "its command is no list of strings"),
+        ({"grid": {}}, "its grid names no protocols"),
+        ({"grid": {"protocols": "paper-small"}}, "its grid names no protocols"),
+        ({"grid": 5}, "its grid names no protocols"),
+    ],
+)
+def test_a_sweep_record_of_the_wrong_types_ships_nothing_and_names_it(
+    record: dict, problem: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = sweep_of(tmp_path / "sweep", ["ppo-paper-seed0"], **record)
+    trial(sweep, "ppo-paper-seed0", GOOD)
+    with pytest.raises(SystemExit) as exit_:
+        ship_sweep.main([str(sweep), "--into", str(tmp_path / "models")])
+    assert exit_.value.code == 2
+    assert f"error: {sweep / 'sweep.json'}: not a sweep record ({problem})" in capsys.readouterr().err
+    assert not (tmp_path / "models").exists()
+
+
+@pytest.mark.parametrize(
+    "document",
+    [
+        {},
+        {"trial": "ppo-paper-seed1", "protocols": {}},  # another trial's, no protocol
+        {"trial": "ppo-paper-seed1", "protocols": {"paper-small": {}}},  # no summary
+        {"trial": "ppo-paper-seed0", "protocols": {"paper-small": {"summary": {}}}},  # another trial's
+    ],
+)
+def test_a_trial_the_sweep_would_run_again_is_unfinished_and_not_shipped(document: dict, tmp_path: Path) -> None:
+    command = ["scripts/sweep.py", "--out", "runs/a b", "--seeds", "0", "1"]
+    sweep = sweep_of(tmp_path / "sweep", ["ppo-paper-seed0", "ppo-paper-seed1"], command=command)
+    trial(sweep, "ppo-paper-seed0", GOOD)
+    atomic_write_json(trial(sweep, "ppo-paper-seed1", GOOD) / "eval.json", document)
+    shipped, unfinished = ship_sweep.ship_sweep(sweep, tmp_path / "models")
+    assert [p.name for p in shipped] == ["ppo-paper-seed0.zip"] and unfinished == ["ppo-paper-seed1"]
+    card = load_json(tmp_path / "models" / "ppo-paper-seed0.json")
+    assert card["command"] == "pushenv-sweep --out 'runs/a b' --seeds 0 1"  # argv[0]: the module

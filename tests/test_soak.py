@@ -139,3 +139,28 @@ def test_soak_cli_prints_every_count_and_exits_non_zero_exactly_on_violations(ca
     record = load_json(tmp_path / "soak.json")
     assert record["total"] == total and all(r["steps"] >= 2000 for r in record["reports"])
     assert set(record["reports"][0]["violations"]) == set(soak_checks.VIOLATIONS)
+
+
+@pytest.mark.parametrize("num_envs", [str(soak.MAX_NUM_ENVS + 1), "1000000000000"])
+def test_a_vector_env_past_what_fits_memory_is_refused_by_the_flag(capsys, num_envs):
+    """Refused while parsing: not a MemoryError after the single-env soak."""
+    with pytest.raises(SystemExit) as exit_:
+        soak.main(["--steps", "1", "--vector-steps", "1", "--num-envs", num_envs, "--no-progress"])
+    assert exit_.value.code == 2
+    captured = capsys.readouterr()
+    assert f"argument --num-envs: must be at most {soak.MAX_NUM_ENVS}" in captured.err and captured.out == ""
+    assert soak.num_envs_count(str(soak.MAX_NUM_ENVS)) == soak.MAX_NUM_ENVS
+
+
+def test_the_flags_say_what_the_soak_does_with_zero_steps(capsys):
+    """``--vector-steps 0`` skips the vector env; the single env is always soaked (``--steps`` >= 1)."""
+    with pytest.raises(SystemExit) as exit_:
+        soak.main(["--steps", "0", "--vector-steps", "0"])
+    assert exit_.value.code == 2 and "argument --steps: must be an integer >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        soak.main(["--help"])
+    shown = " ".join(capsys.readouterr().out.split())
+    assert "single-env steps (at least; >= 1)" in shown and "vector sub-env steps (0: skip)" in shown
+    assert f"sub-envs of the vector env (1..{soak.MAX_NUM_ENVS})" in shown
+    assert soak.main(["--steps", "10", "--vector-steps", "0", "--no-progress"]) == 0
+    assert capsys.readouterr().out.count("steps/s") == 1  # one report: the single env's

@@ -6,6 +6,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -16,6 +17,7 @@ import pytest
 
 from pushenv.io import load_json
 from scripts import sweep
+from scripts.sweep_grid import Trial
 
 ray = pytest.importorskip("ray")
 pytest.importorskip("stable_baselines3")
@@ -114,6 +116,7 @@ def test_a_failing_trial_is_reported_and_the_others_finish(local_ray, tmp_path, 
         (["--hp", "n_steps=0"], "PPOConfig.n_steps must be a positive integer, got 0"),
         (["--hp", "n_steps=8", "n_steps=8"], "--hp n_steps: a value is given twice"),
         (["--grid", "missing.toml"], "--grid missing.toml: cannot read it"),
+        (["--hp", "activation=a/b", "activation=a_b"], "would share the folder ppo-paper-seed0-activation=a_b"),
     ],
 )
 def test_bad_flags_are_argparse_errors_before_any_work(tmp_path, capsys, argv, message):
@@ -146,3 +149,55 @@ def test_the_sweep_runs_as_a_module():
     result = subprocess.run([sys.executable, "-m", "scripts.sweep", "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "--hp" in result.stdout and "--ray-address" in result.stdout
     assert Path(sweep.__file__).name == "sweep.py"
+
+
+LONG_HP = ["batch_size=64", "n_epochs=1", "clip_range=0.212345678901234", "ent_coef=0.00123456789012345"]
+LONG_HP += ["gae_lambda=0.951234567890123", "gamma=0.999123456789012", "learning_rate=0.000312345678901234"]
+LONG_HP += ["max_grad_norm=0.512345678901234", "net_arch=16,16,16,16,16,16,16,16", "vf_coef=0.512345678901234"]
+
+
+def test_a_trial_id_too_long_for_a_file_name_is_cut_and_ends_in_a_hash(tmp_path, capsys):
+    """A name past 255 characters keeps its first 238 and ends in 16 hex digits of the whole
+    name's SHA-256; the trial trains, and the same command again finds it finished."""
+    out = tmp_path / "sweep"
+    argv = ["--out", str(out), *TINY, "--workers", "1", "--hp", "n_steps=32", *LONG_HP]
+    assert sweep.main(argv) == 0, capsys.readouterr().err
+    (folder,) = [p for p in out.iterdir() if p.is_dir()]
+    assert len(folder.name) == 255 and folder.name.startswith("ppo-paper-seed0-batch_size=64-clip_range=0.2123")
+    assert re.fullmatch(r".*[^-]-[0-9a-f]{16}", folder.name) and (folder / "eval.json").is_file()
+    assert sweep.main(argv) == 0
+    assert "1 trials, 1 finished already" in capsys.readouterr().out
+    grid = sweep.grid_of(sweep.build_parser().parse_args([*argv[:2], "--hp", "n_steps=32", *LONG_HP, "vf_coef=0.6"]))
+    ids = [t.id for t in grid.trials()]  # alike up to the cut: the hashes tell them apart
+    assert ids[0][:238] == ids[1][:238] and ids[0] != ids[1] and ids[0] == folder.name
+    short = Trial("ppo", "paper", 0, (("batch_size", 64), ("n_steps", 32)))
+    assert short.id == "ppo-paper-seed0-batch_size=64-n_steps=32"  # a name that fits is as it always was
+
+
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        ({"algos": ["a2c"]}, "--algos: 'a2c' is not one of ['ppo', 'dqn']"),
+        ({"algos": "ppo"}, 'algos must be a list of values, got "ppo"'),
+        ({"algos": [["ppo"]]}, "--algos: \"['ppo']\" is not one of"),
+        ({"algos": None}, "algos must be a list of values, got null"),
+        ({"seeds": 3}, "seeds must be a list of values, got 3"),
+        ({"scenarios": {"paper": 1}}, "scenarios must be a list of values"),
+        ({"protocols": "paper-small"}, "protocols must be a list of values"),
+        ({"hp": False}, "hp must map each name to a list of values, got false"),
+        ({"hp": ""}, "hp must map each name to a list of values"),
+        ({"hp": 0}, "hp must map each name to a list of values"),
+        ({"hp": []}, "hp must map each name to a list of values"),
+        ({"hp": None}, "hp must map each name to a list of values"),
+    ],
+)
+@pytest.mark.parametrize("hp", [[], ["--hp", "n_steps=64"]])
+def test_a_grid_file_of_the_wrong_types_is_an_argparse_error_naming_it(tmp_path, capsys, grid, message, hp):
+    path = tmp_path / "grid.json"
+    path.write_text(json.dumps(grid))
+    with pytest.raises(SystemExit) as exit_:  # a tiny training, were it accepted
+        sweep.main(["--out", str(tmp_path / "out"), *TINY, "--workers", "1", "--grid", str(path), *hp])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert f"error: --grid {path}: {message}" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()

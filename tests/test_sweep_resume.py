@@ -76,3 +76,130 @@ def test_the_final_status_is_derived_from_every_trial() -> None:
     assert sweep.final_status({"a": {"status": "done"}, "b": {"status": "done"}}) == "complete"
     assert sweep.final_status({"a": {"status": "done"}, "b": {"status": "pending"}}) == "incomplete"
     assert sweep.final_status({"a": {"status": "failed"}, "b": {"status": "pending"}}) == "failed"
+
+
+def grid_of_flags(*extra: str) -> sweep.Grid:
+    return sweep.grid_of(sweep.build_parser().parse_args(["--out", "unused", *FLAGS, *extra]))
+
+
+@pytest.mark.parametrize(
+    ("document", "problem"),
+    [
+        ({"trials": 5}, "its 'trials' is no object"),
+        ({"trials": "x"}, "its 'trials' is no object"),
+        ({"grid": 5}, "its 'grid' is no object"),
+        ({"grid": "abc"}, "its 'grid' is no object"),
+        ({"grid": ["algos"]}, "its 'grid' is no object"),
+        ({"grid": None}, "its 'grid' is no object"),
+        ([1], "a JSON list, not an object"),
+    ],
+)
+def test_a_sweep_record_of_the_wrong_types_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], document: object, problem: str
+) -> None:
+    out = tmp_path / "sweep"
+    out.mkdir()
+    if isinstance(document, dict):
+        document = {"grid": grid_of_flags().as_dict(), "trials": {}, **document}
+    atomic_write_json(out / "sweep.json", document)
+    before = (out / "sweep.json").read_bytes()
+    assert sweep.main(["--out", str(out), *FLAGS]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {out / 'sweep.json'}: not a sweep record ({problem})\n"
+    assert (out / "sweep.json").read_bytes() == before, "nothing rewritten"
+
+
+def test_the_order_of_an_axis_makes_no_other_grid(tmp_path: Path) -> None:
+    """``--seeds 0 1`` then ``--seeds 1 0`` (or the protocols, the hyperparameter values in
+    another order) into one folder: the same trials; the record keeps the order it was given."""
+    out = tmp_path / "sweep"
+    first = grid_of_flags(
+        "--seeds", "0", "1", "--hp", "n_steps=32", "n_steps=64", "--protocols", "paper-small", "random-small"
+    )
+    sweep.write_record(out, first, {}, "running", ["sweep"])
+    assert load_json(out / "sweep.json")["grid"]["seeds"] == [0, 1]
+    again = grid_of_flags(
+        "--seeds", "1", "0", "--hp", "n_steps=64", "n_steps=32", "--protocols", "random-small", "paper-small"
+    )
+    assert [t.id for t in again.trials()] == [t.id for t in first.trials()]
+    assert sweep.previous(out, again) == {}
+    other = grid_of_flags(
+        "--seeds", "1", "2", "--hp", "n_steps=64", "n_steps=32", "--protocols", "random-small", "paper-small"
+    )
+    with pytest.raises(ValueError, match=r"another grid \(differs in \['seeds'\]\)"):
+        sweep.previous(out, other)
+
+
+@pytest.mark.parametrize(
+    "protocols",
+    [
+        {"paper-small": {}},
+        {"paper-small": {"summary": {}}},
+        {"paper-small": {"summary": {"successes": 3, "episodes": 5, "success_rate": "x"}}},
+        {"paper-small": {"summary": {"successes": "3", "episodes": 5, "success_rate": 0.6}}},
+        {"paper-small": {"summary": {"successes": 3, "episodes": True, "success_rate": 0.6}}},
+        {"paper-small": {"summary": {"successes": 6, "episodes": 5, "success_rate": 1.2}}},
+        {"paper-small": []},
+    ],
+)
+def test_an_eval_json_the_tables_cannot_read_is_pending_and_run_again(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, protocols: dict
+) -> None:
+    """Its training finished (trained.json): only the evaluation runs again (here a stand-in)."""
+    from scripts import trial
+
+    out = tmp_path / "sweep"
+    first, second = tasks(out)
+    finish(first, 3)
+    finish(second, 4)
+    atomic_write_json(Path(second.folder) / "eval.json", {"trial": second.trial_id, "protocols": protocols})
+    assert not trial.eval_is_valid(Path(second.folder) / "eval.json", second.trial_id, second.protocols)
+    killed_record(out, {t.trial_id: {"train_seconds": 12.0} for t in (first, second)})
+
+    def no_training(task: sweep.TrialTask, out: Path) -> float:
+        raise AssertionError("a finished training is not run again")
+
+    summary = {"successes": 2, "episodes": 5, "success_rate": 0.4}
+    monkeypatch.setattr(trial, "_train", no_training)
+    monkeypatch.setattr(trial, "_evaluate", lambda task, out: {"paper-small": {"summary": summary, "successes": []}})
+    assert sweep.main(["--out", str(out), *FLAGS]) == 0
+    assert "2 trials, 1 finished already" in capsys.readouterr().out
+    assert load_json(Path(second.folder) / "eval.json")["protocols"]["paper-small"]["summary"] == summary
+    table = (out / "sweep.md").read_text()
+    assert "3/5, 60.0 %" in table and "2/5, 40.0 %" in table
+
+
+@pytest.mark.parametrize("seconds", ["abc", None, -1, True, [1]])
+def test_a_train_time_the_tables_cannot_show_is_unknown_not_a_crash(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], seconds: object
+) -> None:
+    """In trained.json (a finished trial: shown as ``-``) and in sweep.json (then trained.json's)."""
+    out = tmp_path / "sweep"
+    first, second = tasks(out)
+    finish(first, 3)
+    finish(second, 4)
+    atomic_write_json(Path(first.folder) / "trained.json", {"trial": first.trial_id, "train_seconds": seconds})
+    trials = {first.trial_id: {}, second.trial_id: {"train_seconds": seconds}}  # sweep.json edited by hand
+    atomic_write_json(out / "sweep.json", {"status": "running", "grid": grid_of_flags().as_dict(), "trials": trials})
+    assert sweep.main(["--out", str(out), *FLAGS]) == 0, capsys.readouterr().err
+    trials = load_json(out / "sweep.json")["trials"]
+    assert "train_seconds" not in trials[first.trial_id] and trials[second.trial_id]["train_seconds"] == 12.0
+    table = (out / "sweep.md").read_text()
+    assert "| defaults | 0 | 3/5, 60.0 % | - |" in table and "| defaults | 1 | 4/5, 80.0 % | 12 |" in table
+
+
+def test_a_trained_json_that_is_not_valid_is_trained_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not a finished training: the trial trains (resumes) and records a number."""
+    from scripts import trial
+
+    out = tmp_path / "sweep"
+    task = tasks(out)[0]
+    Path(task.folder).mkdir(parents=True)
+    atomic_write_json(Path(task.folder) / "trained.json", {"trial": task.trial_id, "train_seconds": "abc"})
+    trained: list[str] = []
+    monkeypatch.setattr(trial, "_train", lambda task, out: trained.append(task.trial_id) or 3.0)
+    summary = {"successes": 2, "episodes": 5, "success_rate": 0.4}
+    monkeypatch.setattr(trial, "_evaluate", lambda task, out: {"paper-small": {"summary": summary, "successes": []}})
+    record = trial.run_trial(task)
+    assert record["status"] == "done" and record["train_seconds"] == 3.0 and trained == [task.trial_id]
+    assert load_json(Path(task.folder) / "trained.json")["train_seconds"] == 3.0

@@ -12,8 +12,9 @@ same episode gives alone on ``gym.make``'s env (``run_episodes(..., lockstep=Fal
 depend neither on the chunks nor on the number of workers or on scheduling.
 
 Chunks (``chunk_size`` consecutive episodes of one policy) run in worker processes
-(``LocalPool``: ``multiprocessing`` with the forkserver context where it exists, spawn
-otherwise, kept for the backend's life) or on any ``Backend``; each worker builds a policy once
+(``LocalPool``: a ``concurrent.futures.ProcessPoolExecutor`` with multiprocessing's forkserver
+context where it exists, spawn otherwise, kept for the backend's life; a worker that dies stops
+the call with ``WorkerDied``) or on any ``Backend``; each worker builds a policy once
 from its picklable ``PolicyRequest`` with the caller's builder
 (``pushenv.evaluation.policies.PolicyBuilder``: the built-in baselines by default, every name of
 the project with ``scripts.policies.build_policy``).
@@ -24,11 +25,14 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import signal
 import sys
 import threading
 import time
 import typing
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, TypeVar
 
@@ -52,6 +56,7 @@ __all__ = [
     "is_batched",
     "EpisodeResult",
     "LocalPool",
+    "WorkerDied",
     "default_workers",
     "one_thread_per_worker",
     "episode_tasks",
@@ -381,7 +386,7 @@ def _reset_each(env: PushVectorEnv, episodes: Sequence[Episode]) -> tuple[np.nda
                 break
         else:
             groups.append((options, [i]))
-    obs = np.empty((n, OBS_SIZE))
+    obs = np.empty((n, OBS_SIZE), dtype=env.single_observation_space.dtype)  # the env's float32, as every later step
     starts: dict[str, list[Any]] = {key: [None] * n for key in ("robot", "object", "goal", "mode")}
     for options, members in groups:
         mask = np.zeros(n, dtype=bool)
@@ -519,8 +524,6 @@ def one_thread_per_worker() -> None:
 def _pool_worker() -> None:
     """A local worker process: one thread, and Ctrl-C left to the parent (which stops the pool and
     reports once) instead of a traceback per worker."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     one_thread_per_worker()
 
@@ -559,19 +562,66 @@ def _start_worker(*warm: Any) -> None:
     _pool_worker()
 
 
+def _ready() -> None:
+    """A task that does nothing: submitted once per worker by ``LocalPool.start`` so that they all start."""
+
+
+class WorkerDied(BrokenProcessPool):
+    """A worker process of a ``LocalPool`` ended while its tasks ran (killed, e.g. by the
+    out-of-memory killer, or exited): the result of the task it ran is lost, so the call stops.
+
+    The commands report it as one line and exit code 1 (not bad input: that is 2). ``how`` says
+    how the worker ended, ``done`` and ``total`` count the call's tasks."""
+
+    how: str = "it ended"
+    done: int = 0
+    total: int = 0
+
+
+def _worker_died(how: str, what: str, done: int, total: int) -> WorkerDied:
+    error = WorkerDied(
+        f"a worker process died ({how}) while running {what} ({done} of {total} tasks done); "
+        "the results written so far are whole"
+    )
+    error.how, error.done, error.total = how, done, total
+    return error
+
+
+def _how_it_ended(pool: ProcessPoolExecutor) -> str:
+    """How the worker that broke ``pool`` ended, from its processes' exit codes: the executor
+    stops the others with SIGTERM once one has died, so a SIGTERM counts only if all ended so."""
+    processes = (getattr(pool, "_processes", None) or {}).values()
+    codes = [p.exitcode for p in list(processes) if p.exitcode is not None]
+    code = next((c for c in codes if c != -signal.SIGTERM), codes[0] if codes else None)
+    if code is None:
+        return "it ended"
+    if code >= 0:
+        return f"exit code {code}"
+    try:
+        name = signal.Signals(-code).name
+    except ValueError:
+        name = "an unknown signal"
+    return f"killed by signal {-code}, {name}" + ("; out of memory?" if code == -signal.SIGKILL else "")
+
+
 class LocalPool:
     """The default backend: ``workers`` processes of this machine (1: in this process).
 
     The processes start at the first ``map_unordered`` with more than one task and stay until
     ``close()`` (or the end of a ``with`` block), so that a command that evaluates several
-    protocols starts its workers, and builds its policies in them, once.
+    protocols starts its workers, and builds its policies in them, once. They are a
+    ``concurrent.futures.ProcessPoolExecutor``: a worker that dies (SIGKILL, the out-of-memory
+    killer, ``os._exit``) fails every call running or waiting with ``WorkerDied``, and so does any
+    later call until ``close()``; an error raised by a task is raised by the call as it is.
     """
 
     def __init__(self, workers: int) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self._workers = workers
-        self._pool: Any = None
+        self._pool: ProcessPoolExecutor | None = None
+        self._starting = threading.Lock()
+        self._unfinished: set[Future[Any]] = set()  # the tasks submitted and not done
 
     def __repr__(self) -> str:
         return f"LocalPool(workers={self._workers})"
@@ -585,22 +635,53 @@ class LocalPool:
         """Start the worker processes now (if there are several and none yet); each receives the
         picklable objects ``warm`` (e.g. the policy builder), whose unpickling imports their
         modules, so that the workers load their code while this process goes on."""
-        if self._workers > 1 and self._pool is None:
-            self._pool = _context().Pool(self._workers, initializer=_start_worker, initargs=warm)
+        with self._starting:
+            if self._workers > 1 and self._pool is None:
+                ctx = _context()
+                pool = ProcessPoolExecutor(self._workers, mp_context=ctx, initializer=_start_worker, initargs=warm)
+                for _ in range(self._workers):  # the executor starts a process for each task that finds none idle
+                    self._submit(pool, _ready)
+                self._pool = pool
+
+    def _submit(self, pool: ProcessPoolExecutor, fn: Callable[..., R], *args: Any) -> Future[R]:
+        future = pool.submit(fn, *args)
+        self._unfinished.add(future)
+        future.add_done_callback(self._unfinished.discard)
+        return future
 
     def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[R]:
+        """``fn(task)`` for each task, yielded as they finish. A caller that stops early (an error,
+        a closed generator) leaves the other tasks to the workers, their results dropped, until
+        ``close()`` stops them: no future is cancelled, since Python 3.11's executor, stopping its
+        workers, sets an error on every pending future and fails on a cancelled one."""
         if self._workers == 1 or (len(tasks) <= 1 and self._pool is None):
             yield from map(fn, tasks)
             return
         self.start()
-        yield from self._pool.imap_unordered(fn, tasks)
+        pool = self._pool
+        assert pool is not None
+        done = 0
+        try:
+            for future in as_completed([self._submit(pool, fn, task) for task in tasks]):
+                result = future.result()
+                done += 1
+                yield result
+        except BrokenProcessPool:
+            raise _worker_died(_how_it_ended(pool), getattr(fn, "__qualname__", repr(fn)), done, len(tasks)) from None
 
     def close(self) -> None:
-        """Stop the worker processes (a later ``map_unordered`` starts new ones)."""
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+        """Stop the worker processes, their running tasks too (a later ``map_unordered`` starts new ones)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        running = [future for future in list(self._unfinished) if not future.done()]
+        if running:  # the executor would wait for them (an error or Ctrl-C while they run): stopped here
+            processes = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False)
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
+        pool.shutdown(wait=True)  # idle workers leave by themselves, their exit handlers run
 
     def __enter__(self) -> LocalPool:
         return self
@@ -654,7 +735,11 @@ def evaluate(
     if isinstance(build, RegistryBuilder):  # workers get the specs resolved here (run-time registrations too)
         build = build.resolving(specs)
     bar = tqdm(
-        total=len(protocol.episodes) * len(specs), unit="episode", desc=protocol.name, disable=not progress, leave=False
+        total=len(protocol.episodes) * len(specs),
+        unit="episode",
+        desc=f"{protocol.name}: {len(protocol.episodes)} episodes x {len(specs)} policies",
+        disable=not progress,
+        leave=False,
     )
     try:
         here = [spec for spec in specs if prebuild is None or prebuild(spec)]
@@ -666,11 +751,14 @@ def evaluate(
         tasks = episode_tasks(protocol, specs, record, build, pool.workers, record_best, grouped)
         collected: dict[PolicyRequest, list[EpisodeResult]] = {spec: [] for spec in specs}
         seconds: dict[PolicyRequest, float] = {spec: 0.0 for spec in specs}
-        for done in pool.map_unordered(_execute, tasks):
-            for spec, results, sec in done:
-                collected[spec].extend(results)
-                seconds[spec] += sec
-                bar.update(len(results))
+        try:
+            for done in pool.map_unordered(_execute, tasks):
+                for spec, results, sec in done:
+                    collected[spec].extend(results)
+                    seconds[spec] += sec
+                    bar.update(len(results))
+        except WorkerDied as exc:
+            raise _worker_died(exc.how, f"the episodes of {protocol.name}", exc.done, exc.total) from None
     finally:
         bar.close()
         if own:
