@@ -24,7 +24,7 @@ import socket
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
-from pushenv.evaluation.runner import Backend, LocalPool, default_workers, one_thread_per_worker
+from pushenv.evaluation.runner import Backend, LocalPool, default_workers, one_thread_per_worker, worker_died
 
 __all__ = [
     "RAY_EXTRA",
@@ -161,12 +161,20 @@ class RayBackend:
         fn_ref = ray.put(fn)
         queue = list(tasks)[::-1]
         pending: list[Any] = []
+        finished = 0
         try:
             while queue or pending:
                 while queue and len(pending) < self._workers:
                     pending.append(remote.remote(fn_ref, queue.pop()))
                 done, pending = ray.wait(pending, num_returns=1)
-                yield ray.get(done[0])
+                try:
+                    result = ray.get(done[0])
+                except (ray.exceptions.WorkerCrashedError, ray.exceptions.OutOfMemoryError) as exc:
+                    # Ray has retried the task (3 times by default): as the local pool's, one line
+                    what = getattr(fn, "__qualname__", repr(fn))
+                    raise worker_died(f"on Ray: {type(exc).__name__}", what, finished, len(tasks)) from None
+                finished += 1
+                yield result
         finally:
             for ref in pending:  # an error or a closed generator: nothing keeps running for us
                 ray.cancel(ref, force=True)

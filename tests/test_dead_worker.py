@@ -61,6 +61,19 @@ class Killer:
 
 def make(scenario):
     return Killer()
+
+
+class RayKiller(Killer):
+    \"\"\"Its first call in a Ray worker kills that worker (Ray sets RAY_RAYLET_PID in its workers only).\"\"\"
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        if "RAY_RAYLET_PID" in os.environ:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().predict(observation, state, episode_start, deterministic)
+
+
+def make_on_ray(scenario):
+    return RayKiller()
 """
 
 CHECKS = """
@@ -180,3 +193,20 @@ def test_a_command_whose_worker_is_killed_exits_1_in_one_line(tmp_path: Path) ->
     assert "Traceback" not in done.stderr and len(lines) == 1, done.stderr
     assert lines[0].startswith("error: a worker process died (killed by signal 9, SIGKILL; out of memory?)")
     assert "while running the episodes of holdout-random (" in lines[0]
+
+
+def test_a_ray_worker_that_dies_is_the_same_one_line(tmp_path: Path) -> None:
+    """On Ray (which retries a task whose worker died, 3 times) the same: one line, exit code 1."""
+    import pytest
+
+    pytest.importorskip("ray")
+    (tmp_path / "dying_tasks.py").write_text(TASKS)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    command = [sys.executable, "-m", "scripts.holdout", "dying_tasks:make_on_ray", "--scenario", "random"]
+    command += ["--episodes", "20", "--ray", "--workers", "2", "--no-progress"]
+    done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=4 * TIMEOUT)
+    errors = [line for line in done.stderr.splitlines() if line.startswith("error:")]
+    assert done.returncode == 1, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    assert errors == [errors[0]] and errors[0].startswith("error: a worker process died (on Ray: WorkerCrashedError)")
+    assert "while running the episodes of holdout-random (" in errors[0]

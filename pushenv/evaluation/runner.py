@@ -57,6 +57,7 @@ __all__ = [
     "EpisodeResult",
     "LocalPool",
     "WorkerDied",
+    "worker_died",
     "default_workers",
     "one_thread_per_worker",
     "episode_tasks",
@@ -578,7 +579,9 @@ class WorkerDied(BrokenProcessPool):
     total: int = 0
 
 
-def _worker_died(how: str, what: str, done: int, total: int) -> WorkerDied:
+def worker_died(how: str, what: str, done: int, total: int) -> WorkerDied:
+    """The ``WorkerDied`` of a call of ``total`` tasks that ran ``what``, ``done`` of them finished,
+    when a worker ended ``how`` ("killed by signal 9, SIGKILL"); every backend raises it so."""
     error = WorkerDied(
         f"a worker process died ({how}) while running {what} ({done} of {total} tasks done); "
         "the results written so far are whole"
@@ -667,7 +670,7 @@ class LocalPool:
                 done += 1
                 yield result
         except BrokenProcessPool:
-            raise _worker_died(_how_it_ended(pool), getattr(fn, "__qualname__", repr(fn)), done, len(tasks)) from None
+            raise worker_died(_how_it_ended(pool), getattr(fn, "__qualname__", repr(fn)), done, len(tasks)) from None
 
     def close(self) -> None:
         """Stop the worker processes, their running tasks too (a later ``map_unordered`` starts new ones)."""
@@ -758,7 +761,7 @@ def evaluate(
                     seconds[spec] += sec
                     bar.update(len(results))
         except WorkerDied as exc:
-            raise _worker_died(exc.how, f"the episodes of {protocol.name}", exc.done, exc.total) from None
+            raise worker_died(exc.how, f"the episodes of {protocol.name}", exc.done, exc.total) from None
     finally:
         bar.close()
         if own:
