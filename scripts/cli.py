@@ -206,16 +206,21 @@ def report_interrupt(kept: str) -> int:
 
 def interruptible(kept: str) -> Callable[[M], M]:
     """A command's ``main`` that ends on Ctrl-C (KeyboardInterrupt) with exit code 130 and one
-    line saying what was kept (``kept``), instead of a traceback. Every file a command writes
+    line saying what was kept (``kept``), instead of a traceback, and quietly on a closed stdout
+    pipe (``closed_pipe``). Every file a command writes
     is whole (``pushenv.io``), so what was kept is what is on disk."""
 
     def wrap(main: M) -> M:
         @functools.wraps(main)
         def wrapped(*args: Any, **kwargs: Any) -> Any:
             try:
-                return main(*args, **kwargs)
+                code = main(*args, **kwargs)
+                sys.stdout.flush()  # a closed pipe met here, not at the interpreter's exit
+                return code
             except KeyboardInterrupt:
                 return report_interrupt(kept)
+            except BrokenPipeError:
+                return closed_pipe()
 
         return wrapped  # type: ignore[return-value]
 

@@ -36,7 +36,7 @@ from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import TrainConfig
 
 from .backends import open_backend
-from .cli import add_run_options, check_local_workers, output_dir, positive_int, seed_int
+from .cli import add_run_options, check_local_workers, closed_pipe, output_dir, positive_int, seed_int
 from .policies import RL_EXTRA, agents_installed
 from .sweep_grid import AXES, Grid, grid_from_file, parse_hp_items
 from .sweep_report import summary_tables
@@ -292,6 +292,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130  # what a shell reports for SIGINT; sweep.json says "interrupted"
+    except BrokenPipeError:
+        return closed_pipe()
 
 
 if __name__ == "__main__":

@@ -47,11 +47,14 @@ def test_the_episodes_note_stays_with_the_default_policies(tmp_path):
     assert "--episodes 10: paper keep their own episodes" in notes
 
 
-def test_a_closed_stdout_pipe_ends_a_command_quietly():
+@pytest.mark.parametrize(
+    "command",
+    [["scripts.compare", "--list-policies"], ["scripts.bench_env", "--steps", "10", "--repeats", "1"]],
+)
+def test_a_closed_stdout_pipe_ends_a_command_quietly(command):
     """``pushenv-compare --list-policies | head``: the reader gone, the command stops with the
-    shell's SIGPIPE code and no traceback."""
-    command = [sys.executable, "-m", "scripts.compare", "--list-policies"]
-    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+    shell's SIGPIPE code and no traceback (``run_main`` and ``interruptible`` alike)."""
+    with subprocess.Popen([sys.executable, "-m", *command], stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
         proc.stdout.close()  # before the command writes anything
         err = proc.stderr.read().decode()
     assert proc.returncode == 141, err
