@@ -69,7 +69,8 @@ def register_policies() -> None:
             REPUSH,
             params={"deg": DEGREES},
             context=REPUSH_CONTEXT,
-            description="any fixed threshold [deg], 0 < deg <= 90, plain decimals (7.5, not 07.5 or 7.50)",
+            # repush.names.MIN_FIXED_DEG and MAX_FIXED_DEG, as text: registering imports no planner code
+            description="any fixed threshold [deg], 0.0001 <= deg <= 90, plain decimals (7.5, not 07.5 or 7.50)",
             rule="fixed",
             **variant,
         )

@@ -198,15 +198,15 @@ class PolicySpec:
         return policy
 
     def _check_call(self, factory: Factory, scenario: str, merged: dict[str, Any], given: list[str]) -> None:
-        """ValueError if ``factory(scenario, **merged)`` does not fit the factory's signature: one
-        that does not take the scenario and the spec's own arguments names the factory, one that
-        refuses the caller's keywords names ``given``."""
+        """ValueError if ``factory(scenario, **merged)`` does not fit the signature the factory is
+        called with (a wrapper's own, not what it wraps): one that takes no scenario names the
+        factory, one that lacks or refuses keywords names them."""
         try:
-            signature = inspect.signature(factory)
+            signature = inspect.signature(factory, follow_wrapped=False)
         except (TypeError, ValueError):  # no signature to read (a builtin): the call says it
             return
         try:
-            signature.bind(scenario, **self.kwargs)  # the spec's own arguments
+            signature.bind_partial(scenario)
         except TypeError as exc:
             raise ValueError(
                 f"policy {self.id!r}: its factory cannot be called as factory(scenario, **kwargs) ({exc})"
@@ -214,6 +214,9 @@ class PolicySpec:
         try:
             signature.bind(scenario, **merged)
         except TypeError as exc:
+            if "missing" in str(exc):
+                raise ValueError(f"policy {self.id!r}: its factory needs more arguments ({exc}); give them as "
+                                 f"{self.id}:name=value") from None  # fmt: skip
             raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from None
 
 

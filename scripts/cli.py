@@ -10,6 +10,7 @@ import argparse
 import functools
 import math
 import os
+import select
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -219,8 +220,8 @@ def interruptible(kept: str) -> Callable[[M], M]:
                 return code
             except KeyboardInterrupt:
                 return report_interrupt(kept)
-            except BrokenPipeError:
-                return closed_pipe()
+            except BrokenPipeError as exc:
+                return closed_pipe(exc)
 
         return wrapped  # type: ignore[return-value]
 
@@ -258,8 +259,8 @@ def run_main(
         return 2
     except KeyboardInterrupt:
         return report_interrupt(kept)
-    except BrokenPipeError:
-        return closed_pipe()
+    except BrokenPipeError as exc:
+        return closed_pipe(exc)
     except WorkerDied as exc:  # a worker process killed (the out-of-memory killer) or exited
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -269,10 +270,24 @@ def run_main(
 BROKEN_PIPE = 141  # what a shell reports for a process ended by SIGPIPE (128 + 13)
 
 
-def closed_pipe() -> int:
+def stdout_closed() -> bool:
+    """Whether stdout is a pipe whose reader has gone (``poll`` reports an error on its end)."""
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLERR)
+        return bool(poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no file descriptor (a test's capture), no poll
+        return False
+
+
+def closed_pipe(exc: BrokenPipeError) -> int:
     """The reader of stdout went away (``pushenv-compare --list-policies | head``): stop quietly,
-    as a command-line tool does, with ``BROKEN_PIPE``. What is still buffered goes to the null
-    device (Python's own advice), so that the interpreter's last flush raises nothing."""
+    as a command-line tool does, with ``BROKEN_PIPE``; what is still buffered goes to the null
+    device (Python's own advice), so that the interpreter's last flush raises nothing. Another
+    broken pipe (a policy's own) is an error: one line, exit code 1."""
+    if not stdout_closed():
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, sys.stdout.fileno())
     return BROKEN_PIPE

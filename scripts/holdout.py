@@ -90,9 +90,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     protocol = holdout_protocol(args.scenario, args.episodes, args.first_seed, args.noise_scale)
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (protocol.scenario,))
-    check_not_a_policy_file(args.json, "--json", [s.name for s in specs])
     refuse_repeats([s.label for s in specs])
     specs, aggregate = expand_agents(specs, protocol.scenario)
+    check_not_a_policy_file(args.json, "--json", specs, protocol.scenario)
     refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
     builder = RegistryBuilder(progress=not args.no_progress)
     started = time.monotonic()

@@ -25,6 +25,7 @@ __all__ = [
     "build_policy",
     "build_unlisted",
     "check_not_a_policy_file",
+    "model_file_of",
     "check_policy_names",
     "default_policies",
     "expand_agents",
@@ -108,15 +109,35 @@ def build_unlisted(
                     get_policy(member, scenario, build=build)
 
 
-def check_not_a_policy_file(output: Path | None, flag: str, names: Sequence[str]) -> None:
-    """ValueError if the file a command would write (``flag``) is one of the policies' model files
-    (``--json my_ppo.zip``): the results would replace the model they were measured on."""
+def check_not_a_policy_file(
+    output: Path | None, flag: str, requests: Sequence[PolicyRequest], scenario: str, models_dir: Path | None = None
+) -> None:
+    """ValueError if the file a command would write (``flag``) is the model file of one of
+    ``requests`` (expanded: ``ppo@3``, ``my_ppo.zip``) on ``scenario``: the results would replace
+    the model they were measured on (``--json my_ppo.zip``)."""
     if output is None:
         return
     target = Path(output).resolve()
-    for name in names:
-        if Path(name).resolve() == target:
-            raise ValueError(f"{flag} {str(output)!r} is the model file of policy {name!r}; write elsewhere")
+    for request in requests:
+        path = model_file_of(request.name, scenario, models_dir)
+        if path is not None and path.resolve() == target:
+            raise ValueError(f"{flag} {str(output)!r} is the model file of policy {request.name!r}; write elsewhere")
+
+
+def model_file_of(name: str, scenario: str, models_dir: Path | None = None) -> Path | None:
+    """The model file policy ``name`` loads on ``scenario`` (a ``.zip`` given, or an agent's seed
+    ``ppo@3`` in the model folders), or None for a policy of no file (a planner, a factory)."""
+    if name.endswith(".zip"):
+        return Path(name)
+    try:
+        spec = policies.spec(name)
+    except ValueError:
+        return None
+    if spec.family != "<agent>@<seed>":
+        return None
+    from pushenv_agents.paths import model_path
+
+    return model_path(str(spec.kwargs["agent"]), scenario, int(spec.kwargs["seed"]), models_dir)
 
 
 def file_stem(label: str) -> str:

@@ -292,8 +292,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130  # what a shell reports for SIGINT; sweep.json says "interrupted"
-    except BrokenPipeError:
-        return closed_pipe()
+    except BrokenPipeError as exc:
+        return closed_pipe(exc)
 
 
 if __name__ == "__main__":

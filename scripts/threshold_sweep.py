@@ -8,10 +8,10 @@
 The paper compares its value-based threshold with two fixed ones, 10 and 20 deg. This runs
 every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pushing
 (``push-only[-best]``), the value-based rule (``repush[-best]``, the reference) and any
-``--policies`` (one's own agent, say; an agent id such as ``ppo`` runs each training seed and is
-reported across them, as in the comparison) on the same seeds, and tests each against the reference:
-McNemar on success, the paired permutation test
-on the return (time, a failure also paying its cost: the paper's objective). ``--variant best``
+``--policies`` (one's own agent, say; an agent id such as ``ppo`` runs each training seed, a row
+of the table each, with the across-seed record in the JSON's ``aggregates``) on the same seeds,
+and tests each against the reference: McNemar on success, the paired permutation test on the
+return (time, a failure also paying its cost: the paper's objective). ``--variant best``
 uses our best planners (the ``-best`` names), ``paper`` the paper's discretization.
 
 Writes ``<out>/<protocol>.json`` (the comparison's record, plus ``reference``, ``versus``,

@@ -185,11 +185,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     noise = level_noise(args.scenario, args.noise_scale, "--noise-scale")
     specs = [parse_policy(name) for name in args.policies]
     check_policy_names([s.name for s in specs], (args.scenario,))
-    for flag, output in (("--json", args.json), ("--figure", args.figure)):
-        check_not_a_policy_file(output, flag, [s.name for s in specs])
     refuse_repeats([s.label for s in specs])
     specs, expanded = expand_agents(specs, args.scenario)
     refuse_repeats([s.label for s in specs], " once the agents' seeds are listed")
+    for flag, output in (("--json", args.json), ("--figure", args.figure)):
+        check_not_a_policy_file(output, flag, specs, args.scenario)
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     builder = RegistryBuilder(progress=not args.no_progress)
     env = gym.make(ENV_ID, **env_kwargs(args.scenario, noise))

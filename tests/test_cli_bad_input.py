@@ -131,3 +131,16 @@ def test_train_refuses_an_output_dir_it_cannot_write_before_any_work(tmp_path, c
         train.main(["--algo", "ppo", "--scenario", "paper", "--output-dir", out.replace("{file}", str(blocker))])
     assert exit_.value.code == 2 and "--output-dir" in capsys.readouterr().err
     assert blocker.read_text() == ""
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_an_error(capsys):
+    """A policy's own pipe breaking is no closed stdout: one line and exit code 1, not silence."""
+    import argparse
+
+    from scripts.cli import run_main
+
+    def run(args):
+        raise BrokenPipeError(32, "Broken pipe (a helper process of the policy)")
+
+    assert run_main(argparse.ArgumentParser(), run, []) == 1
+    assert "error: [Errno 32] Broken pipe (a helper process of the policy)" in capsys.readouterr().err

@@ -44,6 +44,19 @@ def bad_on_2(x):
     return x
 
 
+class OddError(Exception):
+    \"\"\"An exception whose __init__ takes other arguments than its args: pickle cannot rebuild it.\"\"\"
+
+    def __init__(self, step, reason):
+        super().__init__(f"step {step}: {reason}")
+
+
+def odd_on_2(x):
+    if x == 2:
+        raise OddError(2, "no plan")
+    return x
+
+
 def sleep_for(seconds):
     time.sleep(seconds)
     return seconds
@@ -120,6 +133,17 @@ def raised():
         except ValueError as exc:
             print(type(exc).__name__, exc)
         print(sorted(pool.map_unordered(tasks.bad_on_2, [0, 1, 3])))  # the pool still works
+
+
+def raised_odd():
+    with LocalPool(2) as pool:
+        try:
+            list(pool.map_unordered(tasks.odd_on_2, range(6)))
+        except WorkerDied:
+            raise
+        except RuntimeError as exc:
+            print(type(exc).__name__, exc)
+        print(sorted(pool.map_unordered(tasks.odd_on_2, [0, 1, 3])))  # the pool still works
 
 
 def closed():
@@ -210,3 +234,9 @@ def test_a_ray_worker_that_dies_is_the_same_one_line(tmp_path: Path) -> None:
     assert "Traceback" not in done.stderr, done.stderr
     assert errors == [errors[0]] and errors[0].startswith("error: a worker process died (on Ray: WorkerCrashedError)")
     assert "while running the episodes of holdout-random (" in errors[0]
+
+
+def test_an_error_pickle_cannot_carry_back_is_named_not_taken_for_a_dead_worker(tmp_path: Path) -> None:
+    error, after = run_checks(tmp_path, "raised_odd")
+    assert error == "RuntimeError OddError: step 2: no plan"
+    assert after == "[0, 1, 3]"

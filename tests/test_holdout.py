@@ -95,3 +95,27 @@ def test_a_results_file_over_a_policys_model_file_is_refused(tmp_path, capsys) -
     assert unseen.main([*argv, "--figure", str(model)]) == 2
     assert "is the model file of policy" in capsys.readouterr().err
     assert model.read_bytes() == before
+
+
+def test_an_agent_seeds_model_file_is_protected_and_a_planners_name_is_no_file(tmp_path, monkeypatch, capsys) -> None:
+    """``ppo@7`` and ``ppo`` name model files in the model folders: a results file there is refused;
+    a planner names none, so ``--json repush-best`` is an ordinary file name."""
+    pytest.importorskip("stable_baselines3")
+    import shutil
+
+    import pushenv_agents
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    mine = pushenv_agents.user_models_dir() / "ppo-random-seed7.zip"
+    mine.parent.mkdir(parents=True)
+    shutil.copyfile(pushenv_agents.shipped_model_path("ppo", "random", 0), mine)
+    before = mine.read_bytes()
+    for name in ("ppo@7", "ppo"):
+        argv = [name, "--scenario", "random", "--episodes", "2", "--workers", "1", "--no-progress"]
+        assert main([*argv, "--json", str(mine)]) == 2
+        assert "is the model file of policy 'ppo@7'" in capsys.readouterr().err
+    assert mine.read_bytes() == before
+    monkeypatch.chdir(tmp_path)
+    argv = ["repush-best", "--scenario", "paper", "--episodes", "2", "--workers", "1", "--no-progress"]
+    assert main([*argv, "--json", "repush-best"]) == 0
+    assert json.loads((tmp_path / "repush-best").read_text())["episodes"] == 2

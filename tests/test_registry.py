@@ -141,6 +141,10 @@ def test_a_broken_factory_of_ones_own_is_named_not_a_traceback(tmp_path: Path, m
     (tmp_path / "broken_policies.py").write_text(
         textwrap.dedent(
             """
+            import functools
+
+            from pushenv.policies import StraightPolicy
+
             def no_scenario():
                 return None
 
@@ -149,6 +153,17 @@ def test_a_broken_factory_of_ones_own_is_named_not_a_traceback(tmp_path: Path, m
 
             def inside(scenario):
                 return len(5)
+
+            def need_hidden(scenario, hidden):
+                return StraightPolicy()
+
+            def quiet(factory):
+                @functools.wraps(factory)
+                def wrapper(scenario, *args, verbose=False, **kwargs):
+                    return factory(scenario, *args, **kwargs)
+                return wrapper
+
+            wrapped = quiet(need_hidden)
             """
         )
     )
@@ -161,6 +176,11 @@ def test_a_broken_factory_of_ones_own_is_named_not_a_traceback(tmp_path: Path, m
         policies.make("broken_policies:fixed", "paper")
     with pytest.raises(TypeError, match="has no len"):
         policies.make("broken_policies:inside", "paper")
+    assert isinstance(policies.make("broken_policies:need_hidden", "paper", hidden=3), policies.StraightPolicy)
+    with pytest.raises(ValueError, match=r"needs more arguments .*'hidden'.*broken_policies:need_hidden:name=value"):
+        policies.make("broken_policies:need_hidden", "paper")
+    wrapped = policies.make("broken_policies:wrapped", "paper", hidden=3, verbose=True)  # the wrapper's own keyword
+    assert isinstance(wrapped, policies.StraightPolicy)
 
 
 def test_plugins_join_through_the_entry_point_group(fresh: dict, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -41,7 +41,7 @@ def test_any_fixed_threshold_is_a_policy_name():
             check_policy_names([bad])
     with pytest.raises(ValueError, match=r"policy 'fixed-95.5': not a valid name of the form fixed-<deg>"):
         build_policy(PolicyRequest("fixed-95.5"), "paper")
-    with pytest.raises(ValueError, match=r"'fixed-95': not a valid name of the form fixed-<deg> .*0 < deg <= 90"):
+    with pytest.raises(ValueError, match=r"'fixed-95': not a valid name of the form fixed-<deg> .*0.0001 <= deg <= 90"):
         pushenv.policies.make("fixed-95")
     assert pushenv.policies.spec("fixed-2.5").kwargs["deg"] == 2.5
     with pytest.raises(ValueError, match="'fixed-2.5-worst': not a valid name of the form fixed-<deg>"):
@@ -233,3 +233,11 @@ def test_threshold_sweep_figure_edge_cases(tmp_path):
     with pytest.raises(ValueError, match="at least one protocol"):
         figures.threshold_sweep_figure([], tmp_path / "none.png")
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_the_fixed_family_states_the_range_its_names_take():
+    from pushenv_planners.repush import MAX_FIXED_DEG, MIN_FIXED_DEG
+
+    described = pushenv.policies.registry["fixed-<deg>"].description
+    assert f"{MIN_FIXED_DEG:g} <= deg <= {MAX_FIXED_DEG:g}" in described
+    assert is_repush_policy_name(f"fixed-{MIN_FIXED_DEG:g}") and not is_repush_policy_name("fixed-0.00009")

@@ -44,7 +44,7 @@ REPUSH_POLICY_NAMES = tuple(f"{rule}{suffix}" for suffix in VARIANTS for rule in
 MAX_FIXED_DEG = 90.0  # a larger threshold is push-only
 MIN_FIXED_DEG = 1e-4  # a smaller one has no plain-decimal name (%g writes 1e-05)
 FIXED_FAMILY = (
-    f"fixed-<deg>[-object-frame|-best] (0 < deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: "
+    f"fixed-<deg>[-object-frame|-best] ({MIN_FIXED_DEG:g} <= deg <= {MAX_FIXED_DEG:g}, plain decimals, no padding: "
     "7.5, not 07.5 or 7.50)"
 )
 _FIXED_NAME = re.compile(r"fixed-([0-9]+(?:\.[0-9]+)?)(-best|-object-frame)?")

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import sys
 import threading
@@ -563,6 +564,21 @@ def _start_worker(*warm: Any) -> None:
     _pool_worker()
 
 
+def _portable(fn: Callable[[T], R], task: T) -> R:
+    """``fn(task)`` in a worker process; an exception that would not survive the pickling back to
+    the caller (one whose ``__init__`` takes other arguments than its ``args``) is raised as a
+    ``RuntimeError`` of its type and text instead, which would otherwise break the pool and read
+    as a dead worker."""
+    try:
+        return fn(task)
+    except Exception as exc:
+        try:
+            pickle.loads(pickle.dumps(exc))
+        except Exception:
+            raise RuntimeError(f"{type(exc).__name__}: {exc}") from None
+        raise
+
+
 def _ready() -> None:
     """A task that does nothing: submitted once per worker by ``LocalPool.start`` so that they all start."""
 
@@ -665,7 +681,7 @@ class LocalPool:
         assert pool is not None
         done = 0
         try:
-            for future in as_completed([self._submit(pool, fn, task) for task in tasks]):
+            for future in as_completed([self._submit(pool, _portable, fn, task) for task in tasks]):
                 result = future.result()
                 done += 1
                 yield result
