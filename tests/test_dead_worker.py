@@ -124,26 +124,23 @@ def exited():
             print(exc)
 
 
-def raised():
+def raised_by(task, kind):
     with LocalPool(2) as pool:
         try:
-            list(pool.map_unordered(tasks.bad_on_2, range(6)))
+            list(pool.map_unordered(task, range(6)))
         except WorkerDied:
             raise
-        except ValueError as exc:
+        except kind as exc:
             print(type(exc).__name__, exc)
-        print(sorted(pool.map_unordered(tasks.bad_on_2, [0, 1, 3])))  # the pool still works
+        print(sorted(pool.map_unordered(task, [0, 1, 3])))  # the pool still works
+
+
+def raised():
+    raised_by(tasks.bad_on_2, ValueError)
 
 
 def raised_odd():
-    with LocalPool(2) as pool:
-        try:
-            list(pool.map_unordered(tasks.odd_on_2, range(6)))
-        except WorkerDied:
-            raise
-        except RuntimeError as exc:
-            print(type(exc).__name__, exc)
-        print(sorted(pool.map_unordered(tasks.odd_on_2, [0, 1, 3])))  # the pool still works
+    raised_by(tasks.odd_on_2, RuntimeError)
 
 
 def closed():
