@@ -298,6 +298,9 @@ def test_summary_and_paired_tests():
     table = markdown_table(doc)
     assert "mean steps, successes" in table and "mean steps, all episodes" in table
     assert "| a | 8 | 6 | 75.0 %" in table
+    assert table.splitlines()[0].endswith("deg, 21 episodes")  # the description's count, not twice
+    one = results_document(get_protocol("random", 1), {"a": _fake_run("a", [True])}, 1.0, 1)
+    assert markdown_table(one).splitlines()[0].endswith("(1 episode)")
 
 
 def test_wilson_interval_contains_the_rate_exactly():

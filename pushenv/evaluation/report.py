@@ -197,7 +197,8 @@ def results_document(
 
 def _described(document: Mapping[str, Any]) -> str:
     """A protocol's description with its number of episodes, unless the description says it already."""
-    count = f"{document['episodes']} episodes"
+    n = document["episodes"]
+    count = f"{n} episode" if n == 1 else f"{n} episodes"
     return document["description"] if count in document["description"] else f"{document['description']} ({count})"
 
 
