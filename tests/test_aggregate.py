@@ -99,19 +99,3 @@ def test_the_batched_statistics_equal_one_call_per_resample():
         batched = stratified_bootstrap_ci(PPO, statistic, reps=400, seed=2)
         looped = stratified_bootstrap_ci(PPO, lambda x, f=statistic: float(f(x)), reps=400, seed=2)
         assert batched == pytest.approx(looped, abs=1e-12)
-
-
-def test_the_batched_probability_of_improvement_gives_the_per_resample_intervals():
-    """``ImprovementOver`` over all resamples at once equals one ``probability_of_improvement`` per
-    resample, to the bit, on returns with many ties (whole steps) and a one-run reference."""
-    from pushenv.evaluation.aggregate import ImprovementOver
-
-    rng = np.random.default_rng(5)
-    seeds = -rng.integers(20, 40, size=(5, 300)).astype(float)
-    planner = -rng.integers(20, 40, size=(1, 300)).astype(float)
-    statistic = ImprovementOver(planner)
-    one_by_one = stratified_bootstrap_ci(seeds, lambda x: probability_of_improvement(x, planner), 400, 0.95, 3)
-    assert stratified_bootstrap_ci(seeds, statistic, 400, 0.95, 3) == one_by_one
-    two_runs = ImprovementOver(np.vstack([planner, planner - 1]))  # a reference of two runs: per resample
-    samples = seeds[None].repeat(3, axis=0)
-    assert np.array_equal(two_runs.batched(samples), [probability_of_improvement(seeds, two_runs.reference)] * 3)

@@ -84,6 +84,15 @@ def test_probability_of_improvement_of_identical_and_of_dominating_runs():
     assert mixed["estimate"] == pytest.approx(0.75) and mixed["low"] <= 0.75 <= mixed["high"]
 
 
+def test_the_probability_of_improvement_interval_holds_the_seeds_spread():
+    """One seed beats the reference on every episode, the other loses every one: the estimate is
+    0.5 and, resampling whole seeds, the interval spans both (per episode it would be narrow)."""
+    n = 200
+    agg = aggregate({0: [5] * n, 1: [None] * n}, reference=[9] * n)["probability_of_improvement"]
+    assert agg["per_seed"] == [1.0, 0.0] and agg["estimate"] == pytest.approx(0.5)
+    assert (agg["low"], agg["high"]) == (0.0, 1.0)
+
+
 def test_seed_labels_and_groups():
     assert seeds.seed_label("ppo", 3) == "ppo@3"
     assert seeds.split_seed_label("ppo@3") == ("ppo", 3)
@@ -159,8 +168,8 @@ def test_the_markdown_shows_the_agent_as_one_row_and_a_table_across_seeds():
     )
     row = lines[across + 2]
     assert row.startswith(
-        "| ppo | 0, 1 | 60.0 %, 100.0 % | 80.0 % [60.0, 100.0] | 80.0 % [60.0, 100.0] | 11.0 | 0.30 ["
-    )
+        "| ppo | 0, 1 | 60.0 %, 100.0 % | 80.0 % [60.0, 100.0] | 80.0 % [60.0, 100.0] | 11.0 | 0.30 [0.00, 0.60] |"
+    )  # seed 0's 3/5 and seed 1's 0/5, resampled as whole seeds
     matrix = lines.index("| | straight | dqn@4 | repush-best |")  # the McNemar matrix: single runs only
     assert matrix > across
     no_reference = report.markdown_table(seed_document(with_reference=False))

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BOOTSTRAP_REPS", "ImprovementOver", "iqm", "probability_of_improvement", "stratified_bootstrap_ci"]
+__all__ = ["BOOTSTRAP_REPS", "iqm", "probability_of_improvement", "stratified_bootstrap_ci"]
 
 BOOTSTRAP_REPS = 5000  # bootstrap resamples: intervals reproducible to ~0.005 on success rates
 
@@ -33,8 +33,9 @@ def _scores(scores: Any, name: str = "scores") -> np.ndarray:
 
 
 def iqm(scores: Any) -> float:
-    """Interquartile mean of every score pooled: the mean of the middle 50 % (25 % cut off each
-    end, as ``scipy.stats.trim_mean(x, 0.25)``). Robust to one outlying seed, unlike the mean."""
+    """Interquartile mean of every score pooled: ``int(0.25 n)`` scores cut off each end, the rest
+    averaged, as ``scipy.stats.trim_mean(x, 0.25)`` (and rliable): the middle 3 of 5 seeds, robust
+    to one outlying seed unlike the mean; with fewer than 4 scores, the mean."""
     flat = np.sort(_scores(scores).ravel())
     cut = int(0.25 * flat.size)
     return float(flat[cut : flat.size - cut].mean())
@@ -102,25 +103,3 @@ def probability_of_improvement(x: Any, y: Any) -> float:
     wins = (a[:, None, :] > b[None, :, :]).mean(axis=(0, 1))
     ties = (a[:, None, :] == b[None, :, :]).mean(axis=(0, 1))
     return float((wins + 0.5 * ties).mean())
-
-
-class ImprovementOver:
-    """The statistic ``x -> probability_of_improvement(x, reference)`` for ``stratified_bootstrap_ci``,
-    with a batched form over all resamples at once when the reference is one run (a planner's):
-    per task the fraction of runs above it plus half those level with it, then the mean over
-    tasks, as ``probability_of_improvement`` computes them (the same values, tested)."""
-
-    def __init__(self, reference: Any) -> None:
-        self.reference = _scores(reference, "reference")
-
-    def __call__(self, x: Any) -> float:
-        return probability_of_improvement(x, self.reference)
-
-    def batched(self, samples: np.ndarray) -> np.ndarray:
-        """The statistic of every resample (reps, runs, tasks) -> (reps,)."""
-        if self.reference.shape[0] != 1:
-            return np.array([self(sample) for sample in samples])
-        ref = self.reference[0]
-        wins = (samples > ref).mean(axis=1)
-        ties = (samples == ref).mean(axis=1)
-        return np.asarray((wins + 0.5 * ties).mean(axis=1))

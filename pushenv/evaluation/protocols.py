@@ -31,7 +31,7 @@ same start, the object at 50 angles drawn from the same range by ``numpy.random.
 (uniform, each at least 0.05 deg from a whole degree, redrawn otherwise), in the order drawn.
 
 500 episodes tell a 71 % success rate from 57 % with room to spare (a two-sided test at 5 % with 80 %
-power needs about 175 per policy); the ``-small`` ones are for smoke runs (``--quick``) and tests.
+power needs about 185 per policy); the ``-small`` ones are for smoke runs (``--quick``) and tests.
 The seeded protocols (``SEEDED``) take any number of episodes up to ``MAX_EPISODES``
 (``get_protocol(name, episodes)``, the commands' ``--episodes``), the seeds following on
 (``random`` with 2000: seeds 10_000 .. 11_999), for questions that 500 cannot decide.

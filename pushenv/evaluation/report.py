@@ -330,7 +330,8 @@ def seeds_table(document: Mapping[str, Any]) -> list[str]:
         "",
         f"P(better than `{ref}`): the probability that a seed's episode return (-1 per step, a failure also "
         f"paying its cost) beats `{ref}`'s on the same episode, ties counting half, averaged over episodes and "
-        f"seeds ('-': `{ref}` was not run). IQM: the mean of the middle half of the seeds' rates.",
+        f"seeds, its interval over whole seeds ('-': `{ref}` was not run). IQM: the mean of the seeds' rates "
+        "with 25 % of them, rounded down, cut from each end (the mean below 4 seeds).",
     ]
     return lines
 

@@ -12,16 +12,21 @@ Estimators (``pushenv.evaluation.aggregate``; Agarwal et al. 2021):
   result depends on the training seed, which is what several seeds are for. (One column per
   episode of 0/1 successes would resample the seeds independently per episode, breaking each
   seed's run into pieces and narrowing the interval below the seeds' real spread; and the IQM
-  of 0/1 scores is 0 or 1.) The protocol's episodes are fixed and shared by every policy, so
-  the interval is over training seeds on this set of episodes, not over episodes.
+  of 0/1 scores is 0 or 1 whenever the pooled rate is below 25 % or above 75 %.) The IQM cuts
+  25 % of the seeds, rounded down, from each end (``scipy.stats.trim_mean``'s rule, as rliable):
+  with fewer than 4 seeds it is the mean, with 5 the mean of the middle 3. The protocol's
+  episodes are fixed and shared by every policy, so the interval is over training seeds on this
+  set of episodes, not over episodes.
 - **steps and counts**: the mean over seeds of each seed's value (mean steps over successes:
   over the seeds with a success).
 - **probability of improvement** over a reference run (``REFERENCE``, the best planner, when
   it ran): P(a seed's episode score > the reference's on the same episode) + P(tie) / 2,
   averaged over episodes and seeds; the score is the episode's return (the env's, unshaped:
   -1 per step, a failure also paying the failure cost), so it weighs success and speed as the
-  task's objective does. Scores (seeds, episodes) against the reference's (1, episodes); the
-  interval is the stratified bootstrap over seeds (per episode, as rliable does).
+  task's objective does. Each seed's value is its own average over the episodes, and the
+  interval resamples whole seeds, as for the success rate (rliable resamples each task's runs
+  apart, which with the episodes as tasks would break each seed's run into pieces and leave out
+  the seeds' spread).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, ImprovementOver, iqm, stratified_bootstrap_ci
+from pushenv.evaluation.aggregate import BOOTSTRAP_REPS, iqm, probability_of_improvement, stratified_bootstrap_ci
 
 __all__ = [
     "CONFIDENCE",
@@ -148,10 +153,14 @@ def aggregate_seeds(
             raise ValueError(
                 f"{name}: reference {ref_label!r} ran {ref.shape[1]} episodes, the seeds {scores.shape[1]}"
             )
+        # each seed's own P(improvement) over the episodes, then the interval over whole seeds, as
+        # for the success rate: it then holds the seeds' spread, not only the episodes'
+        improvement = np.array([[probability_of_improvement(row[None, :], ref)] for row in scores])
         record["probability_of_improvement"] = {
             "reference": ref_label,
             "score": "episode return",
-            **_interval(scores, ImprovementOver(ref), 0),
+            "per_seed": [float(v) for v in improvement[:, 0]],
+            **_interval(improvement, np.mean, 0),
         }
     return record
 
