@@ -17,7 +17,7 @@ index  motion                       per step
 
 With the default constants (R = 20 mm, L = 50 mm, dt = 1 s) straight ahead is
 omega_l = omega_r = 0.5 rad/s; the full table is ``make_motions()``, printed in the env
-docstring and in ``docs/model.md``.
+docstring.
 """
 
 from __future__ import annotations
