@@ -251,20 +251,32 @@ def run_main(
     args = parser.parse_args(argv)
     check_local_workers(parser, args)
     working_folder_first()
-    try:
+
+    def call() -> int:
         run(args)
+        return 0
+
+    return exit_code(call, kept)
+
+
+def exit_code(call: Callable[[], int], kept: str | None) -> int:
+    """``call()``'s exit code, or that of the way it ended early: bad input (ValueError) one line
+    and 2; Ctrl-C 130 with one line saying what was ``kept`` (None: the command said it itself);
+    a worker process that died one line and 1; a closed stdout pipe quietly (``closed_pipe``)."""
+    try:
+        code = call()
         sys.stdout.flush()  # here, so that a closed pipe is met below, not at the interpreter's exit
+        return code
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return report_interrupt(kept)
+        return INTERRUPTED if kept is None else report_interrupt(kept)
     except BrokenPipeError as exc:
         return closed_pipe(exc)
     except WorkerDied as exc:  # a worker process killed (the out-of-memory killer) or exited
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    return 0
 
 
 BROKEN_PIPE = 141  # what a shell reports for a process ended by SIGPIPE (128 + 13)

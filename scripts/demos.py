@@ -133,10 +133,13 @@ def level_noise(scenario: str, level: float | None, flag: str = "--noise-levels"
     return scaled_noise(level, base)
 
 
-def run_episode(env: gym.Env[Any, Any], policy: Any, seed: int, noise_scale: float = 1.0) -> Episode:
+def run_episode(
+    env: gym.Env[Any, Any], policy: Any, seed: int, noise_scale: float = 1.0, label: str = "the policy"
+) -> Episode:
     """One episode of ``policy`` (its deterministic ``predict``) on ``env`` from ``reset(seed=seed)``.
     The policy's ``state`` is handed back at every step and ``episode_start`` is true at the first
-    (SB3's recurrent contract: the re-push planners keep their plan in it)."""
+    (SB3's recurrent contract: the re-push planners keep their plan in it); an action that is not
+    one integer is a ValueError naming ``label``."""
     obs, info = env.reset(seed=seed)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_info_row(info, noise_scale)]
@@ -144,7 +147,7 @@ def run_episode(env: gym.Env[Any, Any], policy: Any, seed: int, noise_scale: flo
     while not done:
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
         start = np.zeros(1, dtype=bool)
-        a = one_action(action, "the policy")
+        a = one_action(action, label)
         obs, reward, terminated, truncated, info = env.step(a)
         observations.append(obs)
         actions.append(a)
@@ -195,9 +198,18 @@ def collect(
     return out
 
 
-def default_dataset_id(policy: str, scenario: str) -> str:
-    """``pushenv/<scenario>/<policy>-v0`` (the policy's label made a file stem: ``ppo@3`` -> ``ppo_3``)."""
-    return f"pushenv/{scenario}/{file_stem(policy)}-v0"
+def default_dataset_id(policy: str, scenario: str, suffix: str = "") -> str:
+    """``pushenv/<scenario>/<policy><suffix>-v0`` (the policy's label made a file stem: ``ppo@3`` -> ``ppo_3``)."""
+    return f"pushenv/{scenario}/{file_stem(policy)}{suffix}-v0"
+
+
+def one_policy(text: str, flag: str) -> PolicyRequest:
+    """The request ``text`` names, one policy; ValueError naming ``flag`` for an agent id that
+    stands for every training seed (``ppo``: give ``ppo@0``)."""
+    request = parse_policy(text)
+    if runs_per_seed(request.name) and "@" not in request.name:
+        raise ValueError(f"{flag} {request.name!r} names every training seed; give one, e.g. {request.name}@0")
+    return request
 
 
 def datasets_root(root: str | os.PathLike[str] | None = None) -> Path:
@@ -207,18 +219,24 @@ def datasets_root(root: str | os.PathLike[str] | None = None) -> Path:
     return Path(import_minari().storage.get_dataset_path())
 
 
-def check_dataset_id(dataset_id: str, root: Path) -> Path:
-    """The folder ``dataset_id`` would occupy under ``root``; ValueError for an id Minari does not
-    accept or one that is there already."""
+def valid_dataset_id(dataset_id: str, flag: str = "--dataset-id") -> str:
+    """``dataset_id`` if Minari takes it and each of its parts is a plain folder name; ValueError
+    naming ``flag`` otherwise."""
     from minari.dataset.minari_dataset import parse_dataset_id
 
     try:
         parse_dataset_id(dataset_id)
     except (ValueError, TypeError) as exc:  # Minari raises a TypeError for an id without -vN
-        raise ValueError(f"--dataset-id {dataset_id!r}: {exc}") from None
+        raise ValueError(f"{flag} {dataset_id!r}: {exc}") from None
     if any(part in ("", ".", "..") or part.startswith(".") for part in dataset_id.split("/")):
-        raise ValueError(f"--dataset-id {dataset_id!r}: each part must be a plain name (no '.', '..' or hidden part)")
-    target = root / dataset_id
+        raise ValueError(f"{flag} {dataset_id!r}: each part must be a plain name (no '.', '..' or hidden part)")
+    return dataset_id
+
+
+def check_dataset_id(dataset_id: str, root: Path) -> Path:
+    """The folder ``dataset_id`` would occupy under ``root``; ValueError for an id Minari does not
+    accept (``valid_dataset_id``) or one that is there already."""
+    target = root / valid_dataset_id(dataset_id)
     if target.exists():
         raise ValueError(
             f"dataset {dataset_id!r} exists already ({target}); give another --dataset-id (or version, -v1) "
@@ -359,9 +377,7 @@ def check_args(args: argparse.Namespace) -> tuple[str, Path]:
         raise ValueError(f"--episodes must be at most {MAX_DEMO_EPISODES}, got {args.episodes}")
     if args.first_seed + args.episodes - 1 > MAX_EPISODE_SEED:
         raise ValueError(f"--first-seed: the episodes' seeds must be at most {MAX_EPISODE_SEED} (HDF5 int64)")
-    request = parse_policy(args.policy)
-    if runs_per_seed(request.name) and "@" not in request.name:
-        raise ValueError(f"--policy {request.name!r} names every training seed; give one, e.g. {request.name}@0")
+    request = one_policy(args.policy, "--policy")
     check_policy_names([request.name], (args.scenario,))
     for level in args.noise_levels or ():
         if not math.isfinite(level):

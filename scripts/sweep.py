@@ -36,7 +36,7 @@ from pushenv.scenarios import SCENARIOS
 from pushenv_agents.config import TrainConfig
 
 from .backends import open_backend
-from .cli import add_run_options, check_local_workers, closed_pipe, output_dir, positive_int, seed_int
+from .cli import add_run_options, check_local_workers, exit_code, output_dir, positive_int, seed_int
 from .policies import RL_EXTRA, agents_installed
 from .sweep_grid import AXES, Grid, grid_from_file, parse_hp_items
 from .sweep_report import summary_tables
@@ -282,18 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         tasks_of(grid_of(args), args.out)
     except ValueError as exc:
         parser.error(str(exc))
-    try:
-        return run(args)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except WorkerDied as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130  # what a shell reports for SIGINT; sweep.json says "interrupted"
-    except BrokenPipeError as exc:
-        return closed_pipe(exc)
+    return exit_code(lambda: run(args), kept=None)  # run says itself what an interrupted sweep kept
 
 
 if __name__ == "__main__":

@@ -34,14 +34,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pushenv.evaluation.policies import parse_policy
 from pushenv.evaluation.protocols import EVAL_SEED_FLOOR
 from pushenv.io import atomic_group, atomic_path, atomic_write_json, load_json
 from pushenv.scenarios import SCENARIOS
 
 from .cli import nonnegative_int, output_dir, positive_float, positive_int, run_main, seed_int
-from .demos import collect, import_minari, level_noise, minari_root, write_dataset
-from .policies import file_stem, runs_per_seed
+from .demos import (
+    collect,
+    default_dataset_id,
+    import_minari,
+    level_noise,
+    minari_root,
+    one_policy,
+    valid_dataset_id,
+    write_dataset,
+)
 
 DEFAULT_EPISODES = 1_000
 DEFAULT_FIRST_SEED = 1_000
@@ -97,13 +104,9 @@ def noise_levels(args: argparse.Namespace) -> list[float] | None:
 
 def check_demonstrations(args: argparse.Namespace) -> str:
     """The dataset id of the demonstrations, every input checked before any episode runs: a
-    demonstrator of one model (``ppo@0``, not every seed), seeds below the protocols' (and within
-    HDF5's int64), an id Minari takes. ValueError otherwise."""
-    from minari.dataset.minari_dataset import parse_dataset_id
-
-    request = parse_policy(args.demonstrator)
-    if runs_per_seed(request.name) and "@" not in request.name:
-        raise ValueError(f"--demonstrator {request.name!r} names every training seed; give one, e.g. {request.name}@0")
+    demonstrator of one model (``ppo@0``, not every seed), seeds below the protocols', an id
+    Minari takes. ValueError otherwise."""
+    request = one_policy(args.demonstrator, "--demonstrator")
     last = args.first_seed + args.episodes - 1
     if last >= EVAL_SEED_FLOOR:
         raise ValueError(
@@ -111,12 +114,8 @@ def check_demonstrations(args: argparse.Namespace) -> str:
             f"{EVAL_SEED_FLOOR}, where the evaluation protocols' seeds begin"
         )
     noise_levels(args)
-    dataset_id = f"pushenv/{args.scenario}/{file_stem(request.label)}-bc-v0"
-    try:
-        parse_dataset_id(dataset_id)
-    except (ValueError, TypeError) as exc:
-        raise ValueError(f"--demonstrator {args.demonstrator!r} gives no dataset id Minari takes: {exc}") from None
-    return dataset_id
+    dataset_id = default_dataset_id(request.label, args.scenario, "-bc")
+    return valid_dataset_id(dataset_id, f"--demonstrator {args.demonstrator!r}: its dataset id")
 
 
 def read_record(record_path: Path, dataset_id: str) -> dict[str, Any]:
@@ -205,7 +204,7 @@ def run(args: argparse.Namespace) -> list[Path]:
 
     if len(set(args.seeds)) != len(args.seeds):
         raise ValueError(f"--seeds repeats a seed: {args.seeds}")
-    check_policy_names([parse_policy(args.demonstrator).name], (args.scenario,))
+    check_policy_names([one_policy(args.demonstrator, "--demonstrator").name], (args.scenario,))
     try:
         import_minari()
     except ImportError as exc:

@@ -38,14 +38,14 @@ import numpy as np
 from tqdm import tqdm
 
 from pushenv.evaluation.policies import RegistryBuilder, parse_policy
-from pushenv.evaluation.runner import one_action
 from pushenv.io import atomic_path, atomic_write_json
+from pushenv.observation import MODE_NAMES
 from pushenv.params import PhysicsParams
 from pushenv.physics import outside_workspace
 from pushenv.scenarios import SCENARIOS
 
 from .cli import nonnegative_int, output_file, positive_float, positive_int, run_main
-from .demos import ENV_ID, env_kwargs, level_noise
+from .demos import ENV_ID, env_kwargs, level_noise, run_episode
 from .policies import check_not_a_policy_file, check_policy_names, expand_agents, refuse_repeats
 
 FIRST_UNSEEN = 30_000  # above every seed the project uses (the protocols' end at 29_999)
@@ -100,21 +100,18 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
     params = env.unwrapped.params  # type: ignore[attr-defined]
     success, truncated, steps, failures, near, near_at_failure, last_object = [], [], [], [], [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
-        obs, info = env.reset(seed=seed)
-        near.append(near_wall(info["object"], params))
-        n, term, trunc, state, start = 0, False, False, None, np.ones(1, dtype=bool)
-        while not (term or trunc):
-            action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
-            start = np.zeros(1, dtype=bool)
-            obs, _, term, trunc, info = env.step(one_action(action, label))
-            n += 1
-        success.append(bool(info["is_success"]))
-        truncated.append(bool(trunc and not term))
-        steps.append(n)
-        failed = term and not info["is_success"]
-        failures.append(f"{left_workspace(info, params)} in {info['mode']}" if failed else None)
-        near_at_failure.append(bool(failed and near_wall(info["object"], params)))
-        last_object.append([float(v) for v in info["object"]])
+        episode = run_episode(env, policy, seed, label=label)
+        infos = episode.infos
+        end = {"robot": infos["robot"][-1], "object": infos["object"][-1]}
+        won, term = bool(infos["is_success"][-1]), bool(episode.terminations[-1])
+        near.append(near_wall(infos["object"][0], params))
+        success.append(won)
+        truncated.append(bool(episode.truncations[-1]) and not term)
+        steps.append(len(episode.actions))
+        failed = term and not won
+        failures.append(f"{left_workspace(end, params)} in {MODE_NAMES[infos['mode'][-1]]}" if failed else None)
+        near_at_failure.append(bool(failed and near_wall(end["object"], params)))
+        last_object.append([float(v) for v in end["object"]])
     return {"success": success, "truncated": truncated, "steps": steps, "failures": failures, "near_wall": near,
             "near_wall_at_failure": near_at_failure, "last_object": last_object}  # fmt: skip
 

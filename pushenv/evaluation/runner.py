@@ -693,8 +693,8 @@ class LocalPool:
         pool, self._pool = self._pool, None
         if pool is None:
             return
-        running = [future for future in list(self._unfinished) if not future.done()]
-        if running:  # the executor would wait for them (an error or Ctrl-C while they run): stopped here
+        # tasks still running (an error or Ctrl-C while they run): the executor would wait for them, stopped here
+        if any(not future.done() for future in list(self._unfinished)):
             processes = list((getattr(pool, "_processes", None) or {}).values())
             pool.shutdown(wait=False)
             for process in processes:
