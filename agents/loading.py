@@ -82,6 +82,9 @@ FEATURE_POLICIES = {  # SB3's MLP policies: on the 23 features, agents.convert c
     (_DQN, "DQNPolicy"): Q_NETWORK,
 }
 PPO_ENTRIES = ("n_epochs", "clip_range", "batch_size")  # what a PPO saves and an A2C does not
+# What sb3-contrib's TRPO saves beside SB3's own actor-critic policy class (its conjugate gradient and
+# line search), which PPO and A2C never do: how such a file is named instead of refused as an A2C
+TRPO_ENTRIES = ("cg_max_steps", "cg_damping", "line_search_shrinking_factor", "line_search_max_iter")
 BUFFER_CLASSES = {
     "rollout_buffer_class": {("stable_baselines3.common.buffers", "RolloutBuffer")},
     "replay_buffer_class": {
@@ -444,7 +447,8 @@ def other_algorithm(data: dict[str, Any]) -> str | None:
 
 def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
     """``"ppo"``, ``"a2c"`` or ``"dqn"`` from the policy class an SB3 zip names (on the fixed
-    list) and, for an actor-critic policy, the entries only PPO saves. ``FeatureFormatError`` for
+    list) and, for an actor-critic policy, the entries only PPO saves (and those only TRPO saves,
+    refused naming it). ``FeatureFormatError`` for
     a model on the 23 features (by its observation space), CorruptFileError otherwise (naming the
     file's algorithm for a model of another one, ``other_algorithm``)."""
     data = read_data(path) if data is None else data
@@ -467,6 +471,12 @@ def detect_algo(path: str | Path, data: dict[str, Any] | None = None) -> str:
         )
     if family == Q_NETWORK:
         return "dqn"
+    trpo = [key for key in TRPO_ENTRIES if key in data]
+    if trpo:
+        raise CorruptFileError(
+            f"{path}: an sb3-contrib TRPO model (its entries {', '.join(trpo)}, with SB3's actor-critic policy "
+            f"class); {LOADABLE_TEXT}; not loaded"
+        )
     present = [key for key in PPO_ENTRIES if key in data]
     if len(present) not in (0, len(PPO_ENTRIES)):
         missing = [key for key in PPO_ENTRIES if key not in data]

@@ -7,6 +7,7 @@ cannot be written is found here, before the first episode, not after the last.
 from __future__ import annotations
 
 import argparse
+import errno
 import functools
 import math
 import os
@@ -207,21 +208,15 @@ def report_interrupt(kept: str) -> int:
 
 def interruptible(kept: str) -> Callable[[M], M]:
     """A command's ``main`` that ends on Ctrl-C (KeyboardInterrupt) with exit code 130 and one
-    line saying what was kept (``kept``), instead of a traceback, and quietly on a closed stdout
-    pipe (``closed_pipe``). Every file a command writes
-    is whole (``pushenv.io``), so what was kept is what is on disk."""
+    line saying what was kept (``kept``), instead of a traceback; quietly on a closed stdout
+    pipe (``closed_pipe``); with one line and exit code 1 on a full disk (``no_room``). Every file
+    a command writes is whole (``pushenv.io``), so what was kept is what is on disk. Bad input
+    (ValueError) is left to the command, which parses its own flags."""
 
     def wrap(main: M) -> M:
         @functools.wraps(main)
         def wrapped(*args: Any, **kwargs: Any) -> Any:
-            try:
-                code = main(*args, **kwargs)
-                sys.stdout.flush()  # a closed pipe met here, not at the interpreter's exit
-                return code
-            except KeyboardInterrupt:
-                return report_interrupt(kept)
-            except BrokenPipeError as exc:
-                return closed_pipe(exc)
+            return exit_code(lambda: main(*args, **kwargs), kept, bad_input=())
 
         return wrapped  # type: ignore[return-value]
 
@@ -259,15 +254,16 @@ def run_main(
     return exit_code(call, kept)
 
 
-def exit_code(call: Callable[[], int], kept: str | None) -> int:
-    """``call()``'s exit code, or that of the way it ended early: bad input (ValueError) one line
-    and 2; Ctrl-C 130 with one line saying what was ``kept`` (None: the command said it itself);
-    a worker process that died one line and 1; a closed stdout pipe quietly (``closed_pipe``)."""
+def exit_code(call: Callable[[], int], kept: str | None, bad_input: tuple[type[Exception], ...] = (ValueError,)) -> int:
+    """``call()``'s exit code, or that of the way it ended early: bad input (``bad_input``) one
+    line and 2; Ctrl-C 130 with one line saying what was ``kept`` (None: the command said it
+    itself); a worker process that died one line and 1; a closed stdout pipe quietly
+    (``closed_pipe``); a full disk or an unwritable stdout one line and 1 (``no_room``)."""
     try:
         code = call()
         sys.stdout.flush()  # here, so that a closed pipe is met below, not at the interpreter's exit
         return code
-    except ValueError as exc:
+    except bad_input as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -277,6 +273,23 @@ def exit_code(call: Callable[[], int], kept: str | None) -> int:
     except WorkerDied as exc:  # a worker process killed (the out-of-memory killer) or exited
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:
+        if exc.errno not in NO_ROOM:
+            raise
+        return no_room(exc)
+
+
+NO_ROOM = frozenset({errno.ENOSPC, errno.EDQUOT})  # no space left on the device; the disk quota exceeded
+
+
+def no_room(exc: OSError) -> int:
+    """A write found no room: a full disk, or stdout sent to one (``> /dev/full``). One line, exit
+    code 1; a file being written is left as it was (``pushenv.io`` writes a temporary first and
+    removes it), and what stdout still buffers is dropped so that the interpreter's exit raises
+    nothing more."""
+    print(f"error: {exc}", file=sys.stderr)
+    discard_stdout()
+    return 1
 
 
 BROKEN_PIPE = 141  # what a shell reports for a process ended by SIGPIPE (128 + 13)
@@ -300,6 +313,15 @@ def closed_pipe(exc: BrokenPipeError) -> int:
     if not stdout_closed():
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
+    discard_stdout()
     return BROKEN_PIPE
+
+
+def discard_stdout() -> None:
+    """Point stdout at the null device, so that what it still buffers goes nowhere."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no file descriptor (a test's capture)
+        pass

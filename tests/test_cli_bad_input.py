@@ -61,6 +61,54 @@ def test_a_closed_stdout_pipe_ends_a_command_quietly(command):
     assert "Traceback" not in err and "BrokenPipe" not in err, err
 
 
+def test_a_closed_stdout_pipe_ends_training_quietly(tmp_path):
+    """``pushenv-train ... | head`` with the reader gone before the last line: 141 and no traceback,
+    the run whole on disk."""
+    out = tmp_path / "run"
+    command = ["scripts.train", "--algo", "ppo", "--scenario", "paper", "--total-timesteps", "64",
+               "--output-dir", str(out), "--no-progress-bar"]  # fmt: skip
+    with subprocess.Popen([sys.executable, "-m", *command], stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+    assert proc.returncode == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert (out / "best_model.zip").is_file() and (out / "learning_curve.json").is_file()
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["scripts.compare", "--list-policies"], ["scripts.bench_env", "--steps", "10", "--repeats", "1"]],
+)
+def test_a_full_stdout_is_one_line_and_exit_code_1(command):
+    """``pushenv-compare --list-policies > /dev/full``: no room for the output is said in one line
+    (exit code 1), not a traceback nor Python's "Exception ignored" at exit."""
+    with open("/dev/full", "wb") as full:
+        done = subprocess.run([sys.executable, "-m", *command], stdout=full, stderr=subprocess.PIPE, text=True)
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.startswith("error: ") and "No space left on device" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_a_full_disk_while_a_command_writes_is_one_line_and_leaves_no_file(tmp_path, capsys):
+    """ENOSPC from a results file: ``error: ...`` and 1; the temporary beside the target is gone."""
+    import errno
+
+    from pushenv import io
+    from scripts.cli import exit_code
+
+    target = tmp_path / "results.json"
+
+    def write() -> int:  # a write that finds the disk full half-way
+        with io.atomic_path(target) as tmp:
+            tmp.write_bytes(b"{")
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    assert exit_code(write, kept=None) == 1
+    assert capsys.readouterr().err == "error: [Errno 28] No space left on device\n"
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):
     arrays, hit = cached_arrays("t", {"k": 1}, lambda: {"v": np.arange(3)}, str(tmp_path))
     assert not hit and list(arrays["v"]) == [0, 1, 2]

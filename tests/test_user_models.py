@@ -498,6 +498,22 @@ def test_a_model_of_an_sb3_contrib_algorithm_is_named_as_such(
     assert str(info.value).startswith(f"{path}: {named} (its policy class {module}.{name}); the agents load only")
 
 
+def test_a_trpo_model_is_named_as_such(models: dict[str, Path], tmp_path: Path, no_unpickling: None) -> None:
+    """sb3-contrib's TRPO saves SB3's own actor-critic policy class: its conjugate-gradient entries
+    name it, where it was refused as an A2C with entries an A2C does not save."""
+
+    def as_trpo(data: dict[str, Any]) -> None:  # what TRPO saves beside an A2C's entries
+        data.update(cg_max_steps=15, cg_damping=0.1, line_search_shrinking_factor=0.8, line_search_max_iter=10)
+
+    path = rewrite(models["a2c"], tmp_path / "trpo.zip", as_trpo)
+    for load in (pushenv_agents.load_agent, load_model, load_sb3_model):
+        with pytest.raises(CorruptFileError) as info:
+            load(path)
+        message = str(info.value)
+        assert message.startswith(f"{path}: an sb3-contrib TRPO model (its entries cg_max_steps, cg_damping"), message
+        assert "the agents load only SB3's PPO, A2C and DQN models" in message and "A2C model saves" not in message
+
+
 def test_an_entry_of_another_algorithm_is_refused(models: dict[str, Path], tmp_path: Path) -> None:
     """Each algorithm has its own stand-ins: an A2C has no exploration schedule to rebuild."""
     from stable_baselines3.common.save_util import data_to_json
