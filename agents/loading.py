@@ -395,7 +395,7 @@ def check_spaces(
             raise ValueError(
                 f"{path}: the model does not fit the env: it {what} {describe_saved_space(data.get(key))} ({why}), "
                 f"but the env gives {describe_space(expected)}{also}; a model file must be trained on the env's own "
-                "observation and motions (docs/agents.md, model files)"
+                "observation and motions"
             )
     dtype = data["observation_space"].get("dtype") if isinstance(observation, spaces.Box) else None
     return str(dtype) if dtype is not None else None

@@ -73,7 +73,7 @@ def _resolve(
             raise FileNotFoundError(
                 f"the {text} model{which} for scenario {scenario!r} is missing (looked for {path.name} in "
                 f"{', '.join(map(str, model_dirs(models_dir)))}; {have}); train it with "
-                f"{train_command(text, scenario, 0 if seed is None else seed)} (docs/agents.md)"
+                f"{train_command(text, scenario, 0 if seed is None else seed)}"
             )
         return text if seed is None else f"{text}@{seed}", path
     if seed is not None:

@@ -1,6 +1,9 @@
 """What each costs: success against the compute that made the policy, for every agent family and the planner.
 
-    python -m scripts.costs --scenario random --out docs/results
+    pushenv-costs --scenario random --out docs/results
+
+(``--out`` defaults to ``results/``, as ``pushenv-compare``'s; the project's own tables are in
+``docs/results``.)
 
 For each agent family (``ppo``, ``dqn``, ``bc``: every shipped seed of the scenario) the compute
 is read from its model cards: env steps of training (PPO, DQN: ``config.total_timesteps``; BC:
@@ -44,7 +47,7 @@ PLANNER = "repush-best"
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pushenv-costs", description=__doc__.split("\n")[0])
     parser.add_argument("--scenario", default="random", choices=sorted(SCENARIOS))
-    parser.add_argument("--out", type=output_dir, default=Path("docs/results"))
+    parser.add_argument("--out", type=output_dir, default=Path("results"), help="output directory (default: results/)")
     parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES)
     parser.add_argument("--first-seed", type=nonnegative_int, default=FIRST_UNSEEN)
     parser.add_argument("--unseen-json", type=input_file, default=None, help="success from this scripts.unseen record")
@@ -160,14 +163,14 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     lines = [
         f"# What each costs: `{args.scenario}`",
         "",
-        f"Success on episodes the project never uses ({where}; plain Gymnasium loop, `python -m scripts.unseen`) "
+        f"Success on episodes the project never uses ({where}; plain Gymnasium loop, `pushenv-unseen`) "
         "against the compute that made each policy: for the agents their training (model cards: env steps, wall "
         "time per seed; BC: its demonstrations' env steps, and its fit plus the whole demonstrations' wall time), "
         f"for `{PLANNER}` its build from an empty cache (DP tables and re-push particles), timed by this command. "
-        f"Regenerate: `python -m scripts.costs --scenario {args.scenario} --out docs/results`.",
+        f"Regenerate: `pushenv-costs --scenario {args.scenario} --out docs/results`.",
         "",
         "Wall times are of the 2-core machine and not of one moment: PPO's and DQN's are their sweep's (two trials "
-        "at a time), BC's those of its `python -m scripts.train_bc` run (one seed at a time, beside the other "
+        "at a time), BC's those of its `pushenv-train-bc` run (one seed at a time, beside the other "
         f"sessions' jobs), the planner's this command's (load average {load:.1f} after the build).",
         "",
         "| family | seeds | env steps per seed | wall time per seed [s] | success per seed [%] | median success [%] |",
