@@ -88,7 +88,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     Modes (paper Fig. 5): ``push`` while the bodies touch with the object within +-30 deg of the
     heading; ``approach`` before the first push; ``repush`` out of push contact after a push.
-    Positions have 100 mm of slack beyond the workspace for the last step of a failed episode.
+    Positions have 100 mm of slack beyond the workspace for the last step of a failed episode,
+    and that last observation is clipped to it (a step of extreme slip can travel farther).
     The world state is float64; the observation is that state rounded to float32 (within 1.6e-5
     mm and 1.2e-7 rad), the dtype most RL libraries expect, and the bounds are the table's
     rounded to float32 (so every observation lies in the space); the info's ``robot``,
@@ -324,7 +325,10 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     def _observation(self) -> np.ndarray:
         s = self._current()
-        return obs_layout.encode(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], self.observation_dtype)
+        obs = obs_layout.encode(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], self.observation_dtype)
+        if self._ended:  # a failure may have ended beyond the slack (obs_layout.clip_positions)
+            obs_layout.clip_positions(obs, self.observation_space)
+        return obs
 
     def _info(self) -> dict[str, Any]:
         s = self._current()

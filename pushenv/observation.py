@@ -16,7 +16,11 @@ index  name              unit    bounds               meaning
 =====  ================  ======  ===================  ===========================================
 
 Positions may leave the workspace [0, 250] by up to one step in the last observation of a failed
-episode, hence the 100 mm of slack in their bounds.
+episode, hence the 100 mm of slack in their bounds. One step is at most about 19 mm of wheel
+travel with the default physics, but wheel slip is Gaussian and the bodies' sizes are
+parameters, so a rare step of large slip, or a long axle turning in place, can travel farther:
+the last observation of an ended episode has its positions clipped to the slack
+(``clip_positions``), so that every observation lies in the space; the info keeps the exact state.
 
 The observation is float32 (``OBSERVATION_DTYPE``), the dtype of the discrete-action envs of
 the ecosystem (CartPole, LunarLander), so that libraries which store observations in their
@@ -83,6 +87,7 @@ def fields(workspace_size: float | None = None) -> tuple[Field, ...]:
 FIELD_NAMES = tuple(name for name, _, _ in _LAYOUT)
 INDEX = {name: i for i, name in enumerate(FIELD_NAMES)}
 OBS_SIZE = len(FIELD_NAMES)
+POSITION_COLUMNS = [INDEX[name] for name in ("robot_x", "robot_y", "object_x", "object_y")]
 
 
 def check_dtype(dtype: Any) -> np.dtype[Any]:
@@ -105,6 +110,16 @@ def observation_space(workspace_size: float | None = None, dtype: Any = OBSERVAT
     low = np.array([f.low for f in table], dtype=np.float64).astype(dt)
     high = np.array([f.high for f in table], dtype=np.float64).astype(dt)
     return spaces.Box(low=low, high=high, dtype=dt)
+
+
+def clip_positions(obs: np.ndarray, space: spaces.Box) -> np.ndarray:
+    """``obs`` (10,) or (N, 10), its positions clipped in place to ``space``'s bounds; returned.
+
+    For the last observation of an ended episode only, the one that can lie beyond the workspace:
+    a failure step of extreme slip or geometry may leave it by more than ``POSITION_SLACK``."""
+    cols = POSITION_COLUMNS
+    obs[..., cols] = np.clip(obs[..., cols], space.low[cols], space.high[cols])
+    return obs
 
 
 _ONE_HOT = np.eye(len(MODE_NAMES), dtype=np.float64)

@@ -16,6 +16,17 @@ limit, not the task, ended it; the ended episode's info (``is_success``, ``mode`
 float32. Seeds from ``seed(s)`` (sub-env i gets s + i) and options from ``set_options`` apply at
 the next ``reset()``, as SB3 documents.
 
+``reset_infos[i]`` is the start of sub-env i's current episode, after an autoreset too.
+
+The sub-envs are one native vector env, not N env objects, so SB3's per-sub-env calls map onto
+it thus: ``get_attr`` gives sub-env i's own value for the attributes held per sub-env
+(``PER_SUB_ENV_ATTRIBUTES``: its generator, seed and noise scale) and the shared value otherwise;
+``env_method`` passes the indices on to a method that takes them (``set_noise_scale``), returns
+sub-env i's element of ``render``'s frames, and calls any other method once for the whole vector
+env, which a subset of indices cannot ask for (ValueError, as ``set_attr``); ``env_is_wrapped``
+is True for ``TimeLimit`` (and its bases) when the vector env has a step limit, which it applies
+as ``TimeLimit`` does, False for any other wrapper.
+
 One difference, for speed: by default the infos of sub-envs whose episode goes on are empty
 (SB3 reads infos only at episode ends); ``full_infos=True`` fills every step's infos.
 """
@@ -33,6 +44,10 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 from pushenv.scenarios import validate_options
 from pushenv.vector import PushVectorEnv
+
+PER_SUB_ENV_ATTRIBUTES = ("np_random", "np_random_seed", "noise_scale")  # one value per sub-env, by index
+INDEXED_METHODS = {"set_noise_scale": "index"}  # methods that take the sub-env indices, as this keyword
+PER_SUB_ENV_RESULTS = ("render",)  # methods without side effects that return one value per sub-env
 
 
 class PushSB3VecEnv(VecEnv):
@@ -86,34 +101,53 @@ class PushSB3VecEnv(VecEnv):
                 infos[i] = _row(final_info, i)
                 infos[i]["terminal_observation"] = final_obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                self.reset_infos[i] = _row(info, i)  # SAME_STEP: info holds the new episode's start
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:
         self.venv.close()
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """The vector env's attribute, once per index (the sub-envs share their settings)."""
+        """Sub-env i's value for ``PER_SUB_ENV_ATTRIBUTES``, else the vector env's, once per index."""
         value = getattr(self.venv, attr_name)
+        if attr_name in PER_SUB_ENV_ATTRIBUTES:
+            return [value[i] for i in self._get_indices(indices)]
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         """Set an attribute of the vector env: only for all sub-envs at once."""
-        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
+        if not self._all(indices):
             raise ValueError("PushSB3VecEnv can set attributes only for all sub-envs at once")
         setattr(self.venv, attr_name, value)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
     ) -> list[Any]:
-        """Call the vector env's method once; a per-sub-env tuple result is split by index."""
-        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        """The method on the sub-envs ``indices`` (see the module docstring): with the indices if it
+        takes them, sub-env i's element of a per-sub-env result, else one call for all sub-envs."""
         index = list(self._get_indices(indices))
-        if isinstance(result, (tuple, list)) and len(result) == self.num_envs:
-            return [result[i] for i in index]
+        method = getattr(self.venv, method_name)
+        if method_name in INDEXED_METHODS:
+            result = method(*method_args, **{INDEXED_METHODS[method_name]: index}, **method_kwargs)
+            return [result for _ in index]
+        if method_name in PER_SUB_ENV_RESULTS:
+            results = method(*method_args, **method_kwargs)
+            return [None if results is None else results[i] for i in index]
+        if not self._all(indices):
+            raise ValueError(
+                f"PushSB3VecEnv calls {method_name} once for all sub-envs (one native vector env); indices "
+                f"{index} name only some (per sub-env: {', '.join([*INDEXED_METHODS, *PER_SUB_ENV_RESULTS])})"
+            )
+        result = method(*method_args, **method_kwargs)
         return [result for _ in index]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+        """True for ``TimeLimit`` and its bases when the vector env has a step limit, else False."""
+        limited = self.venv.max_episode_steps is not None and issubclass(gym.wrappers.TimeLimit, wrapper_class)
+        return [limited for _ in self._get_indices(indices)]
+
+    def _all(self, indices: VecEnvIndices) -> bool:
+        return sorted(self._get_indices(indices)) == list(range(self.num_envs))
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         frames = self.venv.render()

@@ -236,7 +236,7 @@ class PushVectorEnv(VectorEnv):
         """Step every sub-env; sub-envs that ended the previous step are reset instead (NEXT_STEP)."""
         a = self._check_actions(actions)
         if not self._has_reset:
-            raise RuntimeError("call reset() before step()")
+            raise ResetNeeded("Cannot call step() before calling reset()")
         noise = self._no_noise
         if self.noise.enabled:  # the noise is drawn before the step: the actions' range checked first
             if not K.actions_in_range(a, N_MOTIONS):
@@ -257,10 +257,10 @@ class PushVectorEnv(VectorEnv):
         if n_restart:  # these sub-envs started a new episode instead of stepping (NEXT_STEP)
             self._reset_worlds(self._restart[:n_restart], {})
         if next_step or not n_ended:
-            return self._obs.astype(self.observation_dtype), reward, terminated, truncated, self._infos()
+            return self._observations(terminated if n_ended else None), reward, terminated, truncated, self._infos()
         # SAME_STEP: report the final observation and info, then reset at once.
         done = terminated | truncated
-        final_obs = self._observations()
+        final_obs = self._observations(terminated)
         final_info = self._infos(done)
         ended = np.flatnonzero(done)
         self._reset_worlds(ended, {})
@@ -367,9 +367,14 @@ class PushVectorEnv(VectorEnv):
             raise AssertionError(f"start {start} failed the compiled start check but not check_start")
         K.reset_many(rows, index, k, self._obs, self._mode, self._contact, self._success, self._n_repush, self._elapsed)
 
-    def _observations(self) -> np.ndarray:
-        """The observations: the state rows rounded to the observation dtype (a new array)."""
-        return self._obs.astype(self.observation_dtype)
+    def _observations(self, ended: np.ndarray | None = None) -> np.ndarray:
+        """The observations: the state rows rounded to the observation dtype (a new array), the
+        rows of ``ended`` episodes' last observations clipped to the space (``clip_positions``)."""
+        obs = self._obs.astype(self.observation_dtype)
+        if ended is not None and ended.any():
+            rows = np.flatnonzero(ended)
+            obs[rows] = obs_layout.clip_positions(obs[rows], self.single_observation_space)
+        return obs
 
     def _infos(self, mask: np.ndarray | None = None) -> dict[str, Any]:
         """Batched info of ``PushEnv``'s keys, each with its ``"_key"`` mask (default: all)."""

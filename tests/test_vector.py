@@ -185,7 +185,7 @@ def test_reset_seed_reproduces_the_episode_whatever_ran_before():
 
 def test_bad_input_is_rejected_before_any_state_changes():
     env = PushVectorEnv(3, scenario="random")
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):  # as SyncVectorEnv and PushEnv raise
         env.step(np.zeros(3, dtype=np.int64))
     obs, _ = env.reset(seed=0)
     for bad, error in (
@@ -322,3 +322,33 @@ def test_step_limit_set_after_construction_applies_at_the_next_step():
     env.max_episode_steps = 7
     assert not env.step(turns)[3].any()  # step 6
     assert env.step(turns)[3].all()  # step 7
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_a_failure_far_past_the_slack_still_gives_an_observation_in_the_space(mode):
+    """A 1000 mm axle turning in place under wheel slip 1.0 (both in their ranges) travels past the
+    100 mm slack in one step: the last observation is clipped to the space, the single env and the
+    vector env alike, and the info keeps the exact state beyond it."""
+    params = pushenv.PhysicsParams(axle_length=1000.0)
+    kwargs = {"params": params, "wheel_slip_std": 1.0, "max_episode_steps": 60}
+    vec, sync = make_pair(4, mode, **kwargs)
+    space = vec.single_observation_space
+    options = {"robot": (125.0, 125.0, 0.0)}
+    o1, _ = vec.reset(seed=23, options=options)
+    sync.reset(seed=23, options=options)
+    beyond = 0
+    for t in range(60):
+        a = np.zeros(4, dtype=np.int64)  # turn in place
+        out1, out2 = vec.step(a), sync.step(a)
+        assert_bits(out1[0], out2[0], f"step {t} obs")
+        info = out1[4].get("final_info", out1[4])
+        last = out1[4]["final_obs"] if "final_obs" in out1[4] else out1[0]
+        for i in np.flatnonzero(out1[2]):
+            row = last[i]
+            assert space.contains(row), (t, i, row)
+            x, y = info["robot"][i][:2]
+            if min(x, y) < -100.0 or max(x, y) > 350.0:
+                beyond += 1
+                assert row[:2].tolist() == np.clip(np.float32([x, y]), space.low[:2], space.high[:2]).tolist()
+        assert all(space.contains(row) for row in out1[0]), t
+    assert beyond > 0  # a failure did end past the slack

@@ -35,6 +35,7 @@ def test_adapter_matches_dummy_vec_env_of_single_envs(scenario, full_infos):
         assert o1.tobytes() == o2.tobytes(), t
         assert r1.dtype == r2.dtype == np.float32 and r1.tobytes() == r2.tobytes(), t
         assert d1.dtype == np.bool_ and np.array_equal(d1, d2), t
+        assert ours.reset_infos == theirs.reset_infos, t  # the new episodes' starts, after autoresets too
         for i in range(5):
             if d2[i]:
                 assert i1[i]["terminal_observation"].tobytes() == i2[i]["terminal_observation"].tobytes()
@@ -68,7 +69,9 @@ def test_adapter_supports_what_sb3_asks_of_a_vec_env():
     env = PushSB3VecEnv(3, scenario="random", render_mode="rgb_array")
     assert env.get_attr("render_mode") == ["rgb_array"] * 3
     assert env.get_attr("scenario", indices=[1])[0].name == "random"
-    assert env.env_is_wrapped(gym.Wrapper) == [False] * 3
+    assert env.env_is_wrapped(gym.Wrapper) == env.env_is_wrapped(gym.wrappers.TimeLimit) == [True] * 3
+    assert env.env_is_wrapped(gym.wrappers.RecordEpisodeStatistics) == [False] * 3
+    assert PushSB3VecEnv(2, max_episode_steps=None).env_is_wrapped(gym.wrappers.TimeLimit) == [False] * 2
     assert env.has_attr("params") and not env.has_attr("no_such_attribute")
     env.set_options({"goal": (125.0, 125.0)})
     obs = env.reset()
@@ -107,3 +110,27 @@ def test_dqn_learns_on_the_adapter():
     assert model.num_timesteps >= 400 and len(model.ep_info_buffer) > 0
     done = model.replay_buffer.dones[: model.replay_buffer.pos].astype(bool).ravel()
     assert done.any()  # episode ends reached the replay buffer
+
+
+def test_per_sub_env_attributes_and_methods_as_dummy_vec_env():
+    """SB3's per-index calls reach only the sub-envs named: their own generator seeds (as
+    DummyVecEnv's), a noise scale set on one sub-env only (SB3's way of randomizing per sub-env);
+    a method the native vector env has once for all is refused for some indices, not run on all."""
+    ours, theirs = PushSB3VecEnv(3, scenario="noisy"), dummy(3, scenario="noisy")
+    ours.seed(3), theirs.seed(3)
+    ours.reset(), theirs.reset()
+    for indices in ([1], [0, 2], None):
+        assert ours.get_attr("np_random_seed", indices) == theirs.get_attr("np_random_seed", indices)
+    ours.env_method("set_noise_scale", 2.0, indices=[0])
+    assert ours.get_attr("noise_scale") == [2.0, 1.0, 1.0]
+    direct = PushSB3VecEnv(3, scenario="noisy")  # the scale set on the native vector env itself
+    direct.seed(3), direct.reset()
+    direct.venv.set_noise_scale(2.0, index=[0])
+    rng = np.random.default_rng(2)
+    for t in range(40):
+        a = rng.integers(0, N_MOTIONS, 3)
+        assert ours.step(a)[0].tobytes() == direct.step(a)[0].tobytes(), t
+    before = ours.venv.np_random_seed
+    with pytest.raises(ValueError, match=r"calls reset once for all sub-envs .* indices \[0\] name only some"):
+        ours.env_method("reset", indices=[0])
+    assert ours.venv.np_random_seed == before
