@@ -112,11 +112,13 @@ def observation_space(workspace_size: float | None = None, dtype: Any = OBSERVAT
     return spaces.Box(low=low, high=high, dtype=dt)
 
 
-def clip_positions(obs: np.ndarray, space: spaces.Box) -> np.ndarray:
+def clip_positions(obs: np.ndarray, space: spaces.Space[Any]) -> np.ndarray:
     """``obs`` (10,) or (N, 10), its positions clipped in place to ``space``'s bounds; returned.
 
     For the last observation of an ended episode only, the one that can lie beyond the workspace:
     a failure step of extreme slip or geometry may leave it by more than ``POSITION_SLACK``."""
+    if not isinstance(space, spaces.Box):
+        raise TypeError(f"clip_positions needs the observation's Box, got {space!r}")
     cols = POSITION_COLUMNS
     obs[..., cols] = np.clip(obs[..., cols], space.low[cols], space.high[cols])
     return obs
