@@ -154,6 +154,7 @@ class PolicySpec:
     description: str = ""
     listed: bool = True
     family: str | None = None
+    own: bool = False  # module:attr, a factory of one's own: any error it raises is bad input, said in one line
 
     def __hash__(self) -> int:  # kwargs is a dict: hashed by what identifies the spec
         return hash((self.id, self.entry_point if isinstance(self.entry_point, str) else id(self.entry_point)))
@@ -187,15 +188,26 @@ class PolicySpec:
         try:
             policy = factory(scenario, **merged)
         except TypeError as exc:
-            if not kwargs or "keyword" not in str(exc) and "argument" not in str(exc):
+            if kwargs and ("keyword" in str(exc) or "argument" in str(exc)):
+                raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from exc
+            if not self.own:
                 raise
-            raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from exc
+            raise self._factory_failed(exc) from exc
+        except Exception as exc:  # a file its arguments name that is missing or unreadable; any error of one's own
+            if not (self.own or isinstance(exc, OSError)):
+                raise
+            raise self._factory_failed(exc) from exc
         if not callable(getattr(policy, "predict", None)):
             raise ValueError(
                 f"policy {self.id!r}: its factory returned a {type(policy).__name__}, which has no "
                 "predict(observation, state, episode_start, deterministic)"
             )
         return policy
+
+    def _factory_failed(self, exc: Exception) -> ValueError:
+        """The one line that a factory's own error becomes (its traceback: call the factory itself)."""
+        text = " ".join(str(exc).split()) or "no message"
+        return ValueError(f"policy {self.id!r}: its factory raised {type(exc).__name__}: {text}")
 
     def _check_call(self, factory: Factory, scenario: str, merged: dict[str, Any], given: list[str]) -> None:
         """ValueError if ``factory(scenario, **merged)`` does not fit the signature the factory is
@@ -333,7 +345,7 @@ def spec(id: str) -> PolicySpec:
     if refusals:
         raise ValueError(max(refusals, key=lambda r: r[0])[1])
     if ":" in id and not _is_model_file(id):
-        return PolicySpec(id, id, description="a factory of one's own: module:attr(scenario, **kwargs)")
+        return PolicySpec(id, id, description="a factory of one's own: module:attr(scenario, **kwargs)", own=True)
     close = difflib.get_close_matches(id, list(registry), n=3)
     hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
     families = [f.id for f in registry.values() if f.is_family]

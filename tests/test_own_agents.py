@@ -14,7 +14,7 @@ import pushenv  # noqa: F401  (registers the envs)
 from pushenv.evaluation.protocols import get_protocol
 from pushenv.evaluation.runner import run_episodes
 from pushenv.io import load_json
-from scripts import compare
+from scripts import compare, record, unseen
 
 sb3 = pytest.importorskip("stable_baselines3")
 
@@ -35,7 +35,11 @@ class TorchPolicy(BasePolicy):
         return logits.argmax(dim=1).numpy(), state
 
 
-def make(scenario, hidden=8):
+def make(scenario, hidden=8, weights=None):
+    if weights is not None:
+        torch.load(weights)  # a file of one's own, which may be missing
+    if hidden == 0:
+        raise RuntimeError("hidden must be\\npositive")
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(10, hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, 20))
     return TorchPolicy(net)
@@ -94,6 +98,51 @@ def test_a_factory_that_does_not_exist_is_named(tmp_path: Path, capsys: pytest.C
     argv = ["--protocols", "paper-small", "--policies", "no_such_module_xyz:make", "--out", str(tmp_path / "o")]
     assert compare.main(argv) == 2
     assert "cannot import 'no_such_module_xyz'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("command", "argv"),
+    [
+        (compare, ["--protocols", "paper-small", "--out", "{tmp}/o", "--no-progress", "--policies", "{policy}"]),
+        (record, ["--protocol", "paper", "--episode", "0", "--out", "{tmp}/e.gif", "--policy", "{policy}"]),
+        (unseen, ["{policy}", "--scenario", "paper", "--episodes", "2", "--no-progress"]),
+    ],
+)
+@pytest.mark.parametrize(
+    ("factory", "said"),
+    [
+        ("my_agents:make:weights=nofile.pt", "its factory raised FileNotFoundError: [Errno 2] No such file"),
+        ("my_agents:make:hidden=0", "its factory raised RuntimeError: hidden must be positive"),
+    ],
+)
+def test_a_factory_of_ones_own_that_raises_is_one_line_naming_it(  # type: ignore[no-untyped-def]
+    own_models: Path, tmp_path: Path, monkeypatch, capsys, command, argv, factory, said
+) -> None:
+    """Its error, whatever it is (a missing weights file, its own check), is bad input: one line
+    naming the policy and what it raised, exit code 2, nothing written."""
+    monkeypatch.chdir(own_models)
+    monkeypatch.syspath_prepend(str(own_models))
+    try:
+        code = command.main([a.replace("{tmp}", str(tmp_path)).replace("{policy}", factory) for a in argv])
+    except SystemExit as exit_:  # pushenv-record builds its policy as its --policy flag's argparse type
+        code = exit_.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert f"error: {'argument --policy: ' if command is record else ''}policy 'my_agents:make': {said}" in err, err
+    assert "Traceback" not in err and said in err.strip().splitlines()[-1], err  # argparse's usage lines first
+    assert not [f for f in tmp_path.rglob("*") if f.is_file()]
+
+
+def test_a_registered_policys_own_bug_keeps_its_traceback(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Only a factory of one's own, or a file problem (OSError), becomes one line: an error of the
+    project's own factories is a bug and is raised as it is."""
+
+    def broken(scenario):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setitem(pushenv.policies.registry, "broken-test", pushenv.policies.PolicySpec("broken-test", broken))
+    with pytest.raises(ZeroDivisionError):
+        pushenv.policies.make("broken-test", "paper")
 
 
 def test_the_factory_policy_acts_on_batches_and_single_observations(own_models: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
