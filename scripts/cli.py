@@ -177,6 +177,20 @@ def output_file(text: str) -> Path:
     return path
 
 
+FIGURE_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg")  # what matplotlib's Agg, PDF and SVG backends write
+
+
+def figure_file(text: str) -> Path:
+    """A figure's file path (``output_file``) whose suffix names a format matplotlib writes
+    (``FIGURE_FORMATS``), so that a run is not lost to a name found bad only at the end."""
+    path = output_file(text)
+    if path.suffix.lower().lstrip(".") not in FIGURE_FORMATS:
+        raise argparse.ArgumentTypeError(
+            f"{path}: a figure file must end in one of {', '.join('.' + f for f in FIGURE_FORMATS)}"
+        )
+    return path
+
+
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """``--workers``, ``--ray``, ``--ray-address`` and ``--no-progress`` (the output directory is
     each command's own; ``scripts.backends.open_backend`` turns the first three into a backend)."""

@@ -44,7 +44,7 @@ from pushenv.params import PhysicsParams
 from pushenv.physics import outside_workspace
 from pushenv.scenarios import SCENARIOS
 
-from .cli import nonnegative_int, output_file, positive_float, positive_int, run_main
+from .cli import figure_file, nonnegative_int, output_file, positive_float, positive_int, run_main
 from .demos import ENV_ID, env_kwargs, level_noise, run_episode
 from .policies import check_not_a_policy_file, check_policy_names, expand_agents, refuse_repeats
 
@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--first-seed", type=nonnegative_int, default=FIRST_UNSEEN, help="default: %(default)s")
     parser.add_argument("--noise-scale", type=positive_float, default=None, help="a noisy scenario at K x its noise")
     parser.add_argument("--json", type=output_file, default=None, help="also write the outcomes here")
-    parser.add_argument("--figure", type=output_file, default=None, help="also draw where the misses ended (PNG)")
+    parser.add_argument(
+        "--figure", type=figure_file, default=None, help="also draw where the misses ended (.png, .pdf, .svg, .jpg)"
+    )
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -174,7 +176,7 @@ def misses_figure(
     fig.suptitle(f"{title}\nthe object at the end of each miss; grey: within {band:g} mm of a wall", fontsize=9)
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format=path.suffix.lower().lstrip("."))
     plt.close(fig)
 
 

@@ -149,6 +149,8 @@ def test_cache_dir_accepts_str_and_rejects_other_types(tmp_path):
         ("train_bc", ["--scenario", "paper", "--seeds", "-1"], "--seeds"),
         ("train_bc", ["--scenario", "paper", "--seeds", "0", "--out", "{file}/sub"], "--out"),
         ("unseen", ["straight", "--scenario", "paper", "--episodes", "0"], "--episodes"),
+        ("unseen", ["straight", "--scenario", "paper", "--figure", "misses.txt"], "--figure"),
+        ("unseen", ["straight", "--scenario", "paper", "--figure", "misses"], "--figure"),
         ("costs", ["--out", "{file}/sub"], "--out"),
         ("paper_table2", ["--out", "{file}/sub"], "--out"),
         ("paper_table2", ["--out", ""], "--out"),

@@ -92,8 +92,10 @@ def test_a_results_file_over_a_policys_model_file_is_refused(tmp_path, capsys) -
     assert main([*argv, "--workers", "1", "--json", str(model)]) == 2
     assert "--json" in capsys.readouterr().err
     assert unseen.main([*argv, "--json", str(tmp_path / "." / "m.zip")]) == 2
-    assert unseen.main([*argv, "--figure", str(model)]) == 2
     assert "is the model file of policy" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:  # a .zip is no figure's name: refused while parsing
+        unseen.main([*argv, "--figure", str(model)])
+    assert exit_.value.code == 2 and "argument --figure" in capsys.readouterr().err
     assert model.read_bytes() == before
 
 
