@@ -333,6 +333,15 @@ class TrainConfig:
                 f"got {type(self.algo_config).__name__}"
             )
 
+        hyper = self.algo_config
+        if isinstance(hyper, PPOConfig) and (hyper.n_steps * self.num_envs) % hyper.batch_size:
+            rollout = hyper.n_steps * self.num_envs  # SB3 would warn, and cut a mini-batch short every update
+            fits = hyper.batch_size // math.gcd(hyper.batch_size, hyper.n_steps)  # the n_envs whose rollout it divides
+            raise ValueError(
+                f"TrainConfig: PPO's rollout of n_steps {hyper.n_steps} x n_envs {self.num_envs} = {rollout} steps "
+                f"is no multiple of its batch_size {hyper.batch_size}; give n_envs a multiple of {fits} "
+                f"(--n-envs), or a batch_size that divides {rollout} (--hp batch_size=...)"
+            )
         horizon = None if self.bootstrap_time_limit else self.train_episode_steps
         try:  # any failure worth less than any episode that goes on, for the discount used
             check_failure_invariant(self.hyper.gamma, self.failure_cost, horizon)

@@ -139,6 +139,19 @@ def test_bad_configuration_is_refused(make) -> None:  # type: ignore[no-untyped-
         make()
 
 
+def test_a_ppo_rollout_that_its_batch_size_does_not_divide_is_refused_naming_the_fix() -> None:
+    """The recipe's 32 steps x 64 envs in mini-batches of 512: 4 envs (128 steps, the first thing
+    one tries on a small machine) would make SB3 warn and train on one short batch an epoch."""
+    with pytest.raises(ValueError, match=r"n_steps 32 x n_envs 4 = 128 steps is no multiple of its batch_size 512; "
+                       r"give n_envs a multiple of 16"):  # fmt: skip
+        TrainConfig(algo="ppo", n_envs=4)
+    with pytest.raises(ValueError, match="n_envs 24 = 768"):
+        TrainConfig(algo="ppo", n_envs=24)
+    for n_envs, hyper in ((16, PPOConfig()), (4, PPOConfig(batch_size=128)), (3, PPOConfig(n_steps=64, batch_size=64))):
+        assert TrainConfig(algo="ppo", n_envs=n_envs, algo_config=hyper).num_envs == n_envs
+    assert TrainConfig(algo="dqn", n_envs=3).num_envs == 3  # DQN has no rollout
+
+
 def test_configuration_round_trips_and_maps_onto_sb3() -> None:
     for algo in ("ppo", "dqn"):
         config = TrainConfig(algo=algo, seed=3)
