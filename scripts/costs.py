@@ -11,7 +11,7 @@ the demonstrations' env steps, ``config.env_steps``) and the wall time of traini
 (``training_wall_time_s``; for BC ``config.budget_wall_time_s``: its fit plus the whole
 demonstrations', which the seeds share). The planner's (``repush-best``) compute is its build, timed
 here from an empty cache (the DP tables and the re-push particles; no env step). Success is
-measured here on ``--episodes`` episodes seeded where the project never looks (``scripts.unseen``,
+measured here on ``--episodes`` episodes seeded where the project never looks (``pushenv-unseen``,
 a plain Gymnasium loop), or read from a record of that command (``--unseen-json``).
 
 Writes ``costs_<scenario>.md`` (a table per seed and per family) and ``costs_<scenario>.png``
@@ -33,6 +33,7 @@ import gymnasium as gym
 
 from pushenv import policies
 from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder
+from pushenv.evaluation.report import count
 from pushenv.io import atomic_path, atomic_write_text, load_json
 from pushenv.scenarios import SCENARIOS
 
@@ -50,7 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=output_dir, default=Path("results"), help="output directory (default: results/)")
     parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES)
     parser.add_argument("--first-seed", type=nonnegative_int, default=FIRST_UNSEEN)
-    parser.add_argument("--unseen-json", type=input_file, default=None, help="success from this scripts.unseen record")
+    parser.add_argument(
+        "--unseen-json", type=input_file, default=None, help="success from this pushenv-unseen --json record"
+    )
     parser.add_argument("--agent-models", type=input_dir, default=None, help="model folder (default: the shipped)")
     parser.add_argument("--no-progress", action="store_true")
     return parser
@@ -87,13 +90,13 @@ def successes(args: argparse.Namespace, labels: list[str]) -> tuple[dict[str, fl
     if args.unseen_json is not None:
         record = load_json(args.unseen_json)
         if not isinstance(record, dict) or record.get("scenario") != args.scenario or record.get("noise_scale"):
-            raise ValueError(f"{args.unseen_json} is no scripts.unseen record of scenario {args.scenario!r}")
+            raise ValueError(f"{args.unseen_json} is no pushenv-unseen --json record of scenario {args.scenario!r}")
         missing = [label for label in labels if label not in record["runs"]]
         if missing:
             raise ValueError(f"{args.unseen_json} has no run of {missing}")
         first, last = record["seeds"]
         rates = {label: record["runs"][label]["success_rate"] for label in labels}
-        return rates, f"{last - first + 1} episodes seeded {first}..{last}"
+        return rates, f"{count(last - first + 1, 'episode')} seeded {first}..{last}"
     builder = RegistryBuilder(progress=not args.no_progress, models_dir=args.agent_models)
     env = gym.make(ENV_ID, scenario=args.scenario)
     seeds = range(args.first_seed, args.first_seed + args.episodes)
@@ -101,7 +104,7 @@ def successes(args: argparse.Namespace, labels: list[str]) -> tuple[dict[str, fl
     for label in labels:
         policy = builder(PolicyRequest(label), args.scenario)
         rates[label] = summary(play(policy, env, seeds, not args.no_progress, label))["success_rate"]
-    return rates, f"{args.episodes} episodes seeded {seeds[0]}..{seeds[-1]}"
+    return rates, f"{count(args.episodes, 'episode')} seeded {seeds[0]}..{seeds[-1]}"
 
 
 def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
@@ -167,7 +170,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         "against the compute that made each policy: for the agents their training (model cards: env steps, wall "
         "time per seed; BC: its demonstrations' env steps, and its fit plus the whole demonstrations' wall time), "
         f"for `{PLANNER}` its build from an empty cache (DP tables and re-push particles), timed by this command. "
-        f"Regenerate: `pushenv-costs --scenario {args.scenario} --out docs/results`.",
+        f"Regenerate: `pushenv-costs --scenario {args.scenario} --out {args.out}`.",
         "",
         "Wall times are of the 2-core machine and not of one moment: PPO's and DQN's are their sweep's (two trials "
         "at a time), BC's those of its `pushenv-train-bc` run (one seed at a time, beside the other "

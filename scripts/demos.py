@@ -47,6 +47,7 @@ from tqdm import tqdm
 
 from pushenv.evaluation.policies import PolicyRequest, RegistryBuilder, parse_policy
 from pushenv.evaluation.protocols import scaled_noise
+from pushenv.evaluation.report import count
 from pushenv.evaluation.runner import one_action
 from pushenv.io import TEMPORARY_MARK
 from pushenv.observation import MODE_NAMES
@@ -224,9 +225,12 @@ def valid_dataset_id(dataset_id: str, flag: str = "--dataset-id") -> str:
     naming ``flag`` otherwise."""
     from minari.dataset.minari_dataset import parse_dataset_id
 
+    form = "the form [namespace/]name-vN, e.g. pushenv/random/repush-best-v0"
     try:
         parse_dataset_id(dataset_id)
-    except (ValueError, TypeError) as exc:  # Minari raises a TypeError for an id without -vN
+    except TypeError:  # Minari's for an id without -vN: int(None)
+        raise ValueError(f"{flag} {dataset_id!r}: no version; a dataset id has {form}") from None
+    except ValueError as exc:
         raise ValueError(f"{flag} {dataset_id!r}: {exc}") from None
     if any(part in ("", ".", "..") or part.startswith(".") for part in dataset_id.split("/")):
         raise ValueError(f"{flag} {dataset_id!r}: each part must be a plain name (no '.', '..' or hidden part)")
@@ -300,7 +304,7 @@ def write_dataset(
         env = gym.make(ENV_ID, **env_kwargs(scenario, noise))
         successes = sum(e.success for e in episodes)
         text = description or (
-            f"{policy} on pushenv's {scenario!r} scenario: {len(episodes)} episodes seeded "
+            f"{policy} on pushenv's {scenario!r} scenario: {count(len(episodes), 'episode')} seeded "
             f"{episodes[0].seed}..{episodes[-1].seed}, {successes} successful. Actions are the 20 motions "
             f"(pushenv.motions); infos: {', '.join(INFO_KEYS)} (mode: index into {list(MODE_NAMES)})."
         )
@@ -401,7 +405,7 @@ def run(args: argparse.Namespace) -> Path:
     successes = sum(e.success for e in episodes)
     steps = sum(len(e.actions) for e in episodes)
     print(
-        f"{dataset_id}: {len(episodes)} episodes, {steps} steps, {successes} successful "
+        f"{dataset_id}: {count(len(episodes), 'episode')}, {count(steps, 'step')}, {successes} successful "
         f"({time.monotonic() - started:.1f} s) -> {path}"
     )
     return path

@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=output_dir, default=None, help="run folder (default: runs/bc-<scenario>)")
     parser.add_argument(
         "--into", type=output_dir, default=None, metavar="DIR",
-        help="model folder to ship into (default: the user's; the project's: agents/models)",
+        help="model folder to ship into (default: the user's; the project's, in a checkout: agents/models)",
     )  # fmt: skip
     parser.add_argument("--no-ship", action="store_true", help="train only, ship nothing")
     parser.add_argument("--no-progress", action="store_true")

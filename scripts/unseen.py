@@ -38,6 +38,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pushenv.evaluation.policies import RegistryBuilder, parse_policy
+from pushenv.evaluation.report import count
 from pushenv.io import atomic_path, atomic_write_json
 from pushenv.observation import MODE_NAMES
 from pushenv.params import PhysicsParams
@@ -201,7 +202,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         runs[spec.label] = {**summary(outcome), "episodes": outcome}
     env.close()
     level = "" if args.noise_scale is None else f" at {args.noise_scale:g}x noise"
-    print(f"{args.scenario}{level}, {args.episodes} episodes seeded {seeds[0]}..{seeds[-1]} (plain Gymnasium loop)")
+    episodes = count(args.episodes, "episode")
+    print(f"{args.scenario}{level}, {episodes} seeded {seeds[0]}..{seeds[-1]} (plain Gymnasium loop)")
     print("| policy | success | step limit | failure | steps (successes) |\n|---|---:|---:|---:|---:|")
     for label, r in runs.items():
         print(
@@ -227,7 +229,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         rates = [r["success_rate"] for label, r in runs.items() if label.startswith(f"{name}@")]
         if rates:
             agents[name] = {
-                "median": statistics.median(rates), "min": min(rates), "max": max(rates), "seeds": len(rates)
+                "median": statistics.median(rates),
+                "min": min(rates),
+                "max": max(rates),
+                "seeds": len(rates),
             }
             a = agents[name]
             print(
@@ -249,7 +254,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for label in runs:
             name = label.split("@")[0] if label.split("@")[0] in expanded else label
             groups.setdefault(name, []).append(label)
-        title = f"{args.scenario}{level}, {args.episodes} episodes seeded {seeds[0]}..{seeds[-1]}"
+        title = f"{args.scenario}{level}, {count(args.episodes, 'episode')} seeded {seeds[0]}..{seeds[-1]}"
         misses_figure(runs, groups, params, title, args.figure)
         print(f"wrote {args.figure}")
     return document

@@ -70,6 +70,8 @@ def test_bad_input_is_refused_before_any_episode(root: Path, capsys: pytest.Capt
     assert exit_.value.code == 2 and "--episodes: must be an integer >= 1, got 0" in capsys.readouterr().err
     assert demos.main(["--policy", "straight", "--episodes", "2", "--dataset-id", "bad id", *base]) == 2
     assert "--dataset-id 'bad id': Malformed dataset ID" in capsys.readouterr().err
+    assert demos.main(["--policy", "straight", "--episodes", "2", "--dataset-id", "bad_id", *base]) == 2
+    assert "--dataset-id 'bad_id': no version; a dataset id has the form [namespace/]name-vN" in capsys.readouterr().err
     assert demos.main(["--policy", "ppo", "--episodes", "2", *base]) == 2
     assert "--policy 'ppo' names every training seed; give one, e.g. ppo@0" in capsys.readouterr().err
     assert demos.main(["--policy", "straight", "--episodes", "2", "--noise-levels", "2", *base]) == 2

@@ -195,11 +195,16 @@ def results_document(
     return document
 
 
+def count(n: int, noun: str) -> str:
+    """``"1 episode"``, ``"2 episodes"``: ``n`` and the noun, plural unless ``n`` is 1."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def _described(document: Mapping[str, Any]) -> str:
     """A protocol's description with its number of episodes, unless the description says it already."""
-    n = document["episodes"]
-    count = f"{n} episode" if n == 1 else f"{n} episodes"
-    return document["description"] if count in document["description"] else f"{document['description']} ({count})"
+    count_text = count(document["episodes"], "episode")
+    description = document["description"]
+    return description if count_text in description else f"{description} ({count_text})"
 
 
 def table_rows(document: Mapping[str, Any]) -> list[Mapping[str, Any]]:
