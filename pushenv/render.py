@@ -133,7 +133,13 @@ def draw_state(
 
 
 class HumanWindow:
-    """A pygame window that shows frames; pygame is imported only when one is opened."""
+    """A pygame window that shows frames; pygame is imported only when one is opened.
+
+    pygame has one display per process: every open ``HumanWindow`` draws into it (two human
+    envs take turns), and the display closes with the last of them, so closing one env (or the
+    env that Gymnasium's ``check_env`` opens and closes) leaves the others showing."""
+
+    _showing = 0  # HumanWindows with the display open, in this process
 
     def __init__(self, fps: int) -> None:
         try:
@@ -147,10 +153,13 @@ class HumanWindow:
 
     def show(self, frame: np.ndarray) -> None:
         pygame = self._pygame
+        size = (frame.shape[1], frame.shape[0])
         if self._screen is None:
+            HumanWindow._showing += 1
+        if self._screen is None or pygame.display.get_surface() is None:
             pygame.display.init()
             pygame.display.set_caption("pushenv")
-            self._screen = pygame.display.set_mode((frame.shape[1], frame.shape[0]))
+            self._screen = pygame.display.set_mode(size)
         pygame.event.pump()
         surface = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
         self._screen.blit(surface, (0, 0))
@@ -159,5 +168,7 @@ class HumanWindow:
 
     def close(self) -> None:
         if self._screen is not None:
-            self._pygame.display.quit()
             self._screen = None
+            HumanWindow._showing -= 1
+            if HumanWindow._showing == 0:
+                self._pygame.display.quit()

@@ -312,6 +312,24 @@ def test_human_render_opens_a_window_headlessly():
     env.close()
 
 
+def test_closing_one_human_env_leaves_another_showing():
+    """pygame has one display per process: a second human env (or the one Gymnasium's check_env
+    opens and closes) closing must not break the first."""
+    pygame = pytest.importorskip("pygame")
+    from gymnasium.utils.env_checker import check_env
+
+    a, b = make("paper", render_mode="human"), make("paper", render_mode="human")
+    a.reset(seed=0), b.reset(seed=0)
+    b.close()
+    a.step(STRAIGHT)  # raised "video system not initialized"
+    check_env(a.unwrapped, skip_render_check=False)
+    a.reset(seed=1)
+    a.step(STRAIGHT)
+    assert pygame.display.get_surface() is not None
+    a.close()
+    assert not pygame.display.get_init()  # the last window closed the display
+
+
 def test_bad_constructor_arguments():
     with pytest.raises(ValueError, match="unknown scenario 'nope'"):
         PushEnv(scenario="nope")
