@@ -137,7 +137,7 @@ def test_module_attr_is_a_factory_of_ones_own(tmp_path: Path, monkeypatch: pytes
 
 def test_a_broken_factory_of_ones_own_is_named_not_a_traceback(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A factory that takes no scenario, one that refuses a keyword, one that returns no policy:
-    each a ValueError naming the id; a TypeError raised inside a factory stays the factory's."""
+    each a ValueError naming the id; so is an error raised inside a factory, its own chained."""
     (tmp_path / "broken_policies.py").write_text(
         textwrap.dedent(
             """
@@ -174,8 +174,9 @@ def test_a_broken_factory_of_ones_own_is_named_not_a_traceback(tmp_path: Path, m
         policies.make("broken_policies:fixed", "paper", speed=2)
     with pytest.raises(ValueError, match=r"its factory returned a object, which has no predict"):
         policies.make("broken_policies:fixed", "paper")
-    with pytest.raises(TypeError, match="has no len"):
+    with pytest.raises(ValueError, match=r"'broken_policies:inside': its factory raised TypeError: .* has no len") as e:
         policies.make("broken_policies:inside", "paper")
+    assert isinstance(e.value.__cause__, TypeError)  # in Python, the factory's own traceback is chained
     assert isinstance(policies.make("broken_policies:need_hidden", "paper", hidden=3), policies.StraightPolicy)
     with pytest.raises(ValueError, match=r"needs more arguments .*'hidden'.*broken_policies:need_hidden:name=value"):
         policies.make("broken_policies:need_hidden", "paper")
