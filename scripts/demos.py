@@ -200,8 +200,16 @@ def collect(
 
 
 def default_dataset_id(policy: str, scenario: str, suffix: str = "") -> str:
-    """``pushenv/<scenario>/<policy><suffix>-v0`` (the policy's label made a file stem: ``ppo@3`` -> ``ppo_3``)."""
-    return f"pushenv/{scenario}/{file_stem(policy)}{suffix}-v0"
+    """``pushenv/<scenario>/<name><suffix>-v0``, the name from the policy's label: ``ppo@3`` ->
+    ``ppo_3``, a model file by its stem (``runs/my_ppo.zip`` -> ``my_ppo``), a factory by module,
+    attribute and keywords (``my_agents:make(hidden=4)`` -> ``my_agents-make-hidden-4``)."""
+    name, paren, keywords = policy.partition("(")
+    if name.endswith(".zip"):
+        name = Path(name).stem
+    name = name.replace(":", "-")
+    if paren:
+        name += "-" + keywords.removesuffix(")").replace(", ", "-").replace("=", "-")
+    return f"pushenv/{scenario}/{file_stem(name).strip('_') or 'policy'}{suffix}-v0"
 
 
 def one_policy(text: str, flag: str) -> PolicyRequest:

@@ -302,3 +302,18 @@ def test_the_unseen_rates_add_up_exactly() -> None:
     all_won = {"success": [True] * 3, "truncated": [False] * 3, "steps": [1, 2, 3], "failures": [None] * 3}
     everything = unseen.summary(all_won)
     assert str(everything["failure_rate"]) == "0.0"
+
+
+@pytest.mark.parametrize(
+    ("label", "expected"),
+    [
+        ("ppo@3", "pushenv/random/ppo_3-v0"),
+        ("repush-best", "pushenv/random/repush-best-v0"),
+        ("/tmp/a.b/run/my_ppo.zip", "pushenv/random/my_ppo-v0"),
+        ("my_agents:make(hidden=4, weights=my_net.pt)", "pushenv/random/my_agents-make-hidden-4-weights-my_net_pt-v0"),
+    ],
+)
+def test_a_default_dataset_id_reads_as_the_policy_and_minari_takes_it(label: str, expected: str) -> None:
+    """A model file by its stem, not its whole path; a factory by module, attribute and keywords."""
+    assert demos.default_dataset_id(label, "random") == expected
+    assert demos.valid_dataset_id(expected) == expected
