@@ -265,8 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="NAME",
         help="copy the best model to NAME.zip in the user's model folder (pushenv_agents.user_models_dir(): "
-        "$XDG_DATA_HOME/pushenv/models on Linux), where load_agent finds it by NAME "
-        "(NAME: lowercase letters, digits, '_', '.', '-')",
+        "$XDG_DATA_HOME/pushenv/models on Linux), where load_agent finds it by NAME and the commands "
+        "take it as that file's path (NAME: lowercase letters, digits, '_', '.', '-')",
     )
     parser.add_argument(
         "--no-progress", "--no-progress-bar", dest="no_progress_bar", action="store_true", help="no progress bar"
