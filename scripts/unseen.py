@@ -27,6 +27,7 @@ at the last step of each failure and each step-limit cut, on the workspace with 
 from __future__ import annotations
 
 import argparse
+import collections
 import statistics
 import time
 from collections.abc import Sequence
@@ -92,16 +93,30 @@ def near_wall(point: Sequence[float], params: PhysicsParams) -> bool:
     return wall_clearance(point, params) < float(params.contact_distance)
 
 
+LOOP_TOLERANCE = 1e-6  # [mm, rad]: a motion and its inverse return to the state up to float rounding (~1e-14)
+
+
+def cycle_period(infos: dict[str, np.ndarray], tolerance: float = LOOP_TOLERANCE) -> int | None:
+    """How many steps before the episode's last world state (robot pose, object, mode) the same
+    state occurred, to within ``tolerance``: the period of the loop a step-limit cut ended in; None
+    if it never did. In a noiseless scenario a deterministic policy that holds no state of its own
+    repeats such a loop for ever, so the episode could only end at the step limit; a drift that
+    never comes back (a slow oscillation that still moves) is no loop."""
+    rows = np.concatenate([infos["robot"], infos["object"], infos["mode"][:, None].astype(np.float64)], axis=1)
+    earlier = np.flatnonzero(np.abs(rows[:-1] - rows[-1]).max(axis=1) <= tolerance)
+    return int(len(rows) - 1 - earlier[-1]) if earlier.size else None
+
+
 def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bool, label: str) -> dict[str, list[Any]]:
     """Outcomes of ``policy`` on ``env`` from each seed: success, step-limit truncation, steps, and
     for a failure who left the workspace in which mode ("robot in approach"; None otherwise), and
     whether the object started near a wall (``near_wall``) and, for a failure, was near one at the
-    end (an object centre outside the workspace counts as near), and the object's centre [mm] at the
-    last step. The
+    end (an object centre outside the workspace counts as near), the object's centre [mm] at the
+    last step, and for a step-limit cut the period of the loop it ended in (``cycle_period``). The
     policy's ``state`` is handed back at every step, ``episode_start`` true at the first (the re-push
     planners keep their plan in it; SB3's recurrent contract)."""
     params = env.unwrapped.params  # type: ignore[attr-defined]
-    success, truncated, steps, failures, near, near_at_failure, last_object = [], [], [], [], [], [], []
+    success, truncated, steps, failures, near, near_at_failure, last_object, cycle = [], [], [], [], [], [], [], []
     for seed in tqdm(seeds, desc=label, unit="episode", disable=not progress, leave=False):
         episode = run_episode(env, policy, seed, label=label)
         infos = episode.infos
@@ -110,13 +125,14 @@ def play(policy: Any, env: gym.Env[Any, Any], seeds: Sequence[int], progress: bo
         near.append(near_wall(infos["object"][0], params))
         success.append(won)
         truncated.append(bool(episode.truncations[-1]) and not term)
+        cycle.append(cycle_period(infos) if truncated[-1] else None)
         steps.append(len(episode.actions))
         failed = term and not won
         failures.append(f"{left_workspace(end, params)} in {MODE_NAMES[infos['mode'][-1]]}" if failed else None)
         near_at_failure.append(bool(failed and near_wall(end["object"], params)))
         last_object.append([float(v) for v in end["object"]])
     return {"success": success, "truncated": truncated, "steps": steps, "failures": failures, "near_wall": near,
-            "near_wall_at_failure": near_at_failure, "last_object": last_object}  # fmt: skip
+            "near_wall_at_failure": near_at_failure, "last_object": last_object, "cycle": cycle}  # fmt: skip
 
 
 def _steps(mean: float | None) -> str:
@@ -218,6 +234,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for label, r in runs.items():
             counts = [str(r["episodes"]["failures"].count(kind)) for kind in kinds]
             print(f"| {label} | " + " | ".join(counts) + f" | {sum(r['episodes']['near_wall_at_failure'])} |")
+    cuts = {
+        label: [c for c, t in zip(r["episodes"]["cycle"], r["episodes"]["truncated"]) if t] for label, r in runs.items()
+    }
+    if any(cuts.values()):
+        print("\nstep-limit cuts that ended in a loop of the world state (the same state k steps before):")
+        print("| policy | cuts | in a loop | periods k (episodes) |\n|---|---:|---:|---|")
+        for label, periods in cuts.items():
+            if periods:
+                looped = collections.Counter(k for k in periods if k is not None)
+                shown = ", ".join(f"{k} ({n})" for k, n in sorted(looped.items())) or "-"
+                print(f"| {label} | {len(periods)} | {sum(looped.values())} | {shown} |")
     print(f"\nsuccess by start: the object closer than {contact_distance:g} mm to a wall or not (episodes):")
     print("| policy | near a wall | success there | elsewhere | success there |\n|---|---:|---:|---:|---:|")
     for label, r in runs.items():

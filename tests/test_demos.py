@@ -191,6 +191,41 @@ def test_the_unseen_check_names_who_left_the_workspace_and_in_which_mode() -> No
     assert outcome["failures"].count("robot in approach") >= 10  # a robot driving off mostly misses the object
 
 
+def test_the_unseen_check_tells_a_loop_from_a_drift_at_the_step_limit() -> None:
+    """A motion and its inverse (10 mm forward, 10 mm back) return to the state up to float
+    rounding: a loop of period 2, whatever the last bits; a turn in place that never comes back
+    within the limit is no loop; an episode that ended otherwise has no period."""
+    from pushenv.motions import STRAIGHT
+    from scripts import unseen
+
+    back = 2 + 9 + 4  # straight back (pushenv.motions: 2 turns, 9 forward arcs, then the backward ones)
+
+    class Rocking:
+        """Forward and back in turn: the robot rocks in place, as DQN's greedy loops do."""
+
+        def __init__(self, actions: tuple[int, ...]) -> None:
+            self.actions, self.t = actions, 0
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):  # type: ignore[no-untyped-def]
+            self.t = 0 if episode_start is not None and episode_start.any() else self.t + 1
+            return np.asarray(self.actions[self.t % len(self.actions)]), state
+
+    env = gym.make(demos.ENV_ID, scenario="random", max_episode_steps=30)
+    rocking = unseen.play(Rocking((STRAIGHT, back)), env, list(range(10)), progress=False, label="rocking")
+    cut = [c for c, t in zip(rocking["cycle"], rocking["truncated"], strict=True) if t]
+    assert len(cut) >= 5 and set(cut) == {2}, rocking
+    assert all(c is None for c, t in zip(rocking["cycle"], rocking["truncated"], strict=True) if not t)
+    turning = unseen.play(Rocking((0,)), env, [0], progress=False, label="turning")  # 10 deg, 30 times
+    assert turning["truncated"] == [True] and turning["cycle"] == [None]  # 36 turns make a full circle
+
+    rows = {"robot": np.zeros((5, 3)), "object": np.ones((5, 2)), "mode": np.zeros(5, dtype=np.int64)}
+    rows["robot"][1::2, 0] = 10.0
+    rows["robot"][-1, 0] += 3e-14  # float rounding around the loop
+    assert unseen.cycle_period(rows) == 2
+    rows["robot"][-1, 0] += 0.01  # a drift of 0.01 mm a loop: no loop
+    assert unseen.cycle_period(rows) is None
+
+
 def test_the_unseen_check_tells_starts_with_the_object_near_a_wall() -> None:
     """Near a wall is a centre closer to one than the contact distance (40 mm): from the wall's
     side no robot pose can touch it. ``play`` marks the starts by it, and each failure by where
