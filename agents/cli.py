@@ -22,6 +22,7 @@ from pushenv_agents.config import (
     RECIPE_N_ENVS,
     RECIPE_TIMESTEPS,
     TrainConfig,
+    check_ppo_rollout,
     config_from_dict,
 )
 from pushenv_agents.ship import check_ship_name
@@ -340,6 +341,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             output_dir=output_dir,
             algo_config=algo_cls(**overrides),
         )
+        check_ppo_rollout(config)
     except ValueError as exc:
         parser.error(str(exc))
     return config, args

@@ -333,15 +333,6 @@ class TrainConfig:
                 f"got {type(self.algo_config).__name__}"
             )
 
-        hyper = self.algo_config
-        if isinstance(hyper, PPOConfig) and (hyper.n_steps * self.num_envs) % hyper.batch_size:
-            rollout = hyper.n_steps * self.num_envs  # SB3 would warn, and cut a mini-batch short every update
-            fits = hyper.batch_size // math.gcd(hyper.batch_size, hyper.n_steps)  # the n_envs whose rollout it divides
-            raise ValueError(
-                f"TrainConfig: PPO's rollout of n_steps {hyper.n_steps} x n_envs {self.num_envs} = {rollout} steps "
-                f"is no multiple of its batch_size {hyper.batch_size}; give n_envs a multiple of {fits} "
-                f"(--n-envs), or a batch_size that divides {rollout} (--hp batch_size=...)"
-            )
         horizon = None if self.bootstrap_time_limit else self.train_episode_steps
         try:  # any failure worth less than any episode that goes on, for the discount used
             check_failure_invariant(self.hyper.gamma, self.failure_cost, horizon)
@@ -359,6 +350,21 @@ class TrainConfig:
         """The algorithm's configuration (never None after construction)."""
         assert self.algo_config is not None
         return self.algo_config
+
+
+def check_ppo_rollout(config: TrainConfig) -> None:
+    """ValueError, naming the fix, if PPO's rollout (``n_steps`` x ``n_envs``) is no multiple of
+    its ``batch_size``: SB3 would warn and train on a short mini-batch every epoch. For a new run
+    or a new sweep trial only; a saved run resumes as it was started."""
+    hyper = config.hyper
+    if isinstance(hyper, PPOConfig) and (hyper.n_steps * config.num_envs) % hyper.batch_size:
+        rollout = hyper.n_steps * config.num_envs
+        fits = hyper.batch_size // math.gcd(hyper.batch_size, hyper.n_steps)  # the n_envs whose rollout it divides
+        raise ValueError(
+            f"PPO's rollout of n_steps {hyper.n_steps} x n_envs {config.num_envs} = {rollout} steps is no multiple "
+            f"of its batch_size {hyper.batch_size}; give n_envs a multiple of {fits} (--n-envs), or a batch_size "
+            f"that divides {rollout} (--hp batch_size=...)"
+        )
 
 
 def config_to_dict(config: TrainConfig) -> dict[str, Any]:

@@ -83,7 +83,7 @@ FEATURE_POLICIES = {  # SB3's MLP policies: on the 23 features, agents.convert c
 }
 PPO_ENTRIES = ("n_epochs", "clip_range", "batch_size")  # what a PPO saves and an A2C does not
 # What sb3-contrib's TRPO saves beside SB3's own actor-critic policy class (its conjugate gradient and
-# line search), which PPO and A2C never do: how such a file is named instead of refused as an A2C
+# line search), which PPO and A2C never do: by them such a file is named TRPO, not taken for an A2C
 TRPO_ENTRIES = ("cg_max_steps", "cg_damping", "line_search_shrinking_factor", "line_search_max_iter")
 BUFFER_CLASSES = {
     "rollout_buffer_class": {("stable_baselines3.common.buffers", "RolloutBuffer")},

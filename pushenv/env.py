@@ -94,7 +94,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     mm and 1.2e-7 rad), the dtype most RL libraries expect, and the bounds are the table's
     rounded to float32 (so every observation lies in the space); the info's ``robot``,
     ``object`` and ``goal`` hold the exact float64 state. ``observation_dtype=np.float64`` gives
-    the exact state as the observation instead (``pushenv.observation``).
+    the exact state as the observation instead, but for a last observation clipped to the slack
+    (``pushenv.observation``).
 
     ## Rewards
 

@@ -154,12 +154,13 @@ class HumanWindow:
     def show(self, frame: np.ndarray) -> None:
         pygame = self._pygame
         size = (frame.shape[1], frame.shape[0])
-        if self._screen is None:
-            HumanWindow._showing += 1
         if self._screen is None or pygame.display.get_surface() is None:
             pygame.display.init()
             pygame.display.set_caption("pushenv")
-            self._screen = pygame.display.set_mode(size)
+            screen = pygame.display.set_mode(size)  # counted once it opened: a display that fails holds nothing
+            if self._screen is None:
+                HumanWindow._showing += 1
+            self._screen = screen
         pygame.event.pump()
         surface = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
         self._screen.blit(surface, (0, 0))

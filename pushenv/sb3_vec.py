@@ -33,6 +33,7 @@ One difference, for speed: by default the infos of sub-envs whose episode goes o
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -128,7 +129,12 @@ class PushSB3VecEnv(VecEnv):
         index = list(self._get_indices(indices))
         method = getattr(self.venv, method_name)
         if method_name in INDEXED_METHODS:
-            result = method(*method_args, **{INDEXED_METHODS[method_name]: index}, **method_kwargs)
+            keyword = INDEXED_METHODS[method_name]
+            if keyword in inspect.signature(method).bind_partial(*method_args, **method_kwargs).arguments:
+                raise ValueError(
+                    f"PushSB3VecEnv.env_method({method_name!r}): give the sub-envs as indices=..., not as {keyword}"
+                )
+            result = method(*method_args, **{keyword: index}, **method_kwargs)
             return [result for _ in index]
         if method_name in PER_SUB_ENV_RESULTS:
             results = method(*method_args, **method_kwargs)

@@ -177,16 +177,17 @@ def output_file(text: str) -> Path:
     return path
 
 
-FIGURE_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg")  # what matplotlib's Agg, PDF and SVG backends write
-
-
 def figure_file(text: str) -> Path:
     """A figure's file path (``output_file``) whose suffix names a format matplotlib writes
-    (``FIGURE_FORMATS``), so that a run is not lost to a name found bad only at the end."""
+    (``FigureCanvasBase.get_supported_filetypes``: png, pdf, svg, eps, ...), so that a run is not
+    lost to a name found bad only at the end."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
     path = output_file(text)
-    if path.suffix.lower().lstrip(".") not in FIGURE_FORMATS:
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    if path.suffix.lower().lstrip(".") not in formats:
         raise argparse.ArgumentTypeError(
-            f"{path}: a figure file must end in one of {', '.join('.' + f for f in FIGURE_FORMATS)}"
+            f"{path}: a figure file must end in a format matplotlib writes: {', '.join('.' + f for f in formats)}"
         )
     return path
 
@@ -299,10 +300,14 @@ NO_ROOM = frozenset({errno.ENOSPC, errno.EDQUOT})  # no space left on the device
 def no_room(exc: OSError) -> int:
     """A write found no room: a full disk, or stdout sent to one (``> /dev/full``). One line, exit
     code 1; a file being written is left as it was (``pushenv.io`` writes a temporary first and
-    removes it), and what stdout still buffers is dropped so that the interpreter's exit raises
-    nothing more."""
+    removes it). What stdout still buffers is written out if it can be (a results file found the
+    disk full: the tables printed before are kept), else dropped, so that the interpreter's exit
+    raises nothing more."""
     print(f"error: {exc}", file=sys.stderr)
-    discard_stdout()
+    try:
+        sys.stdout.flush()
+    except OSError:
+        discard_stdout()
     return 1
 
 

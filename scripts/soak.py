@@ -16,14 +16,14 @@ The single env is built with ``gym.make`` (its wrappers included); the vector en
 NEXT_STEP (Gymnasium's default) and SAME_STEP (the SB3 adapter's, with ``final_obs``/``final_info``).
 
 Every step (and every reset) is checked for: exceptions, NaN/inf, observations outside
-``observation_space``, interpenetration of the bodies, theta outside [-pi, pi), info keys
-missing or disagreeing with the observation (which must be the info's exact float64 state
-rounded to float32), contact / push-mode / is_success / termination / truncation flags
-inconsistent with the state, reward values other than the documented -1 per step
-and -1 - failure_cost on failure, mode flags not one-hot, mode transitions Fig. 5 forbids, and a
-re-push count that moves other than by one on leaving push contact. The counts are printed with
-the steps/s and the coverage (steps in contact, pushes, successes, ...); the exit status is 1 if
-any count is non-zero.
+``observation_space``, interpenetration of the bodies, theta outside [-pi, pi), info keys missing
+or disagreeing with the observation (which must be the info's exact float64 state rounded to
+float32, its positions clipped to the space at an episode's end), contact / push-mode / is_success
+/ termination / truncation flags inconsistent with the state, reward values other than the
+documented -1 per step and -1 - failure_cost on failure, mode flags not one-hot, mode transitions
+Fig. 5 forbids, and a re-push count that moves other than by one on leaving push contact. The
+counts are printed with the steps/s and the coverage (steps in contact, pushes, successes, ...);
+the exit status is 1 if any count is non-zero.
 
 Importable: ``soak_single`` and ``soak_vector`` return a ``SoakReport`` (used by
 ``tests/test_soak.py``); ``episode_digest`` fingerprints a seeded episode (used by

@@ -8,7 +8,8 @@ independent oracle, so a parameter that drifted in the code is caught instead of
 
 The physics is judged on the exact state: the info's robot, object and goal (float64); the
 observation must lie in its space, have the documented dtype (float32) and equal that state
-rounded to float32 (where an info is missing, the observation stands in for the state).
+rounded to float32, its positions clipped to the space in the last observation of an ended
+episode (where an info is missing, the observation stands in for the state).
 """
 
 from __future__ import annotations
@@ -147,6 +148,11 @@ def check_rows(rows: np.ndarray, report: SoakReport) -> None:
     mode = np.where(one_hot, np.argmax(flags, axis=1), -1)
     count("info_keys_missing", ~info_ok)
     rounded = rows[:, INFO_POSE].astype(OBSERVATION_DTYPE)
+    ended = (term & stepped)[:, None]  # the last observation of an ended episode: positions clipped to the space
+    positions = np.zeros(7, dtype=bool)
+    positions[[0, 1, 3, 4]] = True
+    clipped = np.clip(rounded, space.low[:7], space.high[:7])
+    rounded = np.where(ended & positions, clipped, rounded)
     agrees = (rounded == obs[:, :7]).all(axis=1) & (rows[:, INFO_MODE] == mode)
     count("info_disagrees_with_observation", info_ok & ~agrees)
 

@@ -33,7 +33,7 @@ from pushenv.evaluation.protocols import protocol_names
 from pushenv.evaluation.runner import Backend, WorkerDied
 from pushenv.io import CorruptFileError, atomic_write_json, atomic_write_text, exclusive_lock, load_json
 from pushenv.scenarios import SCENARIOS
-from pushenv_agents.config import TrainConfig
+from pushenv_agents.config import TrainConfig, check_ppo_rollout, config_from_dict
 
 from .backends import open_backend
 from .cli import add_run_options, check_local_workers, exit_code, output_dir, positive_int, seed_int
@@ -129,6 +129,8 @@ def tasks_of(grid: Grid, out: Path) -> list[TrialTask]:
     for trial in trials:
         try:
             config = train_config(trial.algo, trial.scenario, trial.seed, dict(trial.hp), settings, out / trial.id)
+            if not (out / trial.id / "config.json").exists():  # a new trial; one begun resumes as it was started
+                check_ppo_rollout(config_from_dict(dict(config)))
         except ValueError as exc:
             raise ValueError(f"trial {trial.id}: {exc}") from None
         tasks.append(TrialTask(trial.id, str(out / trial.id), config, grid.protocols))

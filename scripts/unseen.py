@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--noise-scale", type=positive_float, default=None, help="a noisy scenario at K x its noise")
     parser.add_argument("--json", type=output_file, default=None, help="also write the outcomes here")
     parser.add_argument(
-        "--figure", type=figure_file, default=None, help="also draw where the misses ended (.png, .pdf, .svg, .jpg)"
+        "--figure", type=figure_file, default=None, help="also draw where the misses ended (.png, .pdf, .svg, ...)"
     )
     parser.add_argument("--no-progress", action="store_true")
     return parser

@@ -139,17 +139,37 @@ def test_bad_configuration_is_refused(make) -> None:  # type: ignore[no-untyped-
         make()
 
 
-def test_a_ppo_rollout_that_its_batch_size_does_not_divide_is_refused_naming_the_fix() -> None:
+def test_a_ppo_rollout_that_its_batch_size_does_not_divide_is_refused_naming_the_fix(tmp_path: Path) -> None:
     """The recipe's 32 steps x 64 envs in mini-batches of 512: 4 envs (128 steps, the first thing
-    one tries on a small machine) would make SB3 warn and train on one short batch an epoch."""
+    one tries on a small machine) would make SB3 warn and train on one short batch an epoch. A new
+    run and a new sweep trial are refused; a run saved before the check resumes as it was."""
+    from pushenv.io import atomic_write_json
+    from pushenv_agents.cli import parse_args
+    from pushenv_agents.config import check_ppo_rollout
+    from scripts import sweep
+
     with pytest.raises(ValueError, match=r"n_steps 32 x n_envs 4 = 128 steps is no multiple of its batch_size 512; "
                        r"give n_envs a multiple of 16"):  # fmt: skip
-        TrainConfig(algo="ppo", n_envs=4)
+        check_ppo_rollout(TrainConfig(algo="ppo", n_envs=4))
     with pytest.raises(ValueError, match="n_envs 24 = 768"):
-        TrainConfig(algo="ppo", n_envs=24)
+        check_ppo_rollout(TrainConfig(algo="ppo", n_envs=24))
     for n_envs, hyper in ((16, PPOConfig()), (4, PPOConfig(batch_size=128)), (3, PPOConfig(n_steps=64, batch_size=64))):
-        assert TrainConfig(algo="ppo", n_envs=n_envs, algo_config=hyper).num_envs == n_envs
-    assert TrainConfig(algo="dqn", n_envs=3).num_envs == 3  # DQN has no rollout
+        check_ppo_rollout(TrainConfig(algo="ppo", n_envs=n_envs, algo_config=hyper))
+    check_ppo_rollout(TrainConfig(algo="dqn", n_envs=3))  # DQN has no rollout
+
+    with pytest.raises(SystemExit) as exit_:  # pushenv-train: before any work
+        parse_args(["--algo", "ppo", "--n-envs", "4", "--output-dir", str(tmp_path / "new")])
+    assert exit_.value.code == 2 and not (tmp_path / "new").exists()
+    old = tmp_path / "old"  # a run saved with 4 envs, when SB3 only warned
+    old.mkdir()
+    atomic_write_json(old / "config.json", config_to_dict(TrainConfig(algo="ppo", n_envs=4, output_dir=str(old))))
+    config, _ = parse_args(["--resume", "--output-dir", str(old)])
+    assert config.num_envs == 4
+
+    flags = ["--algos", "ppo", "--scenarios", "paper", "--seeds", "0", "--n-envs", "4", "--no-progress"]
+    args = sweep.build_parser().parse_args(["--out", str(tmp_path / "sweep"), *flags])
+    with pytest.raises(ValueError, match=r"trial .*: PPO's rollout .* = 128 steps"):
+        sweep.tasks_of(sweep.grid_of(args), tmp_path / "sweep")
 
 
 def test_configuration_round_trips_and_maps_onto_sb3() -> None:

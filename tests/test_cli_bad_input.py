@@ -65,7 +65,7 @@ def test_a_closed_stdout_pipe_ends_training_quietly(tmp_path):
     """``pushenv-train ... | head`` with the reader gone before the last line: 141 and no traceback,
     the run whole on disk."""
     out = tmp_path / "run"
-    command = ["scripts.train", "--algo", "ppo", "--scenario", "paper", "--total-timesteps", "64",
+    command = ["scripts.train", "--algo", "dqn", "--scenario", "paper", "--n-envs", "2", "--total-timesteps", "64",
                "--output-dir", str(out), "--no-progress-bar"]  # fmt: skip
     with subprocess.Popen([sys.executable, "-m", *command], stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
         proc.stdout.close()
@@ -88,6 +88,26 @@ def test_a_full_stdout_is_one_line_and_exit_code_1(command):
     assert done.stderr.startswith("error: ") and "No space left on device" in done.stderr, done.stderr
     assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_a_full_disk_keeps_what_a_command_printed_before(tmp_path):
+    """A results file that finds the disk full, stdout a file with room: the table printed before
+    the error is kept (block-buffered, as in a pipe), then the one line and exit code 1."""
+    code = (
+        "import errno, sys\n"
+        "from scripts.cli import exit_code\n"
+        "def run():\n"
+        "    print('| the table |')\n"
+        "    raise OSError(errno.ENOSPC, 'No space left on device')\n"
+        "sys.exit(exit_code(run, kept=None))\n"
+    )
+    env = {**os.environ, "PYTHONUNBUFFERED": ""}
+    env.pop("PYTHONUNBUFFERED")
+    out = tmp_path / "out.txt"
+    with open(out, "w") as stdout:
+        done = subprocess.run([sys.executable, "-c", code], stdout=stdout, stderr=subprocess.PIPE, text=True, env=env)
+    assert done.returncode == 1 and done.stderr == "error: [Errno 28] No space left on device\n", done.stderr
+    assert out.read_text() == "| the table |\n"
 
 
 def test_a_full_disk_while_a_command_writes_is_one_line_and_leaves_no_file(tmp_path, capsys):

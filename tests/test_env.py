@@ -321,7 +321,7 @@ def test_closing_one_human_env_leaves_another_showing():
     a, b = make("paper", render_mode="human"), make("paper", render_mode="human")
     a.reset(seed=0), b.reset(seed=0)
     b.close()
-    a.step(STRAIGHT)  # raised "video system not initialized"
+    a.step(STRAIGHT)  # the display is still up
     check_env(a.unwrapped, skip_render_check=False)
     a.reset(seed=1)
     a.step(STRAIGHT)

@@ -164,3 +164,32 @@ def test_the_flags_say_what_the_soak_does_with_zero_steps(capsys):
     assert f"sub-envs of the vector env (1..{soak.MAX_NUM_ENVS})" in shown
     assert soak.main(["--steps", "10", "--vector-steps", "0", "--no-progress"]) == 0
     assert capsys.readouterr().out.count("steps/s") == 1  # one report: the single env's
+
+
+def test_the_checker_takes_a_last_observation_clipped_to_the_space() -> None:
+    """A failure far past the slack (a 1000 mm axle turning in place under slip 1.0): the
+    observation is the info's state rounded and clipped, which the checker accepts as documented,
+    where the same row unclipped would lie outside the space."""
+    import gymnasium as gym
+
+    import pushenv
+    from scripts.soak_checks import SoakReport, check_rows, transition_row
+
+    env = gym.make(pushenv.ENV_ID, params=pushenv.PhysicsParams(axle_length=1000.0), wheel_slip_std=1.0)
+    for seed in range(20, 60):  # until a failure ends past the slack
+        prev, info = env.reset(seed=seed, options={"robot": (125.0, 125.0, 0.0)})
+        rows, repush, beyond = [], 0.0, False
+        for elapsed in range(1, 60):
+            obs, reward, term, trunc, info = env.step(0)
+            rows.append(transition_row(prev, obs, float(reward), term, trunc, elapsed, False, info, repush))
+            beyond = min(info["robot"][:2]) < -100.0 or max(info["robot"][:2]) > 350.0
+            prev, repush = obs, float(info["n_repush"])
+            if term or trunc:
+                break
+        if beyond:
+            break
+    assert term and beyond, seed  # the episode failed past the slack
+    report = SoakReport("clipped")
+    check_rows(np.asarray(rows), report)
+    assert report.violations["info_disagrees_with_observation"] == 0
+    assert report.violations["outside_observation_space"] == 0

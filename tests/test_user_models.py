@@ -500,7 +500,7 @@ def test_a_model_of_an_sb3_contrib_algorithm_is_named_as_such(
 
 def test_a_trpo_model_is_named_as_such(models: dict[str, Path], tmp_path: Path, no_unpickling: None) -> None:
     """sb3-contrib's TRPO saves SB3's own actor-critic policy class: its conjugate-gradient entries
-    name it, where it was refused as an A2C with entries an A2C does not save."""
+    name it, not an A2C's message about entries an A2C does not save."""
 
     def as_trpo(data: dict[str, Any]) -> None:  # what TRPO saves beside an A2C's entries
         data.update(cg_max_steps=15, cg_damping=0.1, line_search_shrinking_factor=0.8, line_search_max_iter=10)

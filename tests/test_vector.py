@@ -341,6 +341,7 @@ def test_a_failure_far_past_the_slack_still_gives_an_observation_in_the_space(mo
         a = np.zeros(4, dtype=np.int64)  # turn in place
         out1, out2 = vec.step(a), sync.step(a)
         assert_bits(out1[0], out2[0], f"step {t} obs")
+        assert_infos(out1[4], out2[4], f"step {t}")  # SAME_STEP's final_obs too
         info = out1[4].get("final_info", out1[4])
         last = out1[4]["final_obs"] if "final_obs" in out1[4] else out1[0]
         for i in np.flatnonzero(out1[2]):

@@ -123,6 +123,13 @@ def test_per_sub_env_attributes_and_methods_as_dummy_vec_env():
         assert ours.get_attr("np_random_seed", indices) == theirs.get_attr("np_random_seed", indices)
     ours.env_method("set_noise_scale", 2.0, indices=[0])
     assert ours.get_attr("noise_scale") == [2.0, 1.0, 1.0]
+    for args, kwargs in (((2.0, [1]), {}), ((2.0,), {"index": [1]})):  # the vector env's own index: refused
+        with pytest.raises(ValueError, match="give the sub-envs as indices=..., not as index"):
+            ours.env_method("set_noise_scale", *args, **kwargs)
+    assert ours.get_attr("noise_scale") == [2.0, 1.0, 1.0]
+    assert [g.bit_generator.state for g in ours.get_attr("np_random", [2, 0])] == [
+        g.bit_generator.state for g in theirs.get_attr("np_random", [2, 0])
+    ]
     direct = PushSB3VecEnv(3, scenario="noisy")  # the scale set on the native vector env itself
     direct.seed(3), direct.reset()
     direct.venv.set_noise_scale(2.0, index=[0])
