@@ -67,7 +67,10 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     | 19    | backward 10 mm, turn -20 deg   | -0.0637 | -0.9363 |
 
     One step moves the robot about one cell of the paper's grid (10 mm, 10 deg). The table is
-    ``env.unwrapped.motions`` (20, 2); ``env.unwrapped.dt`` is the step duration [s].
+    ``env.unwrapped.motions`` (20, 2); ``env.unwrapped.dt`` is the step duration [s]. An action
+    is an ``int``, a numpy integer or an integer array of shape () or (1,) (SB3's ``predict`` of
+    one observation, or of a batch of one); any other type or shape is a TypeError naming it, a
+    value outside [0, 20) a ValueError, and the episode goes on as before the call.
 
     ## Observation Space
 
@@ -345,11 +348,18 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
 
 def _as_action(action: Any) -> int:
-    """Validate a non-``int`` action (numpy integer, 0-d or one-element integer array)."""
+    """Validate a non-``int`` action (numpy integer, integer array of shape () or (1,): SB3's
+    ``predict`` of one observation, or of a batch of one). Any other shape is refused, even of one
+    element: (1, 1) is a batch of a batch, a caller's bug."""
     if isinstance(action, (bool, np.bool_)):
         raise TypeError(f"action must be an integer in [0, {N_MOTIONS}), got the bool {action!r}")
     if isinstance(action, np.integer):
         return int(action)
-    if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
+    if isinstance(action, np.ndarray) and action.dtype.kind in "iu":
+        if action.shape not in ((), (1,)):
+            raise TypeError(
+                f"action must be an integer in [0, {N_MOTIONS}), got an array of shape {action.shape} "
+                "(one action: shape () or (1,))"
+            )
         return int(action.reshape(()))
     raise TypeError(f"action must be an integer in [0, {N_MOTIONS}), got {action!r} of type {type(action).__name__}")

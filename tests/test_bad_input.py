@@ -65,6 +65,8 @@ def expected_replay() -> list:
         (np.array([1, 2]), TypeError),  # wrong shape
         (np.zeros((2, 2), dtype=np.int64), TypeError),
         (np.array([], dtype=np.int64), TypeError),
+        (np.array([[5]]), TypeError),  # one element, but a batch of a batch
+        (np.array([[[5]]]), TypeError),
         (np.array([3.0]), TypeError),  # float array
         (np.float64(3.0), TypeError),
         (math.inf, TypeError),
