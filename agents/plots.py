@@ -359,8 +359,8 @@ def _figure(scenario: str, curves: dict[str, list[SeedCurve]], algos: list[str],
                     ax.fill_between(band.x * to_x, band.low * scale, band.high * scale, color=colour, alpha=0.2)
     for row, xlabel in enumerate(("environment steps [millions]", "wall-clock training time [min]")):
         axes[row, 0].set_ylabel("success rate [%]")
-        axes[row, 0].set_ylim(-3, 103)
-        axes[row, 1].set_ylabel("return\n(unshaped: -steps, -failure cost per failure)")
+        axes[row, 0].set_ylim(-3, 106)  # the best evaluation's star at 100 % clear of the frame
+        axes[row, 1].set_ylabel("return [steps]\n(unshaped: -steps, -failure cost per failure)")
         for ax in axes[row]:
             ax.set_xlabel(xlabel)
             ax.grid(alpha=0.3)

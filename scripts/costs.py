@@ -126,7 +126,8 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
             xs = [max(r[key], 1.0) for r in mine]  # the planner's 0 env steps drawn at 1 (log axis)
             ys = [100 * r["success"] for r in mine]
             shown = [(x, y) for x, y in zip(xs, ys) if y >= floor]
-            ax.scatter([x for x, _ in shown], [y for _, y in shown], s=18, alpha=0.6, color=colours[family])
+            ax.scatter([x for x, _ in shown], [y for _, y in shown], s=18, alpha=0.6, color=colours[family],
+                       label=f"{family}: each seed" if len(mine) > 1 and key == "env_steps" else None)  # fmt: skip
             for r, x, y in zip(mine, xs, ys):
                 if y < floor:  # off the scale: a marker on the floor, its rate written beside it
                     ax.scatter([x], [floor + 0.3], marker="v", s=30, color=colours[family])
@@ -139,8 +140,11 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
             ax.xaxis.set_major_locator(FixedLocator([10, 30, 100, 300, 1000]))
             ax.xaxis.set_minor_locator(NullLocator())
             ax.xaxis.set_major_formatter(ScalarFormatter())
-            ax.set_xlim(8, 1500)
-        ax.set_xlabel(label + (" (planner: none, drawn at 1)" if key == "env_steps" else " (planner: its build)"))
+            walls = [r[key] for r in rows]
+            ax.set_xlim(min(8.0, 0.6 * min(walls)), max(1500.0, 1.6 * max(walls)))  # every marker whole
+        ax.set_xlabel(
+            label + (" (planner: none, drawn at 1)" if key == "env_steps" else " (planner: its build)") + ", log scale"
+        )
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("success on unseen episodes [%]")
     axes[0].set_ylim(floor, 100.5)

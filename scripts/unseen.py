@@ -150,12 +150,16 @@ def summary(outcome: dict[str, list[Any]]) -> dict[str, float | None]:
     }
 
 
+SEED_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
+
+
 def misses_figure(
     runs: dict[str, Any], groups: dict[str, list[str]], params: PhysicsParams, title: str, path: Path
 ) -> None:
     """One panel per group of runs (an agent's seeds, or one policy): the object's centre at the end
     of each failure (x) and each step-limit cut (o) on the workspace square [mm], the band within
-    the contact distance of the walls shaded."""
+    the contact distance of the walls shaded; an agent's seeds each in a colour (legend: its
+    misses), and the number of misses that end on one spot written beside it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -170,16 +174,30 @@ def misses_figure(
         ax.add_patch(Rectangle((0, 0), size, size, facecolor="0.85", edgecolor="black", linewidth=1))
         ax.add_patch(Rectangle((band, band), size - 2 * band, size - 2 * band, facecolor="white", edgecolor="none"))
         counts = {"failure": 0, "step limit": 0}
-        for label in labels:
+        spots: collections.Counter[tuple[float, float]] = collections.Counter()  # misses ending on one spot
+        for k, label in enumerate(labels):
+            colour = SEED_COLOURS[k % len(SEED_COLOURS)] if len(labels) > 1 else "tab:red"
             episodes = runs[label]["episodes"]
             ends = zip(episodes["failures"], episodes["truncated"], episodes["last_object"], strict=True)
+            mine = 0
             for kind, cut, end in ends:
                 if kind is not None:
-                    ax.scatter(*end, marker="x", s=22, color="tab:red", linewidths=1.2)
+                    ax.scatter(*end, marker="x", s=22, color=colour, linewidths=1.2)
                     counts["failure"] += 1
                 elif cut:
-                    ax.scatter(*end, marker="o", s=22, facecolors="none", edgecolors="tab:orange")
+                    ax.scatter(*end, marker="o", s=22, facecolors="none", edgecolors=colour)
                     counts["step limit"] += 1
+                else:
+                    continue
+                mine += 1
+                spots[(round(end[0], 1), round(end[1], 1))] += 1
+            if len(labels) > 1:  # the seed's colour and its misses, for the legend
+                ax.scatter([], [], marker="s", s=18, color=colour, label=f"{label.split('@')[-1]}: {mine}")
+        for (x, y), n in spots.items():
+            if n > 1:  # seeds that failed the same start while approaching leave the object on one spot
+                ax.annotate(str(n), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6)
+        if len(labels) > 1:
+            ax.legend(title="seed: misses", title_fontsize=6, fontsize=6, loc="center", framealpha=0.8)
         seeds = f" ({len(labels)} seeds)" if len(labels) > 1 else ""
         ax.set_title(f"{name}{seeds}: {counts['failure']} failures (x), {counts['step limit']} cut (o)", fontsize=8)
         ax.set_xlim(-15, size + 15)

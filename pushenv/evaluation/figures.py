@@ -38,8 +38,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
+from matplotlib.colors import PowerNorm  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
-from matplotlib.ticker import FuncFormatter  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from pushenv.cache import cached_arrays, content_digest  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
@@ -63,7 +64,8 @@ __all__ = [
 
 DPI = 110
 P = ParamSpec("P")
-MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "darkcyan"}
+MODE_COLOURS = {"approach": "tab:green", "push": "tab:blue", "repush": "tab:cyan"}
+MODE_LINES = {"approach": "-", "push": "-", "repush": "--"}  # re-push dashed: told from push in grey print too
 OBJECT_COLOUR = "tab:red"
 
 
@@ -142,6 +144,9 @@ def _memo_file(kind: str) -> Callable[[Callable[P, Path]], Callable[P, Path]]:
     return decorate
 
 
+LOW_BAR = 8.0  # [%]: a bar this low has its count written above it, not inside
+
+
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     """Bar chart of success rates with 95 % Wilson intervals, one bar per policy; an agent run
     with several training seeds is one bar: the mean of its seeds' rates with the 95 %
@@ -166,14 +171,17 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
             text = f"{len(s['seeds'])} seeds"
         else:
             text = f"{s['successes']}/{s['episodes']}"
-        ax.text(float(xi), 2, text, ha="center", va="bottom", fontsize=8, color="white")
+        if rate[xi] >= LOW_BAR:  # inside the bar, white
+            ax.text(float(xi), 2, text, ha="center", va="bottom", fontsize=8, color="white")
+        else:  # a low bar: above its interval, black
+            ax.text(float(xi), rate[xi] + high[xi] + 1, text, ha="center", va="bottom", fontsize=8, color="black")
     ax.set_xticks(x, labels, rotation=30, ha="right")
     ax.set_ylim(0, 105)
+    ax.set_ylabel("success rate [%]")
+    note = "95 % Wilson intervals"
     if across:
-        ax.set_ylabel("success rate [%] (95 % Wilson interval;\nagents: mean of seeds, 95 % bootstrap; dots: seeds)")
-    else:
-        ax.set_ylabel("success rate [%] (95 % Wilson interval)")
-    ax.set_title(f"{document['protocol']}: {document['episodes']} episodes")
+        note += "; agents: mean of the seeds' rates, 95 % bootstrap over seeds (dots: the seeds)"
+    ax.set_title(f"{document['protocol']}: {document['episodes']} episodes\n{note}", fontsize=9)
     ax.grid(axis="y", alpha=0.3)
     return _save(fig, path)
 
@@ -183,12 +191,21 @@ OTHER_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
 SWEEP_FLOOR = 5.0  # [%]: policies below this at every level are named in the title, not drawn
 
 
-def _sweep_style(label: str, k: int) -> dict[str, Any]:
-    """Colour by re-push rule, solid for the -best planners, dashed for the paper's; others dotted."""
-    rule = label[: -len("-best")] if label.endswith("-best") else label
-    if rule in RULE_COLOURS:
-        return {"color": RULE_COLOURS[rule], "linestyle": "-" if label.endswith("-best") else "--"}
-    return {"color": OTHER_COLOURS[k % len(OTHER_COLOURS)], "linestyle": ":"}
+AGENT_STYLES = (("black", "s"), ("dimgray", "^"), ("darkgray", "D"), ("black", "v"), ("dimgray", "P"))
+
+
+def _sweep_style(label: str, k: int, agent: bool = False) -> dict[str, Any]:
+    """Colour by re-push rule: solid for the -best planners, dashed for the paper's, dotted for the
+    approach in the object's frame; the agents (``k``-th) black and greys with their own markers;
+    other policies dotted, each its own colour."""
+    if agent:
+        colour, marker = AGENT_STYLES[k % len(AGENT_STYLES)]
+        return {"color": colour, "linestyle": "-", "marker": marker, "ms": 4}
+    for suffix, linestyle in (("-best", "-"), ("-object-frame", ":"), ("", "--")):
+        rule = label.removesuffix(suffix) if suffix else label
+        if (label.endswith(suffix) if suffix else True) and rule in RULE_COLOURS:
+            return {"color": RULE_COLOURS[rule], "linestyle": linestyle, "marker": "o", "ms": 3}
+    return {"color": OTHER_COLOURS[k % len(OTHER_COLOURS)], "linestyle": ":", "marker": "o", "ms": 3}
 
 
 def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
@@ -201,7 +218,7 @@ def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Pa
     labels = list(series)
     x = np.degrees([d["noise"]["push_deflection_std"] for d in docs])
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    low_ones, others = [], 0
+    low_ones, others, agents = [], 0, 0
     for k, label in enumerate(labels):
         intervals = 100 * np.array([rate_interval(r) for r in series[label]])
         rate = intervals[:, 0]
@@ -211,12 +228,17 @@ def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Pa
         low = np.clip(rate - intervals[:, 1], 0.0, None)
         high = np.clip(intervals[:, 2] - rate, 0.0, None)
         shift = (k - (len(labels) - 1) / 2) * 0.06  # [deg]: keep the interval bars apart
-        style = _sweep_style(label, others)
-        others += style["linestyle"] == ":"
-        ax.errorbar(x + shift, rate, yerr=np.vstack([low, high]), marker="o", ms=3, capsize=2, label=label, **style)
+        agent = "runs" in series[label][0]  # an agent's seeds, one line
+        style = _sweep_style(label, agents if agent else others, agent)
+        if agent:
+            agents += 1
+        elif style["color"] in OTHER_COLOURS:
+            others += 1
+        ax.errorbar(x + shift, rate, yerr=np.vstack([low, high]), capsize=2, label=label, **style)
     ax.set_xticks(x, [f"{xi:g} deg\n{100 * d['noise']['wheel_slip_std']:g} %" for xi, d in zip(x, docs)])
     ax.set_xlabel("push deflection std / wheel slip std (per step)")
-    ax.set_ylabel("success rate [%] (95 % Wilson interval)")
+    any_agent = any("runs" in series[label][0] for label in labels)
+    ax.set_ylabel("success rate [%] (95 % Wilson" + ("; agents: 95 % bootstrap over seeds)" if any_agent else ")"))
     title = f"success under noise: {', '.join(d['protocol'] for d in docs)} (same starts)"
     if low_ones:
         title += f"\nbelow {SWEEP_FLOOR:g} % everywhere, not drawn: {', '.join(low_ones)}"
@@ -303,14 +325,16 @@ def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams
         spans = spans[: max_panels - 1] + [(spans[max_panels - 1][0], spans[-1][1])]
     cols = len(spans)
     width = 3.1 * cols  # [in]
-    legend = "(robot: blue pushing, green approaching, teal re-approaching; object red)"
+    legend = (
+        "(robot: green approaching, blue pushing, teal dashed in re-push mode: off the object after a push; object red)"
+    )
     heading = [line for text in (title, legend) for line in textwrap.wrap(text, int(width * 13))]
     top = 0.35 + 0.16 * len(heading)  # [in] above the panels: the heading and the panels' titles
     height = 3.0 + top
     fig, axes = plt.subplots(1, cols, figsize=(width, height), squeeze=False)
     # A fixed layout [in from the edges], so the PNG is drawn once (no tight bounding-box pass).
-    fig.subplots_adjust(left=0.4 / width, right=1 - 0.1 / width, bottom=0.3 / height, top=1 - top / height,
-                        wspace=0.5 / 3.1)  # fmt: skip
+    fig.subplots_adjust(left=0.55 / width, right=1 - 0.1 / width, bottom=0.5 / height, top=1 - top / height,
+                        wspace=0.6 / 3.1)  # fmt: skip
     for k, (ax, (a, b)) in enumerate(zip(axes[0], spans)):
         _draw_world(ax, trajectory["goal"], params)
         if a > 0:  # where the previous phases went, faint
@@ -322,12 +346,19 @@ def _trajectory(trajectory: Mapping[str, Any], title: str, params: PhysicsParams
         tips = pose[:, :2] + params.robot_radius * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)
         robots = [Circle((x, y), params.robot_radius) for x, y in pose[:, :2]]
         objects = [Circle((x, y), params.object_radius) for x, y in obj[a:b]]
-        ax.add_collection(PatchCollection(robots, facecolors="none", edgecolors=colours, linewidths=0.6))
+        lines = [MODE_LINES.get(m, "-") for m in modes[a:b]]
+        ax.add_collection(
+            PatchCollection(robots, facecolors="none", edgecolors=colours, linewidths=0.6, linestyles=lines)
+        )
         ticks = list(np.stack([pose[:, :2], tips], axis=1))  # a segment per step: centre to heading tip
         ax.add_collection(LineCollection(ticks, colors=colours, linewidths=0.6))
         ax.add_collection(PatchCollection(objects, facecolors="none", edgecolors=OBJECT_COLOUR, linewidths=0.6))
         phase_modes = sorted(set(modes[a:b]))
-        ax.set_title(f"({chr(ord('a') + k)}) steps {a}-{b - 1}: {'/'.join(phase_modes)}", fontsize=8)
+        steps = f"step {a}" if b - 1 == a else f"steps {a}-{b - 1}"
+        ax.set_title(f"({chr(ord('a') + k)}) {steps}: {'/'.join(phase_modes)}", fontsize=8)
+        ax.set_xlabel("x [mm]", fontsize=7)
+        if k == 0:
+            ax.set_ylabel("y [mm]", fontsize=7)
     fig.suptitle("\n".join(heading), fontsize=9, y=1 - 0.06 / height, va="top")
     return fig
 
@@ -348,18 +379,26 @@ def particles_figure(
     ``robot_paths``: (T + 1, N, 2) or None.
     """
     params = params or PhysicsParams()
-    fig, ax = plt.subplots(figsize=(4.2, 4.2))
+    fig, ax = plt.subplots(figsize=(5.0, 4.2))
     _draw_world(ax, goal, params)
     steps = object_paths.shape[0]
-    colours = plt.get_cmap("viridis")(np.linspace(0, 1, steps))
+    cmap = plt.get_cmap("viridis")
+    colours = cmap(np.linspace(0, 1, steps))
     for t in range(0, steps, every):
         ax.plot(object_paths[t, :, 0], object_paths[t, :, 1], "+", ms=3, color=colours[t])
     if robot_paths is not None:
-        ax.plot(robot_paths[:, :, 0].mean(axis=1), robot_paths[:, :, 1].mean(axis=1), color="tab:blue", lw=1)
+        ax.plot(robot_paths[:, :, 0].mean(axis=1), robot_paths[:, :, 1].mean(axis=1), color="tab:blue", lw=1,
+                label="the robot's mean path")  # fmt: skip
+        ax.legend(fontsize=7, loc="upper left")
+    scale = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, steps - 1))
+    fig.colorbar(scale, ax=ax, fraction=0.046, pad=0.04, label=f"push step (every {every}: the object's particles +)")
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     return _save(fig, path)
+
+
+THRESHOLD_SCALE_DEG = 30.0  # [deg]: one threshold colour scale for every value map, so that maps compare
 
 
 @_memo_file("value-map")
@@ -369,11 +408,12 @@ def value_map_figure(
     """Fig. 9: V(r_i, phi_j) [steps] and the chosen threshold phi_a(r_i, phi_j) [deg]."""
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 3.8), gridspec_kw={"wspace": 0.45})
     extent = (np.degrees(phi_rad[0]), np.degrees(phi_rad[-1]), r_mm[0], r_mm[-1])
-    im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r")
-    fig.colorbar(im, ax=axes[0], label="expected cost V [steps]")
+    im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r", norm=PowerNorm(0.5))
+    fig.colorbar(im, ax=axes[0], label="expected cost V [steps] (square-root scale)")
     axes[0].set_title("value V(r, phi)", fontsize=9)
     shown = np.where(np.isfinite(threshold_rad), np.degrees(threshold_rad), np.nan)
-    im2 = axes[1].imshow(shown, origin="lower", aspect="auto", extent=extent, cmap="viridis")
+    top = max(THRESHOLD_SCALE_DEG, float(np.nanmax(shown)) if np.isfinite(shown).any() else 0.0)
+    im2 = axes[1].imshow(shown, origin="lower", aspect="auto", extent=extent, cmap="viridis", vmin=0.0, vmax=top)
     fig.colorbar(im2, ax=axes[1], label="threshold phi_a [deg]")
     axes[1].set_title("re-push threshold phi_a(r, phi) (white: never)", fontsize=9)
     for ax in axes:
@@ -427,16 +467,17 @@ def threshold_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -
         ticks, names = [*ticks, never_x], [*names, "never"]
     for ax in (ax_rate, ax_cost):
         ax.set_xticks(ticks, names)
-        ax.set_xlabel("fixed re-push threshold phi_a [deg]")
+        ax.set_xlabel("fixed re-push threshold phi_a [deg] (evenly spaced, not to scale)")
         ax.grid(alpha=0.3)
     ax_rate.set_ylabel("success rate [%] (95 % Wilson interval)")
-    ax_cost.set_ylabel("mean cost per episode [steps] (failure: + its cost)")
+    ax_cost.set_ylabel("mean cost per episode [steps] (failure: + its cost; log scale)")
     ax_cost.set_yscale("log")
-    plain = FuncFormatter(lambda v, _: f"{v:g}")
-    ax_cost.yaxis.set_major_formatter(plain)
-    ax_cost.yaxis.set_minor_formatter(plain)
+    ax_cost.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)))
+    ax_cost.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax_cost.yaxis.set_minor_formatter(NullFormatter())
     refs = sorted({d["reference"] for d in documents})
     ax_rate.set_title(f"success; dashed: {', '.join(refs)} (its interval shaded)", fontsize=9)
     ax_cost.set_title(f"time, failures included (lower is better); dashed: {', '.join(refs)}", fontsize=9)
-    ax_cost.legend(fontsize=8, loc="upper left")
+    handles, names = ax_cost.get_legend_handles_labels()
+    fig.legend(handles, names, fontsize=8, loc="lower center", ncol=len(documents), bbox_to_anchor=(0.5, -0.06))
     return _save(fig, path)
