@@ -137,7 +137,7 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
                        label=f"{family} (median of {len(mine)})" if len(mine) > 1 else family)  # fmt: skip
         ax.set_xscale("log")
         if key == "wall_time_s":
-            ax.xaxis.set_major_locator(FixedLocator([10, 30, 100, 300, 1000]))
+            ax.xaxis.set_major_locator(FixedLocator([1, 3, 10, 30, 100, 300, 1000]))
             ax.xaxis.set_minor_locator(NullLocator())
             ax.xaxis.set_major_formatter(ScalarFormatter())
             walls = [r[key] for r in rows]
@@ -159,8 +159,8 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     costs = {agent: agent_costs(agent, args.scenario, args.agent_models) for agent in AGENTS}
     labels = [f"{agent}@{seed}" for agent in AGENTS for seed in costs[agent]] + [PLANNER]
+    build, load = planner_build_time(args.scenario)  # first: as a first use would, nothing of it built in this process
     rates, where = successes(args, labels)
-    build, load = planner_build_time(args.scenario)
     rows: list[dict[str, Any]] = [
         {"family": agent, "run": f"{agent}@{seed}", **c, "success": rates[f"{agent}@{seed}"]}
         for agent in AGENTS

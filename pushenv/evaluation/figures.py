@@ -38,7 +38,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
-from matplotlib.colors import PowerNorm  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
@@ -398,6 +397,7 @@ def particles_figure(
     return _save(fig, path)
 
 
+SATURATED_SHARE = 0.02  # cells at the value's maximum, this share or more: a band at the cost cap, drawn darkest
 THRESHOLD_SCALE_DEG = 30.0  # [deg]: one threshold colour scale for every value map, so that maps compare
 
 
@@ -408,8 +408,16 @@ def value_map_figure(
     """Fig. 9: V(r_i, phi_j) [steps] and the chosen threshold phi_a(r_i, phi_j) [deg]."""
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 3.8), gridspec_kw={"wspace": 0.45})
     extent = (np.degrees(phi_rad[0]), np.degrees(phi_rad[-1]), r_mm[0], r_mm[-1])
-    im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r", norm=PowerNorm(0.5))
-    fig.colorbar(im, ax=axes[0], label="expected cost V [steps] (square-root scale)")
+    finite = value[np.isfinite(value)]
+    top = float(finite.max()) if finite.size else 1.0
+    saturated = finite.size > 0 and np.mean(finite == top) >= SATURATED_SHARE  # a band of cells at the cost cap
+    if saturated and (finite < top).any():  # the scale from the others, which the band would wash out
+        top = float(finite[finite < top].max())
+    im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r", vmin=0.0, vmax=top)
+    label = "expected cost V [steps]"
+    if saturated:
+        label += f"\n(darkest: the costliest cells, V = {finite.max():.0f})"
+    fig.colorbar(im, ax=axes[0], label=label, extend="max" if saturated else "neither")
     axes[0].set_title("value V(r, phi)", fontsize=9)
     shown = np.where(np.isfinite(threshold_rad), np.degrees(threshold_rad), np.nan)
     top = max(THRESHOLD_SCALE_DEG, float(np.nanmax(shown)) if np.isfinite(shown).any() else 0.0)
