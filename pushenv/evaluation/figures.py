@@ -38,7 +38,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
-from matplotlib.patches import Circle, Rectangle  # noqa: E402
+from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from pushenv.cache import cached_arrays, content_digest  # noqa: E402
@@ -144,6 +144,27 @@ def _memo_file(kind: str) -> Callable[[Callable[P, Path]], Callable[P, Path]]:
 
 
 LOW_BAR = 8.0  # [%]: a bar this low has its count written above it, not inside
+BAR_FAMILIES = {  # the success bars' colour: which kind of policy
+    "planners, best settings": "tab:blue",
+    "the paper's planners": "tab:orange",
+    "approach in the object's frame": "tab:gray",
+    "agents (mean of seeds)": "tab:green",
+    "others": "tab:purple",
+}
+
+
+def _bar_family(row: Mapping[str, Any]) -> str:
+    """Which ``BAR_FAMILIES`` a success bar's policy belongs to (by its label; an agent by its seeds)."""
+    if "runs" in row:
+        return "agents (mean of seeds)"
+    label = str(row["policy"])
+    if label.endswith("-best"):
+        return "planners, best settings"
+    if label.endswith("-object-frame"):
+        return "approach in the object's frame"
+    if label in RULE_COLOURS:
+        return "the paper's planners"
+    return "others"
 
 
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
@@ -158,7 +179,11 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     high = np.clip(intervals[:, 2] - rate, 0.0, None)
     fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(labels) + 2), 3.6))
     x = np.arange(len(labels))
-    ax.bar(x, rate, color="tab:blue", alpha=0.75)
+    families = [_bar_family(r) for r in rows]
+    ax.bar(x, rate, color=[BAR_FAMILIES[f] for f in families], alpha=0.8)
+    keys = [
+        Patch(color=colour, alpha=0.8, label=family) for family, colour in BAR_FAMILIES.items() if family in families
+    ]
     ax.errorbar(x, rate, yerr=np.vstack([low, high]), fmt="none", ecolor="black", capsize=4)
     across = False
     for xi, s in zip(x, rows):
@@ -182,6 +207,7 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
         note += "; agents: mean of the seeds' rates, 95 % bootstrap over seeds (dots: the seeds)"
     ax.set_title(f"{document['protocol']}: {document['episodes']} episodes\n{note}", fontsize=9)
     ax.grid(axis="y", alpha=0.3)
+    ax.legend(handles=keys, fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0))
     return _save(fig, path)
 
 
