@@ -495,3 +495,21 @@ def modes_of(obs: Any, mode: Any) -> int:
         if ones != 1:
             return NOT_ONE_HOT
     return 0
+
+
+# -- observations: the last observation of an ended episode, within the space -----------------
+
+_POSITION_COLUMNS = (INDEX["robot_x"], INDEX["robot_y"], INDEX["object_x"], INDEX["object_y"])
+
+
+@jit(_nt.void(_nt.float32[:, ::1], B[::1], F, F), _nt.void(F[:, ::1], B[::1], F, F))
+def clip_ended_positions(obs: Any, ended: Any, low: float, high: float) -> None:
+    """``observation.clip_positions`` of the rows of ``obs`` (N, 10) that ``ended`` marks, in
+    place, with the space's position bounds [mm]: one compiled pass, as the vector env steps."""
+    for k in range(obs.shape[0]):
+        if ended[k]:
+            for j in _POSITION_COLUMNS:
+                if obs[k, j] < low:
+                    obs[k, j] = low
+                elif obs[k, j] > high:
+                    obs[k, j] = high

@@ -91,7 +91,7 @@ class PushVectorEnv(VectorEnv):
         self.world = WorldParams.from_env_arguments(
             scenario, wheel_slip_std, push_deflection_std, shaping_weight, shaping_gamma, failure_cost, params,
             shaping_target,
-        )
+        )  # fmt: skip
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
@@ -108,6 +108,11 @@ class PushVectorEnv(VectorEnv):
         self.single_observation_space = obs_layout.observation_space(self.params.workspace_size, self.observation_dtype)
         self.single_action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        space = self.single_observation_space  # the positions' bounds, for an ended episode's last observation
+        self._position_bounds = (
+            float(space.low[obs_layout.INDEX["robot_x"]]),
+            float(space.high[obs_layout.INDEX["robot_x"]]),
+        )
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._motions = np.array(self.motions, dtype=np.float64, order="C")  # (20, 2) [rad/s], writable for numba
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
@@ -371,9 +376,8 @@ class PushVectorEnv(VectorEnv):
         """The observations: the state rows rounded to the observation dtype (a new array), the
         rows of ``ended`` episodes' last observations clipped to the space (``clip_positions``)."""
         obs = self._obs.astype(self.observation_dtype)
-        if ended is not None and ended.any():
-            rows = np.flatnonzero(ended)
-            obs[rows] = obs_layout.clip_positions(obs[rows], self.single_observation_space)
+        if ended is not None:
+            K.clip_ended_positions(obs, np.ascontiguousarray(ended), *self._position_bounds)
         return obs
 
     def _infos(self, mask: np.ndarray | None = None) -> dict[str, Any]:
