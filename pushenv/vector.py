@@ -109,10 +109,10 @@ class PushVectorEnv(VectorEnv):
         self.single_action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         space = self.single_observation_space  # the positions' bounds, for an ended episode's last observation
-        self._position_bounds = (
-            float(space.low[obs_layout.INDEX["robot_x"]]),
-            float(space.high[obs_layout.INDEX["robot_x"]]),
-        )
+        columns = obs_layout.POSITION_COLUMNS
+        self._position_bounds = (float(space.low[columns[0]]), float(space.high[columns[0]]))
+        if len({float(space.low[c]) for c in columns} | {float(space.high[c]) for c in columns}) != 2:
+            raise AssertionError("the observation's position columns must share their bounds")
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._motions = np.array(self.motions, dtype=np.float64, order="C")  # (20, 2) [rad/s], writable for numba
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs

@@ -140,7 +140,7 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
             ax.xaxis.set_major_locator(FixedLocator([1, 3, 10, 30, 100, 300, 1000]))
             ax.xaxis.set_minor_locator(NullLocator())
             ax.xaxis.set_major_formatter(ScalarFormatter())
-            walls = [r[key] for r in rows]
+            walls = [max(r[key], 1.0) for r in rows]  # as drawn
             ax.set_xlim(min(8.0, 0.6 * min(walls)), max(1500.0, 1.6 * max(walls)))  # every marker whole
         ax.set_xlabel(
             label + (" (planner: none, drawn at 1)" if key == "env_steps" else " (planner: its build)") + ", log scale"

@@ -102,3 +102,28 @@ def test_an_edit_of_the_drawing_code_draws_again(tmp_path):
     _source_digest.cache_clear()  # a process reads each source once; a new process sees the edit
     figures.memo_png("test", {"x": 3}, counting_draw(calls), code=[module])
     assert len(calls) == 2
+
+
+def test_figures_tell_the_kinds_of_policy_apart_by_their_labels():
+    """Colours and line styles follow the kind of policy: a re-push rule's planners by their
+    suffix (any fixed threshold, keyword arguments dropped), an agent's seeds, one seed or a model
+    file as an agent, anything else (a plugin's ``mine-best``) as another; a rule's variants share
+    their colour in the noise sweep, and each agent gets its own marker."""
+    from pushenv.evaluation.figures import AGENT, BEST, OBJECT_FRAME, OTHER, PAPER, _sweep_style, policy_kind
+
+    assert policy_kind("fixed-7.5-best") == (BEST, "fixed-7.5")
+    assert policy_kind("fixed-7.5") == (PAPER, "fixed-7.5")
+    assert policy_kind("repush-object-frame") == (OBJECT_FRAME, "repush")
+    assert policy_kind("repush-best(particles=81)") == (BEST, "repush")
+    for agent in ("ppo@3", "runs/my_ppo.zip"):
+        assert policy_kind(agent) == (AGENT, None)
+    assert policy_kind("ppo (5 seeds)", aggregate=True) == (AGENT, None)
+    for other in ("mine-best", "approach-push", "straight", "my_agents:make"):
+        assert policy_kind(other) == (OTHER, None)
+    colours: dict[str, str] = {}
+    agents: list[str] = []
+    paper, best = (_sweep_style(label, False, colours, agents) for label in ("fixed-7.5", "fixed-7.5-best"))
+    assert paper["color"] == best["color"] and (paper["linestyle"], best["linestyle"]) == ("--", "-")
+    assert _sweep_style("repush-best", False, colours, agents)["color"] == "tab:blue"
+    first, second = (_sweep_style(label, True, colours, agents) for label in ("ppo", "dqn"))
+    assert first["marker"] != second["marker"] and agents == ["ppo", "dqn"]

@@ -4,7 +4,7 @@
   run with several training seeds: the seeds' mean with its bootstrap interval, and a dot per seed);
 - ``trajectory_figure``: one episode split into its phases, robot and object drawn at every
   step, coloured by mode as in the paper's Fig. 10 (robot blue when pushing, green when
-  approaching, teal when re-approaching; object red);
+  approaching, teal and dashed when re-approaching; object red);
 - ``particles_figure``: the particle spread of the object while pushing after an approach
   (paper Fig. 8);
 - ``value_map_figure``: the re-push value V(r, phi) and its threshold policy (paper Fig. 9);
@@ -27,6 +27,7 @@ import hashlib
 import inspect
 import io
 import os
+import re
 import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -44,6 +45,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: 
 from pushenv.cache import cached_arrays, content_digest  # noqa: E402
 from pushenv.evaluation.report import noise_sweep, rate_interval, row_label, table_rows  # noqa: E402
 from pushenv.evaluation.runner import EpisodeResult  # noqa: E402
+from pushenv.evaluation.seeds import split_seed_label  # noqa: E402
 from pushenv.io import atomic_path, atomic_write_bytes  # noqa: E402
 from pushenv.physics import PhysicsParams  # noqa: E402
 
@@ -144,27 +146,41 @@ def _memo_file(kind: str) -> Callable[[Callable[P, Path]], Callable[P, Path]]:
 
 
 LOW_BAR = 8.0  # [%]: a bar this low has its count written above it, not inside
-BAR_FAMILIES = {  # the success bars' colour: which kind of policy
+BAR_FAMILIES = {  # the success bars' colour: which kind of policy (``policy_kind``)
     "planners, best settings": "tab:blue",
     "the paper's planners": "tab:orange",
     "approach in the object's frame": "tab:gray",
-    "agents (mean of seeds)": "tab:green",
+    "agents": "tab:green",
     "others": "tab:purple",
 }
 
 
+_PLANNER = re.compile(r"(?P<rule>repush|push-only|fixed-\d+(?:\.\d+)?)(?P<variant>-best|-object-frame)?")
+AGENT, BEST, PAPER, OBJECT_FRAME, OTHER = "agent", "-best", "", "-object-frame", "other"
+
+
+def policy_kind(label: str, aggregate: bool = False) -> tuple[str, str | None]:
+    """(kind, re-push rule) of a policy by its label, for the figures' colours and line styles:
+    ``AGENT`` for an agent's seeds (``aggregate``), one seed (``ppo@3``) or an SB3 model file;
+    the planners of a re-push rule (``repush``, ``push-only``, ``fixed-<deg>``, their keyword
+    arguments dropped) ``BEST``, ``PAPER`` or ``OBJECT_FRAME`` by their suffix; else ``OTHER``."""
+    name = label.split("(")[0].strip()
+    if aggregate or split_seed_label(name) is not None or name.endswith(".zip"):
+        return AGENT, None
+    match = _PLANNER.fullmatch(name)
+    if match is None:
+        return OTHER, None
+    return match["variant"] or PAPER, match["rule"]
+
+
+BAR_FAMILY_NAMES = {BEST: "planners, best settings", PAPER: "the paper's planners",
+                    OBJECT_FRAME: "approach in the object's frame", AGENT: "agents", OTHER: "others"}  # fmt: skip
+
+
 def _bar_family(row: Mapping[str, Any]) -> str:
-    """Which ``BAR_FAMILIES`` a success bar's policy belongs to (by its label; an agent by its seeds)."""
-    if "runs" in row:
-        return "agents (mean of seeds)"
-    label = str(row["policy"])
-    if label.endswith("-best"):
-        return "planners, best settings"
-    if label.endswith("-object-frame"):
-        return "approach in the object's frame"
-    if label in RULE_COLOURS:
-        return "the paper's planners"
-    return "others"
+    """Which ``BAR_FAMILIES`` a success bar's policy belongs to (``policy_kind``)."""
+    kind, _ = policy_kind(str(row.get("policy", row_label(row))), aggregate="runs" in row)
+    return BAR_FAMILY_NAMES[kind]
 
 
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
@@ -219,18 +235,25 @@ SWEEP_FLOOR = 5.0  # [%]: policies below this at every level are named in the ti
 AGENT_STYLES = (("black", "s"), ("dimgray", "^"), ("darkgray", "D"), ("black", "v"), ("dimgray", "P"))
 
 
-def _sweep_style(label: str, k: int, agent: bool = False) -> dict[str, Any]:
-    """Colour by re-push rule: solid for the -best planners, dashed for the paper's, dotted for the
-    approach in the object's frame; the agents (``k``-th) black and greys with their own markers;
-    other policies dotted, each its own colour."""
-    if agent:
-        colour, marker = AGENT_STYLES[k % len(AGENT_STYLES)]
+SWEEP_LINES = {BEST: "-", PAPER: "--", OBJECT_FRAME: ":", OTHER: ":"}
+
+
+def _sweep_style(label: str, aggregate: bool, colours: dict[str, str], agents: list[str]) -> dict[str, Any]:
+    """A line's style by ``policy_kind``: a re-push rule's colour (``RULE_COLOURS``, else the next
+    of ``OTHER_COLOURS``, kept in ``colours`` so that a rule's variants share it), solid for the
+    -best planners, dashed for the paper's, dotted for the approach in the object's frame and for
+    other policies (each its own colour); the agents black and greys, each its own marker (in the
+    order of ``agents``, which grows)."""
+    kind, rule = policy_kind(label, aggregate)
+    if kind == AGENT:
+        agents.append(label)
+        colour, marker = AGENT_STYLES[(len(agents) - 1) % len(AGENT_STYLES)]
         return {"color": colour, "linestyle": "-", "marker": marker, "ms": 4}
-    for suffix, linestyle in (("-best", "-"), ("-object-frame", ":"), ("", "--")):
-        rule = label.removesuffix(suffix) if suffix else label
-        if (label.endswith(suffix) if suffix else True) and rule in RULE_COLOURS:
-            return {"color": RULE_COLOURS[rule], "linestyle": linestyle, "marker": "o", "ms": 3}
-    return {"color": OTHER_COLOURS[k % len(OTHER_COLOURS)], "linestyle": ":", "marker": "o", "ms": 3}
+    key = rule if rule is not None else label
+    if key not in colours:
+        taken = sum(1 for c in colours.values() if c in OTHER_COLOURS)
+        colours[key] = RULE_COLOURS.get(key, OTHER_COLOURS[taken % len(OTHER_COLOURS)])
+    return {"color": colours[key], "linestyle": SWEEP_LINES[kind], "marker": "o", "ms": 3}
 
 
 def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Path:
@@ -243,7 +266,9 @@ def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Pa
     labels = list(series)
     x = np.degrees([d["noise"]["push_deflection_std"] for d in docs])
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    low_ones, others, agents = [], 0, 0
+    low_ones: list[str] = []
+    colours: dict[str, str] = {}
+    agents: list[str] = []
     for k, label in enumerate(labels):
         intervals = 100 * np.array([rate_interval(r) for r in series[label]])
         rate = intervals[:, 0]
@@ -253,17 +278,12 @@ def noise_sweep_figure(documents: Sequence[Mapping[str, Any]], path: Path) -> Pa
         low = np.clip(rate - intervals[:, 1], 0.0, None)
         high = np.clip(intervals[:, 2] - rate, 0.0, None)
         shift = (k - (len(labels) - 1) / 2) * 0.06  # [deg]: keep the interval bars apart
-        agent = "runs" in series[label][0]  # an agent's seeds, one line
-        style = _sweep_style(label, agents if agent else others, agent)
-        if agent:
-            agents += 1
-        elif style["color"] in OTHER_COLOURS:
-            others += 1
+        style = _sweep_style(label, "runs" in series[label][0], colours, agents)
         ax.errorbar(x + shift, rate, yerr=np.vstack([low, high]), capsize=2, label=label, **style)
     ax.set_xticks(x, [f"{xi:g} deg\n{100 * d['noise']['wheel_slip_std']:g} %" for xi, d in zip(x, docs)])
     ax.set_xlabel("push deflection std / wheel slip std (per step)")
-    any_agent = any("runs" in series[label][0] for label in labels)
-    ax.set_ylabel("success rate [%] (95 % Wilson" + ("; agents: 95 % bootstrap over seeds)" if any_agent else ")"))
+    across = any("runs" in series[label][0] for label in labels if label not in low_ones)
+    ax.set_ylabel("success rate [%] (95 % Wilson" + ("; agents: 95 % bootstrap over seeds)" if across else ")"))
     title = f"success under noise: {', '.join(d['protocol'] for d in docs)} (same starts)"
     if low_ones:
         title += f"\nbelow {SWEEP_FLOOR:g} % everywhere, not drawn: {', '.join(low_ones)}"
@@ -423,7 +443,6 @@ def particles_figure(
     return _save(fig, path)
 
 
-SATURATED_SHARE = 0.02  # cells at the value's maximum, this share or more: a band at the cost cap, drawn darkest
 THRESHOLD_SCALE_DEG = 30.0  # [deg]: one threshold colour scale for every value map, so that maps compare
 
 
@@ -436,8 +455,9 @@ def value_map_figure(
     extent = (np.degrees(phi_rad[0]), np.degrees(phi_rad[-1]), r_mm[0], r_mm[-1])
     finite = value[np.isfinite(value)]
     top = float(finite.max()) if finite.size else 1.0
-    saturated = finite.size > 0 and np.mean(finite == top) >= SATURATED_SHARE  # a band of cells at the cost cap
-    if saturated and (finite < top).any():  # the scale from the others, which the band would wash out
+    # a band of cells at the cost cap (a row or a column's worth or more), with others below it
+    saturated = bool(finite.size) and (finite == top).sum() >= min(value.shape) and bool((finite < top).any())
+    if saturated:  # the scale from the others, which the band would wash out
         top = float(finite[finite < top].max())
     im = axes[0].imshow(value, origin="lower", aspect="auto", extent=extent, cmap="magma_r", vmin=0.0, vmax=top)
     label = "expected cost V [steps]"

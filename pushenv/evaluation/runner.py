@@ -176,10 +176,11 @@ def _plan_modes(policy: Any, state: Any, n: int) -> list[str] | None:
 
 
 def one_action(action: Any, label: str) -> int:
-    """The one integer action a policy returned for one observation; ValueError naming ``label``
-    for anything else (a float, a batch): every loop of the project reads actions through it."""
+    """The one integer action a policy returned for one observation, of shape () or (1,) as
+    ``PushEnv.step`` takes it; ValueError naming ``label`` for anything else (a float, a batch, a
+    batch of a batch): every loop of the project reads actions through it."""
     a = np.asarray(action)
-    if a.size != 1 or a.dtype.kind not in "iu":
+    if a.shape not in ((), (1,)) or a.dtype.kind not in "iu":
         raise ValueError(f"policy {label!r} returned {a!r} for one observation; expected one integer action")
     return int(a.reshape(()))
 
