@@ -504,10 +504,10 @@ _POSITION_COLUMNS = (INDEX["robot_x"], INDEX["robot_y"], INDEX["object_x"], INDE
 
 @jit(_nt.void(_nt.float32[:, ::1], B[::1], F, F), _nt.void(F[:, ::1], B[::1], F, F))
 def clip_ended_positions(obs: Any, ended: Any, low: float, high: float) -> None:
-    """``observation.clip_positions`` of the rows of ``obs`` (N, 10) that ``ended`` marks, in
-    place, with the space's position bounds [mm] (every position column has the same): one
-    compiled pass, as the vector env steps. ``obs`` C-contiguous float32 or float64, ``ended`` a
-    contiguous bool array of length N (the vector env's ``terminated``)."""
+    """The positions of the rows of ``obs`` (N, 10) that ``ended`` marks clipped in place to
+    [``low``, ``high``] [mm] (``observation.position_bounds``): the last observation of an ended
+    episode, in the single env (one row) and the vector env alike. ``obs`` C-contiguous float32
+    or float64, ``ended`` a contiguous bool array of length N."""
     assert ended.shape[0] == obs.shape[0]
     for k in range(obs.shape[0]):
         if ended[k]:

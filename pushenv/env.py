@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from pushenv import _kernels as K
 from pushenv import observation as obs_layout
 from pushenv.motions import N_MOTIONS
 from pushenv.observation import MODE_NAMES
@@ -199,6 +200,7 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = obs_layout.observation_space(self.params.workspace_size, self.observation_dtype)
+        self._position_bounds = obs_layout.position_bounds(self.observation_space)
         self._window: HumanWindow | None = None
         self._state: WorldState | None = None  # None until the first reset
         self._ended = False  # the episode has terminated (the state is absorbing until reset)
@@ -330,8 +332,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
     def _observation(self) -> np.ndarray:
         s = self._current()
         obs = obs_layout.encode(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], self.observation_dtype)
-        if self._ended:  # a failure may have ended beyond the slack (obs_layout.clip_positions)
-            obs_layout.clip_positions(obs, self.observation_space)
+        if self._ended:  # a failure may have ended beyond the slack: clipped as the vector env clips
+            K.clip_ended_positions(obs.reshape(1, -1), _ONE_ENDED, *self._position_bounds)
         return obs
 
     def _info(self) -> dict[str, Any]:
@@ -345,6 +347,9 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
             "is_success": bool(s.success),
             "n_repush": s.n_repush,
         }
+
+
+_ONE_ENDED = np.ones(1, dtype=np.bool_)  # the single env's one row, for clip_ended_positions
 
 
 def _as_action(action: Any) -> int:

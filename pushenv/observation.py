@@ -20,7 +20,8 @@ episode, hence the 100 mm of slack in their bounds. One step is at most about 19
 travel with the default physics, but wheel slip is Gaussian and the bodies' sizes are
 parameters, so a rare step of large slip, or a long axle turning in place, can travel farther:
 the last observation of an ended episode has its positions clipped to the slack
-(``clip_positions``), so that every observation lies in the space; the info keeps the exact state.
+(``position_bounds``, ``_kernels.clip_ended_positions``), so that every observation lies in the
+space; the info keeps the exact state.
 
 The observation is float32 (``OBSERVATION_DTYPE``), the dtype of the discrete-action envs of
 the ecosystem (CartPole, LunarLander), so that libraries which store observations in their
@@ -112,16 +113,16 @@ def observation_space(workspace_size: float | None = None, dtype: Any = OBSERVAT
     return spaces.Box(low=low, high=high, dtype=dt)
 
 
-def clip_positions(obs: np.ndarray, space: spaces.Space[Any]) -> np.ndarray:
-    """``obs`` (10,) or (N, 10), its positions clipped in place to ``space``'s bounds; returned.
-
-    For the last observation of an ended episode only, the one that can lie beyond the workspace:
-    a failure step of extreme slip or geometry may leave it by more than ``POSITION_SLACK``."""
+def position_bounds(space: spaces.Space[Any]) -> tuple[float, float]:
+    """(low, high) [mm] that every position column of ``space`` shares: what the last observation
+    of an ended episode is clipped to (``_kernels.clip_ended_positions``), since a failure step of
+    extreme slip or geometry may leave the workspace by more than ``POSITION_SLACK``."""
     if not isinstance(space, spaces.Box):
-        raise TypeError(f"clip_positions needs the observation's Box, got {space!r}")
-    cols = POSITION_COLUMNS
-    obs[..., cols] = np.clip(obs[..., cols], space.low[cols], space.high[cols])
-    return obs
+        raise TypeError(f"position_bounds needs the observation's Box, got {space!r}")
+    lows, highs = {float(space.low[c]) for c in POSITION_COLUMNS}, {float(space.high[c]) for c in POSITION_COLUMNS}
+    if len(lows) != 1 or len(highs) != 1:
+        raise ValueError(f"the observation's position columns must share their bounds, got {lows} and {highs}")
+    return lows.pop(), highs.pop()
 
 
 _ONE_HOT = np.eye(len(MODE_NAMES), dtype=np.float64)

@@ -187,14 +187,10 @@ class PolicySpec:
         self._check_call(factory, scenario, merged, given)
         try:
             policy = factory(scenario, **merged)
-        except TypeError as exc:
-            if kwargs and ("keyword" in str(exc) or "argument" in str(exc)):
+        except Exception as exc:
+            if isinstance(exc, TypeError) and kwargs and ("keyword" in str(exc) or "argument" in str(exc)):
                 raise ValueError(f"policy {self.id!r}: bad keyword arguments {given} ({exc})") from exc
-            if not self.own:
-                raise
-            raise self._factory_failed(exc) from exc
-        except Exception as exc:  # a file its arguments name that is missing or unreadable; any error of one's own
-            if not (self.own or isinstance(exc, OSError)):
+            if not (self.own or isinstance(exc, OSError)):  # a missing or unreadable file; any error of one's own
                 raise
             raise self._factory_failed(exc) from exc
         if not callable(getattr(policy, "predict", None)):

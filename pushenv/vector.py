@@ -108,11 +108,7 @@ class PushVectorEnv(VectorEnv):
         self.single_observation_space = obs_layout.observation_space(self.params.workspace_size, self.observation_dtype)
         self.single_action_space = spaces.Discrete(N_MOTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        space = self.single_observation_space  # the positions' bounds, for an ended episode's last observation
-        columns = obs_layout.POSITION_COLUMNS
-        self._position_bounds = (float(space.low[columns[0]]), float(space.high[columns[0]]))
-        if len({float(space.low[c]) for c in columns} | {float(space.high[c]) for c in columns}) != 2:
-            raise AssertionError("the observation's position columns must share their bounds")
+        self._position_bounds = obs_layout.position_bounds(self.single_observation_space)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._motions = np.array(self.motions, dtype=np.float64, order="C")  # (20, 2) [rad/s], writable for numba
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
@@ -374,7 +370,7 @@ class PushVectorEnv(VectorEnv):
 
     def _observations(self, ended: np.ndarray | None = None) -> np.ndarray:
         """The observations: the state rows rounded to the observation dtype (a new array), the
-        rows of ``ended`` episodes' last observations clipped to the space (``clip_positions``)."""
+        rows of ``ended`` episodes' last observations clipped to the space (``clip_ended_positions``)."""
         obs = self._obs.astype(self.observation_dtype)
         if ended is not None:
             K.clip_ended_positions(obs, np.ascontiguousarray(ended), *self._position_bounds)
