@@ -2,6 +2,7 @@
 
     python -m scripts.threshold_sweep                      # best planners: random, noisy .. noisy-4x
     python -m scripts.threshold_sweep --variant paper --protocols paper random
+    python -m scripts.threshold_sweep --variant object-frame --protocols paper random
     python -m scripts.threshold_sweep --quick              # the protocols' small variants (50 episodes)
     python -m scripts.threshold_sweep --protocols noisy noisy-4x --episodes 2000   # larger seeded protocols
 
@@ -12,7 +13,9 @@ every fixed threshold of ``--thresholds`` (``fixed-<deg>[-best]``), never re-pus
 of the table each, with the across-seed record in the JSON's ``aggregates``) on the same seeds,
 and tests each against the reference: McNemar on success, the paired permutation test on the
 return (time, a failure also paying its cost: the paper's objective). ``--variant best``
-uses our best planners (the ``-best`` names), ``paper`` the paper's discretization.
+uses our best planners (the ``-best`` names), ``paper`` the paper's discretization in the
+paper's frame (the names without a suffix), ``object-frame`` the paper's discretization with the
+approach in the object's frame (the ``-object-frame`` names).
 
 Writes ``<out>/<protocol>.json`` (the comparison's record, plus ``reference``, ``versus``,
 ``phi_a`` (fixed label -> rad) and ``never``), ``<out>/thresholds.md`` (the table it prints) and
@@ -37,7 +40,14 @@ from pushenv.evaluation.protocols import COMPARISON_PROTOCOLS, SEEDED, get_proto
 from pushenv.evaluation.report import results_document, threshold_sweep_table, versus_reference
 from pushenv.evaluation.runner import Backend, evaluate
 from pushenv.io import atomic_write_json, atomic_write_text
-from pushenv_planners.repush import MAX_FIXED_DEG, MIN_FIXED_DEG, fixed_threshold, fixed_threshold_name
+from pushenv_planners.repush import (
+    MAX_FIXED_DEG,
+    MIN_FIXED_DEG,
+    VARIANTS,
+    fixed_threshold,
+    fixed_threshold_name,
+    variant_suffix,
+)
 
 from .backends import RayBackend, open_backend
 from .cli import add_episodes_option, add_run_options, check_run_options, output_dir, run_main, sized_protocol
@@ -66,7 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
         "digits (default: %(default)s)",
     )
     parser.add_argument(
-        "--variant", choices=("best", "paper"), default="best", help="planner settings (default: %(default)s)"
+        "--variant",
+        choices=tuple(VARIANTS.values()),
+        default="best",
+        help="planner settings: best (the -best ids), paper (the paper's discretization in the paper's frame: the "
+        "ids without a suffix) or object-frame (its approach in the object's frame: the -object-frame ids) "
+        "(default: %(default)s)",
     )
     parser.add_argument(
         "--out", type=output_dir, default=Path("results/thresholds"), help="output directory (default: %(default)s)"
@@ -89,18 +104,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sweep_policies(thresholds: Sequence[float], variant: str) -> tuple[list[PolicyRequest], dict[str, float], str, str]:
     """(specs, fixed label -> phi_a [rad] as its name gives it, the push-only label, the reference
-    label) for ``thresholds`` [rad] and a variant ("best" or "paper")."""
-    best = variant == "best"
+    label) for ``thresholds`` [rad] and a variant ("best", "paper" or "object-frame")."""
+    suffix = variant_suffix(variant)
     fixed: dict[str, float] = {}
     for phi_a in sorted(thresholds):
         try:
-            name = fixed_threshold_name(phi_a, best)
+            name = fixed_threshold_name(phi_a, variant)
         except ValueError as exc:
             raise ValueError(f"--thresholds: {exc}") from exc
         if name in fixed:
             raise ValueError(f"--thresholds: {math.degrees(phi_a):g} deg names {name} a second time")
         fixed[name] = fixed_threshold(name)
-    suffix = "-best" if best else ""
     never, reference = f"push-only{suffix}", f"repush{suffix}"
     specs = [PolicyRequest(label) for label in (*fixed, never, reference)]
     return specs, fixed, never, reference

@@ -28,7 +28,11 @@ def test_any_fixed_threshold_is_a_policy_name():
         assert not is_repush_policy_name(other_spelling), other_spelling
     assert fixed_threshold("fixed-7.5-best") == pytest.approx(math.radians(7.5))
     assert fixed_threshold_name(math.radians(7.5)) == "fixed-7.5-best"
-    assert fixed_threshold_name(math.radians(10), best=False) == "fixed-10"
+    assert fixed_threshold_name(math.radians(10), "paper") == "fixed-10"
+    assert fixed_threshold_name(math.radians(10), "object-frame") == "fixed-10-object-frame"
+    assert fixed_threshold("fixed-10-object-frame") == pytest.approx(math.radians(10))
+    with pytest.raises(ValueError, match=r"unknown planner variant 'fast'; known: \['paper', 'object-frame', 'best'\]"):
+        fixed_threshold_name(math.radians(10), "fast")
     assert fixed_threshold_name(math.radians(12.3456789)) == "fixed-12.3457-best"  # 6 digits
     with pytest.raises(ValueError, match=r"\[0.0001, 90\] deg, got 120 deg"):
         fixed_threshold_name(math.radians(120))
@@ -156,6 +160,15 @@ def test_threshold_sweep_tests_other_policies_against_the_reference(coarse_repus
     assert "unknown policy 'bogus'" in capsys.readouterr().err
     assert threshold_sweep.main([*common, "--policies", "repush-best", "--out", str(tmp_path / "o")]) == 2
     assert "repeats a policy" in capsys.readouterr().err
+
+
+def test_each_variant_sweeps_its_own_planner_ids():
+    for variant, suffix in (("best", "-best"), ("paper", ""), ("object-frame", "-object-frame")):
+        specs, fixed, never, reference = threshold_sweep.sweep_policies([math.radians(10), math.radians(2.5)], variant)
+        assert list(fixed) == [f"fixed-2.5{suffix}", f"fixed-10{suffix}"]
+        assert (never, reference) == (f"push-only{suffix}", f"repush{suffix}")
+        assert [s.label for s in specs] == [*fixed, never, reference]
+        check_policy_names([s.label for s in specs])  # every id is a registered policy
 
 
 def test_threshold_sweep_rejects_bad_input_before_any_work(tmp_path, capsys):

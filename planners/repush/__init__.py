@@ -36,9 +36,11 @@ from pushenv_planners.repush.names import (
     MIN_FIXED_DEG,
     PAPER_SETTINGS,
     REPUSH_POLICY_NAMES,
+    VARIANTS,
     fixed_threshold,
     fixed_threshold_name,
     is_repush_policy_name,
+    variant_suffix,
 )
 from pushenv_planners.repush.policy import PLAN_MODE_NAMES, STATE_SIZE, RepushPolicy
 from pushenv_planners.repush.rules import FixedThreshold, ValueThreshold
@@ -73,6 +75,7 @@ __all__ = [
     "RepushTables",
     "STATE_SIZE",
     "ValueThreshold",
+    "VARIANTS",
     "WallAwareApproach",
     "approach_spread",
     "build_tables",
@@ -88,6 +91,7 @@ __all__ = [
     "reapproach_values",
     "solve_eq9",
     "transition_arrays",
+    "variant_suffix",
     "value_map_data",
     "write_figures",
 ]

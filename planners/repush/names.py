@@ -27,6 +27,7 @@ __all__ = [
     "is_repush_policy_name",
     "planner_kwargs",
     "rule_name",
+    "variant_suffix",
 ]
 
 # The planners' settings of each variant: the paper's discretization, and our best.
@@ -87,11 +88,22 @@ def rule_name(name: str) -> tuple[str, str]:
     return name, "paper"
 
 
-def fixed_threshold_name(phi_a: float, best: bool = True) -> str:
-    """The policy name of the fixed threshold ``phi_a`` [rad], e.g. ``fixed-7.5-best`` (degrees
-    to 6 significant digits; ValueError outside (0, 90] deg or below 1e-4 deg)."""
+def variant_suffix(variant: str) -> str:
+    """The name suffix of a variant (``VARIANTS``' values: "paper", "object-frame", "best");
+    ValueError naming the known ones otherwise."""
+    for suffix, known in VARIANTS.items():
+        if known == variant:
+            return suffix
+    raise ValueError(f"unknown planner variant {variant!r}; known: {list(VARIANTS.values())}")
+
+
+def fixed_threshold_name(phi_a: float, variant: str = "best") -> str:
+    """The policy name of the fixed threshold ``phi_a`` [rad] in ``variant`` ("best", "paper" or
+    "object-frame"), e.g. ``fixed-7.5-best`` (degrees to 6 significant digits; ValueError outside
+    (0, 90] deg, below 1e-4 deg or for an unknown variant)."""
+    suffix = variant_suffix(variant)
     deg = math.degrees(phi_a)
-    name = f"fixed-{deg:g}" + ("-best" if best else "")
+    name = f"fixed-{deg:g}{suffix}"
     if not is_repush_policy_name(name):
         raise ValueError(f"a fixed threshold must be in [{MIN_FIXED_DEG:g}, {MAX_FIXED_DEG:g}] deg, got {deg:g} deg")
     return name
