@@ -228,7 +228,10 @@ def world_one(rx: float, ry: float, th: float, ox: float, oy: float, gx: float, 
     new_mode = next_mode_one(mode, pushing)
     success = in_goal_one(ox, oy, gx, gy, k[GOAL_HALF_SIZE])
     failure = outside_one(rx, ry, k[WORKSPACE_SIZE]) or outside_one(ox, oy, k[WORKSPACE_SIZE])
-    return rx, ry, th, ox, oy, new_mode, contact, success, failure, new_mode == REPUSH and mode == PUSH
+    # A re-push: push contact left on a step the episode goes on from (a step that reaches the goal
+    # or leaves the workspace ends it, with nothing left to recover; its mode still says repush).
+    entered = new_mode == REPUSH and mode == PUSH and not (success or failure)
+    return rx, ry, th, ox, oy, new_mode, contact, success, failure, entered
 
 
 @jit(F(F, F, F, F, F, F, F, F))

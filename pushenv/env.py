@@ -92,6 +92,8 @@ class PushEnv(gym.Env[np.ndarray, np.int64]):
 
     Modes (paper Fig. 5): ``push`` while the bodies touch with the object within +-30 deg of the
     heading; ``approach`` before the first push; ``repush`` out of push contact after a push.
+    ``info["n_repush"]`` counts the re-pushes: push contact left on a step the episode goes on
+    from (a step that reaches the goal or leaves the workspace counts none, whatever its mode).
     Positions have 100 mm of slack beyond the workspace for the last step of a failed episode,
     and that last observation is clipped to it (a step of extreme slip can travel farther).
     The world state is float64; the observation is that state rounded to float32 (within 1.6e-5

@@ -191,7 +191,7 @@ class StepResult(NamedTuple):
     contact: Any  # bodies touching
     success: Any  # object centre inside the goal square
     failure: Any  # robot or object centre outside the workspace
-    entered_repush: Any  # push contact was left this step (counts re-pushes)
+    entered_repush: Any  # push contact was left this step and the episode goes on (counts re-pushes)
 
 
 NO_NOISE = (1.0, 1.0, 0.0)  # wheel factors and slide ratio of a step without noise

@@ -177,7 +177,7 @@ def check_rows(rows: np.ndarray, report: SoakReport) -> None:
     forbidden = (mode == APPROACH) & (prev_mode != APPROACH)
     count("mode_transition_forbidden", stepped & one_hot & forbidden)
     repushes = rows[:, INFO_REPUSH] - rows[:, PREV_REPUSH]
-    entered = (prev_mode == PUSH) & (mode == REPUSH)
+    entered = (prev_mode == PUSH) & (mode == REPUSH) & ~term  # a step that ends the episode counts none
     count("repush_count_inconsistent", stepped & info_ok & (repushes != entered))
     count("goal_moved", stepped & (obs[:, 5:7] != prev[:, 5:7]).any(axis=1))
     bad_reset = (mode == REPUSH) | (rows[:, INFO_REPUSH] != 0) | (rows[:, INFO_SUCCESS] > 0) | in_goal

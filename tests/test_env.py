@@ -179,6 +179,27 @@ def test_modes_go_push_then_repush_and_count_repushes():
     assert info["mode"] == "push" and info["n_repush"] == 1
 
 
+def test_a_step_that_ends_the_episode_counts_no_repush():
+    """The last push slides the object out of the +-30 deg range and into the goal: the mode is
+    repush, but there is nothing left to recover, so no re-push is counted; the same step with
+    the goal farther away counts one. The vector env counts as the single env does."""
+    bearing = math.radians(25.0)  # the object in push contact, 25 deg off the heading
+    start = {"robot": (100.0, 100.0, 0.0), "object": (100 + 40 * math.cos(bearing), 100 + 40 * math.sin(bearing))}
+    for goal, ends, repushes in (((150.0, 124.0), True, 0), ((220.0, 220.0), False, 1)):
+        options = {**start, "goal": goal}
+        env = make("random")
+        _, info = env.reset(seed=0, options=options)
+        assert info["mode"] == "push"
+        _, _, terminated, _, info = env.step(STRAIGHT)
+        assert (info["mode"], terminated, info["is_success"], info["n_repush"]) == ("repush", ends, ends, repushes)
+        vector = gym.make_vec(pushenv.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", scenario="random")
+        vector.reset(seed=0, options=options)
+        _, _, terminated_v, _, infos = vector.step(np.array([STRAIGHT, STRAIGHT]))
+        assert terminated_v.tolist() == [ends, ends] and infos["n_repush"].tolist() == [repushes, repushes]
+        assert infos["mode"].tolist() == ["repush", "repush"]
+        vector.close()
+
+
 def test_straight_push_reaches_the_goal_with_reward_minus_one_per_step():
     env = make("paper")
     env.reset(seed=0, options=paper_start(0.0))

@@ -259,11 +259,12 @@ def test_world_step_flags_are_consistent_with_the_state(state, a, s, gx, gy, mod
         assert (r.mode == PUSH) == (bool(r.contact) and abs(phi) <= P.push_half_angle)
     if r.mode != PUSH:
         assert r.mode == (APPROACH if mode == APPROACH else REPUSH)
-    assert bool(r.entered_repush) == (mode == PUSH and r.mode == REPUSH)
     half = P.goal_size / 2
     assert bool(r.success) == (abs(r.object_x - gx) <= half and abs(r.object_y - gy) <= half)
     outside = [not (0.0 <= c <= SIZE) for c in (r.robot_x, r.robot_y, r.object_x, r.object_y)]
     assert bool(r.failure) == any(outside)
+    # A re-push: push contact left on a step that does not end the episode.
+    assert bool(r.entered_repush) == (mode == PUSH and r.mode == REPUSH and not r.success and not any(outside))
 
 
 @PROPERTY
