@@ -101,6 +101,34 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
                 self.averaged.restore()
             return True
 
+    class NearWallSchedule(BaseCallback):
+        """The near-wall share from ``config.near_wall_after`` env steps on (0 before): set on the
+        training envs' ``NearWallStarts`` at the start of ``learn`` (a resumed run past that step
+        gets it at once) and on the step that gets there, so the episodes that start after it
+        draw with the share."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.wrapper: Any = None
+
+        def _set(self) -> None:
+            self.wrapper.fraction = config.near_wall_fraction if self.num_timesteps >= config.near_wall_after else 0.0
+
+        def _on_training_start(self) -> None:
+            from stable_baselines3.common.vec_env import unwrap_vec_wrapper
+
+            from pushenv_agents.vec_wrappers import NearWallStarts
+
+            self.wrapper = unwrap_vec_wrapper(self.training_env, NearWallStarts)
+            if self.wrapper is None:
+                raise RuntimeError("near_wall_after is set but the training envs have no NearWallStarts")
+            self._set()
+
+        def _on_step(self) -> bool:
+            if not self.wrapper.fraction and self.num_timesteps >= config.near_wall_after:
+                self._set()
+            return True
+
     started = time.monotonic()
     warnings.filterwarnings("ignore", "Training and eval env are not of the same type")  # by design: see agents.envs
     every = max(config.eval_freq // config.num_envs, 1)  # EvalCallback counts vec-env steps
@@ -112,11 +140,12 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
         deterministic=True,
         verbose=0,
     )
+    schedule = [NearWallSchedule()] if config.near_wall_after else []
     window = getattr(config.hyper, "average_window", 0)
     if window:
         averaged = AveragedQNetwork(window, every)
-        return [averaged, evaluation, RestoreOnline(averaged), AtomicCheckpoint()]
-    return [evaluation, AtomicCheckpoint()]
+        return [*schedule, averaged, evaluation, RestoreOnline(averaged), AtomicCheckpoint()]
+    return [*schedule, evaluation, AtomicCheckpoint()]
 
 
 def score(point: dict[str, Any]) -> tuple[float, float]:

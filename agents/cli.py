@@ -101,7 +101,13 @@ _RECORD_FIELDS = ("command", "resumed_by", "wall_time_s")  # what train writes i
 # Fields a run's config.json may lack: they came after runs were saved without them, and what a
 # missing one is given is what those runs did (no near-wall starts, the gap to the object as the
 # shaping target, a constant learning rate, tanh layers: ``config_from_dict``).
-_MISSING_MEANS_BEFORE = ("near_wall_fraction", "shaping_target", "algo_config.lr_schedule", "algo_config.activation")
+_MISSING_MEANS_BEFORE = (
+    "near_wall_fraction",
+    "near_wall_after",
+    "shaping_target",
+    "algo_config.lr_schedule",
+    "algo_config.activation",
+)
 
 
 def _check_saved_fields(fields: dict[str, Any]) -> None:
@@ -245,6 +251,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=defaults.near_wall_fraction,
         help="share of the training episodes that start with the object near a wall (0: the scenario's starts)",
     )
+    parser.add_argument(
+        "--near-wall-after",
+        type=int,
+        default=defaults.near_wall_after,
+        metavar="STEPS",
+        help="env steps of training before that share starts (default: %(default)s, from the first episode)",
+    )
     parser.add_argument("--reward-scale", type=float, default=defaults.reward_scale)
     parser.add_argument(
         "--failure-cost", type=float, default=defaults.failure_cost, help="of the training envs [steps]"
@@ -334,6 +347,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, argparse
             shaping_weight=args.shaping_weight,
             shaping_target=args.shaping_target,
             near_wall_fraction=args.near_wall_fraction,
+            near_wall_after=args.near_wall_after,
             reward_scale=args.reward_scale,
             failure_cost=args.failure_cost,
             train_episode_steps=args.train_episode_steps,

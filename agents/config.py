@@ -270,6 +270,9 @@ class TrainConfig:
     near_wall_fraction: float = 0.0  # share of the training episodes that start with the object near a
     # wall (pushenv_agents.vec_wrappers.NearWallStarts; native only); 0: the scenario's starts, ~3 % of
     # them near a wall on random. The evaluation episodes keep the scenario's starts
+    near_wall_after: int = 0  # env steps of training before that share starts (0: from the first
+    # episode); before it every training episode has the scenario's start. A quarter of the episodes
+    # near a wall from the start slowed the early learning of some seeds (docs/agents.md)
     algo_config: PPOConfig | DQNConfig | None = field(default=None)
 
     def __post_init__(self) -> None:
@@ -324,6 +327,11 @@ class TrainConfig:
             )
         if self.near_wall_fraction and self.vec_env != "native":
             raise ValueError("TrainConfig.near_wall_fraction needs vec_env='native' (it restarts sub-envs one by one)")
+        after = self.near_wall_after
+        if isinstance(after, bool) or not isinstance(after, int) or after < 0:
+            raise ValueError(f"TrainConfig.near_wall_after must be an integer >= 0 [env steps], got {after!r}")
+        if after and not self.near_wall_fraction:
+            raise ValueError("TrainConfig.near_wall_after needs a near_wall_fraction above 0 (the share it starts)")
         expected = ALGO_CONFIGS[self.algo]
         if self.algo_config is None:
             object.__setattr__(self, "algo_config", expected())

@@ -75,6 +75,7 @@ def make_native_env(
     failure_cost: float = float(pushenv.DEFAULT_MAX_EPISODE_STEPS),
     shaping_target: str = "object",
     near_wall_fraction: float = 0.0,
+    near_wall_after: int = 0,
 ) -> Any:
     """The native vector env for SB3 (``pushenv.sb3_vec``): VecMonitor -> noise levels -> near-wall
     starts -> reward scale.
@@ -84,7 +85,9 @@ def make_native_env(
     each episode runs at a noise level drawn uniformly in [low, high] times the scenario's.
     ``fixed_episodes``: every ``reset()`` reseeds with ``seed`` (an evaluation env: the same
     ``n_envs`` episodes, one per sub-env, at every evaluation). ``near_wall_fraction``: that share
-    of the episodes starts with the object near a wall (``NearWallStarts``; 0: the scenario's starts).
+    of the episodes starts with the object near a wall (``NearWallStarts``; 0: the scenario's starts),
+    from ``near_wall_after`` env steps on: the wrapper starts at share 0, and the training's
+    ``NearWallSchedule`` callback sets the share when the model's step count gets there.
     """
     from pushenv.sb3_vec import make_sb3_vec_env
     from pushenv_agents.vec_wrappers import FixedEpisodes, NearWallStarts, RandomNoiseLevel, ScaleVecReward
@@ -102,7 +105,7 @@ def make_native_env(
     if noise_scales is not None:
         env = RandomNoiseLevel(env, noise_scales, seed)
     if near_wall_fraction:
-        env = NearWallStarts(env, near_wall_fraction, seed)
+        env = NearWallStarts(env, 0.0 if near_wall_after else near_wall_fraction, seed)
     if reward_scale != 1.0:
         env = ScaleVecReward(env, reward_scale)
     if fixed_episodes:

@@ -122,6 +122,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
             config.scenario, config.num_envs, config.seed, config.shaping_weight, gamma, config.reward_scale,
             config.train_episode_steps, config.noise_scales, failure_cost=config.failure_cost,
             shaping_target=config.shaping_target, near_wall_fraction=config.near_wall_fraction,
+            near_wall_after=config.near_wall_after,
         )  # fmt: skip
         eval_env = make_native_env(  # one episode per sub-env, the same ones at every evaluation
             config.scenario, config.n_eval_episodes, config.seed + EVAL_SEED_OFFSET,

@@ -263,7 +263,12 @@ def test_near_wall_fraction_flag_sets_the_config(tmp_path: Path, capsys: pytest.
     config, _ = parse_args(["--output-dir", str(tmp_path / "a")])
     assert config.near_wall_fraction == 0.0  # the recipe: the scenario's starts
     config, _ = parse_args(["--scenario", "random", "--near-wall-fraction", "0.25", "--output-dir", str(tmp_path)])
-    assert config.near_wall_fraction == 0.25
+    assert (config.near_wall_fraction, config.near_wall_after) == (0.25, 0)
+    argv = ["--scenario", "random", "--near-wall-fraction", "0.25", "--near-wall-after", "400000"]
+    config, _ = parse_args([*argv, "--output-dir", str(tmp_path / "b")])
+    assert (config.near_wall_fraction, config.near_wall_after) == (0.25, 400_000)
+    message = run_main_expecting_usage_error(["--near-wall-after", "5", "--output-dir", str(tmp_path / "d")], capsys)
+    assert "near_wall_after needs a near_wall_fraction" in message
     for value, scenario in (("2", "random"), ("0.25", "paper")):
         argv = ["--scenario", scenario, "--near-wall-fraction", value, "--output-dir", str(tmp_path / "c")]
         message = run_main_expecting_usage_error(argv, capsys)

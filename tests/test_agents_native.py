@@ -167,11 +167,10 @@ def test_the_training_failure_cost_prices_a_failure_in_the_training_envs() -> No
 
 def tiny_ppo_run(tmp_path: Path, vec_env: str, **fields: object) -> TrainConfig:
     """A 64-step PPO run on 2 ``random`` envs into ``tmp_path / "run"``, no evaluation or checkpoint."""
-    settings: dict = {"eval_freq": 1_000_000, "checkpoint_freq": 1_000_000, **fields}
+    settings: dict = {"eval_freq": 1_000_000, "checkpoint_freq": 1_000_000, "total_timesteps": 64, **fields}
     return TrainConfig(
         algo="ppo",
         scenario="random",
-        total_timesteps=64,
         n_envs=2,
         vec_env=vec_env,
         output_dir=str(tmp_path / "run"),
@@ -337,3 +336,42 @@ def test_train_hands_the_near_wall_fraction_to_the_training_env_only(
     assert received == [0.25, 0.0]
     saved = __import__("json").loads((tmp_path / "run" / "config.json").read_text())
     assert saved["near_wall_fraction"] == 0.25
+
+
+def test_near_wall_after_starts_the_share_at_that_step(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``TrainConfig.near_wall_after``: the training's episodes keep the scenario's starts until the
+    model has taken that many env steps, then the share applies. A step never reached trains the
+    recipe's weights bit for bit (the wrapper draws from a stream of its own)."""
+    import torch
+
+    import pushenv_agents
+    from pushenv_agents.train import train
+    from pushenv_agents.vec_wrappers import NearWallStarts
+
+    shares: list[float] = []
+    real = NearWallStarts._restart
+
+    def recording(self, index, obs):  # type: ignore[no-untyped-def]
+        shares.append(self.fraction)
+        return real(self, index, obs)
+
+    monkeypatch.setattr(NearWallStarts, "_restart", recording)
+
+    def weights(name: str, **fields: object) -> torch.Tensor:
+        out = train(tiny_ppo_run(tmp_path / name, "native", total_timesteps=128, **fields), progress_bar=False)
+        model = pushenv_agents.load_agent(out / "final_model.zip", "random").model
+        return torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach()
+
+    recipe = weights("recipe")
+    assert shares == []  # no wrapper without a share
+    never = weights("never", near_wall_fraction=1.0, near_wall_after=10**6)
+    assert torch.equal(recipe, never) and set(shares) == {0.0}
+    shares.clear()
+    switched = weights("switched", near_wall_fraction=1.0, near_wall_after=64)
+    # the reset and the 32 vec-env steps (2 envs) up to 64 env steps at 0, the 32 after at 1
+    assert shares == [0.0] * 33 + [1.0] * 32
+    assert not torch.equal(recipe, switched)
+    with pytest.raises(ValueError, match="near_wall_after needs a near_wall_fraction"):
+        TrainConfig(scenario="random", near_wall_after=1000)
+    with pytest.raises(ValueError, match=r"near_wall_after must be an integer >= 0 \[env steps\], got -1"):
+        TrainConfig(scenario="random", near_wall_fraction=0.25, near_wall_after=-1)
