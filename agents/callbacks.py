@@ -102,31 +102,20 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
             return True
 
     class NearWallSchedule(BaseCallback):
-        """The near-wall share from ``config.near_wall_after`` env steps on (0 before): set on the
-        training envs' ``NearWallStarts`` at the start of ``learn`` (a resumed run past that step
-        gets it at once) and on the step that gets there, so the episodes that start after it
-        draw with the share."""
+        """The near-wall share from ``config.near_wall_after`` env steps on (0 before), set on the
+        step that gets there, so the episodes that start after it draw with the share (a resumed
+        run past that step has it from ``train``, before ``learn`` resets the envs)."""
 
         def __init__(self) -> None:
             super().__init__()
             self.wrapper: Any = None
 
-        def _set(self) -> None:
-            self.wrapper.fraction = config.near_wall_fraction if self.num_timesteps >= config.near_wall_after else 0.0
-
         def _on_training_start(self) -> None:
-            from stable_baselines3.common.vec_env import unwrap_vec_wrapper
-
-            from pushenv_agents.vec_wrappers import NearWallStarts
-
-            self.wrapper = unwrap_vec_wrapper(self.training_env, NearWallStarts)
-            if self.wrapper is None:
-                raise RuntimeError("near_wall_after is set but the training envs have no NearWallStarts")
-            self._set()
+            self.wrapper = set_near_wall_share(self.training_env, config, self.num_timesteps)
 
         def _on_step(self) -> bool:
             if not self.wrapper.fraction and self.num_timesteps >= config.near_wall_after:
-                self._set()
+                set_near_wall_share(self.training_env, config, self.num_timesteps)
             return True
 
     started = time.monotonic()
@@ -146,6 +135,20 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
         averaged = AveragedQNetwork(window, every)
         return [*schedule, averaged, evaluation, RestoreOnline(averaged), AtomicCheckpoint()]
     return [*schedule, evaluation, AtomicCheckpoint()]
+
+
+def set_near_wall_share(env: Any, config: TrainConfig, steps: int) -> Any:
+    """Set the share of ``env``'s ``NearWallStarts`` for a model at ``steps`` env steps:
+    ``config.near_wall_fraction`` from ``config.near_wall_after`` on, 0 before; the wrapper."""
+    from stable_baselines3.common.vec_env import unwrap_vec_wrapper
+
+    from pushenv_agents.vec_wrappers import NearWallStarts
+
+    wrapper = unwrap_vec_wrapper(env, NearWallStarts)
+    if wrapper is None:
+        raise RuntimeError("near_wall_after is set but the training envs have no NearWallStarts")
+    wrapper.fraction = config.near_wall_fraction if steps >= config.near_wall_after else 0.0
+    return wrapper
 
 
 def score(point: dict[str, Any]) -> tuple[float, float]:

@@ -99,8 +99,8 @@ def parse_hyperparameters(items: Sequence[str], algo: str) -> dict[str, Any]:
 
 _RECORD_FIELDS = ("command", "resumed_by", "wall_time_s")  # what train writes into config.json beside the config
 # Fields a run's config.json may lack: they came after runs were saved without them, and what a
-# missing one is given is what those runs did (no near-wall starts, the gap to the object as the
-# shaping target, a constant learning rate, tanh layers: ``config_from_dict``).
+# missing one is given is what those runs did (no near-wall starts, from the first episode, the gap
+# to the object as the shaping target, a constant learning rate, tanh layers: ``config_from_dict``).
 _MISSING_MEANS_BEFORE = (
     "near_wall_fraction",
     "near_wall_after",

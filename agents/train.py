@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from pushenv.io import CorruptFileError, atomic_path, atomic_write_json, load_json
-from pushenv_agents.callbacks import checkpoints, make_callbacks
+from pushenv_agents.callbacks import checkpoints, make_callbacks, set_near_wall_share
 from pushenv_agents.cli import parse_args
 from pushenv_agents.config import TrainConfig, config_to_dict
 from pushenv_agents.envs import EVAL_SEED_OFFSET, make_env_fn, make_native_env
@@ -160,6 +160,8 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
         if (out / "learning_curve.json").exists():
             curve = [p for p in load_json(out / "learning_curve.json")["points"] if p["timesteps"] <= steps]
         print(f"resuming {out} from the checkpoint at {steps} steps")
+        if config.near_wall_after:  # before learn() resets the envs: their first episodes draw with it
+            set_near_wall_share(train_env, config, steps)
     else:
         model = build_model(config, train_env, out / "tb")
     history = load_json(saved_config).get("wall_time_s", 0.0) if resumed is not None and saved_config.exists() else 0.0

@@ -167,7 +167,7 @@ class WorldState(NamedTuple):
     mode: Any  # APPROACH, PUSH or REPUSH (int, or int64)
     contact: Any  # the bodies touch (bool)
     success: Any  # the object centre is inside the goal square (bool)
-    n_repush: Any  # entries into repush since the start (int)
+    n_repush: Any  # re-pushes since the start: entries into repush on steps the episode went on from (int)
 
 
 class Transition(NamedTuple):

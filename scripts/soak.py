@@ -21,7 +21,8 @@ or disagreeing with the observation (which must be the info's exact float64 stat
 float32, its positions clipped to the space at an episode's end), contact / push-mode / is_success
 / termination / truncation flags inconsistent with the state, reward values other than the
 documented -1 per step and -1 - failure_cost on failure, mode flags not one-hot, mode transitions
-Fig. 5 forbids, and a re-push count that moves other than by one on leaving push contact. The
+Fig. 5 forbids, and a re-push count that moves other than by one on leaving push contact on a step
+that does not end the episode. The
 counts are printed with the steps/s and the coverage (steps in contact, pushes, successes, ...);
 the exit status is 1 if any count is non-zero.
 

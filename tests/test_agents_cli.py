@@ -181,13 +181,13 @@ def test_resume_of_a_run_saved_before_the_newer_fields_gives_them_what_it_did(tm
     run = tmp_path / "run"
     run.mkdir()
     saved = _saved_run(run)
-    for name in ("near_wall_fraction", "shaping_target"):
+    for name in ("near_wall_fraction", "near_wall_after", "shaping_target"):
         del saved[name]
     for name in ("lr_schedule", "activation"):
         del saved["algo_config"][name]
     (run / "config.json").write_text(json.dumps(saved))
     config, _ = parse_args(["--resume", "--output-dir", str(run)])
-    assert (config.near_wall_fraction, config.shaping_target) == (0.0, "object")
+    assert (config.near_wall_fraction, config.near_wall_after, config.shaping_target) == (0.0, 0, "object")
     assert (config.algo_config.lr_schedule, config.algo_config.activation) == ("constant", "tanh")  # type: ignore[union-attr]
 
 

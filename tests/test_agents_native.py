@@ -338,14 +338,8 @@ def test_train_hands_the_near_wall_fraction_to_the_training_env_only(
     assert saved["near_wall_fraction"] == 0.25
 
 
-def test_near_wall_after_starts_the_share_at_that_step(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """``TrainConfig.near_wall_after``: the training's episodes keep the scenario's starts until the
-    model has taken that many env steps, then the share applies. A step never reached trains the
-    recipe's weights bit for bit (the wrapper draws from a stream of its own)."""
-    import torch
-
-    import pushenv_agents
-    from pushenv_agents.train import train
+def _record_near_wall_shares(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The share ``NearWallStarts`` draws with, appended at each of its restarts (reset and steps)."""
     from pushenv_agents.vec_wrappers import NearWallStarts
 
     shares: list[float] = []
@@ -356,6 +350,19 @@ def test_near_wall_after_starts_the_share_at_that_step(tmp_path: Path, monkeypat
         return real(self, index, obs)
 
     monkeypatch.setattr(NearWallStarts, "_restart", recording)
+    return shares
+
+
+def test_near_wall_after_starts_the_share_at_that_step(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``TrainConfig.near_wall_after``: the training's episodes keep the scenario's starts until the
+    model has taken that many env steps, then the share applies. A step never reached trains the
+    recipe's weights bit for bit (the wrapper draws from a stream of its own)."""
+    import torch
+
+    import pushenv_agents
+    from pushenv_agents.train import train
+
+    shares = _record_near_wall_shares(monkeypatch)
 
     def weights(name: str, **fields: object) -> torch.Tensor:
         out = train(tiny_ppo_run(tmp_path / name, "native", total_timesteps=128, **fields), progress_bar=False)
@@ -375,3 +382,19 @@ def test_near_wall_after_starts_the_share_at_that_step(tmp_path: Path, monkeypat
         TrainConfig(scenario="random", near_wall_after=1000)
     with pytest.raises(ValueError, match=r"near_wall_after must be an integer >= 0 \[env steps\], got -1"):
         TrainConfig(scenario="random", near_wall_fraction=0.25, near_wall_after=-1)
+
+
+def test_a_resumed_run_past_near_wall_after_starts_its_first_episodes_with_the_share(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Resuming past ``near_wall_after``: the reset that ``learn`` does first already draws with
+    the share (SB3 resets the envs before any callback runs)."""
+    from pushenv_agents.train import train
+
+    shares = _record_near_wall_shares(monkeypatch)
+    fields = {"near_wall_fraction": 1.0, "near_wall_after": 64, "checkpoint_freq": 64}
+    train(tiny_ppo_run(tmp_path, "native", **fields), progress_bar=False)
+    assert (tmp_path / "run" / "checkpoints" / "ckpt_64.zip").exists()
+    shares.clear()
+    train(tiny_ppo_run(tmp_path, "native", total_timesteps=128, **fields), resume=True, progress_bar=False)
+    assert shares and set(shares) == {1.0}  # the reset and every step after it

@@ -33,6 +33,8 @@ def test_any_fixed_threshold_is_a_policy_name():
     assert fixed_threshold("fixed-10-object-frame") == pytest.approx(math.radians(10))
     with pytest.raises(ValueError, match=r"unknown planner variant 'fast'; known: \['paper', 'object-frame', 'best'\]"):
         fixed_threshold_name(math.radians(10), "fast")
+    with pytest.raises(TypeError, match="variant is a name"):
+        fixed_threshold_name(math.radians(10), False)  # type: ignore[arg-type]
     assert fixed_threshold_name(math.radians(12.3456789)) == "fixed-12.3457-best"  # 6 digits
     with pytest.raises(ValueError, match=r"\[0.0001, 90\] deg, got 120 deg"):
         fixed_threshold_name(math.radians(120))

@@ -91,7 +91,7 @@ class EpisodeResult:
     failure: bool  # terminated without success (robot or object left the workspace)
     truncated: bool  # hit the step limit
     steps: int
-    n_repush: int  # info["n_repush"] at the end: times the robot left push contact
+    n_repush: int  # info["n_repush"] at the end: times the robot left push contact and the episode went on
     episode_return: float
     bound: int  # straight-line bound: ceil(object-to-goal-square distance / 10 mm) [steps]
     trajectory: dict[str, list[Any]] | None = field(default=None, repr=False)
