@@ -124,7 +124,7 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
     evaluation = EvalCallback(
         eval_env,
         callback_after_eval=RecordEvaluation(),
-        n_eval_episodes=config.n_eval_episodes,
+        n_eval_episodes=config.eval_episodes,
         eval_freq=every,
         deterministic=True,
         verbose=0,

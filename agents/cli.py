@@ -19,6 +19,7 @@ from pushenv_agents.config import (
     ALGO_CONFIGS,
     ALGOS,
     MAX_SEED,
+    RECIPE_EVAL_EPISODES,
     RECIPE_N_ENVS,
     RECIPE_TIMESTEPS,
     TrainConfig,
@@ -236,7 +237,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=_seed, default=defaults.seed, help=f"0..{MAX_SEED}")
     parser.add_argument("--eval-freq", type=int, default=defaults.eval_freq, help="env steps between evaluations")
-    parser.add_argument("--n-eval-episodes", type=int, default=defaults.n_eval_episodes)
+    parser.add_argument(
+        "--n-eval-episodes",
+        type=int,
+        default=None,
+        help="episodes of each evaluation that selects the model (default: the recipe's, "
+        + ", ".join(f"{a} {n}" for a, n in RECIPE_EVAL_EPISODES.items())
+        + ")",
+    )
     parser.add_argument("--checkpoint-freq", type=int, default=defaults.checkpoint_freq, help="env steps")
     parser.add_argument("--shaping-weight", type=float, default=defaults.shaping_weight, help="0 = no shaping")
     parser.add_argument(

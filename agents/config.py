@@ -212,6 +212,10 @@ class DQNConfig:
 # -- the recipe: what a run gets when these are not given ----------------------------------------
 
 RECIPE_N_ENVS = {"ppo": 64, "dqn": 8}  # native sub-envs (PPO: 64 x 32-step rollouts; DQN: see train_freq)
+# Episodes of each evaluation that selects the model: PPO's 500 from a 20-seed screen
+# (docs/results/selection_screen.md: the same runs' held-out median 97.5 % against 97.4 % with 100,
+# a nil effect that passed its rule); DQN's 100, not screened
+RECIPE_EVAL_EPISODES = {"ppo": 500, "dqn": 100}
 RECIPE_TIMESTEPS = {
     ("ppo", "paper"): 500_000,
     ("ppo", "random"): 800_000,
@@ -239,9 +243,9 @@ class TrainConfig:
     n_envs: int | None = None  # parallel training envs; None: the recipe's (RECIPE_N_ENVS)
     seed: int = 0  # seeds torch, numpy, the training envs (seed + rank) and the eval env (seed + 5_000)
     eval_freq: int = 25_000  # env steps between evaluations (learning-curve points, candidate models)
-    n_eval_episodes: int = 100  # evaluation episodes per point, on the unshaped env: with the native env
-    # the same 100 episodes (seeds seed + 5000 + i, one per sub-env) at every point, so the best model
-    # is chosen on equal terms
+    n_eval_episodes: int | None = None  # evaluation episodes per point, on the unshaped env; None: the
+    # recipe's (RECIPE_EVAL_EPISODES). With the native env the same episodes (seeds seed + 5000 + i,
+    # one per sub-env) at every point, so the best model is chosen on equal terms
     checkpoint_freq: int = 200_000  # env steps between resumable checkpoints (a DQN one holds its ~50 MB buffer)
     shaping_weight: float = 10.0  # potential-based shaping w (0 = none); shaping_gamma := the agent's gamma.
     # w = 10 pays ~+9 per 10 mm of progress, enough against the -401 failure to be learned; w = 1-3
@@ -282,6 +286,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.scenario must be one of {sorted(SCENARIOS)}, got {self.scenario!r}")
         if self.n_envs is None:
             object.__setattr__(self, "n_envs", RECIPE_N_ENVS[self.algo])
+        if self.n_eval_episodes is None:
+            object.__setattr__(self, "n_eval_episodes", RECIPE_EVAL_EPISODES[self.algo])
         if self.total_timesteps is None:
             object.__setattr__(self, "total_timesteps", RECIPE_TIMESTEPS[self.algo, self.scenario])
         noisy = SCENARIOS[self.scenario].noise.enabled
@@ -352,6 +358,12 @@ class TrainConfig:
         """The number of training envs (never None after construction)."""
         assert self.n_envs is not None
         return self.n_envs
+
+    @property
+    def eval_episodes(self) -> int:
+        """The episodes of each evaluation (never None after construction)."""
+        assert self.n_eval_episodes is not None
+        return self.n_eval_episodes
 
     @property
     def hyper(self) -> PPOConfig | DQNConfig:

@@ -125,7 +125,7 @@ def train(config: TrainConfig, *, resume: bool = False, command: str = "", progr
             near_wall_after=config.near_wall_after,
         )  # fmt: skip
         eval_env = make_native_env(  # one episode per sub-env, the same ones at every evaluation
-            config.scenario, config.n_eval_episodes, config.seed + EVAL_SEED_OFFSET,
+            config.scenario, config.eval_episodes, config.seed + EVAL_SEED_OFFSET,
             noise_scales=config.noise_scales, fixed_episodes=True,
         )  # fmt: skip
     else:

@@ -74,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--eval-freq", type=positive_int, default=None, help=f"env steps (default: {TrainConfig.eval_freq})"
     )
     parser.add_argument(
-        "--n-eval-episodes", type=positive_int, default=None, help=f"default: {TrainConfig.n_eval_episodes}"
+        "--n-eval-episodes", type=positive_int, default=None, help="default: the algorithm's (RECIPE_EVAL_EPISODES)"
     )
     parser.add_argument(
         "--checkpoint-freq", type=positive_int, default=None, help=f"default: {TrainConfig.checkpoint_freq}"

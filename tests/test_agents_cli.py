@@ -322,3 +322,23 @@ def test_a_run_whose_failure_beats_going_on_is_refused(tmp_path: Path, capsys: p
     message = run_main_expecting_usage_error(["--bootstrap-time-limit", "--output-dir", str(tmp_path / "c")], capsys)
     assert "failure_cost" in message and "-401" in message and "-1000" in message and "999" in message
     assert not (tmp_path / "c").exists()
+
+
+def test_the_evaluation_size_is_the_recipe_s_per_algorithm_unless_given(tmp_path: Path) -> None:
+    """PPO selects on 500 evaluation episodes, DQN on 100 (``RECIPE_EVAL_EPISODES``); a value given
+    stays, and a saved run keeps the size it was trained with."""
+    from pushenv_agents.cli import parse_args
+    from pushenv_agents.config import RECIPE_EVAL_EPISODES, TrainConfig
+
+    assert RECIPE_EVAL_EPISODES == {"ppo": 500, "dqn": 100}
+    assert (TrainConfig(algo="ppo").n_eval_episodes, TrainConfig(algo="dqn").n_eval_episodes) == (500, 100)
+    assert TrainConfig(algo="ppo", n_eval_episodes=21).eval_episodes == 21
+    config, _ = parse_args(["--algo", "dqn", "--output-dir", str(tmp_path / "a")])
+    assert config.n_eval_episodes == 100
+    config, _ = parse_args(["--n-eval-episodes", "50", "--output-dir", str(tmp_path / "b")])
+    assert config.n_eval_episodes == 50
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({**_saved_run(run), "n_eval_episodes": 100}))
+    config, _ = parse_args(["--resume", "--output-dir", str(run)])
+    assert config.n_eval_episodes == 100  # the run's own, not today's recipe
