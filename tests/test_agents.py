@@ -378,7 +378,9 @@ def test_shipped_model_cards_name_their_command() -> None:
                 )
                 assert card["algo"] == algo and card["scenario"] == scenario and card["config"]["seed"] == seed
                 command = card["command"]
-                assert command.startswith("python -m scripts.sweep ") and scenario in command.split("--scenarios")[1]
+                assert command.startswith(("pushenv-sweep ", "python -m scripts.sweep ")), command  # either spelling
+                algos, scenarios = command.split("--algos")[1].split("--")[0], command.split("--scenarios")[1]
+                assert algo in algos and scenario in scenarios
                 assert card["learning_curve"], "a learning curve for the figure"
 
 
