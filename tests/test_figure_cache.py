@@ -127,3 +127,16 @@ def test_figures_tell_the_kinds_of_policy_apart_by_their_labels():
     assert _sweep_style("repush-best", False, colours, agents)["color"] == "tab:blue"
     first, second = (_sweep_style(label, True, colours, agents) for label in ("ppo", "dqn"))
     assert first["marker"] != second["marker"] and agents == ["ppo", "dqn"]
+
+
+def test_the_success_bars_are_grouped_by_kind_with_a_gap_between_kinds():
+    """``bar_positions``: the families in ``BAR_FAMILIES``' order, the table's order within one,
+    and a gap wherever the family changes."""
+    from pushenv.evaluation.figures import BAR_GROUP_GAP, bar_positions
+
+    families = ["others", "agents", "others", "the paper's planners", "planners, best settings"]
+    order, x = bar_positions(families)
+    assert order == [4, 3, 1, 0, 2]  # best, paper, agents, then the two others in their order
+    gap = 1.0 + BAR_GROUP_GAP
+    assert np.allclose(x, [0.0, gap, 2 * gap, 3 * gap, 3 * gap + 1.0])
+    assert bar_positions([]) == ([], pytest.approx(np.zeros(0)))

@@ -183,18 +183,37 @@ def _bar_family(row: Mapping[str, Any]) -> str:
     return BAR_FAMILY_NAMES[kind]
 
 
+BAR_GROUP_GAP = 0.6  # [bar widths] between two families of bars
+
+
+def bar_positions(families: Sequence[str]) -> tuple[list[int], np.ndarray]:
+    """The order of the bars, grouped by family in ``BAR_FAMILIES``' order (the table's order
+    within a family), and the x position of each bar in that order, a gap between families."""
+    rank = {family: i for i, family in enumerate(BAR_FAMILIES)}
+    order = sorted(range(len(families)), key=lambda i: (rank[families[i]], i))
+    x, position = [], 0.0
+    for n, i in enumerate(order):
+        if n and families[i] != families[order[n - 1]]:
+            position += BAR_GROUP_GAP
+        x.append(position)
+        position += 1.0
+    return order, np.asarray(x)
+
+
 def success_figure(document: Mapping[str, Any], path: Path) -> Path:
-    """Bar chart of success rates with 95 % Wilson intervals, one bar per policy; an agent run
-    with several training seeds is one bar: the mean of its seeds' rates with the 95 %
-    bootstrap interval over seeds, each seed's rate drawn as a dot."""
+    """Bar chart of success rates with 95 % Wilson intervals, one bar per policy, grouped by the
+    kind of policy (``BAR_FAMILIES``); an agent run with several training seeds is one bar: the
+    mean of its seeds' rates with the 95 % bootstrap interval over seeds, each seed's rate drawn
+    as a dot."""
     rows = table_rows(document)
+    order, x = bar_positions([_bar_family(r) for r in rows])
+    rows = [rows[i] for i in order]
     labels = [row_label(r) for r in rows]
     intervals = np.array([[100 * v for v in rate_interval(r)] for r in rows]).reshape(len(rows), 3)
     rate = intervals[:, 0]
     low = np.clip(rate - intervals[:, 1], 0.0, None)
     high = np.clip(intervals[:, 2] - rate, 0.0, None)
-    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(labels) + 2), 3.6))
-    x = np.arange(len(labels))
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * float(x[-1] + 1) + 2), 3.6))
     families = [_bar_family(r) for r in rows]
     ax.bar(x, rate, color=[BAR_FAMILIES[f] for f in families], alpha=0.8)
     keys = [
@@ -202,19 +221,19 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     ]
     ax.errorbar(x, rate, yerr=np.vstack([low, high]), fmt="none", ecolor="black", capsize=4)
     across = False
-    for xi, s in zip(x, rows):
+    for j, (xi, s) in enumerate(zip(x, rows)):
         if "runs" in s:
             across = True
             per_seed = 100 * np.asarray(s["success_rate"]["per_seed"])
             spread = np.linspace(-0.2, 0.2, per_seed.size) if per_seed.size > 1 else np.zeros(1)
-            ax.plot(xi + spread, per_seed, "o", ms=4, color="tab:orange", mec="black", mew=0.5, zorder=3)
+            ax.plot(xi + spread, per_seed, "o", ms=4, color="white", mec="black", mew=0.7, zorder=3)
             text = f"{len(s['seeds'])} seeds"
         else:
             text = f"{s['successes']}/{s['episodes']}"
-        if rate[xi] >= LOW_BAR:  # inside the bar, white
+        if rate[j] >= LOW_BAR:  # inside the bar, white
             ax.text(float(xi), 2, text, ha="center", va="bottom", fontsize=8, color="white")
         else:  # a low bar: above its interval, black
-            ax.text(float(xi), rate[xi] + high[xi] + 1, text, ha="center", va="bottom", fontsize=8, color="black")
+            ax.text(float(xi), rate[j] + high[j] + 1, text, ha="center", va="bottom", fontsize=8, color="black")
     ax.set_xticks(x, labels, rotation=30, ha="right")
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate [%]")
