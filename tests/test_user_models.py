@@ -468,12 +468,19 @@ def test_a_model_of_an_algorithm_the_agents_do_not_load_is_named_as_such(
     path = tmp_path / f"{algo.lower()}.zip"
     cls("MlpPolicy", ContinuousActions(), buffer_size=10, policy_kwargs={"net_arch": [8]}, device="cpu").save(path)
     module = f"stable_baselines3.{algo.lower()}.policies.{algo}Policy"
+    start = f"{path}: {named} (its policy class {module})"
+    assert_refused_by_every_loader(path, start, absent="does not write")
+
+
+def assert_refused_by_every_loader(path: Path, start: str, absent: str) -> None:
+    """Every loader (``load_agent``, ``load_model``, ``load_sb3_model``) refuses ``path`` with a
+    message that starts with ``start``, says what the agents load, and does not say ``absent``."""
     for load in (pushenv_agents.load_agent, load_model, load_sb3_model):
         with pytest.raises(CorruptFileError) as info:
             load(path)
         message = str(info.value)
-        assert message.startswith(f"{path}: {named} (its policy class {module})"), message
-        assert "the agents load only SB3's PPO, A2C and DQN models" in message and "does not write" not in message
+        assert message.startswith(start), message
+        assert "the agents load only SB3's PPO, A2C and DQN models" in message and absent not in message
 
 
 @pytest.mark.parametrize(
@@ -506,12 +513,8 @@ def test_a_trpo_model_is_named_as_such(models: dict[str, Path], tmp_path: Path, 
         data.update(cg_max_steps=15, cg_damping=0.1, line_search_shrinking_factor=0.8, line_search_max_iter=10)
 
     path = rewrite(models["a2c"], tmp_path / "trpo.zip", as_trpo)
-    for load in (pushenv_agents.load_agent, load_model, load_sb3_model):
-        with pytest.raises(CorruptFileError) as info:
-            load(path)
-        message = str(info.value)
-        assert message.startswith(f"{path}: an sb3-contrib TRPO model (its entries cg_max_steps, cg_damping"), message
-        assert "the agents load only SB3's PPO, A2C and DQN models" in message and "A2C model saves" not in message
+    start = f"{path}: an sb3-contrib TRPO model (its entries cg_max_steps, cg_damping"
+    assert_refused_by_every_loader(path, start, absent="A2C model saves")
 
 
 def test_an_entry_of_another_algorithm_is_refused(models: dict[str, Path], tmp_path: Path) -> None:
