@@ -177,6 +177,7 @@ def bench_ppo(args: argparse.Namespace) -> list[Row]:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
 
     from pushenv.sb3_vec import make_sb3_vec_env
 
@@ -198,6 +199,7 @@ def bench_ppo(args: argparse.Namespace) -> list[Row]:
                 seed=0,
                 device="cpu",
             )
+            model.set_logger(Logger(folder=None, output_formats=[]))  # else SB3 makes an empty temp folder per call
             start = time.perf_counter()
             model.learn(total_timesteps=total)
             rate = model.num_timesteps / (time.perf_counter() - start)

@@ -12,6 +12,15 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import pytest  # noqa: E402
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_under_pytest(tmp_path_factory) -> Iterator[None]:
+    """SB3's ``learn()`` without a tensorboard folder makes an empty ``SB3-<time>`` folder in the
+    system's temp dir on every call (its ``SB3_LOGDIR`` default); the tests' go under pytest's."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SB3_LOGDIR", str(tmp_path_factory.getbasetemp() / "sb3-logs"))
+        yield
+
+
 def _coarse_planner_kwargs(cache_dir):
     from pushenv_planners.grid import table1_push_grid
     from pushenv_planners.mdp import approach_grid
