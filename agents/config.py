@@ -212,10 +212,11 @@ class DQNConfig:
 # -- the recipe: what a run gets when these are not given ----------------------------------------
 
 RECIPE_N_ENVS = {"ppo": 64, "dqn": 8}  # native sub-envs (PPO: 64 x 32-step rollouts; DQN: see train_freq)
-# Episodes of each evaluation that selects the model: PPO's 500 from a 20-seed screen
-# (docs/results/selection_screen.md: the same runs' held-out median 97.5 % against 97.4 % with 100,
-# a nil effect that passed its rule); DQN's 100, not screened
-RECIPE_EVAL_EPISODES = {"ppo": 500, "dqn": 100}
+# Episodes of each evaluation that selects the model, 500 for both from a 20-seed screen each:
+# PPO's docs/results/selection_screen.md (the same runs' held-out median 97.5 % against 97.4 % with
+# 100, a nil effect that passed its rule); DQN's docs/results/dqn_selection_screen.md (79 of 10 000
+# held-out episodes cut by the step limit against 127 with 100, median 98.5 % against 98.0 %)
+RECIPE_EVAL_EPISODES = {"ppo": 500, "dqn": 500}
 RECIPE_TIMESTEPS = {
     ("ppo", "paper"): 500_000,
     ("ppo", "random"): 800_000,

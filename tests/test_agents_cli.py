@@ -325,16 +325,16 @@ def test_a_run_whose_failure_beats_going_on_is_refused(tmp_path: Path, capsys: p
 
 
 def test_the_evaluation_size_is_the_recipe_s_per_algorithm_unless_given(tmp_path: Path) -> None:
-    """PPO selects on 500 evaluation episodes, DQN on 100 (``RECIPE_EVAL_EPISODES``); a value given
+    """PPO and DQN select on 500 evaluation episodes (``RECIPE_EVAL_EPISODES``); a value given
     stays, and a saved run keeps the size it was trained with."""
     from pushenv_agents.cli import parse_args
     from pushenv_agents.config import RECIPE_EVAL_EPISODES, TrainConfig
 
-    assert RECIPE_EVAL_EPISODES == {"ppo": 500, "dqn": 100}
-    assert (TrainConfig(algo="ppo").n_eval_episodes, TrainConfig(algo="dqn").n_eval_episodes) == (500, 100)
+    assert RECIPE_EVAL_EPISODES == {"ppo": 500, "dqn": 500}
+    assert (TrainConfig(algo="ppo").n_eval_episodes, TrainConfig(algo="dqn").n_eval_episodes) == (500, 500)
     assert TrainConfig(algo="ppo", n_eval_episodes=21).eval_episodes == 21
     config, _ = parse_args(["--algo", "dqn", "--output-dir", str(tmp_path / "a")])
-    assert config.n_eval_episodes == 100
+    assert config.n_eval_episodes == 500
     config, _ = parse_args(["--n-eval-episodes", "50", "--output-dir", str(tmp_path / "b")])
     assert config.n_eval_episodes == 50
     run = tmp_path / "run"
