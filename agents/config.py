@@ -19,7 +19,7 @@ from pushenv.world import SHAPING_TARGETS
 
 FUSED_ADAM = {"fused": True}  # torch's one-kernel Adam on CPU: ~20 % faster optimizer steps on these small nets
 ACTIVATIONS = ("relu", "tanh")  # PPOConfig.activation (DQN's Q-network is SB3's, ReLU)
-LR_SCHEDULES = ("constant", "linear")  # PPOConfig.lr_schedule: the rate throughout, or decayed to 0 at the budget
+LR_SCHEDULES = ("constant", "linear")  # {PPO,DQN}Config.lr_schedule: constant, or decayed to 0 at the budget
 ALGOS = ("ppo", "dqn")  # the algorithms, and the names of their shipped agents (agents.AGENT_NAMES)
 RL_EXTRA = 'pip install "pushenv[rl]"'  # what brings stable-baselines3 and torch
 MAX_SEED = 2**32 - 1  # SB3 seeds numpy's global generator with it (np.random.seed: 0 .. 2**32 - 1)
@@ -99,6 +99,20 @@ def check_failure_invariant(gamma: float, failure_cost: float, horizon: int | No
     )
 
 
+def _check_lr_schedule(config: Any) -> None:
+    if config.lr_schedule not in LR_SCHEDULES:
+        name = type(config).__name__
+        raise ValueError(f"{name}.lr_schedule must be one of {LR_SCHEDULES}, got {config.lr_schedule!r}")
+
+
+def _apply_lr_schedule(kwargs: dict[str, Any]) -> None:
+    """Turn the ``lr_schedule`` entry of SB3 keyword arguments into the ``learning_rate`` SB3 takes."""
+    if kwargs.pop("lr_schedule") == "linear":  # SB3 calls it with the progress remaining, 1 -> 0
+        from stable_baselines3.common.utils import LinearSchedule
+
+        kwargs["learning_rate"] = LinearSchedule(kwargs["learning_rate"], 0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     """``stable_baselines3.PPO`` arguments (names as SB3's)."""
@@ -133,16 +147,12 @@ class PPOConfig:
         _check_net_arch(self)
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"PPOConfig.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"PPOConfig.lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        _check_lr_schedule(self)
 
     def to_sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``PPO(policy, env, **kwargs)`` (imports torch for the activation)."""
         kwargs = dataclasses.asdict(self)
-        if kwargs.pop("lr_schedule") == "linear":  # SB3 calls it with the progress remaining, 1 -> 0
-            from stable_baselines3.common.utils import LinearSchedule
-
-            kwargs["learning_rate"] = LinearSchedule(self.learning_rate, 0.0, 1.0)
+        _apply_lr_schedule(kwargs)
         arch = list(kwargs.pop("net_arch"))
         policy_kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "vf": arch}, "optimizer_kwargs": FUSED_ADAM}
         if kwargs.pop("activation") == "relu":  # tanh is SB3's default: its files keep a plain-JSON policy_kwargs
@@ -158,6 +168,8 @@ class DQNConfig:
     """``stable_baselines3.DQN`` arguments (names as SB3's)."""
 
     learning_rate: float = 2e-4  # 1e-4 (SB3's) learned slower; 5e-4 oscillated between 0 and 86 %
+    lr_schedule: str = "constant"  # "linear": SB3's LinearSchedule from learning_rate to 0 over the run's
+    # budget, as PPOConfig's (smaller last updates, so less of the snapshot noise behind the greedy loops)
     buffer_size: int = 300_000  # a whole paper run (48 MB: two float64 observations per step); 100 k made no difference
     learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
     batch_size: int = 128
@@ -200,11 +212,13 @@ class DQNConfig:
             _check_range(self, name, 0.0, 1.0)
         _check_range(self, "max_grad_norm", 0.0, 1e6, low_open=True)
         _check_net_arch(self)
+        _check_lr_schedule(self)
 
     def to_sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``DQN(policy, env, **kwargs)`` (``average_window`` is the callbacks')."""
         kwargs = dataclasses.asdict(self)
         kwargs.pop("average_window")
+        _apply_lr_schedule(kwargs)
         kwargs["policy_kwargs"] = {"net_arch": list(kwargs.pop("net_arch")), "optimizer_kwargs": FUSED_ADAM}
         return kwargs
 

@@ -208,15 +208,24 @@ def test_a_saved_ppo_dump_from_before_the_schedule_gets_tanh_and_the_constant_ra
     assert config.hyper == PPOConfig(activation="tanh", lr_schedule="constant")
 
 
-def test_ppo_lr_schedule_is_constant_or_sb3s_linear_decay_to_zero() -> None:
+@pytest.mark.parametrize("cls, recipe_rate", [(PPOConfig, 3e-4), (DQNConfig, 2e-4)])
+def test_lr_schedule_is_constant_or_sb3s_linear_decay_to_zero(cls, recipe_rate) -> None:
     from stable_baselines3.common.utils import LinearSchedule
 
-    assert PPOConfig().to_sb3_kwargs()["learning_rate"] == 3e-4 and "lr_schedule" not in PPOConfig().to_sb3_kwargs()
-    linear = PPOConfig(lr_schedule="linear", learning_rate=1e-3).to_sb3_kwargs()["learning_rate"]
+    assert cls().to_sb3_kwargs()["learning_rate"] == recipe_rate and "lr_schedule" not in cls().to_sb3_kwargs()
+    linear = cls(lr_schedule="linear", learning_rate=1e-3).to_sb3_kwargs()["learning_rate"]
     assert isinstance(linear, LinearSchedule)
     assert linear(1.0) == pytest.approx(1e-3) and linear(0.25) == pytest.approx(2.5e-4) and linear(0.0) == 0.0
-    with pytest.raises(ValueError, match=r"lr_schedule must be one of \('constant', 'linear'\), got 'cosine'"):
-        PPOConfig(lr_schedule="cosine")
+    message = rf"{cls.__name__}.lr_schedule must be one of \('constant', 'linear'\), got 'cosine'"
+    with pytest.raises(ValueError, match=message):
+        cls(lr_schedule="cosine")
+
+
+def test_a_dqn_card_from_before_lr_schedule_loads_at_the_constant_rate() -> None:
+    """The DQN runs and cards saved before DQNConfig had ``lr_schedule`` trained at a constant rate."""
+    saved = config_to_dict(TrainConfig(algo="dqn", seed=1))
+    del saved["algo_config"]["lr_schedule"]
+    assert config_from_dict(saved).hyper == DQNConfig(lr_schedule="constant")
 
 
 def test_ppo_activation_maps_onto_sb3s_activation_fn() -> None:
