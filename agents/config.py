@@ -169,7 +169,8 @@ class DQNConfig:
 
     learning_rate: float = 2e-4  # 1e-4 (SB3's) learned slower; 5e-4 oscillated between 0 and 86 %
     lr_schedule: str = "constant"  # "linear": SB3's LinearSchedule from learning_rate to 0 over the run's
-    # budget, as PPOConfig's (smaller last updates, so less of the snapshot noise behind the greedy loops)
+    # budget, as PPOConfig's: meant to shrink the late updates' noise behind the greedy loops
+    # (docs/results/dqn_lr_screen.md)
     buffer_size: int = 300_000  # a whole paper run (48 MB: two float64 observations per step); 100 k made no difference
     learning_starts: int = 5_000  # fill the buffer with ~50 random episodes first
     batch_size: int = 128
@@ -236,7 +237,8 @@ RECIPE_TIMESTEPS = {
     ("ppo", "random"): 800_000,
     ("ppo", "noisy"): 800_000,
     ("dqn", "paper"): 300_000,
-    ("dqn", "random"): 700_000,  # ~7 min a seed; on held-out episodes 700 k gave a median seed of 95.7 %, 600 k 94.7 %
+    ("dqn", "random"): 700_000,  # ~3 min a seed on a quiet machine; on held-out episodes 700 k gave a
+    # median seed of 95.7 %, 600 k 94.7 %
     ("dqn", "noisy"): 600_000,
 }
 RECIPE_NOISE_SCALES = (1.0, 4.0)  # noise-trained agents: each episode at 1x to 4x the noisy scenario's

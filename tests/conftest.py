@@ -13,7 +13,7 @@ import pytest  # noqa: E402
 
 
 @pytest.fixture(autouse=True, scope="session")
-def _sb3_logs_under_pytest(tmp_path_factory) -> Iterator[None]:
+def _sb3_logs_under_pytest(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """SB3's ``learn()`` without a tensorboard folder makes an empty ``SB3-<time>`` folder in the
     system's temp dir on every call (its ``SB3_LOGDIR`` default); the tests' go under pytest's."""
     with pytest.MonkeyPatch.context() as patch:

@@ -221,8 +221,8 @@ def test_lr_schedule_is_constant_or_sb3s_linear_decay_to_zero(cls, recipe_rate) 
         cls(lr_schedule="cosine")
 
 
-def test_a_dqn_card_from_before_lr_schedule_loads_at_the_constant_rate() -> None:
-    """The DQN runs and cards saved before DQNConfig had ``lr_schedule`` trained at a constant rate."""
+def test_a_dqn_card_without_lr_schedule_loads_at_the_constant_rate() -> None:
+    """A DQN run or card without ``lr_schedule`` (the shipped cards have none) trained at a constant rate."""
     saved = config_to_dict(TrainConfig(algo="dqn", seed=1))
     del saved["algo_config"]["lr_schedule"]
     assert config_from_dict(saved).hyper == DQNConfig(lr_schedule="constant")
