@@ -115,7 +115,7 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: Any, curve: list[di
 
         def _on_step(self) -> bool:
             if not self.wrapper.fraction and self.num_timesteps >= config.near_wall_after:
-                set_near_wall_share(self.training_env, config, self.num_timesteps)
+                self.wrapper.fraction = config.near_wall_fraction
             return True
 
     started = time.monotonic()

@@ -100,9 +100,9 @@ def variant_suffix(variant: str) -> str:
 def fixed_threshold_name(phi_a: float, variant: str = "best") -> str:
     """The policy name of the fixed threshold ``phi_a`` [rad] in ``variant`` ("best", "paper" or
     "object-frame"), e.g. ``fixed-7.5-best`` (degrees to 6 significant digits; ValueError outside
-    (0, 90] deg, below 1e-4 deg or for an unknown variant; TypeError for a bool, the old ``best``)."""
+    (0, 90] deg, below 1e-4 deg or for an unknown variant; TypeError for a bool: a flag is no variant)."""
     if isinstance(variant, bool):
-        raise TypeError(f"variant is a name ({list(VARIANTS.values())}), got {variant!r}: best=True is 'best'")
+        raise TypeError(f"variant is a name ({list(VARIANTS.values())}), not a flag: got {variant!r}")
     suffix = variant_suffix(variant)
     deg = math.degrees(phi_a)
     name = f"fixed-{deg:g}{suffix}"

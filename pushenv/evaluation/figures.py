@@ -206,15 +206,15 @@ def success_figure(document: Mapping[str, Any], path: Path) -> Path:
     mean of its seeds' rates with the 95 % bootstrap interval over seeds, each seed's rate drawn
     as a dot."""
     rows = table_rows(document)
-    order, x = bar_positions([_bar_family(r) for r in rows])
-    rows = [rows[i] for i in order]
+    families = [_bar_family(r) for r in rows]
+    order, x = bar_positions(families)
+    rows, families = [rows[i] for i in order], [families[i] for i in order]
     labels = [row_label(r) for r in rows]
     intervals = np.array([[100 * v for v in rate_interval(r)] for r in rows]).reshape(len(rows), 3)
     rate = intervals[:, 0]
     low = np.clip(rate - intervals[:, 1], 0.0, None)
     high = np.clip(intervals[:, 2] - rate, 0.0, None)
     fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * float(x[-1] + 1) + 2), 3.6))
-    families = [_bar_family(r) for r in rows]
     ax.bar(x, rate, color=[BAR_FAMILIES[f] for f in families], alpha=0.8)
     keys = [
         Patch(color=colour, alpha=0.8, label=family) for family, colour in BAR_FAMILIES.items() if family in families
